@@ -1,0 +1,31 @@
+# Set-up, demo and tests. `make demo` builds the environment and renders the default scene;
+# `make test` runs the test suite (CI runs it through .ci/run).
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+# Python 3.13 (bpy 5.3 needs it): on PATH, else pyenv's newest 3.13.
+PYTHON313 ?= $(shell command -v python3.13 >/dev/null 2>&1 && python3.13 -c 'import sys; assert sys.version_info[:2]==(3,13)' 2>/dev/null && command -v python3.13 || \
+	ls -d "$$(pyenv root 2>/dev/null || echo $$HOME/.pyenv)"/versions/3.13*/bin/python3.13 2>/dev/null | sort -V | tail -n 1)
+
+.PHONY: venv demo test bench extension clean
+
+$(VENV)/.ready: requirements-dev.txt
+	@test -n "$(PYTHON313)" || { echo "error: Python 3.13 not found (install it, or set PYTHON313=/path/to/python3.13)"; exit 2; }
+	"$(PYTHON313)" -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements-dev.txt
+	touch $@
+
+venv: $(VENV)/.ready
+
+demo: venv
+	$(PY) -m kernels render --preset thesis --width 2048 --height 1024 --aov all --preview --out out/demo.exr
+
+test: venv
+	$(PY) -m pytest -q
+
+bench: venv
+	$(PY) -m kernels bench --out out/bench.json
+
+clean:
+	rm -rf out dist

@@ -1,0 +1,49 @@
+"""Kerr black-hole rendering engine: Warp kernels and numpy host code (no Blender imports).
+
+Public API::
+
+    from kernels import Scene, Camera, Disk, RenderSettings, render, write_exr
+    result = render(Scene(), RenderSettings(width=512, height=256))
+"""
+
+import os as _os
+
+import warp as _wp
+
+# Before any Warp module is declared: quiet by default, kernel cache where the host asks
+# (Blender points KERR_WARP_CACHE at the extension's user directory).
+_wp.config.log_level = _wp.LOG_INFO if _os.environ.get("KERR_WARP_VERBOSE") else _wp.LOG_ERROR
+if _os.environ.get("KERR_WARP_CACHE"):
+    _wp.config.kernel_cache_dir = _os.environ["KERR_WARP_CACHE"]
+
+from .metric import horizon_radius, isco_radius, photon_orbit_radius
+from .render import AOV_NAMES, RayBatch, RenderCancelled, RenderResult, Tracer, pixel_looks, render
+from .scene import PRESET_NAMES, Camera, Disk, RenderSettings, Scene, ValidationError, preset, validate
+from .sky import SkyError, load_sky
+from .variant import Variant, VariantError, resolve_variant
+
+__all__ = [
+    "AOV_NAMES",
+    "PRESET_NAMES",
+    "Camera",
+    "Disk",
+    "RayBatch",
+    "RenderCancelled",
+    "RenderResult",
+    "RenderSettings",
+    "Scene",
+    "SkyError",
+    "Tracer",
+    "ValidationError",
+    "Variant",
+    "VariantError",
+    "horizon_radius",
+    "isco_radius",
+    "load_sky",
+    "photon_orbit_radius",
+    "pixel_looks",
+    "preset",
+    "render",
+    "resolve_variant",
+    "validate",
+]

@@ -1,0 +1,240 @@
+"""Command line: ``python -m kernels render ...`` and ``python -m kernels bench ...``.
+
+Bad input exits with status 2 and one line on stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+from .scene import PRESET_NAMES, Camera, Disk, RenderSettings, Scene, ValidationError, preset
+
+EXIT_USAGE = 2
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, status 2 (argparse prints usage + message by default)
+        raise CliError(message)
+
+
+def parse_angle(text: str) -> float:
+    """A number in radians; a ``pi`` suffix multiplies by π (``0.45pi``, ``pi``)."""
+    t = text.strip().lower()
+    try:
+        if t.endswith("pi"):
+            head = t[:-2].strip()
+            return (float(head) if head not in ("", "+") else (-1.0 if head == "-" else 1.0)) * math.pi
+        return float(t)
+    except ValueError:
+        raise CliError(f"not a number: {text!r}") from None
+
+
+def parse_camera(text: str) -> Camera:
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise CliError(f"--camera expects R,THETA,PHI, got {text!r}")
+    return Camera(parse_angle(parts[0]), parse_angle(parts[1]), parse_angle(parts[2]))
+
+
+def parse_disk(text: str) -> tuple[float | None, float]:
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise CliError(f"--disk expects RIN,ROUT (RIN may be 'isco'), got {text!r}")
+    r_in = None if parts[0].strip().lower() == "isco" else parse_angle(parts[0])
+    return r_in, parse_angle(parts[1])
+
+
+def _add_scene_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", choices=PRESET_NAMES, default="thesis", help="starting scene (default: thesis)")
+    p.add_argument("--spin", type=str, help="spin a, |a| < 1 (negative: the hole spins against the disk)")
+    p.add_argument("--camera", type=str, help="camera R,THETA,PHI in M and radians ('pi' suffix: ×π)")
+    p.add_argument("--disk", type=str, help="disk RIN,ROUT in M (RIN 'isco' for the ISCO)")
+    p.add_argument("--no-disk", action="store_true", help="render without a disk")
+    p.add_argument("--disk-mode", choices=("flat", "grid", "texture"), help="disk colouring")
+    p.add_argument("--disk-texture", type=str, help="image mapped with u = phi/2pi, v = (r - r_in)/(r_out - r_in)")
+    p.add_argument("--sky", type=str, help="equirectangular sky image, or builtin:stars|grid|black")
+
+
+def _add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> None:
+    p.add_argument("--width", type=str, default=str(width))
+    p.add_argument("--height", type=str, default=str(height))
+    p.add_argument("--projection", choices=("equirect", "pinhole"), default="equirect")
+    p.add_argument("--fov", type=str, default="60", help="pinhole horizontal field of view in degrees")
+    p.add_argument("--precision", choices=("float32", "float64"), default="float64")
+    p.add_argument("--device", type=str, default=None, help="cpu, cuda:N or auto (default)")
+    p.add_argument("--tolerance", type=str, default=None, help="integrator tolerance (default per precision)")
+    p.add_argument("--max-steps", type=str, default="20000")
+
+
+def _int(name: str, text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise CliError(f"--{name} must be an integer, got {text!r}") from None
+
+
+def _float(name: str, text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise CliError(f"--{name} must be a number, got {text!r}") from None
+
+
+def build_scene(args) -> Scene:
+    scene = preset(args.preset)
+    if args.spin is not None:
+        scene.spin = _float("spin", args.spin)
+    if args.camera is not None:
+        scene.camera = parse_camera(args.camera)
+    if args.no_disk:
+        scene.disk = None
+    elif args.disk is not None:
+        r_in, r_out = parse_disk(args.disk)
+        scene.disk = Disk(r_in=r_in, r_out=r_out) if scene.disk is None else Disk(
+            r_in=r_in, r_out=r_out, mode=scene.disk.mode, color=scene.disk.color
+        )
+    if scene.disk is not None:
+        if args.disk_texture is not None:
+            scene.disk.texture = args.disk_texture
+            scene.disk.mode = "texture"
+        if args.disk_mode is not None:
+            scene.disk.mode = args.disk_mode
+    if args.sky is not None:
+        scene.sky = args.sky
+    return scene
+
+
+def build_settings(args) -> RenderSettings:
+    return RenderSettings(
+        width=_int("width", args.width),
+        height=_int("height", args.height),
+        projection=args.projection,
+        fov_deg=_float("fov", args.fov),
+        precision=args.precision,
+        device=args.device,
+        tolerance=None if args.tolerance is None else _float("tolerance", args.tolerance),
+        max_steps=_int("max-steps", args.max_steps),
+    )
+
+
+class _ProgressBar:
+    def __init__(self, stream=sys.stderr, width: int = 40):
+        self.stream = stream
+        self.width = width
+        self.enabled = stream.isatty()
+        self.t0 = time.perf_counter()
+
+    def __call__(self, fraction: float) -> bool:
+        if self.enabled:
+            n = int(round(fraction * self.width))
+            dt = time.perf_counter() - self.t0
+            self.stream.write(f"\rtracing [{'#' * n}{'.' * (self.width - n)}] {100 * fraction:5.1f}% {dt:6.1f}s")
+            if fraction >= 1.0:
+                self.stream.write("\n")
+            self.stream.flush()
+        return True
+
+
+def cmd_render(args) -> int:
+    from .io import write_exr, write_png
+    from .render import render
+
+    scene = build_scene(args)
+    settings = build_settings(args)
+    out = args.out
+    ext = os.path.splitext(out)[1].lower()
+    if ext not in (".exr", ".png"):
+        raise CliError(f"--out must end in .exr or .png, got {out!r}")
+    aovs = _parse_aovs(args.aov)
+    t0 = time.perf_counter()
+    result = render(scene, settings, progress=_ProgressBar())
+    total_ms = 1e3 * (time.perf_counter() - t0)
+    result.metadata["total_ms"] = total_ms
+    if ext == ".exr":
+        chosen = {k: result.aovs[k] for k in aovs}
+        write_exr(out, result.beauty, chosen, result.metadata)
+        if args.preview:
+            write_png(os.path.splitext(out)[0] + ".png", result.beauty, args.exposure)
+    else:
+        write_png(out, result.beauty, args.exposure)
+    s = result.stats
+    print(
+        f"wrote {out}: {settings.width}x{settings.height} {result.metadata['variant']} "
+        f"trace {s['trace_ms']:.0f} ms, total {total_ms:.0f} ms; "
+        f"escaped {s['escaped_fraction']:.3f} horizon {s['horizon_fraction']:.3f} "
+        f"disk {s['disk_fraction']:.3f} unresolved {s['unresolved_fraction']:.2e}"
+    )
+    return 0
+
+
+def _parse_aovs(spec: list[str] | None) -> list[str]:
+    from .render import AOV_NAMES
+
+    names: list[str] = []
+    for item in spec or []:
+        for name in item.split(","):
+            name = name.strip()
+            if name == "all":
+                names.extend(AOV_NAMES)
+            elif name:
+                if name not in AOV_NAMES:
+                    raise CliError(f"unknown AOV {name!r}; choose from {', '.join(AOV_NAMES)} or all")
+                names.append(name)
+    return list(dict.fromkeys(names))
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    run_bench(args)
+    return 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m kernels", description="Kerr black-hole renderer")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    r = sub.add_parser("render", help="render a scene to EXR/PNG")
+    _add_scene_args(r)
+    _add_settings_args(r, 1024, 512)
+    r.add_argument("--out", default="out/render.exr", help="output .exr or .png")
+    r.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
+    r.add_argument("--preview", action="store_true", help="with .exr: also write a PNG preview beside it")
+    r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
+    r.set_defaults(func=cmd_render)
+    b = sub.add_parser("bench", help="benchmark the renderer, write JSON")
+    b.add_argument("--device", default=None)
+    b.add_argument("--out", default="out/bench.json")
+    b.add_argument("--width", type=int, default=None, help="default 1024 on cpu, 4096 on cuda")
+    b.add_argument("--height", type=int, default=None)
+    b.add_argument("--repeat", type=int, default=3)
+    b.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
+    b.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .io import OutputError
+    from .render import RenderCancelled
+    from .sky import SkyError
+    from .variant import VariantError
+
+    try:
+        args = make_parser().parse_args(argv)
+        return args.func(args)
+    except (CliError, ValidationError, VariantError, SkyError, OutputError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except RenderCancelled:
+        print("cancelled", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130

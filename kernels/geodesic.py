@@ -1,0 +1,412 @@
+"""Null geodesics in the Kerr metric, traced backwards from a ZAMO camera on the device.
+
+State y = (r, θ, φ, p_r, p_θ) with the conserved b = p_φ and Carter q (E = −p_t = 1);
+equations [JvTFT15] Eq. A.15 (thesis [Z23] Eq. 2.4), integrated with adaptive Runge–Kutta
+Cash–Karp [CK90] and the step control of [NR] §17.2. One kernel source serves float32 and
+float64 (``wp.overload``) on ``cpu`` and ``cuda``.
+
+Backwards tracing: we integrate in σ = −ζ, so the momenta stay those of the photon arriving at
+the camera while the ray runs into the past.
+
+Coordinate singularities
+- Spin axis (sinθ → 0): ray constants with b ≠ 0 have a θ turning point before the axis; the
+  adaptive step resolves the fast φ swing there. Rays with b = 0 cross the axis; after each step a
+  θ outside [0, π] is reflected (θ → −θ or 2π − θ, φ → φ + π, p_θ → −p_θ), which is exact since
+  the metric depends on sin²θ and cos²θ only. sin²θ is floored at ``SIN2_FLOOR`` in the
+  b/sin²θ terms so that b = 0 exactly never produces 0/0.
+- Horizon: Δ → 0 makes p_r = √R/Δ diverge while dr/dσ stays finite; rays are declared
+  ``HORIZON`` at r < r_stop (between r₊ and the prograde photon orbit, where no ray turns back).
+  Non-finite trial steps are rejected and retried with a smaller step.
+
+Disk: opaque, infinitesimally thin, in θ = π/2 between r_in and r_out. A step that changes the
+side of the equator is followed by Newton iterations on the length of a Cash–Karp step from its
+start so that the step lands on θ = π/2 (the principled form of the thesis' step heuristic,
+[Z23] Eq. 4.11): the hit point is the integrator's own solution, accurate to the tolerance.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import warp as wp
+
+from .metric import kerr_delta, kerr_rho2, zamo_frame
+
+# Ray fates (also the values of the ``fate`` AOV).
+ESCAPED = wp.constant(0)
+HORIZON = wp.constant(1)
+DISK = wp.constant(2)
+UNRESOLVED = wp.constant(3)
+
+vec5f = wp.types.vector(5, wp.float32)
+vec5d = wp.types.vector(5, wp.float64)
+
+# Step control [NR] §17.2.
+SAFETY = 0.9
+GROW_MAX = 5.0
+SHRINK_MIN = 0.1
+HIT_NEWTON_ITERS = 8
+
+
+@wp.func
+def geodesic_rhs(y: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
+    """dy/dσ = −dy/dζ of [JvTFT15] Eq. A.15, including the terms ∝ H (exact Hamiltonian flow).
+
+    H = N/(2ρ²), N = Δ p_r² + p_θ² − R/Δ − Θ, P = r² + a² − ab, R = P² − Δ[(b − a)² + q],
+    Θ = q − cos²θ (b²/sin²θ − a²).
+    """
+    one = type(a)(1.0)
+    two = type(a)(2.0)
+    r = y[0]
+    pr = y[3]
+    pth = y[4]
+    sn = wp.sin(y[1])
+    cs = wp.cos(y[1])
+    sin2 = wp.max(sn * sn, sin2_floor)
+    cos2 = cs * cs
+    a2 = a * a
+    delta = kerr_delta(r, a)
+    rho2 = kerr_rho2(r, cos2, a)
+    inv_rho2 = one / rho2
+    inv_delta = one / delta
+    P = r * r + a2 - a * b
+    K = (b - a) * (b - a) + q
+    R = P * P - delta * K
+    Theta = q - cos2 * (b * b / sin2 - a2)
+    ddelta = two * r - two
+    dR = type(a)(4.0) * r * P - ddelta * K
+    dTheta = two * b * b * cs * sn / (sin2 * sin2) - two * a2 * cs * sn  # ∂Θ/∂θ
+    N = delta * pr * pr + pth * pth - R * inv_delta - Theta
+    dN_dr = ddelta * pr * pr - dR * inv_delta + R * ddelta * inv_delta * inv_delta
+    drho2_dth = -two * a2 * cs * sn
+    dH_dr = (dN_dr - N * two * r * inv_rho2) * inv_rho2 / two
+    dH_dth = (-dTheta - N * drho2_dth * inv_rho2) * inv_rho2 / two
+    dr = delta * pr * inv_rho2
+    dth = pth * inv_rho2
+    dph = (a * P * inv_delta - a + b / sin2) * inv_rho2
+    return wp.vector(-dr, -dth, -dph, dH_dr, dH_dth)
+
+
+@wp.func
+def hamiltonian_rel(y: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
+    """|H| relative to the magnitude of its largest terms (see module docstring)."""
+    r = y[0]
+    sn = wp.sin(y[1])
+    cs = wp.cos(y[1])
+    sin2 = wp.max(sn * sn, sin2_floor)
+    cos2 = cs * cs
+    delta = kerr_delta(r, a)
+    P = r * r + a * a - a * b
+    R = P * P - delta * ((b - a) * (b - a) + q)
+    Theta = q - cos2 * (b * b / sin2 - a * a)
+    t1 = delta * y[3] * y[3]
+    t2 = y[4] * y[4]
+    t3 = R / delta
+    N = t1 + t2 - t3 - Theta
+    return wp.abs(N) / (wp.abs(t1) + t2 + wp.abs(t3) + wp.abs(Theta))
+
+
+@wp.func
+def rkck_step(y: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
+    """One Cash–Karp 5(4) step [CK90]: returns (y₅, y₅ − y₄)."""
+    k1 = geodesic_rhs(y, a, b, q, sin2_floor)
+    k2 = geodesic_rhs(y + h * (type(h)(0.2) * k1), a, b, q, sin2_floor)
+    k3 = geodesic_rhs(y + h * (type(h)(3.0 / 40.0) * k1 + type(h)(9.0 / 40.0) * k2), a, b, q, sin2_floor)
+    k4 = geodesic_rhs(
+        y + h * (type(h)(0.3) * k1 - type(h)(0.9) * k2 + type(h)(1.2) * k3), a, b, q, sin2_floor
+    )
+    k5 = geodesic_rhs(
+        y
+        + h
+        * (type(h)(-11.0 / 54.0) * k1 + type(h)(2.5) * k2 - type(h)(70.0 / 27.0) * k3 + type(h)(35.0 / 27.0) * k4),
+        a,
+        b,
+        q,
+        sin2_floor,
+    )
+    k6 = geodesic_rhs(
+        y
+        + h
+        * (
+            type(h)(1631.0 / 55296.0) * k1
+            + type(h)(175.0 / 512.0) * k2
+            + type(h)(575.0 / 13824.0) * k3
+            + type(h)(44275.0 / 110592.0) * k4
+            + type(h)(253.0 / 4096.0) * k5
+        ),
+        a,
+        b,
+        q,
+        sin2_floor,
+    )
+    y5 = y + h * (
+        type(h)(37.0 / 378.0) * k1
+        + type(h)(250.0 / 621.0) * k3
+        + type(h)(125.0 / 594.0) * k4
+        + type(h)(512.0 / 1771.0) * k6
+    )
+    err = h * (
+        type(h)(37.0 / 378.0 - 2825.0 / 27648.0) * k1
+        + type(h)(250.0 / 621.0 - 18575.0 / 48384.0) * k3
+        + type(h)(125.0 / 594.0 - 13525.0 / 55296.0) * k4
+        + type(h)(-277.0 / 14336.0) * k5
+        + type(h)(512.0 / 1771.0 - 0.25) * k6
+    )
+    return y5, err
+
+
+@wp.func
+def error_ratio(y: Any, err: Any, tol: Any):
+    """max_i |err_i| / (tol · scale_i): r relative, angles absolute, momenta relative to |p| + 1."""
+    one = type(tol)(1.0)
+    e = wp.abs(err[0]) / wp.abs(y[0])
+    e = wp.max(e, wp.abs(err[1]))
+    e = wp.max(e, wp.abs(err[2]))
+    e = wp.max(e, wp.abs(err[3]) / (wp.abs(y[3]) + one))
+    e = wp.max(e, wp.abs(err[4]) / (wp.abs(y[4]) + one))
+    return e / tol
+
+
+@wp.func
+def reflect_pole(y: Any):
+    """Map θ outside [0, π] back by crossing the axis (exact for the b = 0 rays that do)."""
+    pi = type(y[0])(wp.pi)
+    th = y[1]
+    if th < type(th)(0.0):
+        return wp.vector(y[0], -th, y[2] + pi, y[3], -y[4])
+    if th > pi:
+        return wp.vector(y[0], type(th)(2.0) * pi - th, y[2] + pi, y[3], -y[4])
+    return y
+
+
+@wp.func
+def wrap_2pi(x: Any):
+    two_pi = type(x)(2.0 * wp.pi)
+    w = x - two_pi * wp.floor(x / two_pi)
+    if w >= two_pi:
+        w = w - two_pi
+    return w
+
+
+@wp.func
+def camera_ray(look: Any, r: Any, theta: Any, a: Any):
+    """Initial state and constants of the photon seen along ``look`` = (fwd, right, up).
+
+    [JvTFT15] Eq. A.9–A.11: camera axes forward = −e_r, up = −e_θ, right = +e_φ; the photon moves
+    along n = −N. E_F = 1/(α + ω ϖ n_φ), p_r = E_F ρ n_r/√Δ, p_θ = E_F ρ n_θ, b = E_F ϖ n_φ,
+    q = p_θ² + cos²θ (b²/sin²θ − a²) with b/sinθ = E_F (Σ/ρ) n_φ (finite on the axis).
+    """
+    n_r = look[0]  # n = −N, N_r = −fwd
+    n_th = look[2]  # N_θ = −up
+    n_ph = -look[1]  # N_φ = right
+    alpha, omega, sigma_over_rho = zamo_frame(r, theta, a)
+    sn = wp.sin(theta)
+    cs = wp.cos(theta)
+    rho = wp.sqrt(kerr_rho2(r, cs * cs, a))
+    delta = kerr_delta(r, a)
+    varpi = sigma_over_rho * sn
+    e_f = type(r)(1.0) / (alpha + omega * varpi * n_ph)
+    pr = e_f * rho * n_r / wp.sqrt(delta)
+    pth = e_f * rho * n_th
+    b = e_f * varpi * n_ph
+    b_over_sin = e_f * sigma_over_rho * n_ph
+    q = pth * pth + cs * cs * (b_over_sin * b_over_sin - a * a)
+    return pr, pth, b, q
+
+
+@wp.func
+def escape_direction(y: Any, a: Any, b: Any):
+    """Celestial (θ∞, φ∞) of the backward-travelling ray, from its momentum at the final point.
+
+    The local orthonormal momentum components (p_r√Δ/ρ, p_θ/ρ, b/ϖ) are negated (the ray runs
+    into the past) and rotated to Cartesian with the spherical basis at (θ, φ).
+    """
+    one = type(a)(1.0)
+    r = y[0]
+    th = y[1]
+    ph = y[2]
+    st = wp.sin(th)
+    ct = wp.cos(th)
+    sp = wp.sin(ph)
+    cp = wp.cos(ph)
+    rho = wp.sqrt(kerr_rho2(r, ct * ct, a))
+    delta = kerr_delta(r, a)
+    alpha, omega, sigma_over_rho = zamo_frame(r, th, a)
+    vr = -y[3] * wp.sqrt(delta) / rho
+    vt = -y[4] / rho
+    vp = -b / (sigma_over_rho * wp.max(st, type(a)(1.0e-30)))
+    x = vr * st * cp + vt * ct * cp - vp * sp
+    yy = vr * st * sp + vt * ct * sp + vp * cp
+    z = vr * ct - vt * st
+    norm = wp.sqrt(x * x + yy * yy + z * z)
+    cz = wp.clamp(z / norm, -one, one)
+    return wp.acos(cz), wrap_2pi(wp.atan2(yy, x))
+
+
+@wp.func
+def land_on_equator(y0: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any, tol: Any):
+    """Newton iterations on the Cash–Karp step length h* ∈ (0, h] with θ(y0, h*) = π/2."""
+    half_pi = type(h)(0.5 * wp.pi)
+    d0 = y0[1] - half_pi
+    y1, e1 = rkck_step(y0, h, a, b, q, sin2_floor)
+    d1 = y1[1] - half_pi
+    hs = h * d0 / (d0 - d1)
+    ys = y1
+    for it in range(HIT_NEWTON_ITERS):
+        ys, es = rkck_step(y0, hs, a, b, q, sin2_floor)
+        dth = ys[1] - half_pi
+        if wp.abs(dth) <= tol * type(h)(1.0e-3):
+            break
+        slope = -ys[4] / kerr_rho2(ys[0], wp.cos(ys[1]) * wp.cos(ys[1]), a)  # dθ/dσ
+        hs = wp.clamp(hs - dth / slope, type(h)(0.0), h)
+    return ys, hs
+
+
+@wp.func
+def trace_ray(
+    look: Any,
+    a: Any,
+    r_cam: Any,
+    th_cam: Any,
+    ph_cam: Any,
+    r_in: Any,
+    r_out: Any,
+    tol: Any,
+    r_stop: Any,
+    r_esc: Any,
+    h_min: Any,
+    sin2_floor: Any,
+    max_steps: int,
+):
+    """Trace one ray; returns (fate, steps, y_end, b, q, σ at end, hit y) — see module docstring."""
+    zero = type(a)(0.0)
+    half_pi = type(a)(0.5 * wp.pi)
+    pr, pth, b, q = camera_ray(look, r_cam, th_cam, a)
+    y = wp.vector(r_cam, th_cam, ph_cam, pr, pth)
+    y_hit = y
+    fate = UNRESOLVED
+    sigma = zero
+    h = type(a)(0.05) * r_cam
+    steps = int(0)
+    has_disk = r_out > r_in
+    while steps < max_steps:
+        h = wp.min(h, type(a)(0.5) * y[0])
+        y_new, err = rkck_step(y, h, a, b, q, sin2_floor)
+        ratio = error_ratio(y, err, tol)
+        if not (ratio <= type(a)(1.0)):  # also catches NaN
+            if wp.isfinite(ratio):
+                h = h * wp.max(type(a)(SAFETY) * wp.pow(ratio, type(a)(-0.25)), type(a)(SHRINK_MIN))
+            else:
+                h = h * type(a)(SHRINK_MIN)
+            if h < h_min:
+                break
+            continue
+        steps += 1
+        if has_disk:
+            d0 = y[1] - half_pi
+            d1 = y_new[1] - half_pi
+            if (d0 * d1 < zero) or (d1 == zero and d0 != zero):
+                ys, hs = land_on_equator(y, h, a, b, q, sin2_floor, tol)
+                if ys[0] >= r_in and ys[0] <= r_out:
+                    y_hit = ys
+                    sigma = sigma + hs
+                    y = ys
+                    fate = DISK
+                    break
+        y = reflect_pole(y_new)
+        sigma = sigma + h
+        if y[0] < r_stop:
+            fate = HORIZON
+            break
+        if y[0] > r_esc:
+            fate = ESCAPED
+            break
+        if not wp.isfinite(y[0] + y[1] + y[2] + y[3] + y[4]):
+            break
+        grow = type(a)(GROW_MAX)
+        if ratio > type(a)(1.0e-4):
+            grow = wp.min(type(a)(SAFETY) * wp.pow(ratio, type(a)(-0.2)), grow)
+        h = h * grow
+    return fate, steps, y, b, q, sigma, y_hit
+
+
+@wp.kernel
+def trace_kernel(
+    looks: wp.array(dtype=Any),
+    a: Any,
+    r_cam: Any,
+    th_cam: Any,
+    ph_cam: Any,
+    r_in: Any,
+    r_out: Any,
+    tol: Any,
+    r_stop: Any,
+    r_esc: Any,
+    h_min: Any,
+    sin2_floor: Any,
+    max_steps: int,
+    offset: int,
+    fate_out: wp.array(dtype=wp.int32),
+    steps_out: wp.array(dtype=wp.int32),
+    sky_out: wp.array(dtype=Any),
+    hit_out: wp.array(dtype=Any),
+    consts_out: wp.array(dtype=Any),
+    length_out: wp.array(dtype=Any),
+    ham_out: wp.array(dtype=Any),
+    final_out: wp.array(dtype=Any),
+):
+    """One ray per thread. Outputs per ray i:
+
+    fate; steps; sky = (θ∞, φ∞) if escaped; hit = (r, φ ∈ [0, 2π), p_r, p_θ) at the disk;
+    consts = (b, q); length = affine parameter travelled; ham = relative |H| at the end;
+    final = end state (r, θ, φ, p_r, p_θ).
+    """
+    i = wp.tid() + offset
+    zero = type(a)(0.0)
+    fate, steps, y, b, q, sigma, y_hit = trace_ray(
+        looks[i], a, r_cam, th_cam, ph_cam, r_in, r_out, tol, r_stop, r_esc, h_min, sin2_floor, max_steps
+    )
+    sky_t = zero
+    sky_p = zero
+    if fate == ESCAPED:
+        sky_t, sky_p = escape_direction(y, a, b)
+    hit = wp.vector(zero, zero, zero, zero)
+    if fate == DISK:
+        hit = wp.vector(y_hit[0], wrap_2pi(y_hit[2]), y_hit[3], y_hit[4])
+    fate_out[i] = fate
+    steps_out[i] = steps
+    sky_out[i] = wp.vector(sky_t, sky_p)
+    hit_out[i] = hit
+    consts_out[i] = wp.vector(b, q)
+    length_out[i] = sigma
+    ham_out[i] = hamiltonian_rel(y, a, b, q, sin2_floor)
+    final_out[i] = y
+
+
+for _T, _V2, _V3, _V4, _V5 in (
+    (wp.float32, wp.vec2f, wp.vec3f, wp.vec4f, vec5f),
+    (wp.float64, wp.vec2d, wp.vec3d, wp.vec4d, vec5d),
+):
+    wp.overload(
+        trace_kernel,
+        {
+            "looks": wp.array(dtype=_V3),
+            "a": _T,
+            "r_cam": _T,
+            "th_cam": _T,
+            "ph_cam": _T,
+            "r_in": _T,
+            "r_out": _T,
+            "tol": _T,
+            "r_stop": _T,
+            "r_esc": _T,
+            "h_min": _T,
+            "sin2_floor": _T,
+            "sky_out": wp.array(dtype=_V2),
+            "hit_out": wp.array(dtype=_V4),
+            "consts_out": wp.array(dtype=_V2),
+            "length_out": wp.array(dtype=_T),
+            "ham_out": wp.array(dtype=_T),
+            "final_out": wp.array(dtype=_V5),
+        },
+    )

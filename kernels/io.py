@@ -1,0 +1,93 @@
+"""Image output: multi-channel EXR (beauty + AOVs, parameters in the header) and PNG previews."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from .sky import linear_to_srgb
+
+
+class OutputError(OSError):
+    """The image could not be written."""
+
+
+def _oiio():
+    import OpenImageIO as oiio  # lazily: Blender ships its own build
+
+    return oiio
+
+
+def write_exr(path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None = None, metadata: dict | None = None) -> None:
+    """Write linear RGBA (half) plus named 32-bit float data channels and ``kerr:*`` header attributes."""
+    oiio = _oiio()
+    h, w = beauty.shape[:2]
+    aovs = aovs or {}
+    names = ["R", "G", "B", "A", *aovs]
+    spec = oiio.ImageSpec(w, h, len(names), "float")
+    spec.channelnames = tuple(names)
+    spec.channelformats = tuple([oiio.TypeDesc("half")] * 4 + [oiio.TypeDesc("float")] * len(aovs))
+    spec.attribute("compression", "zip")
+    for key, value in (metadata or {}).items():
+        if isinstance(value, (dict, list, tuple)):
+            spec.attribute(f"kerr:{key}", json.dumps(value, sort_keys=True, default=str))
+        elif isinstance(value, float):
+            spec.attribute(f"kerr:{key}", oiio.TypeDesc("double"), value)
+        else:
+            spec.attribute(f"kerr:{key}", str(value))
+    data = np.concatenate(
+        [beauty.astype(np.float32)] + [np.asarray(a, np.float32)[..., None] for a in aovs.values()], axis=2
+    )
+    _write(oiio, path, spec, data)
+
+
+def to_preview(beauty: np.ndarray, exposure: float = 0.0) -> np.ndarray:
+    """8-bit sRGB preview: exposure in stops, clip to [0, 1], sRGB encoding."""
+    rgb = beauty[..., :3] * np.float32(2.0**exposure)
+    return np.rint(linear_to_srgb(rgb) * 255.0).astype(np.uint8)
+
+
+def write_png(path: str, beauty: np.ndarray, exposure: float = 0.0) -> None:
+    oiio = _oiio()
+    img = to_preview(beauty, exposure)
+    h, w = img.shape[:2]
+    spec = oiio.ImageSpec(w, h, 3, "uint8")
+    _write(oiio, path, spec, img)
+
+
+def _write(oiio, path: str, spec, data: np.ndarray) -> None:
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}{os.path.splitext(path)[1]}"
+    out = oiio.ImageOutput.create(tmp)
+    if out is None or not out.open(tmp, spec):
+        raise OutputError(f"cannot write {path}: {oiio.geterror()}")
+    ok = out.write_image(np.ascontiguousarray(data))
+    out.close()
+    if not ok:
+        os.remove(tmp)
+        raise OutputError(f"cannot write {path}: {oiio.geterror()}")
+    os.replace(tmp, path)  # atomic: a failed write never destroys a previous result
+
+
+def read_exr_header(path: str) -> dict:
+    """``kerr:*`` header attributes of an EXR written by :func:`write_exr` (JSON values decoded)."""
+    oiio = _oiio()
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise OutputError(f"cannot read {path}: {oiio.geterror()}")
+    spec = inp.spec()
+    inp.close()
+    out = {}
+    for attr in spec.extra_attribs:
+        if attr.name.startswith("kerr:"):
+            v = attr.value
+            if isinstance(v, str):
+                try:
+                    v = json.loads(v)
+                except ValueError:
+                    pass
+            out[attr.name[5:]] = v
+    return out

@@ -1,0 +1,180 @@
+"""Scene description (black hole, camera, disk, sky), render settings, presets and validation.
+
+Everything a render needs is in :class:`Scene` and :class:`RenderSettings`; ``validate`` turns
+bad input into one clear :class:`ValidationError` message before any kernel runs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+from .metric import horizon_radius, isco_radius
+
+MAX_PIXELS = 16384 * 16384
+MAX_SIDE = 65536
+MAX_CAMERA_R = 1.0e8
+DISK_MODES = ("flat", "grid", "texture")
+PROJECTIONS = ("equirect", "pinhole")
+METHODS = ("pixel",)
+DEFAULT_TOLERANCE = {"float32": 1.0e-5, "float64": 1.0e-8}
+MIN_TOLERANCE = {"float32": 1.0e-7, "float64": 1.0e-13}
+
+
+class ValidationError(ValueError):
+    """Invalid scene or settings; the message says what and why, in one line."""
+
+
+@dataclass
+class Camera:
+    """ZAMO camera at Boyer–Lindquist (r, θ, φ), looking at the hole (forward = −e_r)."""
+
+    r: float = 50.0
+    theta: float = 0.45 * math.pi
+    phi: float = 0.0
+
+
+@dataclass
+class Disk:
+    """Opaque, infinitesimally thin equatorial disk between ``r_in`` (None: the ISCO) and ``r_out``."""
+
+    r_in: float | None = None
+    r_out: float = 40.0
+    mode: str = "grid"
+    color: tuple[float, float, float] = (1.0, 0.55, 0.25)
+    texture: object = None  # path or (H, W, C) array for mode "texture": u = φ/2π, v = (r − r_in)/(r_out − r_in)
+
+
+@dataclass
+class Scene:
+    spin: float = 0.999
+    camera: Camera = field(default_factory=Camera)
+    disk: Disk | None = field(default_factory=Disk)
+    sky: object = None  # None (built-in star field), a built-in name, a path or an (H, W, C) array
+    mass_msun: float = 3.5e9  # M in solar masses (disk temperature)
+    mdot_msun_per_yr: float = 0.1  # accretion rate Ṁ in solar masses per year
+
+    def disk_radii(self) -> tuple[float, float] | None:
+        if self.disk is None:
+            return None
+        r_in = isco_radius(self.spin) if self.disk.r_in is None else float(self.disk.r_in)
+        return r_in, float(self.disk.r_out)
+
+
+@dataclass
+class RenderSettings:
+    width: int = 1024
+    height: int = 512
+    projection: str = "equirect"
+    fov_deg: float = 60.0  # horizontal field of view, pinhole only
+    precision: str = "float64"
+    device: str | None = None  # None/"auto": first CUDA device, else cpu
+    tolerance: float | None = None  # None: DEFAULT_TOLERANCE[precision]
+    max_steps: int = 20000
+    method: str = "pixel"
+
+    def resolved_tolerance(self) -> float:
+        return DEFAULT_TOLERANCE[self.precision] if self.tolerance is None else float(self.tolerance)
+
+
+def preset(name: str) -> Scene:
+    """Named scenes. ``thesis``: [Z23] Fig. 4.1–4.5 (M87-like: M = 3.5e9 M☉, Ṁ = 0.1 M☉/yr)."""
+    presets = {
+        "thesis": Scene(spin=0.999, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=Disk(6.0, 40.0)),
+        "schwarzschild": Scene(spin=0.0, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=Disk(6.0, 40.0)),
+        "edge-on": Scene(spin=0.999, camera=Camera(50.0, 0.495 * math.pi, 0.0), disk=Disk(6.0, 40.0)),
+        "close": Scene(spin=0.999, camera=Camera(5.0, 0.45 * math.pi, 0.0), disk=None),
+    }
+    if name not in presets:
+        raise ValidationError(f"unknown preset {name!r}; choose from {', '.join(presets)}")
+    return presets[name]
+
+
+PRESET_NAMES = ("thesis", "schwarzschild", "edge-on", "close")
+
+
+def _finite(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValidationError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValidationError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def validate(scene: Scene, settings: RenderSettings) -> None:
+    """Raise ValidationError with a one-line message if the scene or settings are unusable."""
+    a = _finite("spin", scene.spin)
+    if not abs(a) < 1.0:
+        raise ValidationError(f"spin must satisfy |a| < 1 (a = ±1 has no horizon regularity), got {a}")
+    r_plus = horizon_radius(a)
+    cam = scene.camera
+    r = _finite("camera r", cam.r)
+    theta = _finite("camera theta", cam.theta)
+    _finite("camera phi", cam.phi)
+    if r <= r_plus:
+        raise ValidationError(f"camera r = {r} is at or inside the horizon r+ = {r_plus:.6g}")
+    if r > MAX_CAMERA_R:
+        raise ValidationError(f"camera r = {r} is beyond the supported {MAX_CAMERA_R:g}")
+    if not 0.0 <= theta <= math.pi:
+        raise ValidationError(f"camera theta must lie in [0, pi], got {theta}")
+    if scene.disk is not None:
+        d = scene.disk
+        r_in = isco_radius(a) if d.r_in is None else _finite("disk r_in", d.r_in)
+        r_out = _finite("disk r_out", d.r_out)
+        if r_in <= r_plus:
+            raise ValidationError(f"disk r_in = {r_in} is at or inside the horizon r+ = {r_plus:.6g}")
+        if r_in >= r_out:
+            raise ValidationError(f"disk r_in = {r_in} must be smaller than r_out = {r_out}")
+        if d.mode not in DISK_MODES:
+            raise ValidationError(f"disk mode must be one of {', '.join(DISK_MODES)}, got {d.mode!r}")
+        if d.mode == "texture" and d.texture is None:
+            raise ValidationError("disk mode 'texture' needs a disk texture")
+        if theta == 0.5 * math.pi and r_in <= r <= r_out:
+            raise ValidationError(f"camera at r = {r} on the equator lies inside the disk ({r_in}..{r_out})")
+    for name in ("mass_msun", "mdot_msun_per_yr"):
+        if _finite(name, getattr(scene, name)) <= 0.0:
+            raise ValidationError(f"{name} must be positive")
+
+    s = settings
+    for name in ("width", "height"):
+        v = getattr(s, name)
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            raise ValidationError(f"{name} must be an integer, got {v!r}")
+        if not 1 <= v <= MAX_SIDE:
+            raise ValidationError(f"{name} = {v} is outside 1..{MAX_SIDE}")
+    if s.width * s.height > MAX_PIXELS:
+        raise ValidationError(f"{s.width}x{s.height} exceeds the {MAX_PIXELS} pixel limit")
+    if s.projection not in PROJECTIONS:
+        raise ValidationError(f"projection must be one of {', '.join(PROJECTIONS)}, got {s.projection!r}")
+    if s.projection == "pinhole":
+        fov = _finite("fov", s.fov_deg)
+        if not 0.0 < fov < 180.0:
+            raise ValidationError(f"pinhole fov must lie strictly between 0 and 180 degrees, got {fov}")
+    if s.method not in METHODS:
+        raise ValidationError(f"method must be one of {', '.join(METHODS)}, got {s.method!r}")
+    if s.precision not in DEFAULT_TOLERANCE:
+        raise ValidationError(f"precision must be float32 or float64, got {s.precision!r}")
+    tol = _finite("tolerance", s.resolved_tolerance())
+    if not MIN_TOLERANCE[s.precision] <= tol <= 1.0e-2:
+        raise ValidationError(
+            f"tolerance {tol:g} is outside {MIN_TOLERANCE[s.precision]:g}..1e-2 for {s.precision}"
+        )
+    if isinstance(s.max_steps, bool) or not isinstance(s.max_steps, (int, np.integer)) or s.max_steps < 1:
+        raise ValidationError(f"max_steps must be a positive integer, got {s.max_steps!r}")
+
+
+def describe(scene: Scene, settings: RenderSettings) -> dict:
+    """Flat, JSON/EXR-header friendly description of the render's inputs."""
+    d = {"spin": scene.spin, "camera": asdict(scene.camera)}
+    radii = scene.disk_radii()
+    if radii is not None:
+        d["disk"] = {"r_in": radii[0], "r_out": radii[1], "mode": scene.disk.mode}
+    d["sky"] = scene.sky if isinstance(scene.sky, str) or scene.sky is None else "array"
+    d["mass_msun"] = scene.mass_msun
+    d["mdot_msun_per_yr"] = scene.mdot_msun_per_yr
+    d["settings"] = {**asdict(replace(settings)), "tolerance": settings.resolved_tolerance()}
+    return d

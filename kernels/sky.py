@@ -1,0 +1,164 @@
+"""Celestial sky: equirectangular images indexed by (θ∞, φ∞), and built-in procedural skies.
+
+Convention: u = φ∞/2π, v = θ∞/π, row 0 at θ∞ = 0 (the spin axis' north). Images are linear,
+scene-referred RGB float32 arrays of shape (H, W, 3).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+BUILTIN_SKIES = ("stars", "grid", "black")
+
+
+class SkyError(ValueError):
+    """The sky image could not be read or has an unusable shape."""
+
+
+def load_sky(source: str | os.PathLike | np.ndarray | None, height: int = 1024) -> np.ndarray:
+    """Return the sky as float32 (H, W, 3) linear RGB.
+
+    ``source`` is an array, a file readable by OpenImageIO (EXR/HDR/PNG/JPEG...), the name of a
+    built-in sky (``stars``, ``grid``, ``black``, optionally prefixed ``builtin:``), or None for
+    the default star field.
+    """
+    if source is None:
+        return star_field(height)
+    if isinstance(source, np.ndarray):
+        return _as_rgb(source, "sky array")
+    name = os.fspath(source)
+    key = name.removeprefix("builtin:")
+    if key in BUILTIN_SKIES and not os.path.exists(name):
+        return {"stars": star_field, "grid": coordinate_grid, "black": _black}[key](height)
+    return _as_rgb(read_image(name), name)
+
+
+def read_image(path: str) -> np.ndarray:
+    """Read an image with OpenImageIO as float32 (H, W, C); PNG/JPEG are linearised (sRGB)."""
+    if not os.path.isfile(path):
+        raise SkyError(f"sky image not found: {path}")
+    import OpenImageIO as oiio  # imported lazily: Blender ships its own build
+
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise SkyError(f"cannot read sky image {path}: {oiio.geterror() or 'unsupported format'}")
+    try:
+        spec = inp.spec()
+        pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        colorspace = spec.get_string_attribute("oiio:ColorSpace", "").lower()
+    finally:
+        inp.close()
+    if pixels is None:
+        raise SkyError(f"cannot read sky image {path}: {oiio.geterror()}")
+    pixels = np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    if "srgb" in colorspace or path.lower().endswith((".png", ".jpg", ".jpeg")):
+        pixels = srgb_to_linear(pixels)
+    return pixels
+
+
+def _as_rgb(img: np.ndarray, what: str) -> np.ndarray:
+    img = np.asarray(img, dtype=np.float32)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    if img.ndim != 3 or img.shape[0] < 2 or img.shape[1] < 2 or img.shape[2] < 1:
+        raise SkyError(f"{what}: expected an (H, W, C) image, got shape {img.shape}")
+    if img.shape[2] < 3:
+        img = np.repeat(img[:, :, :1], 3, axis=2)
+    img = np.ascontiguousarray(img[:, :, :3])
+    if not np.all(np.isfinite(img)):
+        raise SkyError(f"{what}: contains NaN or Inf pixels")
+    return img
+
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """Inverse sRGB transfer function. [sRGB] §5.2."""
+    c = np.clip(c, 0.0, None)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """sRGB transfer function (encoding). [sRGB] §5.2."""
+    c = np.clip(c, 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
+
+
+def _directions(height: int) -> tuple[np.ndarray, np.ndarray]:
+    width = 2 * height
+    theta = (np.arange(height) + 0.5) / height * np.pi
+    phi = (np.arange(width) + 0.5) / width * 2.0 * np.pi
+    return np.meshgrid(theta, phi, indexing="ij")
+
+
+def _black(height: int) -> np.ndarray:
+    return np.zeros((height, 2 * height, 3), np.float32)
+
+
+def coordinate_grid(height: int = 1024, spacing_deg: float = 10.0) -> np.ndarray:
+    """Lines of constant θ∞ and φ∞ every ``spacing_deg`` on quadrant-coloured backgrounds.
+
+    Shows the lensing map directly: each quadrant of φ∞ has its own tint, the north and south
+    hemispheres differ in brightness, lines are about two pixels wide.
+    """
+    theta, phi = _directions(height)
+    step = np.radians(spacing_deg)
+    px = np.pi / height  # angular pixel size
+    dt = np.abs((theta + 0.5 * step) % step - 0.5 * step)
+    dp = np.abs((phi + 0.5 * step) % step - 0.5 * step) * np.sin(theta)
+    line = np.clip(1.5 - np.minimum(dt, dp) / px, 0.0, 1.0)
+    quadrant = (phi // (0.5 * np.pi)).astype(int) % 4
+    tints = np.array([[0.9, 0.25, 0.2], [0.2, 0.7, 0.25], [0.25, 0.35, 0.9], [0.85, 0.75, 0.2]])
+    base = tints[quadrant] * np.where(theta < 0.5 * np.pi, 0.35, 0.18)[..., None]
+    img = base * (1.0 - line[..., None]) + line[..., None]
+    return img.astype(np.float32)
+
+
+def star_field(height: int = 1024, n_stars: int = 9000, seed: int = 7) -> np.ndarray:
+    """Deterministic star field with a faint galactic band, uniform over the sphere.
+
+    Star brightness follows a power law (many faint, few bright), colours span blackbody-like
+    tints; each star is a small Gaussian splat widened by 1/sinθ in φ to stay round on the sky.
+    """
+    rng = np.random.default_rng(seed)
+    width = 2 * height
+    theta, phi = _directions(height)
+    # Galactic band: a great circle tilted by 60° to the equator, with soft mottling.
+    n = np.array([np.sin(np.radians(60.0)), 0.0, np.cos(np.radians(60.0))])
+    d = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], -1)
+    lat = np.arcsin(np.clip(d @ n, -1.0, 1.0))
+    mottle = 0.6 + 0.4 * np.sin(3.0 * phi + 2.0 * np.cos(5.0 * theta)) * np.cos(7.0 * theta - phi)
+    band = 0.012 * np.exp(-((lat / 0.18) ** 2)) * mottle
+    img = np.empty((height, width, 3), np.float32)
+    img[...] = (band[..., None] * np.array([1.0, 0.92, 0.8]) + np.array([0.0006, 0.0007, 0.001]))
+
+    # Stars uniform on the sphere.
+    cos_t = rng.uniform(-1.0, 1.0, n_stars)
+    st_theta = np.arccos(cos_t)
+    st_phi = rng.uniform(0.0, 2.0 * np.pi, n_stars)
+    flux = 0.02 * rng.pareto(1.6, n_stars) + 0.01
+    tint = np.array([[1.0, 0.75, 0.55], [1.0, 0.9, 0.8], [1.0, 1.0, 1.0], [0.75, 0.85, 1.0]])
+    colour = tint[rng.integers(0, len(tint), n_stars)] * flux[:, None]
+
+    sigma_px = 0.8
+    rows = st_theta / np.pi * height - 0.5
+    cols = st_phi / (2.0 * np.pi) * width - 0.5
+    stretch = 1.0 / np.maximum(np.sin(st_theta), 0.15)  # stars near the poles stay slightly oval
+    half_w = np.ceil(3.0 * sigma_px * stretch).astype(int)
+    offs = np.arange(-3, 4)
+    # Splat on a (7 × K) window per star, K large enough for the widest stretch.
+    k = int(min(half_w.max(), width // 4))
+    ocol = np.arange(-k, k + 1)
+    rr = np.rint(rows)[:, None, None].astype(int) + offs[None, :, None]
+    cc = np.rint(cols)[:, None, None].astype(int) + ocol[None, None, :]
+    dy = rr - rows[:, None, None]
+    dx = (cc - cols[:, None, None]) / stretch[:, None, None]
+    w = np.exp(-0.5 * (dx * dx + dy * dy) / sigma_px**2)
+    w *= np.abs(ocol)[None, None, :] <= half_w[:, None, None]
+    w /= w.sum(axis=(1, 2), keepdims=True)
+    valid = (rr >= 0) & (rr < height)
+    rr_b, cc_b = np.broadcast_arrays(rr, cc % width)
+    sel = valid & (w > 1e-6)
+    for c in range(3):
+        np.add.at(img[:, :, c], (rr_b[sel], cc_b[sel]), (w * colour[:, c, None, None])[sel])
+    return img
