@@ -29,7 +29,7 @@ def look_direction(x: Any, y: Any, width: Any, height: Any, projection: int, tan
     """
     one = type(x)(1.0)
     if projection == EQUIRECT:
-        psi = type(x)(2.0 * wp.pi) * (x / width - type(x)(0.5))
+        psi = type(x)(2.0) * type(x)(wp.pi) * (x / width - type(x)(0.5))
         vartheta = type(x)(wp.pi) * (y / height)
         st = wp.sin(vartheta)
         return wp.vector(st * wp.cos(psi), st * wp.sin(psi), wp.cos(vartheta))

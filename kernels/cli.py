@@ -216,6 +216,7 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--height", type=int, default=None)
     b.add_argument("--repeat", type=int, default=3)
     b.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
+    b.add_argument("--pixel-only", action="store_true", help="skip the adaptive-grid benchmark")
     b.set_defaults(func=cmd_bench)
     return parser
 

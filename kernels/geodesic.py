@@ -107,50 +107,46 @@ def hamiltonian_rel(y: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
 
 
 @wp.func
+def frac(x: Any, num: int, den: int):
+    """num/den in the precision of ``x``.
+
+    Warp types a Python float expression such as ``37.0 / 378.0`` as float32, so float64
+    coefficients must be formed from exactly representable parts in the target type.
+    """
+    return type(x)(float(num)) / type(x)(float(den))
+
+
+@wp.func
 def rkck_step(y: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
-    """One Cash–Karp 5(4) step [CK90]: returns (y₅, y₅ − y₄)."""
+    """One Cash–Karp 5(4) step [CK90] (Butcher tableau as in [NR] §17.2): returns (y₅, y₅ − y₄)."""
     k1 = geodesic_rhs(y, a, b, q, sin2_floor)
-    k2 = geodesic_rhs(y + h * (type(h)(0.2) * k1), a, b, q, sin2_floor)
-    k3 = geodesic_rhs(y + h * (type(h)(3.0 / 40.0) * k1 + type(h)(9.0 / 40.0) * k2), a, b, q, sin2_floor)
-    k4 = geodesic_rhs(
-        y + h * (type(h)(0.3) * k1 - type(h)(0.9) * k2 + type(h)(1.2) * k3), a, b, q, sin2_floor
-    )
+    k2 = geodesic_rhs(y + h * frac(h, 1, 5) * k1, a, b, q, sin2_floor)
+    k3 = geodesic_rhs(y + h * (frac(h, 3, 40) * k1 + frac(h, 9, 40) * k2), a, b, q, sin2_floor)
+    k4 = geodesic_rhs(y + h * (frac(h, 3, 10) * k1 - frac(h, 9, 10) * k2 + frac(h, 6, 5) * k3), a, b, q, sin2_floor)
     k5 = geodesic_rhs(
-        y
-        + h
-        * (type(h)(-11.0 / 54.0) * k1 + type(h)(2.5) * k2 - type(h)(70.0 / 27.0) * k3 + type(h)(35.0 / 27.0) * k4),
-        a,
-        b,
-        q,
-        sin2_floor,
-    )
+        y + h * (frac(h, -11, 54) * k1 + frac(h, 5, 2) * k2 - frac(h, 70, 27) * k3 + frac(h, 35, 27) * k4),
+        a, b, q, sin2_floor,
+    )  # fmt: skip
     k6 = geodesic_rhs(
         y
         + h
         * (
-            type(h)(1631.0 / 55296.0) * k1
-            + type(h)(175.0 / 512.0) * k2
-            + type(h)(575.0 / 13824.0) * k3
-            + type(h)(44275.0 / 110592.0) * k4
-            + type(h)(253.0 / 4096.0) * k5
+            frac(h, 1631, 55296) * k1
+            + frac(h, 175, 512) * k2
+            + frac(h, 575, 13824) * k3
+            + frac(h, 44275, 110592) * k4
+            + frac(h, 253, 4096) * k5
         ),
-        a,
-        b,
-        q,
-        sin2_floor,
-    )
-    y5 = y + h * (
-        type(h)(37.0 / 378.0) * k1
-        + type(h)(250.0 / 621.0) * k3
-        + type(h)(125.0 / 594.0) * k4
-        + type(h)(512.0 / 1771.0) * k6
-    )
+        a, b, q, sin2_floor,
+    )  # fmt: skip
+    y5 = y + h * (frac(h, 37, 378) * k1 + frac(h, 250, 621) * k3 + frac(h, 125, 594) * k4 + frac(h, 512, 1771) * k6)
+    # y₅ − y₄: differences of the 5th- and 4th-order weights, reduced exactly.
     err = h * (
-        type(h)(37.0 / 378.0 - 2825.0 / 27648.0) * k1
-        + type(h)(250.0 / 621.0 - 18575.0 / 48384.0) * k3
-        + type(h)(125.0 / 594.0 - 13525.0 / 55296.0) * k4
-        + type(h)(-277.0 / 14336.0) * k5
-        + type(h)(512.0 / 1771.0 - 0.25) * k6
+        frac(h, -277, 64512) * k1
+        + frac(h, 6925, 370944) * k3
+        + frac(h, -6925, 202752) * k4
+        + frac(h, -277, 14336) * k5
+        + frac(h, 277, 7084) * k6
     )
     return y5, err
 
@@ -181,7 +177,7 @@ def reflect_pole(y: Any):
 
 @wp.func
 def wrap_2pi(x: Any):
-    two_pi = type(x)(2.0 * wp.pi)
+    two_pi = type(x)(2.0) * type(x)(wp.pi)
     w = x - two_pi * wp.floor(x / two_pi)
     if w >= two_pi:
         w = w - two_pi
@@ -246,7 +242,7 @@ def escape_direction(y: Any, a: Any, b: Any):
 @wp.func
 def land_on_equator(y0: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any, tol: Any):
     """Newton iterations on the Cash–Karp step length h* ∈ (0, h] with θ(y0, h*) = π/2."""
-    half_pi = type(h)(0.5 * wp.pi)
+    half_pi = type(h)(0.5) * type(h)(wp.pi)
     d0 = y0[1] - half_pi
     y1, e1 = rkck_step(y0, h, a, b, q, sin2_floor)
     d1 = y1[1] - half_pi
@@ -280,7 +276,7 @@ def trace_ray(
 ):
     """Trace one ray; returns (fate, steps, y_end, b, q, σ at end, hit y) — see module docstring."""
     zero = type(a)(0.0)
-    half_pi = type(a)(0.5 * wp.pi)
+    half_pi = type(a)(0.5) * type(a)(wp.pi)
     pr, pth, b, q = camera_ray(look, r_cam, th_cam, a)
     y = wp.vector(r_cam, th_cam, ph_cam, pr, pth)
     y_hit = y

@@ -1,0 +1,150 @@
+"""Benchmarks: ``python -m kernels bench`` writes JSON.
+
+Per-pixel renderer on the thesis scene (1024×512 on CPU, 4096×2048 on CUDA) for a sweep of
+precisions and tolerances: rays/s, steps, and the accuracy each setting buys, measured against a
+float64 reference at a much tighter tolerance in the same run (disk radius error, celestial
+direction error, and how far the shadow/disk edges moved in pixels). The adaptive grid's
+benchmark (``kernels.bench_grid``) is added when present.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+
+import numpy as np
+import warp as wp
+
+from .render import Shader, Tracer, pixel_looks
+from .scene import RenderSettings, preset
+from .variant import device_name, resolve_variant
+
+SWEEP = (("float32", 1e-4), ("float32", 1e-5), ("float32", 1e-6), ("float64", 1e-6), ("float64", 1e-8), ("float64", 1e-10))
+REFERENCE = ("float64", 1e-12)
+
+
+def _time_trace(tracer: Tracer, looks, repeat: int) -> tuple[float, object]:
+    batch = tracer.trace(looks)  # warm-up (compiles on first use)
+    best = float("inf")
+    for _ in range(repeat):
+        wp.synchronize_device(tracer.variant.device)
+        t0 = time.perf_counter()
+        batch = tracer.trace(looks)
+        best = min(best, time.perf_counter() - t0)
+    return best, batch
+
+
+def _angle_between(t1, p1, t2, p2) -> np.ndarray:
+    c = np.sin(t1) * np.sin(t2) * np.cos(p1 - p2) + np.cos(t1) * np.cos(t2)
+    return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def _edge_pixels(mask: np.ndarray) -> int:
+    """Pixels of ``mask`` with a 4-neighbour outside it (horizontal neighbours wrap)."""
+    m = mask
+    inner = m & np.roll(m, 1, 1) & np.roll(m, -1, 1)
+    inner[1:] &= m[:-1]
+    inner[:-1] &= m[1:]
+    return int(np.count_nonzero(m & ~inner))
+
+
+def accuracy(d: dict, ref: dict, shape: tuple[int, int]) -> dict:
+    """Errors of a traced batch ``d`` against the reference batch ``ref`` (both ``RayBatch.numpy()``)."""
+    f, fr = d["fate"], ref["fate"]
+    out: dict = {"fate_mismatch_fraction": float(np.mean(f != fr))}
+    both_disk = (f == 2) & (fr == 2)
+    if both_disk.any():
+        rel = np.abs(d["hit"][both_disk, 0] / ref["hit"][both_disk, 0] - 1.0)
+        out["disk_r_rel_p99"] = float(np.percentile(rel, 99))
+        out["disk_r_rel_max"] = float(rel.max())
+    both_sky = (f == 0) & (fr == 0)
+    if both_sky.any():
+        ang = _angle_between(d["sky"][both_sky, 0], d["sky"][both_sky, 1], ref["sky"][both_sky, 0], ref["sky"][both_sky, 1])
+        out["sky_angle_p99_rad"] = float(np.percentile(ang, 99))
+        out["sky_angle_max_rad"] = float(ang.max())
+    # Edge displacement in pixels: pixels that changed class / length of the class boundary.
+    for name, k in (("shadow", 1), ("disk", 2)):
+        ref_mask = (fr == k).reshape(shape)
+        edge = _edge_pixels(ref_mask)
+        flipped = int(np.count_nonzero((f == k) != (fr == k)))
+        out[f"{name}_edge_shift_px"] = flipped / edge if edge else 0.0
+    out["unresolved_fraction"] = float(np.mean(f == 3))
+    return out
+
+
+def bench_pixel(device: str | None, width: int, height: int, repeat: int) -> list[dict]:
+    scene = preset("thesis")
+    results = []
+    ref_variant = resolve_variant(device, REFERENCE[0])
+    settings = RenderSettings(width=width, height=height, precision=REFERENCE[0], device=ref_variant.device)
+    ref_looks = pixel_looks(ref_variant, settings)
+    ref = Tracer(scene, ref_variant, REFERENCE[1]).trace(ref_looks).numpy()
+    for precision, tol in SWEEP:
+        variant = resolve_variant(device, precision)
+        s = RenderSettings(width=width, height=height, precision=precision, device=variant.device, tolerance=tol)
+        looks = pixel_looks(variant, s)
+        tracer = Tracer(scene, variant, tol)
+        seconds, batch = _time_trace(tracer, looks, repeat)
+        shader = Shader(scene, variant)
+        shader.shade(batch)
+        wp.synchronize_device(variant.device)
+        t0 = time.perf_counter()
+        shader.shade(batch)
+        wp.synchronize_device(variant.device)
+        shade_s = time.perf_counter() - t0
+        d = batch.numpy()
+        n = width * height
+        results.append(
+            {
+                "bench": "pixel",
+                "scene": "thesis",
+                "device": variant.device,
+                "card": device_name(variant),
+                "precision": precision,
+                "tolerance": tol,
+                "width": width,
+                "height": height,
+                "trace_ms": 1e3 * seconds,
+                "shade_ms": 1e3 * shade_s,
+                "rays_per_s": n / seconds,
+                "us_per_ray": 1e6 * seconds / n,
+                "mean_steps": float(d["steps"].mean()),
+                "max_steps": int(d["steps"].max()),
+                "accuracy_vs": {"precision": REFERENCE[0], "tolerance": REFERENCE[1]},
+                "accuracy": accuracy(d, ref, (height, width)),
+            }
+        )
+        print(
+            f"{variant.device} {precision} tol={tol:g}: {1e3 * seconds:8.1f} ms  {n / seconds:10.3e} rays/s  "
+            f"steps {results[-1]['mean_steps']:.1f}  shadow edge shift {results[-1]['accuracy']['shadow_edge_shift_px']:.3f} px",
+            flush=True,
+        )
+    return results
+
+
+def run_bench(args) -> dict:
+    variant = resolve_variant(args.device, "float64")
+    cuda = variant.is_cuda
+    width = args.width or (256 if args.quick else (4096 if cuda else 1024))
+    height = args.height or width // 2
+    report = {
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "host": platform.node(),
+        "device": variant.device,
+        "card": device_name(variant),
+        "warp": wp.config.version,
+        "results": bench_pixel(variant.device, width, height, args.repeat),
+    }
+    try:
+        from .bench_grid import bench_grid
+    except ImportError:
+        bench_grid = None
+    if bench_grid is not None and not getattr(args, "pixel_only", False):
+        report["grid"] = bench_grid(variant.device, width, height, args.repeat)
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, "w") as f:
+        json.dump(report, f, indent=2)
+    print(f"wrote {args.out}")
+    return report
