@@ -68,14 +68,16 @@ def photon_orbit_radius(a: float, prograde: bool = True) -> float:
     return 2.0 * (1.0 + float(np.cos(2.0 / 3.0 * np.arccos(s))))
 
 
-def isco_radius(a: float, prograde: bool = True) -> float:
-    """Innermost stable circular orbit. [BPT72] Eq. 2.21; valid for |a| ≤ 1.
+def isco_radius(a, prograde: bool = True):
+    """Innermost stable circular orbit. [BPT72] Eq. 2.21; valid for −1 ≤ a ≤ 1 (scalar or array).
 
-    ``prograde`` is relative to +φ; a < 0 therefore gives the retrograde ISCO of |a|.
+    Z1 = 1 + (1 − a²)^{1/3}[(1 + a)^{1/3} + (1 − a)^{1/3}], Z2 = √(3a² + Z1²),
+    r_isco = 3 + Z2 − sgn(a)√((3 − Z1)(3 + Z1 + 2Z2)) with signed a: the orbit runs along +φ, so
+    a < 0 (or ``prograde=False``) gives the retrograde ISCO of |a| (6 at a = 0, 1 at a = 1, 9 at a = −1).
     """
-    a_eff = a if prograde else -a
-    aa = abs(a_eff)
-    z1 = 1.0 + (1.0 - aa * aa) ** (1.0 / 3.0) * ((1.0 + aa) ** (1.0 / 3.0) + (1.0 - aa) ** (1.0 / 3.0))
-    z2 = np.sqrt(3.0 * aa * aa + z1 * z1)
-    root = np.sqrt((3.0 - z1) * (3.0 + z1 + 2.0 * z2))
-    return float(3.0 + z2 - root) if a_eff >= 0.0 else float(3.0 + z2 + root)
+    a = np.asarray(a if prograde else np.negative(a), dtype=np.float64)
+    z1 = 1.0 + np.cbrt(1.0 - a * a) * (np.cbrt(1.0 + a) + np.cbrt(1.0 - a))
+    z2 = np.sqrt(3.0 * a * a + z1 * z1)
+    root = np.sqrt(np.maximum((3.0 - z1) * (3.0 + z1 + 2.0 * z2), 0.0))
+    r = 3.0 + z2 - np.sign(a) * root
+    return float(r) if r.ndim == 0 else r
