@@ -31,7 +31,8 @@ def parse_angle(text: str) -> float:
     try:
         if t.endswith("pi"):
             head = t[:-2].strip()
-            return (float(head) if head not in ("", "+") else (-1.0 if head == "-" else 1.0)) * math.pi
+            factor = {"": 1.0, "+": 1.0, "-": -1.0}.get(head)
+            return (float(head) if factor is None else factor) * math.pi
         return float(t)
     except ValueError:
         raise CliError(f"not a number: {text!r}") from None

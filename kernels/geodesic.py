@@ -215,7 +215,10 @@ def escape_direction(y: Any, a: Any, b: Any):
     """Celestial (θ∞, φ∞) of the backward-travelling ray, from its momentum at the final point.
 
     The local orthonormal momentum components (p_r√Δ/ρ, p_θ/ρ, b/ϖ) are negated (the ray runs
-    into the past) and rotated to Cartesian with the spherical basis at (θ, φ).
+    into the past) and rotated to Cartesian with the spherical basis at (θ, φ). The bending still
+    to come beyond r is added in the weak-field limit: a straight line at angle χ from the radial
+    direction turns by δ = 2M(1 − cosχ)/(r sinχ) = 2M tan(χ/2)/r away from the radial direction
+    (the tail of the 4M/b deflection integral); without it the direction is off by ≈ b/r².
     """
     one = type(a)(1.0)
     r = y[0]
@@ -231,11 +234,21 @@ def escape_direction(y: Any, a: Any, b: Any):
     vr = -y[3] * wp.sqrt(delta) / rho
     vt = -y[4] / rho
     vp = -b / (sigma_over_rho * wp.max(st, type(a)(1.0e-30)))
+    norm = wp.sqrt(vr * vr + vt * vt + vp * vp)
+    cos_chi = vr / norm
+    sin_chi = wp.sqrt(vt * vt + vp * vp) / norm
+    if sin_chi > type(a)(1.0e-12):
+        # χ → χ + δ, keeping the transverse direction.
+        chi = wp.atan2(sin_chi, cos_chi) + type(a)(2.0) * (one - cos_chi) / (sin_chi * r)
+        scale = wp.sin(chi) / (sin_chi * norm)
+        vr = wp.cos(chi)
+        vt = vt * scale
+        vp = vp * scale
     x = vr * st * cp + vt * ct * cp - vp * sp
     yy = vr * st * sp + vt * ct * sp + vp * cp
     z = vr * ct - vt * st
-    norm = wp.sqrt(x * x + yy * yy + z * z)
-    cz = wp.clamp(z / norm, -one, one)
+    n2 = wp.sqrt(x * x + yy * yy + z * z)
+    cz = wp.clamp(z / n2, -one, one)
     return wp.acos(cz), wrap_2pi(wp.atan2(yy, x))
 
 

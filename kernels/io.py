@@ -31,12 +31,9 @@ def write_exr(path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None 
     spec.channelformats = tuple([oiio.TypeDesc("half")] * 4 + [oiio.TypeDesc("float")] * len(aovs))
     spec.attribute("compression", "zip")
     for key, value in (metadata or {}).items():
-        if isinstance(value, (dict, list, tuple)):
-            spec.attribute(f"kerr:{key}", json.dumps(value, sort_keys=True, default=str))
-        elif isinstance(value, float):
-            spec.attribute(f"kerr:{key}", oiio.TypeDesc("double"), value)
-        else:
-            spec.attribute(f"kerr:{key}", str(value))
+        # Strings stay strings; everything else is JSON (floats keep their exact repr).
+        text = value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
+        spec.attribute(f"kerr:{key}", text)
     data = np.concatenate(
         [beauty.astype(np.float32)] + [np.asarray(a, np.float32)[..., None] for a in aovs.values()], axis=2
     )

@@ -1,0 +1,134 @@
+"""CLI: bad input exits 2 with one line, outputs carry the promised channels and header."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+from kernels.cli import main, parse_angle
+from kernels.io import read_exr_header
+
+SMALL = ["--width", "32", "--height", "16", "--device", "cpu"]
+
+
+def test_parse_angle():
+    assert parse_angle("0.45pi") == pytest.approx(0.45 * math.pi)
+    assert parse_angle("pi") == pytest.approx(math.pi)
+    assert parse_angle("-pi") == pytest.approx(-math.pi)
+    assert parse_angle("1.5") == 1.5
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--spin", "1.0"], "spin"),
+        (["--spin", "-1.2"], "spin"),
+        (["--spin", "nan"], "finite"),
+        (["--camera", "1.5,0.5pi,0", "--spin", "0.5"], "horizon"),
+        (["--camera", "50,1.1pi,0"], "theta"),
+        (["--camera", "50,-0.1,0"], "theta"),
+        (["--camera", "nan,0.5pi,0"], "finite"),
+        (["--camera", "50,0.5pi"], "R,THETA,PHI"),
+        (["--width", "0"], "width"),
+        (["--width", "100000"], "width"),
+        (["--width", "60000", "--height", "60000"], "pixel limit"),
+        (["--height", "abc"], "integer"),
+        (["--sky", "/nonexistent/sky.exr"], "sky"),
+        (["--disk", "40,6"], "r_in"),
+        (["--disk", "1.0,40", "--spin", "0.9"], "horizon"),
+        (["--disk", "6,inf"], "finite"),
+        (["--projection", "pinhole", "--fov", "180"], "fov"),
+        (["--tolerance", "0"], "tolerance"),
+        (["--precision", "float16"], "precision"),
+        (["--device", "tpu:3"], "device"),
+        (["--camera", "20,0.5pi,0"], "inside the disk"),
+        (["--aov", "bogus"], "AOV"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, message):
+    out = tmp_path / "x.exr"
+    rc = main(["render", *SMALL, *args, "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) >= 1 and err[-1].startswith("error:") and message in err[-1], err
+    assert not out.exists()
+
+
+def test_bad_input_in_a_real_process_has_no_traceback(tmp_path):
+    p = subprocess.run(
+        [sys.executable, "-m", "kernels", "render", "--spin", "1.5", "--out", str(tmp_path / "x.exr")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    assert p.stderr.strip().splitlines()[-1].startswith("error: spin")
+
+
+def test_unreadable_sky_keeps_previous_output(tmp_path, capsys):
+    out = tmp_path / "keep.png"
+    assert main(["render", *SMALL, "--out", str(out)]) == 0
+    before = out.read_bytes()
+    bad = tmp_path / "broken.exr"
+    bad.write_bytes(b"not an image")
+    assert main(["render", *SMALL, "--sky", str(bad), "--out", str(out)]) == 2
+    assert "sky" in capsys.readouterr().err
+    assert out.read_bytes() == before
+
+
+def test_exr_channels_sizes_and_header(tmp_path, capsys):
+    out = tmp_path / "r.exr"
+    assert main(["render", *SMALL, "--preset", "thesis", "--aov", "all", "--preview", "--out", str(out)]) == 0
+    inp = oiio.ImageInput.open(str(out))
+    spec = inp.spec()
+    pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
+    inp.close()
+    assert (spec.width, spec.height) == (32, 16)
+    names = list(spec.channelnames)  # EXR stores data channels sorted by name, after RGBA
+    assert names[:4] == ["R", "G", "B", "A"]
+    assert sorted(names[4:]) == sorted(["fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "hamiltonian"])
+    formats = [str(f) for f in spec.channelformats]
+    assert formats[:4] == ["half"] * 4 and formats[4:] == ["float"] * 7
+    px = np.asarray(pixels).reshape(16, 32, len(names))
+    assert np.isfinite(px).all()
+    fate = px[..., names.index("fate")]
+    assert set(np.unique(fate)) <= {0, 1, 2}
+    disk_r = px[..., names.index("disk.r")][fate == 2]
+    assert disk_r.size and disk_r.min() >= 6.0 and disk_r.max() <= 40.0
+    header = read_exr_header(str(out))
+    assert header["spin"] == pytest.approx(0.999)
+    assert header["camera"]["r"] == 50.0
+    assert header["disk"] == {"r_in": 6.0, "r_out": 40.0, "mode": "grid"}
+    assert header["variant"] == "cpu_float64"
+    assert header["stats"]["trace_ms"] > 0 and header["total_ms"] > 0
+    assert (tmp_path / "r.png").exists()
+
+
+def test_pinhole_png(tmp_path):
+    out = tmp_path / "p.png"
+    assert main(["render", *SMALL, "--projection", "pinhole", "--fov", "40", "--out", str(out)]) == 0
+    inp = oiio.ImageInput.open(str(out))
+    spec = inp.spec()
+    img = np.asarray(inp.read_image(0, 0, 0, 3, "uint8")).reshape(16, 32, 3)
+    inp.close()
+    assert (spec.width, spec.height, spec.nchannels) == (32, 16, 3)
+    # The hole sits in the middle of a pinhole view aimed at it: the centre is darker than the disk.
+    assert img[7:9, 15:17].mean() < img.mean()
+
+
+def test_bench_quick_writes_json(tmp_path):
+    out = tmp_path / "b.json"
+    assert main(["bench", "--device", "cpu", "--quick", "--width", "64", "--height", "32", "--repeat", "1",
+                 "--pixel-only", "--out", str(out)]) == 0  # fmt: skip
+    report = json.loads(out.read_text())
+    assert report["device"] == "cpu"
+    rows = report["results"]
+    assert {(r["precision"], r["tolerance"]) for r in rows} >= {("float32", 1e-5), ("float64", 1e-8)}
+    for r in rows:
+        assert r["rays_per_s"] > 0 and r["mean_steps"] > 0
+        assert 0 <= r["accuracy"]["fate_mismatch_fraction"] < 0.05
