@@ -137,11 +137,9 @@ def run_bench(args) -> dict:
         "warp": wp.config.version,
         "results": bench_pixel(variant.device, width, height, args.repeat),
     }
-    try:
+    if not getattr(args, "pixel_only", False):
         from .bench_grid import bench_grid
-    except ImportError:
-        bench_grid = None
-    if bench_grid is not None and not getattr(args, "pixel_only", False):
+
         report["grid"] = bench_grid(variant.device, width, height, args.repeat)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as f:

@@ -1,0 +1,131 @@
+"""Adaptive grid against the per-pixel reference: rays, image error and timings ([VE21], [Z23] §8.1).
+
+``bench_grid`` renders the three scenes of the grid issue both ways at the same resolution and
+reports, per scene: rays traced (grid, per pixel, ratio, per level), the sRGB error of the grid
+frame against the per-pixel image (mean and 99th percentile of |Δ| over 8-bit sRGB values in
+0..1 as written by ``kernels.io.to_preview``, and PSNR), for the footprint-filtered frame and
+for point sampling (which isolates the grid's interpolation error from anti-aliasing), and the
+grid build and frame generation times (device-synchronised, after a warm-up, best of ``repeat``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from .grid import AdaptiveGrid, GridFrame, check_levels, default_deform_bound, pixel_level
+from .io import to_preview
+from .render import Shader, Tracer, render
+from .scene import Camera, RenderSettings, Scene, preset
+from .variant import device_name, resolve_variant
+
+MIN_LEVEL_DEPTH = 6  # coarsest blocks of 2^6 = 64 pixels below the pixel level
+
+
+def bench_scenes() -> dict[str, Scene]:
+    """The issue's scenes: thesis; near edge-on θ = 0.495π; close r = 5, a = 0.999, no disk."""
+    thesis = preset("thesis")
+    edge_on = replace(preset("thesis"), camera=Camera(50.0, 0.495 * math.pi, 0.0))
+    close = replace(preset("thesis"), camera=Camera(5.0, 0.45 * math.pi, 0.0), disk=None)
+    return {"thesis": thesis, "edge-on": edge_on, "close": close}
+
+
+def image_error(test: np.ndarray, reference: np.ndarray) -> dict[str, float]:
+    """Mean / p99 |Δ| and PSNR (dB) between the 8-bit sRGB previews, values scaled to 0..1."""
+    a = to_preview(test).astype(np.float64) / 255.0
+    b = to_preview(reference).astype(np.float64) / 255.0
+    d = np.abs(a - b)
+    mse = float(np.mean(d * d))
+    return {
+        "mean_abs": float(d.mean()),
+        "p99_abs": float(np.percentile(d, 99.0)),
+        "psnr_db": float("inf") if mse == 0.0 else 10.0 * math.log10(1.0 / mse),
+    }
+
+
+def _best_ms(fn, repeat: int) -> float:
+    best = math.inf
+    for _ in range(max(1, repeat)):
+        best = min(best, fn())
+    return best
+
+
+def bench_grid(
+    device: str | None = None,
+    width: int = 1024,
+    height: int = 512,
+    repeat: int = 3,
+    *,
+    precision: str = "float32",
+    min_level: int | None = None,
+    max_level: int | None = None,
+    deform_bound: float | None = None,
+) -> dict:
+    """Benchmark grid vs per-pixel rendering of the three scenes; returns a JSON-ready dict.
+
+    Defaults: max_level = the pixel level, min_level = ``MIN_LEVEL_DEPTH`` levels coarser,
+    deform_bound = ``default_deform_bound`` (one pixel's angle).
+    """
+    variant = resolve_variant(device, precision)
+    settings = RenderSettings(width=width, height=height, device=variant.device, precision=precision)
+    top = pixel_level(height)
+    max_level = top if max_level is None else max_level
+    min_level = max(0, max_level - MIN_LEVEL_DEPTH) if min_level is None else min_level
+    check_levels(settings, min_level, max_level)
+    bound = default_deform_bound(settings) if deform_bound is None else float(deform_bound)
+    out: dict = {
+        "device": variant.device,
+        "device_name": device_name(variant),
+        "precision": precision,
+        "width": width,
+        "height": height,
+        "min_level": min_level,
+        "max_level": max_level,
+        "deform_bound": bound,
+        "repeat": repeat,
+        "scenes": {},
+    }
+    for name, scene in bench_scenes().items():
+        t0 = time.perf_counter()
+        ref = render(scene, settings)
+        pixel_total_ms = 1e3 * (time.perf_counter() - t0)
+        shader = Shader(scene, variant)
+        tracer = Tracer(scene, variant, settings.resolved_tolerance(), settings.max_steps)
+        grid = AdaptiveGrid(tracer, settings, min_level, max_level, bound)
+        frame = GridFrame(grid, shader, background="footprint")
+        point = GridFrame(grid, shader, background="point")
+        grid.build()  # warm-up: kernel compilation and first-touch allocation
+        frame.generate()
+
+        def build_ms() -> float:
+            grid.build()
+            return grid.grid_build_ms
+
+        def frame_ms() -> float:
+            frame.generate()
+            return frame.frame_ms
+
+        best_build = _best_ms(build_ms, repeat)
+        best_frame = _best_ms(frame_ms, repeat)
+        point.generate()
+        n_pix = width * height
+        out["scenes"][name] = {
+            "rays_pixel": n_pix,
+            "rays_grid": grid.rays_traced,
+            "rays_ratio": n_pix / max(grid.rays_traced, 1),
+            "rays_per_level": {str(lv): n for lv, n in zip(grid.levels, grid.rays_per_level)},
+            "error_footprint": image_error(frame.beauty(), ref.beauty),
+            "error_point": image_error(point.beauty(), ref.beauty),
+            "fate_mismatch_fraction": float(np.mean(frame.aovs()["fate"] != ref.aovs["fate"])),
+            "grid_build_ms": best_build,
+            "frame_ms": best_frame,
+            "pixel_trace_ms": ref.stats["trace_ms"],
+            "pixel_total_ms": pixel_total_ms,
+        }
+    return out
+
+
+__all__ = ["bench_grid", "bench_scenes", "image_error"]

@@ -1,0 +1,272 @@
+"""Adaptive grid ([VE21], [Z23] §4.2): refinement rules, exactness, convergence, footprints.
+
+Small images (128×64) keep the whole module well under a minute on two CPU cores.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+from kernels import RenderSettings, preset, render
+from kernels.geodesic import DISK, ESCAPED, HORIZON
+from kernels.grid import (
+    LEAF,
+    REFINED,
+    REFINED_DISK_EDGE,
+    AdaptiveGrid,
+    grid_image,
+    pixel_level,
+    render_grid,
+    sky_box_mean,
+    sky_summed_area_table,
+)
+from kernels.io import to_preview
+from kernels.render import Tracer
+from kernels.scene import ValidationError
+from kernels.variant import available_devices, resolve_variant
+
+W, H = 128, 64
+P = pixel_level(H)  # 6: one-pixel blocks
+
+
+def _tracer(precision="float64", device="cpu"):
+    scene = preset("thesis")  # disk r_in = 6, r_out = 40
+    return Tracer(scene, resolve_variant(device, precision), 1e-8 if precision == "float64" else 1e-5)
+
+
+def _srgb(beauty):
+    return to_preview(beauty).astype(np.float64) / 255.0
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """Per-pixel float32 render of the thesis scene, shared by the convergence tests."""
+    return render(preset("thesis"), RenderSettings(width=W, height=H, device="cpu", precision="float32"))
+
+
+# ---------------------------------------------------------------------------------------------
+# Refinement rules on synthetic corner values
+
+
+def _classify_one(fates, sky=None, hit=None, bound=1e-3, disk_bound=1e-2):
+    """State of the single level-0 block of a 2×2-pixel pinhole grid with the given corners
+    (order 00, 10, 01, 11)."""
+    settings = RenderSettings(width=2, height=2, projection="pinhole")
+    grid = AdaptiveGrid(_tracer(), settings, 0, 1, bound, disk_bound=disk_bound, dilate_disk_edge=False)
+    corners = [0, 2, 6, 8]  # lattice 3×3, corners of the level-0 block (k = 2)
+    f = np.zeros(grid.n_points, np.int32)
+    s = np.zeros((grid.n_points, 2))
+    h = np.zeros((grid.n_points, 4))
+    f[corners] = fates
+    if sky is not None:
+        s[corners] = sky
+    if hit is not None:
+        h[corners] = hit
+    grid.fate = wp.array(f, dtype=wp.int32, device="cpu")
+    grid.sky = wp.array(s, dtype=wp.vec2d, device="cpu")
+    grid.hit = wp.array(h, dtype=wp.vec4d, device="cpu")
+    grid.classify(0)
+    return int(grid.level_state(0).numpy()[0])
+
+
+def _affine(c0, dx, dy):
+    """Corner values of an affine map (bilinear interpolation is exact for it)."""
+    c0, dx, dy = map(np.asarray, (c0, dx, dy))
+    return np.array([c0, c0 + dx, c0 + dy, c0 + dx + dy], dtype=np.float64)
+
+
+def test_mixed_fates_refine():
+    assert _classify_one([ESCAPED, ESCAPED, HORIZON, ESCAPED]) == REFINED
+    # Some but not all on the disk ([Z23] §4.2.1) is a disk-edge refinement (its neighbours follow).
+    assert _classify_one([DISK, ESCAPED, ESCAPED, ESCAPED]) == REFINED_DISK_EDGE
+    assert _classify_one([HORIZON] * 4) == LEAF
+
+
+def test_sky_deformation_bound():
+    # Conformal block (orthogonal edges of equal length in the chart θ, sinθ·φ): equal diagonals.
+    s = math.sin(1.0)
+    smooth = _affine([1.0, 2.0], [0.01, 0.004 / s], [-0.004, 0.01 / s])
+    assert _classify_one([ESCAPED] * 4, sky=smooth, bound=1e-3) == LEAF
+    # [VE21]'s diagonal rule also flags shear (unequal diagonals) of an affine block.
+    sheared = _affine([1.0, 2.0], [0.01, 0.0], [0.008, 0.01 / s])
+    assert _classify_one([ESCAPED] * 4, sky=sheared, bound=1e-3) == REFINED
+    kinked = smooth.copy()
+    kinked[3, 0] += 5e-3  # a corner off the parallelogram by 5× the bound
+    assert _classify_one([ESCAPED] * 4, sky=kinked, bound=1e-3) == REFINED
+    assert _classify_one([ESCAPED] * 4, sky=kinked, bound=1e-2) == LEAF
+
+
+def test_sky_deformation_wraps_phi():
+    """An affine block straddling φ = 0 ≡ 2π is smooth, not 2π-deformed."""
+    sky = _affine([1.0, 2.0 * math.pi - 0.004], [0.0, 0.008], [0.008, 0.0])
+    sky[:, 1] %= 2.0 * math.pi
+    assert sky[:, 1].max() - sky[:, 1].min() > 6.0  # really on both sides of the seam
+    assert _classify_one([ESCAPED] * 4, sky=sky, bound=1e-3) == LEAF
+
+
+def test_disk_rules():
+    def hits(r, phi):
+        return np.stack([r, phi, np.zeros(4), np.zeros(4)], axis=1)
+
+    r = np.array([20.0, 20.2, 20.0, 20.2])
+    phi = np.array([1.0, 1.0, 1.01, 1.01])
+    assert _classify_one([DISK] * 4, hit=hits(r, phi), disk_bound=1e-2) == LEAF
+    # A corner within one block (the block's r extent, 0.2) of r_in = 6 or r_out = 40 ([Z23] §4.2.3).
+    assert _classify_one([DISK] * 4, hit=hits(r - 13.85, phi)) == REFINED_DISK_EDGE
+    assert _classify_one([DISK] * 4, hit=hits(r + 19.65, phi)) == REFINED_DISK_EDGE
+    # All on the disk, deformed beyond the disk bound (units of M).
+    bent = hits(r, phi)
+    bent[3, 1] += 0.01  # moves the corner by ≈ 0.2 M along φ
+    assert _classify_one([DISK] * 4, hit=bent, disk_bound=1e-2) == REFINED
+    assert _classify_one([DISK] * 4, hit=bent, disk_bound=1.0) == LEAF
+
+
+def test_equirect_wrap_and_disk_edge_dilation():
+    """Column W is column 0; blocks next to a disk-edge block are refined too."""
+    settings = RenderSettings(width=8, height=2)  # 360°: level 0 = 4 blocks of 2×2 px, lattice 8×3
+    for dilate, expected in ((False, [LEAF, REFINED_DISK_EDGE, REFINED_DISK_EDGE, LEAF]), (True, [REFINED] + [REFINED_DISK_EDGE] * 2 + [REFINED])):
+        grid = AdaptiveGrid(_tracer(), settings, 0, 1, 1.0, dilate_disk_edge=dilate)
+        f = np.full((grid.gh, grid.gw), HORIZON, np.int32)
+        f[:, 4] = DISK  # shared by blocks 1 and 2
+        grid.fate = wp.array(f.ravel(), dtype=wp.int32, device="cpu")
+        grid.classify(0)
+        assert grid.level_state(0).numpy().tolist() == expected
+    f = np.full((grid.gh, grid.gw), HORIZON, np.int32)
+    f[:, 0] = ESCAPED  # the right edge of block 3 is column 0
+    grid = AdaptiveGrid(_tracer(), settings, 0, 1, 1.0)
+    grid.fate = wp.array(f.ravel(), dtype=wp.int32, device="cpu")
+    grid.classify(0)
+    assert grid.level_state(0).numpy().tolist() == [REFINED, LEAF, LEAF, REFINED]
+
+
+def test_level_validation():
+    with pytest.raises(ValidationError, match="min_level"):
+        render_grid(preset("thesis"), RenderSettings(width=W, height=H, device="cpu"), 4, 7)
+    with pytest.raises(ValidationError, match="multiple of the coarsest"):
+        render_grid(preset("thesis"), RenderSettings(width=100, height=64, device="cpu"), 1, 6)
+
+
+# ---------------------------------------------------------------------------------------------
+# Whole renders
+
+
+@pytest.mark.parametrize("min_level, bound", [(P, 1.0), (P - 3, 0.0)])
+def test_full_refinement_reproduces_per_pixel_exactly(min_level, bound):
+    """With lattice points on pixel centres (sample_offset ½) and every block at the finest level
+    (uniform: min = max = P; adaptive: bound 0 refines every block whose corners are not all in the
+    shadow), frame generation samples exactly the rays of the per-pixel renderer and its bilinear
+    weights are one-hot, so fate, (θ∞, φ∞), disk (r, φ) and the point-sampled beauty are bitwise
+    equal to ``render`` — 'exactly' means np.array_equal, no tolerance. (Where all four corners are
+    in the shadow the block may stay coarse; those pixels are black in both.)"""
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float64")
+    ref = render(preset("thesis"), settings)
+    res = render_grid(preset("thesis"), settings, min_level, P, bound, sample_offset=0.5, background="point")
+    for name in ("fate", "sky.theta", "sky.phi", "disk.r", "disk.phi"):
+        assert np.array_equal(res.aovs[name], ref.aovs[name]), name
+    assert np.array_equal(res.beauty, ref.beauty)
+    assert res.stats["rays_traced"] <= W * (H + 1)
+
+
+def test_error_shrinks_as_bound_tightens(reference):
+    ref = _srgb(reference.beauty)
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32")
+    errors, rays = [], []
+    for bound in (0.2, 0.05, 0.01, 0.0):
+        res = render_grid(preset("thesis"), settings, P - 4, P, bound, background="point")
+        errors.append(np.abs(_srgb(res.beauty) - ref).mean())
+        rays.append(res.stats["rays_traced"])
+    assert rays == sorted(rays) and rays[0] < rays[-1]
+    assert all(e1 < e0 for e0, e1 in zip(errors, errors[1:])), errors
+
+
+def test_error_shrinks_with_max_level(reference):
+    ref = _srgb(reference.beauty)
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32")
+    errors = []
+    for max_level in (P - 2, P - 1, P):
+        res = render_grid(preset("thesis"), settings, P - 4, max_level, 0.0, background="point")
+        errors.append(np.abs(_srgb(res.beauty) - ref).mean())
+    assert all(e1 < e0 for e0, e1 in zip(errors, errors[1:])), errors
+
+
+def test_footprint_filtering_approaches_supersampled_image(reference):
+    """The per-pixel image point-samples the sky (stars alias at 128 px width); the footprint
+    integral [Cro84] over the same grid is closer to a 4×4-supersampled per-pixel image (box
+    filtered in linear RGB) than point sampling from the grid is."""
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32")
+    fine = render(preset("thesis"), RenderSettings(width=4 * W, height=4 * H, device="cpu", precision="float32"))
+    truth = _srgb(fine.beauty.reshape(H, 4, W, 4, 4).mean(axis=(1, 3)))
+    res = render_grid(preset("thesis"), settings, P - 4, P)
+    point = render_grid(preset("thesis"), settings, P - 4, P, background="point")
+    assert np.abs(_srgb(res.beauty) - truth).mean() < np.abs(_srgb(point.beauty) - truth).mean()
+    assert np.abs(_srgb(res.beauty) - _srgb(reference.beauty)).mean() < 3.0 / 255.0  # at 128 px: edges dominate
+    assert np.count_nonzero(res.aovs["fate"] != reference.aovs["fate"]) < 0.01 * W * H
+    assert set(res.aovs) >= {"fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "hamiltonian"}
+    assert sum(res.metadata["grid"]["rays_per_level"].values()) == res.stats["rays_traced"]
+    # Far from the hole (looking away from it: the left and right image edges) lensing is weak.
+    mag = res.aovs["lensing.magnification"][H // 4 : 3 * H // 4, list(range(4)) + list(range(W - 4, W))]
+    assert abs(np.median(mag) - 1.0) < 0.05
+
+
+def test_grid_image_shows_sampled_points():
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32")
+    grid = AdaptiveGrid(_tracer("float32"), settings, P - 3, P).build()
+    img = grid_image(grid)
+    level = grid.point_level.numpy().reshape(grid.gh, grid.gw)
+    assert img.shape == (H + 1, W, 3)
+    assert np.all(img[level < 0] == 0.0)
+    fate = grid.fate.numpy().reshape(grid.gh, grid.gw)
+    assert np.all(img[(level >= 0) & (fate == HORIZON)] == [1.0, 0.0, 0.0])
+    assert np.count_nonzero(level >= 0) == grid.rays_traced
+
+
+# ---------------------------------------------------------------------------------------------
+# Summed-area table
+
+
+@wp.kernel
+def _box_mean_kernel(sat: wp.array2d(dtype=wp.vec4d), boxes: wp.array(dtype=wp.vec4d), out: wp.array(dtype=wp.vec3f)):
+    i = wp.tid()
+    b = boxes[i]
+    out[i] = sky_box_mean(sat, b[0], b[1], b[2], b[3])
+
+
+def test_summed_area_table_box_mean_wraps_phi():
+    """[Cro84] box means against a brute-force solid-angle-weighted sum over whole texels."""
+    rng = np.random.default_rng(3)
+    h, w = 16, 32
+    tex = rng.random((h, w, 3)).astype(np.float32)
+    sat = wp.array(sky_summed_area_table(tex), dtype=wp.vec4d, device="cpu")
+    boxes = [(3, 9, 2, 7), (28, 36, 5, 6), (-2, 3, 0, 16)]  # (u0, u1, v0, v1) texels; φ wraps
+    out = wp.zeros(len(boxes), dtype=wp.vec3f, device="cpu")
+    wp.launch(_box_mean_kernel, dim=len(boxes), inputs=[sat, wp.array(np.array(boxes, float), dtype=wp.vec4d, device="cpu")], outputs=[out], device="cpu")
+    theta_edges = np.linspace(0.0, np.pi, h + 1)
+    d_omega = np.cos(theta_edges[:-1]) - np.cos(theta_edges[1:])
+    for (u0, u1, v0, v1), got in zip(boxes, out.numpy()):
+        cols = np.arange(u0, u1) % w
+        rows = np.arange(v0, v1)
+        wgt = np.broadcast_to(d_omega[rows, None], (len(rows), len(cols)))
+        want = (tex[np.ix_(rows, cols)] * wgt[..., None]).sum(axis=(0, 1)) / wgt.sum()
+        np.testing.assert_allclose(got, want, rtol=1e-5)
+
+
+# ---------------------------------------------------------------------------------------------
+# CPU / CUDA
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not any(d.startswith("cuda") for d in available_devices()), reason="no CUDA device")
+def test_cpu_cuda_agree():
+    images, rays = [], []
+    for device in ("cpu", "cuda:0"):
+        settings = RenderSettings(width=W, height=H, device=device, precision="float64")
+        res = render_grid(preset("thesis"), settings, P - 4, P)
+        images.append(_srgb(res.beauty))
+        rays.append(res.stats["rays_traced"])
+    # Rounding differs between the devices; a refinement decision near its threshold may flip.
+    assert abs(rays[0] - rays[1]) <= 0.01 * rays[0]
+    assert np.abs(images[0] - images[1]).mean() < 0.1 / 255.0
