@@ -1,0 +1,21 @@
+"""Blender side of the Kerr black-hole renderer: properties, operators, panels, handlers, preview.
+
+The engine (``kernels``) is imported lazily by :mod:`.bridge` on the first bake, so registering
+the add-on stays fast and does not load Warp.
+"""
+
+from __future__ import annotations
+
+from . import handlers, operators, panels, preview, properties
+
+MODULES = (properties, operators, panels, handlers, preview)
+
+
+def register() -> None:
+    for module in MODULES:
+        module.register()
+
+
+def unregister() -> None:
+    for module in reversed(MODULES):
+        module.unregister()

@@ -1,0 +1,294 @@
+"""The one translation between Blender's scene and the engine (``kernels``).
+
+Geometry. The black hole is an Empty: its location is the centre, its local +Z the spin axis
+(θ = 0), its local +X the direction φ = 0. The scene camera at local position p (Blender units)
+sits at Boyer–Lindquist r = |p| / (Blender units per M), θ = angle from local +Z,
+φ = atan2(p_y, p_x). The Empty's scale is ignored; the length scale is the explicit property.
+
+Frames. The engine's equirectangular bake looks along the camera frame (forward = −e_r towards
+the hole, right = +e_φ, up = −e_θ towards the spin axis' north); its centre is "forward". Blender's
+Environment Texture (equirectangular) shows its centre along world +X, with right = −Y and
+up = +Z. The Mapping node in front of it (type VECTOR) rotates each world direction d into the
+texture's frame: R d, with R = [X, −Y, Z] · [forward, right, up]ᵀ (both frames have
+forward × right = −up, so R is a proper rotation).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import math
+import os
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+from mathutils import Matrix, Vector
+
+# Bumped when the meaning of a baked image changes for the same parameters.
+BAKE_FORMAT = 1
+
+_engine = None
+
+
+def engine():
+    """The ``kernels`` package, imported once with Warp's kernel cache set.
+
+    Inside the installed extension the engine is the sibling package of ``kerr_addon`` (the
+    extension root is installed under a package name it does not choose); in tests and scripts
+    with the pip ``bpy`` module, the repository root is on ``sys.path``.
+    """
+    global _engine
+    if _engine is None:
+        cache = warp_cache_dir()
+        if cache and "KERR_WARP_CACHE" not in os.environ:
+            os.environ["KERR_WARP_CACHE"] = cache  # read by kernels/__init__.py at import
+        try:
+            from .. import kernels as k  # installed extension: <ext pkg>.kernels
+        except ImportError:
+            import kernels as k  # repository root on sys.path (tests, demo)
+        _engine = k
+    return _engine
+
+
+def extension_package() -> str | None:
+    """``__package__`` of the extension root, or None when not running as an extension."""
+    parent = __package__.rpartition(".")[0]  # "<ext pkg>.kerr_addon" -> "<ext pkg>"
+    return parent or None
+
+
+def warp_cache_dir() -> str | None:
+    pkg = extension_package()
+    if pkg is None:
+        return None
+    try:
+        return bpy.utils.extension_path_user(pkg, path="warp_cache", create=True)
+    except ValueError:  # loaded as a legacy add-on, not as an extension: Warp's default cache
+        return None
+
+
+# ---------------------------------------------------------------------------------------------
+# Camera geometry
+
+
+@dataclass
+class CameraPlacement:
+    r: float  # units of M
+    theta: float  # radians from the spin axis (local +Z)
+    phi: float  # radians, atan2(y, x) in the Empty's frame
+    frame_world: Matrix  # 3x3, columns (forward, right, up) in world coordinates
+
+    def mapping_rotation(self) -> Matrix:
+        """Rotation R taking world directions into the Environment Texture's frame (module doc)."""
+        tex = Matrix(((1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0)))  # columns X, −Y, Z
+        return tex @ self.frame_world.transposed()
+
+    def mapping_euler(self) -> tuple[float, float, float]:
+        e = self.mapping_rotation().to_euler("XYZ")  # the Mapping node's rotation order
+        return (e.x, e.y, e.z)
+
+
+class PlacementError(ValueError):
+    """The scene has no usable black hole / camera arrangement."""
+
+
+def place_camera(hole_matrix: Matrix, camera_location: Vector, units_per_m: float) -> CameraPlacement:
+    """Camera (r, θ, φ) and its frame from the Empty's world matrix and the camera's world position."""
+    if not units_per_m > 0.0:
+        raise PlacementError(f"Blender units per M must be positive, got {units_per_m}")
+    loc, rot, _scale = hole_matrix.decompose()
+    rot3 = rot.to_matrix()
+    p = rot3.transposed() @ (Vector(camera_location) - loc)  # camera in the Empty's local frame
+    dist = p.length
+    if dist == 0.0:
+        raise PlacementError("the camera sits exactly at the black hole's centre")
+    theta = math.acos(max(-1.0, min(1.0, p.z / dist)))
+    phi = math.atan2(p.y, p.x)
+    st, ct, sp, cp = math.sin(theta), math.cos(theta), math.sin(phi), math.cos(phi)
+    e_r = Vector((st * cp, st * sp, ct))
+    e_theta = Vector((ct * cp, ct * sp, -st))
+    e_phi = Vector((-sp, cp, 0.0))
+    local = Matrix((-e_r, e_phi, -e_theta)).transposed()  # columns forward, right, up
+    return CameraPlacement(dist / units_per_m, theta, phi, rot3 @ local)
+
+
+# ---------------------------------------------------------------------------------------------
+# Scene -> engine
+
+
+@dataclass
+class BakeInput:
+    scene: object  # kernels.Scene
+    settings: object  # kernels.RenderSettings
+    placement: CameraPlacement
+    params: dict  # JSON-friendly description of everything that determines the image
+
+    def content_hash(self) -> str:
+        blob = json.dumps(self.params, sort_keys=True, default=str).encode()
+        return hashlib.sha256(blob).hexdigest()
+
+
+DEVICES = {"AUTO": None, "CPU": "cpu", "CUDA": "cuda:0"}
+
+
+def _file_identity(path: str) -> dict:
+    """What a file path contributes to the content hash: its path, size and modification time."""
+    try:
+        st = os.stat(path)
+        return {"path": path, "size": st.st_size, "mtime_ns": st.st_mtime_ns}
+    except OSError:
+        return {"path": path, "missing": True}
+
+
+def hole_object(bl_scene):
+    k = bl_scene.kerr
+    if k.black_hole is not None:
+        return k.black_hole
+    raise PlacementError("no black hole: set one in the Kerr panel or use Add Black Hole")
+
+
+def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None) -> BakeInput:
+    """Translate ``bl_scene`` (with its ``Scene.kerr`` properties) into engine inputs.
+
+    With a ``depsgraph``, the evaluated (animated) values of that depsgraph are used: this is how
+    a frame's bake is deterministic in background renders. ``camera_location`` overrides the
+    viewer position (the viewport preview).
+    """
+    k_mod = engine()
+    scene_eval = bl_scene.evaluated_get(depsgraph) if depsgraph is not None else bl_scene
+    k = scene_eval.kerr
+    hole = hole_object(bl_scene)
+    hole_eval = hole.evaluated_get(depsgraph) if depsgraph is not None else hole
+    if camera_location is None:
+        cam = camera or bl_scene.camera
+        if cam is None:
+            raise PlacementError("the scene has no camera")
+        cam_eval = cam.evaluated_get(depsgraph) if depsgraph is not None else cam
+        camera_location = cam_eval.matrix_world.translation
+    placement = place_camera(hole_eval.matrix_world, camera_location, k.units_per_m)
+
+    disk = None
+    if k.disk_enabled:
+        texture = None
+        if k.disk_model == "TEXTURE":
+            if not k.disk_texture:
+                raise k_mod.ValidationError("disk model 'Texture' needs a disk texture image")
+            texture = bpy.path.abspath(k.disk_texture)
+        disk = k_mod.Disk(
+            r_in=None if k.disk_inner_isco else float(k.disk_r_in),
+            r_out=float(k.disk_r_out),
+            mode=k.disk_model.lower(),
+            color=tuple(float(c) for c in k.disk_color),
+            texture=texture,
+        )
+    if k.sky_source == "IMAGE":
+        if not k.sky_image:
+            raise k_mod.SkyError("sky source 'Image' needs a sky image")
+        sky = bpy.path.abspath(k.sky_image)
+    else:
+        sky = "builtin:" + k.sky_source.lower()
+    scene = k_mod.Scene(
+        spin=float(k.spin),
+        camera=k_mod.Camera(r=placement.r, theta=placement.theta, phi=placement.phi),
+        disk=disk,
+        sky=sky,
+        mass_msun=float(k.mass_msun),
+        mdot_msun_per_yr=float(k.mdot_msun_per_yr),
+    )
+    settings = k_mod.RenderSettings(
+        width=int(k.bake_width),
+        height=int(k.bake_height),
+        projection="equirect",
+        precision=k.precision.lower(),
+        device=DEVICES[k.device],
+        tolerance=None if k.tolerance_auto else float(k.tolerance),
+        max_steps=int(k.max_steps),
+        method=k.method.lower(),
+    )
+    params = {
+        "format": BAKE_FORMAT,
+        "spin": scene.spin,
+        "camera": [scene.camera.r, scene.camera.theta, scene.camera.phi],
+        "disk": None
+        if disk is None
+        else {
+            "r_in": disk.r_in,
+            "r_out": disk.r_out,
+            "mode": disk.mode,
+            "color": list(disk.color),
+            "texture": _file_identity(disk.texture) if disk.texture else None,
+        },
+        "sky": _file_identity(sky) if k.sky_source == "IMAGE" else sky,
+        "mass_msun": scene.mass_msun,
+        "mdot_msun_per_yr": scene.mdot_msun_per_yr,
+        "settings": {
+            "width": settings.width,
+            "height": settings.height,
+            "precision": settings.precision,
+            "tolerance": settings.tolerance,
+            "max_steps": settings.max_steps,
+            "method": settings.method,
+        },
+    }  # the device is left out: it does not change the image beyond round-off
+    return BakeInput(scene, settings, placement, params)
+
+
+def evaluated_depsgraph(context=None):
+    """The context's depsgraph, evaluated with the latest edits of ``Scene.kerr``.
+
+    Edits of add-on properties do not tag the scene for re-evaluation by themselves, so the
+    evaluated copy could lag behind the panel: tag the scene first.
+    """
+    context = context or bpy.context
+    context.scene.update_tag()
+    return context.evaluated_depsgraph_get()
+
+
+def describe_error(exc: BaseException) -> str:
+    """One-line message for an expected failure (bad parameters, missing files, no device)."""
+    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return msg
+
+
+def engine_io():
+    """``kernels.io`` (EXR writing and header reading)."""
+    return importlib.import_module(engine().__name__ + ".io")
+
+
+def expected_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions an operator turns into a report (everything else is a bug and propagates).
+
+    ``OSError`` covers unreadable files and unwritable folders (``kernels.io.OutputError``).
+    """
+    k = engine()
+    return (k.ValidationError, k.VariantError, k.SkyError, PlacementError, OSError)
+
+
+def look_directions_world(inv_view_proj: np.ndarray, width: int, height: int) -> np.ndarray:
+    """World-space unit view directions through the pixel centres of a (height, width) image.
+
+    ``inv_view_proj`` is the inverse of the viewport's projection × view matrix; row 0 = top.
+    """
+    x = (np.arange(width) + 0.5) / width * 2.0 - 1.0
+    y = 1.0 - (np.arange(height) + 0.5) / height * 2.0
+    xx, yy = np.meshgrid(x, y)
+    near = np.stack([xx, yy, -np.ones_like(xx), np.ones_like(xx)], axis=-1) @ inv_view_proj.T
+    far = np.stack([xx, yy, np.ones_like(xx), np.ones_like(xx)], axis=-1) @ inv_view_proj.T
+    d = far[..., :3] / far[..., 3:] - near[..., :3] / near[..., 3:]
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def sample_bake(bake: np.ndarray, rotation: np.ndarray, dirs_world: np.ndarray) -> np.ndarray:
+    """Look up world directions in an equirect bake (row 0 = top), as the world shader does.
+
+    ``rotation`` is :meth:`CameraPlacement.mapping_rotation`; returns (…, C) nearest samples.
+    """
+    d = dirs_world @ rotation.T  # texture frame: forward = +X, right = −Y, up = +Z
+    fwd, right, up = d[..., 0], -d[..., 1], d[..., 2]
+    psi = np.arctan2(right, fwd)  # azimuth, positive to the right
+    vartheta = np.arccos(np.clip(up, -1.0, 1.0))  # polar angle from "up"
+    h, w = bake.shape[:2]
+    i = np.clip(((psi / (2.0 * np.pi) + 0.5) * w).astype(np.int64), 0, w - 1)
+    j = np.clip((vartheta / np.pi * h).astype(np.int64), 0, h - 1)
+    return bake[j, i]

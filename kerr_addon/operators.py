@@ -1,0 +1,285 @@
+"""Operators (all found by F3 search): add a black hole, bake the sky, bake an animation, presets.
+
+Operators are thin: the work is in :mod:`.bake`; expected failures (bad parameters, missing
+files, no device) become ``self.report({'ERROR'}, msg)`` and ``{'CANCELLED'}``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import bpy
+from bpy.props import EnumProperty, IntProperty
+
+from . import bake, bridge, presets
+
+TIMER_S = 0.1
+PROGRESS_STEPS = 1000
+
+
+def _report_error(op, exc: BaseException) -> set[str]:
+    op.report({"ERROR"}, f"Kerr: {bridge.describe_error(exc)}")
+    return {"CANCELLED"}
+
+
+class KERR_OT_add_black_hole(bpy.types.Operator):
+    """Add a black hole (an Empty; its local +Z is the spin axis) and the world nodes showing its baked sky"""
+
+    bl_idname = "kerr.add_black_hole"
+    bl_label = "Add Black Hole"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def execute(self, context):
+        scene = context.scene
+        k = scene.kerr
+        cursor = getattr(scene, "cursor", None)
+        hole = bpy.data.objects.new("Black Hole", None)
+        hole.empty_display_type = "SPHERE"
+        hole.empty_display_size = 2.0 * k.units_per_m  # the horizon is at r+ ≤ 2 M
+        if cursor is not None:
+            hole.location = cursor.location
+        (context.collection or scene.collection).objects.link(hole)
+        k.black_hole = hole
+        if scene.camera is None:
+            cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+            cam.data.lens = 20.0
+            cam.data.clip_end = 1000.0
+            scene.collection.objects.link(cam)
+            scene.camera = cam
+            presets.place_scene_camera(scene, 50.0, 0.45 * math.pi, 0.0)
+        bake.world_nodes(scene)
+        context.view_layer.update()
+        return {"FINISHED"}
+
+
+class KERR_OT_apply_preset(bpy.types.Operator):
+    """Set the black hole, disk and camera of a typical scene"""
+
+    bl_idname = "kerr.apply_preset"
+    bl_label = "Apply Kerr Preset"
+    bl_options = {"REGISTER", "UNDO"}
+
+    preset: EnumProperty(name="Preset", description="Scene to set up", items=presets.PRESETS)
+
+    def execute(self, context):
+        try:
+            presets.apply_preset(context.scene, self.preset)
+        except bridge.expected_errors() as exc:
+            return _report_error(self, exc)
+        return {"FINISHED"}
+
+
+class KERR_OT_bake_sky(bpy.types.Operator):
+    """Bake the lensed sky seen from the scene camera for the current frame into the world (Esc cancels)"""
+
+    bl_idname = "kerr.bake_sky"
+    bl_label = "Bake Sky"
+    bl_options = {"REGISTER"}
+
+    _job = None
+    _timer = None
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def execute(self, context):
+        try:
+            job = bake.bake_still(context.scene, bridge.evaluated_depsgraph(context))
+        except bridge.expected_errors() as exc:
+            return _report_error(self, exc)
+        except bridge.engine().RenderCancelled:
+            self.report({"WARNING"}, "Kerr: bake cancelled, previous sky kept")
+            return {"CANCELLED"}
+        self._report_done(job)
+        return {"FINISHED"}
+
+    def invoke(self, context, _event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        scene = context.scene
+        try:
+            path = os.path.join(bake.bake_folder(scene), bake.STILL_NAME)
+            self._job = bake.prepare(scene, path, bridge.evaluated_depsgraph(context))
+        except bridge.expected_errors() as exc:
+            return _report_error(self, exc)
+        wm = context.window_manager
+        self._job.start()
+        self._timer = wm.event_timer_add(TIMER_S, window=context.window)
+        wm.progress_begin(0, PROGRESS_STEPS)
+        wm.modal_handler_add(self)
+        self.report({"INFO"}, "Kerr: baking sky (Esc to cancel)")
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC" and event.value == "PRESS":
+            job.cancel()
+        if event.type != "TIMER" and not job.done:
+            return {"PASS_THROUGH"}
+        context.window_manager.progress_update(int(job.fraction * PROGRESS_STEPS))
+        if not job.done:
+            return {"PASS_THROUGH"}
+        self._finish(context)
+        if job.error is None:
+            bake.apply_still(context.scene, job)
+            self._report_done(job)
+            return {"FINISHED"}
+        if isinstance(job.error, bridge.engine().RenderCancelled):
+            self.report({"WARNING"}, "Kerr: bake cancelled, previous sky kept")
+            return {"CANCELLED"}
+        if isinstance(job.error, bridge.expected_errors()):
+            return _report_error(self, job.error)
+        raise job.error  # a bug: let Blender show the traceback
+
+    def cancel(self, context):  # Blender closes the window or file mid-bake
+        if self._job is not None:
+            self._job.cancel()
+            self._job.join()
+        self._finish(context)
+
+    def _finish(self, context):
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+
+    def _report_done(self, job):
+        s = job.inp.settings
+        self.report({"INFO"}, f"Kerr: baked {s.width}x{s.height} sky to {job.path}")
+
+
+class KERR_OT_bake_animation(bpy.types.Operator):
+    """Bake the sky of every frame in the range to an EXR image sequence in the bake folder; frames already
+    baked with the same parameters are kept, so an interrupted bake resumes (Esc cancels)"""
+
+    bl_idname = "kerr.bake_animation"
+    bl_label = "Bake Sky Animation"
+    bl_options = {"REGISTER"}
+
+    frame_start: IntProperty(name="Start", description="First frame to bake (-1: the scene's start)", default=-1)
+    frame_end: IntProperty(name="End", description="Last frame to bake (-1: the scene's end)", default=-1)
+
+    _timer = None
+    _frames = ()
+    _job = None
+
+    def _range(self, scene) -> tuple[int, int]:
+        fs = scene.frame_start if self.frame_start < 0 else self.frame_start
+        fe = scene.frame_end if self.frame_end < 0 else self.frame_end
+        return fs, fe
+
+    def execute(self, context):
+        scene = context.scene
+        fs, fe = self._range(scene)
+        try:
+            jobs = bake.bake_sequence(scene, fs, fe)
+        except bridge.expected_errors() as exc:
+            return _report_error(self, exc)
+        skipped = sum(j.skipped for j in jobs)
+        self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {len(jobs) - skipped} baked, {skipped} already up to date")
+        return {"FINISHED"}
+
+    def invoke(self, context, _event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        fs, fe = self._range(context.scene)
+        if fe < fs:
+            self.report({"ERROR"}, f"Kerr: empty frame range {fs}..{fe}")
+            return {"CANCELLED"}
+        self._frames = list(range(fs, fe + 1))
+        self._range_fs_fe = (fs, fe)
+        self._original_frame = context.scene.frame_current
+        self._index = 0
+        self._baked = self._skipped = 0
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(TIMER_S, window=context.window)
+        wm.progress_begin(0, PROGRESS_STEPS)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        scene = context.scene
+        if event.type == "ESC" and event.value == "PRESS":
+            if self._job is not None:
+                self._job.cancel()
+            self._frames = self._frames[: self._index + 1]  # stop after the frame in flight
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        n = len(self._frames)
+        job = self._job
+        if job is not None:
+            if not job.done:
+                context.window_manager.progress_update(int((self._index + job.fraction) / max(n, 1) * PROGRESS_STEPS))
+                return {"PASS_THROUGH"}
+            self._job = None
+            if job.error is not None:
+                self._finish(context)
+                if isinstance(job.error, bridge.engine().RenderCancelled):
+                    self.report({"WARNING"}, f"Kerr: cancelled at frame {self._frames[self._index]}; rerun to resume")
+                    return {"CANCELLED"}
+                if isinstance(job.error, bridge.expected_errors()):
+                    return _report_error(self, job.error)
+                raise job.error
+            bake.key_rotation(scene, job, self._frames[self._index])
+            self._baked += 1
+            self._index += 1
+        if self._index >= n:
+            self._finish(context)
+            bake.apply_sequence(scene, *self._range_fs_fe)
+            self.report({"INFO"}, f"Kerr: {self._baked} frames baked, {self._skipped} already up to date")
+            return {"FINISHED"}
+        frame = self._frames[self._index]
+        scene.frame_set(frame)
+        try:
+            job = bake.prepare(scene, bake.sequence_path(scene, frame), bridge.evaluated_depsgraph(context))
+        except bridge.expected_errors() as exc:
+            self._finish(context)
+            return _report_error(self, exc)
+        if bake.baked_hash(job.path) == job.content_hash:
+            bake.key_rotation(scene, job, frame)
+            self._skipped += 1
+            self._index += 1
+        else:
+            self._job = job
+            job.start()
+        return {"PASS_THROUGH"}
+
+    def cancel(self, context):
+        if self._job is not None:
+            self._job.cancel()
+            self._job.join()
+        self._finish(context)
+
+    def _finish(self, context):
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        context.scene.frame_set(self._original_frame)
+
+
+CLASSES = (KERR_OT_add_black_hole, KERR_OT_apply_preset, KERR_OT_bake_sky, KERR_OT_bake_animation)
+
+
+def menu_add(self, _context):
+    self.layout.operator(KERR_OT_add_black_hole.bl_idname, icon="SHADING_RENDERED")
+
+
+def register() -> None:
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.VIEW3D_MT_add.append(menu_add)
+
+
+def unregister() -> None:
+    bpy.types.VIEW3D_MT_add.remove(menu_add)
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)

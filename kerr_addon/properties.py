@@ -1,0 +1,266 @@
+"""``Scene.kerr``: the black hole, its disk, the sky and the bake settings, as Blender properties.
+
+Physical quantities are animatable (keyframe the spin, the accretion rate, the disk radii...);
+choices of file, device and quality are not. Radii are in units of the hole's mass M
+(geometrised units, G = c = 1); "Blender units per M" ties them to the scene's lengths.
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import (
+    BoolProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
+
+STATIC = set()  # options for properties a user would not keyframe
+
+
+def _poll_empty(_self, obj) -> bool:
+    return obj.type == "EMPTY"
+
+
+def _redraw(_self, context) -> None:
+    screen = getattr(context, "screen", None)
+    for area in screen.areas if screen else ():
+        if area.type == "VIEW_3D":
+            area.tag_redraw()
+
+
+DISK_MODELS = (
+    ("GRID", "Grid", "Flat colour with a grid of radius and azimuth lines (shows the lensing)"),
+    ("FLAT", "Flat", "One flat colour"),
+    ("TEXTURE", "Texture", "Image mapped by azimuth (u = φ/2π) and radius (v from inner to outer radius)"),
+)  # a blackbody temperature model ([PT74]) slots in here as "TEMPERATURE"
+
+SKY_SOURCES = (
+    ("STARS", "Stars", "Built-in procedural star field"),
+    ("GRID", "Grid", "Built-in celestial coordinate grid, 10° spacing"),
+    ("BLACK", "Black", "No sky: only the disk and its images"),
+    ("IMAGE", "Image", "An equirectangular image (u = φ/2π, v = θ/π in the black hole's frame)"),
+)
+
+METHODS = (("PIXEL", "Per Pixel", "One geodesic per pixel (reference quality)"),)  # "GRID" to come
+
+PRECISIONS = (
+    ("FLOAT64", "Double", "64-bit floating point: accurate near the photon sphere"),
+    ("FLOAT32", "Single", "32-bit floating point: faster on consumer GPUs, less accurate near the shadow edge"),
+)
+
+DEVICES = (
+    ("AUTO", "Automatic", "First CUDA GPU if there is one, else the CPU"),
+    ("CPU", "CPU", "Always the CPU"),
+    ("CUDA", "CUDA GPU", "The first CUDA GPU (fails with a message if there is none)"),
+)
+
+
+class KerrSceneProperties(bpy.types.PropertyGroup):
+    black_hole: PointerProperty(
+        name="Black Hole",
+        type=bpy.types.Object,
+        poll=_poll_empty,
+        description="Empty marking the black hole: its location is the centre, its local +Z the spin axis",
+        options=STATIC,
+    )
+    units_per_m: FloatProperty(
+        name="Units per M",
+        description="Blender length of one gravitational radius M (GM/c²): sets the camera's distance r in units of M",
+        default=0.1,
+        min=1e-6,
+        soft_min=1e-3,
+        soft_max=100.0,
+        subtype="DISTANCE",
+        unit="LENGTH",
+        precision=4,
+    )
+    spin: FloatProperty(
+        name="Spin",
+        description="Dimensionless spin a/M of the black hole; negative values spin clockwise about local +Z",
+        default=0.999,
+        min=-0.9999,
+        max=0.9999,
+        soft_min=-0.999,
+        soft_max=0.999,
+        subtype="FACTOR",
+        precision=4,
+        step=1,
+    )
+    mass_msun: FloatProperty(
+        name="Mass",
+        description="Mass M of the black hole in solar masses (sets the disk's temperature scale)",
+        default=3.5e9,
+        min=1e-3,
+        soft_min=1.0,
+        soft_max=1e11,
+        precision=3,
+    )
+    mdot_msun_per_yr: FloatProperty(
+        name="Accretion Rate",
+        description="Accretion rate in solar masses per year (sets the disk's brightness and temperature)",
+        default=0.1,
+        min=1e-12,
+        soft_min=1e-6,
+        soft_max=10.0,
+        precision=4,
+    )
+    disk_enabled: BoolProperty(
+        name="Accretion Disk",
+        description="Render a thin, opaque accretion disk in the equatorial plane (local XY of the Empty)",
+        default=True,
+    )
+    disk_inner_isco: BoolProperty(
+        name="Inner Radius at ISCO",
+        description="Start the disk at the innermost stable circular orbit of the current spin",
+        default=True,
+    )
+    disk_r_in: FloatProperty(
+        name="Inner Radius",
+        description="Inner radius of the disk in units of M (must lie outside the horizon)",
+        default=6.0,
+        min=0.0,
+        soft_min=1.0,
+        soft_max=100.0,
+        precision=3,
+    )
+    disk_r_out: FloatProperty(
+        name="Outer Radius",
+        description="Outer radius of the disk in units of M",
+        default=40.0,
+        min=0.0,
+        soft_min=2.0,
+        soft_max=1000.0,
+        precision=2,
+    )
+    disk_model: EnumProperty(
+        name="Disk Model", description="How the disk is shaded", items=DISK_MODELS, default="GRID", options=STATIC
+    )
+    disk_color: FloatVectorProperty(
+        name="Disk Colour",
+        description="Linear RGB colour of the Grid and Flat disk models",
+        size=3,
+        default=(1.0, 0.55, 0.25),
+        min=0.0,
+        soft_max=1.0,
+        subtype="COLOR",
+    )
+    disk_texture: StringProperty(
+        name="Disk Texture",
+        description="Image for the Texture disk model (u = azimuth φ/2π, v = radius from inner to outer)",
+        subtype="FILE_PATH",
+        options=STATIC,
+    )
+    sky_source: EnumProperty(
+        name="Sky", description="Celestial sphere behind the black hole", items=SKY_SOURCES, default="STARS", options=STATIC
+    )
+    sky_image: StringProperty(
+        name="Sky Image",
+        description="Equirectangular sky image (EXR, HDR, PNG, JPEG) in the black hole's frame; row 0 is local +Z",
+        subtype="FILE_PATH",
+        options=STATIC,
+    )
+    bake_width: IntProperty(
+        name="Width",
+        description="Width in pixels of the baked equirectangular sky",
+        default=1024,
+        min=8,
+        max=65536,
+        soft_min=64,
+        soft_max=8192,
+        subtype="PIXEL",
+        options=STATIC,
+    )
+    bake_height: IntProperty(
+        name="Height",
+        description="Height in pixels of the baked equirectangular sky (normally half the width)",
+        default=512,
+        min=4,
+        max=65536,
+        soft_min=32,
+        soft_max=4096,
+        subtype="PIXEL",
+        options=STATIC,
+    )
+    method: EnumProperty(
+        name="Method", description="How rays are distributed over the image", items=METHODS, default="PIXEL", options=STATIC
+    )
+    precision: EnumProperty(
+        name="Precision", description="Floating-point precision of the geodesic integration", items=PRECISIONS,
+        default="FLOAT64", options=STATIC,
+    )  # fmt: skip
+    device: EnumProperty(
+        name="Device", description="Where the geodesics are traced", items=DEVICES, default="AUTO", options=STATIC
+    )
+    tolerance_auto: BoolProperty(
+        name="Automatic Tolerance",
+        description="Use the engine's default integration tolerance for the chosen precision",
+        default=True,
+        options=STATIC,
+    )
+    tolerance: FloatProperty(
+        name="Tolerance",
+        description="Relative error tolerance per integration step (smaller is more accurate and slower)",
+        default=1e-8,
+        min=1e-13,
+        max=1e-2,
+        precision=10,
+        options=STATIC,
+    )
+    max_steps: IntProperty(
+        name="Max Steps",
+        description="Integration steps per ray before it is given up as unresolved",
+        default=20000,
+        min=1,
+        soft_min=100,
+        soft_max=200000,
+        options=STATIC,
+    )
+    bake_folder: StringProperty(
+        name="Bake Folder",
+        description="Folder of the baked sky images ('//' is the folder of the .blend file)",
+        default="//kerr_bake/",
+        subtype="DIR_PATH",
+        options=STATIC,
+    )
+    bake_on_render: BoolProperty(
+        name="Bake on Render",
+        description="Bake each frame's sky just before it renders (for background and render-farm renders); "
+        "frames already baked with the same parameters are reused",
+        default=False,
+        options=STATIC,
+    )
+    preview_enabled: BoolProperty(
+        name="Viewport Preview",
+        description="Draw the lensed sky seen from the current 3D view, at low resolution, over the viewport",
+        default=False,
+        options=STATIC,
+        update=_redraw,
+    )
+    preview_width: IntProperty(
+        name="Preview Resolution",
+        description="Width in pixels of the preview's equirectangular bake (height is half)",
+        default=128,
+        min=16,
+        max=1024,
+        subtype="PIXEL",
+        options=STATIC,
+    )
+
+
+CLASSES = (KerrSceneProperties,)
+
+
+def register() -> None:
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.kerr = PointerProperty(type=KerrSceneProperties, description="Kerr black hole settings")
+
+
+def unregister() -> None:
+    del bpy.types.Scene.kerr
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,75 @@
+"""Fixtures for the add-on tests: the pip ``bpy`` module, a fresh factory file per test."""
+
+from __future__ import annotations
+
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import kerr_addon  # noqa: E402  (after bpy)
+
+BAKE_W, BAKE_H = 64, 32
+
+
+@pytest.fixture
+def fresh():
+    """Factory settings with an empty scene, add-on not registered."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    yield bpy.context.scene
+
+
+@pytest.fixture
+def addon(fresh):
+    kerr_addon.register()
+    yield fresh
+    kerr_addon.unregister()
+
+
+@pytest.fixture
+def hole_scene(addon, tmp_path):
+    """A black hole with a camera at the thesis position, small CPU bakes into ``tmp_path``."""
+    scene = addon
+    assert bpy.ops.kerr.add_black_hole() == {"FINISHED"}
+    k = scene.kerr
+    k.bake_width, k.bake_height = BAKE_W, BAKE_H
+    k.device = "CPU"
+    k.bake_folder = str(tmp_path / "bake") + "/"
+    return scene
+
+
+def tiny_cycles(scene, width=64, height=32, samples=4):
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = samples
+    scene.cycles.device = "CPU"
+    scene.cycles.use_denoising = False
+    scene.render.resolution_x, scene.render.resolution_y = width, height
+    scene.render.resolution_percentage = 100
+    scene.view_settings.view_transform = "Standard"
+    scene.render.image_settings.file_format = "OPEN_EXR"
+
+
+def read_rgba(path):
+    """Linear float pixels of an EXR, row 0 = top (OpenImageIO, independent of Blender's loader)."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    assert inp is not None, oiio.geterror()
+    try:
+        return np.asarray(inp.read_image(0, 0, 0, 4, "float"))
+    finally:
+        inp.close()
+
+
+class Helpers:
+    """Shared helpers, handed to tests as the ``helpers`` fixture (``--import-mode=importlib``
+    does not make conftest importable)."""
+
+    BAKE_W, BAKE_H = BAKE_W, BAKE_H
+    tiny_cycles = staticmethod(tiny_cycles)
+    read_rgba = staticmethod(read_rgba)
+
+
+@pytest.fixture
+def helpers():
+    return Helpers
