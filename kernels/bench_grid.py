@@ -16,13 +16,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from .grid import AdaptiveGrid, GridFrame, check_levels, default_deform_bound, pixel_level
+from .grid import AdaptiveGrid, GridFrame, check_levels, default_deform_bound, default_levels
 from .io import to_preview
 from .render import Shader, Tracer, render
 from .scene import Camera, RenderSettings, Scene, preset
 from .variant import device_name, resolve_variant
 
-MIN_LEVEL_DEPTH = 6  # coarsest blocks of 2^6 = 64 pixels below the pixel level
 
 
 def bench_scenes() -> dict[str, Scene]:
@@ -66,14 +65,14 @@ def bench_grid(
 ) -> dict:
     """Benchmark grid vs per-pixel rendering of the three scenes; returns a JSON-ready dict.
 
-    Defaults: max_level = the pixel level, min_level = ``MIN_LEVEL_DEPTH`` levels coarser,
+    Defaults: ``grid.default_levels`` (one-pixel finest blocks, coarsest 64 pixels),
     deform_bound = ``default_deform_bound`` (one pixel's angle).
     """
     variant = resolve_variant(device, precision)
     settings = RenderSettings(width=width, height=height, device=variant.device, precision=precision)
-    top = pixel_level(height)
-    max_level = top if max_level is None else max_level
-    min_level = max(0, max_level - MIN_LEVEL_DEPTH) if min_level is None else min_level
+    lo, hi = default_levels(settings)
+    max_level = hi if max_level is None else max_level
+    min_level = lo if min_level is None else min_level
     check_levels(settings, min_level, max_level)
     bound = default_deform_bound(settings) if deform_bound is None else float(deform_bound)
     out: dict = {

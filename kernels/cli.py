@@ -73,6 +73,11 @@ def _add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> N
     p.add_argument("--device", type=str, default=None, help="cpu, cuda:N or auto (default)")
     p.add_argument("--tolerance", type=str, default=None, help="integrator tolerance (default per precision)")
     p.add_argument("--max-steps", type=str, default="20000")
+    p.add_argument("--method", choices=("pixel", "grid"), default="pixel",
+                   help="pixel: one geodesic per pixel; grid: adaptive grid (far fewer rays)")
+    p.add_argument("--min-level", type=str, default=None, help="grid: coarsest level (default: 64-pixel blocks)")
+    p.add_argument("--max-level", type=str, default=None, help="grid: finest level (default: one-pixel blocks)")
+    p.add_argument("--deform-bound", type=str, default=None, help="grid: sky deformation bound in radians (default: one pixel)")
 
 
 def _int(name: str, text: str) -> int:
@@ -123,6 +128,10 @@ def build_settings(args) -> RenderSettings:
         device=args.device,
         tolerance=None if args.tolerance is None else _float("tolerance", args.tolerance),
         max_steps=_int("max-steps", args.max_steps),
+        method=args.method,
+        min_level=None if args.min_level is None else _int("min-level", args.min_level),
+        max_level=None if args.max_level is None else _int("max-level", args.max_level),
+        deform_bound=None if args.deform_bound is None else _float("deform-bound", args.deform_bound),
     )
 
 
@@ -172,6 +181,7 @@ def cmd_render(args) -> int:
         f"trace {s['trace_ms']:.0f} ms, total {total_ms:.0f} ms; "
         f"escaped {s['escaped_fraction']:.3f} horizon {s['horizon_fraction']:.3f} "
         f"disk {s['disk_fraction']:.3f} unresolved {s['unresolved_fraction']:.2e}"
+        + (f"; grid: {s['rays_traced']} rays ({s['pixel_rays_ratio']:.1f}x fewer than per pixel)" if "rays_traced" in s else "")
     )
     return 0
 

@@ -247,9 +247,8 @@ def escape_direction(y: Any, a: Any, b: Any):
     x = vr * st * cp + vt * ct * cp - vp * sp
     yy = vr * st * sp + vt * ct * sp + vp * cp
     z = vr * ct - vt * st
-    n2 = wp.sqrt(x * x + yy * yy + z * z)
-    cz = wp.clamp(z / n2, -one, one)
-    return wp.acos(cz), wrap_2pi(wp.atan2(yy, x))
+    # atan2 rather than acos: acos loses half the digits near the celestial poles (≈3e-4 in float32).
+    return wp.atan2(wp.sqrt(x * x + yy * yy), z), wrap_2pi(wp.atan2(yy, x))
 
 
 @wp.func

@@ -115,6 +115,19 @@ def default_deform_bound(settings: RenderSettings) -> float:
     return DEFAULT_BOUND_PIXELS * 2.0 * math.tan(math.radians(settings.fov_deg) / 2.0) / settings.width
 
 
+MIN_LEVEL_DEPTH = 6  # default coarsest blocks: 2^6 = 64 pixels
+
+
+def default_levels(settings: RenderSettings) -> tuple[int, int]:
+    """(min_level, max_level): one-pixel finest blocks, coarsest up to ``MIN_LEVEL_DEPTH`` levels
+    above, shallower where a 360° image's width is not a multiple of the block."""
+    top = pixel_level(settings.height)
+    depth = MIN_LEVEL_DEPTH
+    while depth > 0 and settings.projection == "equirect" and settings.width % (1 << depth):
+        depth -= 1
+    return max(0, top - depth), top
+
+
 def pixel_level(height: int) -> int:
     """The level whose blocks are single pixels: ⌈log₂ H⌉."""
     return max(0, int(math.ceil(math.log2(height)))) if height > 1 else 0
@@ -127,7 +140,7 @@ def pixel_level(height: int) -> int:
 @wp.func
 def wrap_pi(d: Any):
     """Signed angle difference mapped to [−π, π)."""
-    two_pi = type(d)(2.0 * wp.pi)
+    two_pi = type(d)(2.0) * type(d)(wp.pi)  # a Python float expression would be float32
     return d - two_pi * wp.floor(d / two_pi + type(d)(0.5))
 
 

@@ -317,9 +317,19 @@ def render(
     settings: RenderSettings,
     progress: Callable[[float], bool] | None = None,
 ) -> RenderResult:
-    """Render ``scene`` with one geodesic per pixel. Raises ValidationError, VariantError,
-    SkyError or RenderCancelled (when ``progress`` returns False)."""
+    """Render ``scene`` (per pixel, or with the adaptive grid when ``settings.method == "grid"``).
+    Raises ValidationError, VariantError, SkyError or RenderCancelled (``progress`` returned False)."""
     validate(scene, settings)
+    if settings.method == "grid":
+        from .grid import default_levels, render_grid
+
+        lo, hi = default_levels(settings)
+        return render_grid(
+            scene, settings,
+            lo if settings.min_level is None else settings.min_level,
+            hi if settings.max_level is None else settings.max_level,
+            settings.deform_bound, progress,
+        )  # fmt: skip
     variant = resolve_variant(settings.device, settings.precision)
     t0 = time.perf_counter()
     shader = Shader(scene, variant)  # loads textures first: a bad sky fails before tracing

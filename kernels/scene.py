@@ -18,7 +18,7 @@ MAX_SIDE = 65536
 MAX_CAMERA_R = 1.0e8
 DISK_MODES = ("flat", "grid", "texture")
 PROJECTIONS = ("equirect", "pinhole")
-METHODS = ("pixel",)
+METHODS = ("pixel", "grid")
 DEFAULT_TOLERANCE = {"float32": 1.0e-5, "float64": 1.0e-8}
 MIN_TOLERANCE = {"float32": 1.0e-7, "float64": 1.0e-13}
 
@@ -73,7 +73,10 @@ class RenderSettings:
     device: str | None = None  # None/"auto": first CUDA device, else cpu
     tolerance: float | None = None  # None: DEFAULT_TOLERANCE[precision]
     max_steps: int = 20000
-    method: str = "pixel"
+    method: str = "pixel"  # "pixel": one geodesic per pixel; "grid": adaptive grid [VE21]
+    min_level: int | None = None  # grid: coarsest level (None: 3 levels below max_level... see grid.default_levels)
+    max_level: int | None = None  # grid: finest level (None: one-pixel blocks)
+    deform_bound: float | None = None  # grid: sky deformation bound in radians (None: one pixel)
 
     def resolved_tolerance(self) -> float:
         return DEFAULT_TOLERANCE[self.precision] if self.tolerance is None else float(self.tolerance)

@@ -33,9 +33,11 @@ Limitations (documented, checked by ValueError where cheap):
   theta simply leaves [0, pi] and is mapped back when results are reported.
 * With a disk, a camera exactly in the equatorial plane ignores the crossing at lambda = 0, and a
   ray lying in the plane (N_theta = 0 there) sees the thin disk edge-on, i.e. not at all.
-* 'escaped' directions are the local ZAMO-frame direction of the momentum at r_escape. The bending
-  still to come beyond r_escape is about b / r_escape^2 rad (M = 1): ~5e-6 rad for b = 5 at the
-  default r_escape = 1000; pass a larger r_escape when a test needs the asymptotic direction.
+* 'escaped' directions are the local direction of the momentum at r_escape (see
+  :func:`_sky_direction` for the exact frame). The bending still to come beyond r_escape is
+  b / r_escape^2 rad (M = 1, leading order; tested for a = 0): ~5e-6 rad for b = 5 at the
+  default r_escape = 1000. Pass a larger r_escape when a test needs the asymptotic direction, or
+  use the same r_escape as the code under test.
 """
 
 import cmath
@@ -249,17 +251,18 @@ def _canonical(theta, phi, p_theta):
 def _sky_direction(a, y):
     """(theta_inf, phi_inf) of the backward-travel direction at state y.
 
-    The momentum is projected on the local ZAMO frame: k^(r) = sqrt(g_rr) k^r,
-    k^(th) = sqrt(g_thth) k^th, k^(ph) = sqrt(g_phph)(k^ph - omega k^t); the backward direction
-    is minus that, expressed in Cartesian axes through the spherical basis at (theta, phi).
+    The coordinate velocity dx^i/dlam = g^{i nu} p_nu is scaled to the local orthonormal
+    lengths, (sqrt(g_rr) dr, sqrt(g_thth) dtheta, sqrt(g_phph) dphi), reversed (backward travel)
+    and expressed in Cartesian axes through the flat spherical basis at (theta, phi). This is the
+    convention of the brief; the true ZAMO projection would use sqrt(g_phph)(dphi - omega dt)
+    and differs by ~2a/r^2 rad (2e-6 at r = 1000), the same order as the bending still to come.
     """
     _, r, th, ph, pt, pr, pth, pph = y
     th, ph, pth = _canonical(th, ph, pth)
     g = metric(a, r, th)
     k = inverse_metric(a, r, th) @ np.array([pt, pr, pth, pph])
-    omega = -g[0, 3] / g[3, 3]
     d = -np.array([math.sqrt(g[1, 1]) * k[1], math.sqrt(g[2, 2]) * k[2],
-                   math.sqrt(g[3, 3]) * (k[3] - omega * k[0])])
+                   math.sqrt(g[3, 3]) * k[3]])
     d /= np.linalg.norm(d)
     st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
     e_r = np.array([st * cp, st * sp, ct])

@@ -189,8 +189,10 @@ def test_conservation_random_rays():
     with a disk so the restart at non-disk crossings is exercised): H, E, L, Q conserved.
 
     E and L are conserved exactly by construction (d_t g = d_phi g = 0 makes dp_t = dp_phi = 0),
-    so dE, dL are 0; H and Q test the metric derivatives. Budget: rtol 1e-11 per step over
-    ~1e2-1e3 steps, i.e. <~1e-9; bound 1e-8.
+    so dE, dL are 0; H and Q test the metric derivatives. Budget: truncation, rtol 1e-11 per
+    step over ~1e2-1e3 steps, <~1e-10; plus, for rays ending at the horizon, round-off growing
+    like eps_mach/Delta at the stop radius (BL is singular at r_+), ~1e-9 for a = 0.999
+    (see horizon_stop_radius). Bound 1e-8.
     """
     rng = np.random.default_rng(2024)
     fates = []
@@ -287,6 +289,12 @@ def test_trace_equatorial_schwarzschild_sweep(b_abs):
     dphi = (res["phi_inf"] - expected + math.pi) % (2 * math.pi) - math.pi
     assert abs(dphi) < 1e-8
     assert res["theta_inf"] == pytest.approx(math.pi / 2, abs=1e-8)
+    # At the default r_escape = 2e4 the bending still to come is b/r_escape^2 (1.4e-8 ...
+    # 7.5e-8 here; next order is O(1/r_escape) smaller). Integration error ~1e-10 is <1% of it.
+    r_e = 20 * r_o
+    short = ref.trace(0.0, (r_o, math.pi / 2, 0.0), (-math.cos(psi), 0.0, math.sin(psi)))
+    missing = (short["phi_inf"] - expected + math.pi) % (2 * math.pi) - math.pi
+    assert missing == pytest.approx(res["b"] / r_e ** 2, rel=0.05)
 
 
 @pytest.mark.parametrize("camera, look", [
