@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 PYTHON313 ?= $(shell command -v python3.13 >/dev/null 2>&1 && python3.13 -c 'import sys; assert sys.version_info[:2]==(3,13)' 2>/dev/null && command -v python3.13 || \
 	ls -d "$$(pyenv root 2>/dev/null || echo $$HOME/.pyenv)"/versions/3.13*/bin/python3.13 2>/dev/null | sort -V | tail -n 1)
 
-.PHONY: venv demo test bench extension clean
+.PHONY: venv demo render test bench extension clean
 
 $(VENV)/.ready: requirements-dev.txt
 	@test -n "$(PYTHON313)" || { echo "error: Python 3.13 not found (install it, or set PYTHON313=/path/to/python3.13)"; exit 2; }
@@ -18,14 +18,24 @@ $(VENV)/.ready: requirements-dev.txt
 
 venv: $(VENV)/.ready
 
+# The main job: headless Blender scene with a black hole, baked sky, one Cycles frame
+# -> out/demo.blend, out/demo.png (bake in out/kerr_bake/).
 demo: venv
-	$(PY) -m kernels render --preset thesis --width 2048 --height 1024 --aov all --preview --out out/demo.exr
+	$(PY) -m kerr_addon.demo --out out --bake-width 2048 --width 960 --samples 16
+
+# The engine alone: thesis scene as EXR (beauty + AOVs) and PNG preview.
+render: venv
+	$(PY) -m kernels render --preset thesis --width 2048 --height 1024 --aov all --preview --out out/thesis.exr
 
 test: venv
 	$(PY) -m pytest -q
 
 bench: venv
 	$(PY) -m kernels bench --out out/bench.json
+
+# Installable zips per platform (warp-lang wheels fetched at build time) in dist/.
+extension: venv
+	$(PY) tools/build_extension.py
 
 clean:
 	rm -rf out dist

@@ -6,6 +6,7 @@ scene-referred RGB float32 arrays of shape (H, W, 3).
 
 from __future__ import annotations
 
+import functools
 import os
 
 import numpy as np
@@ -95,6 +96,22 @@ def _black(height: int) -> np.ndarray:
     return np.zeros((height, 2 * height, 3), np.float32)
 
 
+def _cached(fn):
+    """Memoise a built-in sky generator (deterministic, ~1 s of numpy at 2048×1024); callers get a
+    read-only view, so a cached image cannot be changed by accident."""
+    cached = functools.lru_cache(maxsize=4)(fn)
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        img = cached(*args, **kwargs)
+        view = img.view()
+        view.flags.writeable = False
+        return view
+
+    return wrapper
+
+
+@_cached
 def coordinate_grid(height: int = 1024, spacing_deg: float = 10.0) -> np.ndarray:
     """Lines of constant θ∞ and φ∞ every ``spacing_deg`` on quadrant-coloured backgrounds.
 
@@ -114,6 +131,7 @@ def coordinate_grid(height: int = 1024, spacing_deg: float = 10.0) -> np.ndarray
     return img.astype(np.float32)
 
 
+@_cached
 def star_field(height: int = 1024, n_stars: int = 9000, seed: int = 7) -> np.ndarray:
     """Deterministic star field with a faint galactic band, uniform over the sphere.
 

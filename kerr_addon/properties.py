@@ -45,7 +45,11 @@ SKY_SOURCES = (
     ("IMAGE", "Image", "An equirectangular image (u = φ/2π, v = θ/π in the black hole's frame)"),
 )
 
-METHODS = (("PIXEL", "Per Pixel", "One geodesic per pixel (reference quality)"),)  # "GRID" to come
+METHODS = (
+    ("GRID", "Adaptive Grid", "Trace rays only where the sky is distorted and interpolate (10-20x fewer rays, "
+     "within 1/255 of per-pixel)"),
+    ("PIXEL", "Per Pixel", "One geodesic per pixel (reference quality)"),
+)  # fmt: skip
 
 PRECISIONS = (
     ("FLOAT64", "Double", "64-bit floating point: accurate near the photon sphere"),
@@ -186,7 +190,7 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         options=STATIC,
     )
     method: EnumProperty(
-        name="Method", description="How rays are distributed over the image", items=METHODS, default="PIXEL", options=STATIC
+        name="Method", description="How rays are distributed over the image", items=METHODS, default="GRID", options=STATIC
     )
     precision: EnumProperty(
         name="Precision", description="Floating-point precision of the geodesic integration", items=PRECISIONS,

@@ -117,7 +117,7 @@ def metric(a, r, theta):
 
 
 def inverse_metric(a, r, theta):
-    """Contravariant g^{mu nu} (4x4) from :func:`_inverse_components`; index order (t,r,theta,phi)."""
+    """Contravariant g^{mu nu} (4x4) from :func:`_inverse_components`; order (t, r, theta, phi)."""
     gtt, gtph, gphph, grr, gthth = _inverse_components(
         a, r, math.sin(theta) ** 2, math.cos(theta) ** 2)
     gi = np.zeros((4, 4))
@@ -148,7 +148,7 @@ def _inverse_and_gradient(a, r, theta):
 # --------------------------------------------------------------------------------------------
 
 def _hamiltonian_terms(a, y):
-    """The five terms of 2H = g^{mu nu} p_mu p_nu at state y = (t, r, th, ph, p_t, p_r, p_th, p_ph)."""
+    """The five terms of 2H = g^{mu nu} p_mu p_nu at y = (t, r, th, ph, p_t, p_r, p_th, p_ph)."""
     _, r, th, _, pt, pr, pth, pph = y
     gtt, gtph, gphph, grr, gthth = _inverse_components(a, r, math.sin(th) ** 2, math.cos(th) ** 2)
     return (gtt * pt * pt, 2.0 * gtph * pt * pph, gphph * pph * pph, grr * pr * pr,
@@ -507,7 +507,8 @@ def _schwarzschild_roots(b):
 
 def _sweep_to_turning_point(b, u):
     """int_u^{u_t} du'/sqrt(f(u')) for 0 <= u <= u_t, with u' = u_t - s^2 to remove the endpoint
-    singularity: the integrand becomes 2/sqrt(2 (u' - u1)(u3 - u')), smooth on [0, sqrt(u_t - u)]."""
+    singularity: the integrand becomes 2/sqrt(2 (u' - u1)(u3 - u')), smooth on
+    [0, sqrt(u_t - u)]."""
     u1, ut, u3 = _schwarzschild_roots(b)
     if u > ut:
         raise ValueError("u beyond the turning point")
@@ -525,7 +526,8 @@ def schwarzschild_sweep(b, r_o):
     """Azimuth swept (a = 0, orbital plane) by a photon of impact parameter b > sqrt(27) that
     starts at r_o moving inward, passes its turning point u_t and escapes:
     Delta phi = int_{u_o}^{u_t} du/sqrt(f) + int_0^{u_t} du/sqrt(f), f = 1/b^2 - u^2 + 2u^3,
-    u = 1/r (C. G. Darwin, Proc. R. Soc. A 249, 180 (1959)). Requires r_o beyond the turning point."""
+    u = 1/r (C. G. Darwin, Proc. R. Soc. A 249, 180 (1959)). Requires r_o beyond the turning
+    point."""
     return _sweep_to_turning_point(b, 1.0 / r_o) + _sweep_to_turning_point(b, 0.0)
 
 
