@@ -115,15 +115,24 @@ def default_deform_bound(settings: RenderSettings) -> float:
     return DEFAULT_BOUND_PIXELS * 2.0 * math.tan(math.radians(settings.fov_deg) / 2.0) / settings.width
 
 
-MIN_LEVEL_DEPTH = 6  # default coarsest blocks: 2^6 = 64 pixels
+MIN_LEVEL_DEPTH = 6  # default coarsest blocks: at most 2^6 = 64 pixels...
+MAX_BLOCK_ANGLE = math.pi / 32  # ...and at most 5.6° across, so that small features (a distant
+# hole's shadow spans ~10/r rad) are sampled by some corner of the coarsest level.
 
 
 def default_levels(settings: RenderSettings) -> tuple[int, int]:
-    """(min_level, max_level): one-pixel finest blocks, coarsest up to ``MIN_LEVEL_DEPTH`` levels
-    above, shallower where a 360° image's width is not a multiple of the block."""
+    """(min_level, max_level): one-pixel finest blocks; coarsest blocks of at most
+    ``MIN_LEVEL_DEPTH`` levels above and ``MAX_BLOCK_ANGLE`` across, shallower where a 360° image's
+    width is not a multiple of the block."""
     top = pixel_level(settings.height)
+    if settings.projection == "equirect":
+        pixel_angle = math.pi / settings.height
+    else:
+        pixel_angle = 2.0 * math.tan(math.radians(settings.fov_deg) / 2.0) / settings.width
     depth = MIN_LEVEL_DEPTH
-    while depth > 0 and settings.projection == "equirect" and settings.width % (1 << depth):
+    while depth > 0 and ((1 << depth) * pixel_angle > MAX_BLOCK_ANGLE or (
+        settings.projection == "equirect" and settings.width % (1 << depth)
+    )):
         depth -= 1
     return max(0, top - depth), top
 
