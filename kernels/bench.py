@@ -74,8 +74,18 @@ def accuracy(d: dict, ref: dict, shape: tuple[int, int]) -> dict:
     return out
 
 
-def bench_pixel(device: str | None, width: int, height: int, repeat: int) -> list[dict]:
-    scene = preset("thesis")
+def bench_scene(name: str):
+    """``thesis``, or ``thesis-nodisk`` (the same view without the disk: the whole shadow edge is
+    open to the sky, so the edge-shift figure measures the shadow itself)."""
+    if name == "thesis-nodisk":
+        scene = preset("thesis")
+        scene.disk = None
+        return scene
+    return preset(name)
+
+
+def bench_pixel(device: str | None, width: int, height: int, repeat: int, scene_name: str = "thesis") -> list[dict]:
+    scene = bench_scene(scene_name)
     results = []
     ref_variant = resolve_variant(device, REFERENCE[0])
     settings = RenderSettings(width=width, height=height, precision=REFERENCE[0], device=ref_variant.device)
@@ -99,7 +109,7 @@ def bench_pixel(device: str | None, width: int, height: int, repeat: int) -> lis
         results.append(
             {
                 "bench": "pixel",
-                "scene": "thesis",
+                "scene": scene_name,
                 "device": variant.device,
                 "card": device_name(variant),
                 "precision": precision,
@@ -117,7 +127,7 @@ def bench_pixel(device: str | None, width: int, height: int, repeat: int) -> lis
             }
         )
         print(
-            f"{variant.device} {precision} tol={tol:g}: {1e3 * seconds:8.1f} ms  {n / seconds:10.3e} rays/s  "
+            f"{scene_name} {variant.device} {precision} tol={tol:g}: {1e3 * seconds:8.1f} ms  {n / seconds:10.3e} rays/s  "
             f"steps {results[-1]['mean_steps']:.1f}  shadow edge shift {results[-1]['accuracy']['shadow_edge_shift_px']:.3f} px",
             flush=True,
         )
@@ -135,7 +145,10 @@ def run_bench(args) -> dict:
         "device": variant.device,
         "card": device_name(variant),
         "warp": wp.config.version,
-        "results": bench_pixel(variant.device, width, height, args.repeat),
+        "results": [
+            *bench_pixel(variant.device, width, height, args.repeat, "thesis"),
+            *bench_pixel(variant.device, width, height, args.repeat, "thesis-nodisk"),
+        ],
     }
     if not getattr(args, "pixel_only", False):
         from .bench_grid import bench_grid
