@@ -37,8 +37,11 @@ def _time_trace(tracer: Tracer, looks, repeat: int) -> tuple[float, object]:
 
 
 def _angle_between(t1, p1, t2, p2) -> np.ndarray:
-    c = np.sin(t1) * np.sin(t2) * np.cos(p1 - p2) + np.cos(t1) * np.cos(t2)
-    return np.arccos(np.clip(c, -1.0, 1.0))
+    """Great-circle angle in float64 by the haversine form (arccos of a dot product loses half the
+    digits for small angles: in float32 it reported 2.6e-4 rad for directions equal to 3e-7)."""
+    t1, p1, t2, p2 = (np.asarray(x, np.float64) for x in (t1, p1, t2, p2))
+    h = np.sin(0.5 * (t1 - t2)) ** 2 + np.sin(t1) * np.sin(t2) * np.sin(0.5 * (p1 - p2)) ** 2
+    return 2.0 * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))
 
 
 def _edge_pixels(mask: np.ndarray) -> int:
