@@ -11,7 +11,23 @@ import os
 import sys
 import time
 
-from .scene import PRESET_NAMES, Camera, Disk, RenderSettings, Scene, ValidationError, preset
+from dataclasses import replace
+
+from .scene import (
+    DISK_MODES,
+    INTENSITY_MODELS,
+    LENSING_MODELS,
+    PRESET_NAMES,
+    REDSHIFT_MODELS,
+    TEMPERATURE_MODELS,
+    TEXTURE_FILTERS,
+    Camera,
+    Disk,
+    RenderSettings,
+    Scene,
+    ValidationError,
+    preset,
+)
 
 EXIT_USAGE = 2
 
@@ -59,8 +75,21 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera", type=str, help="camera R,THETA,PHI in M and radians ('pi' suffix: ×π)")
     p.add_argument("--disk", type=str, help="disk RIN,ROUT in M (RIN 'isco' for the ISCO)")
     p.add_argument("--no-disk", action="store_true", help="render without a disk")
-    p.add_argument("--disk-mode", choices=("flat", "grid", "texture"), help="disk colouring")
-    p.add_argument("--disk-texture", type=str, help="image mapped with u = phi/2pi, v = (r - r_in)/(r_out - r_in)")
+    p.add_argument("--disk-mode", choices=DISK_MODES, help="disk colouring (default blackbody: observed g*T, docs/DISK.md)")
+    p.add_argument("--disk-texture", type=str,
+                   help="image mapped with u = phi/2pi, v = (r - r_in)/(r_out - r_in); multiplies a blackbody disk")
+    p.add_argument("--temperature-model", choices=TEMPERATURE_MODELS, help="page-thorne (spin, M, Mdot) or thesis Eq. 4.4")
+    p.add_argument("--redshift", choices=REDSHIFT_MODELS, help="exact g for the camera, thesis Eq. 4.5-4.8, or none")
+    p.add_argument("--intensity", choices=INTENSITY_MODELS, help="physical radiance or the thesis' log attenuation Eq. 4.10")
+    p.add_argument("--disk-exposure", type=str, help="disk exposure in stops (relative to the automatic exposure)")
+    p.add_argument("--no-auto-exposure", action="store_true", help="disk exposure relative to 1 cd/m^2 instead of the disk's peak")
+    p.add_argument("--lensing", choices=LENSING_MODELS, help="coverage (radiance conserved) or the thesis' area factor")
+    p.add_argument("--texture-filter", choices=TEXTURE_FILTERS, help="disk texture: footprint summed-area table or point")
+    p.add_argument("--disk-opacity", type=str, help="0..1; below 1 the disk is alpha-blended over what lies behind")
+    p.add_argument("--plunging", action="store_true", help="gas inside the ISCO emits (plunging flow; needs r_in < r_isco)")
+    p.add_argument("--plunging-temperature", type=str, help="proper temperature of the plunging gas in K (default: disk peak)")
+    p.add_argument("--mass", type=str, help="black-hole mass in solar masses (disk temperature)")
+    p.add_argument("--mdot", type=str, help="accretion rate in solar masses per year (disk temperature)")
     p.add_argument("--sky", type=str, help="equirectangular sky image, or builtin:stars|grid|black")
 
 
@@ -104,15 +133,32 @@ def build_scene(args) -> Scene:
         scene.disk = None
     elif args.disk is not None:
         r_in, r_out = parse_disk(args.disk)
-        scene.disk = Disk(r_in=r_in, r_out=r_out) if scene.disk is None else Disk(
-            r_in=r_in, r_out=r_out, mode=scene.disk.mode, color=scene.disk.color
-        )
+        scene.disk = Disk(r_in=r_in, r_out=r_out) if scene.disk is None else replace(scene.disk, r_in=r_in, r_out=r_out)
+    if args.mass is not None:
+        scene.mass_msun = _float("mass", args.mass)
+    if args.mdot is not None:
+        scene.mdot_msun_per_yr = _float("mdot", args.mdot)
     if scene.disk is not None:
+        d = scene.disk
         if args.disk_texture is not None:
-            scene.disk.texture = args.disk_texture
-            scene.disk.mode = "texture"
+            d.texture = args.disk_texture
+            if args.disk_mode is None and d.mode != "blackbody":
+                d.mode = "texture"
         if args.disk_mode is not None:
-            scene.disk.mode = args.disk_mode
+            d.mode = args.disk_mode
+        for name in ("temperature_model", "redshift", "intensity", "lensing", "texture_filter"):
+            if getattr(args, name) is not None:
+                setattr(d, name, getattr(args, name))
+        if args.disk_exposure is not None:
+            d.exposure = _float("disk-exposure", args.disk_exposure)
+        if args.no_auto_exposure:
+            d.auto_exposure = False
+        if args.disk_opacity is not None:
+            d.opacity = _float("disk-opacity", args.disk_opacity)
+        if args.plunging:
+            d.plunging = True
+        if args.plunging_temperature is not None:
+            d.plunging_temperature = _float("plunging-temperature", args.plunging_temperature)
     if args.sky is not None:
         scene.sky = args.sky
     return scene

@@ -25,6 +25,8 @@ __all__ = [
     "srgb_encode",
     "thesis_rgb_lut",
     "thesis_log_attenuation",
+    "blackbody_log10_luminance",
+    "blackbody_lut",
 ]
 
 # --- physical constants (SI, CODATA 2018; h, c, k are exact) ------------------------------
@@ -197,3 +199,32 @@ def thesis_log_attenuation(Y, Y_Tmax):
     ok = (Y > 1.0) & (Y_Tmax > 1.0)
     ratio = np.log(np.where(ok, Y, np.e)) / np.log(np.where(ok, Y_Tmax, np.e))
     return np.where(ok, ratio, 0.0)
+
+
+def blackbody_log10_luminance(T):
+    """log10 of the black body's luminance Y (cd/m², as :func:`blackbody_xyz`), any T ≥ 0.
+
+    [CIE31] Y = K_m Σ_λ B_λ(T) ȳ(λ) Δλ evaluated in logarithms (peak-normalised spectrum plus
+    its log peak), so finite where Y itself underflows (T ≲ 10 K); −inf at T ≤ 0.
+    """
+    lam_nm, cmf = load_cmf()
+    T = np.asarray(T, dtype=np.float64)
+    log_b = _log_planck(lam_nm * CMF_STEP_M, T[..., None])
+    peak = np.max(log_b, axis=-1, keepdims=True)
+    safe = np.where(np.isfinite(peak), peak, 0.0)
+    y = np.exp(log_b - safe) @ cmf[:, 1] * CMF_STEP_M
+    with np.errstate(divide="ignore"):
+        out = (np.log(K_M * y) + safe[..., 0]) / np.log(10.0)
+    return np.where(T > 0.0, out, -np.inf)
+
+
+def blackbody_lut(T_min=100.0, T_max=1.0e7, n=2048):
+    """Float32-safe black-body LUT on a uniform log10 T grid: (log10T (n,), rgb_per_Y (n, 3), log10Y (n,)).
+
+    The absolute linear sRGB radiance of :func:`blackbody_linear_srgb` factored as colour of
+    luminance 1 (rgb/Y, from the peak-normalised spectrum) times 10^log10Y with Y in cd/m²
+    (:func:`blackbody_log10_luminance`): the product spans ~1e−60..1e20 and does not fit
+    float32, the factors do. T_min, T_max in K (> 0); n ≥ 2.
+    """
+    log10T, rgb = blackbody_rgb_lut(T_min, T_max, n, normalised=True)
+    return log10T, rgb, blackbody_log10_luminance(10.0**log10T)

@@ -9,7 +9,7 @@ Where each formula lives (one implementation per formula):
 
 * Per-hit quantities that render kernels evaluate for every disk hit -- the Keplerian Ω,
   the emitter's u^t, the redshift g for a Keplerian emitter, and the plunging-flow
-  four-velocity and redshift -- are implemented once, as generic Warp ``@wp.func`` device
+  four-velocity and redshift, and the thesis' approximate redshift -- are implemented once, as generic Warp ``@wp.func`` device
   functions (``wp_*``; float32 or float64 follows the argument type). The host functions
   with the same physics (:func:`kepler_omega`, :func:`emitter_ut`, :func:`redshift_g`,
   :func:`plunging_emitter_u`, :func:`plunging_redshift_g`) are thin wrappers that launch the
@@ -51,6 +51,11 @@ __all__ = [
     "wp_redshift_g",
     "wp_plunging_u",
     "wp_plunging_redshift_g",
+    "wp_zamo_speed",
+    "wp_zamo_n_phi",
+    "wp_thesis_redshift_g",
+    "lut_inner_radius",
+    "disk_peak_temperature",
 ]
 
 # --- physical constants (SI) -------------------------------------------------------------
@@ -199,7 +204,7 @@ def thesis_temperature(r, mass_msun, mdot_msun_per_yr):
     return T
 
 
-def temperature_lut(a, mass_msun, mdot, r_min, r_max, n=4096):
+def temperature_lut(a, mass_msun, mdot, r_min, r_max, n=4096, model="page-thorne"):
     """Tabulate the disk temperature for linear interpolation: returns (r_grid, T), float64.
 
     T = :func:`disk_temperature` (K) at radii (units GM/c²) r_grid[0] = r_isco (T = 0) and
@@ -213,16 +218,30 @@ def temperature_lut(a, mass_msun, mdot, r_min, r_max, n=4096):
     For O(1) lookups on the device: k = 1 + (ln(r − r_isco) − ln s_lo)/Δ with
     Δ = ln(s_hi/s_lo)/(n − 2); r < r_isco → T = 0.
     a: spin (|a| < 1); mass_msun: M in solar masses; mdot: Ṁ in solar masses per year.
-    Requires r_max > max(r_min, r_isco) and n ≥ 3.
+    model "page-thorne" (:func:`disk_temperature`) or "thesis" (:func:`thesis_temperature`,
+    spin ignored, its inner edge r = 6 takes the place of r_isco: same (r − r0)^{1/2} onset).
+    Requires r_max > max(r_min, r0) and n ≥ 3.
     """
     a = float(a)
-    r_isco = float(isco_radius(a))
-    s_lo = max(float(r_min) - r_isco, LUT_S_FLOOR * r_isco)
-    s_hi = float(r_max) - r_isco
+    r0 = lut_inner_radius(a, model)
+    s_lo = max(float(r_min) - r0, LUT_S_FLOOR * r0)
+    s_hi = float(r_max) - r0
     if not s_hi > s_lo or n < 3:
         raise ValueError("temperature_lut needs r_max > max(r_min, r_isco) and n >= 3")
-    r_grid = np.concatenate(([r_isco], r_isco + np.geomspace(s_lo, s_hi, n - 1)))
+    r_grid = np.concatenate(([r0], r0 + np.geomspace(s_lo, s_hi, n - 1)))
+    if model == "thesis":
+        return r_grid, thesis_temperature(r_grid, mass_msun, mdot)
     return r_grid, disk_temperature(r_grid, a, mass_msun, mdot)
+
+
+def lut_inner_radius(a, model="page-thorne"):
+    """Radius where the model's temperature starts (units GM/c²): r_isco(a) for "page-thorne",
+    6 (R = 3 Schwarzschild radii, [Z23] Eq. 4.4's domain) for "thesis"."""
+    if model == "thesis":
+        return 6.0
+    if model != "page-thorne":
+        raise ValueError(f"unknown temperature model {model!r}")
+    return float(isco_radius(float(a)))
 
 
 def thesis_redshift_g(r, a, n_phi, beta=None):
@@ -241,24 +260,13 @@ def thesis_redshift_g(r, a, n_phi, beta=None):
     Note: Eq. 4.7 is exactly 1/u^t, which already contains the orbital time dilation 1/γ, and
     Eq. 4.8 multiplies by γ again; the frame-dragging factor (1 − ω b) of the exact
     :func:`redshift_g` is absent (e.g. a = 0, b = 0: this gives √(1 − 2/r), exact √(1 − 3/r)).
+    Host wrapper of :func:`wp_thesis_redshift_g` (β default: :func:`wp_zamo_speed`).
     """
     r, a, n_phi = _f64(r, a, n_phi)
-    omega_k = kepler_omega(r, a)
-    # equatorial (θ = π/2) Boyer–Lindquist metric [BL]
-    g_tt = -(1.0 - 2.0 / r)
-    g_tphi = -2.0 * a / r
-    g_phiphi = r * r + a * a + 2.0 * a * a / r
-    g_grav = np.sqrt(-g_tt - 2.0 * g_tphi * omega_k - g_phiphi * omega_k**2)
     if beta is None:
-        delta = r * r - 2.0 * r + a * a
-        sigma2 = (r * r + a * a) ** 2 - a * a * delta  # Σ² at θ = π/2
-        alpha = r * np.sqrt(delta / sigma2)  # ρ√Δ/Σ, ρ = r
-        omega = 2.0 * a * r / sigma2
-        varpi = np.sqrt(sigma2) / r  # Σ sinθ/ρ
-        beta = varpi * (omega_k - omega) / alpha
-    (beta,) = _f64(beta)
-    g_doppler = (1.0 + n_phi * beta) / np.sqrt(1.0 - beta * beta)
-    return g_grav * g_doppler
+        beta = evaluate_emitters(r, a)["zamo_beta"]
+    r, a, n_phi, beta = _f64(r, a, n_phi, beta)
+    return evaluate_emitters(r, a, n_phi=n_phi, beta=beta)["thesis_g"]
 
 
 # ==========================================================================================
@@ -332,9 +340,49 @@ def wp_plunging_redshift_g(
     return (type(r)(1.0) - cam_omega * b) / (cam_alpha * (ut - b * uphi - p_r * ur))
 
 
-# Input columns of _emitter_kernel: r, a, b, p_r, cam_alpha, cam_omega, r_isco, E_isco, L_isco.
-# Output columns: Ω, u^t, g (Keplerian), plunging u^t, u^r, u^φ, g (plunging).
-_OUT_KEYS = ("omega", "ut", "g", "plunge_ut", "plunge_ur", "plunge_uphi", "plunge_g")
+@wp.func
+def wp_zamo_speed(r: Any, a: Any):
+    """Speed β = ϖ(Ω − ω)/α of the Keplerian +φ emitter measured by the local ZAMO in the
+    equatorial plane. [BPT72] Eq. 3.9 (ρ = r, Σ² = (r² + a²)² − a²Δ). Valid for r > r_photon-orbit."""
+    delta = r * r - type(r)(2.0) * r + a * a
+    sigma2 = (r * r + a * a) * (r * r + a * a) - a * a * delta
+    alpha = r * wp.sqrt(delta / sigma2)
+    omega = type(r)(2.0) * a * r / sigma2
+    varpi = wp.sqrt(sigma2) / r
+    return varpi * (wp_kepler_omega(r, a) - omega) / alpha
+
+
+@wp.func
+def wp_zamo_n_phi(r: Any, a: Any, b: Any):
+    """Cosine between e_φ and the photon's direction of propagation measured by the equatorial
+    ZAMO at r: n_φ = α b/(ϖ(1 − ω b)) for p_t = −1, p_φ = b ([JvTFT15] Eq. A.9 inverted)."""
+    delta = r * r - type(r)(2.0) * r + a * a
+    sigma2 = (r * r + a * a) * (r * r + a * a) - a * a * delta
+    alpha = r * wp.sqrt(delta / sigma2)
+    omega = type(r)(2.0) * a * r / sigma2
+    varpi = wp.sqrt(sigma2) / r
+    return alpha * b / (varpi * (type(r)(1.0) - omega * b))
+
+
+@wp.func
+def wp_thesis_redshift_g(r: Any, a: Any, n_phi: Any, beta: Any):
+    """The thesis' approximate g = g_grav · g_D (comparison only). [Z23] Eq. 4.5–4.8:
+    g_grav = √(−g_tt − 2 g_tφ Ω − g_φφ Ω²) (Eq. 4.7, equatorial BL metric, Keplerian Ω) and
+    g_D = (1 + n_φ β)/√(1 − β²) (Eq. 4.8). See :func:`thesis_redshift_g`."""
+    one = type(r)(1.0)
+    two = type(r)(2.0)
+    omega_k = wp_kepler_omega(r, a)
+    g_tt = -(one - two / r)
+    g_tphi = -two * a / r
+    g_phiphi = r * r + a * a + two * a * a / r
+    g_grav = wp.sqrt(-g_tt - two * g_tphi * omega_k - g_phiphi * omega_k * omega_k)
+    return g_grav * (one + n_phi * beta) / wp.sqrt(one - beta * beta)
+
+
+# Input columns of _emitter_kernel: r, a, b, p_r, cam_alpha, cam_omega, r_isco, E_isco, L_isco,
+# n_φ, β (thesis redshift). Output columns: Ω, u^t, g (Keplerian), plunging u^t, u^r, u^φ,
+# g (plunging), ZAMO-measured β, thesis g.
+_OUT_KEYS = ("omega", "ut", "g", "plunge_ut", "plunge_ur", "plunge_uphi", "plunge_g", "zamo_beta", "thesis_g")
 
 
 @wp.kernel
@@ -357,6 +405,8 @@ def _emitter_kernel(inp: wp.array2d(dtype=Any), out: wp.array2d(dtype=Any)):
     out[i, 4] = ur
     out[i, 5] = uphi
     out[i, 6] = wp_plunging_redshift_g(r, a, b, p_r, r_isco, e_isco, l_isco, cam_alpha, cam_omega)
+    out[i, 7] = wp_zamo_speed(r, a)
+    out[i, 8] = wp_thesis_redshift_g(r, a, inp[i, 9], inp[i, 10])
 
 
 _WP_DTYPES = {np.dtype(np.float32): wp.float32, np.dtype(np.float64): wp.float64}
@@ -364,19 +414,25 @@ for _T in _WP_DTYPES.values():
     wp.overload(_emitter_kernel, {"inp": wp.array2d(dtype=_T), "out": wp.array2d(dtype=_T)})
 
 
-def evaluate_emitters(r, a, b=0.0, p_r=0.0, cam_alpha=1.0, cam_omega=0.0, dtype=np.float64, device="cpu"):
+def evaluate_emitters(
+    r, a, b=0.0, p_r=0.0, cam_alpha=1.0, cam_omega=0.0, dtype=np.float64, device="cpu", n_phi=0.0, beta=0.0
+):
     """Evaluate all device functions of this module on arrays (broadcast together).
 
     Launches ``_emitter_kernel`` (the ``wp_*`` functions) on ``device`` in ``dtype``
     (float32 or float64) and returns a dict of numpy arrays of the broadcast shape:
     ``omega`` (Ω), ``ut`` (u^t), ``g`` (Keplerian redshift) and ``plunge_ut``, ``plunge_ur``,
-    ``plunge_uphi``, ``plunge_g`` (plunging flow with r_isco, E_isco, L_isco of spin a). Keplerian
+    ``plunge_uphi``, ``plunge_g`` (plunging flow with r_isco, E_isco, L_isco of spin a),
+    ``zamo_beta`` (emitter speed seen by the ZAMO) and ``thesis_g`` ([Z23] Eq. 4.7–4.8 with the
+    given n_phi, beta). Keplerian
     entries are NaN inside the photon orbit, plunging entries meaningless outside the ISCO.
     Arguments as in :func:`redshift_g` and :func:`plunging_redshift_g`.
     """
-    r, a, b, p_r, cam_alpha, cam_omega = _f64(r, a, b, p_r, cam_alpha, cam_omega)
+    r, a, b, p_r, cam_alpha, cam_omega, n_phi, beta = _f64(r, a, b, p_r, cam_alpha, cam_omega, n_phi, beta)
     r_isco = np.asarray(isco_radius(a))
-    cols = (r, a, b, p_r, cam_alpha, cam_omega, r_isco, emitter_energy(r_isco, a), emitter_angmom(r_isco, a))
+    cols = (
+        r, a, b, p_r, cam_alpha, cam_omega, r_isco, emitter_energy(r_isco, a), emitter_angmom(r_isco, a), n_phi, beta
+    )  # fmt: skip
     dt = np.dtype(dtype)
     inp = np.stack([c.ravel() for c in cols], axis=1).astype(dt)
     n = inp.shape[0]
@@ -417,3 +473,20 @@ def plunging_redshift_g(r, a, b, p_r, cam_alpha=1.0, cam_omega=0.0):
     :func:`wp_plunging_redshift_g`, [Cun75]). p_r: covariant radial photon momentum at the hit
     (E = 1, future-directed; p_r = ±√R(r)/Δ with the sign of dr/dt of the photon)."""
     return evaluate_emitters(r, a, b, p_r, cam_alpha, cam_omega)["plunge_g"]
+
+
+def disk_peak_temperature(a, mass_msun, mdot, r_in, r_out, model="page-thorne"):
+    """Largest proper temperature (K) of the model over [r_in, r_out] and its radius (units GM/c²).
+
+    The LUT maximum of :func:`temperature_lut`, refined on a fine grid between its neighbouring
+    nodes (relative accuracy ~1e-6). Returns (T_peak, r_peak)."""
+    r_grid, T = temperature_lut(a, mass_msun, mdot, r_in, r_out, n=4096, model=model)
+    k = int(np.argmax(T))
+    lo = max(r_grid[max(k - 1, 0)], float(r_in))
+    hi = min(r_grid[min(k + 1, r_grid.size - 1)], float(r_out))
+    r = np.linspace(lo, hi, 2001)
+    T_fine = (
+        thesis_temperature(r, mass_msun, mdot) if model == "thesis" else disk_temperature(r, a, mass_msun, mdot)
+    )
+    j = int(np.argmax(T_fine))
+    return float(T_fine[j]), float(r[j])

@@ -18,7 +18,8 @@ Coordinate singularities
   ``HORIZON`` at r < r_stop (between r₊ and the prograde photon orbit, where no ray turns back).
   Non-finite trial steps are rejected and retried with a smaller step.
 
-Disk: opaque, infinitesimally thin, in θ = π/2 between r_in and r_out. A step that changes the
+Disk: infinitesimally thin, in θ = π/2 between r_in and r_out; opaque by default (the ray ends at
+the first hit), optionally see-through (``through``: the first hit is recorded, the ray goes on). A step that changes the
 side of the equator is followed by Newton iterations on the length of a Cash–Karp step from its
 start so that the step lands on θ = π/2 (the principled form of the thesis' step heuristic,
 [Z23] Eq. 4.11): the hit point is the integrator's own solution, accurate to the tolerance.
@@ -285,13 +286,23 @@ def trace_ray(
     h_min: Any,
     sin2_floor: Any,
     max_steps: int,
+    through: int,
 ):
-    """Trace one ray; returns (fate, steps, y_end, b, q, σ at end, hit y) — see module docstring."""
+    """Trace one ray; returns (fate, steps, y_end, b, q, σ at end, hit y, behind fate, behind y).
+
+    Opaque (``through`` = 0): the ray stops at the first disk hit; the behind values repeat
+    (fate, y_end). Through (``through`` ≠ 0): fate, y_end, σ and hit y are those of the first
+    disk hit exactly as in the opaque mode, and the ray continues through the disk to its final
+    fate behind it (escaped, horizon, a second disk hit, or unresolved) with its end state.
+    """
     zero = type(a)(0.0)
     half_pi = type(a)(0.5) * type(a)(wp.pi)
     pr, pth, b, q = camera_ray(look, r_cam, th_cam, a)
     y = wp.vector(r_cam, th_cam, ph_cam, pr, pth)
     y_hit = y
+    y_first = y
+    sigma_first = zero
+    first = int(0)
     fate = UNRESOLVED
     sigma = zero
     h = type(a)(0.05) * r_cam
@@ -313,14 +324,24 @@ def trace_ray(
         if has_disk:
             d0 = y[1] - half_pi
             d1 = y_new[1] - half_pi
-            if (d0 * d1 < zero) or (d1 == zero and d0 != zero):
+            crossed = (d0 * d1 < zero) or (d1 == zero and d0 != zero)
+            if first != 0 and wp.abs(d0) <= tol:
+                crossed = False  # the step leaving the recorded hit, which sits on the equator
+            if crossed:
                 ys, hs = land_on_equator(y, h, a, b, q, sin2_floor, tol)
                 if ys[0] >= r_in and ys[0] <= r_out:
-                    y_hit = ys
                     sigma = sigma + hs
                     y = ys
                     fate = DISK
-                    break
+                    if first != 0 or through == 0:
+                        break
+                    # First hit of a see-through disk: record it, continue from the equator.
+                    first = 1
+                    y_hit = ys
+                    y_first = ys
+                    sigma_first = sigma
+                    fate = UNRESOLVED
+                    continue
         y = reflect_pole(y_new)
         sigma = sigma + h
         if y[0] < r_stop:
@@ -335,7 +356,11 @@ def trace_ray(
         if ratio > type(a)(1.0e-4):
             grow = wp.min(type(a)(SAFETY) * wp.pow(ratio, type(a)(-0.2)), grow)
         h = h * grow
-    return fate, steps, y, b, q, sigma, y_hit
+    if first == 0:
+        if fate == DISK:
+            y_hit = y
+        return fate, steps, y, b, q, sigma, y_hit, fate, y
+    return DISK, steps, y_first, b, q, sigma_first, y_hit, fate, y
 
 
 @wp.kernel
@@ -362,17 +387,25 @@ def trace_kernel(
     length_out: wp.array(dtype=Any),
     ham_out: wp.array(dtype=Any),
     final_out: wp.array(dtype=Any),
+    through: int,
+    behind_fate_out: wp.array(dtype=wp.int32),
+    behind_sky_out: wp.array(dtype=Any),
+    behind_hit_out: wp.array(dtype=Any),
 ):
     """One ray per thread. Outputs per ray i:
 
     fate; steps; sky = (θ∞, φ∞) if escaped; hit = (r, φ ∈ [0, 2π), p_r, p_θ) at the disk;
     consts = (b, q); length = affine parameter travelled; ham = relative |H| at the end;
     final = end state (r, θ, φ, p_r, p_θ).
+    With ``through`` ≠ 0 (a see-through disk, [Z23] §4.2.5) these are unchanged and the ray
+    continues past its first disk hit: behind_fate, behind_sky (θ∞, φ∞ if escaped) and
+    behind_hit (a second disk hit) describe what lies behind the disk (for rays that miss the
+    disk, the same as fate, sky, hit). The behind arrays are not written when ``through`` = 0.
     """
     i = wp.tid() + offset
     zero = type(a)(0.0)
-    fate, steps, y, b, q, sigma, y_hit = trace_ray(
-        looks[i], a, r_cam, th_cam, ph_cam, r_in, r_out, tol, r_stop, r_esc, h_min, sin2_floor, max_steps
+    fate, steps, y, b, q, sigma, y_hit, fate2, y2 = trace_ray(
+        looks[i], a, r_cam, th_cam, ph_cam, r_in, r_out, tol, r_stop, r_esc, h_min, sin2_floor, max_steps, through
     )
     sky_t = zero
     sky_p = zero
@@ -389,6 +422,17 @@ def trace_kernel(
     length_out[i] = sigma
     ham_out[i] = hamiltonian_rel(y, a, b, q, sin2_floor)
     final_out[i] = y
+    if through != 0:
+        t2 = zero
+        p2 = zero
+        if fate2 == ESCAPED:
+            t2, p2 = escape_direction(y2, a, b)
+        hit2 = wp.vector(zero, zero, zero, zero)
+        if fate2 == DISK:
+            hit2 = wp.vector(y2[0], wrap_2pi(y2[2]), y2[3], y2[4])
+        behind_fate_out[i] = fate2
+        behind_sky_out[i] = wp.vector(t2, p2)
+        behind_hit_out[i] = hit2
 
 
 for _T, _V2, _V3, _V4, _V5 in (
@@ -416,5 +460,7 @@ for _T, _V2, _V3, _V4, _V5 in (
             "length_out": wp.array(dtype=_T),
             "ham_out": wp.array(dtype=_T),
             "final_out": wp.array(dtype=_V5),
+            "behind_sky_out": wp.array(dtype=_V2),
+            "behind_hit_out": wp.array(dtype=_V4),
         },
     )

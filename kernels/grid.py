@@ -33,17 +33,25 @@ Device layout (stable API; later work interpolates two grids and summarises the 
     disk-edge rule). Block (bx, by) of level l has corners at lattice (bx·k, by·k) … ((bx+1)·k,
     (by+1)·k), k = 2^(max_level − l); its children are blocks (2bx…2bx+1, 2by…2by+1) of l + 1.
 
-Refinement ([VE21]; disk rules [Z23] §4.2.1, §4.2.3), on the four corners of a block:
-    corners of different fates → refine; all escaped → refine when the celestial-sky deformation
-    exceeds ``deform_bound`` (radians); all on the disk → refine when a corner's r lies within one
-    block (the block's own extent in r) of r_in or r_out, or when the deformation of the disk
-    coordinates exceeds ``disk_bound`` (units of M). Blocks refined by a disk-edge rule also refine
-    their eight neighbours (the disk edge can cross a block none of whose corners sees it, [Z23]
-    Fig. 4.8). The deformation is the one of [VE21], the difference of the block's diagonals, here
-    in a locally isometric chart (x along θ, y = sin θ̄ · unwrapped φ) and as two numbers: the
-    difference of the diagonals' lengths (zero for a conformal map — rotation and scale, as weak
-    lensing is; it flags shear) and twice the distance between their midpoints (zero for any
-    affine map; it flags the bilinear twist, the one curvature term four corners can see).
+Refinement ([VE21]; disk rules [Z23] §4.2.1, §4.2.3):
+    corners of different fates → refine; all escaped → refine when bilinear interpolation of the
+    block would misplace the sky by more than ``deform_bound`` (radians); all on the disk → refine
+    when a corner's r lies within one block (the block's own extent in r) of r_in or r_out, or when
+    interpolation would misplace the disk hit by more than ``disk_bound`` (units of M). Blocks
+    refined by a disk-edge rule also refine their eight neighbours (the disk edge can cross a block
+    none of whose corners sees it, [Z23] Fig. 4.8).
+    The misplacement is estimated in a locally isometric chart of the interpolated values
+    (``polar_chart``: x = θ∞, y = sin θ̄ · unwrapped φ∞; on the disk r and r̄ · φ), where bilinear
+    interpolation of a smooth map c over a block of size h errs by at most h²/8 (|c_xx| + |c_yy|).
+    Four corners cannot see c_xx, c_yy; a block's parent can: when a level is classified its
+    parents' 3×3 points (their corners and the five points traced for this level) are on the
+    lattice, and the second differences along their rows and columns are h²c_xx, h²c_yy at the
+    child's own size (``parent_curvature``; a fate change among them refines). The corners' twist
+    |c00 + c11 − c10 − c01| = h²|c_xy| (which bilinear interpolation reproduces, but which is
+    h²|c''| for a conformal map) enters as /8 too; on the coarsest level, which has no parent, the
+    twist alone stands in for the error. [VE21]'s diagonal-length difference is not used: it flags
+    shear, which is affine and reproduced exactly by bilinear interpolation (near the hole, strong
+    shear at 45° to the block axes refined large regions to the pixel level for nothing).
 
 Frame generation (one thread per pixel): find the finest block containing the pixel centre; group
 the corners by fate and interpolate each group's values bilinearly (weights renormalised within
@@ -75,13 +83,14 @@ import warp as wp
 from . import camera as cam_mod
 from .camera import look_direction
 from .geodesic import DISK, ESCAPED, HORIZON, UNRESOLVED, wrap_2pi
-from .render import (
-    RenderResult,
-    Shader,
-    Tracer,
-    disk_grid_pattern,
-    fate_stats,
+from .render import RayBatch, RenderResult, Shader, Tracer, fate_stats
+from .shading import (
+    DiskShading,
+    disk_shade,
     sample_bilinear_wrap_u,
+    sat_box_mean,
+    thesis_area_magnification,
+    weighted_summed_area_table,
 )
 from .scene import METHODS, RenderSettings, Scene, ValidationError, describe, validate
 from .variant import Variant, device_name, resolve_variant
@@ -99,7 +108,7 @@ POINT = wp.constant(1)
 
 GRID_AOV_NAMES = (
     "fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "hamiltonian",
-    "grid.level", "lensing.magnification",
+    "grid.level", "lensing.magnification", "disk.g", "disk.T",
 )  # fmt: skip
 
 DEFAULT_BOUND_PIXELS = 1.0  # default deformation bound, in pixels (see ``default_deform_bound``)
@@ -137,6 +146,20 @@ def default_levels(settings: RenderSettings) -> tuple[int, int]:
     return max(0, top - depth), top
 
 
+def nearest_disk_distance(camera, r_in: float, r_out: float) -> float:
+    """Flat-space distance (units of M) from the camera to the nearest point of the annulus
+    r_in ≤ ρ ≤ r_out, z = 0, at least 1 M (a camera on the disk would otherwise ask for bound 0).
+
+    The default disk bound is ``deform_bound`` × this: the sky bound seen from the camera as a
+    length on the disk where the disk is closest. Thesis scene (r = 50, θ = 0.45π, disk 6–40):
+    12.2 M; measured at 1024×512 with it, 29.7× fewer rays at a mean error of 0.27/255, against
+    33.0× / 0.29 and 34.0× / 0.32 with half and all of the camera's r (50 M)."""
+    rho = camera.r * math.sin(camera.theta)
+    z = camera.r * math.cos(camera.theta)
+    d_rho = max(0.0, r_in - rho, rho - r_out) if r_out > r_in else 0.0
+    return max(1.0, math.hypot(z, d_rho))
+
+
 def pixel_level(height: int) -> int:
     """The level whose blocks are single pixels: ⌈log₂ H⌉."""
     return max(0, int(math.ceil(math.log2(height)))) if height > 1 else 0
@@ -154,51 +177,104 @@ def wrap_pi(d: Any):
 
 
 @wp.func
-def diagonal_deformation(c00: Any, c10: Any, c01: Any, c11: Any):
-    """Deformation of a block from its corner values in a flat 2D chart ([VE21], see module doc).
+def polar_chart(v: Any, ref: Any, scale: Any):
+    """(u, ψ, …) → (u, scale · ψ unwrapped next to ``ref``'s ψ): a locally isometric flat chart.
 
-    max(| |d₁| − |d₂| |, |c00 + c11 − c10 − c01|), d₁ = c11 − c00, d₂ = c10 − c01.
+    Sky: (θ∞, sin θ̄ · φ∞), lengths ≈ angles (radians); disk: (r, r̄ · φ), lengths in M. It is
+    linear in the (u, ψ) that frame generation interpolates, so a bilinear error measured in it
+    is the frame's own error, as a length.
     """
-    d1 = c11 - c00
-    d2 = c10 - c01
-    return wp.max(wp.abs(wp.length(d1) - wp.length(d2)), wp.length(c00 + c11 - c10 - c01))
+    return wp.vector(v[0], scale * (ref[1] + wrap_pi(v[1] - ref[1])))
 
 
 @wp.func
-def sky_chart(s: Any, ref: Any, sin_t: Any):
-    """(θ∞, φ∞) → (θ∞, sin θ̄ · φ∞ unwrapped next to ``ref``): lengths ≈ angles on the sky."""
-    return wp.vector(s[0], sin_t * (ref[1] + wrap_pi(s[1] - ref[1])))
+def chart_twist(v00: Any, v10: Any, v01: Any, v11: Any, scale: Any):
+    """|c00 + c11 − c10 − c01| of a block's corners in ``polar_chart`` = h²·|∂²c/∂x∂y| (block
+    size h): the one second derivative four corners see. Zero for any affine block, sheared too."""
+    return wp.length(
+        polar_chart(v00, v00, scale) + polar_chart(v11, v00, scale) - polar_chart(v10, v00, scale) - polar_chart(v01, v00, scale)
+    )  # fmt: skip
 
 
 @wp.func
-def sky_deformation(s00: Any, s10: Any, s01: Any, s11: Any):
-    """Celestial-sky deformation of a block whose corners all escaped (radians)."""
-    sin_t = wp.sin((s00[0] + s10[0] + s01[0] + s11[0]) * type(s00[0])(0.25))
-    return diagonal_deformation(
-        sky_chart(s00, s00, sin_t), sky_chart(s10, s00, sin_t), sky_chart(s01, s00, sin_t), sky_chart(s11, s00, sin_t)
-    )
+def chart_second_difference(
+    fate: wp.array(dtype=wp.int32), values: wp.array(dtype=Any), g: int, p0: int, p1: int, p2: int, scale: Any,
+):  # fmt: skip
+    """|c(p0) − 2 c(p1) + c(p2)| in ``polar_chart`` for three lattice points a step h apart on a
+    line (h²·|c''| along it); −1 unless all three have fate ``g``."""
+    if fate[p0] != g or fate[p1] != g or fate[p2] != g:
+        return type(scale)(-1.0)
+    v1 = values[p1]
+    return wp.length(
+        polar_chart(values[p0], v1, scale) - type(scale)(2.0) * polar_chart(v1, v1, scale) + polar_chart(values[p2], v1, scale)
+    )  # fmt: skip
 
 
 @wp.func
-def disk_point(h: Any):
-    """Disk hit (r, φ, …) → Cartesian (x, y) in the equatorial plane (units of M)."""
-    return wp.vector(h[0] * wp.cos(h[1]), h[0] * wp.sin(h[1]))
+def parent_curvature(
+    fate: wp.array(dtype=wp.int32), values: wp.array(dtype=Any), g: int, gw: int, wrap: int,
+    x0: int, y0: int, k: int, cx: int, cy: int, scale: Any,
+):  # fmt: skip
+    """|D_x| + |D_y| for child (cx, cy) ∈ {0, 1}² of a refined block whose 3×3 lattice points
+    (corner (x0, y0), spacing k = the child's size h) are all traced: the larger second difference
+    along the parent's two rows through the child (h²|c_xx|) plus the larger along its two
+    columns (h²|c_yy|). −1 where one of those points has another fate (no estimate)."""
+    x1 = lattice_x(x0 + k, gw, wrap)
+    x2 = lattice_x(x0 + 2 * k, gw, wrap)
+    zero = type(scale)(0.0)
+    d_x = zero
+    d_y = zero
+    for j in range(cy, cy + 2):
+        row = (y0 + j * k) * gw
+        d = chart_second_difference(fate, values, g, row + x0, row + x1, row + x2, scale)
+        if d < zero:
+            return d
+        d_x = wp.max(d_x, d)
+    for i in range(cx, cx + 2):
+        x = lattice_x(x0 + i * k, gw, wrap)
+        d = chart_second_difference(fate, values, g, y0 * gw + x, (y0 + k) * gw + x, (y0 + 2 * k) * gw + x, scale)
+        if d < zero:
+            return d
+        d_y = wp.max(d_y, d)
+    return d_x + d_y
+
+
+@wp.func
+def interpolation_error(
+    fate: wp.array(dtype=wp.int32), values: wp.array(dtype=Any), g: int, has_parent: int, gw: int, wrap: int,
+    bx: int, by: int, k: int, p00: int, p10: int, p01: int, p11: int, scale: Any,
+):  # fmt: skip
+    """Bound on how far bilinear interpolation of block (bx, by) (size h = k lattice steps, all
+    corners of fate ``g``) misplaces its values, in ``polar_chart`` lengths (module docstring).
+
+    For smooth c the bilinear error is at most h²/8 (|c_xx| + |c_yy|) (at the centre), and
+    h²|c_xy| / 8 for a holomorphic map (|c_xy| = |c_xx| there): max(|twist|, |D_x| + |D_y|) / 8
+    with ``parent_curvature``. The coarsest level has no parent points; there the twist alone, not
+    divided by 8, stands in for the curvature four corners cannot see. −1: unknown (refine).
+    """
+    twist = chart_twist(values[p00], values[p10], values[p01], values[p11], scale)
+    if has_parent == 0:
+        return twist
+    d = parent_curvature(fate, values, g, gw, wrap, (bx // 2) * 2 * k, (by // 2) * 2 * k, k, bx % 2, by % 2, scale)
+    if d < type(scale)(0.0):
+        return d
+    return wp.max(twist, d) * type(scale)(0.125)
 
 
 @wp.func
 def refine_state(
     f00: int, f10: int, f01: int, f11: int,
-    s00: Any, s10: Any, s01: Any, s11: Any,
     h00: Any, h10: Any, h01: Any, h11: Any,
-    r_in: Any, r_out: Any, sky_bound: Any, disk_bound: Any,
+    error: Any, r_in: Any, r_out: Any, sky_bound: Any, disk_bound: Any,
 ):  # fmt: skip
-    """Refinement decision for one block (module docstring; [VE21], [Z23] §4.2.1, §4.2.3)."""
+    """Refinement decision for one block (module docstring; [VE21], [Z23] §4.2.1, §4.2.3);
+    ``error``: ``interpolation_error`` of a block whose corners share one fate (−1: unknown)."""
     if f00 != f10 or f00 != f01 or f00 != f11:
         if f00 == DISK or f10 == DISK or f01 == DISK or f11 == DISK:
             return REFINED_DISK_EDGE  # some but not all on the disk
         return REFINED
     if f00 == ESCAPED:
-        if sky_deformation(s00, s10, s01, s11) > sky_bound:
+        if error < type(error)(0.0) or error > sky_bound:
             return REFINED
         return LEAF
     if f00 == DISK:
@@ -207,7 +283,7 @@ def refine_state(
         dr = r_hi - r_lo  # the block's extent in r: "one block"
         if r_lo - dr <= r_in or r_hi + dr >= r_out:
             return REFINED_DISK_EDGE
-        if diagonal_deformation(disk_point(h00), disk_point(h10), disk_point(h01), disk_point(h11)) > disk_bound:
+        if error < type(error)(0.0) or error > disk_bound:
             return REFINED
         return LEAF
     return LEAF  # all horizon or all unresolved: nothing to interpolate
@@ -262,9 +338,21 @@ def classify_kernel(
     p10 = r0 + x1
     p01 = r1 + x0
     p11 = r1 + x1
+    f00 = fate[p00]
+    f10 = fate[p10]
+    f01 = fate[p01]
+    f11 = fate[p11]
+    quarter = type(sky_bound)(0.25)
+    error = type(sky_bound)(0.0)
+    if f00 == f10 and f00 == f01 and f00 == f11:
+        if f00 == ESCAPED:
+            sin_t = wp.sin((sky[p00][0] + sky[p10][0] + sky[p01][0] + sky[p11][0]) * quarter)
+            error = interpolation_error(fate, sky, ESCAPED, has_parent, gw, wrap, bx, by, k, p00, p10, p01, p11, sin_t)
+        elif f00 == DISK:
+            r_bar = (hit[p00][0] + hit[p10][0] + hit[p01][0] + hit[p11][0]) * quarter
+            error = interpolation_error(fate, hit, DISK, has_parent, gw, wrap, bx, by, k, p00, p10, p01, p11, r_bar)
     state[t] = refine_state(
-        fate[p00], fate[p10], fate[p01], fate[p11], sky[p00], sky[p10], sky[p01], sky[p11],
-        hit[p00], hit[p10], hit[p01], hit[p11], r_in, r_out, sky_bound, disk_bound,
+        f00, f10, f01, f11, hit[p00], hit[p10], hit[p01], hit[p11], error, r_in, r_out, sky_bound, disk_bound
     )  # fmt: skip
 
 
@@ -478,39 +566,7 @@ def quad_solid_angle(a: wp.vec3d, b: wp.vec3d, c: wp.vec3d, d: wp.vec3d):
     return wp.abs(triangle_solid_angle(a, b, c) + triangle_solid_angle(a, c, d))
 
 
-@wp.func
-def sat_node(sat: wp.array2d(dtype=wp.vec4d), u: wp.float64, v: wp.float64):
-    """Bilinear interpolation of the summed-area table at continuous texel coordinates (u, v) ∈
-    [0, W] × [0, H]: the exact integral of the piecewise-constant texture over [0, u] × [0, v]."""
-    wt = sat.shape[1] - 1
-    ht = sat.shape[0] - 1
-    uu = wp.clamp(u, wp.float64(0.0), wp.float64(float(wt)))
-    vv = wp.clamp(v, wp.float64(0.0), wp.float64(float(ht)))
-    i0 = wp.min(int(wp.floor(uu)), wt - 1)
-    j0 = wp.min(int(wp.floor(vv)), ht - 1)
-    fu = uu - wp.float64(float(i0))
-    fv = vv - wp.float64(float(j0))
-    one = wp.float64(1.0)
-    top = sat[j0, i0] * (one - fu) + sat[j0, i0 + 1] * fu
-    bot = sat[j0 + 1, i0] * (one - fu) + sat[j0 + 1, i0 + 1] * fu
-    return top * (one - fv) + bot * fv
-
-
-@wp.func
-def sat_prefix(sat: wp.array2d(dtype=wp.vec4d), u: wp.float64, v: wp.float64):
-    """Integral over [0, u] × [0, v] for any real u (φ wraps: each whole turn adds full rows)."""
-    wt = wp.float64(float(sat.shape[1] - 1))
-    turns = wp.floor(u / wt)
-    return turns * sat_node(sat, wt, v) + sat_node(sat, u - turns * wt, v)
-
-
-@wp.func
-def sky_box_mean(sat: wp.array2d(dtype=wp.vec4d), u0: wp.float64, u1: wp.float64, v0: wp.float64, v1: wp.float64):
-    """Solid-angle-weighted mean radiance over the texel box [u0, u1] × [v0, v1]. [Cro84]"""
-    s = sat_prefix(sat, u1, v1) - sat_prefix(sat, u0, v1) - sat_prefix(sat, u1, v0) + sat_prefix(sat, u0, v0)
-    if s[3] <= wp.float64(0.0):
-        return wp.vec3f(0.0, 0.0, 0.0)
-    return wp.vec3f(float(s[0] / s[3]), float(s[1] / s[3]), float(s[2] / s[3]))
+sky_box_mean = sat_box_mean  # solid-angle-weighted box mean of the sky SAT (kernels/shading.py, [Cro84])
 
 
 @wp.func
@@ -576,16 +632,78 @@ def find_leaf(
 
 
 @wp.func
+def weighted_mean4(w: Any, v0: Any, v1: Any, v2: Any, v3: Any):
+    """Σ wᵢ vᵢ / Σ wᵢ of four scalars."""
+    return (w[0] * v0 + w[1] * v1 + w[2] * v2 + w[3] * v3) / (w[0] + w[1] + w[2] + w[3])
+
+
+@wp.func
 def disk_color_at(
-    r: float, phi: float, disk_mode: int, disk_color: wp.vec3f, disk_tex: wp.array2d(dtype=wp.vec3f),
-    r_in: float, r_out: float,
+    ds: DiskShading, w_disk: Any, hc: Any, f0: int, f1: int, f2: int, f3: int,
+    h0: Any, h1: Any, h2: Any, h3: Any, b: wp.float64, length: wp.float64,
+    xi: Any, yj: Any, offset: Any, finest_px: Any, bx0: Any, by0: Any, kf: Any,
+    w_f: Any, h_f: Any, projection: int, tan_half_fov: Any,
 ):  # fmt: skip
-    """The per-pixel renderer's disk colouring (flat / grid pattern / texture)."""
-    if disk_mode == 0:
-        return disk_color
-    if disk_mode == 1:
-        return disk_grid_pattern(r, phi, r_in, r_out, disk_color)
-    return sample_bilinear_wrap_u(disk_tex, phi / (2.0 * wp.pi), (r - r_in) / (r_out - r_in))
+    """The disk's colour, g and gT at the pixel (kernels/shading.disk_shade, the per-pixel
+    renderer's model): the hit interpolated at the pixel centre (``hc``) and at the pixel's four
+    corners (the footprint on the disk: the (r, φ) box for the texture filter, [Z23] §4.2.4, and
+    its area for the thesis' lensing factor, §4.1.5), each from the block's disk corners."""
+    zero = type(offset)(0.0)
+    one = type(offset)(1.0)
+    pi = wp.float64(wp.pi)
+    r_c = wp.float64(hc[0])
+    ph_c = wp.float64(hc[1])
+    r_lo = r_c
+    r_hi = r_c
+    d_lo = wp.float64(0.0)
+    d_hi = wp.float64(0.0)
+    xs = wp.vec4d(0.0, 0.0, 0.0, 0.0)
+    ys = wp.vec4d(0.0, 0.0, 0.0, 0.0)
+    a_pix = wp.vec3d(0.0, 0.0, 0.0)
+    b_pix = wp.vec3d(0.0, 0.0, 0.0)
+    c_pix = wp.vec3d(0.0, 0.0, 0.0)
+    d_pix = wp.vec3d(0.0, 0.0, 0.0)
+    for q in range(4):
+        ex = xi + type(offset)(float(q % 2))
+        ey = yj + type(offset)(float(q // 2))
+        wq = bilinear_weights(
+            wp.clamp(((ex - offset) / finest_px - bx0) / kf, zero, one),
+            wp.clamp(((ey - offset) / finest_px - by0) / kf, zero, one),
+        )
+        wq_disk = group_weights(wq, f0, f1, f2, f3, DISK)
+        hq = hc
+        if wq_disk[0] + wq_disk[1] + wq_disk[2] + wq_disk[3] > zero:
+            hq = interp_hit(wq_disk, h0, h1, h2, h3)
+        rq = wp.float64(hq[0])
+        dq = wrap_2pi(wp.float64(hq[1]) - ph_c + pi) - pi
+        r_lo = wp.min(r_lo, rq)
+        r_hi = wp.max(r_hi, rq)
+        d_lo = wp.min(d_lo, dq)
+        d_hi = wp.max(d_hi, dq)
+        xs[q] = rq * wp.cos(ph_c + dq)
+        ys[q] = rq * wp.sin(ph_c + dq)
+        look = look_direction(ex, ey, w_f, h_f, projection, tan_half_fov)
+        lv = wp.vec3d(wp.float64(look[0]), wp.float64(look[1]), wp.float64(look[2]))
+        if q == 0:
+            a_pix = lv
+        elif q == 1:
+            b_pix = lv
+        elif q == 2:
+            d_pix = lv  # corner 01 follows 11 around the quad
+        else:
+            c_pix = lv
+    mu = wp.float64(1.0)
+    if ds.lensing == 1:
+        # shoelace area of the corner quad 00 → 10 → 11 → 01 on the disk plane
+        area = wp.float64(0.5) * wp.abs(
+            xs[0] * ys[1] - xs[1] * ys[0] + xs[1] * ys[3] - xs[3] * ys[1]
+            + xs[3] * ys[2] - xs[2] * ys[3] + xs[2] * ys[0] - xs[0] * ys[2]
+        )  # fmt: skip
+        if area > wp.float64(0.0):
+            omega_pix = quad_solid_angle(a_pix, b_pix, c_pix, d_pix)
+            mu = thesis_area_magnification(area, omega_pix, length, r_c, ds.a, b, wp.float64(hc[3]))
+    half = wp.float64(0.5)
+    return disk_shade(ds, r_c, ph_c, wp.float64(hc[2]), b, half * (r_hi - r_lo), half * (d_hi - d_lo), mu)
 
 
 @wp.kernel
@@ -609,15 +727,13 @@ def frame_kernel(
     hit: wp.array(dtype=Any),
     steps: wp.array(dtype=wp.int32),
     ham: wp.array(dtype=Any),
+    consts: wp.array(dtype=Any),
+    length: wp.array(dtype=Any),
     sky_tex: wp.array2d(dtype=wp.vec3f),
     sky_sat: wp.array2d(dtype=wp.vec4d),
     background: int,
     magnify_sky: int,
-    disk_mode: int,
-    disk_color: wp.vec3f,
-    disk_tex: wp.array2d(dtype=wp.vec3f),
-    r_in: float,
-    r_out: float,
+    ds: DiskShading,
     rgba: wp.array(dtype=wp.vec4f),
     aov: wp.array2d(dtype=wp.float32),
 ):
@@ -722,11 +838,19 @@ def frame_kernel(
         color = color + float(c_esc) * c_sky
     dr = zero
     dphi = zero
+    g_disk = float(0.0)
+    T_disk = float(0.0)
     if c_disk > zero:
         hc = interp_hit(w_disk, hit[p0], hit[p1], hit[p2], hit[p3])
         dr = hc[0]
         dphi = hc[1]
-        color = color + float(c_disk) * disk_color_at(float(dr), float(dphi), disk_mode, disk_color, disk_tex, r_in, r_out)
+        b_c = weighted_mean4(w_disk, consts[p0][0], consts[p1][0], consts[p2][0], consts[p3][0])
+        l_c = weighted_mean4(w_disk, length[p0], length[p1], length[p2], length[p3])
+        c_d, g_disk, T_disk = disk_color_at(
+            ds, w_disk, hc, f0, f1, f2, f3, hit[p0], hit[p1], hit[p2], hit[p3], wp.float64(b_c), wp.float64(l_c),
+            xi, yj, offset, finest_px, bx0, by0, kf, w_f, h_f, projection, tan_half_fov,
+        )  # fmt: skip
+        color = color + float(c_disk) * c_d
     rgba[t] = wp.vec4f(color[0], color[1], color[2], 1.0)
     aov[0, t] = float(dominant)
     if dominant == ESCAPED:
@@ -735,6 +859,8 @@ def frame_kernel(
     if dominant == DISK:
         aov[3, t] = float(dr)
         aov[4, t] = float(dphi)
+        aov[9, t] = g_disk
+        aov[10, t] = T_disk
     aov[5, t] = float(w[0]) * float(steps[p0]) + float(w[1]) * float(steps[p1]) + float(w[2]) * float(steps[p2]) + float(w[3]) * float(steps[p3])
     aov[6, t] = float(w[0] * ham[p0] + w[1] * ham[p1] + w[2] * ham[p2] + w[3] * ham[p3])
     aov[7, t] = float(level)
@@ -790,7 +916,8 @@ for _T, _V2, _V3, _V4 in ((wp.float32, wp.vec2f, wp.vec3f, wp.vec4f), (wp.float6
         frame_kernel,
         {
             "tan_half_fov": _T, "finest_px": _T, "offset": _T, "sky": wp.array(dtype=_V2),
-            "hit": wp.array(dtype=_V4), "ham": wp.array(dtype=_T),
+            "hit": wp.array(dtype=_V4), "ham": wp.array(dtype=_T), "consts": wp.array(dtype=_V2),
+            "length": wp.array(dtype=_T),
         },
     )  # fmt: skip
     wp.overload(grid_image_kernel, {"sky": wp.array(dtype=_V2), "hit": wp.array(dtype=_V4)})
@@ -851,8 +978,9 @@ class AdaptiveGrid:
         self.min_level = int(min_level)
         self.max_level = int(max_level)
         self.deform_bound = float(deform_bound)
-        # The sky bound seen from the camera, as a length on the disk: an angle × the distance.
-        self.disk_bound = float(disk_bound) if disk_bound is not None else self.deform_bound * float(tracer.scene.camera.r)
+        if disk_bound is None:
+            disk_bound = self.deform_bound * nearest_disk_distance(tracer.scene.camera, tracer.r_in, tracer.r_out)
+        self.disk_bound = float(disk_bound)
         self.sample_offset = float(sample_offset)
         self.dilate_disk_edge = bool(dilate_disk_edge)
         top = pixel_level(self.height)
@@ -889,6 +1017,7 @@ class AdaptiveGrid:
         self._todo = wp.zeros(n, dtype=wp.int32, device=dev)
         self._looks = wp.zeros(n, dtype=v.vec3, device=dev)
         self._count = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._batch = RayBatch.allocate(n, v, through=tracer.through)  # every level's rays, traced into it
         self.rays_per_level: list[int] = []
         self.grid_build_ms = 0.0
 
@@ -941,7 +1070,7 @@ class AdaptiveGrid:
                 if progress is not None:
                     lo, hi = idx / n_levels, (idx + 1) / n_levels
                     sub = lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f)  # noqa: E731
-                batch = self.tracer.trace(self._looks[:count], progress=sub)
+                batch = self.tracer.trace(self._looks[:count], progress=sub, out=self._batch)
                 self._scatter(level, batch, count)
             self.classify(level)
         wp.synchronize_device(dev)
@@ -1036,13 +1165,7 @@ def sky_summed_area_table(sky_rgb: np.ndarray) -> np.ndarray:
     """
     h, w = sky_rgb.shape[:2]
     edges = np.cos(np.linspace(0.0, np.pi, h + 1))
-    d_omega = (edges[:-1] - edges[1:]) * (2.0 * np.pi / w)
-    texel = np.empty((h, w, 4), np.float64)
-    texel[..., :3] = sky_rgb.astype(np.float64) * d_omega[:, None, None]
-    texel[..., 3] = d_omega[:, None]
-    sat = np.zeros((h + 1, w + 1, 4), np.float64)
-    sat[1:, 1:] = texel.cumsum(axis=0).cumsum(axis=1)
-    return sat
+    return weighted_summed_area_table(sky_rgb, (edges[:-1] - edges[1:]) * (2.0 * np.pi / w))
 
 
 class GridFrame:
@@ -1079,8 +1202,8 @@ class GridFrame:
             inputs=[
                 g.width, g.height, g._projection_id(), T(g._tan_half()), g.nx, g.ny, g.gw, int(g.wrap),
                 g.min_level, g.max_level, T(g.finest_px), T(g.sample_offset), g.block_state, g.level_offset,
-                g.fate, g.sky, g.hit, g.steps, g.ham, s.sky_tex, self.sky_sat, BACKGROUND_MODES[self.background],
-                int(self.magnify_sky), s.disk_mode, s.disk_color, s.disk_tex, float(s.r_in), float(s.r_out),
+                g.fate, g.sky, g.hit, g.steps, g.ham, g.consts, g.length, s.sky_tex, self.sky_sat,
+                BACKGROUND_MODES[self.background], int(self.magnify_sky), s.disk,
             ],  # fmt: skip
             outputs=[self.rgba, self.aov],
             device=dev,
@@ -1173,6 +1296,7 @@ def render_grid(
         "device_name": device_name(variant),
         "r_stop": tracer.r_stop,
         "r_escape": tracer.r_escape,
+        **shader.info,
         "stats": stats,
     }  # fmt: skip
     return RenderResult(beauty=beauty, aovs=aovs, metadata=metadata, stats=stats)

@@ -17,14 +17,23 @@ import numpy as np
 import warp as wp
 
 from . import camera as cam_mod
-from .geodesic import DISK, ESCAPED, HORIZON, UNRESOLVED, trace_kernel
+from .camera import EQUIRECT, look_direction
+from .geodesic import DISK, ESCAPED, HORIZON, UNRESOLVED, trace_kernel, wrap_2pi
 from .metric import horizon_radius, photon_orbit_radius
 from .scene import RenderSettings, Scene, describe, validate
+from .shading import (  # noqa: F401  (sample_bilinear_wrap_u, disk_grid_pattern: used by kernels/grid.py)
+    DiskShading,
+    disk_grid_pattern,
+    disk_shade,
+    make_disk_shading,
+    sample_bilinear_wrap_u,
+    thesis_area_magnification,
+)
 from .sky import load_sky
 from .variant import Variant, device_name, init_warp, resolve_variant
 
 FATE_NAMES = {0: "escaped", 1: "horizon", 2: "disk", 3: "unresolved"}
-AOV_NAMES = ("fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "hamiltonian")
+AOV_NAMES = ("fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "hamiltonian", "disk.g", "disk.T")
 
 # Smallest step in ζ (units of M) and floor of sin²θ in the b/sin²θ terms, per precision.
 H_MIN = {"float32": 1.0e-9, "float64": 1.0e-14}
@@ -49,10 +58,16 @@ class RayBatch:
     length: wp.array
     ham: wp.array
     final: wp.array
+    # What lies behind a see-through disk (length n when traced ``through``, else length 1, unused).
+    through: bool = False
+    behind_fate: wp.array | None = None
+    behind_sky: wp.array | None = None
+    behind_hit: wp.array | None = None
 
     @classmethod
-    def allocate(cls, n: int, variant: Variant) -> RayBatch:
+    def allocate(cls, n: int, variant: Variant, through: bool = False) -> RayBatch:
         dev = variant.device
+        m = n if through else 1
         return cls(
             n=n,
             fate=wp.empty(n, dtype=wp.int32, device=dev),
@@ -63,10 +78,24 @@ class RayBatch:
             length=wp.empty(n, dtype=variant.scalar, device=dev),
             ham=wp.empty(n, dtype=variant.scalar, device=dev),
             final=wp.empty(n, dtype=variant.vec5, device=dev),
+            through=bool(through),
+            behind_fate=wp.zeros(m, dtype=wp.int32, device=dev),
+            behind_sky=wp.zeros(m, dtype=variant.vec2, device=dev),
+            behind_hit=wp.zeros(m, dtype=variant.vec4, device=dev),
         )
 
+    def kernel_outputs(self) -> list:
+        """The output arguments of ``trace_kernel`` (after ``offset``), in order."""
+        return [
+            self.fate, self.steps, self.sky, self.hit, self.consts, self.length, self.ham, self.final,
+            int(self.through), self.behind_fate, self.behind_sky, self.behind_hit,
+        ]  # fmt: skip
+
     def numpy(self) -> dict[str, np.ndarray]:
-        return {k: getattr(self, k).numpy() for k in ("fate", "steps", "sky", "hit", "consts", "length", "ham", "final")}
+        keys = ("fate", "steps", "sky", "hit", "consts", "length", "ham", "final")
+        if self.through:
+            keys = keys + ("behind_fate", "behind_sky", "behind_hit")
+        return {k: getattr(self, k).numpy() for k in keys}
 
 
 class Tracer:
@@ -88,6 +117,12 @@ class Tracer:
         self.tolerance = float(tolerance)
         self.max_steps = int(max_steps)
 
+    @property
+    def through(self) -> bool:
+        """Trace through the disk (a see-through disk, ``Disk.opacity`` < 1, [Z23] §4.2.5)."""
+        d = self.scene.disk
+        return d is not None and float(getattr(d, "opacity", 1.0)) < 1.0
+
     def _params(self) -> list:
         T = self.variant.scalar
         c = self.scene.camera
@@ -103,12 +138,24 @@ class Tracer:
         looks: wp.array,
         progress: Callable[[float], bool] | None = None,
         chunk: int | None = None,
+        out: RayBatch | None = None,
     ) -> RayBatch:
-        """Trace every look direction in ``looks`` (device array of vec3, (fwd, right, up))."""
+        """Trace every look direction in ``looks`` (device array of vec3, (fwd, right, up)).
+
+        ``out``: a preallocated batch (``RayBatch.allocate`` with at least as many rays, on this
+        tracer's variant and with its ``through``) whose first n = len(looks) entries are written
+        and which is returned, so that repeated calls allocate nothing; None: a new batch of n.
+        Raises ValueError if ``out`` is too small or its ``through`` differs.
+        """
         n = looks.shape[0]
-        out = RayBatch.allocate(n, self.variant)
+        if out is None:
+            out = RayBatch.allocate(n, self.variant, through=self.through)
+        elif out.n < n or out.through != self.through:
+            raise ValueError(
+                f"out holds {out.n} rays (through={out.through}); tracing needs {n} (through={self.through})"
+            )
         params = self._params()
-        outs = [out.fate, out.steps, out.sky, out.hit, out.consts, out.length, out.ham, out.final]
+        outs = out.kernel_outputs()
         dev = self.variant.device
         cpu = not self.variant.is_cuda
         if chunk is None:
@@ -168,41 +215,66 @@ def pixel_looks(variant: Variant, settings: RenderSettings) -> wp.array:
 
 
 # ---------------------------------------------------------------------------------------------
-# Shading
+# Shading (the disk's colour: kernels/shading.py, shared with the grid's frame generation)
 
 
 @wp.func
-def sample_bilinear_wrap_u(tex: wp.array2d(dtype=wp.vec3f), u: float, v: float):
-    """Bilinear lookup at (u, v) ∈ [0,1]², wrapping in u, clamped in v (pixel centres at +½)."""
-    h = tex.shape[0]
-    w = tex.shape[1]
-    x = u * float(w) - 0.5
-    y = wp.clamp(v * float(h) - 0.5, 0.0, float(h - 1))
-    x0 = wp.floor(x)
-    y0 = wp.floor(y)
-    fx = x - x0
-    fy = y - y0
-    i0 = int(x0) % w
-    if i0 < 0:
-        i0 += w
-    i1 = (i0 + 1) % w
-    j0 = int(y0)
-    j1 = wp.min(j0 + 1, h - 1)
-    top = tex[j0, i0] * (1.0 - fx) + tex[j0, i1] * fx
-    bot = tex[j1, i0] * (1.0 - fx) + tex[j1, i1] * fx
-    return top * (1.0 - fy) + bot * fy
+def sky_point(sky_tex: wp.array2d(dtype=wp.vec3f), s: Any):
+    """Sky radiance at celestial (θ∞, φ∞), bilinear."""
+    return sample_bilinear_wrap_u(sky_tex, float(s[1]) / (2.0 * wp.pi), float(s[0]) / wp.pi)
 
 
 @wp.func
-def disk_grid_pattern(r: float, phi: float, r_in: float, r_out: float, base: wp.vec3f):
-    """Procedural disk texture: rings of equal r and spokes of equal φ ([Z23] Fig. 4.1)."""
-    t = (r - r_in) / (r_out - r_in)
-    ring = wp.abs(wp.sin(wp.pi * 12.0 * t))
-    spoke = wp.abs(wp.sin(phi * 12.0))
-    line = wp.min(ring, spoke)
-    shade = 0.35 + 0.65 * wp.smoothstep(0.0, 0.25, line)
-    check = float((int(t * 12.0) + int(phi / (2.0 * wp.pi) * 24.0)) % 2)
-    return base * shade * (0.75 + 0.25 * check)
+def hit_step(fate: wp.array(dtype=wp.int32), hit: wp.array(dtype=Any), c: int, m: int, p: int):
+    """Disk coordinates' change (Δr, Δφ) over one pixel towards the neighbours m and p (−1: none).
+
+    The central difference where both neighbours are on the disk with one-sided differences
+    within a factor 2 (the same image, smooth); else the shorter one-sided difference (robust
+    where a neighbour lies on another image of the disk). (0, 0) without neighbours."""
+    pi = wp.float64(wp.pi)
+    hc = hit[c]
+    best = wp.float64(-1.0)
+    dr = wp.float64(0.0)
+    dph = wp.float64(0.0)
+    n_ok = int(0)
+    lens = wp.vec2d(0.0, 0.0)
+    sum_r = wp.float64(0.0)
+    sum_p = wp.float64(0.0)
+    for side in range(2):
+        n = m
+        if side == 1:
+            n = p
+        if n >= 0:
+            if fate[n] == DISK:
+                hn = hit[n]
+                d_r = wp.float64(hn[0]) - wp.float64(hc[0])
+                d_p = wrap_2pi(wp.float64(hn[1]) - wp.float64(hc[1]) + pi) - pi
+                ln = wp.abs(d_r) + wp.float64(hc[0]) * wp.abs(d_p)
+                lens[n_ok] = ln
+                n_ok += 1
+                sgn = wp.float64(float(2 * side - 1))  # (c − m) and (p − c)
+                sum_r += sgn * d_r
+                sum_p += sgn * d_p
+                if best < wp.float64(0.0) or ln < best:
+                    best = ln
+                    dr = sgn * d_r
+                    dph = sgn * d_p
+    if n_ok == 2:
+        two = wp.float64(2.0)
+        if lens[0] <= two * lens[1] and lens[1] <= two * lens[0]:
+            return sum_r / two, sum_p / two
+    return dr, dph
+
+
+@wp.func
+def pixel_solid_angle(x: wp.float64, y: wp.float64, w: wp.float64, h: wp.float64, projection: int, tan_half: wp.float64):
+    """Flat-space solid angle of the pixel with top-left corner (x, y) (parallelogram of its
+    corner directions; pixel-sized, so the small-angle form is exact to O(pixel²))."""
+    one = wp.float64(1.0)
+    n00 = look_direction(x, y, w, h, projection, tan_half)
+    n10 = look_direction(x + one, y, w, h, projection, tan_half)
+    n01 = look_direction(x, y + one, w, h, projection, tan_half)
+    return wp.length(wp.cross(n10 - n00, n01 - n00))
 
 
 @wp.kernel
@@ -210,69 +282,146 @@ def shade_pixel_kernel(
     fate: wp.array(dtype=wp.int32),
     sky: wp.array(dtype=Any),
     hit: wp.array(dtype=Any),
+    consts: wp.array(dtype=Any),
+    length: wp.array(dtype=Any),
+    through: int,
+    behind_fate: wp.array(dtype=wp.int32),
+    behind_sky: wp.array(dtype=Any),
+    behind_hit: wp.array(dtype=Any),
     sky_tex: wp.array2d(dtype=wp.vec3f),
-    disk_mode: int,
-    disk_color: wp.vec3f,
-    disk_tex: wp.array2d(dtype=wp.vec3f),
-    r_in: float,
-    r_out: float,
+    ds: DiskShading,
+    width: int,
+    height: int,
+    projection: int,
+    tan_half_fov: wp.float64,
     rgba: wp.array(dtype=wp.vec4f),
+    disk_aov: wp.array(dtype=wp.vec2f),
 ):
-    """Colour of each ray: sky (bilinear), black horizon, flat/grid/texture disk, black unresolved."""
+    """Colour of each ray: sky (bilinear), black horizon, the disk (kernels/shading.disk_shade;
+    alpha-blended over what lies behind a see-through disk), black unresolved.
+
+    ``width`` > 0: the rays are the pixels of a width × height image, row-major; the disk
+    footprint of a pixel (texture filter, thesis area lensing) comes from its neighbours.
+    ``disk_aov`` = (g, observed T in K) of the disk hit, 0 off the disk."""
     i = wp.tid()
     f = fate[i]
     c = wp.vec3f(0.0, 0.0, 0.0)
+    g = float(0.0)
+    T = float(0.0)
     if f == ESCAPED:
-        s = sky[i]
-        c = sample_bilinear_wrap_u(sky_tex, float(s[1]) / (2.0 * wp.pi), float(s[0]) / wp.pi)
+        c = sky_point(sky_tex, sky[i])
     elif f == DISK:
         h = hit[i]
-        r = float(h[0])
-        phi = float(h[1])
-        if disk_mode == 0:
-            c = disk_color
-        elif disk_mode == 1:
-            c = disk_grid_pattern(r, phi, r_in, r_out, disk_color)
-        else:
-            c = sample_bilinear_wrap_u(disk_tex, phi / (2.0 * wp.pi), (r - r_in) / (r_out - r_in))
+        r = wp.float64(h[0])
+        phi = wp.float64(h[1])
+        b = wp.float64(consts[i][0])
+        zero = wp.float64(0.0)
+        dr = zero
+        dphi = zero
+        mu = wp.float64(1.0)
+        if width > 0:
+            x = i % width
+            y = i // width
+            xm = x - 1
+            xp = x + 1
+            if projection == EQUIRECT:
+                xm = (xm + width) % width
+                xp = xp % width
+            mx = -1
+            px = -1
+            if xm >= 0:
+                mx = y * width + xm
+            if xp < width:
+                px = y * width + xp
+            my = -1
+            py = -1
+            if y > 0:
+                my = i - width
+            if y + 1 < height:
+                py = i + width
+            dr_x, dp_x = hit_step(fate, hit, i, mx, px)
+            dr_y, dp_y = hit_step(fate, hit, i, my, py)
+            half = wp.float64(0.5)
+            dr = half * (wp.abs(dr_x) + wp.abs(dr_y))
+            dphi = half * (wp.abs(dp_x) + wp.abs(dp_y))
+            if ds.lensing == 1:
+                # disk area of the pixel: |∂P/∂x × ∂P/∂y|, P = (r cos φ, r sin φ)
+                cp = wp.cos(phi)
+                sp = wp.sin(phi)
+                ax = dr_x * cp - r * sp * dp_x
+                ay = dr_x * sp + r * cp * dp_x
+                bx = dr_y * cp - r * sp * dp_y
+                by = dr_y * sp + r * cp * dp_y
+                area = wp.abs(ax * by - ay * bx)
+                omega = pixel_solid_angle(
+                    wp.float64(float(x)), wp.float64(float(y)), wp.float64(float(width)), wp.float64(float(height)),
+                    projection, tan_half_fov,
+                )
+                if area > zero:
+                    mu = thesis_area_magnification(area, omega, wp.float64(length[i]), r, ds.a, b, wp.float64(h[3]))
+        c, g, T = disk_shade(ds, r, phi, wp.float64(h[2]), b, dr, dphi, mu)
+        if through != 0 and ds.opacity < 1.0:
+            bf = behind_fate[i]
+            cb = wp.vec3f(0.0, 0.0, 0.0)
+            if bf == ESCAPED:
+                cb = sky_point(sky_tex, behind_sky[i])
+            elif bf == DISK:
+                hb = behind_hit[i]
+                cb, gb, Tb = disk_shade(ds, wp.float64(hb[0]), wp.float64(hb[1]), wp.float64(hb[2]), b, zero, zero, mu)
+            c = ds.opacity * c + (1.0 - ds.opacity) * cb  # [Z23] §4.2.5
     rgba[i] = wp.vec4f(c[0], c[1], c[2], 1.0)
+    disk_aov[i] = wp.vec2f(g, T)
 
 
-for _V2, _V4 in ((wp.vec2f, wp.vec4f), (wp.vec2d, wp.vec4d)):
-    wp.overload(shade_pixel_kernel, {"sky": wp.array(dtype=_V2), "hit": wp.array(dtype=_V4)})
+for _V2, _V4, _T in ((wp.vec2f, wp.vec4f, wp.float32), (wp.vec2d, wp.vec4d, wp.float64)):
+    wp.overload(
+        shade_pixel_kernel,
+        {
+            "sky": wp.array(dtype=_V2), "hit": wp.array(dtype=_V4), "consts": wp.array(dtype=_V2),
+            "length": wp.array(dtype=_T), "behind_sky": wp.array(dtype=_V2), "behind_hit": wp.array(dtype=_V4),
+        },
+    )  # fmt: skip
 
 
 class Shader:
-    """Device-resident textures of a scene and the shading launch."""
+    """Device-resident textures and disk model of a scene, and the shading launch.
+
+    ``disk`` is the :class:`~kernels.shading.DiskShading` shared with the grid's frame generation;
+    ``info`` has the disk's peak proper temperature and exposure (render metadata)."""
 
     def __init__(self, scene: Scene, variant: Variant, sky_height: int = 1024):
         self.variant = variant
         self.scene = scene
         dev = variant.device
         self.sky_tex = wp.array(load_sky(scene.sky, sky_height), dtype=wp.vec3f, device=dev)
-        disk = scene.disk
-        self.disk_mode = 0
-        tex = np.zeros((2, 2, 3), np.float32)
-        if disk is not None:
-            self.disk_mode = {"flat": 0, "grid": 1, "texture": 2}[disk.mode]
-            if disk.mode == "texture":
-                tex = load_sky(disk.texture)
-        self.disk_tex = wp.array(tex, dtype=wp.vec3f, device=dev)
+        self.disk, self.info = make_disk_shading(scene, dev)
         radii = scene.disk_radii()
         self.r_in, self.r_out = radii if radii is not None else (0.0, 1.0)
-        self.disk_color = wp.vec3f(*(disk.color if disk is not None else (0.0, 0.0, 0.0)))
+        self.disk_aov: wp.array | None = None
 
-    def shade(self, batch: RayBatch) -> wp.array:
-        rgba = wp.empty(batch.n, dtype=wp.vec4f, device=self.variant.device)
+    def shade(self, batch: RayBatch, settings: RenderSettings | None = None) -> wp.array:
+        """RGBA of every ray of ``batch``; with ``settings`` the batch is that image's pixels
+        (enables the pixel footprint). Leaves (g, T) per ray in ``self.disk_aov``."""
+        dev = self.variant.device
+        rgba = wp.empty(batch.n, dtype=wp.vec4f, device=dev)
+        self.disk_aov = wp.zeros(batch.n, dtype=wp.vec2f, device=dev)
+        width = height = 0
+        projection = cam_mod.EQUIRECT
+        tan_half = 1.0
+        if settings is not None and settings.width * settings.height == batch.n:
+            width, height = settings.width, settings.height
+            projection = cam_mod.EQUIRECT if settings.projection == "equirect" else cam_mod.PINHOLE
+            tan_half = math.tan(math.radians(settings.fov_deg) / 2.0)
         wp.launch(
             shade_pixel_kernel,
             dim=batch.n,
             inputs=[
-                batch.fate, batch.sky, batch.hit, self.sky_tex, self.disk_mode, self.disk_color,
-                self.disk_tex, float(self.r_in), float(self.r_out),
+                batch.fate, batch.sky, batch.hit, batch.consts, batch.length, int(batch.through),
+                batch.behind_fate, batch.behind_sky, batch.behind_hit, self.sky_tex, self.disk,
+                width, height, projection, wp.float64(tan_half),
             ],  # fmt: skip
-            outputs=[rgba],
-            device=self.variant.device,
+            outputs=[rgba, self.disk_aov],
+            device=dev,
         )
         return rgba
 
@@ -289,11 +438,15 @@ class RenderResult:
     stats: dict[str, Any] = field(default_factory=dict)
 
 
-def batch_aovs(batch: RayBatch, height: int, width: int) -> dict[str, np.ndarray]:
-    """AOV images from a batch (undefined values are 0; the ``fate`` channel disambiguates)."""
+def batch_aovs(batch: RayBatch, height: int, width: int, disk_aov: wp.array | None = None) -> dict[str, np.ndarray]:
+    """AOV images from a batch (undefined values are 0; the ``fate`` channel disambiguates).
+    ``disk_aov``: the (g, T) per ray left by :meth:`Shader.shade` (``disk.g``, ``disk.T``; else 0)."""
     d = batch.numpy()
     shape = (height, width)
+    gT = disk_aov.numpy() if disk_aov is not None else np.zeros((batch.n, 2), np.float32)
     return {
+        "disk.g": gT[:, 0].astype(np.float32).reshape(shape),
+        "disk.T": gT[:, 1].astype(np.float32).reshape(shape),
         "fate": d["fate"].astype(np.float32).reshape(shape),
         "sky.theta": d["sky"][:, 0].astype(np.float32).reshape(shape),
         "sky.phi": d["sky"][:, 1].astype(np.float32).reshape(shape),
@@ -338,10 +491,10 @@ def render(
     t1 = time.perf_counter()
     batch = tracer.trace(looks, progress)
     t2 = time.perf_counter()
-    rgba = shader.shade(batch)
+    rgba = shader.shade(batch, settings)
     beauty = rgba.numpy().reshape(settings.height, settings.width, 4)
     t3 = time.perf_counter()
-    aovs = batch_aovs(batch, settings.height, settings.width)
+    aovs = batch_aovs(batch, settings.height, settings.width, shader.disk_aov)
     stats = fate_stats(aovs["fate"].ravel(), aovs["steps"].ravel())
     stats.update(setup_ms=1e3 * (t1 - t0), trace_ms=1e3 * (t2 - t1), shade_ms=1e3 * (t3 - t2))
     metadata = {
@@ -350,6 +503,7 @@ def render(
         "device_name": device_name(variant),
         "r_stop": tracer.r_stop,
         "r_escape": tracer.r_escape,
+        **shader.info,
         "stats": stats,
     }
     return RenderResult(beauty=beauty, aovs=aovs, metadata=metadata, stats=stats)

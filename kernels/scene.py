@@ -16,7 +16,13 @@ from .metric import horizon_radius, isco_radius
 MAX_PIXELS = 16384 * 16384
 MAX_SIDE = 65536
 MAX_CAMERA_R = 1.0e8
-DISK_MODES = ("flat", "grid", "texture")
+DISK_MODES = ("blackbody", "flat", "grid", "texture")
+TEMPERATURE_MODELS = ("page-thorne", "thesis")
+REDSHIFT_MODELS = ("exact", "thesis", "none")
+INTENSITY_MODELS = ("physical", "thesis-log")
+LENSING_MODELS = ("coverage", "thesis-area")
+TEXTURE_FILTERS = ("footprint", "point")
+MAX_EXPOSURE_STOPS = 200.0
 PROJECTIONS = ("equirect", "pinhole")
 METHODS = ("pixel", "grid")
 DEFAULT_TOLERANCE = {"float32": 1.0e-5, "float64": 1.0e-8}
@@ -38,13 +44,40 @@ class Camera:
 
 @dataclass
 class Disk:
-    """Opaque, infinitesimally thin equatorial disk between ``r_in`` (None: the ISCO) and ``r_out``."""
+    """Infinitesimally thin equatorial disk between ``r_in`` (None: the ISCO) and ``r_out`` (docs/DISK.md).
+
+    ``mode``: "blackbody" (the observed black body of temperature g·T, [PT74], [Cun75]), or the
+    artist modes "flat", "grid" (rings and spokes, [Z23] Fig. 4.1), "texture" (the image).
+    Blackbody options: ``temperature_model`` "page-thorne" (for the scene's spin, M and Ṁ) or
+    "thesis" ([Z23] Eq. 4.4, Schwarzschild); ``redshift`` "exact" (g = p·u_cam/p·u_em for the
+    camera's ZAMO), "thesis" ([Z23] Eq. 4.5–4.8, comparison only) or "none"; ``intensity``
+    "physical" (radiance of B(gT) in cd/m² scaled by the exposure) or "thesis-log" ([Z23]
+    Eq. 4.10); ``exposure`` in stops, relative to the automatic exposure (the disk's hottest
+    proper temperature has luminance 1) when ``auto_exposure``, else relative to 1 cd/m²;
+    ``plunging``: gas inside the ISCO (r_in < r_isco) emits on plunging geodesics at
+    ``plunging_temperature`` K (None: the disk's peak temperature), otherwise it is dark;
+    a ``texture`` in blackbody mode multiplies the emission. ``lensing`` "coverage" (radiance is
+    conserved; the footprint only sets coverage and filtering) or "thesis-area" ([Z23] §4.1.5
+    area magnification as a brightness factor). ``texture_filter`` "footprint" (summed-area table
+    over the pixel's footprint, [Z23] §4.2.4) or "point". ``opacity`` < 1 alpha-blends the disk
+    over what lies behind it ([Z23] §4.2.5; rays continue through the disk).
+    """
 
     r_in: float | None = None
     r_out: float = 40.0
-    mode: str = "grid"
+    mode: str = "blackbody"
     color: tuple[float, float, float] = (1.0, 0.55, 0.25)
-    texture: object = None  # path or (H, W, C) array for mode "texture": u = φ/2π, v = (r − r_in)/(r_out − r_in)
+    texture: object = None  # path or (H, W, C) array: u = φ/2π, v = (r − r_in)/(r_out − r_in)
+    temperature_model: str = "page-thorne"
+    redshift: str = "exact"
+    intensity: str = "physical"
+    exposure: float = 0.0  # stops
+    auto_exposure: bool = True
+    lensing: str = "coverage"
+    texture_filter: str = "footprint"
+    opacity: float = 1.0
+    plunging: bool = False
+    plunging_temperature: float | None = None  # K; None: the disk's peak proper temperature
 
 
 @dataclass
@@ -84,10 +117,13 @@ class RenderSettings:
 
 def preset(name: str) -> Scene:
     """Named scenes. ``thesis``: [Z23] Fig. 4.1–4.5 (M87-like: M = 3.5e9 M☉, Ṁ = 0.1 M☉/yr)."""
+    # PRESET_DISK_MODE: "grid" until the Blender add-on's disk-model enum (kerr_addon/properties.py
+    # DISK_MODELS) offers "BLACKBODY" -- its preset operator copies this mode into that enum.
+    m = PRESET_DISK_MODE
     presets = {
-        "thesis": Scene(spin=0.999, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=Disk(6.0, 40.0)),
-        "schwarzschild": Scene(spin=0.0, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=Disk(6.0, 40.0)),
-        "edge-on": Scene(spin=0.999, camera=Camera(50.0, 0.495 * math.pi, 0.0), disk=Disk(6.0, 40.0)),
+        "thesis": Scene(spin=0.999, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=Disk(6.0, 40.0, mode=m)),
+        "schwarzschild": Scene(spin=0.0, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=Disk(6.0, 40.0, mode=m)),
+        "edge-on": Scene(spin=0.999, camera=Camera(50.0, 0.495 * math.pi, 0.0), disk=Disk(6.0, 40.0, mode=m)),
         "close": Scene(spin=0.999, camera=Camera(5.0, 0.45 * math.pi, 0.0), disk=None),
     }
     if name not in presets:
@@ -96,6 +132,7 @@ def preset(name: str) -> Scene:
 
 
 PRESET_NAMES = ("thesis", "schwarzschild", "edge-on", "close")
+PRESET_DISK_MODE = "grid"
 
 
 def _finite(name: str, value) -> float:
@@ -136,6 +173,24 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
             raise ValidationError(f"disk mode must be one of {', '.join(DISK_MODES)}, got {d.mode!r}")
         if d.mode == "texture" and d.texture is None:
             raise ValidationError("disk mode 'texture' needs a disk texture")
+        for name, choices in (
+            ("temperature_model", TEMPERATURE_MODELS), ("redshift", REDSHIFT_MODELS),
+            ("intensity", INTENSITY_MODELS), ("lensing", LENSING_MODELS), ("texture_filter", TEXTURE_FILTERS),
+        ):  # fmt: skip
+            if getattr(d, name) not in choices:
+                raise ValidationError(f"disk {name} must be one of {', '.join(choices)}, got {getattr(d, name)!r}")
+        exposure = _finite("disk exposure", d.exposure)
+        if abs(exposure) > MAX_EXPOSURE_STOPS:
+            raise ValidationError(f"disk exposure must lie within ±{MAX_EXPOSURE_STOPS:g} stops, got {exposure}")
+        opacity = _finite("disk opacity", d.opacity)
+        if not 0.0 <= opacity <= 1.0:
+            raise ValidationError(f"disk opacity must lie in [0, 1], got {opacity}")
+        if opacity < 1.0 and settings.method == "grid":
+            raise ValidationError("a see-through disk (opacity < 1) needs method 'pixel'; the grid is opaque-only")
+        if d.plunging_temperature is not None and _finite("disk plunging_temperature", d.plunging_temperature) <= 0.0:
+            raise ValidationError(f"disk plunging_temperature must be positive (K), got {d.plunging_temperature}")
+        if d.mode == "blackbody" and d.temperature_model == "thesis" and r_out <= 6.0:
+            raise ValidationError(f"the thesis temperature model starts at r = 6 (R = 3 Schwarzschild radii); r_out = {r_out}")
         if theta == 0.5 * math.pi and r_in <= r <= r_out:
             raise ValidationError(f"camera at r = {r} on the equator lies inside the disk ({r_in}..{r_out})")
     for name in ("mass_msun", "mdot_msun_per_yr"):
@@ -175,7 +230,13 @@ def describe(scene: Scene, settings: RenderSettings) -> dict:
     d = {"spin": scene.spin, "camera": asdict(scene.camera)}
     radii = scene.disk_radii()
     if radii is not None:
-        d["disk"] = {"r_in": radii[0], "r_out": radii[1], "mode": scene.disk.mode}
+        k = scene.disk
+        d["disk"] = {
+            "r_in": radii[0], "r_out": radii[1], "mode": k.mode, "temperature_model": k.temperature_model,
+            "redshift": k.redshift, "intensity": k.intensity, "exposure": k.exposure,
+            "auto_exposure": k.auto_exposure, "lensing": k.lensing, "texture_filter": k.texture_filter,
+            "opacity": k.opacity, "plunging": k.plunging, "plunging_temperature": k.plunging_temperature,
+        }  # fmt: skip
     d["sky"] = scene.sky if isinstance(scene.sky, str) or scene.sky is None else "array"
     d["mass_msun"] = scene.mass_msun
     d["mdot_msun_per_yr"] = scene.mdot_msun_per_yr

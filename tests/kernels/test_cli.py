@@ -91,9 +91,11 @@ def test_exr_channels_sizes_and_header(tmp_path, capsys):
     assert (spec.width, spec.height) == (32, 16)
     names = list(spec.channelnames)  # EXR stores data channels sorted by name, after RGBA
     assert names[:4] == ["R", "G", "B", "A"]
-    assert sorted(names[4:]) == sorted(["fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "hamiltonian"])
+    assert sorted(names[4:]) == sorted(
+        ["fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "hamiltonian", "disk.g", "disk.T"]
+    )
     formats = [str(f) for f in spec.channelformats]
-    assert formats[:4] == ["half"] * 4 and formats[4:] == ["float"] * 7
+    assert formats[:4] == ["half"] * 4 and formats[4:] == ["float"] * 9
     px = np.asarray(pixels).reshape(16, 32, len(names))
     assert np.isfinite(px).all()
     fate = px[..., names.index("fate")]
@@ -103,7 +105,8 @@ def test_exr_channels_sizes_and_header(tmp_path, capsys):
     header = read_exr_header(str(out))
     assert header["spin"] == pytest.approx(0.999)
     assert header["camera"]["r"] == 50.0
-    assert header["disk"] == {"r_in": 6.0, "r_out": 40.0, "mode": "grid"}
+    assert {k: header["disk"][k] for k in ("r_in", "r_out", "mode")} == {"r_in": 6.0, "r_out": 40.0, "mode": "grid"}
+    assert header["disk"]["redshift"] == "exact" and header["disk"]["opacity"] == 1.0
     assert header["variant"] == "cpu_float64"
     assert header["stats"]["trace_ms"] > 0 and header["total_ms"] > 0
     assert (tmp_path / "r.png").exists()

@@ -25,7 +25,7 @@ from kernels.grid import (
     sky_summed_area_table,
 )
 from kernels.io import to_preview
-from kernels.render import Tracer
+from kernels.render import RayBatch, Tracer, pixel_looks
 from kernels.scene import ValidationError
 from kernels.variant import available_devices, resolve_variant
 
@@ -87,17 +87,59 @@ def test_mixed_fates_refine():
 
 
 def test_sky_deformation_bound():
-    # Conformal block (orthogonal edges of equal length in the chart θ, sinθ·φ): equal diagonals.
+    # Conformal block (orthogonal edges of equal length in the chart θ, sinθ·φ).
     s = math.sin(1.0)
     smooth = _affine([1.0, 2.0], [0.01, 0.004 / s], [-0.004, 0.01 / s])
     assert _classify_one([ESCAPED] * 4, sky=smooth, bound=1e-3) == LEAF
-    # [VE21]'s diagonal rule also flags shear (unequal diagonals) of an affine block.
+    # Sheared but affine (unequal diagonals, which [VE21]'s rule refines): bilinear is exact.
     sheared = _affine([1.0, 2.0], [0.01, 0.0], [0.008, 0.01 / s])
-    assert _classify_one([ESCAPED] * 4, sky=sheared, bound=1e-3) == REFINED
+    assert _classify_one([ESCAPED] * 4, sky=sheared, bound=1e-3) == LEAF
     kinked = smooth.copy()
     kinked[3, 0] += 5e-3  # a corner off the parallelogram by 5× the bound
     assert _classify_one([ESCAPED] * 4, sky=kinked, bound=1e-3) == REFINED
     assert _classify_one([ESCAPED] * 4, sky=kinked, bound=1e-2) == LEAF
+
+
+def _classify_children(sky_of, fates=None, bound=1e-3):
+    """States of the four level-1 children of the refined level-0 block of a 4×4-pixel pinhole
+    grid (lattice 5×5; the children are 2 lattice steps wide), sky (θ∞, φ∞) = sky_of(x, y) at
+    lattice point (x, y); ``fates`` (5×5) defaults to all escaped. Order: (0,0), (1,0), (0,1), (1,1)."""
+    settings = RenderSettings(width=4, height=4, projection="pinhole")
+    grid = AdaptiveGrid(_tracer(), settings, 0, 2, bound, dilate_disk_edge=False)
+    y, x = np.mgrid[0 : grid.gh, 0 : grid.gw].astype(np.float64)
+    th, ph = sky_of(x, y)
+    f = np.full((grid.gh, grid.gw), ESCAPED, np.int32) if fates is None else np.asarray(fates, np.int32)
+    grid.fate = wp.array(f.ravel(), dtype=wp.int32, device="cpu")
+    grid.sky = wp.array(np.stack([th, ph % (2.0 * math.pi)], -1).reshape(-1, 2), dtype=wp.vec2d, device="cpu")
+    grid.level_state(0).fill_(REFINED)  # the parent, whatever its corners say
+    grid.classify(1)
+    return grid.level_state(1).numpy().tolist()
+
+
+def test_sky_curvature_from_parent_points():
+    """Children of a refined block: an affine, strongly sheared sky map (bilinear reproduces it)
+    stays coarse, also across φ = 0 ≡ 2π; a curvature its corners cannot see (c_xx, no twist:
+    the corners of x² are affine) refines where h²|c_xx|/8 exceeds the bound."""
+    h = 0.01  # chart length of one lattice step (half a child)
+
+    def sheared(x, y):
+        return 1.0 + h * x + 0.9 * h * y, -0.02 + (0.3 * h * x + h * y) / math.sin(1.0)
+
+    assert _classify_children(sheared) == [LEAF] * 4
+    for a, want in ((4e-3, [REFINED] * 4), (4e-4, [LEAF] * 4)):  # h²c_xx = 8a: error a vs 1e-3
+        def curved(x, y, a=a):
+            th, ph = sheared(x, y)
+            return th + a * (x - 2.0) ** 2, ph
+
+        assert _classify_children(curved) == want, a
+    # A fate change among the parent's points: no estimate, refine. The top edge's midpoint is a
+    # corner of the upper children (mixed fates) and on the middle column the lower ones use.
+    fates = np.full((5, 5), ESCAPED)
+    fates[0, 2] = HORIZON
+    assert _classify_children(sheared, fates) == [REFINED] * 4
+    fates = np.full((5, 5), ESCAPED)
+    fates[0, 4] = HORIZON  # corner of child (1, 0); on the top row (0, 0) uses, right column (1, 1) uses
+    assert _classify_children(sheared, fates) == [REFINED, REFINED, LEAF, REFINED]
 
 
 def test_sky_deformation_wraps_phi():
@@ -141,6 +183,21 @@ def test_equirect_wrap_and_disk_edge_dilation():
     grid.fate = wp.array(f.ravel(), dtype=wp.int32, device="cpu")
     grid.classify(0)
     assert grid.level_state(0).numpy().tolist() == [REFINED, LEAF, LEAF, REFINED]
+
+
+def test_trace_into_preallocated_batch():
+    """``Tracer.trace(out=...)`` writes the first n rays of a larger batch (the grid allocates one
+    for all levels) exactly as a fresh trace does, and refuses a batch that is too small."""
+    tracer = _tracer("float32")
+    settings = RenderSettings(width=8, height=4, device="cpu", precision="float32")
+    looks = pixel_looks(tracer.variant, settings)
+    fresh = tracer.trace(looks).numpy()
+    out = RayBatch.allocate(2 * looks.shape[0], tracer.variant, through=tracer.through)
+    assert tracer.trace(looks, out=out) is out
+    for name, want in fresh.items():
+        assert np.array_equal(out.numpy()[name][: looks.shape[0]], want), name
+    with pytest.raises(ValueError, match="rays"):
+        tracer.trace(looks, out=RayBatch.allocate(3, tracer.variant, through=tracer.through))
 
 
 def test_level_validation():
