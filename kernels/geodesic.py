@@ -186,7 +186,7 @@ def wrap_2pi(x: Any):
 
 
 @wp.func
-def camera_ray(look: Any, r: Any, theta: Any, a: Any):
+def camera_ray(look: Any, r: Any, theta: Any, a: Any, sin2_floor: Any):
     """Initial state and constants of the photon seen along ``look`` = (fwd, right, up).
 
     [JvTFT15] Eq. A.9–A.11: camera axes forward = −e_r, up = −e_θ, right = +e_φ; the photon moves
@@ -201,6 +201,10 @@ def camera_ray(look: Any, r: Any, theta: Any, a: Any):
     cs = wp.cos(theta)
     rho = wp.sqrt(kerr_rho2(r, cs * cs, a))
     delta = kerr_delta(r, a)
+    if sn * sn < sin2_floor:
+        # On the axis to working precision (sin π rounds to 1e-16, not 0): b = 0 exactly, else a
+        # b of 1e-16·r puts the ray's θ turning point below the smallest resolvable step.
+        sn = type(r)(0.0)
     varpi = sigma_over_rho * sn
     e_f = type(r)(1.0) / (alpha + omega * varpi * n_ph)
     pr = e_f * rho * n_r / wp.sqrt(delta)
@@ -297,7 +301,7 @@ def trace_ray(
     """
     zero = type(a)(0.0)
     half_pi = type(a)(0.5) * type(a)(wp.pi)
-    pr, pth, b, q = camera_ray(look, r_cam, th_cam, a)
+    pr, pth, b, q = camera_ray(look, r_cam, th_cam, a, sin2_floor)
     y = wp.vector(r_cam, th_cam, ph_cam, pr, pth)
     y_hit = y
     y_first = y

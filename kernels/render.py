@@ -37,7 +37,7 @@ AOV_NAMES = ("fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "ham
 
 # Smallest step in ζ (units of M) and floor of sin²θ in the b/sin²θ terms, per precision.
 H_MIN = {"float32": 1.0e-9, "float64": 1.0e-14}
-SIN2_FLOOR = {"float32": 1.0e-18, "float64": 1.0e-40}
+SIN2_FLOOR = {"float32": 1.0e-12, "float64": 1.0e-20}  # |sinθ| of 1e-6 / 1e-10: "on the axis"
 R_ESCAPE_MIN = 1000.0
 
 

@@ -260,3 +260,14 @@ def test_extremes_sweep(precision, record_property):
     record_property("unresolved_fraction_mean", float(frac.mean()))
     print(f"{precision}: unresolved fraction mean {frac.mean():.2e}, max {frac.max():.2e} at {max(worst, key=worst.get)}")
     assert frac.max() <= 0.01
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("theta", [0.0, math.pi])
+def test_camera_exactly_on_the_axis(tracer, precision, theta):
+    """θ = π rounds sin θ to 1e-16, not 0: every ray must still be resolved, with b = 0."""
+    looks = RNG.normal(size=(200, 3))
+    d = tracer(0.999, (50.0, theta, 0.0), looks, disk=(isco_radius(0.999), 40.0), precision=precision)
+    assert np.all(d["fate"] != 3)
+    assert np.all(d["consts"][:, 0] == 0.0)
+    assert np.all(np.isfinite(d["sky"]))
