@@ -191,7 +191,10 @@ def camera_ray(look: Any, r: Any, theta: Any, a: Any, sin2_floor: Any):
 
     [JvTFT15] Eq. A.9–A.11: camera axes forward = −e_r, up = −e_θ, right = +e_φ; the photon moves
     along n = −N. E_F = 1/(α + ω ϖ n_φ), p_r = E_F ρ n_r/√Δ, p_θ = E_F ρ n_θ, b = E_F ϖ n_φ,
-    q = p_θ² + cos²θ (b²/sin²θ − a²) with b/sinθ = E_F (Σ/ρ) n_φ (finite on the axis).
+    q = p_θ² + cos²θ (b²/sin²θ − a²) with b/sinθ = E_F (Σ/ρ) n_φ.
+    Returns (p_r, p_θ, b, q, Δφ): on the spin axis (|sinθ|² < ``sin2_floor``; sin π rounds to
+    1e-16, not 0) every ray has b = 0 and runs in a meridional plane, so the transverse part of n
+    is turned onto e_θ by starting the ray at φ + Δφ, Δφ = ±atan2(n_φ, n_θ) (sign of cosθ).
     """
     n_r = look[0]  # n = −N, N_r = −fwd
     n_th = look[2]  # N_θ = −up
@@ -201,9 +204,11 @@ def camera_ray(look: Any, r: Any, theta: Any, a: Any, sin2_floor: Any):
     cs = wp.cos(theta)
     rho = wp.sqrt(kerr_rho2(r, cs * cs, a))
     delta = kerr_delta(r, a)
+    dphi = type(r)(0.0)
     if sn * sn < sin2_floor:
-        # On the axis to working precision (sin π rounds to 1e-16, not 0): b = 0 exactly, else a
-        # b of 1e-16·r puts the ray's θ turning point below the smallest resolvable step.
+        dphi = wp.atan2(n_ph, n_th) * wp.sign(cs)
+        n_th = wp.sqrt(n_th * n_th + n_ph * n_ph)
+        n_ph = type(r)(0.0)
         sn = type(r)(0.0)
     varpi = sigma_over_rho * sn
     e_f = type(r)(1.0) / (alpha + omega * varpi * n_ph)
@@ -212,7 +217,7 @@ def camera_ray(look: Any, r: Any, theta: Any, a: Any, sin2_floor: Any):
     b = e_f * varpi * n_ph
     b_over_sin = e_f * sigma_over_rho * n_ph
     q = pth * pth + cs * cs * (b_over_sin * b_over_sin - a * a)
-    return pr, pth, b, q
+    return pr, pth, b, q, dphi
 
 
 @wp.func
@@ -301,8 +306,8 @@ def trace_ray(
     """
     zero = type(a)(0.0)
     half_pi = type(a)(0.5) * type(a)(wp.pi)
-    pr, pth, b, q = camera_ray(look, r_cam, th_cam, a, sin2_floor)
-    y = wp.vector(r_cam, th_cam, ph_cam, pr, pth)
+    pr, pth, b, q, dphi = camera_ray(look, r_cam, th_cam, a, sin2_floor)
+    y = wp.vector(r_cam, th_cam, ph_cam + dphi, pr, pth)
     y_hit = y
     y_first = y
     sigma_first = zero

@@ -271,3 +271,18 @@ def test_camera_exactly_on_the_axis(tracer, precision, theta):
     assert np.all(d["fate"] != 3)
     assert np.all(d["consts"][:, 0] == 0.0)
     assert np.all(np.isfinite(d["sky"]))
+
+
+@pytest.mark.parametrize("theta, theta_near", [(0.0, 1e-7), (math.pi, math.pi - 1e-7)])
+def test_axis_camera_is_continuous_with_a_camera_beside_it(tracer, theta, theta_near):
+    """The on-axis start (ray turned into its meridional plane) sees what a camera 1e-7 rad off
+    the axis sees, ray for ray."""
+    looks = RNG.normal(size=(300, 3))
+    on = tracer(0.9, (30.0, theta, 0.4), looks)
+    near = tracer(0.9, (30.0, theta_near, 0.4), looks)
+    same = (on["fate"] == near["fate"])
+    assert np.mean(same) > 0.99
+    esc = same & (on["fate"] == 0)
+    t1, p1, t2, p2 = on["sky"][esc, 0], on["sky"][esc, 1], near["sky"][esc, 0], near["sky"][esc, 1]
+    h = np.sin(0.5 * (t1 - t2)) ** 2 + np.sin(t1) * np.sin(t2) * np.sin(0.5 * (p1 - p2)) ** 2
+    assert np.max(2 * np.arcsin(np.sqrt(h))) < 1e-4
