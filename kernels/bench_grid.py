@@ -1,11 +1,13 @@
 """Adaptive grid against the per-pixel reference: rays, image error and timings ([VE21], [Z23] §8.1).
 
-``bench_grid`` renders the three scenes of the grid issue both ways at the same resolution and
-reports, per scene: rays traced (grid, per pixel, ratio, per level), the sRGB error of the grid
-frame against the per-pixel image (mean and 99th percentile of |Δ| over 8-bit sRGB values in
-0..1 as written by ``kernels.io.to_preview``, and PSNR), for the footprint-filtered frame and
-for point sampling (which isolates the grid's interpolation error from anti-aliasing), and the
-grid build and frame generation times (device-synchronised, after a warm-up, best of ``repeat``).
+``bench_grid`` renders the three scenes of the grid issue and the thesis scene with a
+see-through disk (opacity ½, [Z23] §4.2.5: the grid also stores what lies behind the disk) both
+ways at the same resolution and reports, per scene: rays traced (grid, per pixel, ratio, per
+level), the sRGB error of the grid frame against the per-pixel image (mean and 99th percentile
+of |Δ| over 8-bit sRGB values in 0..1 as written by ``kernels.io.to_preview``, and PSNR), for the
+footprint-filtered frame and for point sampling (which isolates the grid's interpolation error
+from anti-aliasing), and the grid build and frame generation times (device-synchronised, after a
+warm-up, best of ``repeat``).
 """
 
 from __future__ import annotations
@@ -25,11 +27,13 @@ from .variant import device_name, resolve_variant
 
 
 def bench_scenes() -> dict[str, Scene]:
-    """The issue's scenes: thesis; near edge-on θ = 0.495π; close r = 5, a = 0.999, no disk."""
+    """The issue's scenes: thesis; near edge-on θ = 0.495π; close r = 5, a = 0.999, no disk; and
+    the thesis scene with disk opacity ½ (see-through)."""
     thesis = preset("thesis")
     edge_on = replace(preset("thesis"), camera=Camera(50.0, 0.495 * math.pi, 0.0))
     close = replace(preset("thesis"), camera=Camera(5.0, 0.45 * math.pi, 0.0), disk=None)
-    return {"thesis": thesis, "edge-on": edge_on, "close": close}
+    see_through = replace(thesis, disk=replace(thesis.disk, opacity=0.5))
+    return {"thesis": thesis, "edge-on": edge_on, "close": close, "see-through": see_through}
 
 
 def image_error(test: np.ndarray, reference: np.ndarray) -> dict[str, float]:

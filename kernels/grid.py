@@ -27,6 +27,10 @@ Device layout (stable API; later work interpolates two grids and summarises the 
     (vec2: θ∞, φ∞ ∈ [0, 2π)), ``hit`` (vec4: disk r, φ ∈ [0, 2π), p_r, p_θ), ``consts`` (vec2:
     b, q), ``length`` (affine parameter), ``steps`` (int32), ``ham`` (relative |H|) — exactly the
     per-ray outputs of ``trace_kernel``, scattered to their lattice points.
+    *Behind the disk* (``through``: only for a see-through disk, ``Disk.opacity`` < 1, [Z23]
+    §4.2.5; else length 1, unused): ``behind_fate`` (int32), ``behind_sky`` (vec2),
+    ``behind_hit`` (vec4): ``trace_kernel``'s behind outputs, what the ray meets after passing
+    through its first disk hit (the same as fate, sky, hit where it misses the disk).
     *Block states* (int32, one array for all levels; level l's nbx_l × nby_l blocks, row-major,
     start at ``level_offset[l − min_level]``; nbx_l = nx >> (max_level − l)): ``ABSENT`` (−1,
     the parent is a leaf), ``LEAF`` (0), ``REFINED`` (1), ``REFINED_DISK_EDGE`` (2, refined by a
@@ -52,6 +56,9 @@ Refinement ([VE21]; disk rules [Z23] §4.2.1, §4.2.3):
     twist alone stands in for the error. [VE21]'s diagonal-length difference is not used: it flags
     shear, which is affine and reproduced exactly by bilinear interpolation (near the hole, strong
     shear at 45° to the block axes refined large regions to the pixel level for nothing).
+    A see-through disk: a block whose corners all see the disk is also judged by the same rules
+    on its corners' behind values (fates, the sky or a second disk image behind), and refines if
+    either judgement says so; elsewhere the behind values are the front ones.
 
 Frame generation (one thread per pixel): find the finest block containing the pixel centre; group
 the corners by fate and interpolate each group's values bilinearly (weights renormalised within
@@ -61,8 +68,13 @@ supersample). The sky is integrated over the pixel footprint (its four corners m
 celestial sphere), using the axis-aligned box in (φ∞, θ∞) with a summed-area table [Cro84] of the
 texture weighted by solid angle, φ wrapping and boxes around a pole widened to the pole; the box
 is at least one texel wide, where the box filter equals bilinear filtering.
+A see-through disk: what lies behind it is interpolated in the same way from the behind values of
+all four corners (they are continuous across the disk's edge), grouped by behind fate (the sky
+behind with its own footprint, a second disk image point-sampled as the per-pixel renderer does),
+and the disk's colour is blended over it with kernels/shading.disk_over.
 
-Lensing magnification μ = Ω_pixel/Ω_footprint (flat-space solid angle of the pixel over the solid
+Lensing magnification μ = Ω_pixel/Ω_footprint (capped at ``MAX_MAGNIFICATION`` where a footprint
+collapses onto a caustic; flat-space solid angle of the pixel over the solid
 angle its footprint covers on the sky, [Z23] §4.1.5) is an AOV and, with ``magnify_sky``, a factor
 on the sky. It is off by default: radiance (surface brightness) is conserved along rays, so an
 extended sky must not be rescaled, and a point source painted into the texture already receives
@@ -86,6 +98,7 @@ from .geodesic import DISK, ESCAPED, HORIZON, UNRESOLVED, wrap_2pi
 from .render import RayBatch, RenderResult, Shader, Tracer, fate_stats
 from .shading import (
     DiskShading,
+    disk_over,
     disk_shade,
     sample_bilinear_wrap_u,
     sat_box_mean,
@@ -124,6 +137,7 @@ def default_deform_bound(settings: RenderSettings) -> float:
     return DEFAULT_BOUND_PIXELS * 2.0 * math.tan(math.radians(settings.fov_deg) / 2.0) / settings.width
 
 
+MAX_MAGNIFICATION = 1.0e4  # cap of μ where a pixel's sky footprint degenerates (module docstring)
 MIN_LEVEL_DEPTH = 6  # default coarsest blocks: at most 2^6 = 64 pixels...
 MAX_BLOCK_ANGLE = math.pi / 32  # ...and at most 5.6° across, so that small features (a distant
 # hole's shadow spans ~10/r rad) are sampled by some corner of the coarsest level.
@@ -301,6 +315,32 @@ def lattice_x(gx: int, gw: int, wrap: int):
 # Grid construction kernels
 
 
+@wp.func
+def classify_block(
+    fate: wp.array(dtype=wp.int32), sky: wp.array(dtype=Any), hit: wp.array(dtype=Any), has_parent: int,
+    gw: int, wrap: int, bx: int, by: int, k: int, p00: int, p10: int, p01: int, p11: int,
+    r_in: Any, r_out: Any, sky_bound: Any, disk_bound: Any,
+):  # fmt: skip
+    """``refine_state`` of block (bx, by) (corners p00 … p11) from the point values ``fate``,
+    ``sky``, ``hit``: the grid's own or those behind a see-through disk."""
+    f00 = fate[p00]
+    f10 = fate[p10]
+    f01 = fate[p01]
+    f11 = fate[p11]
+    quarter = type(sky_bound)(0.25)
+    error = type(sky_bound)(0.0)
+    if f00 == f10 and f00 == f01 and f00 == f11:
+        if f00 == ESCAPED:
+            sin_t = wp.sin((sky[p00][0] + sky[p10][0] + sky[p01][0] + sky[p11][0]) * quarter)
+            error = interpolation_error(fate, sky, ESCAPED, has_parent, gw, wrap, bx, by, k, p00, p10, p01, p11, sin_t)
+        elif f00 == DISK:
+            r_bar = (hit[p00][0] + hit[p10][0] + hit[p01][0] + hit[p11][0]) * quarter
+            error = interpolation_error(fate, hit, DISK, has_parent, gw, wrap, bx, by, k, p00, p10, p01, p11, r_bar)
+    return refine_state(
+        f00, f10, f01, f11, hit[p00], hit[p10], hit[p01], hit[p11], error, r_in, r_out, sky_bound, disk_bound
+    )  # fmt: skip
+
+
 @wp.kernel
 def classify_kernel(
     nbx: int,
@@ -334,26 +374,53 @@ def classify_kernel(
     x1 = lattice_x(x0 + k, gw, wrap)
     r0 = by * k * gw
     r1 = (by + 1) * k * gw
+    state[t] = classify_block(
+        fate, sky, hit, has_parent, gw, wrap, bx, by, k, r0 + x0, r0 + x1, r1 + x0, r1 + x1, r_in, r_out, sky_bound, disk_bound
+    )  # fmt: skip
+
+
+@wp.kernel
+def classify_behind_kernel(
+    nbx: int,
+    k: int,
+    gw: int,
+    wrap: int,
+    has_parent: int,
+    fate: wp.array(dtype=wp.int32),
+    behind_fate: wp.array(dtype=wp.int32),
+    behind_sky: wp.array(dtype=Any),
+    behind_hit: wp.array(dtype=Any),
+    r_in: Any,
+    r_out: Any,
+    sky_bound: Any,
+    disk_bound: Any,
+    state: wp.array(dtype=wp.int32),
+):
+    """See-through disk: refine a block of one level (after ``classify_kernel``, not on the last
+    level) whose corners all see the disk if its corners' behind values call for it (module
+    docstring). Elsewhere the behind values equal the front ones (or the block already refines
+    by a disk-edge rule), so the front decision stands."""
+    t = wp.tid()
+    s = state[t]
+    if s == ABSENT or s == REFINED_DISK_EDGE:
+        return
+    bx = t % nbx
+    by = t // nbx
+    x0 = bx * k
+    x1 = lattice_x(x0 + k, gw, wrap)
+    r0 = by * k * gw
+    r1 = (by + 1) * k * gw
     p00 = r0 + x0
     p10 = r0 + x1
     p01 = r1 + x0
     p11 = r1 + x1
-    f00 = fate[p00]
-    f10 = fate[p10]
-    f01 = fate[p01]
-    f11 = fate[p11]
-    quarter = type(sky_bound)(0.25)
-    error = type(sky_bound)(0.0)
-    if f00 == f10 and f00 == f01 and f00 == f11:
-        if f00 == ESCAPED:
-            sin_t = wp.sin((sky[p00][0] + sky[p10][0] + sky[p01][0] + sky[p11][0]) * quarter)
-            error = interpolation_error(fate, sky, ESCAPED, has_parent, gw, wrap, bx, by, k, p00, p10, p01, p11, sin_t)
-        elif f00 == DISK:
-            r_bar = (hit[p00][0] + hit[p10][0] + hit[p01][0] + hit[p11][0]) * quarter
-            error = interpolation_error(fate, hit, DISK, has_parent, gw, wrap, bx, by, k, p00, p10, p01, p11, r_bar)
-    state[t] = refine_state(
-        f00, f10, f01, f11, hit[p00], hit[p10], hit[p01], hit[p11], error, r_in, r_out, sky_bound, disk_bound
+    if fate[p00] != DISK or fate[p10] != DISK or fate[p01] != DISK or fate[p11] != DISK:
+        return
+    s_behind = classify_block(
+        behind_fate, behind_sky, behind_hit, has_parent, gw, wrap, bx, by, k, p00, p10, p01, p11,
+        r_in, r_out, sky_bound, disk_bound,
     )  # fmt: skip
+    state[t] = wp.max(s, s_behind)  # LEAF < REFINED < REFINED_DISK_EDGE
 
 
 @wp.kernel
@@ -464,6 +531,24 @@ def scatter_kernel(
     consts[p] = b_consts[i]
     length[p] = b_length[i]
     ham[p] = b_ham[i]
+
+
+@wp.kernel
+def scatter_behind_kernel(
+    todo: wp.array(dtype=wp.int32),
+    b_fate: wp.array(dtype=wp.int32),
+    b_sky: wp.array(dtype=Any),
+    b_hit: wp.array(dtype=Any),
+    fate: wp.array(dtype=wp.int32),
+    sky: wp.array(dtype=Any),
+    hit: wp.array(dtype=Any),
+):
+    """Store a see-through batch's behind values at its lattice points."""
+    i = wp.tid()
+    p = todo[i]
+    fate[p] = b_fate[i]
+    sky[p] = b_sky[i]
+    hit[p] = b_hit[i]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -644,10 +729,11 @@ def disk_color_at(
     xi: Any, yj: Any, offset: Any, finest_px: Any, bx0: Any, by0: Any, kf: Any,
     w_f: Any, h_f: Any, projection: int, tan_half_fov: Any,
 ):  # fmt: skip
-    """The disk's colour, g and gT at the pixel (kernels/shading.disk_shade, the per-pixel
-    renderer's model): the hit interpolated at the pixel centre (``hc``) and at the pixel's four
-    corners (the footprint on the disk: the (r, φ) box for the texture filter, [Z23] §4.2.4, and
-    its area for the thesis' lensing factor, §4.1.5), each from the block's disk corners."""
+    """The disk's colour, g, gT and thesis lensing factor μ at the pixel (kernels/shading.disk_shade,
+    the per-pixel renderer's model): the hit interpolated at the pixel centre (``hc``) and at the
+    pixel's four corners (the footprint on the disk: the (r, φ) box for the texture filter, [Z23]
+    §4.2.4, and its area for the thesis' lensing factor μ, §4.1.5, 1 without that option), each
+    from the block's disk corners."""
     zero = type(offset)(0.0)
     one = type(offset)(1.0)
     pi = wp.float64(wp.pi)
@@ -703,7 +789,112 @@ def disk_color_at(
             omega_pix = quad_solid_angle(a_pix, b_pix, c_pix, d_pix)
             mu = thesis_area_magnification(area, omega_pix, length, r_c, ds.a, b, wp.float64(hc[3]))
     half = wp.float64(0.5)
-    return disk_shade(ds, r_c, ph_c, wp.float64(hc[2]), b, half * (r_hi - r_lo), half * (d_hi - d_lo), mu)
+    c, g, T = disk_shade(ds, r_c, ph_c, wp.float64(hc[2]), b, half * (r_hi - r_lo), half * (d_hi - d_lo), mu)
+    return c, g, T, mu
+
+
+@wp.func
+def sky_color_at(
+    sky_tex: wp.array2d(dtype=wp.vec3f), sky_sat: wp.array2d(dtype=wp.vec4d), background: int, magnify_sky: int,
+    w_esc: Any, f0: int, f1: int, f2: int, f3: int, s0: Any, s1: Any, s2: Any, s3: Any,
+    xi: Any, yj: Any, offset: Any, finest_px: Any, bx0: Any, by0: Any, kf: Any,
+    w_f: Any, h_f: Any, projection: int, tan_half_fov: Any,
+):  # fmt: skip
+    """The sky at the pixel from the block's escaped corners (fates f, sky values s; ``w_esc``:
+    the pixel centre's bilinear weights restricted to them, not all 0): (θ∞, φ∞) at the centre,
+    the colour (footprint box of the pixel's four corners, each interpolated from the escaped
+    corners, or bilinear at the centre with ``background`` POINT; × μ with ``magnify_sky``) and
+    the lensing magnification μ = Ω_pixel/Ω_footprint (module docstring)."""
+    zero = type(offset)(0.0)
+    one = type(offset)(1.0)
+    s_c = interp_sky(w_esc, s0, s1, s2, s3)
+    th = s_c[0]
+    ph = s_c[1]
+    # Footprint: the pixel's corners, each interpolated from the escaped corners.
+    ts = wp.vector(zero, zero, zero, zero)
+    ps = wp.vector(zero, zero, zero, zero)
+    a_pix = wp.vec3d(0.0, 0.0, 0.0)
+    b_pix = wp.vec3d(0.0, 0.0, 0.0)
+    c_pix = wp.vec3d(0.0, 0.0, 0.0)
+    d_pix = wp.vec3d(0.0, 0.0, 0.0)
+    for q in range(4):
+        ex = xi + type(offset)(float(q % 2))
+        ey = yj + type(offset)(float(q // 2))
+        wq = bilinear_weights(
+            wp.clamp(((ex - offset) / finest_px - bx0) / kf, zero, one),
+            wp.clamp(((ey - offset) / finest_px - by0) / kf, zero, one),
+        )
+        wq_esc = group_weights(wq, f0, f1, f2, f3, ESCAPED)
+        sq = s_c
+        if wq_esc[0] + wq_esc[1] + wq_esc[2] + wq_esc[3] > zero:
+            sq = interp_sky(wq_esc, s0, s1, s2, s3)
+        ts[q] = sq[0]
+        ps[q] = sq[1]
+        look = look_direction(ex, ey, w_f, h_f, projection, tan_half_fov)
+        lv = wp.vec3d(wp.float64(look[0]), wp.float64(look[1]), wp.float64(look[2]))
+        if q == 0:
+            a_pix = lv
+        elif q == 1:
+            b_pix = lv
+        elif q == 2:
+            d_pix = lv  # corner 01 follows 11 around the quad
+        else:
+            c_pix = lv
+    t0 = wp.float64(ts[0])
+    t1 = wp.float64(ts[1])
+    t2 = wp.float64(ts[2])
+    t3 = wp.float64(ts[3])
+    q0 = wp.float64(ps[0])
+    q1 = wp.float64(ps[1])
+    q2 = wp.float64(ps[2])
+    q3 = wp.float64(ps[3])
+    omega_pix = quad_solid_angle(a_pix, b_pix, c_pix, d_pix)
+    omega_sky = quad_solid_angle(sky_unit(t0, q0), sky_unit(t1, q1), sky_unit(t3, q3), sky_unit(t2, q2))
+    # A footprint that collapses (corners on a fold caustic, or all on one point) has no area to
+    # divide by; the pixel-averaged magnification stays finite there, so μ is capped (documented).
+    mag = float(wp.min(omega_pix / wp.max(omega_sky, wp.float64(1.0e-300)), wp.float64(MAX_MAGNIFICATION)))
+    c_sky = wp.vec3f(0.0, 0.0, 0.0)
+    if background == POINT:
+        c_sky = sample_bilinear_wrap_u(sky_tex, float(ph) / (2.0 * wp.pi), float(th) / wp.pi)
+    else:
+        c_sky = sky_footprint_color(sky_sat, t0, t1, t2, t3, q0, q1, q2, q3)
+    if magnify_sky != 0:
+        c_sky = c_sky * mag
+    return th, ph, c_sky, mag
+
+
+@wp.func
+def behind_color_at(
+    ds: DiskShading, sky_tex: wp.array2d(dtype=wp.vec3f), sky_sat: wp.array2d(dtype=wp.vec4d),
+    background: int, magnify_sky: int, w: Any, f0: int, f1: int, f2: int, f3: int,
+    s0: Any, s1: Any, s2: Any, s3: Any, h0: Any, h1: Any, h2: Any, h3: Any,
+    b0: Any, b1: Any, b2: Any, b3: Any, mu: wp.float64,
+    xi: Any, yj: Any, offset: Any, finest_px: Any, bx0: Any, by0: Any, kf: Any,
+    w_f: Any, h_f: Any, projection: int, tan_half_fov: Any,
+):  # fmt: skip
+    """What lies behind a see-through disk at the pixel, from the block corners' behind values
+    (fates f, sky s, hits h, photon b) grouped by fate with the pixel's bilinear weights ``w``,
+    each group's colour weighted by its coverage: the sky as ``sky_color_at`` does it, a second
+    disk image point-sampled with the front hit's μ (as the per-pixel renderer), black shadow."""
+    zero = type(offset)(0.0)
+    w_esc = group_weights(w, f0, f1, f2, f3, ESCAPED)
+    w_disk = group_weights(w, f0, f1, f2, f3, DISK)
+    c_esc = w_esc[0] + w_esc[1] + w_esc[2] + w_esc[3]
+    c_disk = w_disk[0] + w_disk[1] + w_disk[2] + w_disk[3]
+    color = wp.vec3f(0.0, 0.0, 0.0)
+    if c_esc > zero:
+        th, ph, c_sky, mag = sky_color_at(
+            sky_tex, sky_sat, background, magnify_sky, w_esc, f0, f1, f2, f3, s0, s1, s2, s3,
+            xi, yj, offset, finest_px, bx0, by0, kf, w_f, h_f, projection, tan_half_fov,
+        )  # fmt: skip
+        color = color + float(c_esc) * c_sky
+    if c_disk > zero:
+        hb = interp_hit(w_disk, h0, h1, h2, h3)
+        bb = weighted_mean4(w_disk, b0, b1, b2, b3)
+        d0 = wp.float64(0.0)
+        c_d, g_b, T_b = disk_shade(ds, wp.float64(hb[0]), wp.float64(hb[1]), wp.float64(hb[2]), wp.float64(bb), d0, d0, mu)
+        color = color + float(c_disk) * c_d
+    return color
 
 
 @wp.kernel
@@ -734,10 +925,15 @@ def frame_kernel(
     background: int,
     magnify_sky: int,
     ds: DiskShading,
+    through: int,
+    behind_fate: wp.array(dtype=wp.int32),
+    behind_sky: wp.array(dtype=Any),
+    behind_hit: wp.array(dtype=Any),
     rgba: wp.array(dtype=wp.vec4f),
     aov: wp.array2d(dtype=wp.float32),
 ):
-    """One pixel from the grid (module docstring). ``aov`` rows follow ``GRID_AOV_NAMES``."""
+    """One pixel from the grid (module docstring). ``aov`` rows follow ``GRID_AOV_NAMES``.
+    ``through`` ≠ 0: a see-through disk, blended over the ``behind_*`` point values."""
     t = wp.tid()
     i = t % width
     j = t // width
@@ -784,57 +980,10 @@ def frame_kernel(
     ph = zero
     mag = float(0.0)
     if c_esc > zero:
-        s_c = interp_sky(w_esc, sky[p0], sky[p1], sky[p2], sky[p3])
-        th = s_c[0]
-        ph = s_c[1]
-        # Footprint: the pixel's corners, each interpolated from the escaped corners.
-        ts = wp.vector(zero, zero, zero, zero)
-        ps = wp.vector(zero, zero, zero, zero)
-        a_pix = wp.vec3d(0.0, 0.0, 0.0)
-        b_pix = wp.vec3d(0.0, 0.0, 0.0)
-        c_pix = wp.vec3d(0.0, 0.0, 0.0)
-        d_pix = wp.vec3d(0.0, 0.0, 0.0)
-        for q in range(4):
-            ex = xi + type(offset)(float(q % 2))
-            ey = yj + type(offset)(float(q // 2))
-            wq = bilinear_weights(
-                wp.clamp(((ex - offset) / finest_px - bx0) / kf, zero, one),
-                wp.clamp(((ey - offset) / finest_px - by0) / kf, zero, one),
-            )
-            wq_esc = group_weights(wq, f0, f1, f2, f3, ESCAPED)
-            sq = s_c
-            if wq_esc[0] + wq_esc[1] + wq_esc[2] + wq_esc[3] > zero:
-                sq = interp_sky(wq_esc, sky[p0], sky[p1], sky[p2], sky[p3])
-            ts[q] = sq[0]
-            ps[q] = sq[1]
-            look = look_direction(ex, ey, w_f, h_f, projection, tan_half_fov)
-            lv = wp.vec3d(wp.float64(look[0]), wp.float64(look[1]), wp.float64(look[2]))
-            if q == 0:
-                a_pix = lv
-            elif q == 1:
-                b_pix = lv
-            elif q == 2:
-                d_pix = lv  # corner 01 follows 11 around the quad
-            else:
-                c_pix = lv
-        t0 = wp.float64(ts[0])
-        t1 = wp.float64(ts[1])
-        t2 = wp.float64(ts[2])
-        t3 = wp.float64(ts[3])
-        q0 = wp.float64(ps[0])
-        q1 = wp.float64(ps[1])
-        q2 = wp.float64(ps[2])
-        q3 = wp.float64(ps[3])
-        omega_pix = quad_solid_angle(a_pix, b_pix, c_pix, d_pix)
-        omega_sky = quad_solid_angle(sky_unit(t0, q0), sky_unit(t1, q1), sky_unit(t3, q3), sky_unit(t2, q2))
-        mag = float(omega_pix / wp.max(omega_sky, wp.float64(1.0e-300)))
-        c_sky = wp.vec3f(0.0, 0.0, 0.0)
-        if background == POINT:
-            c_sky = sample_bilinear_wrap_u(sky_tex, float(ph) / (2.0 * wp.pi), float(th) / wp.pi)
-        else:
-            c_sky = sky_footprint_color(sky_sat, t0, t1, t2, t3, q0, q1, q2, q3)
-        if magnify_sky != 0:
-            c_sky = c_sky * mag
+        th, ph, c_sky, mag = sky_color_at(
+            sky_tex, sky_sat, background, magnify_sky, w_esc, f0, f1, f2, f3, sky[p0], sky[p1], sky[p2], sky[p3],
+            xi, yj, offset, finest_px, bx0, by0, kf, w_f, h_f, projection, tan_half_fov,
+        )  # fmt: skip
         color = color + float(c_esc) * c_sky
     dr = zero
     dphi = zero
@@ -846,10 +995,20 @@ def frame_kernel(
         dphi = hc[1]
         b_c = weighted_mean4(w_disk, consts[p0][0], consts[p1][0], consts[p2][0], consts[p3][0])
         l_c = weighted_mean4(w_disk, length[p0], length[p1], length[p2], length[p3])
-        c_d, g_disk, T_disk = disk_color_at(
+        c_d, g_disk, T_disk, mu = disk_color_at(
             ds, w_disk, hc, f0, f1, f2, f3, hit[p0], hit[p1], hit[p2], hit[p3], wp.float64(b_c), wp.float64(l_c),
             xi, yj, offset, finest_px, bx0, by0, kf, w_f, h_f, projection, tan_half_fov,
         )  # fmt: skip
+        if through != 0:
+            c_b = behind_color_at(
+                ds, sky_tex, sky_sat, background, magnify_sky, w,
+                behind_fate[p0], behind_fate[p1], behind_fate[p2], behind_fate[p3],
+                behind_sky[p0], behind_sky[p1], behind_sky[p2], behind_sky[p3],
+                behind_hit[p0], behind_hit[p1], behind_hit[p2], behind_hit[p3],
+                consts[p0][0], consts[p1][0], consts[p2][0], consts[p3][0], mu,
+                xi, yj, offset, finest_px, bx0, by0, kf, w_f, h_f, projection, tan_half_fov,
+            )  # fmt: skip
+            c_d = disk_over(ds, c_d, c_b)  # [Z23] §4.2.5, the per-pixel renderer's blend
         color = color + float(c_disk) * c_d
     rgba[t] = wp.vec4f(color[0], color[1], color[2], 1.0)
     aov[0, t] = float(dominant)
@@ -900,6 +1059,14 @@ for _T, _V2, _V3, _V4 in ((wp.float32, wp.vec2f, wp.vec3f, wp.vec4f), (wp.float6
         {"sky": wp.array(dtype=_V2), "hit": wp.array(dtype=_V4), "r_in": _T, "r_out": _T, "sky_bound": _T, "disk_bound": _T},
     )
     wp.overload(
+        classify_behind_kernel,
+        {
+            "behind_sky": wp.array(dtype=_V2), "behind_hit": wp.array(dtype=_V4), "r_in": _T, "r_out": _T,
+            "sky_bound": _T, "disk_bound": _T,
+        },
+    )  # fmt: skip
+    wp.overload(scatter_behind_kernel, {"b_sky": wp.array(dtype=_V2), "b_hit": wp.array(dtype=_V4), "sky": wp.array(dtype=_V2), "hit": wp.array(dtype=_V4)})
+    wp.overload(
         compact_kernel,
         {"finest_px": _T, "offset": _T, "width": _T, "height": _T, "tan_half_fov": _T, "looks": wp.array(dtype=_V3)},
     )
@@ -917,7 +1084,7 @@ for _T, _V2, _V3, _V4 in ((wp.float32, wp.vec2f, wp.vec3f, wp.vec4f), (wp.float6
         {
             "tan_half_fov": _T, "finest_px": _T, "offset": _T, "sky": wp.array(dtype=_V2),
             "hit": wp.array(dtype=_V4), "ham": wp.array(dtype=_T), "consts": wp.array(dtype=_V2),
-            "length": wp.array(dtype=_T),
+            "length": wp.array(dtype=_T), "behind_sky": wp.array(dtype=_V2), "behind_hit": wp.array(dtype=_V4),
         },
     )  # fmt: skip
     wp.overload(grid_image_kernel, {"sky": wp.array(dtype=_V2), "hit": wp.array(dtype=_V4)})
@@ -1009,6 +1176,12 @@ class AdaptiveGrid:
         self.consts = wp.zeros(n, dtype=v.vec2, device=dev)
         self.length = wp.zeros(n, dtype=v.scalar, device=dev)
         self.ham = wp.zeros(n, dtype=v.scalar, device=dev)
+        # Behind a see-through disk (module docstring): per point only where traced ``through``.
+        self.through = bool(tracer.through)
+        m = n if self.through else 1
+        self.behind_fate = wp.zeros(m, dtype=wp.int32, device=dev)
+        self.behind_sky = wp.zeros(m, dtype=v.vec2, device=dev)
+        self.behind_hit = wp.zeros(m, dtype=v.vec4, device=dev)
         self.block_state = wp.full(int(offsets[-1]), -1, dtype=wp.int32, device=dev)
         self.level_offset = wp.array(offsets[:-1], dtype=wp.int32, device=dev)
         # Work buffers, sized for the largest level (the finest lattice).
@@ -1106,6 +1279,16 @@ class AdaptiveGrid:
             ],  # fmt: skip
             device=self.variant.device,
         )
+        if self.through:
+            wp.launch(
+                scatter_behind_kernel,
+                dim=count,
+                inputs=[
+                    self._todo, batch.behind_fate, batch.behind_sky, batch.behind_hit, self.behind_fate,
+                    self.behind_sky, self.behind_hit,
+                ],  # fmt: skip
+                device=self.variant.device,
+            )
 
     def classify(self, level: int) -> None:
         """Refinement decisions for the blocks of ``level`` from the traced points (device)."""
@@ -1127,6 +1310,18 @@ class AdaptiveGrid:
             outputs=[state],
             device=dev,
         )
+        if self.through and level < self.max_level:
+            wp.launch(
+                classify_behind_kernel,
+                dim=bx * by,
+                inputs=[
+                    bx, 1 << (self.max_level - level), self.gw, int(self.wrap), has_parent, self.fate,
+                    self.behind_fate, self.behind_sky, self.behind_hit, T(r_in), T(r_out), T(self.deform_bound),
+                    T(self.disk_bound),
+                ],  # fmt: skip
+                outputs=[state],
+                device=dev,
+            )
         if self.dilate_disk_edge and level < self.max_level:
             wp.launch(dilate_disk_edge_kernel, dim=bx * by, inputs=[bx, by, int(self.wrap), state], device=dev)
 
@@ -1138,12 +1333,13 @@ class AdaptiveGrid:
         return math.tan(math.radians(self.fov_deg) / 2.0)
 
     def numpy(self) -> dict[str, np.ndarray]:
-        """Host copies: point arrays reshaped (gh, gw[, c]) and block states per level (nby, nbx)."""
+        """Host copies: point arrays reshaped (gh, gw[, c]) (the behind values only ``through``)
+        and block states per level (nby, nbx)."""
         shape = (self.gh, self.gw)
-        out = {
-            name: getattr(self, name).numpy().reshape(shape + getattr(self, name).numpy().shape[1:])
-            for name in ("point_level", "fate", "steps", "sky", "hit", "consts", "length", "ham")
-        }
+        names = ("point_level", "fate", "steps", "sky", "hit", "consts", "length", "ham")
+        if self.through:
+            names = names + ("behind_fate", "behind_sky", "behind_hit")
+        out = {name: getattr(self, name).numpy().reshape(shape + getattr(self, name).numpy().shape[1:]) for name in names}
         out["block_state"] = {level: self.level_state(level).numpy().reshape(self.level_shape(level)[::-1]) for level in self.levels}
         return out
 
@@ -1155,6 +1351,7 @@ class AdaptiveGrid:
             "rays_per_pixel": self.rays_traced / n_pix,
             "pixel_rays_ratio": n_pix / max(self.rays_traced, 1),
             "grid_build_ms": self.grid_build_ms,
+            "through": self.through,
         }
 
 
@@ -1203,7 +1400,8 @@ class GridFrame:
                 g.width, g.height, g._projection_id(), T(g._tan_half()), g.nx, g.ny, g.gw, int(g.wrap),
                 g.min_level, g.max_level, T(g.finest_px), T(g.sample_offset), g.block_state, g.level_offset,
                 g.fate, g.sky, g.hit, g.steps, g.ham, g.consts, g.length, s.sky_tex, self.sky_sat,
-                BACKGROUND_MODES[self.background], int(self.magnify_sky), s.disk,
+                BACKGROUND_MODES[self.background], int(self.magnify_sky), s.disk, int(g.through), g.behind_fate,
+                g.behind_sky, g.behind_hit,
             ],  # fmt: skip
             outputs=[self.rgba, self.aov],
             device=dev,
@@ -1290,7 +1488,7 @@ def render_grid(
             "min_level": min_level, "max_level": max_level, "deform_bound": grid.deform_bound,
             "disk_bound": grid.disk_bound, "sample_offset": grid.sample_offset, "background": background,
             "magnify_sky": bool(magnify_sky), "dilate_disk_edge": grid.dilate_disk_edge,
-            "finest_block_px": grid.finest_px, "rays_per_level": stats["rays_per_level"],
+            "finest_block_px": grid.finest_px, "rays_per_level": stats["rays_per_level"], "through": grid.through,
         },
         "variant": str(variant),
         "device_name": device_name(variant),

@@ -24,6 +24,7 @@ from .scene import RenderSettings, Scene, describe, validate
 from .shading import (  # noqa: F401  (sample_bilinear_wrap_u, disk_grid_pattern: used by kernels/grid.py)
     DiskShading,
     disk_grid_pattern,
+    disk_over,
     disk_shade,
     make_disk_shading,
     sample_bilinear_wrap_u,
@@ -368,7 +369,7 @@ def shade_pixel_kernel(
             elif bf == DISK:
                 hb = behind_hit[i]
                 cb, gb, Tb = disk_shade(ds, wp.float64(hb[0]), wp.float64(hb[1]), wp.float64(hb[2]), b, zero, zero, mu)
-            c = ds.opacity * c + (1.0 - ds.opacity) * cb  # [Z23] §4.2.5
+            c = disk_over(ds, c, cb)  # [Z23] §4.2.5
     rgba[i] = wp.vec4f(c[0], c[1], c[2], 1.0)
     disk_aov[i] = wp.vec2f(g, T)
 

@@ -117,8 +117,7 @@ class RenderSettings:
 
 def preset(name: str) -> Scene:
     """Named scenes. ``thesis``: [Z23] Fig. 4.1–4.5 (M87-like: M = 3.5e9 M☉, Ṁ = 0.1 M☉/yr)."""
-    # PRESET_DISK_MODE: "grid" until the Blender add-on's disk-model enum (kerr_addon/properties.py
-    # DISK_MODELS) offers "BLACKBODY" -- its preset operator copies this mode into that enum.
+    # The Blender add-on's preset operator copies PRESET_DISK_MODE into its disk-model enum.
     m = PRESET_DISK_MODE
     presets = {
         "thesis": Scene(spin=0.999, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=Disk(6.0, 40.0, mode=m)),
@@ -132,7 +131,7 @@ def preset(name: str) -> Scene:
 
 
 PRESET_NAMES = ("thesis", "schwarzschild", "edge-on", "close")
-PRESET_DISK_MODE = "grid"
+PRESET_DISK_MODE = "blackbody"
 
 
 def _finite(name: str, value) -> float:
@@ -185,8 +184,6 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
         opacity = _finite("disk opacity", d.opacity)
         if not 0.0 <= opacity <= 1.0:
             raise ValidationError(f"disk opacity must lie in [0, 1], got {opacity}")
-        if opacity < 1.0 and settings.method == "grid":
-            raise ValidationError("a see-through disk (opacity < 1) needs method 'pixel'; the grid is opaque-only")
         if d.plunging_temperature is not None and _finite("disk plunging_temperature", d.plunging_temperature) <= 0.0:
             raise ValidationError(f"disk plunging_temperature must be positive (K), got {d.plunging_temperature}")
         if d.mode == "blackbody" and d.temperature_model == "thesis" and r_out <= 6.0:

@@ -338,6 +338,13 @@ def disk_shade(
 
 
 @wp.func
+def disk_over(ds: DiskShading, front: wp.vec3f, behind: wp.vec3f):
+    """A see-through disk's colour ``front`` alpha-blended over what lies behind it ([Z23] §4.2.5):
+    opacity · front + (1 − opacity) · behind. The one blend of both renderers."""
+    return ds.opacity * front + (1.0 - ds.opacity) * behind
+
+
+@wp.func
 def thesis_area_magnification(
     area: wp.float64, omega_pix: wp.float64, length: wp.float64, r: wp.float64, a: wp.float64, b: wp.float64, p_th: wp.float64
 ):
@@ -424,6 +431,7 @@ def make_disk_shading(scene: Scene, device: str) -> tuple[DiskShading, dict]:
 
 __all__ = [
     "DiskShading",
+    "disk_over",
     "disk_shade",
     "disk_summed_area_table",
     "make_disk_shading",

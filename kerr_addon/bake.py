@@ -108,8 +108,7 @@ class BakeJob:
 def prepare(bl_scene, path: str, depsgraph=None) -> BakeJob:
     """Read the scene (main thread) into a job baking to ``path``; raises expected errors early."""
     inp = bridge.bake_input(bl_scene, depsgraph)
-    k = bridge.engine()
-    k.validate(inp.scene, inp.settings)
+    bridge.validate(inp)
     return BakeJob(inp, path, inp.content_hash())
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from mathutils import Matrix, Vector
 
 # Bumped when the meaning of a baked image changes for the same parameters.
-BAKE_FORMAT = 1
+BAKE_FORMAT = 2  # 2: the physical (blackbody) disk and its options
 
 _engine = None
 
@@ -148,6 +148,77 @@ def hole_object(bl_scene):
     raise PlacementError("no black hole: set one in the Kerr panel or use Add Black Hole")
 
 
+# Blender enum identifier <-> engine string, per disk option (kernels.scene.Disk field).
+DISK_ENUMS = {
+    "mode": ("disk_model", {"BLACKBODY": "blackbody", "GRID": "grid", "FLAT": "flat", "TEXTURE": "texture"}),
+    "temperature_model": ("temperature_model", {"PAGE_THORNE": "page-thorne", "THESIS": "thesis"}),
+    "redshift": ("redshift_model", {"EXACT": "exact", "THESIS": "thesis", "NONE": "none"}),
+    "intensity": ("intensity_model", {"PHYSICAL": "physical", "THESIS_LOG": "thesis-log"}),
+    "lensing": ("lensing_model", {"COVERAGE": "coverage", "THESIS_AREA": "thesis-area"}),
+    "texture_filter": ("texture_filter", {"FOOTPRINT": "footprint", "POINT": "point"}),
+}
+
+
+def engine_disk(k, k_mod=None):
+    """``kernels.Disk`` from ``Scene.kerr`` (``k``), or None without a disk."""
+    k_mod = k_mod or engine()
+    if not k.disk_enabled:
+        return None
+    enums = {field: table[getattr(k, prop)] for field, (prop, table) in DISK_ENUMS.items()}
+    texture = None
+    if k.disk_model == "TEXTURE" or (k.disk_model == "BLACKBODY" and k.disk_emission_map):
+        if not k.disk_texture:
+            what = "disk model 'Texture'" if k.disk_model == "TEXTURE" else "the disk's emission map"
+            raise k_mod.ValidationError(f"{what} needs a disk texture image")
+        texture = bpy.path.abspath(k.disk_texture)
+    return k_mod.Disk(
+        r_in=None if k.disk_inner_isco else float(k.disk_r_in),
+        r_out=float(k.disk_r_out),
+        color=tuple(float(c) for c in k.disk_color),
+        texture=texture,
+        exposure=float(k.disk_exposure),
+        auto_exposure=bool(k.disk_auto_exposure),
+        opacity=float(k.disk_opacity),
+        plunging=bool(k.disk_plunging),
+        plunging_temperature=None if k.disk_plunging_temperature_auto else float(k.disk_plunging_temperature),
+        **enums,
+    )
+
+
+def disk_params(disk) -> dict:
+    """The content-hash entry of a ``kernels.Disk``: every field, files by identity."""
+    d = {name: getattr(disk, name) for name in disk.__dataclass_fields__ if name != "texture"}
+    d["color"] = list(disk.color)
+    d["texture"] = _file_identity(disk.texture) if disk.texture else None
+    return d
+
+
+def set_disk_properties(k, disk) -> None:
+    """The inverse of :func:`engine_disk` (presets): ``Scene.kerr`` from a ``kernels.Disk``."""
+    k.disk_enabled = disk is not None
+    if disk is None:
+        return
+    k.disk_inner_isco = disk.r_in is None
+    if disk.r_in is not None:
+        k.disk_r_in = disk.r_in
+    k.disk_r_out = disk.r_out
+    for field, (prop, table) in DISK_ENUMS.items():
+        value = getattr(disk, field)
+        item = next((ident for ident, v in table.items() if v == value), None)
+        if item is None:
+            raise ValueError(f"the add-on has no {prop} for the engine's {field} {value!r}")
+        setattr(k, prop, item)
+    k.disk_color = disk.color
+    k.disk_exposure = disk.exposure
+    k.disk_auto_exposure = disk.auto_exposure
+    k.disk_opacity = disk.opacity
+    k.disk_plunging = disk.plunging
+    k.disk_plunging_temperature_auto = disk.plunging_temperature is None
+    if disk.plunging_temperature is not None:
+        k.disk_plunging_temperature = disk.plunging_temperature
+    k.disk_emission_map = disk.mode == "blackbody" and disk.texture is not None
+
+
 def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None) -> BakeInput:
     """Translate ``bl_scene`` (with its ``Scene.kerr`` properties) into engine inputs.
 
@@ -168,20 +239,7 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None) -> B
         camera_location = cam_eval.matrix_world.translation
     placement = place_camera(hole_eval.matrix_world, camera_location, k.units_per_m)
 
-    disk = None
-    if k.disk_enabled:
-        texture = None
-        if k.disk_model == "TEXTURE":
-            if not k.disk_texture:
-                raise k_mod.ValidationError("disk model 'Texture' needs a disk texture image")
-            texture = bpy.path.abspath(k.disk_texture)
-        disk = k_mod.Disk(
-            r_in=None if k.disk_inner_isco else float(k.disk_r_in),
-            r_out=float(k.disk_r_out),
-            mode=k.disk_model.lower(),
-            color=tuple(float(c) for c in k.disk_color),
-            texture=texture,
-        )
+    disk = engine_disk(k, k_mod)
     if k.sky_source == "IMAGE":
         if not k.sky_image:
             raise k_mod.SkyError("sky source 'Image' needs a sky image")
@@ -205,33 +263,50 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None) -> B
         tolerance=None if k.tolerance_auto else float(k.tolerance),
         max_steps=int(k.max_steps),
         method=k.method.lower(),
+        min_level=None if k.grid_min_level_auto else int(k.grid_min_level),
+        max_level=None if k.grid_max_level_auto else int(k.grid_max_level),
+        deform_bound=None if k.deform_bound_auto else float(k.deform_bound),
     )
     params = {
         "format": BAKE_FORMAT,
         "spin": scene.spin,
         "camera": [scene.camera.r, scene.camera.theta, scene.camera.phi],
-        "disk": None
-        if disk is None
-        else {
-            "r_in": disk.r_in,
-            "r_out": disk.r_out,
-            "mode": disk.mode,
-            "color": list(disk.color),
-            "texture": _file_identity(disk.texture) if disk.texture else None,
-        },
+        "disk": None if disk is None else disk_params(disk),
         "sky": _file_identity(sky) if k.sky_source == "IMAGE" else sky,
         "mass_msun": scene.mass_msun,
         "mdot_msun_per_yr": scene.mdot_msun_per_yr,
-        "settings": {
-            "width": settings.width,
-            "height": settings.height,
-            "precision": settings.precision,
-            "tolerance": settings.tolerance,
-            "max_steps": settings.max_steps,
-            "method": settings.method,
-        },
+        "settings": {name: getattr(settings, name) for name in settings.__dataclass_fields__ if name != "device"},
     }  # the device is left out: it does not change the image beyond round-off
     return BakeInput(scene, settings, placement, params)
+
+
+def validate(inp: BakeInput) -> None:
+    """Raise the engine's ValidationError for unusable inputs, before any tracing starts
+    (``kernels.validate``, plus the adaptive grid's level check, which the engine does later)."""
+    k = engine()
+    k.validate(inp.scene, inp.settings)
+    s = inp.settings
+    if s.method == "grid" and (s.min_level is not None or s.max_level is not None):
+        grid = importlib.import_module(k.__name__ + ".grid")
+        lo, hi = grid.default_levels(s)
+        grid.check_levels(s, lo if s.min_level is None else s.min_level, hi if s.max_level is None else s.max_level)
+
+
+_grid_see_through: bool | None = None
+
+
+def grid_renders_see_through() -> bool:
+    """Whether the engine's adaptive grid accepts a see-through disk (opacity < 1); engines whose grid
+    is opaque-only reject it in ``validate``. Asked once (imports the engine)."""
+    global _grid_see_through
+    if _grid_see_through is None:
+        k = engine()
+        try:
+            k.validate(k.Scene(disk=k.Disk(opacity=0.5)), k.RenderSettings(width=64, height=32, method="grid"))
+            _grid_see_through = True
+        except k.ValidationError:
+            _grid_see_through = False
+    return _grid_see_through
 
 
 def evaluated_depsgraph(context=None):

@@ -1,5 +1,10 @@
 """Headless demo: a black hole scene baked and rendered with Cycles.
 
+The thesis scene (a = 0.999, camera at r = 50 M, θ = 0.45π) with the physical disk: Page–Thorne
+temperature for M = 3.5·10⁹ M☉, Ṁ = 0.1 M☉/yr, exact redshift, blackbody colour at the automatic
+exposure (0 stops: a resting black body at the disk's peak temperature has luminance 1; the
+approaching, Doppler-boosted side reaches ≈1.7), tone-mapped by the AgX view transform.
+
     .venv/bin/python -m kerr_addon.demo --out out [--bake-width 1024] [--width 640] [--samples 16]
 
 Writes ``<out>/demo.blend`` (the sky bake next to it, in ``<out>/kerr_bake/``) and ``<out>/demo.png``.
@@ -29,6 +34,8 @@ def build_scene(out: str, bake_width: int = 1024, device: str = "AUTO"):
     bpy.ops.kerr.add_black_hole()
     bpy.ops.kerr.apply_preset(preset="thesis")
     k = scene.kerr
+    assert k.disk_model == "BLACKBODY", k.disk_model  # the presets render the physical disk
+    k.disk_exposure, k.disk_auto_exposure = 0.0, True
     k.bake_width, k.bake_height = bake_width, bake_width // 2
     k.device = device
     k.bake_on_render = True  # `blender -b demo.blend -a` re-bakes (or reuses) every frame's sky
@@ -37,7 +44,8 @@ def build_scene(out: str, bake_width: int = 1024, device: str = "AUTO"):
     t0 = time.perf_counter()
     if bpy.ops.kerr.bake_sky() != {"FINISHED"}:
         raise RuntimeError("bake failed")
-    print(f"demo: baked {k.bake_width}x{k.bake_height} sky in {time.perf_counter() - t0:.1f} s")
+    print(f"demo: baked {k.bake_width}x{k.bake_height} sky ({k.disk_model.lower()} disk, exposure "
+          f"{k.disk_exposure:+g} stops{' auto' if k.disk_auto_exposure else ''}) in {time.perf_counter() - t0:.1f} s")
     return scene, blend
 
 
@@ -48,6 +56,7 @@ def render(scene, out: str, width: int = 640, samples: int = 16) -> str:
     scene.render.resolution_x, scene.render.resolution_y = width, width * 9 // 16
     scene.render.resolution_percentage = 100
     scene.render.image_settings.file_format = "PNG"
+    scene.view_settings.view_transform = "AgX"  # the disk is scene-referred (peaks above 1): tone-map it
     png = os.path.abspath(os.path.join(out, "demo.png"))
     scene.render.filepath = png
     scene.kerr.bake_on_render = False  # the still was just baked; keep the file's setting for -a below

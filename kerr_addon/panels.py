@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import operators
+from . import bridge, operators
 
 
 def draw_black_hole(layout, scene) -> None:
@@ -23,6 +23,14 @@ def draw_black_hole(layout, scene) -> None:
     row.operator_menu_enum(operators.KERR_OT_apply_preset.bl_idname, "preset", text="Preset", icon="PRESET")
 
 
+def opacity_needs_pixel(k) -> bool:
+    """A see-through disk with the adaptive grid, and an engine whose grid is opaque-only (it rejects
+    the bake). The engine is asked only when the disk is see-through and the method is Grid."""
+    if not (k.disk_enabled and k.disk_opacity < 1.0 and k.method == "GRID"):
+        return False
+    return not bridge.grid_renders_see_through()
+
+
 def draw_disk(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
@@ -35,10 +43,43 @@ def draw_disk(layout, scene) -> None:
     sub.active = not k.disk_inner_isco
     sub.prop(k, "disk_r_in")
     col.prop(k, "disk_r_out")
-    if k.disk_model == "TEXTURE":
-        col.prop(k, "disk_texture")
-    else:
+    if k.disk_model in ("GRID", "FLAT"):
         col.prop(k, "disk_color")
+    if k.disk_model == "BLACKBODY":
+        col.prop(k, "disk_emission_map")
+    uses_texture = k.disk_model == "TEXTURE" or (k.disk_model == "BLACKBODY" and k.disk_emission_map)
+    if uses_texture:
+        col.prop(k, "disk_texture")
+        col.prop(k, "texture_filter")
+    col.prop(k, "lensing_model")
+    needs_pixel = opacity_needs_pixel(k)
+    sub = col.column()
+    sub.active = not needs_pixel  # greyed: the engine's adaptive grid renders an opaque disk only
+    sub.prop(k, "disk_opacity")
+    if needs_pixel:
+        row = col.row()
+        row.alert = True
+        row.label(text="Opacity below 1 needs Quality > Method: Per Pixel", icon="ERROR")
+
+
+def draw_disk_emission(layout, scene) -> None:
+    k = scene.kerr
+    layout.use_property_split = True
+    layout.active = k.disk_enabled and k.disk_model == "BLACKBODY"
+    layout.prop(k, "temperature_model")
+    layout.prop(k, "redshift_model")
+    layout.prop(k, "intensity_model")
+    layout.prop(k, "disk_exposure")
+    layout.prop(k, "disk_auto_exposure")
+    layout.prop(k, "disk_plunging")
+    sub = layout.column()
+    sub.active = k.disk_plunging
+    sub.prop(k, "disk_plunging_temperature_auto")
+    row = sub.row()
+    row.active = k.disk_plunging and not k.disk_plunging_temperature_auto
+    row.prop(k, "disk_plunging_temperature")
+    if k.disk_plunging and k.disk_inner_isco:
+        layout.label(text="Plunging gas needs an inner radius inside the ISCO", icon="INFO")
 
 
 def draw_sky(layout, scene) -> None:
@@ -71,6 +112,10 @@ def draw_quality(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
     layout.prop(k, "method")
+    if opacity_needs_pixel(k):
+        row = layout.row()
+        row.alert = True
+        row.label(text="The disk's opacity below 1 needs Per Pixel", icon="ERROR")
     layout.prop(k, "precision")
     layout.prop(k, "device")
     layout.prop(k, "tolerance_auto")
@@ -80,12 +125,27 @@ def draw_quality(layout, scene) -> None:
     layout.prop(k, "max_steps")
 
 
+def draw_quality_grid(layout, scene) -> None:
+    k = scene.kerr
+    layout.use_property_split = True
+    layout.active = k.method == "GRID"
+    for auto, value in (("grid_min_level_auto", "grid_min_level"), ("grid_max_level_auto", "grid_max_level"),
+                        ("deform_bound_auto", "deform_bound")):  # fmt: skip
+        layout.prop(k, auto)
+        sub = layout.column()
+        sub.active = layout.active and not getattr(k, auto)
+        sub.prop(k, value)
+
+
+# (key, label, draw, bl_options, parent key; None: the top panel "Kerr Black Hole")
 SECTIONS = (
-    ("BLACK_HOLE", "Kerr Black Hole", draw_black_hole, set()),
-    ("DISK", "Accretion Disk", draw_disk, set()),
-    ("SKY", "Sky", draw_sky, {"DEFAULT_CLOSED"}),
-    ("BAKE", "Bake", draw_bake, set()),
-    ("QUALITY", "Quality", draw_quality, {"DEFAULT_CLOSED"}),
+    ("BLACK_HOLE", "Kerr Black Hole", draw_black_hole, set(), None),
+    ("DISK", "Accretion Disk", draw_disk, set(), "BLACK_HOLE"),
+    ("DISK_EMISSION", "Emission", draw_disk_emission, set(), "DISK"),
+    ("SKY", "Sky", draw_sky, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
+    ("BAKE", "Bake", draw_bake, set(), "BLACK_HOLE"),
+    ("QUALITY", "Quality", draw_quality, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
+    ("QUALITY_GRID", "Adaptive Grid", draw_quality_grid, {"DEFAULT_CLOSED"}, "QUALITY"),
 )
 
 
@@ -104,18 +164,14 @@ def _make_panels():
         ("VIEW3D", {"bl_space_type": "VIEW_3D", "bl_region_type": "UI", "bl_category": "Kerr"}),
     )
     for place, attrs in places:
-        parent = None
-        for key, label, draw_fn, options in SECTIONS:
+        for key, label, draw_fn, options, parent in SECTIONS:
             idname = f"KERR_PT_{place.lower()}_{key.lower()}"
-
             ns = {"bl_idname": idname, "bl_label": label, "bl_options": options, "draw": _draw_with(draw_fn), **attrs}
             if parent is not None:
-                ns["bl_parent_id"] = parent
+                ns["bl_parent_id"] = f"KERR_PT_{place.lower()}_{parent.lower()}"
             else:
                 ns["poll"] = classmethod(lambda cls, context: context.scene is not None)
-            cls = type(idname, (bpy.types.Panel,), ns)
-            classes.append(cls)
-            parent = parent or idname
+            classes.append(type(idname, (bpy.types.Panel,), ns))
     return tuple(classes)
 
 

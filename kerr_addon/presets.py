@@ -52,11 +52,5 @@ def apply_preset(bl_scene, name: str) -> None:
     k.spin = p.spin
     k.mass_msun = p.mass_msun
     k.mdot_msun_per_yr = p.mdot_msun_per_yr
-    k.disk_enabled = p.disk is not None
-    if p.disk is not None:
-        k.disk_inner_isco = p.disk.r_in is None
-        if p.disk.r_in is not None:
-            k.disk_r_in = p.disk.r_in
-        k.disk_r_out = p.disk.r_out
-        k.disk_model = p.disk.mode.upper()
+    bridge.set_disk_properties(k, p.disk)
     place_scene_camera(bl_scene, p.camera.r, p.camera.theta, p.camera.phi)

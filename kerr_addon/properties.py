@@ -33,10 +33,40 @@ def _redraw(_self, context) -> None:
 
 
 DISK_MODELS = (
+    ("BLACKBODY", "Blackbody", "Physical disk: each radius glows as a black body at its temperature, shifted by the "
+     "redshift towards the camera (the approaching side is brighter and bluer)"),
     ("GRID", "Grid", "Flat colour with a grid of radius and azimuth lines (shows the lensing)"),
     ("FLAT", "Flat", "One flat colour"),
     ("TEXTURE", "Texture", "Image mapped by azimuth (u = φ/2π) and radius (v from inner to outer radius)"),
-)  # a blackbody temperature model ([PT74]) slots in here as "TEMPERATURE"
+)  # fmt: skip
+
+TEMPERATURE_MODELS = (
+    ("PAGE_THORNE", "Page–Thorne", "Novikov–Thorne/Page–Thorne thin disk for the hole's spin, mass and "
+     "accretion rate"),
+    ("THESIS", "Thesis (Schwarzschild)", "The thesis' non-rotating formula (Eq. 4.4), for comparison; emits "
+     "from r = 6 M"),
+)  # fmt: skip
+
+REDSHIFT_MODELS = (
+    ("EXACT", "Exact", "Exact Doppler and gravitational shift between the orbiting gas and the camera"),
+    ("THESIS", "Thesis", "The thesis' approximation (Eq. 4.5–4.8), for comparison only"),
+    ("NONE", "None", "No shift: the gas's own (proper) temperature"),
+)
+
+INTENSITY_MODELS = (
+    ("PHYSICAL", "Physical", "Radiance of the shifted black body (brightness ∝ g⁴ F), scaled by the exposure"),
+    ("THESIS_LOG", "Thesis Log", "The thesis' logarithmic attenuation (Eq. 4.10), for comparison"),
+)
+
+LENSING_MODELS = (
+    ("COVERAGE", "Coverage", "Surface brightness is conserved; lensing only changes how much disk a pixel sees"),
+    ("THESIS_AREA", "Thesis Area", "The thesis' area magnification as a brightness factor (§4.1.5), for comparison"),
+)
+
+TEXTURE_FILTERS = (
+    ("FOOTPRINT", "Footprint", "Average the disk texture over each pixel's footprint (summed-area table, no aliasing)"),
+    ("POINT", "Point", "One texture sample per pixel (can alias where the disk is minified)"),
+)
 
 SKY_SOURCES = (
     ("STARS", "Stars", "Built-in procedural star field"),
@@ -141,7 +171,102 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         precision=2,
     )
     disk_model: EnumProperty(
-        name="Disk Model", description="How the disk is shaded", items=DISK_MODELS, default="GRID", options=STATIC
+        name="Disk Model", description="How the disk is shaded", items=DISK_MODELS, default="BLACKBODY", options=STATIC
+    )
+    disk_opacity: FloatProperty(
+        name="Opacity",
+        description="Opacity of the disk: below 1 it is alpha-blended over what lies behind it (the sky and the "
+        "lensed images of the hole and the disk)",
+        default=1.0,
+        min=0.0,
+        max=1.0,
+        subtype="FACTOR",
+    )
+    temperature_model: EnumProperty(
+        name="Temperature",
+        description="Temperature profile of the disk across its radius (Blackbody model)",
+        items=TEMPERATURE_MODELS,
+        default="PAGE_THORNE",
+        options=STATIC,
+    )
+    redshift_model: EnumProperty(
+        name="Redshift",
+        description="Frequency shift g between the gas and the camera; the observed temperature is g·T "
+        "(Blackbody model)",
+        items=REDSHIFT_MODELS,
+        default="EXACT",
+        options=STATIC,
+    )
+    intensity_model: EnumProperty(
+        name="Intensity",
+        description="How bright the disk is for its observed temperature (Blackbody model)",
+        items=INTENSITY_MODELS,
+        default="PHYSICAL",
+        options=STATIC,
+    )
+    disk_exposure: FloatProperty(
+        name="Exposure",
+        description="Brightness of the disk in stops (each +1 doubles it); with Auto Exposure relative to a "
+        "resting black body at the disk's peak temperature, else relative to 1 cd/m² (Blackbody model)",
+        default=0.0,
+        min=-200.0,
+        max=200.0,
+        soft_min=-10.0,
+        soft_max=10.0,
+        step=10,
+        precision=2,
+    )
+    disk_auto_exposure: BoolProperty(
+        name="Auto Exposure",
+        description="Scale the disk so that its hottest gas at rest has luminance 1 (fixed per scene, so animations "
+        "do not flicker); off: absolute radiance in cd/m², usually far too bright without a large negative exposure",
+        default=True,
+        options=STATIC,
+    )
+    lensing_model: EnumProperty(
+        name="Lensing",
+        description="How the lensing of the disk's area enters its brightness",
+        items=LENSING_MODELS,
+        default="COVERAGE",
+        options=STATIC,
+    )
+    texture_filter: EnumProperty(
+        name="Texture Filter",
+        description="Filtering of the disk texture",
+        items=TEXTURE_FILTERS,
+        default="FOOTPRINT",
+        options=STATIC,
+    )
+    disk_plunging: BoolProperty(
+        name="Plunging Flow",
+        description="Gas between the inner radius and the ISCO spirals in on plunging orbits and glows "
+        "(needs an inner radius inside the ISCO); off: nothing emits inside the ISCO",
+        default=False,
+        options=STATIC,
+    )
+    disk_plunging_temperature_auto: BoolProperty(
+        name="Automatic Plunging Temperature",
+        description="The plunging gas glows at the disk's peak temperature",
+        default=True,
+        options=STATIC,
+    )
+    disk_plunging_temperature: FloatProperty(
+        name="Plunging Temperature",
+        description="Temperature of the plunging gas inside the ISCO, in kelvin (its own, before the redshift)",
+        default=10000.0,
+        min=1.0,
+        soft_min=1000.0,
+        soft_max=100000.0,
+        subtype="TEMPERATURE",
+        unit="TEMPERATURE",
+        precision=0,
+        step=10000,
+    )
+    disk_emission_map: BoolProperty(
+        name="Emission Map",
+        description="Multiply the blackbody emission by the disk texture (a density or brightness variation map)",
+        default=False,
+        options=STATIC,
     )
     disk_color: FloatVectorProperty(
         name="Disk Colour",
@@ -154,7 +279,8 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
     )
     disk_texture: StringProperty(
         name="Disk Texture",
-        description="Image for the Texture disk model (u = azimuth φ/2π, v = radius from inner to outer)",
+        description="Image for the Texture disk model, or the Blackbody model's emission map "
+        "(u = azimuth φ/2π, v = radius from inner to outer)",
         subtype="FILE_PATH",
         options=STATIC,
     )
@@ -212,6 +338,56 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         min=1e-13,
         max=1e-2,
         precision=10,
+        options=STATIC,
+    )
+    grid_min_level_auto: BoolProperty(
+        name="Automatic Coarsest Level",
+        description="Let the adaptive grid choose its coarsest level (blocks of at most 64 pixels and 5.6°)",
+        default=True,
+        options=STATIC,
+    )
+    grid_min_level: IntProperty(
+        name="Coarsest Level",
+        description="Adaptive grid: coarsest level l (2^l rows of blocks over the image height); lower starts "
+        "with bigger blocks and traces fewer rays, but can miss small features",
+        default=3,
+        min=0,
+        max=16,
+        soft_max=12,
+        options=STATIC,
+    )
+    grid_max_level_auto: BoolProperty(
+        name="Automatic Finest Level",
+        description="Let the adaptive grid refine down to one-pixel blocks",
+        default=True,
+        options=STATIC,
+    )
+    grid_max_level: IntProperty(
+        name="Finest Level",
+        description="Adaptive grid: finest level (one-pixel blocks at log2 of the image height, e.g. 9 for 512 "
+        "rows); lower is faster and blurrier",
+        default=9,
+        min=0,
+        max=16,
+        soft_max=14,
+        options=STATIC,
+    )
+    deform_bound_auto: BoolProperty(
+        name="Automatic Deformation Bound",
+        description="Refine the grid wherever interpolation would misplace the sky by more than one pixel",
+        default=True,
+        options=STATIC,
+    )
+    deform_bound: FloatProperty(
+        name="Deformation Bound",
+        description="Adaptive grid: largest angle by which interpolating a block may misplace the sky before the "
+        "block is refined (smaller is more accurate and traces more rays)",
+        default=0.00614,
+        min=0.0,
+        soft_max=0.1,
+        subtype="ANGLE",
+        unit="ROTATION",
+        precision=4,
         options=STATIC,
     )
     max_steps: IntProperty(

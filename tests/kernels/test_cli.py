@@ -83,7 +83,8 @@ def test_unreadable_sky_keeps_previous_output(tmp_path, capsys):
 
 def test_exr_channels_sizes_and_header(tmp_path, capsys):
     out = tmp_path / "r.exr"
-    assert main(["render", *SMALL, "--preset", "thesis", "--aov", "all", "--preview", "--out", str(out)]) == 0
+    args = ["render", *SMALL, "--preset", "thesis", "--disk-mode", "grid", "--aov", "all", "--preview"]
+    assert main([*args, "--out", str(out)]) == 0
     inp = oiio.ImageInput.open(str(out))
     spec = inp.spec()
     pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")

@@ -6,6 +6,7 @@ Small images (128×64) keep the whole module well under a minute on two CPU core
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from kernels.grid import (
     REFINED,
     REFINED_DISK_EDGE,
     AdaptiveGrid,
+    default_levels,
     grid_image,
     pixel_level,
     render_grid,
@@ -327,3 +329,138 @@ def test_cpu_cuda_agree():
     # Rounding differs between the devices; a refinement decision near its threshold may flip.
     assert abs(rays[0] - rays[1]) <= 0.01 * rays[0]
     assert np.abs(images[0] - images[1]).mean() < 0.1 / 255.0
+
+
+# ---------------------------------------------------------------------------------------------
+# See-through disk ([Z23] §4.2.5): behind-the-disk values per lattice point
+
+
+def _see_through(opacity=0.5, mode="blackbody", sky=None):
+    """The thesis scene with a blackbody disk of ``opacity`` (``preset`` leaves the mode open)."""
+    scene = preset("thesis")
+    return replace(scene, sky=scene.sky if sky is None else sky, disk=replace(scene.disk, mode=mode, opacity=opacity))
+
+
+def _smooth_sky(h=256, n=6):
+    """A smooth, bright sky (what lies behind the disk shows; no stars to alias)."""
+    t = (np.arange(h) + 0.5) / h * np.pi
+    p = (np.arange(2 * h) + 0.5) / h * np.pi
+    th, ph = np.meshgrid(t, p, indexing="ij")
+    rgb = [0.5 + 0.4 * np.sin(n * th) * np.cos(n * ph), 0.5 + 0.4 * np.cos(n * ph + th), 0.5 + 0.4 * np.sin(2 * th)]
+    return 0.3 * np.stack(rgb, -1).astype(np.float32)
+
+
+def _classify_behind(behind_fates, behind_sky=None, bound=1e-3):
+    """``_classify_one`` for a see-through disk: all four corners on the disk (a smooth, affine
+    patch), with the given behind fates and behind sky at the corners."""
+    settings = RenderSettings(width=2, height=2, projection="pinhole")
+    tracer = Tracer(_see_through(), resolve_variant("cpu", "float64"), 1e-8)
+    grid = AdaptiveGrid(tracer, settings, 0, 1, bound, disk_bound=1e-2, dilate_disk_edge=False)
+    assert grid.through and grid.behind_fate.shape[0] == grid.n_points
+    corners = [0, 2, 6, 8]
+    n = grid.n_points
+    f, bf = np.zeros(n, np.int32), np.zeros(n, np.int32)
+    h, bs = np.zeros((n, 4)), np.zeros((n, 2))
+    f[corners] = DISK
+    h[corners] = np.stack([[20.0, 20.2, 20.0, 20.2], [1.0, 1.0, 1.01, 1.01], np.zeros(4), np.zeros(4)], axis=1)
+    bf[corners] = behind_fates
+    if behind_sky is not None:
+        bs[corners] = behind_sky
+    for name, a, dt in (("fate", f, wp.int32), ("hit", h, wp.vec4d), ("behind_fate", bf, wp.int32), ("behind_sky", bs, wp.vec2d)):
+        setattr(grid, name, wp.array(a, dtype=dt, device="cpu"))
+    grid.classify(0)
+    return int(grid.level_state(0).numpy()[0])
+
+
+def test_behind_values_refine_like_the_sky():
+    """A block all on the disk that the disk rules leave coarse refines when what lies behind it
+    changes fate or would be misplaced by more than the deformation bound ([VE21]'s sky rule on
+    the behind values, with the same curvature estimate)."""
+    s = math.sin(1.0)
+    smooth = _affine([1.0, 2.0], [0.01, 0.004 / s], [-0.004, 0.01 / s])
+    assert _classify_behind([ESCAPED] * 4, smooth) == LEAF
+    assert _classify_behind([ESCAPED, ESCAPED, HORIZON, ESCAPED], smooth) == REFINED
+    assert _classify_behind([HORIZON] * 4) == LEAF
+    kinked = smooth.copy()
+    kinked[3, 0] += 5e-3
+    assert _classify_behind([ESCAPED] * 4, kinked, bound=1e-3) == REFINED
+    assert _classify_behind([ESCAPED] * 4, kinked, bound=1e-2) == LEAF
+
+
+def test_opaque_disk_keeps_the_opaque_path():
+    """Opacity 1 traces opaque and allocates no behind arrays (the frame then runs the opaque
+    code path; its output was checked bitwise against the grid before see-through support)."""
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32")
+    for opacity, through in ((1.0, False), (0.5, True)):
+        grid = AdaptiveGrid(Tracer(_see_through(opacity), resolve_variant("cpu", "float32"), 1e-5), settings, P - 3, P)
+        assert grid.through is through and grid._batch.through is through
+        assert grid.behind_fate.shape[0] == (grid.n_points if through else 1)
+        assert ("behind_sky" in grid.build().numpy()) is through
+    res = render_grid(_see_through(1.0), settings, P - 3, P)
+    assert res.metadata["grid"]["through"] is False
+
+
+@pytest.mark.parametrize("min_level, bound", [(P, 1.0), (P - 3, 0.0)])
+def test_full_refinement_reproduces_see_through_per_pixel_exactly(min_level, bound):
+    """As ``test_full_refinement_reproduces_per_pixel_exactly``, with a see-through disk: the
+    behind values of the per-pixel rays and the same blend (kernels/shading.disk_over) give a
+    bitwise-equal beauty; disk opacity 0 is the sky behind the disk."""
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float64")
+    for opacity in (0.5, 0.0):
+        scene = _see_through(opacity)
+        ref = render(scene, settings)
+        res = render_grid(scene, settings, min_level, P, bound, sample_offset=0.5, background="point")
+        for name in ("fate", "sky.theta", "sky.phi", "disk.r", "disk.phi"):
+            assert np.array_equal(res.aovs[name], ref.aovs[name]), name
+        assert np.array_equal(res.beauty, ref.beauty), opacity
+
+
+@pytest.fixture(scope="module")
+def see_through_renders():
+    """256×128 pinhole view of the thesis scene filled by the disk, over a smooth bright sky:
+    per-pixel and grid renders (float32) with disk opacity 1, 0.5 and 0, and without a disk."""
+    settings = RenderSettings(width=256, height=128, projection="pinhole", fov_deg=90.0, device="cpu", precision="float32")
+    sky = _smooth_sky()
+    scenes = {op: _see_through(op, sky=sky) for op in (1.0, 0.5, 0.0)}
+    scenes[None] = replace(scenes[1.0], disk=None)
+    return settings, {op: (render(sc, settings), render_grid(sc, settings, *default_levels(settings))) for op, sc in scenes.items()}
+
+
+def test_see_through_grid_matches_per_pixel(see_through_renders):
+    """Disk opacity ½: the grid frame (sky behind the disk with its footprint filter, disk blended
+    over it) is within 1/255 mean sRGB of the per-pixel image, where the blend changes the image
+    by far more, with a fraction of the rays."""
+    settings, r = see_through_renders
+    pix, grid = r[0.5]
+    assert np.abs(_srgb(pix.beauty) - _srgb(r[1.0][0].beauty)).mean() > 10.0 / 255.0  # the behind shows
+    assert np.abs(_srgb(grid.beauty) - _srgb(pix.beauty)).mean() <= 1.0 / 255.0
+    assert grid.stats["through"] and grid.stats["rays_traced"] < settings.width * settings.height / 3
+    assert grid.stats["rays_traced"] >= r[1.0][1].stats["rays_traced"]
+
+
+def test_transparent_disk_shows_the_sky_without_a_disk(see_through_renders):
+    """Disk opacity 0: where a ray passes through the disk once and escapes, the grid frame is the
+    no-disk frame (the disk bends no ray); a second disk image behind (which the per-pixel
+    renderer shows as opaque) is left out by tracing which rays see the disk twice."""
+    settings, r = see_through_renders
+    scene = _see_through(0.0, sky=_smooth_sky())
+    v = resolve_variant("cpu", "float32")
+    b = Tracer(scene, v, settings.resolved_tolerance()).trace(pixel_looks(v, settings)).numpy()
+    once = ((b["fate"] == DISK) & (b["behind_fate"] == ESCAPED)).reshape(settings.height, settings.width)
+    assert once.mean() > 0.3
+    grid0, grid_none = r[0.0][1], r[None][1]
+    assert np.abs(_srgb(grid0.beauty) - _srgb(grid_none.beauty))[once].mean() < 0.5 / 255.0
+    assert np.abs(_srgb(grid0.beauty) - _srgb(r[None][0].beauty))[once].mean() < 0.5 / 255.0
+
+
+def test_magnified_sky_stays_finite_where_footprints_collapse():
+    """``magnify_sky`` and the magnification AOV: no inf where the four corners of a pixel map to
+    (almost) one sky point; μ is capped at MAX_MAGNIFICATION there."""
+    from kernels.grid import MAX_MAGNIFICATION, default_levels, render_grid
+
+    settings = RenderSettings(width=128, height=64, device="cpu", precision="float32", method="grid")
+    lo, hi = default_levels(settings)
+    res = render_grid(preset("thesis"), settings, lo, hi, None, magnify_sky=True)
+    mu = res.aovs["lensing.magnification"]
+    assert np.isfinite(res.beauty).all() and np.isfinite(mu).all()
+    assert mu.max() <= MAX_MAGNIFICATION

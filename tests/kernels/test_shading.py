@@ -303,9 +303,9 @@ def test_disk_validation_messages(kwargs, message):
         validate(Scene(spin=0.5, disk=Disk(**kwargs)), RenderSettings())
 
 
-def test_see_through_disk_needs_the_pixel_method():
-    with pytest.raises(ValidationError, match="needs method 'pixel'"):
-        validate(Scene(disk=Disk(opacity=0.5)), RenderSettings(method="grid"))
+def test_see_through_disk_works_with_both_methods():
+    for method in ("pixel", "grid"):  # the grid stores what lies behind the disk (tests/kernels/test_grid.py)
+        validate(Scene(disk=Disk(opacity=0.5)), RenderSettings(method=method))
 
 
 def test_no_nan_below_the_thesis_formula_domain():
