@@ -98,7 +98,8 @@ def test_invalid_parameters_are_reported_not_raised(hole_scene, helpers, setup, 
     np.testing.assert_array_equal(h.read_rgba(bpy.path.abspath(img.filepath)), previous)
 
 
-def test_cycles_render_looking_at_the_hole_has_a_dark_centre_and_bright_disk(hole_scene, helpers, tmp_path):
+@pytest.mark.parametrize("engine", ["CYCLES", "BLENDER_EEVEE"])
+def test_render_looking_at_the_hole_has_a_dark_centre_and_bright_disk(hole_scene, helpers, tmp_path, engine):
     h = helpers
     scene = hole_scene
     assert bpy.ops.kerr.apply_preset(preset="schwarzschild") == {"FINISHED"}  # disk from 6 M: open shadow
@@ -107,6 +108,7 @@ def test_cycles_render_looking_at_the_hole_has_a_dark_centre_and_bright_disk(hol
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
     scene.camera.data.lens = 50.0
     h.tiny_cycles(scene, 64, 32, samples=4)
+    scene.render.engine = engine  # the world node tree is engine-independent
     scene.render.filepath = str(tmp_path / "render.exr")
     bpy.ops.render.render(write_still=True)
     img = h.read_rgba(tmp_path / "render.exr")[..., :3].mean(axis=-1)
