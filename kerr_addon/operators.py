@@ -74,7 +74,24 @@ class KERR_OT_apply_preset(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class KERR_OT_bake_sky(bpy.types.Operator):
+class _ModalBakeMixin:
+    """Shared end of the modal bakes: stop the worker thread, the timer and the progress bar."""
+
+    def cancel(self, context):  # Blender closes the window or file mid-bake
+        if self._job is not None:
+            self._job.cancel()
+            self._job.join()
+        self._finish(context)
+
+    def _finish(self, context):
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+
+
+class KERR_OT_bake_sky(_ModalBakeMixin, bpy.types.Operator):
     """Bake the lensed sky seen from the scene camera for the current frame into the world (Esc cancels)"""
 
     bl_idname = "kerr.bake_sky"
@@ -137,25 +154,12 @@ class KERR_OT_bake_sky(bpy.types.Operator):
             return _report_error(self, job.error)
         raise job.error  # a bug: let Blender show the traceback
 
-    def cancel(self, context):  # Blender closes the window or file mid-bake
-        if self._job is not None:
-            self._job.cancel()
-            self._job.join()
-        self._finish(context)
-
-    def _finish(self, context):
-        wm = context.window_manager
-        if self._timer is not None:
-            wm.event_timer_remove(self._timer)
-            self._timer = None
-        wm.progress_end()
-
     def _report_done(self, job):
         s = job.inp.settings
         self.report({"INFO"}, f"Kerr: baked {s.width}x{s.height} sky to {job.path}")
 
 
-class KERR_OT_bake_animation(bpy.types.Operator):
+class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
     """Bake the sky of every frame in the range to an EXR image sequence in the bake folder; frames already
     baked with the same parameters are kept, so an interrupted bake resumes (Esc cancels)"""
 
@@ -251,18 +255,8 @@ class KERR_OT_bake_animation(bpy.types.Operator):
             job.start()
         return {"PASS_THROUGH"}
 
-    def cancel(self, context):
-        if self._job is not None:
-            self._job.cancel()
-            self._job.join()
-        self._finish(context)
-
     def _finish(self, context):
-        wm = context.window_manager
-        if self._timer is not None:
-            wm.event_timer_remove(self._timer)
-            self._timer = None
-        wm.progress_end()
+        super()._finish(context)
         context.scene.frame_set(self._original_frame)
 
 
