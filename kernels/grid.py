@@ -590,6 +590,21 @@ def bilinear_weights(fx: Any, fy: Any):
 
 
 @wp.func
+def pixel_corner(q: int, xi: Any, yj: Any, offset: Any, finest_px: Any, bx0: Any, by0: Any, kf: Any):
+    """Corner q (0..3, x fastest) of the pixel with top-left corner (xi, yj): its position and
+    its bilinear weights within the leaf block at (bx0, by0) of ``kf`` finest cells."""
+    zero = type(offset)(0.0)
+    one = type(offset)(1.0)
+    ex = xi + type(offset)(float(q % 2))
+    ey = yj + type(offset)(float(q // 2))
+    w = bilinear_weights(
+        wp.clamp(((ex - offset) / finest_px - bx0) / kf, zero, one),
+        wp.clamp(((ey - offset) / finest_px - by0) / kf, zero, one),
+    )
+    return ex, ey, w
+
+
+@wp.func
 def group_weights(w: Any, f0: int, f1: int, f2: int, f3: int, g: int):
     """Bilinear weights restricted to the corners of fate ``g``."""
     zero = type(w[0])(0.0)
@@ -750,12 +765,7 @@ def disk_color_at(
     c_pix = wp.vec3d(0.0, 0.0, 0.0)
     d_pix = wp.vec3d(0.0, 0.0, 0.0)
     for q in range(4):
-        ex = xi + type(offset)(float(q % 2))
-        ey = yj + type(offset)(float(q // 2))
-        wq = bilinear_weights(
-            wp.clamp(((ex - offset) / finest_px - bx0) / kf, zero, one),
-            wp.clamp(((ey - offset) / finest_px - by0) / kf, zero, one),
-        )
+        ex, ey, wq = pixel_corner(q, xi, yj, offset, finest_px, bx0, by0, kf)
         wq_disk = group_weights(wq, f0, f1, f2, f3, DISK)
         hq = hc
         if wq_disk[0] + wq_disk[1] + wq_disk[2] + wq_disk[3] > zero:
@@ -818,12 +828,7 @@ def sky_color_at(
     c_pix = wp.vec3d(0.0, 0.0, 0.0)
     d_pix = wp.vec3d(0.0, 0.0, 0.0)
     for q in range(4):
-        ex = xi + type(offset)(float(q % 2))
-        ey = yj + type(offset)(float(q // 2))
-        wq = bilinear_weights(
-            wp.clamp(((ex - offset) / finest_px - bx0) / kf, zero, one),
-            wp.clamp(((ey - offset) / finest_px - by0) / kf, zero, one),
-        )
+        ex, ey, wq = pixel_corner(q, xi, yj, offset, finest_px, bx0, by0, kf)
         wq_esc = group_weights(wq, f0, f1, f2, f3, ESCAPED)
         sq = s_c
         if wq_esc[0] + wq_esc[1] + wq_esc[2] + wq_esc[3] > zero:
