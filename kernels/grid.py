@@ -95,7 +95,7 @@ import warp as wp
 from . import camera as cam_mod
 from .camera import look_direction
 from .geodesic import DISK, ESCAPED, HORIZON, UNRESOLVED, wrap_2pi
-from .render import RayBatch, RenderResult, Shader, Tracer, fate_stats
+from .render import RayBatch, RenderResult, Shader, Tracer, fate_stats, render_metadata
 from .shading import (
     DiskShading,
     disk_over,
@@ -105,8 +105,8 @@ from .shading import (
     thesis_area_magnification,
     weighted_summed_area_table,
 )
-from .scene import METHODS, RenderSettings, Scene, ValidationError, describe, validate
-from .variant import Variant, device_name, resolve_variant
+from .scene import METHODS, RenderSettings, Scene, ValidationError, validate
+from .variant import Variant, resolve_variant
 
 # Block states.
 ABSENT = wp.constant(-1)
@@ -1486,22 +1486,15 @@ def render_grid(
     stats.update(fate_stats(aovs["fate"].ravel(), aovs["steps"].ravel()))
     stats.update(grid.stats())
     stats.update(setup_ms=1e3 * (t1 - t0), frame_ms=frame.frame_ms, trace_ms=grid.grid_build_ms)
-    metadata = {
-        **describe(scene, settings),
-        "method": "grid",
-        "grid": {
+    metadata = render_metadata(
+        scene, settings, tracer, shader, stats, method="grid",
+        grid={
             "min_level": min_level, "max_level": max_level, "deform_bound": grid.deform_bound,
             "disk_bound": grid.disk_bound, "sample_offset": grid.sample_offset, "background": background,
             "magnify_sky": bool(magnify_sky), "dilate_disk_edge": grid.dilate_disk_edge,
             "finest_block_px": grid.finest_px, "rays_per_level": stats["rays_per_level"], "through": grid.through,
         },
-        "variant": str(variant),
-        "device_name": device_name(variant),
-        "r_stop": tracer.r_stop,
-        "r_escape": tracer.r_escape,
-        **shader.info,
-        "stats": stats,
-    }  # fmt: skip
+    )  # fmt: skip
     return RenderResult(beauty=beauty, aovs=aovs, metadata=metadata, stats=stats)
 
 

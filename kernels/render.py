@@ -498,16 +498,22 @@ def render(
     aovs = batch_aovs(batch, settings.height, settings.width, shader.disk_aov)
     stats = fate_stats(aovs["fate"].ravel(), aovs["steps"].ravel())
     stats.update(setup_ms=1e3 * (t1 - t0), trace_ms=1e3 * (t2 - t1), shade_ms=1e3 * (t3 - t2))
-    metadata = {
+    metadata = render_metadata(scene, settings, tracer, shader, stats)
+    return RenderResult(beauty=beauty, aovs=aovs, metadata=metadata, stats=stats)
+
+
+def render_metadata(scene: Scene, settings: RenderSettings, tracer: Tracer, shader: Shader, stats: dict, **extra) -> dict:
+    """The EXR-header/metadata dict shared by the per-pixel and grid renderers."""
+    return {
         **describe(scene, settings),
-        "variant": str(variant),
-        "device_name": device_name(variant),
+        **extra,
+        "variant": str(tracer.variant),
+        "device_name": device_name(tracer.variant),
         "r_stop": tracer.r_stop,
         "r_escape": tracer.r_escape,
         **shader.info,
         "stats": stats,
     }
-    return RenderResult(beauty=beauty, aovs=aovs, metadata=metadata, stats=stats)
 
 
 __all__ = [
@@ -523,4 +529,5 @@ __all__ = [
     "Tracer",
     "pixel_looks",
     "render",
+    "render_metadata",
 ]
