@@ -372,6 +372,20 @@ def trace_ray(
     return DISK, steps, y_first, b, q, sigma_first, y_hit, fate, y
 
 
+@wp.func
+def end_record(fate: int, y: Any, y_hit: Any, a: Any, b: Any):
+    """(θ∞, φ∞) if escaped and (r, φ ∈ [0, 2π), p_r, p_θ) of the disk hit if on the disk, else 0."""
+    zero = type(a)(0.0)
+    sky = wp.vector(zero, zero)
+    if fate == ESCAPED:
+        sky_t, sky_p = escape_direction(y, a, b)
+        sky = wp.vector(sky_t, sky_p)
+    hit = wp.vector(zero, zero, zero, zero)
+    if fate == DISK:
+        hit = wp.vector(y_hit[0], wrap_2pi(y_hit[2]), y_hit[3], y_hit[4])
+    return sky, hit
+
+
 @wp.kernel
 def trace_kernel(
     looks: wp.array(dtype=Any),
@@ -416,31 +430,19 @@ def trace_kernel(
     fate, steps, y, b, q, sigma, y_hit, fate2, y2 = trace_ray(
         looks[i], a, r_cam, th_cam, ph_cam, r_in, r_out, tol, r_stop, r_esc, h_min, sin2_floor, max_steps, through
     )
-    sky_t = zero
-    sky_p = zero
-    if fate == ESCAPED:
-        sky_t, sky_p = escape_direction(y, a, b)
-    hit = wp.vector(zero, zero, zero, zero)
-    if fate == DISK:
-        hit = wp.vector(y_hit[0], wrap_2pi(y_hit[2]), y_hit[3], y_hit[4])
+    sky, hit = end_record(fate, y, y_hit, a, b)
     fate_out[i] = fate
     steps_out[i] = steps
-    sky_out[i] = wp.vector(sky_t, sky_p)
+    sky_out[i] = sky
     hit_out[i] = hit
     consts_out[i] = wp.vector(b, q)
     length_out[i] = sigma
     ham_out[i] = hamiltonian_rel(y, a, b, q, sin2_floor)
     final_out[i] = y
     if through != 0:
-        t2 = zero
-        p2 = zero
-        if fate2 == ESCAPED:
-            t2, p2 = escape_direction(y2, a, b)
-        hit2 = wp.vector(zero, zero, zero, zero)
-        if fate2 == DISK:
-            hit2 = wp.vector(y2[0], wrap_2pi(y2[2]), y2[3], y2[4])
+        sky2, hit2 = end_record(fate2, y2, y2, a, b)
         behind_fate_out[i] = fate2
-        behind_sky_out[i] = wp.vector(t2, p2)
+        behind_sky_out[i] = sky2
         behind_hit_out[i] = hit2
 
 
