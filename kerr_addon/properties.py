@@ -76,7 +76,7 @@ SKY_SOURCES = (
 )
 
 METHODS = (
-    ("GRID", "Adaptive Grid", "Trace rays only where the sky is distorted and interpolate (10-20x fewer rays, "
+    ("GRID", "Adaptive Grid", "Trace rays only where the sky is distorted and interpolate (20-100x fewer rays at 1024-4096 px, "
      "within 1/255 of per-pixel)"),
     ("PIXEL", "Per Pixel", "One geodesic per pixel (reference quality)"),
 )  # fmt: skip
