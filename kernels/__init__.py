@@ -17,20 +17,26 @@ if _os.environ.get("KERR_WARP_CACHE"):
     _wp.config.kernel_cache_dir = _os.environ["KERR_WARP_CACHE"]
 
 from .metric import horizon_radius, isco_radius, photon_orbit_radius
-from .render import AOV_NAMES, RayBatch, RenderCancelled, RenderResult, Tracer, pixel_looks, render
+from .pipeline import render
+from .projection import Projection, pixel_looks
+from .resolved import Resolved, resolve
+from .results import AOV_NAMES, RenderResult
 from .scene import PRESET_NAMES, Camera, Disk, RenderSettings, Scene, ValidationError, preset, validate
 from .sky import SkyError, load_sky
-from .variant import Variant, VariantError, resolve_variant
+from .tracer import RayBatch, RenderCancelled, Tracer
+from .variant import Variant, VariantError, resolve_variant, select_variant
 
 __all__ = [
     "AOV_NAMES",
     "PRESET_NAMES",
     "Camera",
+    "Projection",
     "Disk",
     "RayBatch",
     "RenderCancelled",
     "RenderResult",
     "RenderSettings",
+    "Resolved",
     "Scene",
     "SkyError",
     "Tracer",
@@ -44,6 +50,8 @@ __all__ = [
     "pixel_looks",
     "preset",
     "render",
+    "resolve",
     "resolve_variant",
+    "select_variant",
     "validate",
 ]

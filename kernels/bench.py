@@ -17,8 +17,12 @@ import time
 import numpy as np
 import warp as wp
 
-from .render import Shader, Tracer, pixel_looks
+from .pixel import shade
+from .projection import pixel_looks
+from .resolved import resolve
 from .scene import RenderSettings, preset
+from .textures import SceneTextures
+from .tracer import Tracer
 from .variant import device_name, resolve_variant
 
 SWEEP = (("float32", 1e-4), ("float32", 1e-5), ("float32", 1e-6), ("float64", 1e-6), ("float64", 1e-8), ("float64", 1e-10))
@@ -93,18 +97,19 @@ def bench_pixel(device: str | None, width: int, height: int, repeat: int, scene_
     ref_variant = resolve_variant(device, REFERENCE[0])
     settings = RenderSettings(width=width, height=height, precision=REFERENCE[0], device=ref_variant.device)
     ref_looks = pixel_looks(ref_variant, settings)
-    ref = Tracer(scene, ref_variant, REFERENCE[1]).trace(ref_looks).numpy()
+    ref = Tracer(resolve(scene, ref_variant, REFERENCE[1])).trace(ref_looks).numpy()
     for precision, tol in SWEEP:
         variant = resolve_variant(device, precision)
         s = RenderSettings(width=width, height=height, precision=precision, device=variant.device, tolerance=tol)
         looks = pixel_looks(variant, s)
-        tracer = Tracer(scene, variant, tol)
+        res = resolve(scene, variant, tol)
+        tracer = Tracer(res)
         seconds, batch = _time_trace(tracer, looks, repeat)
-        shader = Shader(scene, variant)
-        shader.shade(batch)
+        textures = SceneTextures(res)
+        shade(textures, batch)
         wp.synchronize_device(variant.device)
         t0 = time.perf_counter()
-        shader.shade(batch)
+        shade(textures, batch)
         wp.synchronize_device(variant.device)
         shade_s = time.perf_counter() - t0
         d = batch.numpy()

@@ -20,7 +20,10 @@ import numpy as np
 
 from .grid import AdaptiveGrid, GridFrame, check_levels, default_deform_bound, default_levels
 from .io import to_preview
-from .render import Shader, Tracer, render
+from .pipeline import render
+from .resolved import resolve
+from .textures import SceneTextures
+from .tracer import Tracer
 from .scene import Camera, RenderSettings, Scene, preset
 from .variant import device_name, resolve_variant
 
@@ -95,11 +98,11 @@ def bench_grid(
         t0 = time.perf_counter()
         ref = render(scene, settings)
         pixel_total_ms = 1e3 * (time.perf_counter() - t0)
-        shader = Shader(scene, variant)
-        tracer = Tracer(scene, variant, settings.resolved_tolerance(), settings.max_steps)
-        grid = AdaptiveGrid(tracer, settings, min_level, max_level, bound)
-        frame = GridFrame(grid, shader, background="footprint")
-        point = GridFrame(grid, shader, background="point")
+        res = resolve(scene, variant, settings.resolved_tolerance(), settings.max_steps)
+        textures = SceneTextures(res)
+        grid = AdaptiveGrid(Tracer(res), settings, min_level, max_level, bound)
+        frame = GridFrame(grid, textures, background="footprint")
+        point = GridFrame(grid, textures, background="point")
         grid.build()  # warm-up: kernel compilation and first-touch allocation
         frame.generate()
 

@@ -201,7 +201,7 @@ class _ProgressBar:
 
 def cmd_render(args) -> int:
     from .io import write_exr, write_png
-    from .render import render
+    from .pipeline import render
 
     scene = build_scene(args)
     settings = build_settings(args)
@@ -233,7 +233,7 @@ def cmd_render(args) -> int:
 
 
 def _parse_aovs(spec: list[str] | None) -> list[str]:
-    from .render import AOV_NAMES
+    from .results import AOV_NAMES
 
     names: list[str] = []
     for item in spec or []:
@@ -280,7 +280,7 @@ def make_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from .io import OutputError
-    from .render import RenderCancelled
+    from .tracer import RenderCancelled
     from .sky import SkyError
     from .variant import VariantError
 

@@ -31,16 +31,10 @@ from typing import Any
 
 import warp as wp
 
+from .enums import Fate, warp_constants
 from .metric import kerr_delta, kerr_rho2, zamo_frame
 
-# Ray fates (also the values of the ``fate`` AOV).
-ESCAPED = wp.constant(0)
-HORIZON = wp.constant(1)
-DISK = wp.constant(2)
-UNRESOLVED = wp.constant(3)
-
-vec5f = wp.types.vector(5, wp.float32)
-vec5d = wp.types.vector(5, wp.float64)
+ESCAPED, HORIZON, DISK, UNRESOLVED = warp_constants(Fate)  # ray fates (the ``fate`` AOV)
 
 # Step control [NR] §17.2.
 SAFETY = 0.9
@@ -50,12 +44,22 @@ HIT_NEWTON_ITERS = 8
 
 
 @wp.func
-def geodesic_rhs(y: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
-    """dy/dσ = −dy/dζ of [JvTFT15] Eq. A.15, including the terms ∝ H (exact Hamiltonian flow).
+def kerr_potentials(r: Any, sin2: Any, cos2: Any, a: Any, b: Any, q: Any):
+    """(Δ, P, K, R, Θ) of a photon with E = 1, b = p_φ and Carter q, as in [JvTFT15] Eq. A.15:
+    P = r² + a² − ab, K = (b − a)² + q, R = P² − ΔK, Θ = q − cos²θ (b²/sin²θ − a²)."""
+    a2 = a * a
+    delta = kerr_delta(r, a)
+    P = r * r + a2 - a * b
+    K = (b - a) * (b - a) + q
+    R = P * P - delta * K
+    Theta = q - cos2 * (b * b / sin2 - a2)
+    return delta, P, K, R, Theta
 
-    H = N/(2ρ²), N = Δ p_r² + p_θ² − R/Δ − Θ, P = r² + a² − ab, R = P² − Δ[(b − a)² + q],
-    Θ = q − cos²θ (b²/sin²θ − a²).
-    """
+
+@wp.func
+def geodesic_rhs(y: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
+    """dy/dσ = −dy/dζ of [JvTFT15] Eq. A.15, including the terms ∝ H (exact Hamiltonian flow):
+    H = N/(2ρ²), N = Δ p_r² + p_θ² − R/Δ − Θ with the potentials of :func:`kerr_potentials`."""
     one = type(a)(1.0)
     two = type(a)(2.0)
     r = y[0]
@@ -66,14 +70,10 @@ def geodesic_rhs(y: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
     sin2 = wp.max(sn * sn, sin2_floor)
     cos2 = cs * cs
     a2 = a * a
-    delta = kerr_delta(r, a)
+    delta, P, K, R, Theta = kerr_potentials(r, sin2, cos2, a, b, q)
     rho2 = kerr_rho2(r, cos2, a)
     inv_rho2 = one / rho2
     inv_delta = one / delta
-    P = r * r + a2 - a * b
-    K = (b - a) * (b - a) + q
-    R = P * P - delta * K
-    Theta = q - cos2 * (b * b / sin2 - a2)
     ddelta = two * r - two
     dR = type(a)(4.0) * r * P - ddelta * K
     dTheta = two * b * b * cs * sn / (sin2 * sin2) - two * a2 * cs * sn  # ∂Θ/∂θ
@@ -91,15 +91,10 @@ def geodesic_rhs(y: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
 @wp.func
 def hamiltonian_rel(y: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
     """|H| relative to the magnitude of its largest terms (see module docstring)."""
-    r = y[0]
     sn = wp.sin(y[1])
     cs = wp.cos(y[1])
     sin2 = wp.max(sn * sn, sin2_floor)
-    cos2 = cs * cs
-    delta = kerr_delta(r, a)
-    P = r * r + a * a - a * b
-    R = P * P - delta * ((b - a) * (b - a) + q)
-    Theta = q - cos2 * (b * b / sin2 - a * a)
+    delta, P, K, R, Theta = kerr_potentials(y[0], sin2, cs * cs, a, b, q)
     t1 = delta * y[3] * y[3]
     t2 = y[4] * y[4]
     t3 = R / delta
@@ -174,6 +169,13 @@ def reflect_pole(y: Any):
     if th > pi:
         return wp.vector(y[0], type(th)(2.0) * pi - th, y[2] + pi, y[3], -y[4])
     return y
+
+
+@wp.func
+def wrap_pi(d: Any):
+    """Signed angle difference mapped to [−π, π)."""
+    two_pi = type(d)(2.0) * type(d)(wp.pi)  # a Python float expression would be float32
+    return d - two_pi * wp.floor(d / two_pi + type(d)(0.5))
 
 
 @wp.func
@@ -281,33 +283,25 @@ def land_on_equator(y0: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any, to
 
 
 @wp.func
-def trace_ray(
-    look: Any,
-    a: Any,
-    r_cam: Any,
-    th_cam: Any,
-    ph_cam: Any,
-    r_in: Any,
-    r_out: Any,
-    tol: Any,
-    r_stop: Any,
-    r_esc: Any,
-    h_min: Any,
-    sin2_floor: Any,
-    max_steps: int,
-    through: int,
-):
-    """Trace one ray; returns (fate, steps, y_end, b, q, σ at end, hit y, behind fate, behind y).
+def trace_ray(look: Any, p: Any):
+    """Trace one ray with the parameters ``p`` (a ``TraceParams`` struct, kernels/tracer.py);
+    returns (fate, steps, y_end, b, q, σ at end, hit y, behind fate, behind y).
 
-    Opaque (``through`` = 0): the ray stops at the first disk hit; the behind values repeat
-    (fate, y_end). Through (``through`` ≠ 0): fate, y_end, σ and hit y are those of the first
+    Opaque (``p.through`` = 0): the ray stops at the first disk hit; the behind values repeat
+    (fate, y_end). Through (``p.through`` ≠ 0): fate, y_end, σ and hit y are those of the first
     disk hit exactly as in the opaque mode, and the ray continues through the disk to its final
     fate behind it (escaped, horizon, a second disk hit, or unresolved) with its end state.
     """
+    a = p.a
+    r_in = p.r_in
+    r_out = p.r_out
+    tol = p.tol
+    sin2_floor = p.sin2_floor
     zero = type(a)(0.0)
     half_pi = type(a)(0.5) * type(a)(wp.pi)
-    pr, pth, b, q, dphi = camera_ray(look, r_cam, th_cam, a, sin2_floor)
-    y = wp.vector(r_cam, th_cam, ph_cam + dphi, pr, pth)
+    r_cam = p.r_cam
+    pr, pth, b, q, dphi = camera_ray(look, r_cam, p.th_cam, a, sin2_floor)
+    y = wp.vector(r_cam, p.th_cam, p.ph_cam + dphi, pr, pth)
     y_hit = y
     y_first = y
     sigma_first = zero
@@ -317,7 +311,7 @@ def trace_ray(
     h = type(a)(0.05) * r_cam
     steps = int(0)
     has_disk = r_out > r_in
-    while steps < max_steps:
+    while steps < p.max_steps:
         h = wp.min(h, type(a)(0.5) * y[0])
         y_new, err = rkck_step(y, h, a, b, q, sin2_floor)
         ratio = error_ratio(y, err, tol)
@@ -326,7 +320,7 @@ def trace_ray(
                 h = h * wp.max(type(a)(SAFETY) * wp.pow(ratio, type(a)(-0.25)), type(a)(SHRINK_MIN))
             else:
                 h = h * type(a)(SHRINK_MIN)
-            if h < h_min:
+            if h < p.h_min:
                 break
             continue
         steps += 1
@@ -342,7 +336,7 @@ def trace_ray(
                     sigma = sigma + hs
                     y = ys
                     fate = DISK
-                    if first != 0 or through == 0:
+                    if first != 0 or p.through == 0:
                         break
                     # First hit of a see-through disk: record it, continue from the equator.
                     first = 1
@@ -353,10 +347,10 @@ def trace_ray(
                     continue
         y = reflect_pole(y_new)
         sigma = sigma + h
-        if y[0] < r_stop:
+        if y[0] < p.r_stop:
             fate = HORIZON
             break
-        if y[0] > r_esc:
+        if y[0] > p.r_esc:
             fate = ESCAPED
             break
         if not wp.isfinite(y[0] + y[1] + y[2] + y[3] + y[4]):
@@ -384,94 +378,3 @@ def end_record(fate: int, y: Any, y_hit: Any, a: Any, b: Any):
     if fate == DISK:
         hit = wp.vector(y_hit[0], wrap_2pi(y_hit[2]), y_hit[3], y_hit[4])
     return sky, hit
-
-
-@wp.kernel
-def trace_kernel(
-    looks: wp.array(dtype=Any),
-    a: Any,
-    r_cam: Any,
-    th_cam: Any,
-    ph_cam: Any,
-    r_in: Any,
-    r_out: Any,
-    tol: Any,
-    r_stop: Any,
-    r_esc: Any,
-    h_min: Any,
-    sin2_floor: Any,
-    max_steps: int,
-    offset: int,
-    fate_out: wp.array(dtype=wp.int32),
-    steps_out: wp.array(dtype=wp.int32),
-    sky_out: wp.array(dtype=Any),
-    hit_out: wp.array(dtype=Any),
-    consts_out: wp.array(dtype=Any),
-    length_out: wp.array(dtype=Any),
-    ham_out: wp.array(dtype=Any),
-    final_out: wp.array(dtype=Any),
-    through: int,
-    behind_fate_out: wp.array(dtype=wp.int32),
-    behind_sky_out: wp.array(dtype=Any),
-    behind_hit_out: wp.array(dtype=Any),
-):
-    """One ray per thread. Outputs per ray i:
-
-    fate; steps; sky = (θ∞, φ∞) if escaped; hit = (r, φ ∈ [0, 2π), p_r, p_θ) at the disk;
-    consts = (b, q); length = affine parameter travelled; ham = relative |H| at the end;
-    final = end state (r, θ, φ, p_r, p_θ).
-    With ``through`` ≠ 0 (a see-through disk, [Z23] §4.2.5) these are unchanged and the ray
-    continues past its first disk hit: behind_fate, behind_sky (θ∞, φ∞ if escaped) and
-    behind_hit (a second disk hit) describe what lies behind the disk (for rays that miss the
-    disk, the same as fate, sky, hit). The behind arrays are not written when ``through`` = 0.
-    """
-    i = wp.tid() + offset
-    zero = type(a)(0.0)
-    fate, steps, y, b, q, sigma, y_hit, fate2, y2 = trace_ray(
-        looks[i], a, r_cam, th_cam, ph_cam, r_in, r_out, tol, r_stop, r_esc, h_min, sin2_floor, max_steps, through
-    )
-    sky, hit = end_record(fate, y, y_hit, a, b)
-    fate_out[i] = fate
-    steps_out[i] = steps
-    sky_out[i] = sky
-    hit_out[i] = hit
-    consts_out[i] = wp.vector(b, q)
-    length_out[i] = sigma
-    ham_out[i] = hamiltonian_rel(y, a, b, q, sin2_floor)
-    final_out[i] = y
-    if through != 0:
-        sky2, hit2 = end_record(fate2, y2, y2, a, b)
-        behind_fate_out[i] = fate2
-        behind_sky_out[i] = sky2
-        behind_hit_out[i] = hit2
-
-
-for _T, _V2, _V3, _V4, _V5 in (
-    (wp.float32, wp.vec2f, wp.vec3f, wp.vec4f, vec5f),
-    (wp.float64, wp.vec2d, wp.vec3d, wp.vec4d, vec5d),
-):
-    wp.overload(
-        trace_kernel,
-        {
-            "looks": wp.array(dtype=_V3),
-            "a": _T,
-            "r_cam": _T,
-            "th_cam": _T,
-            "ph_cam": _T,
-            "r_in": _T,
-            "r_out": _T,
-            "tol": _T,
-            "r_stop": _T,
-            "r_esc": _T,
-            "h_min": _T,
-            "sin2_floor": _T,
-            "sky_out": wp.array(dtype=_V2),
-            "hit_out": wp.array(dtype=_V4),
-            "consts_out": wp.array(dtype=_V2),
-            "length_out": wp.array(dtype=_T),
-            "ham_out": wp.array(dtype=_T),
-            "final_out": wp.array(dtype=_V5),
-            "behind_sky_out": wp.array(dtype=_V2),
-            "behind_hit_out": wp.array(dtype=_V4),
-        },
-    )

@@ -11,22 +11,24 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from .enums import DiskMode, Intensity, Lensing, Method, Projection, Redshift, TemperatureModel, TextureFilter
 from .metric import horizon_radius, isco_radius
+from .variant import CONSTANTS
 
 MAX_PIXELS = 16384 * 16384
 MAX_SIDE = 65536
 MAX_CAMERA_R = 1.0e8
-DISK_MODES = ("blackbody", "flat", "grid", "texture")
-TEMPERATURE_MODELS = ("page-thorne", "thesis")
-REDSHIFT_MODELS = ("exact", "thesis", "none")
-INTENSITY_MODELS = ("physical", "thesis-log")
-LENSING_MODELS = ("coverage", "thesis-area")
-TEXTURE_FILTERS = ("footprint", "point")
+DISK_MODES = tuple(sorted(DiskMode.labels(), key=lambda m: m != DiskMode.BLACKBODY.label))  # the default first
+TEMPERATURE_MODELS = TemperatureModel.labels()
+REDSHIFT_MODELS = Redshift.labels()
+INTENSITY_MODELS = Intensity.labels()
+LENSING_MODELS = Lensing.labels()
+TEXTURE_FILTERS = TextureFilter.labels()
 MAX_EXPOSURE_STOPS = 200.0
-PROJECTIONS = ("equirect", "pinhole")
-METHODS = ("pixel", "grid")
-DEFAULT_TOLERANCE = {"float32": 1.0e-5, "float64": 1.0e-8}
-MIN_TOLERANCE = {"float32": 1.0e-7, "float64": 1.0e-13}
+PROJECTIONS = Projection.labels()
+METHODS = Method.labels()
+DEFAULT_TOLERANCE = {p: c.default_tolerance for p, c in CONSTANTS.items()}
+MIN_TOLERANCE = {p: c.min_tolerance for p, c in CONSTANTS.items()}
 
 
 class ValidationError(ValueError):
@@ -89,11 +91,14 @@ class Scene:
     mass_msun: float = 3.5e9  # M in solar masses (disk temperature)
     mdot_msun_per_yr: float = 0.1  # accretion rate Ṁ in solar masses per year
 
-    def disk_radii(self) -> tuple[float, float] | None:
+    def disk_radii(self, r_isco: float | None = None) -> tuple[float, float] | None:
+        """(r_in, r_out) of the disk, r_in None meaning the ISCO (``r_isco`` when the caller has
+        it already); None without a disk."""
         if self.disk is None:
             return None
-        r_in = isco_radius(self.spin) if self.disk.r_in is None else float(self.disk.r_in)
-        return r_in, float(self.disk.r_out)
+        if self.disk.r_in is not None:
+            return float(self.disk.r_in), float(self.disk.r_out)
+        return float(isco_radius(self.spin)) if r_isco is None else float(r_isco), float(self.disk.r_out)
 
 
 @dataclass
@@ -222,10 +227,11 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
         raise ValidationError(f"max_steps must be a positive integer, got {s.max_steps!r}")
 
 
-def describe(scene: Scene, settings: RenderSettings) -> dict:
-    """Flat, JSON/EXR-header friendly description of the render's inputs."""
+def describe(scene: Scene, settings: RenderSettings, radii: tuple[float, float] | None = None) -> dict:
+    """Flat, JSON/EXR-header friendly description of the render's inputs (``radii``: the disk's,
+    when resolved already)."""
     d = {"spin": scene.spin, "camera": asdict(scene.camera)}
-    radii = scene.disk_radii()
+    radii = scene.disk_radii() if radii is None else radii
     if radii is not None:
         k = scene.disk
         d["disk"] = {

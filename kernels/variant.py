@@ -1,29 +1,94 @@
 """The precision/device choice, made once and passed down explicitly.
 
 A :class:`Variant` names a device (``cpu``, ``cuda:N``) and a scalar precision (``float32``,
-``float64``) and carries the matching Warp types. ``resolve_variant`` turns a user's request
-(``None``/``"auto"`` = first CUDA device, else ``cpu``) into one, or raises
-:class:`VariantError` listing what is available.
+``float64``) and carries what depends on them: the Warp scalar and vector types, the precision's
+numerical constants (step floor, sin²θ floor, default and smallest tolerance) and the
+per-precision kernel structs (:class:`PrecisionStruct`). ``resolve_variant`` turns a device and
+precision request into one; ``select_variant`` takes names such as ``"cuda_float64"`` in order of
+preference (Mitsuba's ``set_variant`` is the model). Both raise :class:`VariantError` listing what
+is available.
 """
 
 from __future__ import annotations
 
+import inspect
+import sys
 from dataclasses import dataclass
+from typing import Callable, NamedTuple
 
 import warp as wp
-
-from .geodesic import vec5d, vec5f
-
-PRECISIONS = ("float32", "float64")
-
-_TYPES = {
-    "float32": (wp.float32, wp.vec2f, wp.vec3f, wp.vec4f, vec5f),
-    "float64": (wp.float64, wp.vec2d, wp.vec3d, wp.vec4d, vec5d),
-}
 
 
 class VariantError(ValueError):
     """The requested device or precision is not available."""
+
+
+class ScalarTypes(NamedTuple):
+    """The Warp types of one precision: scalar and vectors of 2 to 5 components."""
+
+    scalar: type
+    vec2: type
+    vec3: type
+    vec4: type
+    vec5: type
+    name: str  # "float32" or "float64"
+
+
+class PrecisionConstants(NamedTuple):
+    """Numerical constants of one precision (units of M where they have one)."""
+
+    h_min: float  # smallest integration step in ζ
+    sin2_floor: float  # floor of sin²θ in the b/sin²θ terms: |sinθ| of 1e-6 / 1e-10 is "on the axis"
+    default_tolerance: float  # per-step error bound of the integrator
+    min_tolerance: float  # below it the precision's rounding dominates the step control
+
+
+vec5f = wp.types.vector(5, wp.float32)
+vec5d = wp.types.vector(5, wp.float64)
+
+TYPES = {
+    "float32": ScalarTypes(wp.float32, wp.vec2f, wp.vec3f, wp.vec4f, vec5f, "float32"),
+    "float64": ScalarTypes(wp.float64, wp.vec2d, wp.vec3d, wp.vec4d, vec5d, "float64"),
+}
+CONSTANTS = {
+    "float32": PrecisionConstants(h_min=1.0e-9, sin2_floor=1.0e-12, default_tolerance=1.0e-5, min_tolerance=1.0e-7),
+    "float64": PrecisionConstants(h_min=1.0e-14, sin2_floor=1.0e-20, default_tolerance=1.0e-8, min_tolerance=1.0e-13),
+}
+PRECISIONS = tuple(TYPES)
+
+
+class PrecisionStruct:
+    """A Warp struct declared once and built for each precision (``warp.fem``'s dynamic structs
+    are the model): ``declare(types)`` returns a class annotated with the types of a
+    :class:`ScalarTypes`; ``struct[precision]`` (or ``variant.struct(struct)``) is its Warp struct,
+    named ``<Name>_<precision>`` so both live in one module."""
+
+    def __init__(self, declare: Callable[[ScalarTypes], type]):
+        self.name = declare.__name__
+        self._structs = {}
+        (arg,) = inspect.signature(declare).parameters
+        for precision, types in TYPES.items():
+            cls = declare(types)
+            # Annotations are strings under ``from __future__ import annotations``: evaluate them
+            # here, where the declaring function's argument is known.
+            scope = {**sys.modules[declare.__module__].__dict__, arg: types}
+            cls.__annotations__ = {
+                k: eval(v, scope) if isinstance(v, str) else v for k, v in cls.__dict__.get("__annotations__", {}).items()
+            }
+            cls.__name__ = cls.__qualname__ = f"{self.name}_{precision}"
+            cls.__module__ = declare.__module__
+            self._structs[precision] = wp.struct(cls)
+
+    def __getitem__(self, precision: str):
+        return self._structs[precision]
+
+    def items(self):
+        return self._structs.items()
+
+
+def precision_struct(declare: Callable[[ScalarTypes], type]) -> PrecisionStruct:
+    """Decorator form of :class:`PrecisionStruct`."""
+    return PrecisionStruct(declare)
 
 
 _initialised = False
@@ -49,24 +114,36 @@ class Variant:
     precision: str
 
     @property
+    def types(self) -> ScalarTypes:
+        return TYPES[self.precision]
+
+    @property
+    def constants(self) -> PrecisionConstants:
+        return CONSTANTS[self.precision]
+
+    @property
     def scalar(self):
-        return _TYPES[self.precision][0]
+        return self.types.scalar
 
     @property
     def vec2(self):
-        return _TYPES[self.precision][1]
+        return self.types.vec2
 
     @property
     def vec3(self):
-        return _TYPES[self.precision][2]
+        return self.types.vec3
 
     @property
     def vec4(self):
-        return _TYPES[self.precision][3]
+        return self.types.vec4
 
     @property
     def vec5(self):
-        return _TYPES[self.precision][4]
+        return self.types.vec5
+
+    def struct(self, struct: PrecisionStruct):
+        """The Warp struct of ``struct`` for this variant's precision."""
+        return struct[self.precision]
 
     @property
     def is_cuda(self) -> bool:
@@ -88,6 +165,27 @@ def resolve_variant(device: str | None = None, precision: str = "float64") -> Va
     if device not in devices:
         raise VariantError(f"device {device!r} is not available; available: {', '.join(devices)}")
     return Variant(device=device, precision=precision)
+
+
+def available_variants() -> list[str]:
+    """Every ``<device>_<precision>`` name this machine can run."""
+    return [f"{d}_{p}" for d in available_devices() for p in PRECISIONS]
+
+
+def select_variant(*names: str) -> Variant:
+    """The first available of ``names`` (``<device>_<precision>``: ``cuda_float64``,
+    ``cuda:1_float32``, ``cpu_float64``, ``auto_float32``), in order of preference."""
+    if not names:
+        raise VariantError(f"no variant named; available: {', '.join(available_variants())}")
+    for name in names:
+        device, sep, precision = str(name).rpartition("_")
+        if not sep or precision not in PRECISIONS:
+            raise VariantError(f"variant {name!r} is not <device>_<precision>; available: {', '.join(available_variants())}")
+        try:
+            return resolve_variant(device, precision)
+        except VariantError:
+            continue
+    raise VariantError(f"none of {', '.join(names)} is available; available: {', '.join(available_variants())}")
 
 
 def device_name(variant: Variant) -> str:

@@ -7,7 +7,8 @@ import pytest
 import warp as wp
 
 from kernels import Camera, Disk, Scene
-from kernels.render import Tracer
+from kernels.resolved import resolve
+from kernels.tracer import Tracer
 from kernels.variant import resolve_variant
 
 
@@ -34,7 +35,7 @@ def trace(spin, camera, looks, disk=None, precision="float64", tol=None, device=
     looks = np.atleast_2d(np.asarray(looks, dtype=np.float64))
     looks = looks / np.linalg.norm(looks, axis=1, keepdims=True)
     arr = wp.array(looks, dtype=variant.vec3, device=variant.device)
-    return Tracer(scene, variant, tol, max_steps).trace(arr).numpy()
+    return Tracer(resolve(scene, variant, tol, max_steps)).trace(arr).numpy()
 
 
 @pytest.fixture

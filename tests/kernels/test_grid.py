@@ -14,6 +14,8 @@ import warp as wp
 
 from kernels import RenderSettings, preset, render
 from kernels.geodesic import DISK, ESCAPED, HORIZON
+from kernels.footprint import sat_box_mean as sky_box_mean
+from kernels.footprint import sky_summed_area_table
 from kernels.grid import (
     LEAF,
     REFINED,
@@ -22,12 +24,12 @@ from kernels.grid import (
     default_levels,
     grid_image,
     pixel_level,
-    render_grid,
-    sky_box_mean,
-    sky_summed_area_table,
 )
 from kernels.io import to_preview
-from kernels.render import RayBatch, Tracer, pixel_looks
+from kernels.pipeline import render_grid
+from kernels.projection import pixel_looks
+from kernels.resolved import resolve
+from kernels.tracer import RayBatch, Tracer
 from kernels.scene import ValidationError
 from kernels.variant import available_devices, resolve_variant
 
@@ -37,7 +39,7 @@ P = pixel_level(H)  # 6: one-pixel blocks
 
 def _tracer(precision="float64", device="cpu"):
     scene = preset("thesis")  # disk r_in = 6, r_out = 40
-    return Tracer(scene, resolve_variant(device, precision), 1e-8 if precision == "float64" else 1e-5)
+    return Tracer(resolve(scene, resolve_variant(device, precision), 1e-8 if precision == "float64" else 1e-5))
 
 
 def _srgb(beauty):
@@ -68,9 +70,7 @@ def _classify_one(fates, sky=None, hit=None, bound=1e-3, disk_bound=1e-2):
         s[corners] = sky
     if hit is not None:
         h[corners] = hit
-    grid.fate = wp.array(f, dtype=wp.int32, device="cpu")
-    grid.sky = wp.array(s, dtype=wp.vec2d, device="cpu")
-    grid.hit = wp.array(h, dtype=wp.vec4d, device="cpu")
+    grid.set_points(fate=f, sky=s, hit=h)
     grid.classify(0)
     return int(grid.level_state(0).numpy()[0])
 
@@ -111,8 +111,7 @@ def _classify_children(sky_of, fates=None, bound=1e-3):
     y, x = np.mgrid[0 : grid.gh, 0 : grid.gw].astype(np.float64)
     th, ph = sky_of(x, y)
     f = np.full((grid.gh, grid.gw), ESCAPED, np.int32) if fates is None else np.asarray(fates, np.int32)
-    grid.fate = wp.array(f.ravel(), dtype=wp.int32, device="cpu")
-    grid.sky = wp.array(np.stack([th, ph % (2.0 * math.pi)], -1).reshape(-1, 2), dtype=wp.vec2d, device="cpu")
+    grid.set_points(fate=f.ravel(), sky=np.stack([th, ph % (2.0 * math.pi)], -1).reshape(-1, 2))
     grid.level_state(0).fill_(REFINED)  # the parent, whatever its corners say
     grid.classify(1)
     return grid.level_state(1).numpy().tolist()
@@ -176,13 +175,13 @@ def test_equirect_wrap_and_disk_edge_dilation():
         grid = AdaptiveGrid(_tracer(), settings, 0, 1, 1.0, dilate_disk_edge=dilate)
         f = np.full((grid.gh, grid.gw), HORIZON, np.int32)
         f[:, 4] = DISK  # shared by blocks 1 and 2
-        grid.fate = wp.array(f.ravel(), dtype=wp.int32, device="cpu")
+        grid.set_points(fate=f.ravel())
         grid.classify(0)
         assert grid.level_state(0).numpy().tolist() == expected
     f = np.full((grid.gh, grid.gw), HORIZON, np.int32)
     f[:, 0] = ESCAPED  # the right edge of block 3 is column 0
     grid = AdaptiveGrid(_tracer(), settings, 0, 1, 1.0)
-    grid.fate = wp.array(f.ravel(), dtype=wp.int32, device="cpu")
+    grid.set_points(fate=f.ravel())
     grid.classify(0)
     assert grid.level_state(0).numpy().tolist() == [REFINED, LEAF, LEAF, REFINED]
 
@@ -278,7 +277,7 @@ def test_grid_image_shows_sampled_points():
     level = grid.point_level.numpy().reshape(grid.gh, grid.gw)
     assert img.shape == (H + 1, W, 3)
     assert np.all(img[level < 0] == 0.0)
-    fate = grid.fate.numpy().reshape(grid.gh, grid.gw)
+    fate = grid.numpy()["fate"]
     assert np.all(img[(level >= 0) & (fate == HORIZON)] == [1.0, 0.0, 0.0])
     assert np.count_nonzero(level >= 0) == grid.rays_traced
 
@@ -354,9 +353,9 @@ def _classify_behind(behind_fates, behind_sky=None, bound=1e-3):
     """``_classify_one`` for a see-through disk: all four corners on the disk (a smooth, affine
     patch), with the given behind fates and behind sky at the corners."""
     settings = RenderSettings(width=2, height=2, projection="pinhole")
-    tracer = Tracer(_see_through(), resolve_variant("cpu", "float64"), 1e-8)
+    tracer = Tracer(resolve(_see_through(), resolve_variant("cpu", "float64"), 1e-8))
     grid = AdaptiveGrid(tracer, settings, 0, 1, bound, disk_bound=1e-2, dilate_disk_edge=False)
-    assert grid.through and grid.behind_fate.shape[0] == grid.n_points
+    assert grid.through
     corners = [0, 2, 6, 8]
     n = grid.n_points
     f, bf = np.zeros(n, np.int32), np.zeros(n, np.int32)
@@ -366,8 +365,7 @@ def _classify_behind(behind_fates, behind_sky=None, bound=1e-3):
     bf[corners] = behind_fates
     if behind_sky is not None:
         bs[corners] = behind_sky
-    for name, a, dt in (("fate", f, wp.int32), ("hit", h, wp.vec4d), ("behind_fate", bf, wp.int32), ("behind_sky", bs, wp.vec2d)):
-        setattr(grid, name, wp.array(a, dtype=dt, device="cpu"))
+    grid.set_points(fate=f, hit=h, behind_fate=bf, behind_sky=bs)
     grid.classify(0)
     return int(grid.level_state(0).numpy()[0])
 
@@ -388,13 +386,12 @@ def test_behind_values_refine_like_the_sky():
 
 
 def test_opaque_disk_keeps_the_opaque_path():
-    """Opacity 1 traces opaque and allocates no behind arrays (the frame then runs the opaque
-    code path; its output was checked bitwise against the grid before see-through support)."""
+    """Opacity 1 traces opaque (the frame then runs the opaque code path; its output was checked
+    bitwise against the grid before see-through support) and reports no behind values."""
     settings = RenderSettings(width=W, height=H, device="cpu", precision="float32")
     for opacity, through in ((1.0, False), (0.5, True)):
-        grid = AdaptiveGrid(Tracer(_see_through(opacity), resolve_variant("cpu", "float32"), 1e-5), settings, P - 3, P)
+        grid = AdaptiveGrid(Tracer(resolve(_see_through(opacity), resolve_variant("cpu", "float32"), 1e-5)), settings, P - 3, P)
         assert grid.through is through and grid._batch.through is through
-        assert grid.behind_fate.shape[0] == (grid.n_points if through else 1)
         assert ("behind_sky" in grid.build().numpy()) is through
     res = render_grid(_see_through(1.0), settings, P - 3, P)
     assert res.metadata["grid"]["through"] is False
@@ -445,7 +442,7 @@ def test_transparent_disk_shows_the_sky_without_a_disk(see_through_renders):
     settings, r = see_through_renders
     scene = _see_through(0.0, sky=_smooth_sky())
     v = resolve_variant("cpu", "float32")
-    b = Tracer(scene, v, settings.resolved_tolerance()).trace(pixel_looks(v, settings)).numpy()
+    b = Tracer(resolve(scene, v, settings.resolved_tolerance())).trace(pixel_looks(v, settings)).numpy()
     once = ((b["fate"] == DISK) & (b["behind_fate"] == ESCAPED)).reshape(settings.height, settings.width)
     assert once.mean() > 0.3
     grid0, grid_none = r[0.0][1], r[None][1]
@@ -456,7 +453,7 @@ def test_transparent_disk_shows_the_sky_without_a_disk(see_through_renders):
 def test_magnified_sky_stays_finite_where_footprints_collapse():
     """``magnify_sky`` and the magnification AOV: no inf where the four corners of a pixel map to
     (almost) one sky point; μ is capped at MAX_MAGNIFICATION there."""
-    from kernels.grid import MAX_MAGNIFICATION, default_levels, render_grid
+    from kernels.grid import MAX_MAGNIFICATION, default_levels
 
     settings = RenderSettings(width=128, height=64, device="cpu", precision="float32", method="grid")
     lo, hi = default_levels(settings)

@@ -16,19 +16,22 @@ from kernels import Camera, Disk, RenderSettings, Scene, render
 from kernels import color, disk
 from kernels.cli import main
 from kernels.geodesic import DISK, ESCAPED
-from kernels.render import Shader, Tracer, pixel_looks
+from kernels.pixel import shade
+from kernels.projection import Projection
+from kernels.resolved import resolve
+from kernels.textures import SceneTextures
+from kernels.tracer import Tracer
 from kernels.scene import ValidationError, validate
 from kernels.variant import resolve_variant
 
 
 def _trace_and_shade(scene, settings):
     """Engine run keeping the ray constants: (RayBatch.numpy(), rgba (n, 4), (g, T) (n, 2))."""
-    variant = resolve_variant("cpu", settings.precision)
-    shader = Shader(scene, variant)
-    tracer = Tracer(scene, variant, settings.resolved_tolerance(), settings.max_steps)
-    batch = tracer.trace(pixel_looks(variant, settings))
-    rgba = shader.shade(batch, settings).numpy()
-    return batch.numpy(), rgba, shader.disk_aov.numpy()
+    res = resolve(scene, resolve_variant("cpu", settings.precision), settings.resolved_tolerance(), settings.max_steps)
+    projection = Projection.of(settings)
+    batch = Tracer(res).trace(projection.pixel_looks(res.variant))
+    rgba, disk_aov = shade(SceneTextures(res), batch, projection)
+    return batch.numpy(), rgba.numpy(), disk_aov.numpy()
 
 
 def _luminance(rgb):
@@ -265,7 +268,8 @@ def test_texture_footprint_filter_reduces_aliasing():
 
 
 def test_grid_renderer_writes_the_same_disk_aovs():
-    from kernels.grid import pixel_level, render_grid
+    from kernels.grid import pixel_level
+    from kernels.pipeline import render_grid
 
     scene = Scene(spin=0.9, camera=Camera(30.0, 0.47 * np.pi, 0.0), disk=Disk(None, 20.0))
     settings = RenderSettings(width=64, height=32, device="cpu")

@@ -1,0 +1,496 @@
+"""Frame generation from an adaptive grid ([VE21]; [Z23] §2.3, §4.2): one thread per pixel.
+
+Find the finest block containing the pixel centre; group the corners by fate and interpolate each
+group's values bilinearly (weights renormalised within the group, φ unwrapped) — never across
+fates; the pixel's colour is the groups' colours weighted by their bilinear coverage (at the disk
+or shadow edge of a max-level block this is a 2×2 supersample). The sky is integrated over the
+pixel footprint (its four corners mapped to the celestial sphere), using the axis-aligned box in
+(φ∞, θ∞) with a summed-area table [Cro84] of the texture weighted by solid angle, φ wrapping and
+boxes around a pole widened to the pole; the box is at least one texel wide, where the box filter
+equals bilinear filtering (kernels/footprint.py).
+
+A see-through disk: what lies behind it is interpolated in the same way from the behind values of
+all four corners (they are continuous across the disk's edge), grouped by behind fate (the sky
+behind with its own footprint, a second disk image point-sampled as the per-pixel renderer does),
+and the disk's colour is blended over it with kernels/shading.disk_over.
+
+Lensing magnification μ = Ω_pixel/Ω_footprint (capped at ``MAX_MAGNIFICATION`` where a footprint
+collapses onto a caustic; flat-space solid angle of the pixel over the solid angle its footprint
+covers on the sky, [Z23] §4.1.5) is an AOV and, with ``magnify_sky``, a factor on the sky. It is
+off by default: radiance (surface brightness) is conserved along rays, so an extended sky must
+not be rescaled, and a point source painted into the texture already receives its magnification
+from the footprint average (flux F spread over Ω_footprint, seen in Ω_pixel: F·μ). The factor
+belongs to stars rendered as points, not to a texture.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import warp as wp
+
+from ..enums import TextureFilter, warp_constants
+from ..footprint import quad_solid_angle, sample_bilinear_wrap_u, sky_footprint_color, sky_unit
+from ..geodesic import DISK, ESCAPED, HORIZON, UNRESOLVED, wrap_2pi, wrap_pi
+from ..projection import ProjectionParams, look_direction
+from ..scene import ValidationError
+from ..shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
+from ..textures import SceneTextures, SkyTextures
+from ..tracer import RayRecord
+from ..variant import TYPES, ScalarTypes, precision_struct
+from .lattice import AdaptiveGrid
+from .refine import LEAF, lattice_x
+
+FOOTPRINT, POINT = warp_constants(TextureFilter)  # how frame generation samples the sky
+BACKGROUND_MODES = {m.label: int(m) for m in TextureFilter}
+MAX_MAGNIFICATION = 1.0e4  # cap of μ where a pixel's sky footprint degenerates (module docstring)
+
+GRID_AOV_NAMES = (
+    "fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "hamiltonian",
+    "grid.level", "lensing.magnification", "disk.g", "disk.T",
+)  # fmt: skip
+
+
+@precision_struct
+def FrameParams(t: ScalarTypes):
+    class FrameParams:
+        """The image, the grid's lattice and the sampling options of frame generation."""
+
+        proj: ProjectionParams[t.name]
+        width: int
+        height: int
+        nx: int  # finest blocks across and down
+        ny: int
+        gw: int  # lattice points across
+        wrap: int
+        min_level: int
+        max_level: int
+        finest_px: t.scalar  # pixels per finest block
+        offset: t.scalar  # sample offset of the lattice
+        background: int  # FOOTPRINT or POINT
+        magnify_sky: int
+        through: int  # a see-through disk
+
+    return FrameParams
+
+
+# ---------------------------------------------------------------------------------------------
+# Interpolation within a block
+
+
+@wp.func
+def argmax4(w: Any):
+    """Index of the largest component (first on ties)."""
+    i = int(0)
+    m = w[0]
+    if w[1] > m:
+        i = 1
+        m = w[1]
+    if w[2] > m:
+        i = 2
+        m = w[2]
+    if w[3] > m:
+        i = 3
+    return i
+
+
+@wp.func
+def pick4(i: int, v0: Any, v1: Any, v2: Any, v3: Any):
+    if i == 0:
+        return v0
+    if i == 1:
+        return v1
+    if i == 2:
+        return v2
+    return v3
+
+
+@wp.func
+def bilinear_weights(fx: Any, fy: Any):
+    """Weights of corners (00, 10, 01, 11) at local block coordinates (fx, fy) ∈ [0, 1]²."""
+    one = type(fx)(1.0)
+    return wp.vector((one - fx) * (one - fy), fx * (one - fy), (one - fx) * fy, fx * fy)
+
+
+@wp.func
+def pixel_cell(xi: Any, yj: Any, bx0: Any, by0: Any, kf: Any):
+    """A pixel and its leaf block: (x, y) of the pixel's top-left corner and (x, y, size) of the
+    block in finest lattice cells, as one vector for the frame's helpers."""
+    return wp.vector(xi, yj, bx0, by0, kf)
+
+
+@wp.func
+def pixel_corner(q: int, cell: Any, fp: Any):
+    """Corner q (0..3, x fastest) of the pixel of ``cell`` (``pixel_cell``): its position and its
+    bilinear weights within the cell's leaf block."""
+    offset = fp.offset
+    zero = type(offset)(0.0)
+    one = type(offset)(1.0)
+    ex = cell[0] + type(offset)(float(q % 2))
+    ey = cell[1] + type(offset)(float(q // 2))
+    w = bilinear_weights(
+        wp.clamp(((ex - offset) / fp.finest_px - cell[2]) / cell[4], zero, one),
+        wp.clamp(((ey - offset) / fp.finest_px - cell[3]) / cell[4], zero, one),
+    )
+    return ex, ey, w
+
+
+@wp.func
+def corner_look(q: int, cell: Any, fp: Any):
+    """Look direction (float64) through corner q of the pixel of ``cell``."""
+    ex, ey, w = pixel_corner(q, cell, fp)
+    look = look_direction(fp.proj, ex, ey)
+    return wp.vec3d(wp.float64(look[0]), wp.float64(look[1]), wp.float64(look[2]))
+
+
+@wp.func
+def pixel_solid_angle(cell: Any, fp: Any):
+    """Flat-space solid angle of the pixel of ``cell``: the spherical quadrilateral of its
+    corners' look directions, 00 → 10 → 11 → 01."""
+    return quad_solid_angle(corner_look(0, cell, fp), corner_look(1, cell, fp), corner_look(3, cell, fp), corner_look(2, cell, fp))
+
+
+@wp.func
+def group_weights(w: Any, f: wp.vec4i, g: int):
+    """Bilinear weights restricted to the corners of fate ``g``."""
+    zero = type(w[0])(0.0)
+    return wp.vector(
+        wp.where(f[0] == g, w[0], zero), wp.where(f[1] == g, w[1], zero),
+        wp.where(f[2] == g, w[2], zero), wp.where(f[3] == g, w[3], zero),
+    )  # fmt: skip
+
+
+@wp.func
+def interp_sky(w: Any, s0: Any, s1: Any, s2: Any, s3: Any):
+    """Weighted mean of (θ∞, φ∞), φ unwrapped around the heaviest corner (exact for one-hot w)."""
+    ref = pick4(argmax4(w), s0, s1, s2, s3)
+    wsum = w[0] + w[1] + w[2] + w[3]
+    dth = w[0] * (s0[0] - ref[0]) + w[1] * (s1[0] - ref[0]) + w[2] * (s2[0] - ref[0]) + w[3] * (s3[0] - ref[0])
+    dph = (
+        w[0] * wrap_pi(s0[1] - ref[1]) + w[1] * wrap_pi(s1[1] - ref[1])
+        + w[2] * wrap_pi(s2[1] - ref[1]) + w[3] * wrap_pi(s3[1] - ref[1])
+    )  # fmt: skip
+    return wp.vector(ref[0] + dth / wsum, wrap_2pi(ref[1] + dph / wsum))
+
+
+@wp.func
+def interp_hit(w: Any, h0: Any, h1: Any, h2: Any, h3: Any):
+    """Weighted mean of disk hits (r, φ, p_r, p_θ), φ unwrapped around the heaviest corner."""
+    ref = pick4(argmax4(w), h0, h1, h2, h3)
+    wsum = w[0] + w[1] + w[2] + w[3]
+    d = w[0] * (h0 - ref) + w[1] * (h1 - ref) + w[2] * (h2 - ref) + w[3] * (h3 - ref)
+    dph = (
+        w[0] * wrap_pi(h0[1] - ref[1]) + w[1] * wrap_pi(h1[1] - ref[1])
+        + w[2] * wrap_pi(h2[1] - ref[1]) + w[3] * wrap_pi(h3[1] - ref[1])
+    )  # fmt: skip
+    return wp.vector(ref[0] + d[0] / wsum, wrap_2pi(ref[1] + dph / wsum), ref[2] + d[2] / wsum, ref[3] + d[3] / wsum)
+
+
+@wp.func
+def find_leaf(cx: int, cy: int, fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32)):
+    """Finest existing block containing finest block (cx, cy): its level."""
+    level = fp.min_level
+    while level < fp.max_level:
+        sh = fp.max_level - level
+        if state[level_offset[level - fp.min_level] + (cy >> sh) * (fp.nx >> sh) + (cx >> sh)] <= LEAF:
+            break
+        level += 1
+    return level
+
+
+@wp.func
+def weighted_mean4(w: Any, v0: Any, v1: Any, v2: Any, v3: Any):
+    """Σ wᵢ vᵢ / Σ wᵢ of four scalars."""
+    return (w[0] * v0 + w[1] * v1 + w[2] * v2 + w[3] * v3) / (w[0] + w[1] + w[2] + w[3])
+
+
+# ---------------------------------------------------------------------------------------------
+# The sky, the disk and what lies behind it at a pixel
+
+
+@wp.func
+def disk_color_at(
+    ds: DiskShading, fp: Any, cell: Any, hc: Any, f: wp.vec4i, h0: Any, h1: Any, h2: Any, h3: Any, b: wp.float64, length: wp.float64
+):  # fmt: skip
+    """The disk's colour, g, gT and thesis lensing factor μ at the pixel (kernels/shading.disk_shade,
+    the per-pixel renderer's model): the hit interpolated at the pixel centre (``hc``) and at the
+    pixel's four corners (the footprint on the disk: the (r, φ) box for the texture filter, [Z23]
+    §4.2.4, and its area for the thesis' lensing factor μ, §4.1.5, 1 without that option), each
+    from the block's disk corners (fates ``f``, hits h); ``cell``: ``pixel_cell``."""
+    zero = type(fp.offset)(0.0)
+    pi = wp.float64(wp.pi)
+    r_c = wp.float64(hc[0])
+    ph_c = wp.float64(hc[1])
+    r_lo = r_c
+    r_hi = r_c
+    d_lo = wp.float64(0.0)
+    d_hi = wp.float64(0.0)
+    xs = wp.vec4d(0.0, 0.0, 0.0, 0.0)
+    ys = wp.vec4d(0.0, 0.0, 0.0, 0.0)
+    for q in range(4):
+        ex, ey, wq = pixel_corner(q, cell, fp)
+        wq_disk = group_weights(wq, f, DISK)
+        hq = hc
+        if wq_disk[0] + wq_disk[1] + wq_disk[2] + wq_disk[3] > zero:
+            hq = interp_hit(wq_disk, h0, h1, h2, h3)
+        rq = wp.float64(hq[0])
+        dq = wrap_2pi(wp.float64(hq[1]) - ph_c + pi) - pi
+        r_lo = wp.min(r_lo, rq)
+        r_hi = wp.max(r_hi, rq)
+        d_lo = wp.min(d_lo, dq)
+        d_hi = wp.max(d_hi, dq)
+        xs[q] = rq * wp.cos(ph_c + dq)
+        ys[q] = rq * wp.sin(ph_c + dq)
+    mu = wp.float64(1.0)
+    if ds.lensing == L_THESIS_AREA:
+        # shoelace area of the corner quad 00 → 10 → 11 → 01 on the disk plane
+        area = wp.float64(0.5) * wp.abs(
+            xs[0] * ys[1] - xs[1] * ys[0] + xs[1] * ys[3] - xs[3] * ys[1]
+            + xs[3] * ys[2] - xs[2] * ys[3] + xs[2] * ys[0] - xs[0] * ys[2]
+        )  # fmt: skip
+        if area > wp.float64(0.0):
+            omega_pix = pixel_solid_angle(cell, fp)
+            mu = thesis_area_magnification(area, omega_pix, length, r_c, ds.a, b, wp.float64(hc[3]))
+    half = wp.float64(0.5)
+    c, g, T = disk_shade(ds, r_c, ph_c, wp.float64(hc[2]), b, half * (r_hi - r_lo), half * (d_hi - d_lo), mu)
+    return c, g, T, mu
+
+
+@wp.func
+def sky_color_at(sky: SkyTextures, fp: Any, cell: Any, w_esc: Any, f: wp.vec4i, s0: Any, s1: Any, s2: Any, s3: Any):
+    """The sky at the pixel from the block's escaped corners (fates f, sky values s; ``w_esc``:
+    the pixel centre's bilinear weights restricted to them, not all 0): (θ∞, φ∞) at the centre,
+    the colour (footprint box of the pixel's four corners, each interpolated from the escaped
+    corners, or bilinear at the centre with ``fp.background`` POINT; × μ with ``fp.magnify_sky``) and
+    the lensing magnification μ = Ω_pixel/Ω_footprint (module docstring)."""
+    zero = type(fp.offset)(0.0)
+    s_c = interp_sky(w_esc, s0, s1, s2, s3)
+    th = s_c[0]
+    ph = s_c[1]
+    # Footprint: the pixel's corners, each interpolated from the escaped corners.
+    ts = wp.vector(zero, zero, zero, zero)
+    ps = wp.vector(zero, zero, zero, zero)
+    for q in range(4):
+        ex, ey, wq = pixel_corner(q, cell, fp)
+        wq_esc = group_weights(wq, f, ESCAPED)
+        sq = s_c
+        if wq_esc[0] + wq_esc[1] + wq_esc[2] + wq_esc[3] > zero:
+            sq = interp_sky(wq_esc, s0, s1, s2, s3)
+        ts[q] = sq[0]
+        ps[q] = sq[1]
+    t0 = wp.float64(ts[0])
+    t1 = wp.float64(ts[1])
+    t2 = wp.float64(ts[2])
+    t3 = wp.float64(ts[3])
+    q0 = wp.float64(ps[0])
+    q1 = wp.float64(ps[1])
+    q2 = wp.float64(ps[2])
+    q3 = wp.float64(ps[3])
+    omega_pix = pixel_solid_angle(cell, fp)
+    omega_sky = quad_solid_angle(sky_unit(t0, q0), sky_unit(t1, q1), sky_unit(t3, q3), sky_unit(t2, q2))
+    # A footprint that collapses (corners on a fold caustic, or all on one point) has no area to
+    # divide by; the pixel-averaged magnification stays finite there, so μ is capped (documented).
+    mag = float(wp.min(omega_pix / wp.max(omega_sky, wp.float64(1.0e-300)), wp.float64(MAX_MAGNIFICATION)))
+    c_sky = wp.vec3f(0.0, 0.0, 0.0)
+    if fp.background == POINT:
+        c_sky = sample_bilinear_wrap_u(sky.tex, float(ph) / (2.0 * wp.pi), float(th) / wp.pi)
+    else:
+        c_sky = sky_footprint_color(sky.sat, t0, t1, t2, t3, q0, q1, q2, q3)
+    if fp.magnify_sky != 0:
+        c_sky = c_sky * mag
+    return th, ph, c_sky, mag
+
+
+@wp.func
+def behind_color_at(
+    ds: DiskShading, sky: SkyTextures, fp: Any, cell: Any, w: Any, r0: Any, r1: Any, r2: Any, r3: Any, mu: wp.float64
+):  # fmt: skip
+    """What lies behind a see-through disk at the pixel, from the block corners' behind values
+    (records r: fates, sky, hits, photon b) grouped by fate with the pixel's bilinear weights ``w``,
+    each group's colour weighted by its coverage: the sky as ``sky_color_at`` does it, a second
+    disk image point-sampled with the front hit's μ (as the per-pixel renderer), black shadow."""
+    zero = type(fp.offset)(0.0)
+    f = wp.vec4i(r0.behind_fate, r1.behind_fate, r2.behind_fate, r3.behind_fate)
+    w_esc = group_weights(w, f, ESCAPED)
+    w_disk = group_weights(w, f, DISK)
+    c_esc = w_esc[0] + w_esc[1] + w_esc[2] + w_esc[3]
+    c_disk = w_disk[0] + w_disk[1] + w_disk[2] + w_disk[3]
+    color = wp.vec3f(0.0, 0.0, 0.0)
+    if c_esc > zero:
+        th, ph, c_sky, mag = sky_color_at(sky, fp, cell, w_esc, f, r0.behind_sky, r1.behind_sky, r2.behind_sky, r3.behind_sky)
+        color = color + float(c_esc) * c_sky
+    if c_disk > zero:
+        hb = interp_hit(w_disk, r0.behind_hit, r1.behind_hit, r2.behind_hit, r3.behind_hit)
+        bb = weighted_mean4(w_disk, r0.consts[0], r1.consts[0], r2.consts[0], r3.consts[0])
+        d0 = wp.float64(0.0)
+        c_d, g_b, T_b = disk_shade(ds, wp.float64(hb[0]), wp.float64(hb[1]), wp.float64(hb[2]), wp.float64(bb), d0, d0, mu)
+        color = color + float(c_disk) * c_d
+    return color
+
+
+# ---------------------------------------------------------------------------------------------
+# The frame
+
+
+@wp.kernel
+def frame_kernel(
+    fp: Any,
+    state: wp.array(dtype=wp.int32),
+    level_offset: wp.array(dtype=wp.int32),
+    points: wp.array(dtype=Any),
+    sky: SkyTextures,
+    ds: DiskShading,
+    rgba: wp.array(dtype=wp.vec4f),
+    aov: wp.array2d(dtype=wp.float32),
+):
+    """One pixel from the grid (module docstring). ``aov`` rows follow ``GRID_AOV_NAMES``.
+    ``fp.through`` ≠ 0: a see-through disk, blended over the points' behind values."""
+    t = wp.tid()
+    i = t % fp.width
+    j = t // fp.width
+    offset = fp.offset
+    finest_px = fp.finest_px
+    nx = fp.nx
+    ny = fp.ny
+    gw = fp.gw
+    zero = type(offset)(0.0)
+    one = type(offset)(1.0)
+    half = type(offset)(0.5)
+    xi = type(offset)(float(i))
+    yj = type(offset)(float(j))
+    # Pixel centre in lattice units, its finest block and its leaf block.
+    uc = (xi + half - offset) / finest_px
+    vc = (yj + half - offset) / finest_px
+    cx = wp.clamp(int(wp.floor(uc)), 0, nx - 1)
+    cy = wp.clamp(int(wp.floor(vc)), 0, ny - 1)
+    level = find_leaf(cx, cy, fp, state, level_offset)
+    sh = fp.max_level - level
+    k = 1 << sh
+    gx0 = (cx >> sh) * k
+    gy0 = (cy >> sh) * k
+    gx1 = lattice_x(gx0 + k, gw, fp.wrap)
+    p0 = gy0 * gw + gx0
+    p1 = gy0 * gw + gx1
+    p2 = (gy0 + k) * gw + gx0
+    p3 = (gy0 + k) * gw + gx1
+    kf = type(offset)(float(k))
+    bx0 = type(offset)(float(gx0))
+    by0 = type(offset)(float(gy0))
+    cell = pixel_cell(xi, yj, bx0, by0, kf)
+    r0 = points[p0]
+    r1 = points[p1]
+    r2 = points[p2]
+    r3 = points[p3]
+    f = wp.vec4i(r0.fate, r1.fate, r2.fate, r3.fate)
+    w = bilinear_weights(wp.clamp((uc - bx0) / kf, zero, one), wp.clamp((vc - by0) / kf, zero, one))
+    w_esc = group_weights(w, f, ESCAPED)
+    w_disk = group_weights(w, f, DISK)
+    w_hor = group_weights(w, f, HORIZON)
+    w_unr = group_weights(w, f, UNRESOLVED)
+    c_esc = w_esc[0] + w_esc[1] + w_esc[2] + w_esc[3]
+    c_disk = w_disk[0] + w_disk[1] + w_disk[2] + w_disk[3]
+    coverage = wp.vector(c_esc, w_hor[0] + w_hor[1] + w_hor[2] + w_hor[3], c_disk, w_unr[0] + w_unr[1] + w_unr[2] + w_unr[3])
+    dominant = argmax4(coverage)  # fates are 0..3, the coverage index is the fate
+    color = wp.vec3f(0.0, 0.0, 0.0)
+    th = zero
+    ph = zero
+    mag = float(0.0)
+    if c_esc > zero:
+        th, ph, c_sky, mag = sky_color_at(sky, fp, cell, w_esc, f, r0.sky, r1.sky, r2.sky, r3.sky)
+        color = color + float(c_esc) * c_sky
+    dr = zero
+    dphi = zero
+    g_disk = float(0.0)
+    T_disk = float(0.0)
+    if c_disk > zero:
+        hc = interp_hit(w_disk, r0.hit, r1.hit, r2.hit, r3.hit)
+        dr = hc[0]
+        dphi = hc[1]
+        b_c = weighted_mean4(w_disk, r0.consts[0], r1.consts[0], r2.consts[0], r3.consts[0])
+        l_c = weighted_mean4(w_disk, r0.length, r1.length, r2.length, r3.length)
+        c_d, g_disk, T_disk, mu = disk_color_at(
+            ds, fp, cell, hc, f, r0.hit, r1.hit, r2.hit, r3.hit, wp.float64(b_c), wp.float64(l_c)
+        )  # fmt: skip
+        if fp.through != 0:
+            c_b = behind_color_at(ds, sky, fp, cell, w, r0, r1, r2, r3, mu)
+            c_d = disk_over(ds, c_d, c_b)  # [Z23] §4.2.5, the per-pixel renderer's blend
+        color = color + float(c_disk) * c_d
+    rgba[t] = wp.vec4f(color[0], color[1], color[2], 1.0)
+    aov[0, t] = float(dominant)
+    if dominant == ESCAPED:
+        aov[1, t] = float(th)
+        aov[2, t] = float(ph)
+    if dominant == DISK:
+        aov[3, t] = float(dr)
+        aov[4, t] = float(dphi)
+        aov[9, t] = g_disk
+        aov[10, t] = T_disk
+    aov[5, t] = float(w[0]) * float(r0.steps) + float(w[1]) * float(r1.steps) + float(w[2]) * float(r2.steps) + float(w[3]) * float(r3.steps)
+    aov[6, t] = float(w[0] * r0.ham + w[1] * r1.ham + w[2] * r2.ham + w[3] * r3.ham)
+    aov[7, t] = float(level)
+    aov[8, t] = mag
+
+
+for _p in TYPES:
+    wp.overload(frame_kernel, {"fp": FrameParams[_p], "points": wp.array(dtype=RayRecord[_p])})
+
+
+class GridFrame:
+    """Frame generation from an :class:`AdaptiveGrid` with a scene's :class:`SceneTextures`.
+
+    Output buffers are allocated once; ``generate()`` is one launch.
+    """
+
+    def __init__(self, grid: AdaptiveGrid, textures: SceneTextures, background: str = "footprint", magnify_sky: bool = False):
+        if background not in BACKGROUND_MODES:
+            raise ValidationError(f"background must be one of {', '.join(BACKGROUND_MODES)}, got {background!r}")
+        self.grid = grid
+        self.textures = textures
+        self.background = background
+        self.magnify_sky = bool(magnify_sky)
+        dev = grid.variant.device
+        n = grid.width * grid.height
+        self.rgba = wp.zeros(n, dtype=wp.vec4f, device=dev)
+        self.aov = wp.zeros((len(GRID_AOV_NAMES), n), dtype=wp.float32, device=dev)
+        self.frame_ms = 0.0
+
+    def params(self):
+        """The :data:`FrameParams` of this frame."""
+        g = self.grid
+        T = g.variant.scalar
+        fp = g.variant.struct(FrameParams)()
+        fp.proj = g.projection.params(g.variant.precision)
+        fp.width, fp.height = g.width, g.height
+        fp.nx, fp.ny, fp.gw, fp.wrap = g.nx, g.ny, g.gw, int(g.wrap)
+        fp.min_level, fp.max_level = g.min_level, g.max_level
+        fp.finest_px, fp.offset = T(g.finest_px), T(g.sample_offset)
+        fp.background, fp.magnify_sky, fp.through = BACKGROUND_MODES[self.background], int(self.magnify_sky), int(g.through)
+        return fp
+
+    def generate(self) -> None:
+        g = self.grid
+        dev = g.variant.device
+        fp = self.params()
+        sky = self.textures.sky()
+        wp.synchronize_device(dev)
+        t0 = time.perf_counter()
+        self.aov.zero_()
+        wp.launch(
+            frame_kernel, dim=g.width * g.height, inputs=[fp, g.block_state, g.level_offset, g.points, sky, self.textures.disk],
+            outputs=[self.rgba, self.aov], device=dev,
+        )  # fmt: skip
+        wp.synchronize_device(dev)
+        self.frame_ms = 1e3 * (time.perf_counter() - t0)
+
+    def beauty(self) -> np.ndarray:
+        return self.rgba.numpy().reshape(self.grid.height, self.grid.width, 4)
+
+    def aovs(self) -> dict[str, np.ndarray]:
+        a = self.aov.numpy()
+        shape = (self.grid.height, self.grid.width)
+        return {name: a[k].reshape(shape) for k, name in enumerate(GRID_AOV_NAMES)}
+
+
+__all__ = ["BACKGROUND_MODES", "GRID_AOV_NAMES", "MAX_MAGNIFICATION", "FrameParams", "GridFrame", "frame_kernel"]

@@ -1,0 +1,332 @@
+"""The grid's lattice on the device: which points a level traces, and :class:`AdaptiveGrid`.
+
+Layout (stable API; later work interpolates two grids and summarises the disk from them)
+    *Lattice.* All points live on the finest lattice: ``nx × ny`` finest blocks of
+    ``finest_px = 2**(P − max_level)`` pixels, points ``gw × gh`` with ``gh = ny + 1`` and
+    ``gw = nx`` (equirect: column nx is column 0) or ``nx + 1`` (pinhole). Lattice point
+    (gx, gy) has index ``p = gy·gw + gx`` and sits at continuous pixel position
+    ``(gx·finest_px + o, gy·finest_px + o)`` with ``o = sample_offset`` (0: pixel corners, the
+    normal mode; ½: pixel centres, a verification mode in which a uniform max-level grid traces
+    exactly the per-pixel renderer's rays).
+    *Points* (length gw·gh): ``points``, one :data:`~kernels.tracer.RayRecord` per lattice point
+    (valid where ``point_level ≥ 0``; ``point_level`` is the level at which the point was
+    traced, −1 never) — exactly what ``trace_kernel`` wrote for its ray, copied to its lattice
+    point. The behind fields describe what lies behind a see-through disk ([Z23] §4.2.5).
+    *Block states* (int32, one array for all levels; level l's nbx_l × nby_l blocks, row-major,
+    start at ``level_offset[l − min_level]``; nbx_l = nx >> (max_level − l)): ``ABSENT`` (−1,
+    the parent is a leaf), ``LEAF`` (0), ``REFINED`` (1), ``REFINED_DISK_EDGE`` (2, refined by a
+    disk-edge rule). Block (bx, by) of level l has corners at lattice (bx·k, by·k) … ((bx+1)·k,
+    (by+1)·k), k = 2^(max_level − l); its children are blocks (2bx…2bx+1, 2by…2by+1) of l + 1.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable
+
+import numpy as np
+import warp as wp
+
+from ..projection import Projection, ProjectionParams, look_direction
+from ..scene import RenderSettings, ValidationError
+from ..tracer import BEHIND_FIELDS, RECORD_FIELDS, RayBatch, RayRecord, Tracer
+from ..variant import TYPES, ScalarTypes, Variant, precision_struct
+from .levels import check_levels, default_deform_bound, nearest_disk_distance, pixel_level
+from .refine import REFINED, LevelArgs, RefineParams, classify_behind_kernel, classify_kernel, dilate_disk_edge_kernel
+
+
+@precision_struct
+def LatticeParams(t: ScalarTypes):
+    class LatticeParams:
+        """Where lattice points sit in the image."""
+
+        gw: int  # lattice points across
+        finest_px: t.scalar  # pixels per finest block
+        offset: t.scalar  # sample offset: 0 pixel corners, ½ pixel centres
+
+    return LatticeParams
+
+
+@wp.func
+def mark_point(need: wp.array(dtype=wp.int32), ncx: int, wrap: int, cx: int, cy: int):
+    x = cx
+    if wrap != 0:
+        x = cx % ncx
+    need[cy * ncx + x] = 1  # concurrent writes of the same value: benign
+
+
+@wp.kernel
+def mark_children_kernel(nbx: int, ncx: int, wrap: int, state: wp.array(dtype=wp.int32), need: wp.array(dtype=wp.int32)):
+    """Flag the five new points of each refined block (candidate space of the next level)."""
+    t = wp.tid()
+    if state[t] < REFINED:
+        return
+    cx = 2 * (t % nbx)
+    cy = 2 * (t // nbx)
+    mark_point(need, ncx, wrap, cx + 1, cy)
+    mark_point(need, ncx, wrap, cx, cy + 1)
+    mark_point(need, ncx, wrap, cx + 1, cy + 1)
+    mark_point(need, ncx, wrap, cx + 2, cy + 1)
+    mark_point(need, ncx, wrap, cx + 1, cy + 2)
+
+
+@wp.kernel
+def count_kernel(n: int, need: wp.array(dtype=wp.int32), offs: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
+    count[0] = offs[n - 1] + need[n - 1]
+
+
+@wp.kernel
+def compact_kernel(
+    ncx: int,
+    k: int,
+    lattice: Any,
+    proj: Any,
+    need: wp.array(dtype=wp.int32),
+    offs: wp.array(dtype=wp.int32),
+    todo: wp.array(dtype=wp.int32),
+    looks: wp.array(dtype=Any),
+):
+    """Write the lattice index and the look direction of every flagged point to its slot."""
+    c = wp.tid()
+    if need[c] == 0:
+        return
+    gx = (c % ncx) * k
+    gy = (c // ncx) * k
+    slot = offs[c]
+    todo[slot] = gy * lattice.gw + gx
+    x = type(lattice.offset)(float(gx)) * lattice.finest_px + lattice.offset
+    y = type(lattice.offset)(float(gy)) * lattice.finest_px + lattice.offset
+    looks[slot] = look_direction(proj, x, y)
+
+
+@wp.kernel
+def scatter_kernel(
+    level: int, todo: wp.array(dtype=wp.int32), rays: wp.array(dtype=Any), point_level: wp.array(dtype=wp.int32), points: wp.array(dtype=Any)
+):  # fmt: skip
+    """Store the traced batch at its lattice points."""
+    i = wp.tid()
+    p = todo[i]
+    point_level[p] = level
+    points[p] = rays[i]
+
+
+for _p, _t in TYPES.items():
+    wp.overload(
+        compact_kernel, {"lattice": LatticeParams[_p], "proj": ProjectionParams[_p], "looks": wp.array(dtype=_t.vec3)}
+    )
+    wp.overload(scatter_kernel, {"rays": wp.array(dtype=RayRecord[_p]), "points": wp.array(dtype=RayRecord[_p])})
+
+
+class AdaptiveGrid:
+    """Device-resident adaptive grid of one camera view (layout: module docstring).
+
+    ``build()`` traces one batch of rays per level (refinement, marking and compaction of the new
+    points run in kernels; one scalar count is read back per level).
+    """
+
+    def __init__(
+        self,
+        tracer: Tracer,
+        settings: RenderSettings,
+        min_level: int,
+        max_level: int,
+        deform_bound: float | None = None,
+        disk_bound: float | None = None,
+        sample_offset: float = 0.0,
+        dilate_disk_edge: bool = True,
+    ):
+        check_levels(settings, min_level, max_level)
+        if deform_bound is None:
+            deform_bound = default_deform_bound(settings)
+        if not (deform_bound >= 0.0 and math.isfinite(deform_bound)):
+            raise ValidationError(f"deform_bound must be a finite number >= 0 (radians), got {deform_bound!r}")
+        self.tracer = tracer
+        self.resolved = tracer.resolved
+        self.variant: Variant = tracer.variant
+        self.projection = Projection.of(settings)
+        self.width = self.projection.width
+        self.height = self.projection.height
+        self.min_level = int(min_level)
+        self.max_level = int(max_level)
+        self.deform_bound = float(deform_bound)
+        if disk_bound is None:
+            res = self.resolved
+            disk_bound = self.deform_bound * nearest_disk_distance(res.scene.camera, res.r_in, res.r_out)
+        self.disk_bound = float(disk_bound)
+        self.sample_offset = float(sample_offset)
+        self.dilate_disk_edge = bool(dilate_disk_edge)
+        top = pixel_level(self.height)
+        self.finest_px = 1 << (top - self.max_level)  # pixels per finest block
+        coarse = 1 << (self.max_level - self.min_level)  # finest blocks per coarsest block
+        coarse_px = coarse * self.finest_px
+        self.wrap = self.projection.wraps
+        self.nx = -(-self.width // coarse_px) * coarse
+        self.ny = -(-self.height // coarse_px) * coarse
+        self.gw = self.nx if self.wrap else self.nx + 1
+        self.gh = self.ny + 1
+        self.n_points = self.gw * self.gh
+        self.levels = list(range(self.min_level, self.max_level + 1))
+        shapes = [self.level_shape(level) for level in self.levels]
+        offsets = np.concatenate([[0], np.cumsum([bx * by for bx, by in shapes])]).astype(np.int32)
+        self.level_offsets = [int(o) for o in offsets[:-1]]
+
+        v = self.variant
+        dev = v.device
+        n = self.n_points
+        self.through = bool(tracer.through)
+        self.point_level = wp.full(n, -1, dtype=wp.int32, device=dev)
+        self.points = wp.zeros(n, dtype=v.struct(RayRecord), device=dev)
+        self.block_state = wp.full(int(offsets[-1]), -1, dtype=wp.int32, device=dev)
+        self.level_offset = wp.array(offsets[:-1], dtype=wp.int32, device=dev)
+        # Work buffers, sized for the largest level (the finest lattice).
+        self._need = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._offs = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._todo = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._looks = wp.zeros(n, dtype=v.vec3, device=dev)
+        self._count = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._batch = RayBatch.allocate(n, v, through=self.through)  # every level's rays, traced into it
+        self._lattice = self._lattice_params()
+        self._proj = self.projection.params(v.precision)
+        self._refine = self._refine_params()
+        self.rays_per_level: list[int] = []
+        self.grid_build_ms = 0.0
+
+    # -- geometry -------------------------------------------------------------------------------
+    def level_shape(self, level: int) -> tuple[int, int]:
+        """(nbx, nby) blocks of ``level``."""
+        sh = self.max_level - level
+        return self.nx >> sh, self.ny >> sh
+
+    def level_state(self, level: int) -> wp.array:
+        """Device view of the block states of ``level`` (nbx·nby, row-major)."""
+        bx, by = self.level_shape(level)
+        o = self.level_offsets[level - self.min_level]
+        return self.block_state[o : o + bx * by]
+
+    def level_args(self, level: int) -> LevelArgs:
+        bx, by = self.level_shape(level)
+        a = LevelArgs()
+        a.nbx, a.nby, a.k = bx, by, 1 << (self.max_level - level)
+        a.has_parent = int(level > self.min_level)
+        a.is_last = int(level == self.max_level)
+        return a
+
+    def _candidates(self, level: int) -> tuple[int, int]:
+        """(ncx, ncy): lattice points of ``level`` (spacing k), the candidate space of its batch."""
+        bx, by = self.level_shape(level)
+        return (bx if self.wrap else bx + 1), by + 1
+
+    def _lattice_params(self):
+        T = self.variant.scalar
+        p = self.variant.struct(LatticeParams)()
+        p.gw, p.finest_px, p.offset = self.gw, T(self.finest_px), T(self.sample_offset)
+        return p
+
+    def _refine_params(self):
+        T = self.variant.scalar
+        res = self.resolved
+        p = self.variant.struct(RefineParams)()
+        p.gw, p.wrap = self.gw, int(self.wrap)
+        p.r_in, p.r_out = T(res.r_in), T(res.r_out)
+        p.sky_bound, p.disk_bound = T(self.deform_bound), T(self.disk_bound)
+        return p
+
+    @property
+    def rays_traced(self) -> int:
+        return int(sum(self.rays_per_level))
+
+    # -- construction ---------------------------------------------------------------------------
+    def build(self, progress: Callable[[float], bool] | None = None) -> AdaptiveGrid:
+        """Trace the grid, coarsest level first. Raises RenderCancelled if ``progress`` says stop."""
+        dev = self.variant.device
+        wp.synchronize_device(dev)
+        t0 = time.perf_counter()
+        self.point_level.fill_(-1)
+        self.block_state.fill_(-1)
+        self.rays_per_level = []
+        n_levels = len(self.levels)
+        for idx, level in enumerate(self.levels):
+            ncx, ncy = self._candidates(level)
+            n = ncx * ncy
+            need = self._need[:n]
+            if idx == 0:
+                need.fill_(1)
+            else:
+                need.zero_()
+                pbx, _ = self.level_shape(level - 1)
+                prev = self.level_state(level - 1)
+                wp.launch(mark_children_kernel, dim=prev.shape[0], inputs=[pbx, ncx, int(self.wrap), prev, need], device=dev)
+            count = self._compact(level, need, n, ncx)
+            self.rays_per_level.append(count)
+            if count > 0:
+                sub = None
+                if progress is not None:
+                    lo, hi = idx / n_levels, (idx + 1) / n_levels
+                    sub = lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f)  # noqa: E731
+                batch = self.tracer.trace(self._looks[:count], progress=sub, out=self._batch)
+                wp.launch(
+                    scatter_kernel, dim=count, inputs=[level, self._todo, batch.rays, self.point_level, self.points], device=dev
+                )  # fmt: skip
+            self.classify(level)
+        wp.synchronize_device(dev)
+        self.grid_build_ms = 1e3 * (time.perf_counter() - t0)
+        return self
+
+    def _compact(self, level: int, need: wp.array, n: int, ncx: int) -> int:
+        dev = self.variant.device
+        k = 1 << (self.max_level - level)
+        offs = self._offs[:n]
+        wp.utils.array_scan(need, offs, inclusive=False)
+        wp.launch(count_kernel, dim=1, inputs=[n, need, offs, self._count], device=dev)
+        wp.launch(
+            compact_kernel, dim=n, inputs=[ncx, k, self._lattice, self._proj, need, offs, self._todo, self._looks], device=dev
+        )  # fmt: skip
+        return int(self._count.numpy()[0])  # the one readback per level
+
+    def classify(self, level: int) -> None:
+        """Refinement decisions for the blocks of ``level`` from the traced points (device)."""
+        dev = self.variant.device
+        args = self.level_args(level)
+        state = self.level_state(level)
+        parent = self.level_state(level - 1) if args.has_parent else state
+        n = args.nbx * args.nby
+        wp.launch(classify_kernel, dim=n, inputs=[args, self._refine, parent, self.points], outputs=[state], device=dev)
+        if self.through and level < self.max_level:
+            wp.launch(classify_behind_kernel, dim=n, inputs=[args, self._refine, self.points], outputs=[state], device=dev)
+        if self.dilate_disk_edge and level < self.max_level:
+            wp.launch(dilate_disk_edge_kernel, dim=n, inputs=[args, int(self.wrap), state], device=dev)
+
+    # -- host access ----------------------------------------------------------------------------
+    def set_points(self, **fields: np.ndarray) -> None:
+        """Overwrite fields of every point's record from host arrays of length gw·gh (e.g.
+        ``fate=``, ``sky=``, ``hit=``), leaving the other fields as they are."""
+        rec = self.points.numpy()
+        for name, value in fields.items():
+            rec[name] = np.asarray(value).reshape(rec[name].shape)
+        self.points = wp.array(rec, dtype=self.variant.struct(RayRecord), device=self.variant.device)
+
+    def numpy(self) -> dict[str, np.ndarray]:
+        """Host copies: point fields reshaped (gh, gw[, c]) (the behind values only ``through``)
+        and block states per level (nby, nbx)."""
+        shape = (self.gh, self.gw)
+        rec = self.points.numpy()
+        names = RECORD_FIELDS[:-1] + (BEHIND_FIELDS if self.through else ())  # all but the end state
+        out = {"point_level": self.point_level.numpy().reshape(shape)}
+        out.update({name: np.ascontiguousarray(rec[name]).reshape(shape + rec[name].shape[1:]) for name in names})
+        out["block_state"] = {level: self.level_state(level).numpy().reshape(self.level_shape(level)[::-1]) for level in self.levels}
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        n_pix = self.width * self.height
+        return {
+            "rays_traced": self.rays_traced,
+            "rays_per_level": {str(level): n for level, n in zip(self.levels, self.rays_per_level)},
+            "rays_per_pixel": self.rays_traced / n_pix,
+            "pixel_rays_ratio": n_pix / max(self.rays_traced, 1),
+            "grid_build_ms": self.grid_build_ms,
+            "through": self.through,
+        }
+
+
+__all__ = ["AdaptiveGrid", "LatticeParams"]

@@ -1,0 +1,127 @@
+"""The render pipeline: the one entry point above the tracer, the per-pixel shading and the grid.
+
+``render(scene, settings)`` validates, resolves the scene once (kernels/resolved.py), loads its
+textures (kernels/textures.py) and renders it per pixel (kernels/pixel.py) or through the
+adaptive grid (kernels/grid/), returning a :class:`~kernels.results.RenderResult`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Callable
+
+from .enums import Method
+from .grid import AdaptiveGrid, GridFrame, check_levels, default_levels
+from .pixel import batch_aovs, shade
+from .projection import Projection
+from .resolved import Resolved, resolve
+from .results import RenderResult, fate_stats, render_metadata
+from .scene import METHODS, RenderSettings, Scene, validate
+from .textures import SceneTextures
+from .tracer import Tracer
+from .variant import resolve_variant
+
+Progress = Callable[[float], bool] | None
+
+
+def resolve_render(scene: Scene, settings: RenderSettings) -> Resolved:
+    """Validate ``scene`` and ``settings`` and resolve the scene for the settings' variant.
+    Raises ValidationError or VariantError."""
+    validate(scene, settings)
+    variant = resolve_variant(settings.device, settings.precision)
+    return resolve(scene, variant, settings.resolved_tolerance(), settings.max_steps)
+
+
+def render(scene: Scene, settings: RenderSettings, progress: Progress = None) -> RenderResult:
+    """Render ``scene`` (per pixel, or with the adaptive grid when ``settings.method == "grid"``).
+    Raises ValidationError, VariantError, SkyError or RenderCancelled (``progress`` returned False)."""
+    validate(scene, settings)
+    if Method.parse(settings.method) == Method.GRID:
+        lo, hi = default_levels(settings)
+        return render_grid(
+            scene, settings,
+            lo if settings.min_level is None else settings.min_level,
+            hi if settings.max_level is None else settings.max_level,
+            settings.deform_bound, progress,
+        )  # fmt: skip
+    return render_pixels(resolve_render(scene, settings), settings, progress)
+
+
+def render_pixels(res: Resolved, settings: RenderSettings, progress: Progress = None) -> RenderResult:
+    """Render a resolved scene with one geodesic per pixel (validated ``settings``)."""
+    t0 = time.perf_counter()
+    textures = SceneTextures(res)  # loads textures first: a bad sky fails before tracing
+    projection = Projection.of(settings)
+    looks = projection.pixel_looks(res.variant)
+    tracer = Tracer(res)
+    t1 = time.perf_counter()
+    batch = tracer.trace(looks, progress)
+    t2 = time.perf_counter()
+    rgba, disk_aov = shade(textures, batch, projection)
+    beauty = rgba.numpy().reshape(settings.height, settings.width, 4)
+    t3 = time.perf_counter()
+    aovs = batch_aovs(batch, settings.height, settings.width, disk_aov)
+    stats = fate_stats(aovs["fate"].ravel(), aovs["steps"].ravel())
+    stats.update(setup_ms=1e3 * (t1 - t0), trace_ms=1e3 * (t2 - t1), shade_ms=1e3 * (t3 - t2))
+    metadata = render_metadata(res, settings, textures.info, stats)
+    return RenderResult(beauty=beauty, aovs=aovs, metadata=metadata, stats=stats)
+
+
+def render_grid(
+    scene: Scene,
+    settings: RenderSettings,
+    min_level: int,
+    max_level: int,
+    deform_bound: float | None = None,
+    progress: Progress = None,
+    *,
+    background: str = "footprint",
+    magnify_sky: bool = False,
+    sample_offset: float = 0.0,
+    disk_bound: float | None = None,
+    dilate_disk_edge: bool = True,
+) -> RenderResult:
+    """Render ``scene`` through an adaptive grid ([VE21]); same result fields as ``render``.
+
+    ``deform_bound`` in radians (None: ``grid.default_deform_bound``); ``background`` "footprint"
+    (summed-area table over the pixel footprint) or "point" (bilinear at the pixel centre, as the
+    per-pixel renderer); ``sample_offset`` ½ puts lattice points on pixel centres (verification).
+
+    Raises ValidationError, VariantError, SkyError or RenderCancelled.
+    """
+    checked = settings if settings.method in METHODS else replace(settings, method=METHODS[0])
+    res = resolve_render(scene, checked)
+    check_levels(settings, min_level, max_level)
+    t0 = time.perf_counter()
+    textures = SceneTextures(res)
+    tracer = Tracer(res)
+    grid = AdaptiveGrid(
+        tracer, settings, min_level, max_level, deform_bound, disk_bound=disk_bound,
+        sample_offset=sample_offset, dilate_disk_edge=dilate_disk_edge,
+    )  # fmt: skip
+    frame = GridFrame(grid, textures, background=background, magnify_sky=magnify_sky)
+    t1 = time.perf_counter()
+    grid.build(progress)
+    frame.generate()
+    beauty = frame.beauty()
+    aovs = frame.aovs()
+    traced = grid.point_level.numpy() >= 0
+    points = grid.points.numpy()
+    stats = {f"grid_{k}": v for k, v in fate_stats(points["fate"][traced], points["steps"][traced]).items()}
+    stats.update(fate_stats(aovs["fate"].ravel(), aovs["steps"].ravel()))
+    stats.update(grid.stats())
+    stats.update(setup_ms=1e3 * (t1 - t0), frame_ms=frame.frame_ms, trace_ms=grid.grid_build_ms)
+    metadata = render_metadata(
+        res, settings, textures.info, stats, method="grid",
+        grid={
+            "min_level": min_level, "max_level": max_level, "deform_bound": grid.deform_bound,
+            "disk_bound": grid.disk_bound, "sample_offset": grid.sample_offset, "background": background,
+            "magnify_sky": bool(magnify_sky), "dilate_disk_edge": grid.dilate_disk_edge,
+            "finest_block_px": grid.finest_px, "rays_per_level": stats["rays_per_level"], "through": grid.through,
+        },
+    )  # fmt: skip
+    return RenderResult(beauty=beauty, aovs=aovs, metadata=metadata, stats=stats)
+
+
+__all__ = ["render", "render_grid", "render_pixels", "resolve_render"]

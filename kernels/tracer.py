@@ -1,0 +1,212 @@
+"""Tracing batches of rays on the device: the kernel's structs, ``trace_kernel``, :class:`Tracer`.
+
+``trace_kernel(looks, params, offset, rays)`` traces one ray per thread (kernels/geodesic.py) with
+the scene's :data:`TraceParams` and writes one :data:`RayRecord` per ray. Both structs exist per
+precision (:class:`~kernels.variant.PrecisionStruct`); the adaptive grid stores the same records
+at its lattice points, so a new per-ray output is one field here and one line in the kernel.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+import warp as wp
+
+from .geodesic import end_record, hamiltonian_rel, trace_ray
+from .resolved import Resolved
+from .variant import TYPES, ScalarTypes, Variant, init_warp, precision_struct
+
+
+class RenderCancelled(RuntimeError):
+    """The progress callback asked to stop."""
+
+
+@precision_struct
+def TraceParams(t: ScalarTypes):
+    class TraceParams:
+        """Everything a ray needs besides its look direction (radii in units of M)."""
+
+        a: t.scalar  # spin
+        r_cam: t.scalar  # camera position (Boyer–Lindquist)
+        th_cam: t.scalar
+        ph_cam: t.scalar
+        r_in: t.scalar  # disk radii (r_out < r_in: no disk)
+        r_out: t.scalar
+        tol: t.scalar  # per-step error bound
+        r_stop: t.scalar  # horizon: the ray ends inside r_stop
+        r_esc: t.scalar  # escape: the ray ends beyond r_esc
+        h_min: t.scalar  # smallest step
+        sin2_floor: t.scalar  # floor of sin²θ in b/sin²θ
+        max_steps: int
+        through: int  # ≠ 0: a see-through disk, the ray goes on past its first hit
+
+    return TraceParams
+
+
+@precision_struct
+def RayRecord(t: ScalarTypes):
+    class RayRecord:
+        """The result of one ray (undefined values are 0; ``fate`` disambiguates)."""
+
+        fate: wp.int32  # kernels.enums.Fate
+        steps: wp.int32  # accepted integration steps
+        sky: t.vec2  # (θ∞, φ∞ ∈ [0, 2π)) if escaped
+        hit: t.vec4  # (r, φ ∈ [0, 2π), p_r, p_θ) at the disk
+        consts: t.vec2  # (b, q)
+        length: t.scalar  # affine parameter travelled (E = 1)
+        ham: t.scalar  # relative |H| at the end
+        final: t.vec5  # end state (r, θ, φ, p_r, p_θ)
+        # Behind a see-through disk: what the ray meets after its first disk hit; for every other
+        # ray (and every ray of an opaque disk) the same as fate, sky, hit.
+        behind_fate: wp.int32
+        behind_sky: t.vec2
+        behind_hit: t.vec4
+
+    return RayRecord
+
+
+RECORD_FIELDS = ("fate", "steps", "sky", "hit", "consts", "length", "ham", "final")
+BEHIND_FIELDS = ("behind_fate", "behind_sky", "behind_hit")
+
+
+@wp.kernel
+def trace_kernel(looks: wp.array(dtype=Any), params: Any, offset: int, rays: wp.array(dtype=Any)):
+    """Ray ``offset + tid`` along ``looks[i]`` (fwd, right, up) into ``rays[i]``."""
+    i = wp.tid() + offset
+    a = params.a
+    fate, steps, y, b, q, sigma, y_hit, fate2, y2 = trace_ray(looks[i], params)
+    sky, hit = end_record(fate, y, y_hit, a, b)
+    rays[i].fate = fate
+    rays[i].steps = steps
+    rays[i].sky = sky
+    rays[i].hit = hit
+    rays[i].consts = wp.vector(b, q)
+    rays[i].length = sigma
+    rays[i].ham = hamiltonian_rel(y, a, b, q, params.sin2_floor)
+    rays[i].final = y
+    if params.through != 0:
+        sky2, hit2 = end_record(fate2, y2, y2, a, b)
+        rays[i].behind_fate = fate2
+        rays[i].behind_sky = sky2
+        rays[i].behind_hit = hit2
+    else:
+        rays[i].behind_fate = fate
+        rays[i].behind_sky = sky
+        rays[i].behind_hit = hit
+
+
+for _p, _t in TYPES.items():
+    wp.overload(
+        trace_kernel,
+        {"looks": wp.array(dtype=_t.vec3), "params": TraceParams[_p], "rays": wp.array(dtype=RayRecord[_p])},
+    )
+
+
+@dataclass
+class RayBatch:
+    """Per-ray results on the device: ``rays`` holds at least ``n`` :data:`RayRecord` s."""
+
+    n: int
+    rays: wp.array
+    through: bool = False
+
+    @classmethod
+    def allocate(cls, n: int, variant: Variant, through: bool = False) -> RayBatch:
+        return cls(n=n, rays=wp.empty(n, dtype=variant.struct(RayRecord), device=variant.device), through=bool(through))
+
+    def numpy(self) -> dict[str, np.ndarray]:
+        """Host copies of the records' fields (the behind fields only ``through``)."""
+        rec = self.rays.numpy()[: self.n]
+        keys = RECORD_FIELDS + (BEHIND_FIELDS if self.through else ())
+        return {k: np.ascontiguousarray(rec[k]) for k in keys}
+
+
+class Tracer:
+    """Traces rays of one resolved scene from its camera (kernels/resolved.py)."""
+
+    def __init__(self, resolved: Resolved):
+        init_warp()
+        self.resolved = resolved
+        self.variant = resolved.variant
+        self.through = resolved.through
+        self.params = self._params()
+
+    def _params(self):
+        res = self.resolved
+        v = self.variant
+        T = v.scalar
+        c = res.scene.camera
+        p = v.struct(TraceParams)()
+        p.a, p.r_cam, p.th_cam, p.ph_cam = T(res.spin), T(c.r), T(c.theta), T(c.phi)
+        p.r_in, p.r_out, p.tol = T(res.r_in), T(res.r_out), T(res.tolerance)
+        p.r_stop, p.r_esc = T(res.r_stop), T(res.r_escape)
+        p.h_min, p.sin2_floor = T(v.constants.h_min), T(v.constants.sin2_floor)
+        p.max_steps = res.max_steps
+        p.through = int(self.through)
+        return p
+
+    def trace(
+        self,
+        looks: wp.array,
+        progress: Callable[[float], bool] | None = None,
+        chunk: int | None = None,
+        out: RayBatch | None = None,
+    ) -> RayBatch:
+        """Trace every look direction in ``looks`` (device array of vec3, (fwd, right, up)).
+
+        ``out``: a preallocated batch (``RayBatch.allocate`` with at least as many rays, on this
+        tracer's variant and with its ``through``) whose first n = len(looks) entries are written
+        and which is returned, so that repeated calls allocate nothing; None: a new batch of n.
+        Raises ValueError if ``out`` is too small or its ``through`` differs.
+        """
+        n = looks.shape[0]
+        if out is None:
+            out = RayBatch.allocate(n, self.variant, through=self.through)
+        elif out.n < n or out.through != self.through:
+            raise ValueError(
+                f"out holds {out.n} rays (through={out.through}); tracing needs {n} (through={self.through})"
+            )
+        dev = self.variant.device
+        cpu = not self.variant.is_cuda
+        if chunk is None:
+            chunk = 32768 if cpu else (n if progress is None else max(1 << 20, n // 16))
+        starts = list(range(0, n, chunk))
+
+        def launch(start: int) -> None:
+            count = min(chunk, n - start)
+            wp.launch(trace_kernel, dim=count, inputs=[looks, self.params, start, out.rays], device=dev)
+
+        if cpu and len(starts) > 1:
+            # Warp's CPU kernels run on the calling thread and release the GIL: one thread per core.
+            workers = max(1, min(len(starts), cpu_count()))
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                futures = [pool.submit(launch, s) for s in starts]
+                for k, f in enumerate(futures):
+                    f.result()
+                    if progress is not None and progress((k + 1) / len(starts)) is False:
+                        for g in futures:
+                            g.cancel()
+                        raise RenderCancelled("render cancelled")
+        else:
+            for k, s in enumerate(starts):
+                launch(s)
+                if progress is not None:
+                    wp.synchronize_device(dev)
+                    if progress((k + 1) / len(starts)) is False:
+                        raise RenderCancelled("render cancelled")
+        wp.synchronize_device(dev)
+        return out
+
+
+def cpu_count() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+__all__ = ["RayBatch", "RayRecord", "RenderCancelled", "TraceParams", "Tracer", "trace_kernel"]
