@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from .metric import isco_radius  # noqa: F401  (re-exported: one implementation, [BPT72] Eq. 2.21)
+from .metric import isco_radius, kerr_delta, kerr_sigma2, zamo_frame  # isco_radius re-exported: [BPT72] Eq. 2.21
 
 __all__ = [
     "isco_radius",
@@ -315,8 +315,8 @@ def wp_plunging_u(r: Any, a: Any, r_isco: Any, e_isco: Any, l_isco: Any):
     cancellation near the ISCO (float32-safe). Valid for r₊ < r ≤ r_isco (u^r = 0 outside)."""
     one = type(r)(1.0)
     two = type(r)(2.0)
-    delta = r * r - two * r + a * a
-    sigma2 = (r * r + a * a) * (r * r + a * a) - a * a * delta
+    delta = kerr_delta(r, a)
+    sigma2 = kerr_sigma2(r, one, a, delta)  # sin²θ = 1
     gtt = -sigma2 / (r * r * delta)
     gtphi = -two * a / (r * delta)
     gphiphi = (r - two) / (r * delta)
@@ -344,11 +344,7 @@ def wp_plunging_redshift_g(
 def wp_zamo_speed(r: Any, a: Any):
     """Speed β = ϖ(Ω − ω)/α of the Keplerian +φ emitter measured by the local ZAMO in the
     equatorial plane. [BPT72] Eq. 3.9 (ρ = r, Σ² = (r² + a²)² − a²Δ). Valid for r > r_photon-orbit."""
-    delta = r * r - type(r)(2.0) * r + a * a
-    sigma2 = (r * r + a * a) * (r * r + a * a) - a * a * delta
-    alpha = r * wp.sqrt(delta / sigma2)
-    omega = type(r)(2.0) * a * r / sigma2
-    varpi = wp.sqrt(sigma2) / r
+    alpha, omega, varpi = zamo_frame(r, type(r)(0.5) * type(r)(wp.pi), a)  # ϖ = Σ/ρ on the equator
     return varpi * (wp_kepler_omega(r, a) - omega) / alpha
 
 
@@ -356,11 +352,7 @@ def wp_zamo_speed(r: Any, a: Any):
 def wp_zamo_n_phi(r: Any, a: Any, b: Any):
     """Cosine between e_φ and the photon's direction of propagation measured by the equatorial
     ZAMO at r: n_φ = α b/(ϖ(1 − ω b)) for p_t = −1, p_φ = b ([JvTFT15] Eq. A.9 inverted)."""
-    delta = r * r - type(r)(2.0) * r + a * a
-    sigma2 = (r * r + a * a) * (r * r + a * a) - a * a * delta
-    alpha = r * wp.sqrt(delta / sigma2)
-    omega = type(r)(2.0) * a * r / sigma2
-    varpi = wp.sqrt(sigma2) / r
+    alpha, omega, varpi = zamo_frame(r, type(r)(0.5) * type(r)(wp.pi), a)  # ϖ = Σ/ρ on the equator
     return alpha * b / (varpi * (type(r)(1.0) - omega * b))
 
 

@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from .sky import linear_to_srgb
+from .color import srgb_encode
 
 
 class OutputError(OSError):
@@ -43,7 +43,7 @@ def write_exr(path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None 
 def to_preview(beauty: np.ndarray, exposure: float = 0.0) -> np.ndarray:
     """8-bit sRGB preview: exposure in stops, clip to [0, 1], sRGB encoding."""
     rgb = beauty[..., :3] * np.float32(2.0**exposure)
-    return np.rint(linear_to_srgb(rgb) * 255.0).astype(np.uint8)
+    return np.rint(srgb_encode(rgb) * 255.0).astype(np.uint8)
 
 
 def write_png(path: str, beauty: np.ndarray, exposure: float = 0.0) -> None:

@@ -79,12 +79,6 @@ def srgb_to_linear(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
-def linear_to_srgb(c: np.ndarray) -> np.ndarray:
-    """sRGB transfer function (encoding). [sRGB] §5.2."""
-    c = np.clip(c, 0.0, 1.0)
-    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
-
-
 def _directions(height: int) -> tuple[np.ndarray, np.ndarray]:
     width = 2 * height
     theta = (np.arange(height) + 0.5) / height * np.pi
