@@ -26,8 +26,10 @@ import bpy
 import numpy as np
 from mathutils import Matrix, Vector
 
-# Bumped when the meaning of a baked image changes for the same parameters.
-BAKE_FORMAT = 2  # 2: the physical (blackbody) disk and its options
+from . import budget
+
+# Bumped when the meaning of a baked image (or of its content hash) changes for the same parameters.
+BAKE_FORMAT = 3  # 2: the physical (blackbody) disk and its options; 3: file inputs hashed by content
 
 _engine = None
 
@@ -132,13 +134,51 @@ class BakeInput:
 DEVICES = {"AUTO": None, "CPU": "cpu", "CUDA": "cuda:0"}
 
 
-def _file_identity(path: str) -> dict:
-    """What a file path contributes to the content hash: its path, size and modification time."""
+_digests: dict[tuple[str, int, int], str] = {}  # (real path, size, mtime_ns) -> SHA-256 of the bytes
+
+
+def file_digest(path: str) -> dict:
+    """What a file input contributes to the content hash: the SHA-256 of its bytes and its size.
+
+    Not its path: a copied or moved project (``cp -a``, another machine, a farm's mount point)
+    hashes the same and reuses its bakes. The digest is cached per (path, size, mtime), so an
+    unchanged file is read once per session; an edited file gets a new digest.
+    """
     try:
         st = os.stat(path)
-        return {"path": path, "size": st.st_size, "mtime_ns": st.st_mtime_ns}
     except OSError:
-        return {"path": path, "missing": True}
+        return {"missing": os.path.basename(path)}  # the bake itself then reports the missing file
+    key = (os.path.realpath(path), st.st_size, st.st_mtime_ns)
+    digest = _digests.get(key)
+    if digest is None:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        digest = _digests[key] = h.hexdigest()
+    return {"sha256": digest, "size": st.st_size}
+
+
+class StaleBake(ValueError):
+    """The world's baked sky does not match the scene at the frame being rendered."""
+
+
+class PathError(ValueError):
+    """A path property cannot be resolved (a '//' path in a file that was never saved)."""
+
+
+def resolve_path(value: str, what: str) -> str:
+    """Absolute path of a path property; '//' is the folder of the saved .blend file.
+
+    An unsaved file has no such folder (Blender would put it in its temporary folder, deleted on
+    exit, and the reopened file would render without its bake): refuse with what to do instead.
+    """
+    if value.startswith("//") and not bpy.data.filepath:
+        raise PathError(
+            f"{what} '{value}' is relative to the .blend file, which is not saved yet: save the file first "
+            "or choose an absolute folder"
+        )
+    return os.path.normpath(os.path.abspath(bpy.path.abspath(value)))
 
 
 def hole_object(bl_scene):
@@ -170,7 +210,7 @@ def engine_disk(k, k_mod=None):
         if not k.disk_texture:
             what = "disk model 'Texture'" if k.disk_model == "TEXTURE" else "the disk's emission map"
             raise k_mod.ValidationError(f"{what} needs a disk texture image")
-        texture = bpy.path.abspath(k.disk_texture)
+        texture = resolve_path(k.disk_texture, "Disk Texture")
     return k_mod.Disk(
         r_in=None if k.disk_inner_isco else float(k.disk_r_in),
         r_out=float(k.disk_r_out),
@@ -186,10 +226,10 @@ def engine_disk(k, k_mod=None):
 
 
 def disk_params(disk) -> dict:
-    """The content-hash entry of a ``kernels.Disk``: every field, files by identity."""
+    """The content-hash entry of a ``kernels.Disk``: every field, files by content."""
     d = {name: getattr(disk, name) for name in disk.__dataclass_fields__ if name != "texture"}
     d["color"] = list(disk.color)
-    d["texture"] = _file_identity(disk.texture) if disk.texture else None
+    d["texture"] = file_digest(disk.texture) if disk.texture else None
     return d
 
 
@@ -243,7 +283,7 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None) -> B
     if k.sky_source == "IMAGE":
         if not k.sky_image:
             raise k_mod.SkyError("sky source 'Image' needs a sky image")
-        sky = bpy.path.abspath(k.sky_image)
+        sky = resolve_path(k.sky_image, "Sky Image")
     else:
         sky = "builtin:" + k.sky_source.lower()
     scene = k_mod.Scene(
@@ -270,13 +310,15 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None) -> B
     params = {
         "format": BAKE_FORMAT,
         "spin": scene.spin,
-        "camera": [scene.camera.r, scene.camera.theta, scene.camera.phi],
+        "camera": [float(f"{scene.camera.r:.6g}"), round(scene.camera.theta, 6), round(scene.camera.phi, 6)],
         "disk": None if disk is None else disk_params(disk),
-        "sky": _file_identity(sky) if k.sky_source == "IMAGE" else sky,
+        "sky": file_digest(sky) if k.sky_source == "IMAGE" else sky,
         "mass_msun": scene.mass_msun,
         "mdot_msun_per_yr": scene.mdot_msun_per_yr,
         "settings": {name: getattr(settings, name) for name in settings.__dataclass_fields__ if name != "device"},
-    }  # the device is left out: it does not change the image beyond round-off
+    }  # The device is left out: it does not change the image beyond round-off. The camera is rounded to
+    # 6 digits (r) and 1e-6 rad (1/1000 of a pixel at 4096 px), above the noise of Blender's float32
+    # matrices: a camera parented to the hole and turned with it keeps its bake (only the world turns).
     return BakeInput(scene, settings, placement, params)
 
 
@@ -290,6 +332,43 @@ def validate(inp: BakeInput) -> None:
         grid = importlib.import_module(k.__name__ + ".grid")
         lo, hi = grid.default_levels(s)
         grid.check_levels(s, lo if s.min_level is None else s.min_level, hi if s.max_level is None else s.max_level)
+
+
+def check_memory(inp: BakeInput) -> None:
+    """Raise budget.BudgetError if the bake would not fit in its device's free memory (before the
+    engine allocates: a bake too large for the machine fails at once, with the size that fits)."""
+    s = inp.settings
+    device = engine().resolve_variant(s.device, s.precision).device
+    disk = inp.scene.disk
+    through = disk is not None and float(disk.opacity) < 1.0
+    textures = [p for p in (inp.scene.sky, disk.texture if disk is not None else None)
+                if isinstance(p, str) and os.path.isfile(p)]  # fmt: skip
+    budget.check(s.width, s.height, s.method, s.precision, device, through, textures)
+
+
+@dataclass
+class HoleRadii:
+    """Characteristic radii of the hole, in units of M (the engine's closed forms)."""
+
+    r_plus: float  # outer horizon
+    isco_pro: float
+    isco_retro: float
+    photon_pro: float  # circular photon orbits
+    photon_retro: float
+
+
+def hole_radii(spin: float) -> HoleRadii | None:
+    """The radii for ``spin``, or None outside |a| < 1 (the bake refuses such a spin)."""
+    if not abs(spin) < 1.0:
+        return None
+    k = engine()
+    return HoleRadii(
+        r_plus=k.horizon_radius(spin),
+        isco_pro=k.isco_radius(spin, prograde=True),
+        isco_retro=k.isco_radius(spin, prograde=False),
+        photon_pro=k.photon_orbit_radius(spin, prograde=True),
+        photon_retro=k.photon_orbit_radius(spin, prograde=False),
+    )
 
 
 _grid_see_through: bool | None = None
@@ -337,7 +416,7 @@ def expected_errors() -> tuple[type[BaseException], ...]:
     ``OSError`` covers unreadable files and unwritable folders (``kernels.io.OutputError``).
     """
     k = engine()
-    return (k.ValidationError, k.VariantError, k.SkyError, PlacementError, OSError)
+    return (k.ValidationError, k.VariantError, k.SkyError, PlacementError, PathError, StaleBake, budget.BudgetError, OSError)
 
 
 def look_directions_world(inv_view_proj: np.ndarray, width: int, height: int) -> np.ndarray:

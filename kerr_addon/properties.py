@@ -1,7 +1,9 @@
 """``Scene.kerr``: the black hole, its disk, the sky and the bake settings, as Blender properties.
 
 Physical quantities are animatable (keyframe the spin, the accretion rate, the disk radii...);
-choices of file, device and quality are not. Radii are in units of the hole's mass M
+choices of file, device and quality are not. Numbers have soft limits only (the UI's slider range):
+a value the engine cannot use (spin ±1, zero Units per M, a 0×0 bake) is refused with a message
+when baking, naming the frame where it is keyframed, instead of being clamped to something else. Radii are in units of the hole's mass M
 (geometrised units, G = c = 1); "Blender units per M" ties them to the scene's lengths.
 """
 
@@ -19,6 +21,7 @@ from bpy.props import (
 )
 
 STATIC = set()  # options for properties a user would not keyframe
+PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"}  # file paths accept "//" (the .blend file's folder)
 
 
 def _poll_empty(_self, obj) -> bool:
@@ -105,7 +108,6 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Units per M",
         description="Blender length of one gravitational radius M (GM/c²): sets the camera's distance r in units of M",
         default=0.1,
-        min=1e-6,
         soft_min=1e-3,
         soft_max=100.0,
         subtype="DISTANCE",
@@ -116,8 +118,6 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Spin",
         description="Dimensionless spin a/M of the black hole; negative values spin clockwise about local +Z",
         default=0.999,
-        min=-0.9999,
-        max=0.9999,
         soft_min=-0.999,
         soft_max=0.999,
         subtype="FACTOR",
@@ -128,7 +128,6 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Mass",
         description="Mass M of the black hole in solar masses (sets the disk's temperature scale)",
         default=3.5e9,
-        min=1e-3,
         soft_min=1.0,
         soft_max=1e11,
         precision=3,
@@ -137,7 +136,6 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Accretion Rate",
         description="Accretion rate in solar masses per year (sets the disk's brightness and temperature)",
         default=0.1,
-        min=1e-12,
         soft_min=1e-6,
         soft_max=10.0,
         precision=4,
@@ -156,7 +154,6 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Inner Radius",
         description="Inner radius of the disk in units of M (must lie outside the horizon)",
         default=6.0,
-        min=0.0,
         soft_min=1.0,
         soft_max=100.0,
         precision=3,
@@ -165,7 +162,6 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Outer Radius",
         description="Outer radius of the disk in units of M",
         default=40.0,
-        min=0.0,
         soft_min=2.0,
         soft_max=1000.0,
         precision=2,
@@ -209,8 +205,6 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         description="Brightness of the disk in stops (each +1 doubles it); with Auto Exposure relative to a "
         "resting black body at the disk's peak temperature, else relative to 1 cd/m² (Blackbody model)",
         default=0.0,
-        min=-200.0,
-        max=200.0,
         soft_min=-10.0,
         soft_max=10.0,
         step=10,
@@ -254,7 +248,6 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Plunging Temperature",
         description="Temperature of the plunging gas inside the ISCO, in kelvin (its own, before the redshift)",
         default=10000.0,
-        min=1.0,
         soft_min=1000.0,
         soft_max=100000.0,
         subtype="TEMPERATURE",
@@ -282,7 +275,7 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         description="Image for the Texture disk model, or the Blackbody model's emission map "
         "(u = azimuth φ/2π, v = radius from inner to outer)",
         subtype="FILE_PATH",
-        options=STATIC,
+        options=PATH_OPTIONS,
     )
     sky_source: EnumProperty(
         name="Sky", description="Celestial sphere behind the black hole", items=SKY_SOURCES, default="STARS", options=STATIC
@@ -291,14 +284,12 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Sky Image",
         description="Equirectangular sky image (EXR, HDR, PNG, JPEG) in the black hole's frame; row 0 is local +Z",
         subtype="FILE_PATH",
-        options=STATIC,
+        options=PATH_OPTIONS,
     )
     bake_width: IntProperty(
         name="Width",
         description="Width in pixels of the baked equirectangular sky",
         default=1024,
-        min=8,
-        max=65536,
         soft_min=64,
         soft_max=8192,
         subtype="PIXEL",
@@ -308,8 +299,6 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Height",
         description="Height in pixels of the baked equirectangular sky (normally half the width)",
         default=512,
-        min=4,
-        max=65536,
         soft_min=32,
         soft_max=4096,
         subtype="PIXEL",
@@ -335,8 +324,8 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Tolerance",
         description="Relative error tolerance per integration step (smaller is more accurate and slower)",
         default=1e-8,
-        min=1e-13,
-        max=1e-2,
+        soft_min=1e-13,
+        soft_max=1e-2,
         precision=10,
         options=STATIC,
     )
@@ -383,7 +372,7 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         description="Adaptive grid: largest angle by which interpolating a block may misplace the sky before the "
         "block is refined (smaller is more accurate and traces more rays)",
         default=0.00614,
-        min=0.0,
+        soft_min=0.0,
         soft_max=0.1,
         subtype="ANGLE",
         unit="ROTATION",
@@ -394,7 +383,6 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         name="Max Steps",
         description="Integration steps per ray before it is given up as unresolved",
         default=20000,
-        min=1,
         soft_min=100,
         soft_max=200000,
         options=STATIC,
@@ -404,7 +392,7 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         description="Folder of the baked sky images ('//' is the folder of the .blend file)",
         default="//kerr_bake/",
         subtype="DIR_PATH",
-        options=STATIC,
+        options=PATH_OPTIONS,
     )
     bake_on_render: BoolProperty(
         name="Bake on Render",

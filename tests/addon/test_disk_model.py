@@ -28,7 +28,8 @@ def test_new_properties_have_descriptions_units_and_animation(addon):
     assert props["disk_plunging_temperature"].unit == "TEMPERATURE"
     assert props["deform_bound"].subtype == "ANGLE"
     assert props["disk_exposure"].soft_min >= -10.0 and props["disk_exposure"].soft_max <= 10.0
-    assert props["disk_exposure"].hard_max <= bridge.engine().scene.MAX_EXPOSURE_STOPS
+    limit = bridge.engine().scene.MAX_EXPOSURE_STOPS  # beyond it the bake refuses the value (issue 9: no clamping)
+    assert props["disk_exposure"].soft_max <= limit < props["disk_exposure"].hard_max
 
 
 def test_every_engine_disk_option_has_an_enum_item(addon):

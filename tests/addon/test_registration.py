@@ -66,7 +66,7 @@ def test_physical_properties_are_animatable_and_have_units(addon):
         assert not props[name].is_animatable, name
     assert props["units_per_m"].unit == "LENGTH"
     assert props["disk_color"].subtype == "COLOR"
-    assert props["spin"].soft_max < 1.0 and props["spin"].hard_max < 1.0
+    assert props["spin"].soft_max < 1.0 <= props["spin"].hard_max  # |a| >= 1 is refused at bake, not clamped
 
 
 def test_panels_in_world_tab_and_sidebar(addon):
