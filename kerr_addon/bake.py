@@ -5,15 +5,30 @@ Three steps with a clear thread boundary: :func:`prepare` reads Blender data (ma
 ``apply_*`` functions point the world at the result (main thread). Operators, the render
 handler and the demo all go through here. An EXR is written atomically and only after a
 complete render, so a cancelled or failed bake leaves the previous image in place.
+
+Every EXR carries the content hash of what it was baked from (:data:`HASH_KEY`) and the world
+rotation it needs; :func:`bake_status` compares both with the scene at a frame, for the panel
+and for the render handler (a stale sky is re-baked or refused, never rendered silently).
+
+In background mode the synchronous bakes run on a worker thread while the main thread prints
+progress lines to stdout and turns Ctrl-C (SIGINT) into a cancel (:func:`run_job`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import json
 import os
+import signal
+import sys
+import tempfile
 import threading
+import time
 from dataclasses import dataclass, field
 
 import bpy
+from mathutils import Euler, Matrix
 
 from . import bridge
 
@@ -26,28 +41,59 @@ NODE_MAPPING = "Kerr Mapping"
 NODE_COORDS = "Kerr Coordinates"
 NODE_BACKGROUND = "Kerr Background"
 HASH_KEY = "param_hash"
+PARAMS_KEY = "bake_params"  # the hashed parameters themselves: says what changed when a bake is stale
+MAPPING_KEY = "blender_mapping_euler"
+PROGRESS_S = 2.0  # background mode: seconds between progress lines
+ROTATION_TOL = 1e-5  # largest |ΔR| entry of the world rotation still counted as the same
 
 
 def bake_folder(bl_scene) -> str:
-    """Absolute bake folder; a '//' folder of an unsaved file goes to Blender's temporary folder."""
-    folder = bl_scene.kerr.bake_folder or "//kerr_bake/"
-    if folder.startswith("//") and not bpy.data.filepath:
-        folder = os.path.join(bpy.app.tempdir or os.path.abspath("."), folder[2:])
-    return os.path.abspath(bpy.path.abspath(folder))
+    """Absolute bake folder ('//' is the .blend file's folder; an unsaved file raises PathError)."""
+    return bridge.resolve_path(bl_scene.kerr.bake_folder or "//kerr_bake/", "Bake Folder")
+
+
+def check_writable(folder: str) -> None:
+    """Create the folder and write a probe file in it: an unusable bake folder fails before tracing."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".kerr-probe-"):
+            pass  # created and removed: the folder takes new files
+    except OSError as exc:
+        raise bridge.PathError(f"cannot write to the bake folder {folder}: {exc.strerror or exc}") from exc
 
 
 def sequence_path(bl_scene, frame: int) -> str:
     return os.path.join(bake_folder(bl_scene), SEQUENCE_NAME.format(frame=frame))
 
 
+_headers: dict[tuple[str, int, int], dict | None] = {}  # (path, size, mtime_ns): the panel asks on every redraw
+
+
+def baked_header(path: str) -> dict | None:
+    """The ``kerr:*`` header of an existing bake, or None (missing or unreadable file)."""
+    try:
+        st = os.stat(path)
+    except OSError:  # no such file: not baked
+        return None
+    key = (path, st.st_size, st.st_mtime_ns)
+    if key not in _headers:
+        try:
+            _headers[key] = bridge.engine_io().read_exr_header(path)
+        except OSError:  # unreadable (truncated, foreign) file: treated as no bake, re-baked or reported stale
+            _headers[key] = None
+    return _headers[key]
+
+
 def baked_hash(path: str) -> str | None:
     """The parameter hash in an existing bake's header, or None (missing or unreadable file)."""
-    if not os.path.isfile(path):
-        return None
-    try:
-        return bridge.engine_io().read_exr_header(path).get(HASH_KEY)
-    except OSError:
-        return None
+    header = baked_header(path)
+    return None if header is None else header.get(HASH_KEY)
+
+
+def on_frame(frame: int, exc: BaseException) -> BaseException:
+    """The same expected error, its message naming the frame (a keyframed value can be out of range
+    on one frame only)."""
+    return type(exc)(f"frame {frame}: {bridge.describe_error(exc)}")
 
 
 @dataclass
@@ -61,6 +107,8 @@ class BakeJob:
     error: BaseException | None = None
     done: bool = False
     skipped: bool = False
+    rays: int = 0  # geodesics traced (after the run)
+    seconds: float = 0.0  # wall time of the engine render (after the run)
     _cancel: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
 
@@ -79,11 +127,16 @@ class BakeJob:
         """Render and write the EXR; exceptions are kept in ``error`` for the caller to report."""
         try:
             k = bridge.engine()
+            t0 = time.perf_counter()
             result = k.render(self.inp.scene, self.inp.settings, progress=self.progress)
+            self.seconds = time.perf_counter() - t0
+            s = self.inp.settings
+            self.rays = int(result.stats.get("rays_traced", s.width * s.height))
             metadata = {
                 **{key: v for key, v in result.metadata.items() if key != "stats"},
                 HASH_KEY: self.content_hash,
-                "blender_mapping_euler": list(self.inp.placement.mapping_euler()),
+                PARAMS_KEY: self.inp.params,
+                MAPPING_KEY: list(self.inp.placement.mapping_euler()),
             }
             bridge.engine_io().write_exr(self.path, result.beauty, None, metadata)
         except BaseException as exc:  # noqa: BLE001 - handed to the main thread, re-raised or reported there
@@ -96,9 +149,9 @@ class BakeJob:
         self._thread = threading.Thread(target=self.run, name="kerr-bake", daemon=True)
         self._thread.start()
 
-    def join(self) -> None:
+    def join(self, timeout: float | None = None) -> None:
         if self._thread is not None:
-            self._thread.join()
+            self._thread.join(timeout)
 
     def raise_error(self) -> None:
         if self.error is not None:
@@ -106,20 +159,102 @@ class BakeJob:
 
 
 def prepare(bl_scene, path: str, depsgraph=None) -> BakeJob:
-    """Read the scene (main thread) into a job baking to ``path``; raises expected errors early."""
+    """Read the scene (main thread) into a job baking to ``path``; raises expected errors early:
+    bad values, a bake too large for the device's free memory, an unwritable bake folder."""
     inp = bridge.bake_input(bl_scene, depsgraph)
     bridge.validate(inp)
+    bridge.check_memory(inp)
+    check_writable(os.path.dirname(path))
     return BakeJob(inp, path, inp.content_hash())
 
 
-def run_job(job: BakeJob, skip_if_current: bool = False) -> BakeJob:
-    """Run a job synchronously; with ``skip_if_current`` an up-to-date EXR is kept as it is."""
+def run_job(job: BakeJob, skip_if_current: bool = False, label: str = "sky") -> BakeJob:
+    """Run a job synchronously; with ``skip_if_current`` an up-to-date EXR is kept as it is.
+
+    In background mode the job runs on a worker thread: the calling thread prints progress lines
+    (``label``, percent, rays/s) and, if it is the main thread, Ctrl-C cancels the bake
+    (RenderCancelled; the previous EXR is kept).
+    """
     if skip_if_current and baked_hash(job.path) == job.content_hash:
         job.skipped = job.done = True
         return job
-    job.run()
+    if not bpy.app.background:
+        job.run()
+    else:
+        _run_reporting(job, label)
     job.raise_error()
     return job
+
+
+def _run_reporting(job: BakeJob, label: str) -> None:
+    s = job.inp.settings
+    pixels = s.width * s.height
+    print(f"Kerr: {label}: baking {s.width}x{s.height} ({s.method}, {s.precision}) to {job.path}", flush=True)
+    t0 = last = time.perf_counter()
+    with sigint_cancels(job):
+        job.start()
+        while not job.done:
+            job.join(0.1)
+            now = time.perf_counter()
+            if now - last >= PROGRESS_S and not job.done:
+                last = now
+                rate = f", {job.fraction * pixels / (now - t0):.3g} px/s" if job.fraction > 0 else ""
+                print(f"Kerr: {label}: {100 * job.fraction:3.0f}% after {now - t0:.1f} s{rate}", flush=True)
+        job.join()
+    if job.error is None:
+        rate = job.rays / job.seconds if job.seconds > 0 else float("nan")
+        print(f"Kerr: {label}: 100% in {job.seconds:.1f} s, {job.rays} rays ({rate:.3g} rays/s)", flush=True)
+    elif isinstance(job.error, bridge.engine().RenderCancelled):
+        print(f"Kerr: {label}: cancelled, the previous sky is kept", flush=True)
+
+
+@contextlib.contextmanager
+def sigint_cancels(job: BakeJob):
+    """While the block runs, Ctrl-C (SIGINT) cancels ``job`` instead of being ignored (Blender's
+    background handler only flags its own render loop) or interrupting at a random point.
+    A second Ctrl-C gives SIGINT back to the previous handler. Main thread only (else no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    raw = _raw_sigint() if previous is None else None  # a handler installed outside Python (Blender's)
+
+    def on_sigint(_signum, _frame):
+        if job.cancelled:
+            _restore_sigint(previous, raw)
+            return
+        print("Kerr: Ctrl-C: cancelling the bake (Ctrl-C again to interrupt)", flush=True)
+        job.cancel()
+
+    signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield
+    finally:
+        _restore_sigint(previous, raw)
+
+
+def _libc():
+    libc = ctypes.CDLL(None) if os.name == "posix" else ctypes.cdll.msvcrt
+    libc.signal.restype = ctypes.c_void_p
+    libc.signal.argtypes = (ctypes.c_int, ctypes.c_void_p)
+    return libc
+
+
+def _raw_sigint():
+    """The C-level SIGINT handler (Blender installs one in background mode; Python cannot see it)."""
+    try:
+        libc = _libc()
+    except (OSError, AttributeError):  # no C library to ask: the handler becomes the default one after the bake
+        return None
+    old = libc.signal(signal.SIGINT, None)  # SIG_DFL for an instant, to read the current handler
+    libc.signal(signal.SIGINT, old)
+    return old
+
+
+def _restore_sigint(previous, raw) -> None:
+    signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+    if raw is not None:
+        _libc().signal(signal.SIGINT, raw)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -265,18 +400,35 @@ def _rotation_fcurves(tree, path):
 # Entry points
 
 
+def prepare_frame(bl_scene, path: str, frame: int, depsgraph=None) -> BakeJob:
+    """:func:`prepare` for one frame; an expected error names the frame."""
+    try:
+        return prepare(bl_scene, path, depsgraph)
+    except bridge.expected_errors() as exc:
+        raise on_frame(frame, exc) from exc
+
+
+def run_frame(job: BakeJob, frame: int, skip_if_current: bool = False, label: str | None = None) -> BakeJob:
+    """:func:`run_job` for one frame; an expected error names the frame."""
+    try:
+        return run_job(job, skip_if_current, label or f"frame {frame}")
+    except bridge.expected_errors() as exc:
+        raise on_frame(frame, exc) from exc
+
+
 def bake_still(bl_scene, depsgraph=None) -> BakeJob:
     """Bake the current frame to <bake folder>/kerr_sky.exr and show it in the world."""
-    job = prepare(bl_scene, os.path.join(bake_folder(bl_scene), STILL_NAME), depsgraph)
-    run_job(job)
+    frame = bl_scene.frame_current
+    job = prepare_frame(bl_scene, os.path.join(bake_folder(bl_scene), STILL_NAME), frame, depsgraph)
+    run_frame(job, frame)
     apply_still(bl_scene, job)
     return job
 
 
-def bake_frame_of_sequence(bl_scene, frame: int, depsgraph=None, key: bool = True) -> BakeJob:
+def bake_frame_of_sequence(bl_scene, frame: int, depsgraph=None, key: bool = True, label: str | None = None) -> BakeJob:
     """Bake one frame of the sequence (skipped when its EXR already has the same parameters)."""
-    job = prepare(bl_scene, sequence_path(bl_scene, frame), depsgraph)
-    run_job(job, skip_if_current=True)
+    job = prepare_frame(bl_scene, sequence_path(bl_scene, frame), frame, depsgraph)
+    run_frame(job, frame, skip_if_current=True, label=label)
     if key:
         key_rotation(bl_scene, job, frame)
     return job
@@ -286,16 +438,102 @@ def bake_sequence(bl_scene, frame_start: int, frame_end: int, progress=None) -> 
     """Bake every frame of [frame_start, frame_end] (resuming: up-to-date frames are skipped)."""
     if frame_end < frame_start:
         raise bridge.PlacementError(f"empty frame range {frame_start}..{frame_end}")
+    bake_folder(bl_scene)  # an unusable folder fails before the first frame
     jobs = []
     original = bl_scene.frame_current
+    count = frame_end - frame_start + 1
     try:
         for n, frame in enumerate(range(frame_start, frame_end + 1)):
             bl_scene.frame_set(frame)
             depsgraph = bridge.evaluated_depsgraph()
-            jobs.append(bake_frame_of_sequence(bl_scene, frame, depsgraph))
-            if progress is not None and progress((n + 1) / (frame_end - frame_start + 1)) is False:
+            label = f"frame {frame} ({n + 1}/{count})"
+            job = bake_frame_of_sequence(bl_scene, frame, depsgraph, label=label)
+            if job.skipped and bpy.app.background:
+                print(f"Kerr: {label}: up to date, kept {job.path}", flush=True)
+            jobs.append(job)
+            if progress is not None and progress((n + 1) / count) is False:
                 raise bridge.engine().RenderCancelled("animation bake cancelled")
     finally:
         bl_scene.frame_set(original)
     apply_sequence(bl_scene, frame_start, frame_end)
     return jobs
+
+
+# ---------------------------------------------------------------------------------------------
+# Is the world's sky the one the scene needs?
+
+
+@dataclass
+class BakeStatus:
+    current: bool
+    message: str  # one line, for the panel and the render error
+    path: str | None = None  # the EXR the world shows at that frame
+
+
+def world_bake_path(bl_scene, frame: int) -> str | None:
+    """The EXR the world's Kerr texture shows at ``frame`` (None: no baked image in the world).
+
+    For an image sequence this is Blender's own mapping of a scene frame to a file number
+    (``BKE_image_user_frame_get``): clamped to the sequence unless it is cyclic, then the offset.
+    """
+    world = bl_scene.world
+    tree = world.node_tree if world is not None else None
+    env = tree.nodes.get(NODE_ENV) if tree is not None else None
+    img = env.image if env is not None else None
+    if img is None or img.source not in ("FILE", "SEQUENCE") or not img.filepath:
+        return None
+    path = os.path.abspath(bpy.path.abspath(img.filepath, library=img.library))
+    if img.source == "FILE":
+        return path
+    iu = env.image_user
+    length = iu.frame_duration
+    n = frame - iu.frame_start + 1
+    if iu.use_cyclic and length > 0:
+        n %= length
+        n = length if n == 0 else n
+    else:
+        n = min(max(n, 0), length)
+    return os.path.join(os.path.dirname(path), SEQUENCE_NAME.format(frame=n + iu.frame_offset))
+
+
+def world_rotation_at(bl_scene, frame: int) -> Matrix | None:
+    """The Kerr Mapping node's rotation at ``frame`` (its F-curves where keyed), as a matrix."""
+    world = bl_scene.world
+    tree = world.node_tree if world is not None else None
+    mapping = tree.nodes.get(NODE_MAPPING) if tree is not None else None
+    if mapping is None:
+        return None
+    sock = _rotation_socket(mapping)
+    fcurves = {fc.array_index: fc for fc in _rotation_fcurves(tree, sock.path_from_id("default_value"))}
+    angles = [fcurves[i].evaluate(frame) if i in fcurves else sock.default_value[i] for i in range(3)]
+    return Euler(angles, "XYZ").to_matrix()
+
+
+def _json(value):
+    return json.loads(json.dumps(value, sort_keys=True, default=str))  # as stored in the EXR header
+
+
+def bake_status(bl_scene, frame: int, depsgraph=None) -> BakeStatus:
+    """Compare the bake the world shows at ``frame`` with the scene at that frame (``depsgraph``:
+    evaluated for that frame; None: the scene as it is): content hash and world rotation."""
+    path = world_bake_path(bl_scene, frame)
+    if path is None:
+        return BakeStatus(False, "not baked yet: Bake Sky, Bake Animation, or turn on Bake on Render")
+    header = baked_header(path)
+    if header is None:
+        return BakeStatus(False, f"frame {frame}: no baked sky at {path}", path)
+    try:
+        inp = bridge.bake_input(bl_scene, depsgraph)
+    except bridge.expected_errors() as exc:
+        return BakeStatus(False, f"frame {frame}: {bridge.describe_error(exc)}", path)
+    if header.get(HASH_KEY) != inp.content_hash():
+        baked, now = header.get(PARAMS_KEY) or {}, _json(inp.params)
+        changed = sorted(key for key in now if baked.get(key) != now[key]) if isinstance(baked, dict) else []
+        what = ", ".join(changed) if changed else "the bake's parameters"
+        return BakeStatus(False, f"frame {frame}: the baked sky is out of date ({what} changed since the bake)", path)
+    rotation = world_rotation_at(bl_scene, frame)
+    need = inp.placement.mapping_rotation()
+    if rotation is None or max(abs(rotation[i][j] - need[i][j]) for i in range(3) for j in range(3)) > ROTATION_TOL:
+        return BakeStatus(False, f"frame {frame}: the world's sky rotation is out of date (the black hole or the "
+                                 "camera moved since the bake)", path)  # fmt: skip
+    return BakeStatus(True, f"frame {frame}: up to date", path)

@@ -122,7 +122,7 @@ class KERR_OT_bake_sky(_ModalBakeMixin, bpy.types.Operator):
         scene = context.scene
         try:
             path = os.path.join(bake.bake_folder(scene), bake.STILL_NAME)
-            self._job = bake.prepare(scene, path, bridge.evaluated_depsgraph(context))
+            self._job = bake.prepare_frame(scene, path, scene.frame_current, bridge.evaluated_depsgraph(context))
         except bridge.expected_errors() as exc:
             return _report_error(self, exc)
         wm = context.window_manager
@@ -151,7 +151,7 @@ class KERR_OT_bake_sky(_ModalBakeMixin, bpy.types.Operator):
             self.report({"WARNING"}, "Kerr: bake cancelled, previous sky kept")
             return {"CANCELLED"}
         if isinstance(job.error, bridge.expected_errors()):
-            return _report_error(self, job.error)
+            return _report_error(self, bake.on_frame(context.scene.frame_current, job.error))
         raise job.error  # a bug: let Blender show the traceback
 
     def _report_done(self, job):
@@ -229,7 +229,7 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
                     self.report({"WARNING"}, f"Kerr: cancelled at frame {self._frames[self._index]}; rerun to resume")
                     return {"CANCELLED"}
                 if isinstance(job.error, bridge.expected_errors()):
-                    return _report_error(self, job.error)
+                    return _report_error(self, bake.on_frame(self._frames[self._index], job.error))
                 raise job.error
             bake.key_rotation(scene, job, self._frames[self._index])
             self._baked += 1
@@ -242,7 +242,7 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
         frame = self._frames[self._index]
         scene.frame_set(frame)
         try:
-            job = bake.prepare(scene, bake.sequence_path(scene, frame), bridge.evaluated_depsgraph(context))
+            job = bake.prepare_frame(scene, bake.sequence_path(scene, frame), frame, bridge.evaluated_depsgraph(context))
         except bridge.expected_errors() as exc:
             self._finish(context)
             return _report_error(self, exc)

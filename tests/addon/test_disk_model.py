@@ -155,7 +155,7 @@ def _bake_then_break(scene, helpers, breaks, message):
     breaks(scene.kerr)
     # bpy.ops turns an operator's ERROR report into RuntimeError for scripts; in the UI it is a
     # message in the status bar. Either way the operator reported and returned CANCELLED.
-    with pytest.raises(RuntimeError, match=f"Kerr: {message}"):
+    with pytest.raises(RuntimeError, match=f"Kerr: frame 1: {message}"):
         bpy.ops.kerr.bake_sky()
     np.testing.assert_array_equal(h.read_rgba(path), previous)
     assert bake.baked_hash(path) == previous_hash and img.name == bake.IMAGE_STILL
@@ -221,7 +221,7 @@ def test_bad_grid_levels_are_reported_before_tracing(hole_scene):
     k = hole_scene.kerr
     k.grid_min_level_auto = k.grid_max_level_auto = False
     k.grid_min_level, k.grid_max_level = 4, 9  # 32 rows -> level 5 is one pixel
-    with pytest.raises(RuntimeError, match=r"Kerr: grid levels must satisfy"):
+    with pytest.raises(RuntimeError, match=r"Kerr: frame 1: grid levels must satisfy"):
         bpy.ops.kerr.bake_sky()
     k.grid_max_level = 5
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
