@@ -208,4 +208,4 @@ def test_background_render_of_three_frames_bakes_and_resumes(hole_scene, helpers
     again = [h.read_rgba(tmp_path / "out" / f"frame_{f:04d}.exr") for f in (1, 2, 3)]
     for a, b in zip(first, again):  # each frame rendered with its own (current) sky both times
         np.testing.assert_array_equal(a, b)
-    assert not handlers._rendering
+    assert not handlers.R.active
