@@ -2,9 +2,51 @@
 
 from __future__ import annotations
 
+import math
+
 import bpy
 
-from . import bridge, operators
+from . import bake, bridge, operators
+
+
+def camera_lines(scene) -> list[str]:
+    """The camera's Boyer–Lindquist position and the hole's radii, for the panel (units of M)."""
+    k = scene.kerr
+    try:
+        inp = bridge.bake_input(scene)
+    except bridge.expected_errors() as exc:
+        return [f"Camera: {bridge.describe_error(exc)}"]
+    p = inp.placement
+    lines = [f"Camera: r = {p.r:.4g} M, θ = {math.degrees(p.theta):.2f}°, φ = {math.degrees(p.phi):.2f}°"]
+    radii = bridge.hole_radii(float(k.spin))
+    if radii is None:
+        lines.append(f"Spin a = {k.spin:g} is outside |a| < 1: the bake refuses it")
+        return lines
+    lines.append(f"Horizon r₊ = {radii.r_plus:.4g} M")
+    lines.append(f"ISCO r = {radii.isco_pro:.4g} M (prograde), {radii.isco_retro:.4g} M (retrograde)")
+    lines.append(f"Photon orbits r = {radii.photon_pro:.4g} M (prograde), {radii.photon_retro:.4g} M (retrograde)")
+    return lines
+
+
+def status_of(scene) -> bake.BakeStatus | None:
+    """Whether the world's bake matches the scene at the current frame (None: no black hole)."""
+    if scene.kerr.black_hole is None:
+        return None
+    return bake.bake_status(scene, scene.frame_current)
+
+
+def draw_status(layout, scene) -> None:
+    status = status_of(scene)
+    if status is None:
+        return
+    row = layout.row()
+    if status.current:
+        row.label(text="Bake: " + status.message, icon="CHECKMARK")
+    elif scene.kerr.bake_on_render:
+        row.label(text="Bake: " + status.message + " (re-baked at render)", icon="INFO")
+    else:
+        row.alert = True
+        row.label(text="Bake: " + status.message, icon="ERROR")
 
 
 def draw_black_hole(layout, scene) -> None:
@@ -21,6 +63,11 @@ def draw_black_hole(layout, scene) -> None:
     col.prop(k, "mdot_msun_per_yr")
     row = layout.row(align=True)
     row.operator_menu_enum(operators.KERR_OT_apply_preset.bl_idname, "preset", text="Preset", icon="PRESET")
+    if k.black_hole is not None and scene.camera is not None:
+        box = layout.box().column(align=True)
+        for line in camera_lines(scene):
+            box.label(text=line)
+    draw_status(layout, scene)
 
 
 def opacity_needs_pixel(k) -> bool:
@@ -102,6 +149,7 @@ def draw_bake(layout, scene) -> None:
     row.operator(operators.KERR_OT_bake_sky.bl_idname, icon="RENDER_STILL")
     row.operator(operators.KERR_OT_bake_animation.bl_idname, text="Bake Animation", icon="RENDER_ANIMATION")
     layout.prop(k, "bake_on_render")
+    draw_status(layout, scene)
     layout.prop(k, "preview_enabled")
     sub = layout.column()
     sub.active = k.preview_enabled

@@ -249,7 +249,7 @@ class _Layout:
     def column(self, **_kw):
         return _Layout(self.log)
 
-    row = column
+    row = box = column
 
     def label(self, text="", **_kw):
         self.log.append("label:" + text)
