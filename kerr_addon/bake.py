@@ -21,7 +21,6 @@ import ctypes
 import json
 import os
 import signal
-import sys
 import tempfile
 import threading
 import time

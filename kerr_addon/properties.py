@@ -389,7 +389,8 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
     )
     bake_folder: StringProperty(
         name="Bake Folder",
-        description="Folder of the baked sky images ('//' is the folder of the .blend file)",
+        description="Folder of the baked sky images ('//' is the folder of the .blend file; save the file first, "
+        "or use an absolute folder)",
         default="//kerr_bake/",
         subtype="DIR_PATH",
         options=PATH_OPTIONS,
@@ -397,7 +398,8 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
     bake_on_render: BoolProperty(
         name="Bake on Render",
         description="Bake each frame's sky just before it renders (for background and render-farm renders); "
-        "frames already baked with the same parameters are reused",
+        "frames already baked with the same parameters are reused. Off: a sky that no longer matches the "
+        "frame stops the render with an error",
         default=False,
         options=STATIC,
     )
