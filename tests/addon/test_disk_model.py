@@ -28,7 +28,8 @@ def test_new_properties_have_descriptions_units_and_animation(addon):
     assert props["disk_plunging_temperature"].unit == "TEMPERATURE"
     assert props["deform_bound"].subtype == "ANGLE"
     assert props["disk_exposure"].soft_min >= -10.0 and props["disk_exposure"].soft_max <= 10.0
-    assert props["disk_exposure"].hard_max <= bridge.engine().scene.MAX_EXPOSURE_STOPS
+    limit = bridge.engine().scene.MAX_EXPOSURE_STOPS  # beyond it the bake refuses the value (issue 9: no clamping)
+    assert props["disk_exposure"].soft_max <= limit < props["disk_exposure"].hard_max
 
 
 def test_every_engine_disk_option_has_an_enum_item(addon):
@@ -154,7 +155,7 @@ def _bake_then_break(scene, helpers, breaks, message):
     breaks(scene.kerr)
     # bpy.ops turns an operator's ERROR report into RuntimeError for scripts; in the UI it is a
     # message in the status bar. Either way the operator reported and returned CANCELLED.
-    with pytest.raises(RuntimeError, match=f"Kerr: {message}"):
+    with pytest.raises(RuntimeError, match=f"Kerr: frame 1: {message}"):
         bpy.ops.kerr.bake_sky()
     np.testing.assert_array_equal(h.read_rgba(path), previous)
     assert bake.baked_hash(path) == previous_hash and img.name == bake.IMAGE_STILL
@@ -220,7 +221,7 @@ def test_bad_grid_levels_are_reported_before_tracing(hole_scene):
     k = hole_scene.kerr
     k.grid_min_level_auto = k.grid_max_level_auto = False
     k.grid_min_level, k.grid_max_level = 4, 9  # 32 rows -> level 5 is one pixel
-    with pytest.raises(RuntimeError, match=r"Kerr: grid levels must satisfy"):
+    with pytest.raises(RuntimeError, match=r"Kerr: frame 1: grid levels must satisfy"):
         bpy.ops.kerr.bake_sky()
     k.grid_max_level = 5
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
@@ -248,7 +249,7 @@ class _Layout:
     def column(self, **_kw):
         return _Layout(self.log)
 
-    row = column
+    row = box = column
 
     def label(self, text="", **_kw):
         self.log.append("label:" + text)
