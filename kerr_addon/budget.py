@@ -1,6 +1,6 @@
 """Memory estimate of a bake, checked before the engine allocates anything.
 
-The engine allocates per-ray records on its device (``kernels.render.RayBatch``; for the adaptive
+The engine allocates per-ray records on its device (``kernels.tracer.RayBatch``; for the adaptive
 grid one record per lattice point, about one per pixel, plus its work buffers), shades into RGBA,
 then copies the records and the image to the host for the AOVs and the EXR. The byte counts below
 follow those arrays for the scalar size s (8 for float64, 4 for float32); they are an estimate of
@@ -23,21 +23,29 @@ class BudgetError(ValueError):
     """The bake would not fit in the free memory of its device."""
 
 
+def record_bytes(precision: str) -> int:
+    """Bytes of the engine's per-ray record (``kernels.tracer.RayRecord``: fate, steps, sky, hit,
+    consts, length, ham, final state and the behind-the-disk fields, aligned) in ``precision``."""
+    from . import bridge
+
+    return int(bridge.engine().tracer.RayRecord[precision].numpy_dtype()["itemsize"])
+
+
 def bytes_per_pixel(method: str, precision: str, through: bool) -> tuple[int, int]:
     """(device, host) bytes per pixel of a bake (module docstring).
 
-    Per-ray record: fate, steps (int32), sky (2s), hit (4s), consts (2s), length, ham (s),
-    final (5s) = 8 + 15s; behind a see-through disk 4 + 6s more. Per pixel also the look
-    direction (3s), RGBA (16) and (g, T) (8). Host: the RGBA copy (16), the records' copy, the
-    AOV images (9 or 11 float32) and the EXR's float32 buffer and its contiguous copy (2 × 16).
+    One :func:`record_bytes` per ray (the record holds the behind-the-disk fields whether the disk
+    is see-through or not, so ``through`` changes nothing); per pixel also the look direction (3s),
+    RGBA (16) and (g, T) (8). Host: the RGBA copy (16), the records' copy, the AOV images (9 or
+    11 float32) and the EXR's float32 buffer and its contiguous copy (2 × 16).
     """
     s = 8 if precision == "float64" else 4
-    record = 8 + 15 * s + ((4 + 6 * s) if through else 0)
+    record = record_bytes(precision)
     if method == "grid":
-        # point level, fate, steps (3 × 4) + the record without `final` + need/offs/todo (12)
-        # + looks (3s) + the traced batch (a full record); frame: RGBA (16) + 11 AOVs (44)
-        device = 12 + (record - 8 - 5 * s) + 12 + 3 * s + record + 16 + 44
-        host = 16 + 44 + 2 * 16
+        # points (a record each) + point level (4) + need/offs/todo (12) + looks (3s) + the traced
+        # batch (a record); frame: RGBA (16) + 11 AOVs (44). Host: the points' copy for statistics.
+        device = record + 4 + 12 + 3 * s + record + 16 + 44
+        host = record + 16 + 44 + 2 * 16
     else:
         device = 3 * s + record + 16 + 8
         host = 16 + record + 9 * 4 + 8 + 2 * 16

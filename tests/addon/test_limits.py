@@ -80,12 +80,18 @@ def test_a_bake_too_large_for_the_memory_is_refused_with_the_size_that_fits(hole
 
 
 def test_estimate_follows_the_engine_record_size():
-    """fp64 per-pixel: 8 + 15·8 = 128 bytes per ray record; float32 roughly halves the bake."""
+    """The estimate uses the engine's own record (a device array of it has that many bytes per ray);
+    float32 roughly halves the bake."""
+    import warp as wp
+
+    from kerr_addon import bridge
+
+    rec = bridge.engine().tracer.RayRecord["float64"]
+    assert budget.record_bytes("float64") == wp.zeros(10, dtype=rec, device="cpu").capacity // 10
     dev64, host64 = budget.bytes_per_pixel("pixel", "float64", through=False)
     dev32, host32 = budget.bytes_per_pixel("pixel", "float32", through=False)
-    assert dev64 == 3 * 8 + 128 + 16 + 8
+    assert dev64 == 3 * 8 + budget.record_bytes("float64") + 16 + 8
     assert (dev32 + host32) < 0.7 * (dev64 + host64)
-    assert sum(budget.bytes_per_pixel("pixel", "float64", through=True)) > dev64 + host64
 
 
 def test_unwritable_bake_folder_is_reported_before_tracing(hole_scene, tmp_path, no_trace):

@@ -1,0 +1,31 @@
+"""The operator path and the API path give the same image (MolecularNodes' op-vs-API tests).
+
+What the Bake Sky operator writes must equal ``kernels.render`` called on the engine input that
+the bridge builds from the same Blender scene: bitwise, channel by channel (the sky EXR holds the
+beauty as 32-bit float), and with the same content hash.
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+import pytest
+
+from kerr_addon import bake, bridge
+
+
+@pytest.mark.parametrize("method", ["GRID", "PIXEL"])
+def test_bake_sky_operator_writes_what_render_returns(hole_scene, helpers, method):
+    k = hole_scene.kerr
+    k.method = method
+    k.disk_opacity = 0.7 if method == "GRID" else 1.0  # the see-through path through the operator too
+    inp = bridge.bake_input(hole_scene)
+    want = bridge.engine().render(inp.scene, inp.settings).beauty
+    assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
+    path = bpy.path.abspath(hole_scene.world.node_tree.nodes[bake.NODE_ENV].image.filepath)
+    got = helpers.read_rgba(path)
+    assert got.shape == want.shape == (helpers.BAKE_H, helpers.BAKE_W, 4)
+    assert np.isfinite(want).all() and want[..., :3].max() > 0.0
+    for c, name in enumerate("RGBA"):
+        np.testing.assert_array_equal(got[..., c], want[..., c], err_msg=name)
+    assert bake.baked_hash(path) == inp.content_hash()
