@@ -371,23 +371,6 @@ def hole_radii(spin: float) -> HoleRadii | None:
     )
 
 
-_grid_see_through: bool | None = None
-
-
-def grid_renders_see_through() -> bool:
-    """Whether the engine's adaptive grid accepts a see-through disk (opacity < 1); engines whose grid
-    is opaque-only reject it in ``validate``. Asked once (imports the engine)."""
-    global _grid_see_through
-    if _grid_see_through is None:
-        k = engine()
-        try:
-            k.validate(k.Scene(disk=k.Disk(opacity=0.5)), k.RenderSettings(width=64, height=32, method="grid"))
-            _grid_see_through = True
-        except k.ValidationError:
-            _grid_see_through = False
-    return _grid_see_through
-
-
 def evaluated_depsgraph(context=None):
     """The context's depsgraph, evaluated with the latest edits of ``Scene.kerr``.
 
@@ -408,6 +391,11 @@ def describe_error(exc: BaseException) -> str:
 def engine_io():
     """``kernels.io`` (EXR writing and header reading)."""
     return importlib.import_module(engine().__name__ + ".io")
+
+
+def engine_color():
+    """``kernels.color`` (the sRGB encoding of previews)."""
+    return importlib.import_module(engine().__name__ + ".color")
 
 
 def expected_errors() -> tuple[type[BaseException], ...]:

@@ -70,14 +70,6 @@ def draw_black_hole(layout, scene) -> None:
     draw_status(layout, scene)
 
 
-def opacity_needs_pixel(k) -> bool:
-    """A see-through disk with the adaptive grid, and an engine whose grid is opaque-only (it rejects
-    the bake). The engine is asked only when the disk is see-through and the method is Grid."""
-    if not (k.disk_enabled and k.disk_opacity < 1.0 and k.method == "GRID"):
-        return False
-    return not bridge.grid_renders_see_through()
-
-
 def draw_disk(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
@@ -99,14 +91,7 @@ def draw_disk(layout, scene) -> None:
         col.prop(k, "disk_texture")
         col.prop(k, "texture_filter")
     col.prop(k, "lensing_model")
-    needs_pixel = opacity_needs_pixel(k)
-    sub = col.column()
-    sub.active = not needs_pixel  # greyed: the engine's adaptive grid renders an opaque disk only
-    sub.prop(k, "disk_opacity")
-    if needs_pixel:
-        row = col.row()
-        row.alert = True
-        row.label(text="Opacity below 1 needs Quality > Method: Per Pixel", icon="ERROR")
+    col.prop(k, "disk_opacity")
 
 
 def draw_disk_emission(layout, scene) -> None:
@@ -160,10 +145,6 @@ def draw_quality(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
     layout.prop(k, "method")
-    if opacity_needs_pixel(k):
-        row = layout.row()
-        row.alert = True
-        row.label(text="The disk's opacity below 1 needs Per Pixel", icon="ERROR")
     layout.prop(k, "precision")
     layout.prop(k, "device")
     layout.prop(k, "tolerance_auto")

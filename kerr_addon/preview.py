@@ -153,8 +153,7 @@ def preview_image(bake_pixels: np.ndarray, rotation: np.ndarray, inv_view_proj: 
     """The viewport's (height, width, 4) sRGB-encoded preview from an equirect bake (row 0 = top)."""
     dirs = bridge.look_directions_world(inv_view_proj, width, height)
     rgba = bridge.sample_bake(bake_pixels, rotation, dirs).astype(np.float32)
-    rgb = np.clip(rgba[..., :3], 0.0, 1.0)
-    srgb = np.where(rgb <= 0.0031308, 12.92 * rgb, 1.055 * np.power(rgb, 1.0 / 2.4) - 0.055)
+    srgb = bridge.engine_color().srgb_encode(rgba[..., :3]).astype(np.float32)  # clips to [0, 1]
     return np.concatenate([srgb, np.ones_like(srgb[..., :1])], axis=-1)
 
 

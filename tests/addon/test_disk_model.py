@@ -174,44 +174,14 @@ def test_thesis_temperature_on_a_small_disk_is_reported_and_keeps_the_previous_b
     assert bake.baked_hash(path) != previous_hash
 
 
-def _opaque_only_grid(monkeypatch):
-    """Make the engine's validate() reject a see-through disk on the grid, as engines did before the
-    grid learnt transparency (the same message)."""
-    k = bridge.engine()
-    validate = k.validate
-
-    def opaque_only(scene, settings):
-        validate(scene, settings)
-        if scene.disk is not None and scene.disk.opacity < 1.0 and settings.method == "grid":
-            raise k.ValidationError("a see-through disk (opacity < 1) needs method 'pixel'; the grid is opaque-only")
-
-    monkeypatch.setattr(k, "validate", opaque_only)
-    monkeypatch.setattr(bridge, "_grid_see_through", None)  # asked again, of the patched engine
-
-
-@pytest.mark.parametrize("engine_grid", ["as-is", "opaque-only"])
-def test_see_through_disk_with_the_grid(hole_scene, helpers, monkeypatch, engine_grid):
-    """Opacity < 1 with Method Grid: an engine with an opaque-only grid rejects it (reported, the
-    previous bake kept, the panel warns); one whose grid is see-through bakes it."""
-    if engine_grid == "opaque-only":
-        _opaque_only_grid(monkeypatch)
+def test_see_through_disk_with_the_grid(hole_scene, helpers):
+    """Opacity < 1 with Method Grid bakes the see-through disk (the grid renders transparency)."""
     scene = hole_scene
     k = scene.kerr
     assert k.method == "GRID"
-    if not bridge.grid_renders_see_through():
-        path, previous_hash = _bake_then_break(
-            scene, helpers, lambda k: setattr(k, "disk_opacity", 0.5), r".*opacity < 1.*needs method 'pixel'"
-        )
-        assert panels.opacity_needs_pixel(k)
-        k.method = "PIXEL"  # the same disk per pixel is fine
-        assert not panels.opacity_needs_pixel(k)
-        assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
-        assert bake.baked_hash(path) != previous_hash
-        return
     k.sky_source = "GRID"  # something to see through the disk
     opaque = helpers.read_rgba(bake.bake_still(scene).path)
     k.disk_opacity = 0.5
-    assert not panels.opacity_needs_pixel(k)
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
     see_through = helpers.read_rgba(bpy.path.abspath(scene.world.node_tree.nodes[bake.NODE_ENV].image.filepath))
     assert np.abs(see_through - opaque)[..., :3].max() > 0.05
@@ -261,10 +231,7 @@ class _Layout:
         self.log.append("op:" + idname)
 
 
-@pytest.mark.parametrize("engine_grid", ["as-is", "opaque-only"])
-def test_panels_draw_every_new_property(hole_scene, monkeypatch, engine_grid):
-    if engine_grid == "opaque-only":
-        _opaque_only_grid(monkeypatch)
+def test_panels_draw_every_new_property(hole_scene):
     scene = hole_scene
     k = scene.kerr
     log = []
@@ -274,8 +241,7 @@ def test_panels_draw_every_new_property(hole_scene, monkeypatch, engine_grid):
         draw_fn(_Layout(log), scene)
     missing = [name for name in NEW_PROPS if name not in log]
     assert missing == []
-    warned = any("Per Pixel" in entry for entry in log if entry.startswith("label:"))
-    assert warned == (not bridge.grid_renders_see_through())  # the grid/opacity warning, where it applies
+    assert not any("Per Pixel" in entry for entry in log if entry.startswith("label:"))  # the grid is see-through
     parents = {cls.bl_idname: getattr(cls, "bl_parent_id", None) for cls in panels.CLASSES}
     assert parents["KERR_PT_world_disk_emission"] == "KERR_PT_world_disk"
     assert parents["KERR_PT_view3d_quality_grid"] == "KERR_PT_view3d_quality"
