@@ -9,17 +9,21 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from typing import Callable
+from typing import Callable, Iterable
+
+import warp as wp
 
 from .enums import Method
 from .grid import AdaptiveGrid, GridFrame, check_levels, default_levels
 from .pixel import batch_aovs, shade
 from .projection import Projection
 from .resolved import Resolved, resolve
-from .results import RenderResult, fate_stats, render_metadata
+from .results import RenderResult, render_metadata, to_host
+from .session import Session
+from .stats import frame_stats, ray_stats
 from .scene import METHODS, RenderSettings, Scene, validate
 from .textures import SceneTextures
-from .tracer import Tracer
+from .tracer import RayBatch, Tracer
 from .variant import resolve_variant
 
 Progress = Callable[[float], bool] | None
@@ -33,9 +37,20 @@ def resolve_render(scene: Scene, settings: RenderSettings) -> Resolved:
     return resolve(scene, variant, settings.resolved_tolerance(), settings.max_steps)
 
 
-def render(scene: Scene, settings: RenderSettings, progress: Progress = None) -> RenderResult:
+def render(
+    scene: Scene,
+    settings: RenderSettings,
+    progress: Progress = None,
+    *,
+    session: Session | None = None,
+    aovs: Iterable[str] | None = None,
+) -> RenderResult:
     """Render ``scene`` (per pixel, or with the adaptive grid when ``settings.method == "grid"``).
-    Raises ValidationError, VariantError, SkyError or RenderCancelled (``progress`` returned False)."""
+
+    ``session``: set-up kept between renders (kernels/session.py; None: a fresh one, kept for
+    this render only). ``aovs``: the AOV images to return (None: all the method has; ``()``:
+    none, the beauty alone is copied from the device). Raises ValidationError, VariantError,
+    SkyError or RenderCancelled (``progress`` returned False)."""
     validate(scene, settings)
     if Method.parse(settings.method) == Method.GRID:
         lo, hi = default_levels(settings)
@@ -43,29 +58,41 @@ def render(scene: Scene, settings: RenderSettings, progress: Progress = None) ->
             scene, settings,
             lo if settings.min_level is None else settings.min_level,
             hi if settings.max_level is None else settings.max_level,
-            settings.deform_bound, progress,
+            settings.deform_bound, progress, session=session, aovs=aovs,
         )  # fmt: skip
-    return render_pixels(resolve_render(scene, settings), settings, progress)
+    return render_pixels(resolve_render(scene, settings), settings, progress, session=session, aovs=aovs)
 
 
-def render_pixels(res: Resolved, settings: RenderSettings, progress: Progress = None) -> RenderResult:
+def render_pixels(
+    res: Resolved, settings: RenderSettings, progress: Progress = None, *, session: Session | None = None,
+    aovs: Iterable[str] | None = None,
+) -> RenderResult:  # fmt: skip
     """Render a resolved scene with one geodesic per pixel (validated ``settings``)."""
+    session = Session() if session is None else session
     t0 = time.perf_counter()
-    textures = SceneTextures(res)  # loads textures first: a bad sky fails before tracing
+    textures = SceneTextures(res, cache=session.textures)  # loads textures first: a bad sky fails before tracing
     projection = Projection.of(settings)
-    looks = projection.pixel_looks(res.variant)
+    v = res.variant
+    n = projection.width * projection.height
+    looks = session.buffer(("looks", v.device, v.precision, projection), lambda: projection.pixel_looks(v))
+    batch = session.buffer(("rays", v.device, v.precision, n, res.through), lambda: RayBatch.allocate(n, v, res.through))
+    shaded = session.buffer(
+        ("shade", v.device, n), lambda: (wp.empty(n, dtype=wp.vec4f, device=v.device), wp.empty(n, dtype=wp.vec2f, device=v.device))
+    )  # fmt: skip
     tracer = Tracer(res)
     t1 = time.perf_counter()
-    batch = tracer.trace(looks, progress)
+    tracer.trace(looks, progress, out=batch)
     t2 = time.perf_counter()
-    rgba, disk_aov = shade(textures, batch, projection)
-    beauty = rgba.numpy().reshape(settings.height, settings.width, 4)
+    rgba, disk_aov = shade(textures, batch, projection, out=shaded)
+    beauty = to_host(rgba).reshape(settings.height, settings.width, 4)
     t3 = time.perf_counter()
-    aovs = batch_aovs(batch, settings.height, settings.width, disk_aov)
-    stats = fate_stats(aovs["fate"].ravel(), aovs["steps"].ravel())
+    images = batch_aovs(batch, settings.height, settings.width, disk_aov, aovs)
+    stats = ray_stats(batch.rays, n)
     stats.update(setup_ms=1e3 * (t1 - t0), trace_ms=1e3 * (t2 - t1), shade_ms=1e3 * (t3 - t2))
+    stats["total_ms"] = 1e3 * (time.perf_counter() - t0)
+    session.frames += 1
     metadata = render_metadata(res, settings, textures.info, stats)
-    return RenderResult(beauty=beauty, aovs=aovs, metadata=metadata, stats=stats)
+    return RenderResult(beauty=beauty, aovs=images, metadata=metadata, stats=stats)
 
 
 def render_grid(
@@ -81,6 +108,8 @@ def render_grid(
     sample_offset: float = 0.0,
     disk_bound: float | None = None,
     dilate_disk_edge: bool = True,
+    session: Session | None = None,
+    aovs: Iterable[str] | None = None,
 ) -> RenderResult:
     """Render ``scene`` through an adaptive grid ([VE21]); same result fields as ``render``.
 
@@ -90,28 +119,32 @@ def render_grid(
 
     Raises ValidationError, VariantError, SkyError or RenderCancelled.
     """
+    session = Session() if session is None else session
     checked = settings if settings.method in METHODS else replace(settings, method=METHODS[0])
     res = resolve_render(scene, checked)
     check_levels(settings, min_level, max_level)
     t0 = time.perf_counter()
-    textures = SceneTextures(res)
+    textures = SceneTextures(res, cache=session.textures)
     tracer = Tracer(res)
-    grid = AdaptiveGrid(
-        tracer, settings, min_level, max_level, deform_bound, disk_bound=disk_bound,
-        sample_offset=sample_offset, dilate_disk_edge=dilate_disk_edge,
+    v = res.variant
+    key = ("grid", v.device, v.precision, Projection.of(settings), min_level, max_level, float(sample_offset), res.through)
+    grid = session.buffer(
+        key, lambda: AdaptiveGrid(tracer, settings, min_level, max_level, deform_bound, disk_bound, sample_offset, dilate_disk_edge)
     )  # fmt: skip
-    frame = GridFrame(grid, textures, background=background, magnify_sky=magnify_sky)
+    grid.retarget(tracer, deform_bound, disk_bound, dilate_disk_edge)
+    frame = session.buffer(key + ("frame", background, bool(magnify_sky)), lambda: GridFrame(grid, textures, background, magnify_sky))
+    frame.grid, frame.textures = grid, textures
     t1 = time.perf_counter()
     grid.build(progress)
     frame.generate()
     beauty = frame.beauty()
-    aovs = frame.aovs()
-    traced = grid.point_level.numpy() >= 0
-    points = grid.points.numpy()
-    stats = {f"grid_{k}": v for k, v in fate_stats(points["fate"][traced], points["steps"][traced]).items()}
-    stats.update(fate_stats(aovs["fate"].ravel(), aovs["steps"].ravel()))
+    images = frame.aovs(aovs)
+    stats = {f"grid_{k}": v for k, v in ray_stats(grid.points, grid.n_points, grid.point_level).items()}
+    stats.update(frame_stats(frame.aov))
     stats.update(grid.stats())
     stats.update(setup_ms=1e3 * (t1 - t0), frame_ms=frame.frame_ms, trace_ms=grid.grid_build_ms)
+    stats["total_ms"] = 1e3 * (time.perf_counter() - t0)
+    session.frames += 1
     metadata = render_metadata(
         res, settings, textures.info, stats, method="grid",
         grid={
@@ -121,7 +154,7 @@ def render_grid(
             "finest_block_px": grid.finest_px, "rays_per_level": stats["rays_per_level"], "through": grid.through,
         },
     )  # fmt: skip
-    return RenderResult(beauty=beauty, aovs=aovs, metadata=metadata, stats=stats)
+    return RenderResult(beauty=beauty, aovs=images, metadata=metadata, stats=stats)
 
 
 __all__ = ["render", "render_grid", "render_pixels", "resolve_render"]

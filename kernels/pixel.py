@@ -6,7 +6,7 @@ disk with kernels/shading.disk_shade); :func:`shade` launches it (kernels/pipeli
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Iterable
 
 import numpy as np
 import warp as wp
@@ -14,6 +14,7 @@ import warp as wp
 from .enums import Projection as ProjectionKind
 from .footprint import sample_bilinear_wrap_u
 from .geodesic import DISK, ESCAPED, wrap_2pi
+from .results import AOV_NAMES
 from .projection import EQUIRECT, Projection, ProjectionParams, look_direction
 from .shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
 from .textures import SceneTextures
@@ -182,12 +183,16 @@ for _p in TYPES:
 
 
 
-def shade(textures: SceneTextures, batch: RayBatch, projection: Projection | None = None) -> tuple[wp.array, wp.array]:
-    """(RGBA, (g, T)) of every ray of ``batch``, device arrays; with ``projection`` the batch is
-    that image's pixels (enables the pixel footprint)."""
+def shade(
+    textures: SceneTextures, batch: RayBatch, projection: Projection | None = None, out: tuple[wp.array, wp.array] | None = None
+) -> tuple[wp.array, wp.array]:
+    """(RGBA, (g, T)) of every ray of ``batch``, device arrays (``out``: preallocated ones of at
+    least ``batch.n``); with ``projection`` the batch is that image's pixels (enables the pixel
+    footprint)."""
     dev = textures.device
-    rgba = wp.empty(batch.n, dtype=wp.vec4f, device=dev)
-    disk_aov = wp.zeros(batch.n, dtype=wp.vec2f, device=dev)
+    if out is None:
+        out = (wp.empty(batch.n, dtype=wp.vec4f, device=dev), wp.empty(batch.n, dtype=wp.vec2f, device=dev))
+    rgba, disk_aov = out
     image = PixelImage()
     image.width = image.height = 0
     image.proj = Projection(ProjectionKind.EQUIRECT, 1, 1).params("float64")  # unused without an image
@@ -201,23 +206,58 @@ def shade(textures: SceneTextures, batch: RayBatch, projection: Projection | Non
     return rgba, disk_aov
 
 
-def batch_aovs(batch: RayBatch, height: int, width: int, disk_aov: wp.array | None = None) -> dict[str, np.ndarray]:
-    """AOV images from a batch (undefined values are 0; the ``fate`` channel disambiguates).
-    ``disk_aov``: the (g, T) per ray that :func:`shade` returns (``disk.g``, ``disk.T``; else 0)."""
-    d = batch.numpy()
-    shape = (height, width)
-    gT = disk_aov.numpy() if disk_aov is not None else np.zeros((batch.n, 2), np.float32)
-    return {
-        "disk.g": gT[:, 0].astype(np.float32).reshape(shape),
-        "disk.T": gT[:, 1].astype(np.float32).reshape(shape),
-        "fate": d["fate"].astype(np.float32).reshape(shape),
-        "sky.theta": d["sky"][:, 0].astype(np.float32).reshape(shape),
-        "sky.phi": d["sky"][:, 1].astype(np.float32).reshape(shape),
-        "disk.r": d["hit"][:, 0].astype(np.float32).reshape(shape),
-        "disk.phi": d["hit"][:, 1].astype(np.float32).reshape(shape),
-        "steps": d["steps"].astype(np.float32).reshape(shape),
-        "hamiltonian": d["ham"].astype(np.float32).reshape(shape),
-    }
+@wp.kernel
+def pack_aovs_kernel(
+    rays: wp.array(dtype=Any), disk_aov: wp.array(dtype=wp.vec2f), channels: wp.array(dtype=wp.int32), out: wp.array2d(dtype=wp.float32)
+):  # fmt: skip
+    """Row k of ``out`` = AOV ``AOV_NAMES[channels[k]]`` of every ray, float32 (undefined: 0)."""
+    k, i = wp.tid()
+    rec = rays[i]
+    c = channels[k]
+    v = float(0.0)
+    if c == 0:
+        v = float(rec.fate)
+    elif c == 1:
+        v = float(rec.sky[0])
+    elif c == 2:
+        v = float(rec.sky[1])
+    elif c == 3:
+        v = float(rec.hit[0])
+    elif c == 4:
+        v = float(rec.hit[1])
+    elif c == 5:
+        v = float(rec.steps)
+    elif c == 6:
+        v = float(rec.ham)
+    elif c == 7:
+        v = disk_aov[i][0]
+    else:
+        v = disk_aov[i][1]
+    out[k, i] = v
 
 
-__all__ = ["batch_aovs", "shade", "shade_pixel_kernel"]
+for _p in TYPES:
+    wp.overload(pack_aovs_kernel, {"rays": wp.array(dtype=RayRecord[_p])})
+
+
+def batch_aovs(
+    batch: RayBatch, height: int, width: int, disk_aov: wp.array | None = None, names: Iterable[str] | None = None
+) -> dict[str, np.ndarray]:
+    """AOV images (``names``, default all of ``AOV_NAMES``) of a batch of a height × width image's
+    pixels, packed on the device and copied once (undefined values are 0; the ``fate`` channel
+    disambiguates). ``disk_aov``: the (g, T) per ray that :func:`shade` returns (else 0)."""
+    names = list(AOV_NAMES if names is None else names)
+    if not names:
+        return {}
+    dev = batch.rays.device
+    n = batch.n
+    if disk_aov is None:
+        disk_aov = wp.zeros(n, dtype=wp.vec2f, device=dev)
+    channels = wp.array(np.array([AOV_NAMES.index(k) for k in names], np.int32), dtype=wp.int32, device=dev)
+    out = wp.empty((len(names), n), dtype=wp.float32, device=dev)
+    wp.launch(pack_aovs_kernel, dim=(len(names), n), inputs=[batch.rays, disk_aov, channels], outputs=[out], device=dev)
+    packed = out.numpy()  # a fresh array: the caller's own
+    return {k: packed[j].reshape(height, width) for j, k in enumerate(names)}
+
+
+__all__ = ["batch_aovs", "pack_aovs_kernel", "shade", "shade_pixel_kernel"]

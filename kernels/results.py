@@ -7,7 +7,6 @@ from typing import Any
 
 import numpy as np
 
-from .enums import Fate
 from .resolved import Resolved
 from .scene import RenderSettings, describe
 from .variant import device_name
@@ -23,13 +22,11 @@ class RenderResult:
     stats: dict[str, Any] = field(default_factory=dict)
 
 
-def fate_stats(fate: np.ndarray, steps: np.ndarray) -> dict[str, Any]:
-    """Fraction of rays of each fate, mean and largest step count."""
-    n = max(fate.size, 1)
-    s = {f"{f.label}_fraction": float(np.count_nonzero(fate == int(f))) / n for f in Fate}
-    s["mean_steps"] = float(steps.mean()) if steps.size else 0.0
-    s["max_steps"] = int(steps.max()) if steps.size else 0
-    return s
+def to_host(arr) -> np.ndarray:
+    """A host copy of a Warp array that the caller owns (on the CPU ``numpy()`` is a view of the
+    device buffer, which a session reuses for its next frame)."""
+    a = arr.numpy()
+    return a.copy() if arr.device.is_cpu else a
 
 
 def render_metadata(res: Resolved, settings: RenderSettings, disk_info: dict, stats: dict, **extra) -> dict:
@@ -46,4 +43,4 @@ def render_metadata(res: Resolved, settings: RenderSettings, disk_info: dict, st
     }
 
 
-__all__ = ["AOV_NAMES", "RenderResult", "fate_stats", "render_metadata"]
+__all__ = ["AOV_NAMES", "RenderResult", "render_metadata", "to_host"]

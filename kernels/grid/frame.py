@@ -26,7 +26,8 @@ belongs to stars rendered as points, not to a texture.
 from __future__ import annotations
 
 import time
-from typing import Any
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, Iterable
 
 import numpy as np
 import warp as wp
@@ -35,10 +36,11 @@ from ..enums import TextureFilter, warp_constants
 from ..footprint import quad_solid_angle, sample_bilinear_wrap_u, sky_footprint_color, sky_unit
 from ..geodesic import DISK, ESCAPED, HORIZON, UNRESOLVED, wrap_2pi, wrap_pi
 from ..projection import ProjectionParams, look_direction
+from ..results import to_host
 from ..scene import ValidationError
 from ..shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
 from ..textures import SceneTextures, SkyTextures
-from ..tracer import RayRecord
+from ..tracer import RayRecord, cpu_count
 from ..variant import TYPES, ScalarTypes, precision_struct
 from .lattice import AdaptiveGrid
 from .refine import LEAF, lattice_x
@@ -72,6 +74,7 @@ def FrameParams(t: ScalarTypes):
         background: int  # FOOTPRINT or POINT
         magnify_sky: int
         through: int  # a see-through disk
+        first: int  # pixel of thread 0 (the CPU launches the frame in chunks)
 
     return FrameParams
 
@@ -347,7 +350,7 @@ def frame_kernel(
 ):
     """One pixel from the grid (module docstring). ``aov`` rows follow ``GRID_AOV_NAMES``.
     ``fp.through`` ≠ 0: a see-through disk, blended over the points' behind values."""
-    t = wp.tid()
+    t = wp.tid() + fp.first
     i = t % fp.width
     j = t // fp.width
     offset = fp.offset
@@ -467,30 +470,49 @@ class GridFrame:
         fp.min_level, fp.max_level = g.min_level, g.max_level
         fp.finest_px, fp.offset = T(g.finest_px), T(g.sample_offset)
         fp.background, fp.magnify_sky, fp.through = BACKGROUND_MODES[self.background], int(self.magnify_sky), int(g.through)
+        fp.first = 0
         return fp
 
     def generate(self) -> None:
+        """Make the frame (one launch; on the CPU one per core, over consecutive pixel ranges)."""
         g = self.grid
         dev = g.variant.device
-        fp = self.params()
         sky = self.textures.sky()
+        n = g.width * g.height
+        chunks = [(0, n)]
+        if not g.variant.is_cuda:
+            step = max(1 << 14, -(-n // cpu_count()))
+            chunks = [(s, min(step, n - s)) for s in range(0, n, step)]
         wp.synchronize_device(dev)
         t0 = time.perf_counter()
         self.aov.zero_()
-        wp.launch(
-            frame_kernel, dim=g.width * g.height, inputs=[fp, g.block_state, g.level_offset, g.points, sky, self.textures.disk],
-            outputs=[self.rgba, self.aov], device=dev,
-        )  # fmt: skip
+
+        def launch(first: int, count: int) -> None:
+            fp = self.params()
+            fp.first = first
+            wp.launch(
+                frame_kernel, dim=count, inputs=[fp, g.block_state, g.level_offset, g.points, sky, self.textures.disk],
+                outputs=[self.rgba, self.aov], device=dev,
+            )  # fmt: skip
+
+        if len(chunks) == 1:
+            launch(*chunks[0])
+        else:  # Warp's CPU kernels run on the calling thread and release the GIL
+            with ThreadPoolExecutor(max_workers=len(chunks)) as pool:
+                for f in [pool.submit(launch, *c) for c in chunks]:
+                    f.result()
         wp.synchronize_device(dev)
         self.frame_ms = 1e3 * (time.perf_counter() - t0)
 
     def beauty(self) -> np.ndarray:
-        return self.rgba.numpy().reshape(self.grid.height, self.grid.width, 4)
+        """The frame's RGBA, (H, W, 4) float32: the caller's own copy."""
+        return to_host(self.rgba).reshape(self.grid.height, self.grid.width, 4)
 
-    def aovs(self) -> dict[str, np.ndarray]:
-        a = self.aov.numpy()
+    def aovs(self, names: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+        """AOV images (``names``, default all of ``GRID_AOV_NAMES``), (H, W) float32 copies."""
         shape = (self.grid.height, self.grid.width)
-        return {name: a[k].reshape(shape) for k, name in enumerate(GRID_AOV_NAMES)}
+        names = GRID_AOV_NAMES if names is None else names
+        return {name: to_host(self.aov[GRID_AOV_NAMES.index(name)]).reshape(shape) for name in names}
 
 
 __all__ = ["BACKGROUND_MODES", "GRID_AOV_NAMES", "MAX_MAGNIFICATION", "FrameParams", "GridFrame", "frame_kernel"]

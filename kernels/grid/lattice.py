@@ -137,25 +137,14 @@ class AdaptiveGrid:
         dilate_disk_edge: bool = True,
     ):
         check_levels(settings, min_level, max_level)
-        if deform_bound is None:
-            deform_bound = default_deform_bound(settings)
-        if not (deform_bound >= 0.0 and math.isfinite(deform_bound)):
-            raise ValidationError(f"deform_bound must be a finite number >= 0 (radians), got {deform_bound!r}")
-        self.tracer = tracer
-        self.resolved = tracer.resolved
         self.variant: Variant = tracer.variant
+        self.through = bool(tracer.through)
         self.projection = Projection.of(settings)
         self.width = self.projection.width
         self.height = self.projection.height
         self.min_level = int(min_level)
         self.max_level = int(max_level)
-        self.deform_bound = float(deform_bound)
-        if disk_bound is None:
-            res = self.resolved
-            disk_bound = self.deform_bound * nearest_disk_distance(res.scene.camera, res.r_in, res.r_out)
-        self.disk_bound = float(disk_bound)
         self.sample_offset = float(sample_offset)
-        self.dilate_disk_edge = bool(dilate_disk_edge)
         top = pixel_level(self.height)
         self.finest_px = 1 << (top - self.max_level)  # pixels per finest block
         coarse = 1 << (self.max_level - self.min_level)  # finest blocks per coarsest block
@@ -174,7 +163,6 @@ class AdaptiveGrid:
         v = self.variant
         dev = v.device
         n = self.n_points
-        self.through = bool(tracer.through)
         self.point_level = wp.full(n, -1, dtype=wp.int32, device=dev)
         self.points = wp.zeros(n, dtype=v.struct(RayRecord), device=dev)
         self.block_state = wp.full(int(offsets[-1]), -1, dtype=wp.int32, device=dev)
@@ -188,9 +176,32 @@ class AdaptiveGrid:
         self._batch = RayBatch.allocate(n, v, through=self.through)  # every level's rays, traced into it
         self._lattice = self._lattice_params()
         self._proj = self.projection.params(v.precision)
-        self._refine = self._refine_params()
+        self.retarget(tracer, deform_bound, disk_bound, dilate_disk_edge)
         self.rays_per_level: list[int] = []
         self.grid_build_ms = 0.0
+
+    def retarget(
+        self, tracer: Tracer, deform_bound: float | None = None, disk_bound: float | None = None, dilate_disk_edge: bool = True
+    ) -> AdaptiveGrid:
+        """Trace another scene (of the same variant and disk transparency) on this grid's lattice:
+        the next :meth:`build` uses ``tracer`` and the bounds (None: the defaults of the module
+        docstring), and reuses every device buffer."""
+        if tracer.variant != self.variant or bool(tracer.through) != self.through:
+            raise ValueError(f"grid of {self.variant} (through={self.through}) cannot trace {tracer.variant} (through={tracer.through})")
+        if deform_bound is None:
+            deform_bound = default_deform_bound(self.projection)
+        if not (deform_bound >= 0.0 and math.isfinite(deform_bound)):
+            raise ValidationError(f"deform_bound must be a finite number >= 0 (radians), got {deform_bound!r}")
+        self.tracer = tracer
+        self.resolved = tracer.resolved
+        self.deform_bound = float(deform_bound)
+        if disk_bound is None:
+            res = self.resolved
+            disk_bound = self.deform_bound * nearest_disk_distance(res.scene.camera, res.r_in, res.r_out)
+        self.disk_bound = float(disk_bound)
+        self.dilate_disk_edge = bool(dilate_disk_edge)
+        self._refine = self._refine_params()
+        return self
 
     # -- geometry -------------------------------------------------------------------------------
     def level_shape(self, level: int) -> tuple[int, int]:

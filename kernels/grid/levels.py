@@ -28,10 +28,11 @@ def pixel_level(height: int) -> int:
     return max(0, int(math.ceil(math.log2(height)))) if height > 1 else 0
 
 
-def default_deform_bound(settings: RenderSettings) -> float:
+def default_deform_bound(settings: RenderSettings | Projection) -> float:
     """``DEFAULT_BOUND_PIXELS`` pixel's angle (radians): π/H for 360° images, 2 tan(fov/2)/W for a
     pinhole (the measured trade of other bounds: docs/BENCHMARKS.md)."""
-    return DEFAULT_BOUND_PIXELS * Projection.of(settings).pixel_angle
+    projection = settings if isinstance(settings, Projection) else Projection.of(settings)
+    return DEFAULT_BOUND_PIXELS * projection.pixel_angle
 
 
 def default_levels(settings: RenderSettings) -> tuple[int, int]:

@@ -1,0 +1,58 @@
+"""An engine session: what stays on the device between the frames of one bake, sequence or preview.
+
+A :class:`Session` keeps device textures and tables by the content of their inputs (the sky and
+its summed-area table, the built-in star field, the black-body table, the disk's temperature
+table and texture: kernels/textures.TextureCache) and work buffers by shape (look directions,
+ray records, the adaptive grid's lattice and the frame's outputs), so that a frame after the
+first costs its kernels and one copy of what the caller asked for. Compiled kernels stay loaded
+by Warp for the process.
+
+    session = Session()
+    for scene in frames:
+        result = session.render(scene, settings, aovs=())   # beauty only
+
+Results never alias a session's buffers: every array handed out is the caller's own copy.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import Callable, Iterable
+
+from .textures import TextureCache
+
+
+class Session:
+    """Set-up kept across renders (module docstring). ``max_textures`` and ``max_buffers`` bound
+    what it holds: the least recently used entries are dropped beyond them."""
+
+    def __init__(self, max_textures: int = 16, max_buffers: int = 8):
+        self.textures = TextureCache(max_textures)
+        self.max_buffers = int(max_buffers)
+        self._buffers: OrderedDict[tuple, object] = OrderedDict()
+        self.frames = 0
+
+    def buffer(self, key: tuple, build: Callable[[], object]):
+        """The work buffer of ``key`` (shape, device, precision ...), built on first use."""
+        if key in self._buffers:
+            self._buffers.move_to_end(key)
+            return self._buffers[key]
+        value = build()
+        self._buffers[key] = value
+        while len(self._buffers) > self.max_buffers:
+            self._buffers.popitem(last=False)
+        return value
+
+    def render(self, scene, settings, progress: Callable[[float], bool] | None = None, aovs: Iterable[str] | None = None):
+        """:func:`kernels.pipeline.render` with this session's set-up."""
+        from .pipeline import render
+
+        return render(scene, settings, progress, session=self, aovs=aovs)
+
+    def clear(self) -> None:
+        """Drop everything held on the device."""
+        self.textures.clear()
+        self._buffers.clear()
+
+
+__all__ = ["Session"]
