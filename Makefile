@@ -39,3 +39,10 @@ extension: venv
 
 clean:
 	rm -rf out dist
+
+# Mutation testing, on demand (not part of `make test`/CI): curated small bugs in kernels/ applied
+# one at a time to a temporary copy, each against a targeted test selection; writes
+# docs/mutation.json and docs/MUTATION.md. `$(PY) tools/mutate.py --check` only re-anchors.
+.PHONY: mutate
+mutate: venv
+	$(PY) tools/mutate.py
