@@ -1,0 +1,415 @@
+"""Curated mutation testing of the engine's physics, colour, shading and grid rules.
+
+Each mutation is a small, plausible bug: (module file, function, exact source snippet, its
+replacement, description, the test selection that should kill it). They are applied one at a
+time to a temporary copy of the repository (``shutil.copytree`` into a temp dir; the working
+tree is never touched), the selected tests run there with a timeout, and the outcome is
+
+    killed     the selection failed (or timed out: reported as ``killed (timeout)``)
+    survived   the selection passed with the bug in place
+    not found  the function or the snippet is not where the list says (code moved: re-anchor
+               the entry; the harness searches every ``kernels/*.py`` for the function first)
+    error      pytest could not run the selection (collection/usage error) or the unmutated
+               baseline of the selection already fails
+
+Snippets are located inside the named function's source (``ast``), so the list survives code
+moving between modules as long as function names and bodies stay; a snippet must occur exactly
+once in the function. Warp recompiles each module a mutant touches (~20–60 s on CPU), so each
+entry names a small selection.
+
+Usage (from the repository root):
+
+    python tools/mutate.py --check             # locate every snippet, run nothing
+    python tools/mutate.py                     # run all, write docs/mutation.json + docs/MUTATION.md
+    python tools/mutate.py --only G3,R1        # some mutants (report merged into the existing JSON)
+    python tools/mutate.py --module grid       # one module
+    make mutate
+
+The report keeps, per mutant, the outcome, the seconds it took and the pytest tail; the markdown
+table is regenerated from the JSON (kill rate per module; survivors with the reason written in
+the entry's ``note`` when it is known to be equivalent or accepted).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import datetime as _dt
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+IGNORE = shutil.ignore_patterns(".git", ".venv", "out", "dist", "__pycache__", ".pytest_cache", "*.blend", "*.exr")
+
+T_REF = "tests/kernels/test_reference_accuracy.py"
+T_BB = "tests/kernels/test_blackbody_reference.py"
+T_TEMP = "tests/kernels/test_disk_temperature_reference.py"
+T_PIN = "tests/kernels/test_grid_pinned.py"
+T_GRID_RULES = "tests/kernels/test_grid.py::test_mixed_fates_refine tests/kernels/test_grid.py::test_sky_deformation_bound tests/kernels/test_grid.py::test_sky_curvature_from_parent_points tests/kernels/test_grid.py::test_disk_rules"
+T_DISK = "tests/kernels/test_disk.py"
+T_COLOR = "tests/kernels/test_color.py"
+T_SHADING = "tests/kernels/test_shading.py"
+
+
+@dataclass
+class Mutation:
+    id: str
+    file: str  # where the function lived when the entry was written
+    function: str  # function (or "<module>" for a module-level statement)
+    snippet: str  # exact source text inside the function
+    replacement: str
+    description: str
+    tests: str  # pytest selection (space-separated node ids / paths)
+    note: str = ""  # why a survivor is equivalent or accepted (filled in after a run)
+
+    @property
+    def module(self) -> str:
+        return Path(self.file).stem
+
+
+MUTATIONS = [
+    # --- kernels/metric.py ------------------------------------------------------------------
+    Mutation("M1", "kernels/metric.py", "kerr_delta", "r * r - type(r)(2.0) * r + a * a",
+             "r * r - type(r)(2.0) * r - a * a", "Δ with −a² (sign flip)", T_REF),
+    Mutation("M2", "kernels/metric.py", "kerr_rho2", "r * r + a * a * cos2", "r * r + a * cos2",
+             "ρ² with a cos²θ instead of a² cos²θ", T_REF),
+    Mutation("M3", "kernels/metric.py", "zamo_frame", "omega = type(r)(2.0) * a * r / sigma2",
+             "omega = type(r)(2.0) * a / sigma2", "frame dragging ω missing a factor r", T_REF),
+    Mutation("M4", "kernels/metric.py", "isco_radius", "r = 3.0 + z2 - np.sign(a) * root",
+             "r = 3.0 + z2 + np.sign(a) * root", "ISCO: prograde/retrograde branch swapped",
+             T_TEMP + "::test_isco_is_the_root_of_dE_dr"),
+    Mutation("M5", "kernels/metric.py", "horizon_radius", "1.0 + float(np.sqrt(1.0 - a * a))",
+             "1.0 + float(np.sqrt(1.0 - a * a * 0.99))", "horizon radius off by ~1% of √(1−a²)",
+             "tests/kernels/test_metric.py " + T_REF),
+    # --- kernels/geodesic.py ----------------------------------------------------------------
+    Mutation("G1", "kernels/geodesic.py", "geodesic_rhs", "- two * a2 * cs * sn  # ∂Θ/∂θ",
+             "+ two * a2 * cs * sn  # ∂Θ/∂θ", "∂Θ/∂θ: sign of the a² term", T_REF),
+    Mutation("G2", "kernels/geodesic.py", "geodesic_rhs", "dph = (a * P * inv_delta - a + b / sin2) * inv_rho2",
+             "dph = (a * P * inv_delta + a + b / sin2) * inv_rho2", "dφ/dσ: sign of the −a term", T_REF),
+    Mutation("G3", "kernels/geodesic.py", "land_on_equator", "if wp.abs(dth) <= tol * type(h)(1.0e-3):",
+             "if wp.abs(dth) <= tol * type(h)(1.0e2):", "disk-crossing stopping tolerance 10⁵× looser",
+             T_REF + "::test_disk_hits_land_on_the_equator"),
+    Mutation("G4", "kernels/geodesic.py", "escape_direction",
+             "type(a)(2.0) * (one - cos_chi) / (sin_chi * r)", "type(a)(1.0) * (one - cos_chi) / (sin_chi * r)",
+             "weak-field escape tail halved (2M → M)", T_REF),
+    Mutation("G5", "kernels/geodesic.py", "error_ratio", "e = wp.abs(err[0]) / wp.abs(y[0])",
+             "e = wp.abs(err[0]) / (wp.abs(y[0]) * type(tol)(100.0))",
+             "step control: radial error 100× under-weighted", T_REF),
+    Mutation("G6", "kernels/geodesic.py", "camera_ray", "e_f = type(r)(1.0) / (alpha + omega * varpi * n_ph)",
+             "e_f = type(r)(1.0) / (alpha - omega * varpi * n_ph)", "camera ZAMO energy: sign of ω ϖ n_φ", T_REF),
+    Mutation("G7", "kernels/geodesic.py", "rkck_step", "frac(h, 37, 378) * k1", "frac(h, 37, 377) * k1",
+             "Cash–Karp 5th-order weight b₁ off by 0.3%", T_REF),
+    Mutation("G8", "kernels/geodesic.py", "reflect_pole", "return wp.vector(y[0], -th, y[2] + pi, y[3], -y[4])",
+             "return wp.vector(y[0], -th, y[2], y[3], -y[4])", "crossing the axis: φ not turned by π",
+             T_REF + " tests/kernels/test_geodesic.py::test_camera_exactly_on_the_axis"),
+    # --- kernels/disk.py --------------------------------------------------------------------
+    Mutation("D1", "kernels/disk.py", "novikov_thorne_flux", "B = dx - 1.5 * a * np.log1p(dx / x0)",
+             "B = dx - 1.0 * a * np.log1p(dx / x0)", "Page–Thorne B(x): coefficient 3a/2 → a", T_TEMP),
+    Mutation("D2", "kernels/disk.py", "flux_si", "return novikov_thorne_flux(r, a) * mdot_si * C_LIGHT**2 / r_g**2",
+             "return novikov_thorne_flux(r, a) * mdot_si * C_LIGHT**2 / r_g**2 * 1.01", "physical flux 1% high",
+             T_TEMP),
+    Mutation("D3", "kernels/disk.py", "disk_temperature", "** 0.25", "** 0.26", "T = (F/σ)^0.26", T_TEMP),
+    Mutation("D4", "kernels/disk.py", "wp_emitter_ut", "r32 - type(r)(3.0) * x + type(r)(2.0) * a",
+             "r32 - type(r)(2.0) * x + type(r)(2.0) * a", "emitter u^t: 3√r → 2√r", T_TEMP + " " + T_BB),
+    Mutation("D5", "kernels/disk.py", "wp_redshift_g", "return (one - cam_omega * b) /",
+             "return (one + cam_omega * b) /", "redshift: camera frame-dragging factor sign",
+             T_TEMP + "::test_rendered_disk_temperature_matches_quadrature " + T_SHADING),
+    Mutation("D6", "kernels/disk.py", "emitter_energy", "return (r * x - 2.0 * x + a) / _circular_orbit_d(r, a)",
+             "return (r * x - 2.0 * x - a) / _circular_orbit_d(r, a)", "circular-orbit E: sign of a", T_DISK),
+    # --- kernels/color.py -------------------------------------------------------------------
+    Mutation("C1", "kernels/color.py", "_log_planck", "- 5.0 * np.log(lam_m)", "- 4.9 * np.log(lam_m)",
+             "Planck: λ^-4.9 instead of λ^-5", T_BB),
+    Mutation("C2", "kernels/color.py", "<module>", "C2 = H_PLANCK * C_LIGHT / K_BOLTZMANN",
+             "C2 = H_PLANCK * C_LIGHT / K_BOLTZMANN * 1.01", "second radiation constant 1% off", T_BB),
+    Mutation("C3", "kernels/color.py", "_spectrum_times_cmf", "return np.exp(log_b) @ cmf * CMF_STEP_M",
+             "return np.exp(log_b[..., :-1]) @ cmf[:-1] * CMF_STEP_M", "CIE sum drops the 830 nm row", T_BB),
+    Mutation("C4", "kernels/color.py", "blackbody_log10_luminance", "out = (np.log(K_M * y) + safe[..., 0]) / np.log(10.0)",
+             "out = (np.log(K_M * y) + safe[..., 0]) / np.log(10.5)", "log10 Y with the wrong base", T_BB),
+    Mutation("C5", "kernels/color.py", "<module>", "SRGB_PRIMARIES_XY = ((0.64, 0.33), (0.30, 0.60), (0.15, 0.06))",
+             "SRGB_PRIMARIES_XY = ((0.64, 0.33), (0.29, 0.60), (0.15, 0.06))", "sRGB green primary x 0.30 → 0.29",
+             T_BB),
+    # --- kernels/shading.py (per-hit functions) --------------------------------------------
+    Mutation("S1", "kernels/shading.py", "disk_proper_temperature",
+             "return ds.temp_T[k + 1] * (wp.float64(1.0) - f) + ds.temp_T[k + 2] * f",
+             "return ds.temp_T[k + 1]", "temperature LUT: nearest node instead of linear",
+             T_TEMP + "::test_rendered_disk_temperature_matches_quadrature"),
+    Mutation("S2", "kernels/shading.py", "blackbody_color", "log10Y = ds.bb_log10Y[k] * (1.0 - f) + ds.bb_log10Y[k + 1] * f",
+             "log10Y = ds.bb_log10Y[k]", "colour LUT: luminance not interpolated",
+             T_BB + "::test_rendered_disk_colour_is_the_blackbody_at_gT"),
+    Mutation("S3", "kernels/shading.py", "blackbody_color", "rgb = ds.bb_rgb[k] * (1.0 - wp.min(f, 1.0)) + ds.bb_rgb[k + 1] * wp.min(f, 1.0)",
+             "rgb = ds.bb_rgb[k + 1] * (1.0 - wp.min(f, 1.0)) + ds.bb_rgb[k] * wp.min(f, 1.0)",
+             "colour LUT: interpolation weights swapped", T_BB + "::test_rendered_disk_colour_is_the_blackbody_at_gT"),
+    Mutation("S4", "kernels/shading.py", "disk_redshift", "if r < ds.r_isco:", "if r < ds.r_isco * 1.05:",
+             "emission starts 5% outside the ISCO", T_TEMP + "::test_rendered_disk_temperature_matches_quadrature " + T_SHADING),
+    # --- kernels/grid.py (refinement rule) --------------------------------------------------
+    Mutation("R1", "kernels/grid.py", "interpolation_error", "return wp.max(twist, d) * type(scale)(0.125)",
+             "return wp.max(twist, d) * type(scale)(0.0625)", "interpolation-error estimate halved", T_PIN),
+    Mutation("R2", "kernels/grid.py", "interpolation_error", "    if has_parent == 0:\n        return twist",
+             "    if has_parent == 0:\n        return twist * type(scale)(0.125)",
+             "coarsest level: twist divided by 8 like the parent estimate", T_PIN),
+    Mutation("R3", "kernels/grid.py", "parent_curvature", "return d_x + d_y", "return wp.max(d_x, d_y)",
+             "curvature: max instead of sum of |D_x|, |D_y|", T_PIN + " " + T_GRID_RULES),
+    Mutation("R4", "kernels/grid.py", "refine_state", "if r_lo - dr <= r_in or r_hi + dr >= r_out:",
+             "if r_lo <= r_in or r_hi >= r_out:", "disk-edge rule without the one-block margin",
+             T_PIN + " " + T_GRID_RULES),
+    Mutation("R5", "kernels/grid.py", "refine_state", "        if error < type(error)(0.0) or error > sky_bound:\n            return REFINED",
+             "        if error > sky_bound:\n            return REFINED", "sky: unknown error (−1) no longer refines",
+             T_PIN + " " + T_GRID_RULES),
+]
+
+
+# ---------------------------------------------------------------------------------------------
+# Locating snippets
+
+
+def _function_segment(source: str, name: str):
+    """(start, end) character offsets of function ``name`` in ``source`` (first match), else None."""
+    if name == "<module>":
+        return 0, len(source)
+    tree = ast.parse(source)
+    lines = source.splitlines(keepends=True)
+    offsets = [0]
+    for ln in lines:
+        offsets.append(offsets[-1] + len(ln))
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name == name:
+            start = node.decorator_list[0].lineno if node.decorator_list else node.lineno
+            return offsets[start - 1], offsets[node.end_lineno]
+    return None
+
+
+def locate(root: Path, m: Mutation):
+    """(path relative to root, absolute offset of the snippet) or (None, reason)."""
+    candidates = [m.file] + sorted(
+        str(p.relative_to(root)) for p in (root / "kernels").rglob("*.py") if str(p.relative_to(root)) != m.file
+    )
+    reasons = []
+    for rel in candidates:
+        path = root / rel
+        if not path.exists():
+            continue
+        src = path.read_text(encoding="utf-8")
+        seg = _function_segment(src, m.function)
+        if seg is None:
+            continue
+        body = src[seg[0] : seg[1]]
+        count = body.count(m.snippet)
+        if count == 1:
+            return rel, seg[0] + body.index(m.snippet)
+        reasons.append(f"{rel}:{m.function}: snippet found {count}×")
+        if m.function == "<module>":
+            continue
+    if not reasons:
+        return None, f"function {m.function!r} not found in kernels/"
+    return None, "; ".join(reasons)
+
+
+# ---------------------------------------------------------------------------------------------
+# Running
+
+
+@dataclass
+class Outcome:
+    id: str
+    module: str
+    function: str
+    description: str
+    tests: str
+    status: str
+    seconds: float = 0.0
+    file: str = ""
+    detail: str = ""
+    note: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+def run_selection(root: Path, tests: str, timeout: float, env: dict):
+    """(returncode or None on timeout, seconds, tail of the output)."""
+    cmd = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests.split()]
+    t0 = time.perf_counter()
+    try:
+        p = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=timeout)
+        rc, out = p.returncode, p.stdout + p.stderr
+    except subprocess.TimeoutExpired as e:
+        rc, out = None, (e.stdout or b"").decode() if isinstance(e.stdout, bytes) else (e.stdout or "")
+    lines = [ln for ln in out.splitlines() if ln.strip() and not ln.startswith("Warp ")]
+    return rc, time.perf_counter() - t0, "\n".join(lines[-6:])
+
+
+def run(mutations, timeout, baseline=True, log=print):
+    env = dict(os.environ)
+    env.setdefault("PYTHONDONTWRITEBYTECODE", "1")
+    results = []
+    with tempfile.TemporaryDirectory(prefix="kerr-mutate-") as tmp:
+        work = Path(tmp) / "repo"
+        shutil.copytree(ROOT, work, ignore=IGNORE)
+        baseline_ok = {}
+        if baseline:
+            for sel in sorted({m.tests for m in mutations}):
+                rc, secs, tail = run_selection(work, sel, timeout, env)
+                baseline_ok[sel] = rc == 0
+                log(f"baseline {'ok' if rc == 0 else 'FAILS'} ({secs:.0f} s): {sel}")
+        for m in mutations:
+            rel, where = locate(work, m)
+            out = Outcome(m.id, m.module, m.function, m.description, m.tests, "", note=m.note)
+            if rel is None:
+                out.status, out.detail = "not found", where
+                results.append(out)
+                log(f"{m.id:4s} not found   {where}")
+                continue
+            out.file = rel
+            if baseline and not baseline_ok.get(m.tests, True):
+                out.status, out.detail = "error", "unmutated baseline of the selection fails"
+                results.append(out)
+                continue
+            path = work / rel
+            original = path.read_text(encoding="utf-8")
+            path.write_text(original[:where] + m.replacement + original[where + len(m.snippet) :], encoding="utf-8")
+            try:
+                rc, secs, tail = run_selection(work, m.tests, timeout, env)
+            finally:
+                path.write_text(original, encoding="utf-8")
+            out.seconds = round(secs, 1)
+            out.detail = tail
+            if rc is None:
+                out.status = "killed (timeout)"
+            elif rc == 0:
+                out.status = "survived"
+            elif rc == 1:
+                out.status = "killed"
+            else:
+                out.status = f"error (pytest exit {rc})"
+            results.append(out)
+            log(f"{m.id:4s} {out.status:16s} {secs:5.0f} s  {m.description}")
+    return results
+
+
+# ---------------------------------------------------------------------------------------------
+# Reports
+
+
+def write_reports(results, json_path: Path, md_path: Path):
+    old = {}
+    if json_path.exists():
+        old = {r["id"]: r for r in json.loads(json_path.read_text()).get("mutants", [])}
+    for r in results:
+        old[r.id] = asdict(r)
+    order = {m.id: i for i, m in enumerate(MUTATIONS)}
+    mutants = sorted(old.values(), key=lambda r: order.get(r["id"], 1 << 30))
+    try:
+        import warp
+
+        warp_version = warp.config.version
+    except Exception:  # noqa: BLE001  (report metadata only)
+        warp_version = "unknown"
+    report = {
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "host": platform.node(),
+        "python": platform.python_version(),
+        "warp": warp_version,
+        "mutants": mutants,
+    }
+    json_path.write_text(json.dumps(report, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+    md_path.write_text(markdown(report), encoding="utf-8")
+
+
+def _killed(status):
+    return status.startswith("killed")
+
+
+def markdown(report) -> str:
+    mutants = report["mutants"]
+    per = {}
+    for r in mutants:
+        per.setdefault(r["module"], []).append(r)
+    out = [
+        "# Mutation testing",
+        "",
+        "Generated by `make mutate` (`python tools/mutate.py`) from `docs/mutation.json`; do not edit",
+        "the tables by hand (reasons for survivors live in the `note` of each entry in",
+        "`tools/mutate.py`). Each mutant is a small plausible bug applied to a temporary copy of the",
+        "repository; its test selection ran there (see the tool's docstring).",
+        "",
+        f"Last run: {report['created']} on `{report['host']}`, Python {report['python']}, warp {report['warp']}.",
+        "",
+        "| module | mutants run | killed | survived | not run / not found / error | kill rate |",
+        "|---|---|---|---|---|---|",
+    ]
+    for mod, rs in per.items():
+        ran = [r for r in rs if _killed(r["status"]) or r["status"] == "survived"]
+        k = sum(_killed(r["status"]) for r in ran)
+        s = sum(r["status"] == "survived" for r in ran)
+        rate = f"{100.0 * k / len(ran):.0f}%" if ran else "–"
+        out.append(f"| {mod} | {len(ran)} | {k} | {s} | {len(rs) - len(ran)} | {rate} |")
+    out += ["", "| id | module | function | mutation | tests | outcome | s |", "|---|---|---|---|---|---|---|"]
+    for r in mutants:
+        tests = r["tests"].replace("tests/kernels/", "")
+        if len(tests) > 70:
+            tests = tests[:67] + "…"
+        out.append(
+            f"| {r['id']} | {r['module']} | `{r['function']}` | {r['description']} | {tests} | {r['status']} | {r['seconds']:.0f} |"
+        )
+    surv = [r for r in mutants if r["status"] == "survived"]
+    out += ["", "## Survivors", ""]
+    if not surv:
+        out.append("None in the last run.")
+    for r in surv:
+        out.append(f"- **{r['id']}** ({r['module']}.{r['function']}: {r['description']}): {r['note'] or 'not yet explained.'}")
+    other = [r for r in mutants if not (_killed(r["status"]) or r["status"] == "survived")]
+    if other:
+        out += ["", "## Not run, not found or errors", ""]
+        for r in other:
+            out.append(f"- **{r['id']}** {r['status']}: {r['detail'].splitlines()[-1] if r['detail'] else ''}")
+    return "\n".join(out) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", help="comma-separated mutant ids")
+    ap.add_argument("--module", help="only mutants of this module (metric, geodesic, disk, color, shading, grid)")
+    ap.add_argument("--check", action="store_true", help="locate every snippet in the working tree; run nothing")
+    ap.add_argument("--list", action="store_true", help="list the mutants")
+    ap.add_argument("--timeout", type=float, default=600.0, help="seconds per test run (default 600)")
+    ap.add_argument("--no-baseline", action="store_true", help="skip running each selection unmutated first")
+    ap.add_argument("--json", default=str(ROOT / "docs" / "mutation.json"))
+    ap.add_argument("--md", default=str(ROOT / "docs" / "MUTATION.md"))
+    args = ap.parse_args(argv)
+
+    ms = MUTATIONS
+    if args.only:
+        ids = set(args.only.split(","))
+        ms = [m for m in ms if m.id in ids]
+    if args.module:
+        ms = [m for m in ms if m.module == args.module]
+    if args.list:
+        for m in ms:
+            print(f"{m.id:4s} {m.file}:{m.function}: {m.description}  [{m.tests}]")
+        return 0
+    if args.check:
+        bad = 0
+        for m in ms:
+            rel, where = locate(ROOT, m)
+            if rel is None:
+                bad += 1
+                print(f"{m.id:4s} NOT FOUND  {where}")
+            else:
+                print(f"{m.id:4s} ok         {rel}:{m.function}" + ("" if rel == m.file else "  (moved)"))
+        return 1 if bad else 0
+    results = run(ms, args.timeout, baseline=not args.no_baseline)
+    write_reports(results, Path(args.json), Path(args.md))
+    k = sum(_killed(r.status) for r in results)
+    s = sum(r.status == "survived" for r in results)
+    print(f"{k} killed, {s} survived, {len(results) - k - s} other; report: {args.md}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
