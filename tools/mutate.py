@@ -102,14 +102,18 @@ MUTATIONS = [
              "weak-field escape tail halved (2M → M)", T_REF),
     Mutation("G5", "kernels/geodesic.py", "error_ratio", "e = wp.abs(err[0]) / wp.abs(y[0])",
              "e = wp.abs(err[0]) / (wp.abs(y[0]) * type(tol)(100.0))",
-             "step control: radial error 100× under-weighted", T_REF),
+             "step control: radial error 100× under-weighted", T_REF,
+             note="accepted: the θ, φ and momentum components still bound every step, so the accuracy "
+             "hardly moves (measured on the default reference set: medians and p90 unchanged, float64 sky "
+             "max 1.23e-6 → 1.90e-6, φ max 4.6e-7 → 6.7e-7); killing it would need max bounds within 1.5× "
+             "of the measured value."),
     Mutation("G6", "kernels/geodesic.py", "camera_ray", "e_f = type(r)(1.0) / (alpha + omega * varpi * n_ph)",
              "e_f = type(r)(1.0) / (alpha - omega * varpi * n_ph)", "camera ZAMO energy: sign of ω ϖ n_φ", T_REF),
     Mutation("G7", "kernels/geodesic.py", "rkck_step", "frac(h, 37, 378) * k1", "frac(h, 37, 377) * k1",
              "Cash–Karp 5th-order weight b₁ off by 0.3%", T_REF),
     Mutation("G8", "kernels/geodesic.py", "reflect_pole", "return wp.vector(y[0], -th, y[2] + pi, y[3], -y[4])",
              "return wp.vector(y[0], -th, y[2], y[3], -y[4])", "crossing the axis: φ not turned by π",
-             T_REF + " tests/kernels/test_geodesic.py::test_camera_exactly_on_the_axis"),
+             T_REF + "::test_rays_through_the_spin_axis_match_reference"),
     # --- kernels/disk.py --------------------------------------------------------------------
     Mutation("D1", "kernels/disk.py", "novikov_thorne_flux", "B = dx - 1.5 * a * np.log1p(dx / x0)",
              "B = dx - 1.0 * a * np.log1p(dx / x0)", "Page–Thorne B(x): coefficient 3a/2 → a", T_TEMP),
@@ -118,7 +122,9 @@ MUTATIONS = [
              T_TEMP),
     Mutation("D3", "kernels/disk.py", "disk_temperature", "** 0.25", "** 0.26", "T = (F/σ)^0.26", T_TEMP),
     Mutation("D4", "kernels/disk.py", "wp_emitter_ut", "r32 - type(r)(3.0) * x + type(r)(2.0) * a",
-             "r32 - type(r)(2.0) * x + type(r)(2.0) * a", "emitter u^t: 3√r → 2√r", T_TEMP + " " + T_BB),
+             "r32 - type(r)(2.0) * x + type(r)(2.0) * a", "emitter u^t: 3√r → 2√r", T_DISK + " " + T_SHADING,
+             note="(first run: survived with the selection test_disk_temperature_reference + test_blackbody_reference, "
+             "which divide g out or take gT from the AOV by design; the redshift is checked in test_disk/test_shading)"),
     Mutation("D5", "kernels/disk.py", "wp_redshift_g", "return (one - cam_omega * b) /",
              "return (one + cam_omega * b) /", "redshift: camera frame-dragging factor sign",
              T_TEMP + "::test_rendered_disk_temperature_matches_quadrature " + T_SHADING),
@@ -130,7 +136,9 @@ MUTATIONS = [
     Mutation("C2", "kernels/color.py", "<module>", "C2 = H_PLANCK * C_LIGHT / K_BOLTZMANN",
              "C2 = H_PLANCK * C_LIGHT / K_BOLTZMANN * 1.01", "second radiation constant 1% off", T_BB),
     Mutation("C3", "kernels/color.py", "_spectrum_times_cmf", "return np.exp(log_b) @ cmf * CMF_STEP_M",
-             "return np.exp(log_b[..., :-1]) @ cmf[:-1] * CMF_STEP_M", "CIE sum drops the 830 nm row", T_BB),
+             "return np.exp(log_b[..., :-1]) @ cmf[:-1] * CMF_STEP_M", "CIE sum drops the 830 nm row", T_BB,
+             note="equivalent within the quadrature error: Y changes by ≤ 1.0e-6 and (x, y) by ≤ 1.1e-7 over "
+             "1000 K … 1e5 K, the size of changing the integration rule (rectangle sum vs Simpson: 5.3e-7 in Y)."),
     Mutation("C4", "kernels/color.py", "blackbody_log10_luminance", "out = (np.log(K_M * y) + safe[..., 0]) / np.log(10.0)",
              "out = (np.log(K_M * y) + safe[..., 0]) / np.log(10.5)", "log10 Y with the wrong base", T_BB),
     Mutation("C5", "kernels/color.py", "<module>", "SRGB_PRIMARIES_XY = ((0.64, 0.33), (0.30, 0.60), (0.15, 0.06))",
@@ -303,6 +311,9 @@ def write_reports(results, json_path: Path, md_path: Path):
     for r in results:
         old[r.id] = asdict(r)
     order = {m.id: i for i, m in enumerate(MUTATIONS)}
+    notes = {m.id: m.note for m in MUTATIONS}
+    for r in old.values():  # reasons are maintained in MUTATIONS, also for mutants not rerun
+        r["note"] = notes.get(r["id"], r.get("note", ""))
     mutants = sorted(old.values(), key=lambda r: order.get(r["id"], 1 << 30))
     try:
         import warp
@@ -317,6 +328,9 @@ def write_reports(results, json_path: Path, md_path: Path):
         "warp": warp_version,
         "mutants": mutants,
     }
+    if not results and json_path.exists():  # --report: keep the header of the run that made the data
+        prev = json.loads(json_path.read_text())
+        report.update({k: prev[k] for k in ("created", "host", "python", "warp") if k in prev})
     json_path.write_text(json.dumps(report, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
     md_path.write_text(markdown(report), encoding="utf-8")
 
@@ -377,6 +391,7 @@ def main(argv=None):
     ap.add_argument("--module", help="only mutants of this module (metric, geodesic, disk, color, shading, grid)")
     ap.add_argument("--check", action="store_true", help="locate every snippet in the working tree; run nothing")
     ap.add_argument("--list", action="store_true", help="list the mutants")
+    ap.add_argument("--report", action="store_true", help="only regenerate the markdown from the JSON")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per test run (default 600)")
     ap.add_argument("--no-baseline", action="store_true", help="skip running each selection unmutated first")
     ap.add_argument("--json", default=str(ROOT / "docs" / "mutation.json"))
@@ -392,6 +407,9 @@ def main(argv=None):
     if args.list:
         for m in ms:
             print(f"{m.id:4s} {m.file}:{m.function}: {m.description}  [{m.tests}]")
+        return 0
+    if args.report:
+        write_reports([], Path(args.json), Path(args.md))
         return 0
     if args.check:
         bad = 0

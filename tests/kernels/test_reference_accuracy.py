@@ -10,7 +10,8 @@ at their default tolerances (1e-5 float32, 1e-8 float64). Compared ray by ray:
   which compares both sky angles at once, φ∞ wrapped (the reference is integrated to
   r = 1e6, so the bending it leaves out is ≈ b/r² < 1e-10 rad);
 * disk hits lie on the equator: |θ − π/2| of the engine's end state (the Newton landing of
-  ``land_on_equator``).
+  ``land_on_equator``);
+* meridional rays (b = 0) from near-polar cameras that cross the spin axis.
 
 Each bound is ≤ 10× the value measured on the same rays (written next to it; measured
 2026-12-14, CPU, warp 1.19.0) and is applied to the median, the 90th percentile and the
@@ -252,6 +253,38 @@ def test_sky_angles_asymptotic_float64(default_results):
     reference's asymptotic direction. Fails today by ≈ |a|/r_esc² (max 1.23e-6 at r_esc = 1000)."""
     sky = default_results["float64"]["sky_err"]
     assert np.nanmax(sky) <= 3e-7, np.nanmax(sky)
+
+
+# Meridional rays (right = 0, so b = 0 exactly in both codes) from cameras near the poles: many
+# pass over the spin axis (engine: ``reflect_pole``; reference: θ followed through the pole) and
+# end on the far side (32 of these 72 rays, φ ≈ φ_cam + π). Angles ψ from forward, evenly spaced.
+AXIS_CONFIGS = (
+    Config(-0.9, 100.0, 0.02, 2.5, 24, "a=-0.9 r=100 north"),
+    Config(0.999, 20.0, math.pi - 0.01, 2.5, 24, "a=0.999 r=20 south"),
+    Config(0.5, 8.0, 0.05, 2.5, 24, "a=0.5 r=8 north"),
+)
+# Max errors over those rays; measured in the comment (float64 sky: the escape tail, ≤ |a|/r_esc²).
+AXIS_BOUNDS = {
+    "float64": {"r_rel": 5e-8, "phi_err": 4e-9, "sky_err": 3e-6, "theta_eq": 5e-11},  # 7.2e-9, 4.4e-10, 8.7e-7, 1.5e-12
+    "float32": {"r_rel": 3e-5, "phi_err": 3e-6, "sky_err": 5e-5, "theta_eq": 1e-6},  # 5.3e-6, 3.3e-7, 6.5e-6, 1.6e-7
+}
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_rays_through_the_spin_axis_match_reference(tracer, precision):
+    if "axis" not in _CACHE:
+        sets = []
+        for cfg in AXIS_CONFIGS:
+            psi = np.linspace(-cfg.cone, cfg.cone, cfg.n)
+            looks = np.stack([np.cos(psi), np.zeros_like(psi), np.sin(psi)], 1)
+            sets.append((cfg, looks, reference_trace(cfg, looks)))
+        _CACHE["axis"] = sets
+    res = concat([compare(cfg, tracer(cfg.spin, cfg.camera, looks, disk=cfg.disk, precision=precision), refs)
+                  for cfg, looks, refs in _CACHE["axis"]])
+    assert np.all(res["fate"] == res["fate_ref"])
+    for key, bound in AXIS_BOUNDS[precision].items():
+        got = np.nanmax(res[key])
+        assert got <= bound, (key, got, bound)
 
 
 def slow_requested(config):
