@@ -114,6 +114,23 @@ MUTATIONS = [
     Mutation("G8", "kernels/geodesic.py", "reflect_pole", "return wp.vector(y[0], -th, y[2] + pi, y[3], -y[4])",
              "return wp.vector(y[0], -th, y[2], y[3], -y[4])", "crossing the axis: φ not turned by π",
              T_REF + "::test_rays_through_the_spin_axis_match_reference"),
+    Mutation("G9", "kernels/geodesic.py", "land_on_equator",
+             "slope = -ys[4] / kerr_rho2(ys[0], wp.cos(ys[1]) * wp.cos(ys[1]), a)",
+             "slope = ys[4] / kerr_rho2(ys[0], wp.cos(ys[1]) * wp.cos(ys[1]), a)",
+             "disk landing: Newton slope dθ/dσ with the wrong sign", T_REF + "::test_disk_hits_land_on_the_equator"),
+    Mutation("G10", "kernels/geodesic.py", "escape_direction", "vp = -b / (sigma_over_rho * wp.max(st, type(a)(1.0e-30)))",
+             "vp = b / (sigma_over_rho * wp.max(st, type(a)(1.0e-30)))", "sky direction: sign of the φ component",
+             T_REF),
+    Mutation("G11", "kernels/geodesic.py", "trace_ray", "h = wp.min(h, type(a)(0.5) * y[0])",
+             "h = wp.min(h, type(a)(2.0) * y[0])", "step cap 0.5 r → 2 r", T_REF,
+             note="accepted (cost, not accuracy): the error control limits the steps anyway; on the default "
+             "reference set float64 takes the same 17 416 steps with identical errors, float32 1% more steps "
+             "(6930 vs 6862) with unchanged maxima (median sky error 5.0e-6 → 5.8e-6)."),
+    Mutation("M6", "kernels/metric.py", "kerr_sigma2", "return ra * ra - a * a * delta * sin2",
+             "return ra * ra + a * a * delta * sin2", "Σ²: sign of a²Δ sin²θ", T_REF),
+    Mutation("M7", "kernels/metric.py", "photon_orbit_radius", "2.0 * (1.0 + float(np.cos(2.0 / 3.0 * np.arccos(s))))",
+             "2.0 * (1.0 + float(np.cos(0.66 * np.arccos(s))))", "photon orbit radius slightly off (sets r_stop)",
+             "tests/kernels/test_metric.py " + T_REF),
     # --- kernels/disk.py --------------------------------------------------------------------
     Mutation("D1", "kernels/disk.py", "novikov_thorne_flux", "B = dx - 1.5 * a * np.log1p(dx / x0)",
              "B = dx - 1.0 * a * np.log1p(dx / x0)", "Page–Thorne B(x): coefficient 3a/2 → a", T_TEMP),
@@ -130,6 +147,10 @@ MUTATIONS = [
              T_TEMP + "::test_rendered_disk_temperature_matches_quadrature " + T_SHADING),
     Mutation("D6", "kernels/disk.py", "emitter_energy", "return (r * x - 2.0 * x + a) / _circular_orbit_d(r, a)",
              "return (r * x - 2.0 * x - a) / _circular_orbit_d(r, a)", "circular-orbit E: sign of a", T_DISK),
+    Mutation("D7", "kernels/disk.py", "temperature_lut", "r_grid = np.concatenate(([r0], r0 + np.geomspace(s_lo, s_hi, n - 1)))",
+             "r_grid = np.concatenate(([r0], r0 + np.linspace(s_lo, s_hi, n - 1)))",
+             "temperature LUT nodes uniform in r instead of geometric in r − r_isco",
+             T_TEMP + "::test_rendered_disk_temperature_matches_quadrature"),
     # --- kernels/color.py -------------------------------------------------------------------
     Mutation("C1", "kernels/color.py", "_log_planck", "- 5.0 * np.log(lam_m)", "- 4.9 * np.log(lam_m)",
              "Planck: λ^-4.9 instead of λ^-5", T_BB),
@@ -157,6 +178,9 @@ MUTATIONS = [
              "colour LUT: interpolation weights swapped", T_BB + "::test_rendered_disk_colour_is_the_blackbody_at_gT"),
     Mutation("S4", "kernels/shading.py", "disk_redshift", "if r < ds.r_isco:", "if r < ds.r_isco * 1.05:",
              "emission starts 5% outside the ISCO", T_TEMP + "::test_rendered_disk_temperature_matches_quadrature " + T_SHADING),
+    Mutation("S5", "kernels/shading.py", "blackbody_color", "if T <= wp.float64(0.0):\n        return wp.vec3f(0.0, 0.0, 0.0)\n    x = (float(wp.log10(T))",
+             "if T <= wp.float64(0.0):\n        return wp.vec3f(0.0, 0.0, 0.0)\n    x = (float(wp.log10(T * wp.float64(1.02)))",
+             "colour looked up at 1.02 gT", T_BB + "::test_rendered_disk_colour_is_the_blackbody_at_gT"),
     # --- kernels/grid.py (refinement rule) --------------------------------------------------
     Mutation("R1", "kernels/grid.py", "interpolation_error", "return wp.max(twist, d) * type(scale)(0.125)",
              "return wp.max(twist, d) * type(scale)(0.0625)", "interpolation-error estimate halved", T_PIN),
@@ -171,6 +195,12 @@ MUTATIONS = [
     Mutation("R5", "kernels/grid.py", "refine_state", "        if error < type(error)(0.0) or error > sky_bound:\n            return REFINED",
              "        if error > sky_bound:\n            return REFINED", "sky: unknown error (−1) no longer refines",
              T_PIN + " " + T_GRID_RULES),
+    Mutation("R6", "kernels/grid.py", "refine_state",
+             "        if f00 == DISK or f10 == DISK or f01 == DISK or f11 == DISK:\n            return REFINED_DISK_EDGE",
+             "        if f00 == DISK or f10 == DISK or f01 == DISK or f11 == DISK:\n            return REFINED",
+             "disk edge among the corners no longer dilates to the neighbours", T_PIN + " " + T_GRID_RULES),
+    Mutation("R7", "kernels/grid.py", "classify_block", "quarter = type(sky_bound)(0.25)",
+             "quarter = type(sky_bound)(0.5)", "chart scale: mean θ̄ / r̄ doubled", T_PIN),
 ]
 
 
@@ -350,7 +380,9 @@ def markdown(report) -> str:
         "Generated by `make mutate` (`python tools/mutate.py`) from `docs/mutation.json`; do not edit",
         "the tables by hand (reasons for survivors live in the `note` of each entry in",
         "`tools/mutate.py`). Each mutant is a small plausible bug applied to a temporary copy of the",
-        "repository; its test selection ran there (see the tool's docstring).",
+        "repository; its test selection ran there (see the tool's docstring). Scope: kernels/ (metric,",
+        "geodesic, disk, color, shading per-hit functions, grid refinement rule); kerr_addon/bake.py and",
+        "bridge.py are not in the list yet. Re-anchor after a refactor with `python tools/mutate.py --check`.",
         "",
         f"Last run: {report['created']} on `{report['host']}`, Python {report['python']}, warp {report['warp']}.",
         "",
@@ -369,7 +401,7 @@ def markdown(report) -> str:
         if len(tests) > 70:
             tests = tests[:67] + "…"
         out.append(
-            f"| {r['id']} | {r['module']} | `{r['function']}` | {r['description']} | {tests} | {r['status']} | {r['seconds']:.0f} |"
+            f"| {r['id']} | {r['module']} | `{r['function']}` | {r['description'].replace('|', chr(92) + '|')} | {tests} | {r['status']} | {r['seconds']:.0f} |"
         )
     surv = [r for r in mutants if r["status"] == "survived"]
     out += ["", "## Survivors", ""]
