@@ -9,7 +9,7 @@ Why 512×256 and not smaller: the coarsest level (2112 rays here) is fixed by th
 the band must be narrow relative to the refined rays. Halving ``interpolation_error`` (the
 mutation the issue found unnoticed) gives −5.5% rays on thesis and −10.6% on close at this
 size, but only −1.4% / −6.3% at 256×128 (edge-on, whose refinement is set by the disk edges,
-moves by −0.4% at either size). Measured 2026-12-14, CPU, warp 1.19.0.
+moves by −0.4% at either size). Measured 2026-12-16, CPU, warp 1.19.0.
 """
 
 from __future__ import annotations

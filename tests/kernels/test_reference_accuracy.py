@@ -14,7 +14,7 @@ at their default tolerances (1e-5 float32, 1e-8 float64). Compared ray by ray:
 * meridional rays (b = 0) from near-polar cameras that cross the spin axis.
 
 Each bound is ≤ 10× the value measured on the same rays (written next to it; measured
-2026-12-14, CPU, warp 1.19.0) and is applied to the median, the 90th percentile and the
+2026-12-16, CPU, warp 1.19.0) and is applied to the median, the 90th percentile and the
 maximum: errors are heavy-tailed (rays near the photon shell amplify integration error), so
 the maximum alone would let a systematic loss of accuracy through.
 
