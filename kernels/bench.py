@@ -114,6 +114,9 @@ def bench_pixel(device: str | None, width: int, height: int, repeat: int, scene_
         shade_s = time.perf_counter() - t0
         d = batch.numpy()
         n = width * height
+        from .bench_grid import render_wall_ms
+
+        wall, wall_cold = render_wall_ms(scene, s, repeat)
         results.append(
             {
                 "bench": "pixel",
@@ -126,6 +129,8 @@ def bench_pixel(device: str | None, width: int, height: int, repeat: int, scene_
                 "height": height,
                 "trace_ms": 1e3 * seconds,
                 "shade_ms": 1e3 * shade_s,
+                "render_wall_ms": wall,
+                "render_wall_no_session_ms": wall_cold,
                 "rays_per_s": n / seconds,
                 "us_per_ray": 1e6 * seconds / n,
                 "mean_steps": float(d["steps"].mean()),
@@ -135,7 +140,7 @@ def bench_pixel(device: str | None, width: int, height: int, repeat: int, scene_
             }
         )
         print(
-            f"{scene_name} {variant.device} {precision} tol={tol:g}: {1e3 * seconds:8.1f} ms  {n / seconds:10.3e} rays/s  "
+            f"{scene_name} {variant.device} {precision} tol={tol:g}: trace {1e3 * seconds:8.1f} ms, render() {wall:8.1f} ms  {n / seconds:10.3e} rays/s  "
             f"steps {results[-1]['mean_steps']:.1f}  shadow edge shift {results[-1]['accuracy']['shadow_edge_shift_px']:.3f} px",
             flush=True,
         )

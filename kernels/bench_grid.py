@@ -22,6 +22,7 @@ from .grid import AdaptiveGrid, GridFrame, check_levels, default_deform_bound, d
 from .io import to_preview
 from .pipeline import render
 from .resolved import resolve
+from .session import Session
 from .textures import SceneTextures
 from .tracer import Tracer
 from .scene import Camera, RenderSettings, Scene, preset
@@ -50,6 +51,26 @@ def image_error(test: np.ndarray, reference: np.ndarray) -> dict[str, float]:
         "p99_abs": float(np.percentile(d, 99.0)),
         "psnr_db": float("inf") if mse == 0.0 else 10.0 * math.log10(1.0 / mse),
     }
+
+
+def render_wall_ms(scene: Scene, settings: RenderSettings, repeat: int) -> tuple[float, float]:
+    """End-to-end ``render()`` wall time, best of ``repeat`` (ms), beauty only: with a warm engine
+    session (what a bake or an animation pays per frame after the first) and without one (every
+    call sets up anew, as a lone render does)."""
+    session = Session()
+    session.render(scene, settings, aovs=())  # warm-up: textures, buffers, compiled kernels
+
+    def warm() -> float:
+        t0 = time.perf_counter()
+        session.render(scene, settings, aovs=())
+        return 1e3 * (time.perf_counter() - t0)
+
+    def cold() -> float:
+        t0 = time.perf_counter()
+        render(scene, settings, aovs=())
+        return 1e3 * (time.perf_counter() - t0)
+
+    return _best_ms(warm, repeat), _best_ms(cold, repeat)
 
 
 def _best_ms(fn, repeat: int) -> float:
@@ -116,6 +137,7 @@ def bench_grid(
 
         best_build = _best_ms(build_ms, repeat)
         best_frame = _best_ms(frame_ms, repeat)
+        best_wall, best_wall_cold = render_wall_ms(scene, settings, repeat)
         point.generate()
         n_pix = width * height
         out["scenes"][name] = {
@@ -128,9 +150,18 @@ def bench_grid(
             "fate_mismatch_fraction": float(np.mean(frame.aovs()["fate"] != ref.aovs["fate"])),
             "grid_build_ms": best_build,
             "frame_ms": best_frame,
+            "render_wall_ms": best_wall,
+            "render_wall_no_session_ms": best_wall_cold,
             "pixel_trace_ms": ref.stats["trace_ms"],
             "pixel_total_ms": pixel_total_ms,
         }
+        r = out["scenes"][name]
+        print(
+            f"grid {name} {variant.device} {precision} {width}x{height}: build {best_build:.2f} ms, frame {best_frame:.2f} ms, "
+            f"render() {best_wall:.1f} ms with a session ({best_wall_cold:.0f} without), {r['rays_ratio']:.1f}x fewer rays, "
+            f"error {255 * r['error_footprint']['mean_abs']:.3f}/255",
+            flush=True,
+        )
     return out
 
 

@@ -1,4 +1,4 @@
-"""Command line: ``python -m kernels render ...`` and ``python -m kernels bench ...``.
+"""Command line: ``python -m kernels render|animate|bench ...``.
 
 Bad input exits with status 2 and one line on stderr, never a traceback.
 """
@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 import time
 
@@ -248,6 +249,94 @@ def _parse_aovs(spec: list[str] | None) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+def camera_path(start: Camera, end: Camera, frames: int) -> list[Camera]:
+    """Frame k of N at t = k/(N − 1) on the straight line from ``start`` to ``end`` in (r, θ, φ)
+    (both ends included; one frame: ``start``)."""
+    if frames == 1:
+        return [replace(start)]
+    out = []
+    for k in range(frames):
+        t = k / (frames - 1)
+        out.append(Camera(*((1.0 - t) * a + t * b for a, b in ((start.r, end.r), (start.theta, end.theta), (start.phi, end.phi)))))
+    return out
+
+
+def frame_path(pattern: str, frame: int) -> str:
+    """``pattern`` with its last run of ``#`` replaced by the zero-padded frame number."""
+    run = list(re.finditer(r"#+", pattern))[-1]
+    return f"{pattern[: run.start()]}{frame:0{len(run.group())}d}{pattern[run.end() :]}"
+
+
+def cmd_animate(args) -> int:
+    """Render a camera path frame by frame with one engine session (set-up kept on the device)
+    and EXRs written on a background thread; ``--report`` writes the timings as JSON."""
+    import json
+
+    from .io import ExrWriter
+    from .scene import validate
+    from .session import Session
+    from .variant import device_name, resolve_variant
+
+    base = build_scene(args)
+    settings = build_settings(args)
+    frames = _int("frames", args.frames)
+    if frames < 1:
+        raise CliError(f"--frames must be at least 1, got {frames}")
+    if args.out is not None:
+        if not args.out.endswith(".exr") or "#" not in os.path.basename(args.out):
+            raise CliError(f"--out must be a frame pattern ending in .exr with a run of '#', got {args.out!r}")
+    start = parse_camera(args.start) if args.start else base.camera
+    end = parse_camera(args.end) if args.end else start
+    aovs = _parse_aovs(args.aov)
+    scenes = []
+    for k, cam in enumerate(camera_path(start, end, frames)):
+        scene = replace(base, camera=cam)
+        try:
+            validate(scene, settings)
+        except ValidationError as e:
+            raise CliError(f"frame {k}: {e}") from None
+        scenes.append(scene)
+    variant = resolve_variant(settings.device, settings.precision)
+    session = Session()
+    writer = ExrWriter() if args.out else None
+    per_frame = []
+    t_start = time.perf_counter()
+    try:
+        for k, scene in enumerate(scenes):
+            t0 = time.perf_counter()
+            result = session.render(scene, settings, aovs=aovs)
+            if writer is not None:
+                writer.submit(frame_path(args.out, k), result.beauty, {n: result.aovs[n] for n in aovs}, result.metadata)
+            st = result.stats
+            per_frame.append({
+                "frame": k, "wall_ms": 1e3 * (time.perf_counter() - t0), "trace_ms": st["trace_ms"],
+                "frame_ms": st.get("frame_ms", st.get("shade_ms")), "setup_ms": st["setup_ms"],
+                "rays": st.get("rays_traced", settings.width * settings.height),
+            })  # fmt: skip
+    finally:
+        if writer is not None:
+            writer.close()
+    total_s = time.perf_counter() - t_start
+    later = [f["wall_ms"] for f in per_frame[1:]] or [per_frame[0]["wall_ms"]]
+    report = {
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "device": variant.device, "card": device_name(variant),
+        "width": settings.width, "height": settings.height, "method": settings.method, "precision": settings.precision,
+        "frames": frames, "wrote": args.out is not None, "total_s": total_s, "fps": frames / total_s,
+        "first_frame_ms": per_frame[0]["wall_ms"], "median_later_frame_ms": float(sorted(later)[len(later) // 2]),
+        "write_s_on_writer_thread": writer.seconds if writer is not None else 0.0, "per_frame": per_frame,
+    }  # fmt: skip
+    if args.report:
+        os.makedirs(os.path.dirname(os.path.abspath(args.report)), exist_ok=True)
+        with open(args.report, "w") as f:
+            json.dump(report, f, indent=1)
+    print(
+        f"{frames} frames {settings.width}x{settings.height} {settings.method} {variant}: {report['fps']:.2f} frames/s "
+        f"(first {report['first_frame_ms']:.0f} ms, then {report['median_later_frame_ms']:.1f} ms median)"
+        + (f"; wrote {args.out}" if args.out else "")
+    )
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import run_bench
 
@@ -266,6 +355,16 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--preview", action="store_true", help="with .exr: also write a PNG preview beside it")
     r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
     r.set_defaults(func=cmd_render)
+    a = sub.add_parser("animate", help="render a camera path (one session, EXRs written in the background)")
+    _add_scene_args(a)
+    _add_settings_args(a, 1024, 512)
+    a.add_argument("--from", dest="start", help="first camera R,THETA,PHI (default: --camera / the preset's)")
+    a.add_argument("--to", dest="end", help="last camera R,THETA,PHI (default: the first); straight in r, theta, phi")
+    a.add_argument("--frames", default="2", help="number of frames, both ends included")
+    a.add_argument("--out", default=None, help="frame pattern, e.g. out/anim/frame_####.exr (frames from 0); none: render only")
+    a.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
+    a.add_argument("--report", default=None, help="write timings as JSON here")
+    a.set_defaults(func=cmd_animate)
     b = sub.add_parser("bench", help="benchmark the renderer, write JSON")
     b.add_argument("--device", default=None)
     b.add_argument("--out", default="out/bench.json")

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import queue
+import threading
+import time
 
 import numpy as np
 
@@ -57,7 +60,7 @@ def write_png(path: str, beauty: np.ndarray, exposure: float = 0.0) -> None:
 def _write(oiio, path: str, spec, data: np.ndarray) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}{os.path.splitext(path)[1]}"
+    tmp = f"{path}.tmp{os.getpid()}-{threading.get_ident()}{os.path.splitext(path)[1]}"
     out = oiio.ImageOutput.create(tmp)
     if out is None or not out.open(tmp, spec):
         raise OutputError(f"cannot write {path}: {oiio.geterror()}")
@@ -67,6 +70,59 @@ def _write(oiio, path: str, spec, data: np.ndarray) -> None:
         os.remove(tmp)
         raise OutputError(f"cannot write {path}: {oiio.geterror()}")
     os.replace(tmp, path)  # atomic: a failed write never destroys a previous result
+
+
+class ExrWriter:
+    """Writes EXRs (:func:`write_exr`, atomic per file) on a background thread, overlapped with
+    the caller's next frame. At most ``depth`` frames wait; ``submit`` blocks beyond that, so the
+    memory held stays bounded. A failed write is raised by the next ``submit`` or by ``close``
+    (the files written before it are complete; no partial file is left)."""
+
+    def __init__(self, depth: int = 2):
+        self._queue: queue.Queue = queue.Queue(maxsize=max(1, int(depth)))
+        self._error: BaseException | None = None
+        self.written = 0
+        self.seconds = 0.0  # time spent writing, on the writer's thread
+        self._thread = threading.Thread(target=self._run, name="kerr-exr-writer", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is not None:
+                continue  # drain: after a failure nothing more is written
+            t0 = time.perf_counter()
+            try:
+                write_exr(*item)
+                self.written += 1
+            except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread by submit/close
+                self._error = exc
+            self.seconds += time.perf_counter() - t0
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            exc, self._error = self._error, None
+            raise exc
+
+    def submit(self, path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None = None, metadata: dict | None = None) -> None:
+        """Queue one file; the arrays must not be changed afterwards (the caller's own copies)."""
+        self._raise()
+        self._queue.put((path, beauty, aovs, metadata))
+
+    def close(self) -> None:
+        """Wait for every queued file; raise the first failure."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self._raise()
+
+    def __enter__(self) -> ExrWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def read_exr_header(path: str) -> dict:

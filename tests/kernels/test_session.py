@@ -1,0 +1,138 @@
+"""The engine session: frames rendered with set-up kept on the device equal fresh renders, results
+are the caller's own, textures follow their content, and sequences are written in the background."""
+
+from __future__ import annotations
+
+import glob
+import json
+import math
+import os
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from kernels import Camera, RenderSettings, preset, render
+from kernels.cli import main
+from kernels.io import ExrWriter, OutputError, read_exr_header
+from kernels.session import Session
+
+W, H = 64, 32
+
+
+def _path(k):
+    sc = preset("thesis")
+    sc.camera = Camera(50.0 - 3.0 * k, (0.45 - 0.01 * k) * math.pi, 0.2 * k)
+    return sc
+
+
+@pytest.mark.parametrize("method", ["grid", "pixel"])
+def test_session_frames_equal_fresh_renders(method):
+    """Three frames of a moving camera through one session: every channel bitwise equal to a
+    render without a session; the textures are built once and the grid's buffers reused."""
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method=method)
+    session = Session()
+    kept = []
+    for k in range(3):
+        got = session.render(_path(k), settings)
+        want = render(_path(k), settings)
+        assert np.array_equal(got.beauty, want.beauty), k
+        assert got.aovs.keys() == want.aovs.keys()
+        for name in want.aovs:
+            assert np.array_equal(got.aovs[name], want.aovs[name]), (k, name)
+        kept.append(got.beauty.copy())
+        assert np.array_equal(kept[0], session.render(_path(0), settings, aovs=()).beauty) or k == 0
+    assert session.textures.misses == 4  # sky, disk texture, temperature table, black-body table
+    assert session.textures.hits >= 4 * 3
+    assert session.frames >= 5
+
+
+def test_results_are_the_callers_own():
+    """On the CPU a device array's numpy() is a view: a session must not hand out its buffers."""
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method="grid")
+    session = Session()
+    first = session.render(_path(0), settings)
+    before = first.beauty.copy(), first.aovs["fate"].copy()
+    session.render(_path(2), settings)
+    assert np.array_equal(first.beauty, before[0]) and np.array_equal(first.aovs["fate"], before[1])
+
+
+def test_aovs_only_when_asked_for():
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float64")
+    full = render(_path(1), settings)
+    none = render(_path(1), settings, aovs=())
+    some = render(_path(1), settings, aovs=["disk.T", "fate"])
+    assert none.aovs == {} and list(some.aovs) == ["disk.T", "fate"]
+    assert np.array_equal(none.beauty, full.beauty)
+    for name in some.aovs:
+        assert np.array_equal(some.aovs[name], full.aovs[name])
+
+
+@pytest.mark.parametrize("method", ["grid", "pixel"])
+def test_device_statistics_match_the_images(method):
+    """Fate fractions and steps reduced on the device equal those counted here from the AOVs."""
+    res = render(_path(1), RenderSettings(width=W, height=H, device="cpu", precision="float32", method=method))
+    fate, steps = res.aovs["fate"], res.aovs["steps"].astype(np.float64)
+    for k, name in enumerate(("escaped", "horizon", "disk", "unresolved")):
+        assert res.stats[f"{name}_fraction"] == np.count_nonzero(fate == k) / fate.size, name
+    assert res.stats["mean_steps"] == pytest.approx(steps.mean(), rel=1e-12)
+    assert res.stats["max_steps"] == int(steps.max())
+    assert res.stats["disk_fraction"] > 0.05 and res.stats["horizon_fraction"] > 0.0  # the counts are not trivial
+
+
+def test_textures_follow_their_content(tmp_path):
+    """A sky array or file that changes is loaded again; an unchanged one is not."""
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method="grid")
+    session = Session()
+    sky = np.full((16, 32, 3), 0.2, np.float32)
+    a = session.render(replace(preset("close"), sky=sky), settings, aovs=())
+    misses = session.textures.misses
+    b = session.render(replace(preset("close"), sky=sky.copy()), settings, aovs=())
+    assert session.textures.misses == misses and np.array_equal(a.beauty, b.beauty)
+    c = session.render(replace(preset("close"), sky=sky * 2.0), settings, aovs=())
+    assert session.textures.misses == misses + 1
+    esc = c.beauty[..., 0] > 0
+    assert esc.any() and np.allclose(c.beauty[esc, :3], 2.0 * a.beauty[esc, :3], rtol=1e-6)
+
+
+def test_exr_writer_writes_in_the_background_and_reports_failures(tmp_path):
+    img = np.random.default_rng(1).random((8, 16, 4)).astype(np.float32)
+    with ExrWriter(depth=1) as w:
+        for k in range(4):
+            w.submit(str(tmp_path / f"f{k}.exr"), img * k, {"fate": img[..., 0]}, {"frame": k})
+    assert w.written == 4
+    assert read_exr_header(str(tmp_path / "f3.exr"))["frame"] == 3
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    w = ExrWriter()
+    w.submit(str(blocker / "a.exr"), img)  # a folder that cannot exist
+    with pytest.raises(OSError):
+        w.close()
+    assert not glob.glob(str(tmp_path / "**" / "*.tmp*"), recursive=True)
+    assert OutputError is not None
+
+
+def test_cli_animate_writes_every_frame(tmp_path, capsys):
+    out = tmp_path / "anim" / "frame_###.exr"
+    report = tmp_path / "report.json"
+    code = main([
+        "animate", "--device", "cpu", "--precision", "float32", "--method", "grid", "--width", "64", "--height", "32",
+        "--from", "50,0.45pi,0", "--to", "40,0.42pi,0.5", "--frames", "4", "--out", str(out), "--aov", "fate",
+        "--report", str(report),
+    ])  # fmt: skip
+    assert code == 0
+    files = sorted(os.listdir(tmp_path / "anim"))
+    assert files == [f"frame_{k:03d}.exr" for k in range(4)]
+    r = json.loads(report.read_text())
+    assert r["frames"] == 4 and r["wrote"] and len(r["per_frame"]) == 4 and r["fps"] > 0
+    cams = [read_exr_header(str(tmp_path / "anim" / f))["camera"] for f in files]
+    assert cams[0]["r"] == 50.0 and cams[-1]["r"] == 40.0 and cams[-1]["phi"] == 0.5
+    assert cams[1]["r"] == pytest.approx(50.0 - 10.0 / 3.0)
+
+
+def test_cli_animate_refuses_a_path_into_the_horizon(tmp_path, capsys):
+    code = main(["animate", "--device", "cpu", "--width", "64", "--height", "32", "--from", "50,0.45pi,0",
+                 "--to", "0.5,0.45pi,0", "--frames", "5", "--out", str(tmp_path / "f_##.exr")])  # fmt: skip
+    assert code == 2
+    assert "frame 4: camera r = 0.5 is at or inside the horizon" in capsys.readouterr().err
+    assert not os.listdir(tmp_path)
