@@ -1,0 +1,404 @@
+"""Ahead-of-time compiled kernels: build them into a bundle, install them into Warp's kernel cache.
+
+A Warp module is compiled as one unit: every overload of every kernel in it (both precisions
+here), for one target (the CPU, or one CUDA architecture) and one ``block_dim``. Warp names the
+result after the module and a hash of its content and options::
+
+    <kernel cache>/wp_<module name>_<hash7>/wp_<module name>_<hash7>.<target suffix>
+    target suffix: cpu<LLVM version, triple>.o | sm86.cubin | sm90.ptx      (+ one .meta per module)
+
+The hash does not depend on the Python package the engine is imported under (``kernels`` in the
+repository, ``bl_ext.<repo>.kerr_black_hole.kernels`` in Blender) but the names do. So the bundle
+stores each file under ``<module name without the package>_<hash7>`` (``grid.frame_d62161e``), and
+:func:`install` copies what matches the running engine into the kernel cache under the names Warp
+looks for; Warp then finds them as cached binaries and compiles nothing. What does not match (an
+edited kernel, another Warp, a CPU target or GPU the bundle lacks) is compiled as before.
+
+CPU code: Warp compiles with ``-march=native`` unless told otherwise, and then names the object
+after the build machine's instruction set, so nothing built elsewhere would match. The bundle is
+built for the portable target of :data:`PORTABLE_CPU`, recorded in its manifest, and
+:func:`install` gives the engine's modules the same flags (a per-module option: other Warp users in
+the same process keep theirs).
+
+CUDA code: CUBIN per architecture and PTX for newer cards, made by NVRTC inside Warp's library;
+no GPU and no CUDA toolkit are needed to build them. The variant is the one a launch without
+``block_dim`` uses (256 on CUDA, 1 on the CPU).
+
+Build a bundle (``tools/build_extension.py`` runs this in a fresh process)::
+
+    python -m kernels.aot build --out kernels/_aot [--cuda-arch 75 80 86 89 90] [--ptx-arch 90] [--no-cpu]
+
+Per-module compile times (fresh cache, serial, then all modules in parallel)::
+
+    python -m kernels.aot compile-report --out out/compile_report.json [--device cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import warp as wp
+
+PACKAGE = __package__ or __name__.rpartition(".")[0]  # "kernels", or "<extension package>.kernels" inside Blender
+BUNDLE_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_aot")  # inside the extension
+MANIFEST = "manifest.json"
+BUNDLE_FORMAT = 1
+
+# The CPU Warp's clang front end (cc1 options) targets instead of -march=native: Blender 4.2+
+# requires x86-64-v2 (SSE4.2) on x64; arm64 keeps LLVM's generic target.
+PORTABLE_CPU = {"x86_64": "-target-cpu x86-64-v2", "amd64": "-target-cpu x86-64-v2", "aarch64": "", "arm64": ""}
+CUBIN_ARCHS = (75, 80, 86, 89, 90)  # Turing .. Hopper; NVRTC of CUDA 13 starts at sm_75
+PTX_ARCHS = (90,)  # JIT-compiled by the driver on newer cards (Blackwell: sm_100, sm_120)
+CPU_BLOCK_DIM = 1  # a CPU launch without block_dim loads this variant
+SKIPPED_SUBMODULES = ("__main__",)  # runs the command line on import
+
+
+# ---------------------------------------------------------------------------------------------
+# The engine's Warp modules
+
+
+def engine_modules() -> list:
+    """Every Warp module of this package that holds kernels, found by importing its submodules
+    (so a new kernel module needs no list to be kept here), in name order."""
+    pkg = importlib.import_module(PACKAGE)
+    names = [PACKAGE]
+    for info in __import__("pkgutil").walk_packages(pkg.__path__, PACKAGE + "."):
+        if info.name.rpartition(".")[2] not in SKIPPED_SUBMODULES:
+            names.append(info.name)
+    modules = {}
+    for name in sorted(names):
+        for v in vars(importlib.import_module(name)).values():
+            if isinstance(v, wp.Kernel):
+                modules[v.module.name] = v.module
+    return [modules[name] for name in sorted(modules)]
+
+
+def short_name(module) -> str:
+    """The module's name inside the package: ``grid.frame``."""
+    return module.name[len(PACKAGE) + 1 :] if module.name != PACKAGE else "__init__"
+
+
+def overload_count(module) -> int:
+    """Compiled kernel instances: one per non-generic kernel, one per overload of a generic one."""
+    return sum(len(k.overloads) if k.is_generic else 1 for k in module.kernels.values())
+
+
+def host_cpu_flags() -> str | None:
+    """Warp's CPU compiler flags with ``-march=native`` replaced by this architecture's portable
+    target (None: unknown architecture, keep Warp's)."""
+    target = PORTABLE_CPU.get(platform.machine().lower())
+    if target is None:
+        return None
+    rest = [f for f in (wp.config.cpu_compiler_flags or "").split() if f != "-march=native"]
+    return " ".join([target, *rest]).strip()
+
+
+def set_cpu_flags(modules, flags: str | None) -> None:
+    """Give the engine's modules these CPU compiler flags (before their first load)."""
+    if flags is None:
+        return
+    for m in modules:
+        if m.options.get("cpu_compiler_flags") != flags:
+            wp.set_module_options({"cpu_compiler_flags": flags}, module=m)
+
+
+def _block_dim(module, device) -> int:
+    return CPU_BLOCK_DIM if device.is_cpu else module.options["block_dim"]
+
+
+def _key(module, block_dim: int) -> str:
+    return f"{short_name(module)}_{module.get_module_hash(block_dim).hex()[:7]}"
+
+
+def _binary_suffix(module, device, block_dim: int) -> str:
+    """What Warp appends to the module identifier for ``device``'s binary (``.cpu115a1a1f.o``)."""
+    ident = module.get_module_identifier(block_dim)
+    name = module._get_compile_output_name(device, block_dim=block_dim)  # Warp 1.19's own naming
+    return name[len(ident) :]
+
+
+# ---------------------------------------------------------------------------------------------
+# Run time: from the bundle into the kernel cache
+
+
+@dataclass
+class KernelStatus:
+    """Where each engine module's binary for one device comes from."""
+
+    device: str
+    cached: list[str] = field(default_factory=list)  # already in the kernel cache
+    shipped: list[str] = field(default_factory=list)  # copied from the bundle just now
+    ptx: list[str] = field(default_factory=list)  # loaded from the bundle's PTX (driver JIT)
+    to_compile: list[str] = field(default_factory=list)  # Warp compiles these on first use
+    note: str = ""  # why the bundle did not serve, if it did not
+
+    @property
+    def needs_compile(self) -> bool:
+        return bool(self.to_compile)
+
+    def message(self) -> str:
+        what = "this GPU" if self.device.startswith("cuda") else "this CPU"
+        if not self.to_compile:
+            return f"Kerr: kernels for {what} ready"
+        n = len(self.to_compile)
+        why = f" ({self.note})" if self.note else ""
+        return f"Kerr: compiling kernels for {what}, once: {n} module{'s' * (n != 1)}{why}"
+
+
+def read_manifest(bundle_dir: str = BUNDLE_DIR) -> dict | None:
+    path = os.path.join(bundle_dir, MANIFEST)
+    if not os.path.exists(path):
+        return None
+    with open(path, encoding="utf-8") as f:
+        return json.load(f)
+
+
+def _copy_atomic(src: str, dst: str) -> None:
+    """Copy so that a worker sharing the cache never sees half a file."""
+    tmp = f"{dst}.tmp{os.getpid()}"
+    shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)
+
+
+def install(device=None, bundle_dir: str = BUNDLE_DIR, modules=None) -> KernelStatus:
+    """Put the bundle's binaries for ``device`` into Warp's kernel cache (or load its PTX).
+
+    Must run before the engine's first launch in this process: it sets the modules' CPU flags
+    to the bundle's. Cheap when everything is cached already (hashing only). Without a bundle
+    (a repository checkout) it only reports what Warp will compile.
+    """
+    wp.init()
+    device = wp.get_device(device)
+    modules = engine_modules() if modules is None else modules
+    manifest = read_manifest(bundle_dir)
+    status = KernelStatus(str(device))
+    if manifest is None:
+        status.note = "no compiled kernels shipped"
+    elif manifest.get("warp") != wp.__version__ or manifest.get("format") != BUNDLE_FORMAT:
+        status.note = f"shipped kernels are for Warp {manifest.get('warp')}, this is {wp.__version__}"
+        manifest = None
+    else:
+        set_cpu_flags(modules, manifest.get("cpu_compiler_flags"))
+    ptx_archs = sorted((manifest or {}).get("ptx_archs", ()), reverse=True)
+    cache = wp.config.kernel_cache_dir
+    for m in modules:
+        bd = _block_dim(m, device)
+        ident, key = m.get_module_identifier(bd), _key(m, bd)
+        suffix = _binary_suffix(m, device, bd)
+        dest = os.path.join(cache, ident)
+        binary, meta = os.path.join(dest, ident + suffix), os.path.join(dest, ident + ".meta")
+        if os.path.exists(binary) and os.path.exists(meta):
+            status.cached.append(m.name)
+            continue
+        src = os.path.join(bundle_dir, key)
+        if manifest is not None and os.path.exists(os.path.join(src, key + suffix)):
+            os.makedirs(dest, exist_ok=True)
+            _copy_atomic(os.path.join(src, key + ".meta"), meta)
+            _copy_atomic(os.path.join(src, key + suffix), binary)
+            status.shipped.append(m.name)
+            continue
+        arch = next((a for a in ptx_archs if device.is_cuda and a <= device.arch and
+                     os.path.exists(os.path.join(src, f"{key}.sm{a}.ptx"))), None)  # fmt: skip
+        if arch is not None:
+            os.makedirs(dest, exist_ok=True)
+            _copy_atomic(os.path.join(src, key + ".meta"), meta)
+            _copy_atomic(os.path.join(src, f"{key}.sm{arch}.ptx"), os.path.join(dest, f"{ident}.sm{arch}.ptx"))
+            wp.load_aot_module(m, device, arch=arch, module_dir=dest, use_ptx=True)
+            status.ptx.append(m.name)
+            continue
+        status.to_compile.append(m.name)
+    if status.to_compile and manifest is not None and not status.note:
+        status.note = "no shipped binary matches this device"
+    return status
+
+
+def load(device=None, modules=None, max_workers: int | None = None) -> float:
+    """Load (compiling what is not cached) every engine module on ``device``, in parallel;
+    returns the seconds it took. ``max_workers`` None: one thread per CPU core."""
+    device = wp.get_device(device)
+    modules = engine_modules() if modules is None else modules
+    workers = (os.cpu_count() or 1) if max_workers is None else max_workers
+    t0 = time.perf_counter()
+    wp.force_load(device=device, modules=modules, max_workers=min(workers, len(modules)))
+    return time.perf_counter() - t0
+
+
+def prepare(device=None, bundle_dir: str = BUNDLE_DIR, max_workers: int | None = None) -> KernelStatus:
+    """:func:`install`, then :func:`load` whatever is left: the engine is then ready to render."""
+    status = install(device, bundle_dir)
+    load(device, max_workers=max_workers)
+    return status
+
+
+# ---------------------------------------------------------------------------------------------
+# Build time
+
+
+def build(out_dir: str, cpu: bool = True, cubin_archs=CUBIN_ARCHS, ptx_archs=PTX_ARCHS,
+          max_workers: int | None = None) -> dict:  # fmt: skip
+    """Compile every engine module into a bundle at ``out_dir`` (replaced); returns its manifest.
+
+    Everything is compiled afresh into a scratch kernel cache (Warp's own is left as it was), so
+    run it in a process that has not launched the engine's kernels yet. CPU code is for this
+    machine's platform only.
+    """
+    wp.init()
+    modules = engine_modules()
+    flags = host_cpu_flags()
+    set_cpu_flags(modules, flags)
+    saved = wp.config.kernel_cache_dir
+    with tempfile.TemporaryDirectory(prefix="kerr_aot_") as scratch:
+        wp.config.kernel_cache_dir = scratch
+        try:
+            return _build(out_dir, modules, flags, cpu, cubin_archs, ptx_archs, max_workers)
+        finally:
+            wp.config.kernel_cache_dir = saved
+
+
+def _build(out_dir, modules, flags, cpu, cubin_archs, ptx_archs, max_workers) -> dict:
+    for m in modules:
+        if m.execs:
+            raise RuntimeError(f"{m.name} is loaded already: build the bundle in a fresh process")
+    workers = max_workers or os.cpu_count() or 1
+    timings: dict[str, float] = {}
+    if cpu:
+        timings["cpu"] = load("cpu", modules, workers)
+    jobs = [(m, a, False) for m in modules for a in cubin_archs] + [(m, a, True) for m in modules for a in ptx_archs]
+    for m in modules:
+        m.get_module_hash(m.options["block_dim"])  # hash once, before threads share the module
+
+    def cuda_job(job):
+        m, arch, ptx = job
+        wp.compile_aot_module(m, arch=arch, use_ptx=ptx)
+
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        list(pool.map(cuda_job, jobs))
+    if jobs:
+        timings["cuda"] = time.perf_counter() - t0
+
+    shutil.rmtree(out_dir, ignore_errors=True)
+    os.makedirs(out_dir)
+    cache = wp.config.kernel_cache_dir
+    entries = []
+    targets = ([("cpu", CPU_BLOCK_DIM)] if cpu else []) + ([("cuda", None)] if jobs else [])
+    for m in modules:
+        for target, bd in targets:
+            bd = m.options["block_dim"] if bd is None else bd
+            ident, key = m.get_module_identifier(bd), _key(m, bd)
+            src, dst = os.path.join(cache, ident), os.path.join(out_dir, key)
+            os.makedirs(dst, exist_ok=True)
+            files = []
+            for name in sorted(os.listdir(src)):
+                if name.endswith((".o", ".cubin", ".ptx", ".meta")):
+                    shutil.copyfile(os.path.join(src, name), os.path.join(dst, key + name[len(ident) :]))
+                    files.append(key + name[len(ident) :])
+            entries.append({"module": short_name(m), "target": target, "block_dim": bd, "key": key,
+                            "kernels": overload_count(m), "files": files})  # fmt: skip
+    manifest = {
+        "format": BUNDLE_FORMAT,
+        "warp": wp.__version__,
+        "platform": f"{sys.platform}-{platform.machine().lower()}" if cpu else None,
+        "cpu_compiler_flags": flags,
+        "cubin_archs": list(cubin_archs),
+        "ptx_archs": list(ptx_archs),
+        "build_seconds": timings,
+        "modules": entries,
+    }
+    with open(os.path.join(out_dir, MANIFEST), "w", encoding="utf-8") as f:
+        json.dump(manifest, f, indent=1)
+    return manifest
+
+
+def bundle_bytes(bundle_dir: str) -> int:
+    return sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(bundle_dir) for f in fs)
+
+
+# ---------------------------------------------------------------------------------------------
+# Compile report
+
+
+def compile_report(device: str = "cpu", max_workers: int | None = None) -> dict:
+    """Compile each engine module alone into an empty cache (serial: each module's own time),
+    then all of them again in parallel into another; Warp's kernel cache is left as it was."""
+    wp.init()
+    device = wp.get_device(device)
+    modules = engine_modules()
+    set_cpu_flags(modules, host_cpu_flags())
+    saved = wp.config.kernel_cache_dir
+    rows = []
+    try:
+        with tempfile.TemporaryDirectory(prefix="kerr_compile_") as tmp:
+            wp.config.kernel_cache_dir = os.path.join(tmp, "serial")
+            for m in modules:
+                t0 = time.perf_counter()
+                wp.force_load(device=device, modules=[m], max_workers=0)
+                seconds = time.perf_counter() - t0
+                bd = _block_dim(m, device)
+                ident = m.get_module_identifier(bd)
+                binary = os.path.join(wp.config.kernel_cache_dir, ident, ident + _binary_suffix(m, device, bd))
+                rows.append({"module": short_name(m), "kernels": len(m.kernels), "instances": overload_count(m),
+                             "seconds": round(seconds, 3), "binary_bytes": os.path.getsize(binary)})  # fmt: skip
+            for m in modules:
+                m.unload()
+            wp.config.kernel_cache_dir = os.path.join(tmp, "parallel")
+            workers = max_workers or os.cpu_count() or 1
+            parallel = load(device, modules, workers)
+            for m in modules:
+                m.unload()  # the next launch loads from the user's cache again
+    finally:
+        wp.config.kernel_cache_dir = saved
+    return {
+        "device": str(device),
+        "device_name": device.name,
+        "warp": wp.__version__,
+        "cpu_compiler_flags": host_cpu_flags() if device.is_cpu else None,
+        "modules": rows,
+        "serial_seconds": round(sum(r["seconds"] for r in rows), 3),
+        "parallel_seconds": round(parallel, 3),
+        "parallel_workers": workers,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog=f"python -m {PACKAGE}.aot", description="Ahead-of-time compiled kernels.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("build", help="compile every engine module into a bundle directory")
+    b.add_argument("--out", required=True)
+    b.add_argument("--no-cpu", action="store_true", help="CUDA code only (another platform's bundle)")
+    b.add_argument("--cuda-arch", type=int, nargs="*", default=list(CUBIN_ARCHS), help="CUBIN architectures")
+    b.add_argument("--ptx-arch", type=int, nargs="*", default=list(PTX_ARCHS), help="PTX architectures")
+    b.add_argument("--workers", type=int, default=None)
+    r = sub.add_parser("compile-report", help="each module's compile time, as JSON")
+    r.add_argument("--out", required=True)
+    r.add_argument("--device", default="cpu")
+    r.add_argument("--workers", type=int, default=None)
+    args = ap.parse_args(argv)
+    if args.command == "build":
+        manifest = build(args.out, not args.no_cpu, args.cuda_arch, args.ptx_arch, args.workers)
+        print(f"bundle {args.out}: {len(manifest['modules'])} module variants, {bundle_bytes(args.out)} bytes, "
+              f"build {manifest['build_seconds']}")  # fmt: skip
+        return 0
+    report = compile_report(args.device, args.workers)
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, "w", encoding="utf-8") as f:
+        json.dump(report, f, indent=1)
+    for row in report["modules"]:
+        print(f"{row['module']:14s} {row['instances']:2d} kernels {row['seconds']:7.2f} s {row['binary_bytes']:9d} B")
+    print(f"serial {report['serial_seconds']:.2f} s, parallel ({report['parallel_workers']} workers) "
+          f"{report['parallel_seconds']:.2f} s on {report['device_name']}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
