@@ -83,9 +83,13 @@ def engine_modules() -> list:
     return [modules[name] for name in sorted(modules)]
 
 
-def short_name(module) -> str:
+def short_name(module, package: str = PACKAGE) -> str:
     """The module's name inside the package: ``grid.frame``."""
-    return module.name[len(PACKAGE) + 1 :] if module.name != PACKAGE else "__init__"
+    if module.name == package:
+        return "__init__"
+    if not module.name.startswith(package + "."):
+        raise ValueError(f"Warp module {module.name} is not in package {package}")
+    return module.name[len(package) + 1 :]
 
 
 def overload_count(module) -> int:
@@ -116,8 +120,8 @@ def _block_dim(module, device) -> int:
     return CPU_BLOCK_DIM if device.is_cpu else module.options["block_dim"]
 
 
-def _key(module, block_dim: int) -> str:
-    return f"{short_name(module)}_{module.get_module_hash(block_dim).hex()[:7]}"
+def _key(module, block_dim: int, package: str = PACKAGE) -> str:
+    return f"{short_name(module, package)}_{module.get_module_hash(block_dim).hex()[:7]}"
 
 
 def _binary_suffix(module, device, block_dim: int) -> str:
@@ -170,7 +174,7 @@ def _copy_atomic(src: str, dst: str) -> None:
     os.replace(tmp, dst)
 
 
-def install(device=None, bundle_dir: str = BUNDLE_DIR, modules=None) -> KernelStatus:
+def install(device=None, bundle_dir: str = BUNDLE_DIR, modules=None, package: str = PACKAGE) -> KernelStatus:
     """Put the bundle's binaries for ``device`` into Warp's kernel cache (or load its PTX).
 
     Must run before the engine's first launch in this process: it sets the modules' CPU flags
@@ -193,7 +197,7 @@ def install(device=None, bundle_dir: str = BUNDLE_DIR, modules=None) -> KernelSt
     cache = wp.config.kernel_cache_dir
     for m in modules:
         bd = _block_dim(m, device)
-        ident, key = m.get_module_identifier(bd), _key(m, bd)
+        ident, key = m.get_module_identifier(bd), _key(m, bd, package)
         suffix = _binary_suffix(m, device, bd)
         dest = os.path.join(cache, ident)
         binary, meta = os.path.join(dest, ident + suffix), os.path.join(dest, ident + ".meta")
@@ -245,7 +249,7 @@ def prepare(device=None, bundle_dir: str = BUNDLE_DIR, max_workers: int | None =
 
 
 def build(out_dir: str, cpu: bool = True, cubin_archs=CUBIN_ARCHS, ptx_archs=PTX_ARCHS,
-          max_workers: int | None = None) -> dict:  # fmt: skip
+          max_workers: int | None = None, modules=None, package: str = PACKAGE) -> dict:  # fmt: skip
     """Compile every engine module into a bundle at ``out_dir`` (replaced); returns its manifest.
 
     Everything is compiled afresh into a scratch kernel cache (Warp's own is left as it was), so
@@ -253,19 +257,19 @@ def build(out_dir: str, cpu: bool = True, cubin_archs=CUBIN_ARCHS, ptx_archs=PTX
     machine's platform only.
     """
     wp.init()
-    modules = engine_modules()
+    modules = engine_modules() if modules is None else modules
     flags = host_cpu_flags()
     set_cpu_flags(modules, flags)
     saved = wp.config.kernel_cache_dir
     with tempfile.TemporaryDirectory(prefix="kerr_aot_") as scratch:
         wp.config.kernel_cache_dir = scratch
         try:
-            return _build(out_dir, modules, flags, cpu, cubin_archs, ptx_archs, max_workers)
+            return _build(out_dir, modules, package, flags, cpu, cubin_archs, ptx_archs, max_workers)
         finally:
             wp.config.kernel_cache_dir = saved
 
 
-def _build(out_dir, modules, flags, cpu, cubin_archs, ptx_archs, max_workers) -> dict:
+def _build(out_dir, modules, package, flags, cpu, cubin_archs, ptx_archs, max_workers) -> dict:
     for m in modules:
         if m.execs:
             raise RuntimeError(f"{m.name} is loaded already: build the bundle in a fresh process")
@@ -295,7 +299,7 @@ def _build(out_dir, modules, flags, cpu, cubin_archs, ptx_archs, max_workers) ->
     for m in modules:
         for target, bd in targets:
             bd = m.options["block_dim"] if bd is None else bd
-            ident, key = m.get_module_identifier(bd), _key(m, bd)
+            ident, key = m.get_module_identifier(bd), _key(m, bd, package)
             src, dst = os.path.join(cache, ident), os.path.join(out_dir, key)
             os.makedirs(dst, exist_ok=True)
             files = []
@@ -303,7 +307,7 @@ def _build(out_dir, modules, flags, cpu, cubin_archs, ptx_archs, max_workers) ->
                 if name.endswith((".o", ".cubin", ".ptx", ".meta")):
                     shutil.copyfile(os.path.join(src, name), os.path.join(dst, key + name[len(ident) :]))
                     files.append(key + name[len(ident) :])
-            entries.append({"module": short_name(m), "target": target, "block_dim": bd, "key": key,
+            entries.append({"module": short_name(m, package), "target": target, "block_dim": bd, "key": key,
                             "kernels": overload_count(m), "files": files})  # fmt: skip
     manifest = {
         "format": BUNDLE_FORMAT,

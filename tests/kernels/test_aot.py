@@ -1,0 +1,101 @@
+"""kernels.aot: a bundle built from one package loads in another without compiling; every
+engine kernel has both precisions' overloads before the first load (one compile per module)."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import sys
+
+import numpy as np
+import pytest
+import warp as wp
+
+from kernels import aot
+from kernels.variant import PRECISIONS
+
+TINY = '''
+import warp as wp
+
+@wp.kernel
+def twice(a: wp.array(dtype=Any)):
+    i = wp.tid()
+    a[i] = a[i] * a.dtype(2.0)
+
+for _t in (wp.float32, wp.float64):
+    wp.overload(twice, {"a": wp.array(dtype=_t)})
+'''.replace("dtype=Any", "dtype=typing.Any").replace("import warp as wp", "import typing\nimport warp as wp", 1)
+
+
+def tiny_module(root, package: str, source: str = TINY):
+    """A throwaway Warp module ``<package>.tiny`` written under ``root``."""
+    (root / package).mkdir()
+    (root / package / "__init__.py").write_text("")
+    (root / package / "tiny.py").write_text(source)
+    if str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    py = importlib.import_module(f"{package}.tiny")
+    return py, py.twice.module
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """An empty kernel cache for this test (Warp reads the setting at each load)."""
+    wp.init()  # a first init would put the cache in a version subdirectory of the path
+    path = tmp_path / "cache"
+    path.mkdir()
+    monkeypatch.setattr(wp.config, "kernel_cache_dir", str(path))
+    return path
+
+
+def test_engine_kernels_have_both_precisions_before_first_load():
+    modules = aot.engine_modules()
+    assert {aot.short_name(m) for m in modules} >= {"tracer", "pixel", "grid.frame", "grid.refine", "grid.lattice"}
+    generic = [k for m in modules for k in m.kernels.values() if k.is_generic]
+    assert generic
+    for kernel in generic:  # one overload per precision, registered at import (wp.overload loops)
+        assert len(kernel.overloads) == len(PRECISIONS), kernel.key
+
+
+def test_bundle_from_another_package_loads_cached(tmp_path, cache):
+    _, built = tiny_module(tmp_path, "kerr_aot_pkg_a")
+    bundle = tmp_path / "bundle"
+    manifest = aot.build(str(bundle), cpu=True, cubin_archs=(75,), ptx_archs=(75,), modules=[built],
+                         package="kerr_aot_pkg_a")  # fmt: skip
+    key = manifest["modules"][0]["key"]
+    assert key.startswith("tiny_") and json.loads((bundle / "manifest.json").read_text())["warp"] == wp.__version__
+    names = sorted(os.listdir(bundle / key)) + sorted(os.listdir(bundle / manifest["modules"][1]["key"]))
+    assert any(n.endswith(".o") for n in names) and any(n.endswith(".sm75.cubin") for n in names)
+    assert any(n.endswith(".sm75.ptx") for n in names)  # NVRTC inside Warp: no GPU needed
+
+    py, installed = tiny_module(tmp_path, "kerr_aot_pkg_b")  # same source, another package name
+    status = aot.install("cpu", str(bundle), modules=[installed], package="kerr_aot_pkg_b")
+    assert status.shipped == [installed.name] and not status.needs_compile
+    a = wp.array(np.array([1.0, 1.0 + 2.0**-30]), dtype=wp.float64, device="cpu")
+    wp.launch(py.twice, dim=2, inputs=[a], device="cpu")
+    assert a.numpy().tolist() == [2.0, 2.0 + 2.0**-29]
+    (module_dir,) = [d for d in os.listdir(cache) if d.startswith("wp_kerr_aot_pkg_b.tiny_")]
+    assert not any(n.endswith(".cpp") for n in os.listdir(cache / module_dir))  # loaded, not compiled
+
+
+def test_edited_kernel_or_other_warp_falls_back_to_compiling(tmp_path, cache):
+    _, built = tiny_module(tmp_path, "kerr_aot_pkg_c")
+    bundle = tmp_path / "bundle"
+    aot.build(str(bundle), cpu=True, cubin_archs=(), ptx_archs=(), modules=[built], package="kerr_aot_pkg_c")
+    _, edited = tiny_module(tmp_path, "kerr_aot_pkg_d", TINY.replace("2.0", "3.0"))
+    status = aot.install("cpu", str(bundle), modules=[edited], package="kerr_aot_pkg_d")
+    assert status.to_compile == [edited.name] and "no shipped binary" in status.note
+    assert "compiling kernels for this CPU, once" in status.message()
+
+    manifest = json.loads((bundle / "manifest.json").read_text())
+    (bundle / "manifest.json").write_text(json.dumps(dict(manifest, warp="0.0.0")))
+    _, same = tiny_module(tmp_path, "kerr_aot_pkg_e")
+    status = aot.install("cpu", str(bundle), modules=[same], package="kerr_aot_pkg_e")
+    assert status.to_compile == [same.name] and "Warp 0.0.0" in status.note
+
+
+def test_without_a_bundle_install_only_reports(tmp_path, cache):
+    _, m = tiny_module(tmp_path, "kerr_aot_pkg_f")
+    status = aot.install("cpu", str(tmp_path / "none"), modules=[m], package="kerr_aot_pkg_f")
+    assert status.to_compile == [m.name] and status.note == "no compiled kernels shipped"
