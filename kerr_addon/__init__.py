@@ -1,14 +1,15 @@
 """Blender side of the Kerr black-hole renderer: properties, operators, panels, handlers, preview.
 
 The engine (``kernels``) is imported lazily by :mod:`.bridge` on the first bake, so registering
-the add-on stays fast and does not load Warp.
+the add-on stays fast and does not load Warp; in the UI, :mod:`.warmup` then loads (or compiles)
+the kernels on a background thread a moment after the add-on is enabled.
 """
 
 from __future__ import annotations
 
-from . import handlers, operators, panels, preview, properties
+from . import handlers, operators, panels, preview, properties, warmup
 
-MODULES = (properties, operators, panels, handlers, preview)
+MODULES = (properties, operators, panels, handlers, preview, warmup)
 
 
 def register() -> None:

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import bpy
 from mathutils import Euler, Matrix
 
-from . import bridge
+from . import bridge, warmup
 
 STILL_NAME = "kerr_sky.exr"
 SEQUENCE_NAME = "kerr_sky_{frame:04d}.exr"
@@ -108,6 +108,7 @@ class BakeJob:
     skipped: bool = False
     rays: int = 0  # geodesics traced (after the run)
     seconds: float = 0.0  # wall time of the engine render (after the run)
+    compile_message: str | None = None  # set while the run waits for kernels to compile
     _cancel: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
 
@@ -126,6 +127,9 @@ class BakeJob:
         """Render and write the EXR; exceptions are kept in ``error`` for the caller to report."""
         try:
             k = bridge.engine()
+            device = k.resolve_variant(self.inp.settings.device, self.inp.settings.precision).device
+            if not warmup.wait_ready(device, lambda: self.cancelled, self._compiling):
+                raise k.RenderCancelled("cancelled while the kernels compiled (they go on compiling)")
             t0 = time.perf_counter()
             result = k.render(self.inp.scene, self.inp.settings, progress=self.progress)
             self.seconds = time.perf_counter() - t0
@@ -143,6 +147,9 @@ class BakeJob:
         finally:
             self.fraction = 1.0
             self.done = True
+
+    def _compiling(self, message: str) -> None:
+        self.compile_message = message
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self.run, name="kerr-bake", daemon=True)

@@ -43,15 +43,26 @@ def engine():
     """
     global _engine
     if _engine is None:
-        cache = warp_cache_dir()
-        if cache and "KERR_WARP_CACHE" not in os.environ:
-            os.environ["KERR_WARP_CACHE"] = cache  # read by kernels/__init__.py at import
+        set_cache_env()
         try:
             from .. import kernels as k  # installed extension: <ext pkg>.kernels
         except ImportError:
             import kernels as k  # repository root on sys.path (tests, demo)
         _engine = k
     return _engine
+
+
+def engine_aot():
+    """``kernels.aot``: the compiled kernels shipped in the extension (see :mod:`.warmup`)."""
+    return importlib.import_module(engine().__name__ + ".aot")
+
+
+def set_cache_env() -> None:
+    """Point Warp's kernel cache at the extension's user directory, unless the environment
+    already chose one (``KERR_WARP_CACHE``: farms share one; docs/farm.md). Main thread."""
+    cache = warp_cache_dir()
+    if cache and "KERR_WARP_CACHE" not in os.environ:
+        os.environ["KERR_WARP_CACHE"] = cache  # read by kernels/__init__.py at import
 
 
 def extension_package() -> str | None:

@@ -83,7 +83,21 @@ class _ModalBakeMixin:
             self._job.join()
         self._finish(context)
 
+    _told = False  # the compile message has been shown
+
+    def _tell_compile(self, context, job) -> None:
+        """Say once, in the report and the status bar, that the bake waits for a compile."""
+        if job is None or job.compile_message is None or self._told:
+            return
+        self._told = True
+        text = f"{job.compile_message} (Esc cancels the wait)"
+        self.report({"INFO"}, text)
+        if context.workspace is not None:
+            context.workspace.status_text_set(text)
+
     def _finish(self, context):
+        if self._told and context.workspace is not None:
+            context.workspace.status_text_set(None)
         wm = context.window_manager
         if self._timer is not None:
             wm.event_timer_remove(self._timer)
@@ -139,6 +153,7 @@ class KERR_OT_bake_sky(_ModalBakeMixin, bpy.types.Operator):
             job.cancel()
         if event.type != "TIMER" and not job.done:
             return {"PASS_THROUGH"}
+        self._tell_compile(context, job)
         context.window_manager.progress_update(int(job.fraction * PROGRESS_STEPS))
         if not job.done:
             return {"PASS_THROUGH"}
@@ -219,6 +234,7 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
         n = len(self._frames)
         job = self._job
         if job is not None:
+            self._tell_compile(context, job)
             if not job.done:
                 context.window_manager.progress_update(int((self._index + job.fraction) / max(n, 1) * PROGRESS_STEPS))
                 return {"PASS_THROUGH"}

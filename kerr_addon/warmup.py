@@ -1,0 +1,116 @@
+"""Kernels ready before the first bake, and never a silent wait while they compile.
+
+The engine's Warp kernels are loaded once per device and process: from the compiled kernels
+shipped in the extension (``kernels/_aot``, copied into the extension's kernel cache by
+``kernels.aot.install``), else compiled by Warp — minutes on a GPU, tens of seconds on a CPU, once
+per kernel cache. One :class:`Warmup` per device does this on a daemon thread:
+
+* when the add-on is enabled in the UI, a one-shot timer starts it for the default device (the
+  first CUDA device, else the CPU), so the cache is warm by the time the user clicks Bake;
+* every bake waits for it (:func:`wait_ready`) before rendering; while it compiles, the bake says
+  so (:attr:`kernels.aot.KernelStatus.message`) and Esc stops the waiting (the bake is cancelled;
+  the compile goes on in the background and lands in the cache).
+
+A compile cannot be interrupted inside Warp, so ``unregister`` only removes the pending timer;
+a running warm-up thread ends on its own. In background mode (``blender -b``, the pip ``bpy``
+module) nothing starts at enable time: the first bake loads the kernels and prints the message.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import bpy
+
+from . import bridge
+
+POLL_S = 0.1  # how often a waiting bake looks at its cancel flag
+ENABLE_DELAY_S = 2.0  # after enabling, let Blender finish drawing before importing Warp
+
+
+class Warmup:
+    """Install the shipped kernels and load every engine module on one device (a thread)."""
+
+    def __init__(self, device: str):
+        self.device = device
+        self.status = None  # kernels.aot.KernelStatus, once the install step ran
+        self.error: BaseException | None = None
+        self.ready = threading.Event()  # set when done (successfully or not)
+        self.started = threading.Event()  # set when ``status`` is known
+        self._thread = threading.Thread(target=self._run, name=f"kerr-warmup-{device}", daemon=True)
+
+    def start(self) -> Warmup:
+        self._thread.start()
+        return self
+
+    @property
+    def compiling(self) -> bool:
+        return self.status is not None and self.status.needs_compile and not self.ready.is_set()
+
+    def _run(self) -> None:
+        try:
+            aot = bridge.engine_aot()
+            self.status = aot.install(self.device, os.environ.get("KERR_AOT_DIR", aot.BUNDLE_DIR))
+            self.started.set()
+            if self.status.needs_compile:
+                print(self.status.message(), flush=True)
+            aot.load(self.device)
+        except BaseException as exc:  # noqa: BLE001 - handed to the bake that waits, reported there
+            self.error = exc
+        finally:
+            self.started.set()
+            self.ready.set()
+
+
+_lock = threading.Lock()
+_warmups: dict[str, Warmup] = {}
+
+
+def warmup(device: str) -> Warmup:
+    """The device's warm-up, started on first request (``device`` as the engine resolves it)."""
+    with _lock:
+        w = _warmups.get(device)
+        if w is None or (w.error is not None and w.ready.is_set()):  # a failed one is retried
+            w = _warmups[device] = Warmup(device).start()
+        return w
+
+
+def wait_ready(device: str, cancelled=lambda: False, on_compile=None) -> bool:
+    """Block until ``device``'s kernels are loaded; False if ``cancelled()`` turned true first.
+    ``on_compile(message)`` is called once if they have to be compiled. Re-raises a failure."""
+    w = warmup(device)
+    told = False
+    while not w.ready.wait(POLL_S):
+        if not told and w.compiling:
+            told = True
+            if on_compile is not None:
+                on_compile(w.status.message())
+        if cancelled():
+            return False
+    if w.error is not None:
+        raise w.error
+    return True
+
+
+def default_device() -> str:
+    k = bridge.engine()
+    return k.resolve_variant(None, "float32").device
+
+
+def _start_default() -> None:
+    """Timer callback (main thread): the extension's cache path, then the thread."""
+    bridge.set_cache_env()
+    threading.Thread(target=lambda: warmup(default_device()), name="kerr-warmup-start", daemon=True).start()
+    return None  # one shot
+
+
+def register(background: bool | None = None) -> None:
+    background = bpy.app.background if background is None else background
+    if not background and not bpy.app.timers.is_registered(_start_default):
+        bpy.app.timers.register(_start_default, first_interval=ENABLE_DELAY_S)
+
+
+def unregister() -> None:
+    if bpy.app.timers.is_registered(_start_default):
+        bpy.app.timers.unregister(_start_default)
