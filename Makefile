@@ -33,9 +33,13 @@ test: venv
 bench: venv
 	$(PY) -m kernels bench --out out/bench.json
 
-# Installable zips per platform (warp-lang wheels fetched at build time) in dist/.
+# Installable zips per platform (warp-lang wheels fetched at build time) in dist/, with the kernels
+# compiled ahead of time (CPU code for this platform, CUDA CUBIN sm_75..sm_90 + PTX: NVRTC, no GPU
+# needed, but the CUDA part takes long on few cores). EXTENSION_FLAGS=--no-cuda: CPU code only;
+# EXTENSION_FLAGS="--cuda-bundle DIR": CUDA code built elsewhere (python -m kernels.aot build --no-cpu).
+EXTENSION_FLAGS ?=
 extension: venv
-	$(PY) tools/build_extension.py
+	$(PY) tools/build_extension.py $(EXTENSION_FLAGS)
 
 clean:
 	rm -rf out dist

@@ -16,7 +16,7 @@ edited kernel, another Warp, a CPU target or GPU the bundle lacks) is compiled a
 
 CPU code: Warp compiles with ``-march=native`` unless told otherwise, and then names the object
 after the build machine's instruction set, so nothing built elsewhere would match. The bundle is
-built for the portable target of :data:`PORTABLE_CPU`, recorded in its manifest, and
+built for LLVM's generic target (:func:`portable_cpu_flags`, recorded in its manifest), and
 :func:`install` gives the engine's modules the same flags (a per-module option: other Warp users in
 the same process keep theirs).
 
@@ -36,6 +36,7 @@ Per-module compile times (fresh cache, serial, then all modules in parallel)::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib
 import json
 import os
@@ -54,9 +55,9 @@ BUNDLE_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_aot")  #
 MANIFEST = "manifest.json"
 BUNDLE_FORMAT = 1
 
-# The CPU Warp's clang front end (cc1 options) targets instead of -march=native: Blender 4.2+
-# requires x86-64-v2 (SSE4.2) on x64; arm64 keeps LLVM's generic target.
-PORTABLE_CPU = {"x86_64": "-target-cpu x86-64-v2", "amd64": "-target-cpu x86-64-v2", "aarch64": "", "arm64": ""}
+# Warp's default CPU flags less -march=native: LLVM's generic target for the architecture (x86-64,
+# aarch64). One flag string for every platform matters: the flags are part of each module's hash,
+# for its CUDA binaries too, so one CUDA build serves all platforms.
 CUBIN_ARCHS = (75, 80, 86, 89, 90)  # Turing .. Hopper; NVRTC of CUDA 13 starts at sm_75
 PTX_ARCHS = (90,)  # JIT-compiled by the driver on newer cards (Blackwell: sm_100, sm_120)
 CPU_BLOCK_DIM = 1  # a CPU launch without block_dim loads this variant
@@ -97,14 +98,9 @@ def overload_count(module) -> int:
     return sum(len(k.overloads) if k.is_generic else 1 for k in module.kernels.values())
 
 
-def host_cpu_flags() -> str | None:
-    """Warp's CPU compiler flags with ``-march=native`` replaced by this architecture's portable
-    target (None: unknown architecture, keep Warp's)."""
-    target = PORTABLE_CPU.get(platform.machine().lower())
-    if target is None:
-        return None
-    rest = [f for f in (wp.config.cpu_compiler_flags or "").split() if f != "-march=native"]
-    return " ".join([target, *rest]).strip()
+def portable_cpu_flags() -> str:
+    """Warp's CPU compiler flags with ``-march=native`` removed (the generic CPU target)."""
+    return " ".join(f for f in (wp.config.cpu_compiler_flags or "").split() if f != "-march=native")
 
 
 def set_cpu_flags(modules, flags: str | None) -> None:
@@ -258,7 +254,7 @@ def build(out_dir: str, cpu: bool = True, cubin_archs=CUBIN_ARCHS, ptx_archs=PTX
     """
     wp.init()
     modules = engine_modules() if modules is None else modules
-    flags = host_cpu_flags()
+    flags = portable_cpu_flags()
     set_cpu_flags(modules, flags)
     saved = wp.config.kernel_cache_dir
     with tempfile.TemporaryDirectory(prefix="kerr_aot_") as scratch:
@@ -312,6 +308,7 @@ def _build(out_dir, modules, package, flags, cpu, cubin_archs, ptx_archs, max_wo
     manifest = {
         "format": BUNDLE_FORMAT,
         "warp": wp.__version__,
+        "source": source_digest(),
         "platform": f"{sys.platform}-{platform.machine().lower()}" if cpu else None,
         "cpu_compiler_flags": flags,
         "cubin_archs": list(cubin_archs),
@@ -322,6 +319,21 @@ def _build(out_dir, modules, package, flags, cpu, cubin_archs, ptx_archs, max_wo
     with open(os.path.join(out_dir, MANIFEST), "w", encoding="utf-8") as f:
         json.dump(manifest, f, indent=1)
     return manifest
+
+
+def source_digest() -> str:
+    """SHA-256 of the engine's Python sources: bundles built from the same sources may be merged
+    (CPU code built here, CUDA code built on a machine with more cores)."""
+    root = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha256()
+    for d, dirs, files in sorted(os.walk(root)):
+        dirs[:] = sorted(x for x in dirs if x not in ("_aot", "__pycache__"))
+        for name in sorted(f for f in files if f.endswith(".py")):
+            path = os.path.join(d, name)
+            h.update(os.path.relpath(path, root).replace(os.sep, "/").encode())
+            with open(path, "rb") as f:
+                h.update(f.read())
+    return h.hexdigest()
 
 
 def bundle_bytes(bundle_dir: str) -> int:
@@ -338,7 +350,7 @@ def compile_report(device: str = "cpu", max_workers: int | None = None) -> dict:
     wp.init()
     device = wp.get_device(device)
     modules = engine_modules()
-    set_cpu_flags(modules, host_cpu_flags())
+    set_cpu_flags(modules, portable_cpu_flags())
     saved = wp.config.kernel_cache_dir
     rows = []
     try:
@@ -366,7 +378,7 @@ def compile_report(device: str = "cpu", max_workers: int | None = None) -> dict:
         "device": str(device),
         "device_name": device.name,
         "warp": wp.__version__,
-        "cpu_compiler_flags": host_cpu_flags() if device.is_cpu else None,
+        "cpu_compiler_flags": portable_cpu_flags() if device.is_cpu else None,
         "modules": rows,
         "serial_seconds": round(sum(r["seconds"] for r in rows), 3),
         "parallel_seconds": round(parallel, 3),

@@ -7,7 +7,8 @@
 3. compile the kernels ahead of time (``python -m kernels.aot build`` in a fresh process with a
    scratch kernel cache): CPU code for this machine's platform, CUBIN for ``--cuda-arch`` and PTX
    for ``--ptx-arch`` (NVRTC inside Warp: no GPU needed, but slow on few cores; ``--no-cuda``
-   skips it, ``--no-aot`` skips the bundle);
+   skips it, ``--cuda-bundle DIR`` takes it from a bundle built elsewhere with
+   ``python -m kernels.aot build --no-cpu``, ``--no-aot`` skips the bundle);
 4. per platform, stage the extension (manifest, ``__init__.py``, ``kerr_addon/``, ``kernels/`` with
    that platform's part of the bundle in ``kernels/_aot/``, its wheel) and run Blender's
    ``blender_ext.py build --split-platforms`` on it, then ``validate`` the zip and print what the
@@ -105,6 +106,24 @@ def build_bundle(out_dir: str, cuda_archs: list[int], ptx_archs: list[int], cuda
         return json.load(f)
 
 
+def merge_cuda(bundle: str, manifest: dict, cuda_bundle: str) -> dict:
+    """Add the CUDA part of a bundle built elsewhere (``python -m kernels.aot build --no-cpu`` on a
+    machine with more cores) to ``bundle``; both must come from the same sources and Warp."""
+    with open(os.path.join(cuda_bundle, "manifest.json"), encoding="utf-8") as f:
+        other = json.load(f)
+    for key in ("format", "warp", "source", "cpu_compiler_flags"):
+        if other.get(key) != manifest.get(key):
+            raise RuntimeError(f"--cuda-bundle {cuda_bundle} differs in {key}: {other.get(key)} != {manifest.get(key)}")
+    entries = [e for e in other["modules"] if e["target"] == "cuda"]
+    for e in entries:
+        shutil.copytree(os.path.join(cuda_bundle, e["key"]), os.path.join(bundle, e["key"]), dirs_exist_ok=True)
+    merged = dict(manifest, cubin_archs=other["cubin_archs"], ptx_archs=other["ptx_archs"],
+                  modules=[e for e in manifest["modules"] if e["target"] != "cuda"] + entries)  # fmt: skip
+    with open(os.path.join(bundle, "manifest.json"), "w", encoding="utf-8") as f:
+        json.dump(merged, f, indent=1)
+    return merged
+
+
 def platform_bundle(bundle: str, manifest: dict, platform: str, dest: str) -> int:
     """Copy the part of ``bundle`` that ``platform`` can use into ``dest``; returns the file count."""
     targets = {"cpu"} if platform == host_platform() else set()
@@ -172,6 +191,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-cuda", action="store_true", help="compiled kernels for the CPU only")
     ap.add_argument("--cuda-arch", type=int, nargs="+", default=[75, 80, 86, 89, 90], help="CUBIN architectures")
     ap.add_argument("--ptx-arch", type=int, nargs="+", default=[90], help="PTX architectures (for newer GPUs)")
+    ap.add_argument("--cuda-bundle", help="CUDA code built elsewhere (kernels.aot build --no-cpu): used, not rebuilt")
     args = ap.parse_args(argv)
     os.makedirs(args.wheels_dir, exist_ok=True)
     try:
@@ -193,7 +213,10 @@ def main(argv=None) -> int:
         bundle, manifest_aot = os.path.join(work, "aot"), None
         if not args.no_aot:
             try:
-                manifest_aot = build_bundle(bundle, args.cuda_arch, args.ptx_arch, not args.no_cuda)
+                cuda = not (args.no_cuda or args.cuda_bundle)
+                manifest_aot = build_bundle(bundle, args.cuda_arch, args.ptx_arch, cuda)
+                if args.cuda_bundle:
+                    manifest_aot = merge_cuda(bundle, manifest_aot, args.cuda_bundle)
             except RuntimeError as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 1

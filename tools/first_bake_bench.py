@@ -1,6 +1,6 @@
 """First bake on an empty Warp kernel cache, with and without the shipped (AOT) kernels.
 
-    python tools/first_bake_bench.py --device cuda:0 --out out/first_bake.json [--build] [--no-jit]
+    python tools/first_bake_bench.py --device cuda:0 --out out/first_bake.json [--build] [--no-jit | --no-shipped]
 
 Needs only numpy and Warp. Each case runs in its own process with a fresh, empty kernel cache
 (``KERR_WARP_CACHE`` pointed at a new temporary directory), so nothing compiled earlier counts:
@@ -70,6 +70,7 @@ def main(argv=None) -> int:
     ap.add_argument("--bundle", default=os.path.join(REPO, "kernels", "_aot"))
     ap.add_argument("--build", action="store_true", help="build a bundle for this device first")
     ap.add_argument("--no-jit", action="store_true", help="skip the case without shipped kernels")
+    ap.add_argument("--no-shipped", action="store_true", help="skip the case with shipped kernels")
     ap.add_argument("--width", type=int, default=64)
     ap.add_argument("--height", type=int, default=32)
     ap.add_argument("--precision", default="float32")
@@ -77,7 +78,7 @@ def main(argv=None) -> int:
     report = {"device": args.device, "width": args.width, "height": args.height, "precision": args.precision}
     with tempfile.TemporaryDirectory(prefix="kerr_bundle_") as tmp:
         bundle = args.bundle
-        if args.build:
+        if args.build and not args.no_shipped:
             bundle = os.path.join(tmp, "aot")
             cmd = [sys.executable, "-m", "kernels.aot", "build", "--out", bundle]
             if args.device == "cpu":
@@ -94,7 +95,8 @@ def main(argv=None) -> int:
                 print(done.stderr[-3000:], file=sys.stderr)
                 return 1
             report["build"] = done.stdout.strip().splitlines()[-1]
-        report["shipped"] = run_case(args.device, bundle, args)
+        if not args.no_shipped:
+            report["shipped"] = run_case(args.device, bundle, args)
         if not args.no_jit:
             report["jit"] = run_case(args.device, os.path.join(tmp, "none"), args)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)

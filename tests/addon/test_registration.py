@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import zipfile
 
 import bpy
 import pytest
@@ -92,7 +93,7 @@ def test_build_extension_for_this_platform(tmp_path):
     if not os.environ.get("KERR_TEST_BUILD"):
         pytest.skip("set KERR_TEST_BUILD=1 to fetch the warp-lang wheel and build the extension zip")
     out = subprocess.run(
-        [sys.executable, os.path.join(REPO, "tools", "build_extension.py"), "--platforms", "linux-x64",
+        [sys.executable, os.path.join(REPO, "tools", "build_extension.py"), "--platforms", "linux-x64", "--no-cuda",
          "--output-dir", str(tmp_path / "dist"), "--wheels-dir", os.environ.get("KERR_WHEELS_DIR", str(tmp_path))],
         capture_output=True, text=True, cwd=REPO,
     )  # fmt: skip
@@ -103,3 +104,5 @@ def test_build_extension_for_this_platform(tmp_path):
     assert len(zips) == 1 and "linux_x64" in zips[0].name
     check = _run_blender_ext("validate", str(zips[0]))
     assert check.returncode == 0, check.stdout + check.stderr
+    with zipfile.ZipFile(zips[0]) as z:  # this platform's CPU kernels, compiled ahead of time
+        assert any(n.endswith(".o") for n in z.namelist() if n.startswith("kernels/_aot/"))

@@ -4,6 +4,7 @@ engine kernel has both precisions' overloads before the first load (one compile 
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import json
 import os
 import sys
@@ -99,3 +100,28 @@ def test_without_a_bundle_install_only_reports(tmp_path, cache):
     _, m = tiny_module(tmp_path, "kerr_aot_pkg_f")
     status = aot.install("cpu", str(tmp_path / "none"), modules=[m], package="kerr_aot_pkg_f")
     assert status.to_compile == [m.name] and status.note == "no compiled kernels shipped"
+
+
+def _fake_bundle(path, target, key, **manifest):
+    (path / key).mkdir(parents=True)
+    (path / key / f"{key}.meta").write_text("{}")
+    entry = {"module": "tiny", "target": target, "block_dim": 1, "key": key, "kernels": 2, "files": [f"{key}.meta"]}
+    base = {"format": aot.BUNDLE_FORMAT, "warp": wp.__version__, "source": "s", "cpu_compiler_flags": "",
+            "cubin_archs": [], "ptx_archs": [], "modules": [entry]}  # fmt: skip
+    (path / "manifest.json").write_text(json.dumps(base | manifest))
+    return base | manifest
+
+
+def test_cuda_bundle_built_elsewhere_merges_only_from_the_same_sources(tmp_path):
+    spec = importlib.util.spec_from_file_location("build_extension", os.path.join(
+        os.path.dirname(__file__), "..", "..", "tools", "build_extension.py"))  # fmt: skip
+    build_extension = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(build_extension)
+    here = _fake_bundle(tmp_path / "here", "cpu", "tiny_aaaaaaa")
+    _fake_bundle(tmp_path / "gpu", "cuda", "tiny_bbbbbbb", cubin_archs=[90], ptx_archs=[90])
+    merged = build_extension.merge_cuda(str(tmp_path / "here"), here, str(tmp_path / "gpu"))
+    assert [e["target"] for e in merged["modules"]] == ["cpu", "cuda"] and merged["cubin_archs"] == [90]
+    assert (tmp_path / "here" / "tiny_bbbbbbb" / "tiny_bbbbbbb.meta").exists()
+    _fake_bundle(tmp_path / "stale", "cuda", "tiny_ccccccc", source="other")
+    with pytest.raises(RuntimeError, match="differs in source"):
+        build_extension.merge_cuda(str(tmp_path / "here"), here, str(tmp_path / "stale"))
