@@ -106,19 +106,23 @@ def build_bundle(out_dir: str, cuda_archs: list[int], ptx_archs: list[int], cuda
         return json.load(f)
 
 
-def merge_cuda(bundle: str, manifest: dict, cuda_bundle: str) -> dict:
+def merge_cuda(bundle: str, manifest: dict, cuda_bundle: str, keep_cuda: bool = False) -> dict:
     """Add the CUDA part of a bundle built elsewhere (``python -m kernels.aot build --no-cpu`` on a
-    machine with more cores) to ``bundle``; both must come from the same sources and Warp."""
+    machine with more cores) to ``bundle``; both must come from the same sources and Warp. With
+    ``keep_cuda`` the CUDA code already in ``bundle`` stays (another group of architectures)."""
     with open(os.path.join(cuda_bundle, "manifest.json"), encoding="utf-8") as f:
         other = json.load(f)
     for key in ("format", "warp", "source", "cpu_compiler_flags"):
         if other.get(key) != manifest.get(key):
             raise RuntimeError(f"--cuda-bundle {cuda_bundle} differs in {key}: {other.get(key)} != {manifest.get(key)}")
-    entries = [e for e in other["modules"] if e["target"] == "cuda"]
-    for e in entries:
-        shutil.copytree(os.path.join(cuda_bundle, e["key"]), os.path.join(bundle, e["key"]), dirs_exist_ok=True)
-    merged = dict(manifest, cubin_archs=other["cubin_archs"], ptx_archs=other["ptx_archs"],
-                  modules=[e for e in manifest["modules"] if e["target"] != "cuda"] + entries)  # fmt: skip
+    entries = {e["key"]: e for e in manifest["modules"] if keep_cuda and e["target"] == "cuda"}
+    for e in other["modules"]:
+        if e["target"] == "cuda":
+            shutil.copytree(os.path.join(cuda_bundle, e["key"]), os.path.join(bundle, e["key"]), dirs_exist_ok=True)
+            files = sorted(set(entries.get(e["key"], {}).get("files", [])) | set(e["files"]))
+            entries[e["key"]] = dict(e, files=files)
+    archs = {k: sorted(set(manifest[k] if keep_cuda else []) | set(other[k])) for k in ("cubin_archs", "ptx_archs")}
+    merged = dict(manifest, **archs, modules=[e for e in manifest["modules"] if e["target"] != "cuda"] + list(entries.values()))
     with open(os.path.join(bundle, "manifest.json"), "w", encoding="utf-8") as f:
         json.dump(merged, f, indent=1)
     return merged
@@ -191,7 +195,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-cuda", action="store_true", help="compiled kernels for the CPU only")
     ap.add_argument("--cuda-arch", type=int, nargs="+", default=[75, 80, 86, 89, 90], help="CUBIN architectures")
     ap.add_argument("--ptx-arch", type=int, nargs="+", default=[90], help="PTX architectures (for newer GPUs)")
-    ap.add_argument("--cuda-bundle", help="CUDA code built elsewhere (kernels.aot build --no-cpu): used, not rebuilt")
+    ap.add_argument("--cuda-bundle", nargs="+", default=[],
+                    help="CUDA code built elsewhere (kernels.aot build --no-cpu), one or more bundles: used, not rebuilt")  # fmt: skip
     args = ap.parse_args(argv)
     os.makedirs(args.wheels_dir, exist_ok=True)
     try:
@@ -215,8 +220,8 @@ def main(argv=None) -> int:
             try:
                 cuda = not (args.no_cuda or args.cuda_bundle)
                 manifest_aot = build_bundle(bundle, args.cuda_arch, args.ptx_arch, cuda)
-                if args.cuda_bundle:
-                    manifest_aot = merge_cuda(bundle, manifest_aot, args.cuda_bundle)
+                for i, other in enumerate(args.cuda_bundle):  # e.g. one per group of architectures
+                    manifest_aot = merge_cuda(bundle, manifest_aot, other, keep_cuda=i > 0)
             except RuntimeError as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 1
