@@ -127,9 +127,7 @@ class BakeJob:
         """Render and write the EXR; exceptions are kept in ``error`` for the caller to report."""
         try:
             k = bridge.engine()
-            device = k.resolve_variant(self.inp.settings.device, self.inp.settings.precision).device
-            if not warmup.wait_ready(device, lambda: self.cancelled, self._compiling):
-                raise k.RenderCancelled("cancelled while the kernels compiled (they go on compiling)")
+            warmup.ready_for(self.inp.settings, lambda: self.cancelled, self._compiling)
             t0 = time.perf_counter()
             result = k.render(self.inp.scene, self.inp.settings, progress=self.progress)
             self.seconds = time.perf_counter() - t0

@@ -19,7 +19,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix, Vector
 
-from . import bake, bridge
+from . import bake, bridge, warmup
 
 THROTTLE_S = 0.3
 POLL_S = 0.1
@@ -99,6 +99,7 @@ class _PreviewJob(bake.BakeJob):
 
     def run(self) -> None:
         try:
+            warmup.ready_for(self.inp.settings, lambda: self.cancelled, self._compiling)
             self.pixels = render_preview(self.inp, self.progress)
         except BaseException as exc:  # noqa: BLE001 - shown in the viewport by the main thread
             self.error = exc
@@ -120,6 +121,8 @@ def _poll():
     if job is None:
         return None
     if not job.done:
+        if job.compile_message:
+            _tag_redraw()  # show the compile message while the preview waits
         return POLL_S
     S.job = None
     if job.error is None:
@@ -179,6 +182,8 @@ def draw() -> None:
         _draw_image(rv3d, region)
     if S.error:
         _draw_text(region, f"Kerr preview: {S.error}")
+    elif S.job is not None and S.job.compile_message:
+        _draw_text(region, S.job.compile_message)  # the preview waits for the kernels (once)
 
 
 def _draw_image(rv3d, region) -> None:

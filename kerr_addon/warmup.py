@@ -93,6 +93,16 @@ def wait_ready(device: str, cancelled=lambda: False, on_compile=None) -> bool:
     return True
 
 
+def ready_for(settings, cancelled=lambda: False, on_compile=None) -> None:
+    """Wait for the kernels of the device ``settings`` (a ``kernels.RenderSettings``) renders on;
+    raises ``RenderCancelled`` if ``cancelled()`` turned true first. Every engine render of the
+    add-on goes through here, so none launches a kernel before :func:`kernels.aot.install`."""
+    k = bridge.engine()
+    device = k.resolve_variant(settings.device, settings.precision).device
+    if not wait_ready(device, cancelled, on_compile):
+        raise k.RenderCancelled("cancelled while the kernels compiled (they go on compiling)")
+
+
 def default_device() -> str:
     k = bridge.engine()
     return k.resolve_variant(None, "float32").device
