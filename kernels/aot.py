@@ -21,8 +21,11 @@ built for LLVM's generic target (:func:`portable_cpu_flags`, recorded in its man
 the same process keep theirs).
 
 CUDA code: CUBIN per architecture and PTX for newer cards, made by NVRTC inside Warp's library;
-no GPU and no CUDA toolkit are needed to build them. The variant is the one a launch without
-``block_dim`` uses (256 on CUDA, 1 on the CPU).
+no GPU and no CUDA toolkit are needed to build them. Warp on its own would look for PTX of its
+default architecture when the driver is newer than its CUDA and for CUBIN otherwise, so
+:func:`install` loads the CUBIN of the device's architecture (else the newest PTX it can run)
+explicitly with ``wp.load_aot_module``. The variant is the one a launch without ``block_dim``
+uses (256 on CUDA, 1 on the CPU), so later launches find it loaded.
 
 Build a bundle (``tools/build_extension.py`` runs this in a fresh process)::
 
@@ -171,7 +174,8 @@ def _copy_atomic(src: str, dst: str) -> None:
 
 
 def install(device=None, bundle_dir: str = BUNDLE_DIR, modules=None, package: str = PACKAGE) -> KernelStatus:
-    """Put the bundle's binaries for ``device`` into Warp's kernel cache (or load its PTX).
+    """Put the bundle's binaries for ``device`` into Warp's kernel cache: CPU objects under the
+    names Warp looks for; CUDA CUBIN (else PTX) copied there and loaded (:func:`_load_cuda`).
 
     Must run before the engine's first launch in this process: it sets the modules' CPU flags
     to the bundle's. Cheap when everything is cached already (hashing only). Without a bundle
@@ -189,7 +193,6 @@ def install(device=None, bundle_dir: str = BUNDLE_DIR, modules=None, package: st
         manifest = None
     else:
         set_cpu_flags(modules, manifest.get("cpu_compiler_flags"))
-    ptx_archs = sorted((manifest or {}).get("ptx_archs", ()), reverse=True)
     cache = wp.config.kernel_cache_dir
     for m in modules:
         bd = _block_dim(m, device)
@@ -201,25 +204,42 @@ def install(device=None, bundle_dir: str = BUNDLE_DIR, modules=None, package: st
             status.cached.append(m.name)
             continue
         src = os.path.join(bundle_dir, key)
-        if manifest is not None and os.path.exists(os.path.join(src, key + suffix)):
-            os.makedirs(dest, exist_ok=True)
-            _copy_atomic(os.path.join(src, key + ".meta"), meta)
-            _copy_atomic(os.path.join(src, key + suffix), binary)
-            status.shipped.append(m.name)
-            continue
-        arch = next((a for a in ptx_archs if device.is_cuda and a <= device.arch and
-                     os.path.exists(os.path.join(src, f"{key}.sm{a}.ptx"))), None)  # fmt: skip
-        if arch is not None:
-            os.makedirs(dest, exist_ok=True)
-            _copy_atomic(os.path.join(src, key + ".meta"), meta)
-            _copy_atomic(os.path.join(src, f"{key}.sm{arch}.ptx"), os.path.join(dest, f"{ident}.sm{arch}.ptx"))
-            wp.load_aot_module(m, device, arch=arch, module_dir=dest, use_ptx=True)
-            status.ptx.append(m.name)
-            continue
+        if manifest is not None and device.is_cpu:
+            if os.path.exists(os.path.join(src, key + suffix)):
+                os.makedirs(dest, exist_ok=True)
+                _copy_atomic(os.path.join(src, key + ".meta"), meta)
+                _copy_atomic(os.path.join(src, key + suffix), binary)  # Warp finds it at the first launch
+                status.shipped.append(m.name)
+                continue
+        elif manifest is not None:
+            how = _load_cuda(m, device, src, key, dest, ident, manifest)
+            if how is not None:
+                getattr(status, how).append(m.name)
+                continue
         status.to_compile.append(m.name)
     if status.to_compile and manifest is not None and not status.note:
         status.note = "no shipped binary matches this device"
     return status
+
+
+def _load_cuda(m, device, src: str, key: str, dest: str, ident: str, manifest: dict) -> str | None:
+    """Load the bundle's CUBIN for the device's architecture, else its newest PTX the device
+    can run; returns "shipped", "ptx" or None (nothing fits). Warp itself would look for PTX of
+    its default architecture when the driver is newer than its CUDA (13.4), CUBIN otherwise; a
+    CUBIN for the exact architecture loads on either driver and needs no JIT, so it comes first."""
+    candidates = [(device.arch, False, "shipped")] if device.arch in manifest.get("cubin_archs", ()) else []
+    candidates += [(a, True, "ptx") for a in sorted(manifest.get("ptx_archs", ()), reverse=True) if a <= device.arch]
+    for arch, ptx, how in candidates:
+        name = f".sm{arch}.{'ptx' if ptx else 'cubin'}"
+        if not os.path.exists(os.path.join(src, key + name)):
+            continue
+        os.makedirs(dest, exist_ok=True)
+        for suffix in (".meta", name):
+            if not os.path.exists(os.path.join(dest, ident + suffix)):
+                _copy_atomic(os.path.join(src, key + suffix), os.path.join(dest, ident + suffix))
+        wp.load_aot_module(m, device, arch=arch, module_dir=dest, use_ptx=ptx)
+        return how
+    return None
 
 
 def load(device=None, modules=None, max_workers: int | None = None) -> float:

@@ -125,3 +125,23 @@ def test_cuda_bundle_built_elsewhere_merges_only_from_the_same_sources(tmp_path)
     _fake_bundle(tmp_path / "stale", "cuda", "tiny_ccccccc", source="other")
     with pytest.raises(RuntimeError, match="differs in source"):
         build_extension.merge_cuda(str(tmp_path / "here"), here, str(tmp_path / "stale"))
+
+
+@pytest.mark.parametrize(("arch", "expected"), [(89, ("shipped", 89, False)), (120, ("ptx", 90, True)), (87, None)])
+def test_cuda_prefers_the_exact_cubin_then_older_ptx(tmp_path, monkeypatch, arch, expected):
+    """No GPU here: a stand-in device and load_aot_module; the choice and the copies are real."""
+    src, dest = tmp_path / "bundle" / "tiny_abc", tmp_path / "cache" / "wp_pkg.tiny_abc"
+    src.mkdir(parents=True)
+    for name in (".meta", ".sm86.cubin", ".sm89.cubin", ".sm90.ptx"):
+        (src / f"tiny_abc{name}").write_text(name)
+    loaded = []
+    monkeypatch.setattr(wp, "load_aot_module", lambda m, d, arch, module_dir, use_ptx: loaded.append((arch, use_ptx)))
+    device = type("FakeCuda", (), {"arch": arch, "is_cpu": False, "is_cuda": True})()
+    manifest = {"cubin_archs": [86, 89], "ptx_archs": [90]}
+    how = aot._load_cuda(None, device, str(src), "tiny_abc", str(dest), "wp_pkg.tiny_abc", manifest)
+    if expected is None:
+        assert how is None and not loaded
+        return
+    assert (how, *loaded[0]) == expected
+    binary = dest / f"wp_pkg.tiny_abc.sm{expected[1]}.{'ptx' if expected[2] else 'cubin'}"
+    assert binary.exists() and (dest / "wp_pkg.tiny_abc.meta").exists()
