@@ -47,6 +47,12 @@ CUDA_PLATFORMS = ("linux-x64", "linux-arm64", "windows-x64")  # Warp has no CUDA
 AOT_DIR = os.path.join("kernels", "_aot")  # kernels.aot.BUNDLE_DIR inside the extension
 
 
+def child_env(cache: str) -> dict:
+    """The environment of a child process: this checkout first on the path, its own kernel cache."""
+    path = os.pathsep.join(filter(None, [REPO, os.environ.get("PYTHONPATH")]))
+    return dict(os.environ, KERR_WARP_CACHE=cache, PYTHONPATH=path)
+
+
 def blender_ext() -> str:
     import bpy
 
@@ -99,7 +105,7 @@ def build_bundle(out_dir: str, cuda_archs: list[int], ptx_archs: list[int], cuda
     cmd = [sys.executable, "-m", "kernels.aot", "build", "--out", out_dir]
     cmd += ["--cuda-arch", *map(str, cuda_archs), "--ptx-arch", *map(str, ptx_archs)] if cuda else ["--cuda-arch", "--ptx-arch"]
     with tempfile.TemporaryDirectory(prefix="kerr_cache_") as cache:  # an empty cache: compile everything
-        env = dict(os.environ, KERR_WARP_CACHE=cache, PYTHONPATH=REPO)
+        env = child_env(cache)
         if subprocess.run(cmd, env=env, cwd=REPO).returncode != 0:
             raise RuntimeError("compiling the kernels ahead of time failed")
     with open(os.path.join(out_dir, "manifest.json"), encoding="utf-8") as f:

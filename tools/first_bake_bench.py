@@ -53,9 +53,15 @@ print(json.dumps({"device_name": wp.get_device(device).name, "import_s": t_impor
 """
 
 
+def child_env(cache: str) -> dict:
+    """The environment of a child process: this checkout first on the path, its own kernel cache."""
+    path = os.pathsep.join(filter(None, [REPO, os.environ.get("PYTHONPATH")]))
+    return dict(os.environ, KERR_WARP_CACHE=cache, PYTHONPATH=path)
+
+
 def run_case(device: str, bundle: str, args) -> dict:
     with tempfile.TemporaryDirectory(prefix="kerr_cache_") as cache:
-        env = dict(os.environ, KERR_WARP_CACHE=cache, PYTHONPATH=REPO)
+        env = child_env(cache)
         done = subprocess.run([sys.executable, "-c", CHILD, device, bundle, str(args.width), str(args.height), args.precision],
                               capture_output=True, text=True, env=env, cwd=REPO)  # fmt: skip
     if done.returncode != 0:
@@ -89,7 +95,7 @@ def main(argv=None) -> int:
                 arch = wp.get_device(args.device).arch
                 cmd += ["--no-cpu", "--cuda-arch", str(arch), "--ptx-arch"]
             with tempfile.TemporaryDirectory(prefix="kerr_cache_") as cache:
-                env = dict(os.environ, KERR_WARP_CACHE=cache, PYTHONPATH=REPO)
+                env = child_env(cache)
                 done = subprocess.run(cmd, env=env, cwd=REPO, capture_output=True, text=True)
             if done.returncode != 0:
                 print(done.stderr[-3000:], file=sys.stderr)
