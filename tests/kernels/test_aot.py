@@ -1,0 +1,147 @@
+"""kernels.aot: a bundle built from one package loads in another without compiling; every
+engine kernel has both precisions' overloads before the first load (one compile per module)."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+import os
+import sys
+
+import numpy as np
+import pytest
+import warp as wp
+
+from kernels import aot
+from kernels.variant import PRECISIONS
+
+TINY = '''
+import warp as wp
+
+@wp.kernel
+def twice(a: wp.array(dtype=Any)):
+    i = wp.tid()
+    a[i] = a[i] * a.dtype(2.0)
+
+for _t in (wp.float32, wp.float64):
+    wp.overload(twice, {"a": wp.array(dtype=_t)})
+'''.replace("dtype=Any", "dtype=typing.Any").replace("import warp as wp", "import typing\nimport warp as wp", 1)
+
+
+def tiny_module(root, package: str, source: str = TINY):
+    """A throwaway Warp module ``<package>.tiny`` written under ``root``."""
+    (root / package).mkdir()
+    (root / package / "__init__.py").write_text("")
+    (root / package / "tiny.py").write_text(source)
+    if str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    py = importlib.import_module(f"{package}.tiny")
+    return py, py.twice.module
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """An empty kernel cache for this test (Warp reads the setting at each load)."""
+    wp.init()  # a first init would put the cache in a version subdirectory of the path
+    path = tmp_path / "cache"
+    path.mkdir()
+    monkeypatch.setattr(wp.config, "kernel_cache_dir", str(path))
+    return path
+
+
+def test_engine_kernels_have_both_precisions_before_first_load():
+    modules = aot.engine_modules()
+    assert {aot.short_name(m) for m in modules} >= {"tracer", "pixel", "grid.frame", "grid.refine", "grid.lattice"}
+    generic = [k for m in modules for k in m.kernels.values() if k.is_generic]
+    assert generic
+    for kernel in generic:  # one overload per precision, registered at import (wp.overload loops)
+        assert len(kernel.overloads) == len(PRECISIONS), kernel.key
+
+
+def test_bundle_from_another_package_loads_cached(tmp_path, cache):
+    _, built = tiny_module(tmp_path, "kerr_aot_pkg_a")
+    bundle = tmp_path / "bundle"
+    manifest = aot.build(str(bundle), cpu=True, cubin_archs=(75,), ptx_archs=(75,), modules=[built],
+                         package="kerr_aot_pkg_a")  # fmt: skip
+    key = manifest["modules"][0]["key"]
+    assert key.startswith("tiny_") and json.loads((bundle / "manifest.json").read_text())["warp"] == wp.__version__
+    names = sorted(os.listdir(bundle / key)) + sorted(os.listdir(bundle / manifest["modules"][1]["key"]))
+    assert any(n.endswith(".o") for n in names) and any(n.endswith(".sm75.cubin") for n in names)
+    assert any(n.endswith(".sm75.ptx") for n in names)  # NVRTC inside Warp: no GPU needed
+
+    py, installed = tiny_module(tmp_path, "kerr_aot_pkg_b")  # same source, another package name
+    status = aot.install("cpu", str(bundle), modules=[installed], package="kerr_aot_pkg_b")
+    assert status.shipped == [installed.name] and not status.needs_compile
+    a = wp.array(np.array([1.0, 1.0 + 2.0**-30]), dtype=wp.float64, device="cpu")
+    wp.launch(py.twice, dim=2, inputs=[a], device="cpu")
+    assert a.numpy().tolist() == [2.0, 2.0 + 2.0**-29]
+    (module_dir,) = [d for d in os.listdir(cache) if d.startswith("wp_kerr_aot_pkg_b.tiny_")]
+    assert not any(n.endswith(".cpp") for n in os.listdir(cache / module_dir))  # loaded, not compiled
+
+
+def test_edited_kernel_or_other_warp_falls_back_to_compiling(tmp_path, cache):
+    _, built = tiny_module(tmp_path, "kerr_aot_pkg_c")
+    bundle = tmp_path / "bundle"
+    aot.build(str(bundle), cpu=True, cubin_archs=(), ptx_archs=(), modules=[built], package="kerr_aot_pkg_c")
+    _, edited = tiny_module(tmp_path, "kerr_aot_pkg_d", TINY.replace("2.0", "3.0"))
+    status = aot.install("cpu", str(bundle), modules=[edited], package="kerr_aot_pkg_d")
+    assert status.to_compile == [edited.name] and "no shipped binary" in status.note
+    assert "compiling kernels for this CPU, once" in status.message()
+
+    manifest = json.loads((bundle / "manifest.json").read_text())
+    (bundle / "manifest.json").write_text(json.dumps(dict(manifest, warp="0.0.0")))
+    _, same = tiny_module(tmp_path, "kerr_aot_pkg_e")
+    status = aot.install("cpu", str(bundle), modules=[same], package="kerr_aot_pkg_e")
+    assert status.to_compile == [same.name] and "Warp 0.0.0" in status.note
+
+
+def test_without_a_bundle_install_only_reports(tmp_path, cache):
+    _, m = tiny_module(tmp_path, "kerr_aot_pkg_f")
+    status = aot.install("cpu", str(tmp_path / "none"), modules=[m], package="kerr_aot_pkg_f")
+    assert status.to_compile == [m.name] and status.note == "no compiled kernels shipped"
+
+
+def _fake_bundle(path, target, key, **manifest):
+    (path / key).mkdir(parents=True)
+    (path / key / f"{key}.meta").write_text("{}")
+    entry = {"module": "tiny", "target": target, "block_dim": 1, "key": key, "kernels": 2, "files": [f"{key}.meta"]}
+    base = {"format": aot.BUNDLE_FORMAT, "warp": wp.__version__, "source": "s", "cpu_compiler_flags": "",
+            "cubin_archs": [], "ptx_archs": [], "modules": [entry]}  # fmt: skip
+    (path / "manifest.json").write_text(json.dumps(base | manifest))
+    return base | manifest
+
+
+def test_cuda_bundle_built_elsewhere_merges_only_from_the_same_sources(tmp_path):
+    spec = importlib.util.spec_from_file_location("build_extension", os.path.join(
+        os.path.dirname(__file__), "..", "..", "tools", "build_extension.py"))  # fmt: skip
+    build_extension = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(build_extension)
+    here = _fake_bundle(tmp_path / "here", "cpu", "tiny_aaaaaaa")
+    _fake_bundle(tmp_path / "gpu", "cuda", "tiny_bbbbbbb", cubin_archs=[90], ptx_archs=[90])
+    merged = build_extension.merge_cuda(str(tmp_path / "here"), here, str(tmp_path / "gpu"))
+    assert [e["target"] for e in merged["modules"]] == ["cpu", "cuda"] and merged["cubin_archs"] == [90]
+    assert (tmp_path / "here" / "tiny_bbbbbbb" / "tiny_bbbbbbb.meta").exists()
+    _fake_bundle(tmp_path / "stale", "cuda", "tiny_ccccccc", source="other")
+    with pytest.raises(RuntimeError, match="differs in source"):
+        build_extension.merge_cuda(str(tmp_path / "here"), here, str(tmp_path / "stale"))
+
+
+@pytest.mark.parametrize(("arch", "expected"), [(89, ("shipped", 89, False)), (120, ("ptx", 90, True)), (87, None)])
+def test_cuda_prefers_the_exact_cubin_then_older_ptx(tmp_path, monkeypatch, arch, expected):
+    """No GPU here: a stand-in device and load_aot_module; the choice and the copies are real."""
+    src, dest = tmp_path / "bundle" / "tiny_abc", tmp_path / "cache" / "wp_pkg.tiny_abc"
+    src.mkdir(parents=True)
+    for name in (".meta", ".sm86.cubin", ".sm89.cubin", ".sm90.ptx"):
+        (src / f"tiny_abc{name}").write_text(name)
+    loaded = []
+    monkeypatch.setattr(wp, "load_aot_module", lambda m, d, arch, module_dir, use_ptx: loaded.append((arch, use_ptx)))
+    device = type("FakeCuda", (), {"arch": arch, "is_cpu": False, "is_cuda": True})()
+    manifest = {"cubin_archs": [86, 89], "ptx_archs": [90]}
+    how = aot._load_cuda(None, device, str(src), "tiny_abc", str(dest), "wp_pkg.tiny_abc", manifest)
+    if expected is None:
+        assert how is None and not loaded
+        return
+    assert (how, *loaded[0]) == expected
+    binary = dest / f"wp_pkg.tiny_abc.sm{expected[1]}.{'ptx' if expected[2] else 'cubin'}"
+    assert binary.exists() and (dest / "wp_pkg.tiny_abc.meta").exists()
