@@ -136,7 +136,7 @@ def render_grid(
     frame.grid, frame.textures = grid, textures
     t1 = time.perf_counter()
     grid.build(progress)
-    frame.generate()
+    frame.generate(progress)
     beauty = frame.beauty()
     images = frame.aovs(aovs)
     stats = {f"grid_{k}": v for k, v in ray_stats(grid.points, grid.n_points, grid.point_level).items()}

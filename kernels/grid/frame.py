@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 import warp as wp
@@ -40,13 +40,14 @@ from ..results import to_host
 from ..scene import ValidationError
 from ..shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
 from ..textures import SceneTextures, SkyTextures
-from ..tracer import RayRecord, cpu_count
+from ..tracer import RayRecord, RenderCancelled, cpu_count
 from ..variant import TYPES, ScalarTypes, precision_struct
 from .lattice import AdaptiveGrid
 from .refine import LEAF, lattice_x
 
 FOOTPRINT, POINT = warp_constants(TextureFilter)  # how frame generation samples the sky
 BACKGROUND_MODES = {m.label: int(m) for m in TextureFilter}
+CPU_CHUNK = 1 << 16  # pixels per CPU launch of the frame (cancel latency: a chunk's time, ~20 ms)
 MAX_MAGNIFICATION = 1.0e4  # cap of μ where a pixel's sky footprint degenerates (module docstring)
 
 GRID_AOV_NAMES = (
@@ -473,16 +474,16 @@ class GridFrame:
         fp.first = 0
         return fp
 
-    def generate(self) -> None:
-        """Make the frame (one launch; on the CPU one per core, over consecutive pixel ranges)."""
+    def generate(self, progress: Callable[[float], bool] | None = None) -> None:
+        """Make the frame: one launch on CUDA; on the CPU chunks of ``CPU_CHUNK`` pixels over the
+        cores, ``progress`` asked between chunks (False: RenderCancelled, within a chunk's time)."""
         g = self.grid
         dev = g.variant.device
         sky = self.textures.sky()
         n = g.width * g.height
         chunks = [(0, n)]
         if not g.variant.is_cuda:
-            step = max(1 << 14, -(-n // cpu_count()))
-            chunks = [(s, min(step, n - s)) for s in range(0, n, step)]
+            chunks = [(s, min(CPU_CHUNK, n - s)) for s in range(0, n, CPU_CHUNK)]
         wp.synchronize_device(dev)
         t0 = time.perf_counter()
         self.aov.zero_()
@@ -498,9 +499,14 @@ class GridFrame:
         if len(chunks) == 1:
             launch(*chunks[0])
         else:  # Warp's CPU kernels run on the calling thread and release the GIL
-            with ThreadPoolExecutor(max_workers=len(chunks)) as pool:
-                for f in [pool.submit(launch, *c) for c in chunks]:
+            with ThreadPoolExecutor(max_workers=min(len(chunks), cpu_count())) as pool:
+                futures = [pool.submit(launch, *c) for c in chunks]
+                for f in futures:
                     f.result()
+                    if progress is not None and progress(1.0) is False:
+                        for other in futures:
+                            other.cancel()
+                        raise RenderCancelled("render cancelled")
         wp.synchronize_device(dev)
         self.frame_ms = 1e3 * (time.perf_counter() - t0)
 

@@ -136,3 +136,19 @@ def test_cli_animate_refuses_a_path_into_the_horizon(tmp_path, capsys):
     assert code == 2
     assert "frame 4: camera r = 0.5 is at or inside the horizon" in capsys.readouterr().err
     assert not os.listdir(tmp_path)
+
+
+def test_cancel_during_frame_generation_is_honoured():
+    """A cancel asked for once tracing is done stops the CPU frame between chunks."""
+    from kernels import RenderCancelled
+
+    settings = RenderSettings(width=512, height=256, device="cpu", precision="float32", method="grid")
+    calls = []
+
+    def progress(fraction):
+        calls.append(fraction)
+        return fraction < 1.0 or calls.count(1.0) < 2  # the trace's own 1.0, then the first frame chunk
+
+    with pytest.raises(RenderCancelled):
+        render(_path(0), settings, progress)
+    assert calls.count(1.0) == 2
