@@ -212,9 +212,9 @@ def temperature_lut(a, mass_msun, mdot, r_min, r_max, n=4096, model="page-thorne
     LUT_S_FLOOR·r_isco) to s_hi = r_max − r_isco (n − 1 nodes). Near the ISCO F ∝ (r − r_isco)²,
     so T ∝ (r − r_isco)^{1/2}, and far out T ∝ r^{−3/4}: power laws s^p in s, which linear
     interpolation on a geometric grid in s approximates with a relative error
-    ≈ |p(p − 1)|/8 · ln²(s_{k+1}/s_k) ≤ (21/128) ln²(s_{k+1}/s_k), independent of s (measured:
-    ≤ 4e-6 for n = 4096, r_max = 1000). Grids uniform in r, √r or log r fail near the ISCO,
-    where T has an infinite slope (measured max errors 0.85, 0.59, 0.11 at a = 0, n = 4096).
+    ≈ |p(p − 1)|/8 · ln²(s_{k+1}/s_k) ≤ (21/128) ln²(s_{k+1}/s_k), independent of s (3.5e-6 for
+    n = 4096, r_max = 1000; tests/kernels/test_disk_temperature_reference.py measures 1.0e-6 through
+    the renderer). Grids uniform in r, √r or log r fail near the ISCO, where T has an infinite slope.
     For O(1) lookups on the device: k = 1 + (ln(r − r_isco) − ln s_lo)/Δ with
     Δ = ln(s_hi/s_lo)/(n − 2); r < r_isco → T = 0.
     a: spin (|a| < 1); mass_msun: M in solar masses; mdot: Ṁ in solar masses per year.

@@ -57,6 +57,7 @@ T_GRID_RULES = "tests/kernels/test_grid.py::test_mixed_fates_refine tests/kernel
 T_DISK = "tests/kernels/test_disk.py"
 T_COLOR = "tests/kernels/test_color.py"
 T_SHADING = "tests/kernels/test_shading.py"
+T_HASH = "tests/addon/test_content_hash.py"
 
 
 @dataclass
@@ -181,26 +182,43 @@ MUTATIONS = [
     Mutation("S5", "kernels/shading.py", "blackbody_color", "if T <= wp.float64(0.0):\n        return wp.vec3f(0.0, 0.0, 0.0)\n    x = (float(wp.log10(T))",
              "if T <= wp.float64(0.0):\n        return wp.vec3f(0.0, 0.0, 0.0)\n    x = (float(wp.log10(T * wp.float64(1.02)))",
              "colour looked up at 1.02 gT", T_BB + "::test_rendered_disk_colour_is_the_blackbody_at_gT"),
-    # --- kernels/grid.py (refinement rule) --------------------------------------------------
-    Mutation("R1", "kernels/grid.py", "interpolation_error", "return wp.max(twist, d) * type(scale)(0.125)",
+    # --- kernels/grid/refine.py (refinement rule) -------------------------------------------
+    Mutation("R1", "kernels/grid/refine.py", "interpolation_error", "return wp.max(twist, d) * type(scale)(0.125)",
              "return wp.max(twist, d) * type(scale)(0.0625)", "interpolation-error estimate halved", T_PIN),
-    Mutation("R2", "kernels/grid.py", "interpolation_error", "    if has_parent == 0:\n        return twist",
-             "    if has_parent == 0:\n        return twist * type(scale)(0.125)",
+    Mutation("R2", "kernels/grid/refine.py", "interpolation_error", "    if level.has_parent == 0:\n        return twist",
+             "    if level.has_parent == 0:\n        return twist * type(scale)(0.125)",
              "coarsest level: twist divided by 8 like the parent estimate", T_PIN),
-    Mutation("R3", "kernels/grid.py", "parent_curvature", "return d_x + d_y", "return wp.max(d_x, d_y)",
+    Mutation("R3", "kernels/grid/refine.py", "parent_curvature", "return d_x + d_y", "return wp.max(d_x, d_y)",
              "curvature: max instead of sum of |D_x|, |D_y|", T_PIN + " " + T_GRID_RULES),
-    Mutation("R4", "kernels/grid.py", "refine_state", "if r_lo - dr <= r_in or r_hi + dr >= r_out:",
-             "if r_lo <= r_in or r_hi >= r_out:", "disk-edge rule without the one-block margin",
+    Mutation("R4", "kernels/grid/refine.py", "refine_state", "if r_lo - dr <= rp.r_in or r_hi + dr >= rp.r_out:",
+             "if r_lo <= rp.r_in or r_hi >= rp.r_out:", "disk-edge rule without the one-block margin",
              T_PIN + " " + T_GRID_RULES),
-    Mutation("R5", "kernels/grid.py", "refine_state", "        if error < type(error)(0.0) or error > sky_bound:\n            return REFINED",
-             "        if error > sky_bound:\n            return REFINED", "sky: unknown error (−1) no longer refines",
+    Mutation("R5", "kernels/grid/refine.py", "refine_state",
+             "        if error < type(error)(0.0) or error > rp.sky_bound:\n            return REFINED",
+             "        if error > rp.sky_bound:\n            return REFINED", "sky: unknown error (−1) no longer refines",
              T_PIN + " " + T_GRID_RULES),
-    Mutation("R6", "kernels/grid.py", "refine_state",
-             "        if f00 == DISK or f10 == DISK or f01 == DISK or f11 == DISK:\n            return REFINED_DISK_EDGE",
-             "        if f00 == DISK or f10 == DISK or f01 == DISK or f11 == DISK:\n            return REFINED",
+    Mutation("R6", "kernels/grid/refine.py", "refine_state",
+             "        if f[0] == DISK or f[1] == DISK or f[2] == DISK or f[3] == DISK:\n            return REFINED_DISK_EDGE",
+             "        if f[0] == DISK or f[1] == DISK or f[2] == DISK or f[3] == DISK:\n            return REFINED",
              "disk edge among the corners no longer dilates to the neighbours", T_PIN + " " + T_GRID_RULES),
-    Mutation("R7", "kernels/grid.py", "classify_block", "quarter = type(sky_bound)(0.25)",
-             "quarter = type(sky_bound)(0.5)", "chart scale: mean θ̄ / r̄ doubled", T_PIN),
+    Mutation("R7", "kernels/grid/refine.py", "classify_block", "quarter = type(rp.sky_bound)(0.25)",
+             "quarter = type(rp.sky_bound)(0.5)", "chart scale: mean θ̄ / r̄ doubled", T_PIN),
+    # --- kerr_addon/bridge.py, kerr_addon/bake.py (what a bake is keyed on) -----------------
+    Mutation("B1", "kerr_addon/bridge.py", "bake_input",
+             '        "camera": [float(f"{scene.camera.r:.6g}"), round(scene.camera.theta, 6), round(scene.camera.phi, 6)],\n',
+             "", "the camera left out of the bake's content hash (a moved camera reuses a stale frame)", T_HASH),
+    Mutation("B2", "kerr_addon/bake.py", "run_job", "if skip_if_current and baked_hash(job.path) == job.content_hash:",
+             "if skip_if_current and os.path.exists(job.path):",
+             "resume skips any existing frame whatever its hash (changed settings keep old frames)", T_HASH),
+    Mutation("B3", "kerr_addon/bridge.py", "file_digest", "digest = _digests[key] = h.hexdigest()",
+             "digest = _digests[key] = key[0]", "file inputs keyed on their path, not their content", T_HASH),
+    Mutation("B4", "kerr_addon/bridge.py", "bake_input", '"spin": scene.spin,', '"spin": round(scene.spin, 2),',
+             "spin rounded to 2 digits in the hash (a = 0.999 and 0.9999 share a bake)", T_HASH),
+    Mutation("B5", "kerr_addon/bridge.py", "bake_input", 'if name != "device"}', 'if name not in ("device", "tolerance")}',
+             "the integrator tolerance left out of the hash", T_HASH),
+    Mutation("B6", "kerr_addon/bridge.py", "file_digest", "key = (os.path.realpath(path), st.st_size, st.st_mtime_ns)",
+             "key = (os.path.realpath(path), st.st_size)", "an edited file of the same size keeps its old digest",
+             T_HASH),
 ]
 
 

@@ -159,9 +159,10 @@ def test_kerr_shadow_matches_finite_distance_critical_curve(tracer, a, r_o, thet
 @pytest.mark.parametrize(
     "a, cam, precision, tol, rel_bound",
     [
-        (0.94, (50.0, 0.45 * math.pi, 0.0), "float64", 1e-8, 2e-5),
+        # float64 at 1e-8: hit r within 8.2e-8 relative over 250 rays (test_reference_accuracy.py)
+        (0.94, (50.0, 0.45 * math.pi, 0.0), "float64", 1e-8, 1e-6),
         (0.999, (15.0, 0.3 * math.pi, 1.0), "float64", 1e-10, 5e-7),
-        (-0.5, (30.0, 0.42 * math.pi, 0.0), "float64", 1e-8, 2e-5),
+        (-0.5, (30.0, 0.42 * math.pi, 0.0), "float64", 1e-8, 1e-6),
         (0.94, (50.0, 0.45 * math.pi, 0.0), "float32", 1e-5, 5e-3),
     ],
 )
@@ -184,9 +185,9 @@ def test_disk_hits_match_scipy_reference(tracer, a, cam, precision, tol, rel_bou
             assert d["hit"][k, 0] == pytest.approx(rr["r_hit"], rel=rel_bound)
             dphi = (d["hit"][k, 1] - rr["phi_hit"] + math.pi) % (2 * math.pi) - math.pi
             assert abs(dphi) < 5 * rel_bound
-        elif fate == 0:
+        elif fate == 0:  # this reference stops at a finite radius: tight sky checks are in test_reference_accuracy.py
             dth = abs(d["sky"][k, 0] - rr["theta_inf"])
-            assert dth < 5 * rel_bound
+            assert dth < max(5 * rel_bound, 1e-4)
     assert hits >= n // 3
 
 

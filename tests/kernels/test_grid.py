@@ -261,7 +261,7 @@ def test_footprint_filtering_approaches_supersampled_image(reference):
     res = render_grid(preset("thesis"), settings, P - 4, P)
     point = render_grid(preset("thesis"), settings, P - 4, P, background="point")
     assert np.abs(_srgb(res.beauty) - truth).mean() < np.abs(_srgb(point.beauty) - truth).mean()
-    assert np.abs(_srgb(res.beauty) - _srgb(reference.beauty)).mean() < 3.0 / 255.0  # at 128 px: edges dominate
+    assert np.abs(_srgb(res.beauty) - _srgb(reference.beauty)).mean() < 2.0 / 255.0  # measured 1.33/255 (128 px: edges dominate)
     assert np.count_nonzero(res.aovs["fate"] != reference.aovs["fate"]) < 0.01 * W * H
     assert set(res.aovs) >= {"fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "hamiltonian"}
     assert sum(res.metadata["grid"]["rays_per_level"].values()) == res.stats["rays_traced"]
