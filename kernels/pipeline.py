@@ -135,14 +135,18 @@ def render_grid(
     frame = session.buffer(key + ("frame", background, bool(magnify_sky)), lambda: GridFrame(grid, textures, background, magnify_sky))
     frame.grid, frame.textures = grid, textures
     t1 = time.perf_counter()
-    grid.build(progress)
+    reused = grid.is_current  # the session's grid holds this scene already, up to the camera's φ
+    if not reused:
+        grid.build(progress)
+    frame.phi_offset = float(scene.camera.phi) - grid.built_phi
     frame.generate(progress)
     beauty = frame.beauty()
     images = frame.aovs(aovs)
     stats = {f"grid_{k}": v for k, v in ray_stats(grid.points, grid.n_points, grid.point_level).items()}
     stats.update(frame_stats(frame.aov))
     stats.update(grid.stats())
-    stats.update(setup_ms=1e3 * (t1 - t0), frame_ms=frame.frame_ms, trace_ms=grid.grid_build_ms)
+    stats.update(setup_ms=1e3 * (t1 - t0), frame_ms=frame.frame_ms, trace_ms=0.0 if reused else grid.grid_build_ms)
+    stats["grid_reused"] = reused
     stats["total_ms"] = 1e3 * (time.perf_counter() - t0)
     session.frames += 1
     metadata = render_metadata(
@@ -152,6 +156,7 @@ def render_grid(
             "disk_bound": grid.disk_bound, "sample_offset": grid.sample_offset, "background": background,
             "magnify_sky": bool(magnify_sky), "dilate_disk_edge": grid.dilate_disk_edge,
             "finest_block_px": grid.finest_px, "rays_per_level": stats["rays_per_level"], "through": grid.through,
+            "hash": grid.built_hash, "reused": reused, "phi_offset": frame.phi_offset,
         },
     )  # fmt: skip
     return RenderResult(beauty=beauty, aovs=images, metadata=metadata, stats=stats)

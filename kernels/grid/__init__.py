@@ -10,12 +10,13 @@ that contains it. One job a module:
 - ``refine``: the refinement rule (which blocks split);
 - ``lattice``: the lattice of points, marking and compacting each level's rays, :class:`AdaptiveGrid`;
 - ``frame``: frame generation, :class:`GridFrame`;
+- ``store``: what a grid depends on (its key and hash), saving and loading;
 - ``debug``: the thesis' grid image.
 """
 
 from .debug import grid_image
 from .frame import BACKGROUND_MODES, GRID_AOV_NAMES, MAX_MAGNIFICATION, GridFrame
-from .lattice import AdaptiveGrid
+from .lattice import AdaptiveGrid, content_hash, grid_key
 from .levels import DEFAULT_BOUND_PIXELS, check_levels, default_deform_bound, default_levels, nearest_disk_distance, pixel_level
 from .refine import ABSENT, LEAF, REFINED, REFINED_DISK_EDGE
 
@@ -31,9 +32,11 @@ __all__ = [
     "AdaptiveGrid",
     "GridFrame",
     "check_levels",
+    "content_hash",
     "default_deform_bound",
     "default_levels",
     "grid_image",
+    "grid_key",
     "nearest_disk_distance",
     "pixel_level",
 ]

@@ -76,6 +76,7 @@ def FrameParams(t: ScalarTypes):
         magnify_sky: int
         through: int  # a see-through disk
         first: int  # pixel of thread 0 (the CPU launches the frame in chunks)
+        phi_offset: t.scalar  # the camera's φ minus the φ the grid was traced from (symmetry)
 
     return FrameParams
 
@@ -116,6 +117,18 @@ def bilinear_weights(fx: Any, fy: Any):
     """Weights of corners (00, 10, 01, 11) at local block coordinates (fx, fy) ∈ [0, 1]²."""
     one = type(fx)(1.0)
     return wp.vector((one - fx) * (one - fy), fx * (one - fy), (one - fx) * fy, fx * fy)
+
+
+@wp.func
+def turned(r: Any, dphi: Any):
+    """The record of the same ray seen from a camera turned by ``dphi`` about the spin axis: the
+    metric is axisymmetric, so every geodesic turns with it and only φ∞ and the disk's φ move."""
+    out = r
+    out.sky = wp.vector(r.sky[0], wrap_2pi(r.sky[1] + dphi))
+    out.hit = wp.vector(r.hit[0], wrap_2pi(r.hit[1] + dphi), r.hit[2], r.hit[3])
+    out.behind_sky = wp.vector(r.behind_sky[0], wrap_2pi(r.behind_sky[1] + dphi))
+    out.behind_hit = wp.vector(r.behind_hit[0], wrap_2pi(r.behind_hit[1] + dphi), r.behind_hit[2], r.behind_hit[3])
+    return out
 
 
 @wp.func
@@ -387,6 +400,11 @@ def frame_kernel(
     r1 = points[p1]
     r2 = points[p2]
     r3 = points[p3]
+    if fp.phi_offset != zero:
+        r0 = turned(r0, fp.phi_offset)
+        r1 = turned(r1, fp.phi_offset)
+        r2 = turned(r2, fp.phi_offset)
+        r3 = turned(r3, fp.phi_offset)
     f = wp.vec4i(r0.fate, r1.fate, r2.fate, r3.fate)
     w = bilinear_weights(wp.clamp((uc - bx0) / kf, zero, one), wp.clamp((vc - by0) / kf, zero, one))
     w_esc = group_weights(w, f, ESCAPED)
@@ -458,6 +476,7 @@ class GridFrame:
         n = grid.width * grid.height
         self.rgba = wp.zeros(n, dtype=wp.vec4f, device=dev)
         self.aov = wp.zeros((len(GRID_AOV_NAMES), n), dtype=wp.float32, device=dev)
+        self.phi_offset = 0.0  # radians: the camera's φ minus the φ of the grid's camera
         self.frame_ms = 0.0
 
     def params(self):
@@ -472,6 +491,7 @@ class GridFrame:
         fp.finest_px, fp.offset = T(g.finest_px), T(g.sample_offset)
         fp.background, fp.magnify_sky, fp.through = BACKGROUND_MODES[self.background], int(self.magnify_sky), int(g.through)
         fp.first = 0
+        fp.phi_offset = T(self.phi_offset)
         return fp
 
     def generate(self, progress: Callable[[float], bool] | None = None) -> None:

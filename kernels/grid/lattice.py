@@ -21,6 +21,8 @@ Layout (stable API; later work interpolates two grids and summarises the disk fr
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import time
 from typing import Any, Callable
@@ -118,6 +120,38 @@ for _p, _t in TYPES.items():
     wp.overload(scatter_kernel, {"rays": wp.array(dtype=RayRecord[_p]), "points": wp.array(dtype=RayRecord[_p])})
 
 
+FORMAT = 1  # of grid keys and stored grids (kernels/grid/store.py)
+
+
+def grid_key(grid: AdaptiveGrid) -> dict:
+    """Everything a grid's traced values depend on, JSON-friendly: not the camera's φ, the disk's
+    colouring or the sky (kernels/grid/store.py)."""
+    res = grid.resolved
+    cam = res.scene.camera
+    p = grid.projection
+    return {
+        "format": FORMAT,
+        "spin": res.spin,
+        "camera_r": float(cam.r),
+        "camera_theta": float(cam.theta),
+        "disk_radii": list(res.disk_radii) if res.disk_radii is not None else None,
+        "through": grid.through,
+        "precision": grid.variant.precision,
+        "tolerance": res.tolerance,
+        "max_steps": res.max_steps,
+        "projection": [p.kind.label, p.width, p.height, p.fov_deg],
+        "levels": [grid.min_level, grid.max_level],
+        "deform_bound": grid.deform_bound,
+        "disk_bound": grid.disk_bound,
+        "sample_offset": grid.sample_offset,
+        "dilate_disk_edge": grid.dilate_disk_edge,
+    }
+
+
+def content_hash(key: dict) -> str:
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+
+
 class AdaptiveGrid:
     """Device-resident adaptive grid of one camera view (layout: module docstring).
 
@@ -179,6 +213,8 @@ class AdaptiveGrid:
         self.retarget(tracer, deform_bound, disk_bound, dilate_disk_edge)
         self.rays_per_level: list[int] = []
         self.grid_build_ms = 0.0
+        self.built_hash: str | None = None  # content_hash(grid_key) of what the points hold
+        self.built_phi = 0.0  # the camera's φ they were traced from
 
     def retarget(
         self, tracer: Tracer, deform_bound: float | None = None, disk_bound: float | None = None, dilate_disk_edge: bool = True
@@ -253,6 +289,7 @@ class AdaptiveGrid:
         dev = self.variant.device
         wp.synchronize_device(dev)
         t0 = time.perf_counter()
+        self.built_hash = None
         self.point_level.fill_(-1)
         self.block_state.fill_(-1)
         self.rays_per_level = []
@@ -282,7 +319,14 @@ class AdaptiveGrid:
             self.classify(level)
         wp.synchronize_device(dev)
         self.grid_build_ms = 1e3 * (time.perf_counter() - t0)
+        self.built_hash = content_hash(grid_key(self))
+        self.built_phi = float(self.resolved.scene.camera.phi)
         return self
+
+    @property
+    def is_current(self) -> bool:
+        """The points hold this grid's scene (up to the camera's φ): a frame needs no new trace."""
+        return self.built_hash is not None and self.built_hash == content_hash(grid_key(self))
 
     def _compact(self, level: int, need: wp.array, n: int, ncx: int) -> int:
         dev = self.variant.device
@@ -340,4 +384,4 @@ class AdaptiveGrid:
         }
 
 
-__all__ = ["AdaptiveGrid", "LatticeParams"]
+__all__ = ["FORMAT", "AdaptiveGrid", "LatticeParams", "content_hash", "grid_key"]

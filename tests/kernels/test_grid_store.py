@@ -1,0 +1,101 @@
+"""Symmetry and stored grids: a camera turned about the spin axis reuses its grid (φ∞ and the
+disk's φ offset), and a grid saved and loaded makes the same frame."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from kernels import Camera, RenderSettings, preset, render
+from kernels.grid import AdaptiveGrid, GridFrame, default_levels
+from kernels.grid.store import GridFileError, load, save
+from kernels.pipeline import resolve_render
+from kernels.session import Session
+from kernels.textures import SceneTextures
+from kernels.tracer import Tracer
+
+W, H = 128, 64
+
+
+def _orbit(phi, mode="blackbody"):
+    sc = preset("thesis")
+    sc.camera = Camera(30.0, 0.46 * math.pi, phi)
+    sc.disk = replace(sc.disk, mode=mode)
+    return sc
+
+
+def _wrapped(a, b):
+    return np.abs((a - b + math.pi) % (2.0 * math.pi) - math.pi)
+
+
+@pytest.mark.parametrize("mode", ["blackbody", "grid"])
+def test_an_orbit_needs_one_grid(mode):
+    """Frames at φ = 0.7 and 4.0 from the grid traced at φ = 0 equal fresh traces there: the same
+    fates, φ∞ and the disk's φ to float64 rounding, the image to 1/255 at the few pixels where a
+    refinement threshold flipped (the φ-dependent grid pattern shows the disk's φ is turned)."""
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float64", method="grid")
+    session = Session()
+    first = session.render(_orbit(0.0, mode), settings)
+    assert first.stats["grid_reused"] is False and first.stats["trace_ms"] > 0.0
+    for phi in (0.7, 4.0):
+        got = session.render(_orbit(phi, mode), settings)
+        want = render(_orbit(phi, mode), settings)
+        assert got.stats["grid_reused"] is True and got.stats["trace_ms"] == 0.0
+        assert got.metadata["grid"]["phi_offset"] == phi
+        fate = want.aovs["fate"]
+        assert np.mean(got.aovs["fate"] != fate) < 0.002
+        same = got.aovs["fate"] == fate
+        esc = same & (fate == 0)
+        on_disk = same & (fate == 2)
+        assert esc.sum() > 1000 and on_disk.sum() > 300
+        assert _wrapped(got.aovs["sky.phi"][esc], want.aovs["sky.phi"][esc]).max() < 1e-5
+        assert _wrapped(got.aovs["disk.phi"][on_disk], want.aovs["disk.phi"][on_disk]).max() < 1e-5
+        assert np.abs(got.aovs["disk.r"][on_disk] - want.aovs["disk.r"][on_disk]).max() < 1e-4
+        diff = np.abs(got.beauty - want.beauty)[..., :3].max(axis=-1)
+        assert np.mean(diff > 1.0 / 255.0) < 0.003, np.mean(diff > 1.0 / 255.0)
+
+
+def test_moving_in_r_or_theta_traces_again():
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method="grid")
+    session = Session()
+    session.render(_orbit(0.0), settings)
+    sc = _orbit(0.0)
+    sc.camera.r = 31.0
+    assert session.render(sc, settings).stats["grid_reused"] is False
+    sc.camera.theta = 0.45 * math.pi
+    assert session.render(sc, settings).stats["grid_reused"] is False
+    sc.spin = 0.9
+    assert session.render(sc, settings).stats["grid_reused"] is False
+    sc.camera.phi = 1.0
+    assert session.render(sc, settings).stats["grid_reused"] is True
+
+
+def _grid_and_frame(scene, settings):
+    res = resolve_render(scene, settings)
+    lo, hi = default_levels(settings)
+    grid = AdaptiveGrid(Tracer(res), settings, lo, hi)
+    return grid, GridFrame(grid, SceneTextures(res))
+
+
+def test_a_saved_grid_makes_the_same_frame(tmp_path):
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method="grid")
+    grid, frame = _grid_and_frame(_orbit(0.3), settings)
+    grid.build()
+    frame.generate()
+    path = str(tmp_path / "grids" / "g.npz")
+    h = save(grid, path)
+    again, frame2 = _grid_and_frame(_orbit(0.3), settings)
+    assert not again.is_current
+    load(path, again)
+    assert again.is_current and again.built_hash == h and again.rays_per_level == grid.rays_per_level
+    frame2.generate()
+    assert np.array_equal(frame2.beauty(), frame.beauty())
+    other, _ = _grid_and_frame(replace(_orbit(0.3), camera=Camera(31.0, 0.46 * math.pi, 0.3)), settings)
+    with pytest.raises(GridFileError, match="another scene .*camera_r"):
+        load(path, other)
+    (tmp_path / "bad.npz").write_bytes(b"not a grid")
+    with pytest.raises(GridFileError, match="cannot read"):
+        load(str(tmp_path / "bad.npz"), again)
