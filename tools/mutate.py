@@ -57,7 +57,7 @@ T_GRID_RULES = "tests/kernels/test_grid.py::test_mixed_fates_refine tests/kernel
 T_DISK = "tests/kernels/test_disk.py"
 T_COLOR = "tests/kernels/test_color.py"
 T_SHADING = "tests/kernels/test_shading.py"
-T_HASH = "tests/addon/test_content_hash.py"
+T_HASH = "tests/addon/test_content_hash.py tests/addon/test_content_hash_resolution.py"
 
 
 @dataclass
