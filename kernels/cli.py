@@ -272,6 +272,8 @@ def cmd_animate(args) -> int:
     and EXRs written on a background thread; ``--report`` writes the timings as JSON."""
     import json
 
+    import numpy as np
+
     from .io import ExrWriter
     from .scene import validate
     from .session import Session
@@ -297,10 +299,38 @@ def cmd_animate(args) -> int:
             raise CliError(f"frame {k}: {e}") from None
         scenes.append(scene)
     variant = resolve_variant(settings.device, settings.precision)
+    interpolate = args.error_bound is not None or args.frames_per_grid is not None
+    if interpolate and settings.method != "grid":
+        raise CliError("--error-bound and --frames-per-grid interpolate grids: use --method grid")
     session = Session()
     writer = ExrWriter() if args.out else None
     per_frame = []
+    path_report = None
     t_start = time.perf_counter()
+    if interpolate:
+        from .paths.schedule import PathRenderer
+
+        path = PathRenderer(scenes, settings)
+        keys = path.schedule(
+            None if args.error_bound is None else _float("error-bound", args.error_bound),
+            None if args.frames_per_grid is None else _int("frames-per-grid", args.frames_per_grid),
+        )
+
+        def on_frame(k, result):
+            if writer is not None:
+                writer.submit(frame_path(args.out, k), result.beauty, {n: result.aovs[n] for n in aovs}, result.metadata)
+            per_frame.append({"frame": k, "wall_ms": path.report.frame_ms[-1], "frame_ms": result.stats["frame_ms"],
+                              "keys": result.stats["keys"], "alpha": result.stats["alpha"]})  # fmt: skip
+
+        try:
+            path.render(keys, on_frame, aovs=aovs)
+        finally:
+            if writer is not None:
+                writer.close()
+        r = path.report
+        path_report = {"grids": keys, "grid_ms": r.grid_ms, "rays_traced": r.rays_traced, "probe_rays": r.probe_rays,
+                       "probes": r.probes, "mean_grid_ms": float(np.mean(r.grid_ms))}  # fmt: skip
+        scenes = []  # rendered
     try:
         for k, scene in enumerate(scenes):
             t0 = time.perf_counter()
@@ -325,6 +355,8 @@ def cmd_animate(args) -> int:
         "first_frame_ms": per_frame[0]["wall_ms"], "median_later_frame_ms": float(sorted(later)[len(later) // 2]),
         "write_s_on_writer_thread": writer.seconds if writer is not None else 0.0, "per_frame": per_frame,
     }  # fmt: skip
+    if path_report is not None:
+        report["path"] = path_report
     if args.report:
         os.makedirs(os.path.dirname(os.path.abspath(args.report)), exist_ok=True)
         with open(args.report, "w") as f:
@@ -332,6 +364,7 @@ def cmd_animate(args) -> int:
     print(
         f"{frames} frames {settings.width}x{settings.height} {settings.method} {variant}: {report['fps']:.2f} frames/s "
         f"(first {report['first_frame_ms']:.0f} ms, then {report['median_later_frame_ms']:.1f} ms median)"
+        + (f"; {len(path_report['grids'])} grids at frames {path_report['grids']}" if path_report else "")
         + (f"; wrote {args.out}" if args.out else "")
     )
     return 0
@@ -364,6 +397,10 @@ def make_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", default=None, help="frame pattern, e.g. out/anim/frame_####.exr (frames from 0); none: render only")
     a.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
     a.add_argument("--report", default=None, help="write timings as JSON here")
+    a.add_argument("--error-bound", default=None,
+                   help="grid method: interpolate frames between grids spaced so that interpolation adds at most this "
+                        "mean sRGB error (0..1; 1/255 = 0.0039)")
+    a.add_argument("--frames-per-grid", default=None, help="grid method: a grid every K frames, the others interpolated")
     a.set_defaults(func=cmd_animate)
     b = sub.add_parser("bench", help="benchmark the renderer, write JSON")
     b.add_argument("--device", default=None)

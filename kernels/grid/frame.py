@@ -228,15 +228,29 @@ def weighted_mean4(w: Any, v0: Any, v1: Any, v2: Any, v3: Any):
 
 
 @wp.func
-def disk_color_at(
-    ds: DiskShading, fp: Any, cell: Any, hc: Any, f: wp.vec4i, h0: Any, h1: Any, h2: Any, h3: Any, b: wp.float64, length: wp.float64
-):  # fmt: skip
-    """The disk's colour, g, gT and thesis lensing factor μ at the pixel (kernels/shading.disk_shade,
-    the per-pixel renderer's model): the hit interpolated at the pixel centre (``hc``) and at the
-    pixel's four corners (the footprint on the disk: the (r, φ) box for the texture filter, [Z23]
-    §4.2.4, and its area for the thesis' lensing factor μ, §4.1.5, 1 without that option), each
-    from the block's disk corners (fates ``f``, hits h); ``cell``: ``pixel_cell``."""
+def disk_samples(fp: Any, cell: Any, hc: Any, f: wp.vec4i, h0: Any, h1: Any, h2: Any, h3: Any):
+    """The disk hit's (r, φ) at the pixel's four corners (``cell``: ``pixel_cell``), each from the
+    block's disk corners (fates ``f``, hits h; the centre's ``hc`` where a corner has none)."""
     zero = type(fp.offset)(0.0)
+    rq = wp.vector(zero, zero, zero, zero)
+    pq = wp.vector(zero, zero, zero, zero)
+    for q in range(4):
+        ex, ey, wq = pixel_corner(q, cell, fp)
+        wq_disk = group_weights(wq, f, DISK)
+        hq = hc
+        if wq_disk[0] + wq_disk[1] + wq_disk[2] + wq_disk[3] > zero:
+            hq = interp_hit(wq_disk, h0, h1, h2, h3)
+        rq[q] = hq[0]
+        pq[q] = hq[1]
+    return rq, pq
+
+
+@wp.func
+def disk_color(ds: DiskShading, fp: Any, cell: Any, hc: Any, rq: Any, pq: Any, b: wp.float64, length: wp.float64):
+    """The disk's colour, g, gT and thesis lensing factor μ at the pixel (kernels/shading.disk_shade,
+    the per-pixel renderer's model) from its hit at the centre (``hc``) and its corners' (r, φ)
+    (``disk_samples``): the footprint on the disk is the (r, φ) box for the texture filter, [Z23]
+    §4.2.4, and its area for the thesis' lensing factor μ, §4.1.5 (1 without that option)."""
     pi = wp.float64(wp.pi)
     r_c = wp.float64(hc[0])
     ph_c = wp.float64(hc[1])
@@ -247,19 +261,14 @@ def disk_color_at(
     xs = wp.vec4d(0.0, 0.0, 0.0, 0.0)
     ys = wp.vec4d(0.0, 0.0, 0.0, 0.0)
     for q in range(4):
-        ex, ey, wq = pixel_corner(q, cell, fp)
-        wq_disk = group_weights(wq, f, DISK)
-        hq = hc
-        if wq_disk[0] + wq_disk[1] + wq_disk[2] + wq_disk[3] > zero:
-            hq = interp_hit(wq_disk, h0, h1, h2, h3)
-        rq = wp.float64(hq[0])
-        dq = wrap_2pi(wp.float64(hq[1]) - ph_c + pi) - pi
-        r_lo = wp.min(r_lo, rq)
-        r_hi = wp.max(r_hi, rq)
+        r_q = wp.float64(rq[q])
+        dq = wrap_2pi(wp.float64(pq[q]) - ph_c + pi) - pi
+        r_lo = wp.min(r_lo, r_q)
+        r_hi = wp.max(r_hi, r_q)
         d_lo = wp.min(d_lo, dq)
         d_hi = wp.max(d_hi, dq)
-        xs[q] = rq * wp.cos(ph_c + dq)
-        ys[q] = rq * wp.sin(ph_c + dq)
+        xs[q] = r_q * wp.cos(ph_c + dq)
+        ys[q] = r_q * wp.sin(ph_c + dq)
     mu = wp.float64(1.0)
     if ds.lensing == L_THESIS_AREA:
         # shoelace area of the corner quad 00 → 10 → 11 → 01 on the disk plane
@@ -276,17 +285,21 @@ def disk_color_at(
 
 
 @wp.func
-def sky_color_at(sky: SkyTextures, fp: Any, cell: Any, w_esc: Any, f: wp.vec4i, s0: Any, s1: Any, s2: Any, s3: Any):
-    """The sky at the pixel from the block's escaped corners (fates f, sky values s; ``w_esc``:
-    the pixel centre's bilinear weights restricted to them, not all 0): (θ∞, φ∞) at the centre,
-    the colour (footprint box of the pixel's four corners, each interpolated from the escaped
-    corners, or bilinear at the centre with ``fp.background`` POINT; × μ with ``fp.magnify_sky``) and
-    the lensing magnification μ = Ω_pixel/Ω_footprint (module docstring)."""
+def disk_color_at(
+    ds: DiskShading, fp: Any, cell: Any, hc: Any, f: wp.vec4i, h0: Any, h1: Any, h2: Any, h3: Any, b: wp.float64, length: wp.float64
+):  # fmt: skip
+    """``disk_color`` of the pixel from one block's corners."""
+    rq, pq = disk_samples(fp, cell, hc, f, h0, h1, h2, h3)
+    return disk_color(ds, fp, cell, hc, rq, pq, b, length)
+
+
+@wp.func
+def sky_samples(fp: Any, cell: Any, w_esc: Any, f: wp.vec4i, s0: Any, s1: Any, s2: Any, s3: Any):
+    """(θ∞, φ∞) at the pixel centre and (θ∞, φ∞) at its four corners (ts, ps), each interpolated
+    from the block's escaped corners (fates f, sky values s; ``w_esc``: the centre's bilinear
+    weights restricted to them, not all 0)."""
     zero = type(fp.offset)(0.0)
     s_c = interp_sky(w_esc, s0, s1, s2, s3)
-    th = s_c[0]
-    ph = s_c[1]
-    # Footprint: the pixel's corners, each interpolated from the escaped corners.
     ts = wp.vector(zero, zero, zero, zero)
     ps = wp.vector(zero, zero, zero, zero)
     for q in range(4):
@@ -297,6 +310,15 @@ def sky_color_at(sky: SkyTextures, fp: Any, cell: Any, w_esc: Any, f: wp.vec4i, 
             sq = interp_sky(wq_esc, s0, s1, s2, s3)
         ts[q] = sq[0]
         ps[q] = sq[1]
+    return s_c[0], s_c[1], ts, ps
+
+
+@wp.func
+def sky_color(sky: SkyTextures, fp: Any, cell: Any, th: Any, ph: Any, ts: Any, ps: Any):
+    """The sky's colour at the pixel from the celestial directions at its centre (θ∞, φ∞) and
+    corners (``sky_samples``): the footprint box of the corners, or bilinear at the centre with
+    ``fp.background`` POINT; × μ with ``fp.magnify_sky``; and the lensing magnification
+    μ = Ω_pixel/Ω_footprint (module docstring)."""
     t0 = wp.float64(ts[0])
     t1 = wp.float64(ts[1])
     t2 = wp.float64(ts[2])
@@ -317,6 +339,14 @@ def sky_color_at(sky: SkyTextures, fp: Any, cell: Any, w_esc: Any, f: wp.vec4i, 
         c_sky = sky_footprint_color(sky.sat, t0, t1, t2, t3, q0, q1, q2, q3)
     if fp.magnify_sky != 0:
         c_sky = c_sky * mag
+    return c_sky, mag
+
+
+@wp.func
+def sky_color_at(sky: SkyTextures, fp: Any, cell: Any, w_esc: Any, f: wp.vec4i, s0: Any, s1: Any, s2: Any, s3: Any):
+    """(θ∞, φ∞) at the pixel centre, ``sky_color`` and μ of the pixel from one block's corners."""
+    th, ph, ts, ps = sky_samples(fp, cell, w_esc, f, s0, s1, s2, s3)
+    c_sky, mag = sky_color(sky, fp, cell, th, ph, ts, ps)
     return th, ph, c_sky, mag
 
 
@@ -347,6 +377,82 @@ def behind_color_at(
     return color
 
 
+@wp.func
+def pixel_block(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), t: int):
+    """Pixel t of a grid's frame: the level of the leaf block containing its centre, its
+    ``pixel_cell``, the centre's bilinear weights in the block and the block's four corner records
+    (turned by ``fp.phi_offset``)."""
+    i = t % fp.width
+    j = t // fp.width
+    offset = fp.offset
+    finest_px = fp.finest_px
+    gw = fp.gw
+    zero = type(offset)(0.0)
+    one = type(offset)(1.0)
+    half = type(offset)(0.5)
+    xi = type(offset)(float(i))
+    yj = type(offset)(float(j))
+    # Pixel centre in lattice units, its finest block and its leaf block.
+    uc = (xi + half - offset) / finest_px
+    vc = (yj + half - offset) / finest_px
+    cx = wp.clamp(int(wp.floor(uc)), 0, fp.nx - 1)
+    cy = wp.clamp(int(wp.floor(vc)), 0, fp.ny - 1)
+    level = find_leaf(cx, cy, fp, state, level_offset)
+    sh = fp.max_level - level
+    k = 1 << sh
+    gx0 = (cx >> sh) * k
+    gy0 = (cy >> sh) * k
+    gx1 = lattice_x(gx0 + k, gw, fp.wrap)
+    kf = type(offset)(float(k))
+    bx0 = type(offset)(float(gx0))
+    by0 = type(offset)(float(gy0))
+    r0 = points[gy0 * gw + gx0]
+    r1 = points[gy0 * gw + gx1]
+    r2 = points[(gy0 + k) * gw + gx0]
+    r3 = points[(gy0 + k) * gw + gx1]
+    if fp.phi_offset != zero:
+        r0 = turned(r0, fp.phi_offset)
+        r1 = turned(r1, fp.phi_offset)
+        r2 = turned(r2, fp.phi_offset)
+        r3 = turned(r3, fp.phi_offset)
+    w = bilinear_weights(wp.clamp((uc - bx0) / kf, zero, one), wp.clamp((vc - by0) / kf, zero, one))
+    return level, pixel_cell(xi, yj, bx0, by0, kf), w, r0, r1, r2, r3
+
+
+@wp.func
+def fate_coverage(w: Any, f: wp.vec4i):
+    """The weights of the escaped and the disk corners, and the coverage of each fate (the sum of
+    its corners' weights; index = fate)."""
+    w_esc = group_weights(w, f, ESCAPED)
+    w_disk = group_weights(w, f, DISK)
+    w_hor = group_weights(w, f, HORIZON)
+    w_unr = group_weights(w, f, UNRESOLVED)
+    c_esc = w_esc[0] + w_esc[1] + w_esc[2] + w_esc[3]
+    c_disk = w_disk[0] + w_disk[1] + w_disk[2] + w_disk[3]
+    return w_esc, w_disk, wp.vector(c_esc, w_hor[0] + w_hor[1] + w_hor[2] + w_hor[3], c_disk, w_unr[0] + w_unr[1] + w_unr[2] + w_unr[3])
+
+
+@wp.func
+def write_aovs(
+    aov: wp.array2d(dtype=wp.float32), t: int, dominant: int, sky: wp.vec2f, disk: wp.vec4f, steps: float, ham: float, level: int, mag: float
+):  # fmt: skip
+    """Pixel t's AOV rows (``GRID_AOV_NAMES``): the dominant fate, (θ∞, φ∞) where it is the sky,
+    (r, φ, g, gT) where it is the disk, steps, |H|, the leaf level and μ."""
+    aov[0, t] = float(dominant)
+    if dominant == ESCAPED:
+        aov[1, t] = sky[0]
+        aov[2, t] = sky[1]
+    if dominant == DISK:
+        aov[3, t] = disk[0]
+        aov[4, t] = disk[1]
+        aov[9, t] = disk[2]
+        aov[10, t] = disk[3]
+    aov[5, t] = steps
+    aov[6, t] = ham
+    aov[7, t] = float(level)
+    aov[8, t] = mag
+
+
 # ---------------------------------------------------------------------------------------------
 # The frame
 
@@ -365,55 +471,12 @@ def frame_kernel(
     """One pixel from the grid (module docstring). ``aov`` rows follow ``GRID_AOV_NAMES``.
     ``fp.through`` ≠ 0: a see-through disk, blended over the points' behind values."""
     t = wp.tid() + fp.first
-    i = t % fp.width
-    j = t // fp.width
-    offset = fp.offset
-    finest_px = fp.finest_px
-    nx = fp.nx
-    ny = fp.ny
-    gw = fp.gw
-    zero = type(offset)(0.0)
-    one = type(offset)(1.0)
-    half = type(offset)(0.5)
-    xi = type(offset)(float(i))
-    yj = type(offset)(float(j))
-    # Pixel centre in lattice units, its finest block and its leaf block.
-    uc = (xi + half - offset) / finest_px
-    vc = (yj + half - offset) / finest_px
-    cx = wp.clamp(int(wp.floor(uc)), 0, nx - 1)
-    cy = wp.clamp(int(wp.floor(vc)), 0, ny - 1)
-    level = find_leaf(cx, cy, fp, state, level_offset)
-    sh = fp.max_level - level
-    k = 1 << sh
-    gx0 = (cx >> sh) * k
-    gy0 = (cy >> sh) * k
-    gx1 = lattice_x(gx0 + k, gw, fp.wrap)
-    p0 = gy0 * gw + gx0
-    p1 = gy0 * gw + gx1
-    p2 = (gy0 + k) * gw + gx0
-    p3 = (gy0 + k) * gw + gx1
-    kf = type(offset)(float(k))
-    bx0 = type(offset)(float(gx0))
-    by0 = type(offset)(float(gy0))
-    cell = pixel_cell(xi, yj, bx0, by0, kf)
-    r0 = points[p0]
-    r1 = points[p1]
-    r2 = points[p2]
-    r3 = points[p3]
-    if fp.phi_offset != zero:
-        r0 = turned(r0, fp.phi_offset)
-        r1 = turned(r1, fp.phi_offset)
-        r2 = turned(r2, fp.phi_offset)
-        r3 = turned(r3, fp.phi_offset)
+    zero = type(fp.offset)(0.0)
+    level, cell, w, r0, r1, r2, r3 = pixel_block(fp, state, level_offset, points, t)
     f = wp.vec4i(r0.fate, r1.fate, r2.fate, r3.fate)
-    w = bilinear_weights(wp.clamp((uc - bx0) / kf, zero, one), wp.clamp((vc - by0) / kf, zero, one))
-    w_esc = group_weights(w, f, ESCAPED)
-    w_disk = group_weights(w, f, DISK)
-    w_hor = group_weights(w, f, HORIZON)
-    w_unr = group_weights(w, f, UNRESOLVED)
-    c_esc = w_esc[0] + w_esc[1] + w_esc[2] + w_esc[3]
-    c_disk = w_disk[0] + w_disk[1] + w_disk[2] + w_disk[3]
-    coverage = wp.vector(c_esc, w_hor[0] + w_hor[1] + w_hor[2] + w_hor[3], c_disk, w_unr[0] + w_unr[1] + w_unr[2] + w_unr[3])
+    w_esc, w_disk, coverage = fate_coverage(w, f)
+    c_esc = coverage[0]
+    c_disk = coverage[2]
     dominant = argmax4(coverage)  # fates are 0..3, the coverage index is the fate
     color = wp.vec3f(0.0, 0.0, 0.0)
     th = zero
@@ -440,23 +503,29 @@ def frame_kernel(
             c_d = disk_over(ds, c_d, c_b)  # [Z23] §4.2.5, the per-pixel renderer's blend
         color = color + float(c_disk) * c_d
     rgba[t] = wp.vec4f(color[0], color[1], color[2], 1.0)
-    aov[0, t] = float(dominant)
-    if dominant == ESCAPED:
-        aov[1, t] = float(th)
-        aov[2, t] = float(ph)
-    if dominant == DISK:
-        aov[3, t] = float(dr)
-        aov[4, t] = float(dphi)
-        aov[9, t] = g_disk
-        aov[10, t] = T_disk
-    aov[5, t] = float(w[0]) * float(r0.steps) + float(w[1]) * float(r1.steps) + float(w[2]) * float(r2.steps) + float(w[3]) * float(r3.steps)
-    aov[6, t] = float(w[0] * r0.ham + w[1] * r1.ham + w[2] * r2.ham + w[3] * r3.ham)
-    aov[7, t] = float(level)
-    aov[8, t] = mag
+    steps = float(w[0]) * float(r0.steps) + float(w[1]) * float(r1.steps) + float(w[2]) * float(r2.steps) + float(w[3]) * float(r3.steps)
+    ham = float(w[0] * r0.ham + w[1] * r1.ham + w[2] * r2.ham + w[3] * r3.ham)
+    write_aovs(aov, t, dominant, wp.vec2f(float(th), float(ph)), wp.vec4f(float(dr), float(dphi), g_disk, T_disk), steps, ham, level, mag)
 
 
 for _p in TYPES:
     wp.overload(frame_kernel, {"fp": FrameParams[_p], "points": wp.array(dtype=RayRecord[_p])})
+
+
+def frame_params(grid: AdaptiveGrid, background: str = "footprint", magnify_sky: bool = False, phi_offset: float = 0.0):
+    """The :data:`FrameParams` of a frame of ``grid`` (module docstring), turned by ``phi_offset``."""
+    g = grid
+    T = g.variant.scalar
+    fp = g.variant.struct(FrameParams)()
+    fp.proj = g.projection.params(g.variant.precision)
+    fp.width, fp.height = g.width, g.height
+    fp.nx, fp.ny, fp.gw, fp.wrap = g.nx, g.ny, g.gw, int(g.wrap)
+    fp.min_level, fp.max_level = g.min_level, g.max_level
+    fp.finest_px, fp.offset = T(g.finest_px), T(g.sample_offset)
+    fp.background, fp.magnify_sky, fp.through = BACKGROUND_MODES[background], int(magnify_sky), int(g.through)
+    fp.first = 0
+    fp.phi_offset = T(phi_offset)
+    return fp
 
 
 class GridFrame:
@@ -481,18 +550,7 @@ class GridFrame:
 
     def params(self):
         """The :data:`FrameParams` of this frame."""
-        g = self.grid
-        T = g.variant.scalar
-        fp = g.variant.struct(FrameParams)()
-        fp.proj = g.projection.params(g.variant.precision)
-        fp.width, fp.height = g.width, g.height
-        fp.nx, fp.ny, fp.gw, fp.wrap = g.nx, g.ny, g.gw, int(g.wrap)
-        fp.min_level, fp.max_level = g.min_level, g.max_level
-        fp.finest_px, fp.offset = T(g.finest_px), T(g.sample_offset)
-        fp.background, fp.magnify_sky, fp.through = BACKGROUND_MODES[self.background], int(self.magnify_sky), int(g.through)
-        fp.first = 0
-        fp.phi_offset = T(self.phi_offset)
-        return fp
+        return frame_params(self.grid, self.background, self.magnify_sky, self.phi_offset)
 
     def generate(self, progress: Callable[[float], bool] | None = None) -> None:
         """Make the frame: one launch on CUDA; on the CPU chunks of ``CPU_CHUNK`` pixels over the
@@ -541,4 +599,4 @@ class GridFrame:
         return {name: to_host(self.aov[GRID_AOV_NAMES.index(name)]).reshape(shape) for name in names}
 
 
-__all__ = ["BACKGROUND_MODES", "GRID_AOV_NAMES", "MAX_MAGNIFICATION", "FrameParams", "GridFrame", "frame_kernel"]
+__all__ = ["BACKGROUND_MODES", "GRID_AOV_NAMES", "MAX_MAGNIFICATION", "FrameParams", "GridFrame", "frame_kernel", "frame_params"]

@@ -1,0 +1,192 @@
+"""Where along a camera path grids are traced: by an error bound, or every K frames.
+
+:func:`render_path` renders the frames of a path (one scene per frame, the same settings) from
+grids traced at a few key frames, every other frame interpolated between the two key frames
+around it (kernels/paths/interpolate.py). The key frames come from the error bound (beyond the
+thesis, which spaces grids by hand): grids at both ends; for each span, the frame in its middle
+is interpolated and compared with an exact trace of a sparse set of its pixels (``probes``); the
+span is split there when the interpolated frame's mean sRGB error exceeds the error the key
+frames' own grids have against the same kind of exact trace by more than ``error_bound``.
+``frames_per_grid`` K instead puts a grid on every K-th frame (the thesis' uniform spacing).
+
+Frames whose camera differs from a key frame's only in φ use that grid turned (kernels/grid/
+store.py): an orbit needs one grid whatever the bound.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import warp as wp
+
+from ..grid import AdaptiveGrid, default_levels
+from ..io import to_preview
+from ..pipeline import resolve_render
+from ..pixel import shade
+from ..projection import Projection
+from ..results import RenderResult, render_metadata
+from ..scene import RenderSettings, Scene, ValidationError
+from ..session import Session
+from ..textures import SceneTextures
+from ..tracer import Tracer
+from .interpolate import BlendFrame
+
+DEFAULT_ERROR_BOUND = 1.0 / 255.0  # mean |ΔsRGB| the interpolation may add
+DEFAULT_PROBES = 4096  # pixels traced exactly to judge a span
+
+
+@dataclass
+class PathReport:
+    keys: list[int] = field(default_factory=list)  # frames with a grid of their own
+    probes: list[dict] = field(default_factory=list)  # span tests: (i, m, j, error, baseline, split)
+    grid_ms: list[float] = field(default_factory=list)
+    frame_ms: list[float] = field(default_factory=list)
+    rays_traced: int = 0
+    probe_rays: int = 0
+
+
+def _geodesic_key(scene: Scene) -> tuple:
+    """What decides the geodesics of a frame (not φ): grids of equal keys are one grid turned."""
+    d = scene.disk
+    return (scene.spin, scene.camera.r, scene.camera.theta, None if d is None else (d.r_in, d.r_out, d.opacity < 1.0))
+
+
+def _alpha(scenes: list[Scene], i: int, j: int, k: int) -> float:
+    """Where frame k lies between key frames i and j: its camera projected on the segment between
+    theirs in (ln r, θ) (the ends exactly 0 and 1)."""
+    if k == i:
+        return 0.0
+    if k == j:
+        return 1.0
+    ci, cj, ck = (scenes[x].camera for x in (i, j, k))
+    d = np.array([math.log(cj.r / ci.r), cj.theta - ci.theta])
+    e = np.array([math.log(ck.r / ci.r), ck.theta - ci.theta])
+    n2 = float(d @ d)
+    return float(np.clip(e @ d / n2, 0.0, 1.0)) if n2 > 0.0 else (k - i) / (j - i)
+
+
+class PathRenderer:
+    """Grids and frames of one path (``scenes``: one per frame; ``settings``: method grid)."""
+
+    def __init__(self, scenes: list[Scene], settings: RenderSettings, probes: int = DEFAULT_PROBES, seed: int = 0):
+        if not scenes:
+            raise ValidationError("a path needs at least one frame")
+        self.scenes = scenes
+        self.settings = settings
+        self.levels = default_levels(settings)
+        if settings.min_level is not None or settings.max_level is not None:
+            self.levels = (settings.min_level or self.levels[0], settings.max_level or self.levels[1])
+        for k, sc in enumerate(scenes):
+            try:
+                resolve_render(sc, settings)
+            except ValidationError as e:
+                raise ValidationError(f"frame {k}: {e}") from None
+        self.session = Session()
+        self.grids: dict[int, AdaptiveGrid] = {}
+        self.report = PathReport()
+        self._baseline: dict[int, float] = {}
+        n = settings.width * settings.height
+        rng = np.random.default_rng(seed)
+        self.probe_pixels = np.sort(rng.choice(n, size=min(probes, n), replace=False)).astype(np.int32)
+
+    # -- grids ------------------------------------------------------------------------------
+    def grid(self, k: int) -> AdaptiveGrid:
+        """The grid of key frame k (traced once; shared by key frames that differ only in φ)."""
+        if k not in self.grids:
+            same = [g for x, g in self.grids.items() if _geodesic_key(self.scenes[x]) == _geodesic_key(self.scenes[k])]
+            if same:
+                self.grids[k] = same[0]
+                return same[0]
+            res = resolve_render(self.scenes[k], self.settings)
+            lo, hi = self.levels
+            g = AdaptiveGrid(Tracer(res), self.settings, lo, hi, self.settings.deform_bound)
+            t0 = time.perf_counter()
+            g.build()
+            self.report.grid_ms.append(1e3 * (time.perf_counter() - t0))
+            self.report.rays_traced += g.rays_traced
+            self.grids[k] = g
+        return self.grids[k]
+
+    def _textures(self, k: int) -> SceneTextures:
+        return SceneTextures(resolve_render(self.scenes[k], self.settings), cache=self.session.textures)
+
+    def frame(self, k: int, i: int, j: int) -> BlendFrame:
+        """Frame k made from the grids of key frames i ≤ k ≤ j."""
+        a, b = self.grid(i), self.grid(j)
+        phi = self.scenes[k].camera.phi
+        bf = BlendFrame(a, b, self._textures(k))
+        bf.generate(_alpha(self.scenes, i, j, k), phi - a.built_phi, phi - b.built_phi)
+        return bf
+
+    # -- judging a span -----------------------------------------------------------------------
+    def exact_probes(self, k: int) -> np.ndarray:
+        """sRGB (0..1) of the probe pixels of frame k traced exactly, one ray each."""
+        res = resolve_render(self.scenes[k], self.settings)
+        v = res.variant
+        looks_all = Projection.of(self.settings).pixel_looks(v)
+        looks = wp.array(looks_all.numpy()[self.probe_pixels], dtype=v.vec3, device=v.device)
+        batch = Tracer(res).trace(looks)
+        rgba, _ = shade(self._textures(k), batch)
+        self.report.probe_rays += len(self.probe_pixels)
+        return to_preview(rgba.numpy()[None, :, :])[0].astype(np.float64) / 255.0
+
+    def probe_error(self, image: np.ndarray, exact: np.ndarray) -> float:
+        got = to_preview(image.reshape(-1, 4)[self.probe_pixels][None])[0].astype(np.float64) / 255.0
+        return float(np.abs(got - exact).mean())
+
+    def split(self, i: int, j: int, error_bound: float) -> list[int]:
+        """Key frames in (i, j) that keep every span's added error within ``error_bound``."""
+        if j - i < 2 or _geodesic_key(self.scenes[i]) == _geodesic_key(self.scenes[j]):
+            return []
+        m = (i + j) // 2
+        for x in (i, j):  # the key frames' own error against the exact probes (footprint filtering, grid)
+            if x not in self._baseline:
+                self._baseline[x] = self.probe_error(self.frame(x, x, x).beauty(), self.exact_probes(x))
+        baseline = max(self._baseline[i], self._baseline[j])
+        error = self.probe_error(self.frame(m, i, j).beauty(), self.exact_probes(m))
+        split = error - baseline > error_bound
+        self.report.probes.append({"span": [i, j], "middle": m, "error": error, "baseline": baseline, "split": split})
+        if not split:
+            return []
+        return self.split(i, m, error_bound) + [m] + self.split(m, j, error_bound)
+
+    def schedule(self, error_bound: float | None = None, frames_per_grid: int | None = None) -> list[int]:
+        n = len(self.scenes)
+        if frames_per_grid is not None:
+            if frames_per_grid < 1:
+                raise ValidationError(f"frames per grid must be at least 1, got {frames_per_grid}")
+            keys = sorted(set(range(0, n, frames_per_grid)) | {n - 1})
+        else:
+            bound = DEFAULT_ERROR_BOUND if error_bound is None else float(error_bound)
+            if not (bound > 0.0 and math.isfinite(bound)):
+                raise ValidationError(f"error bound must be a positive number, got {error_bound!r}")
+            keys = sorted({0, n - 1} | set(self.split(0, n - 1, bound)))
+        self.report.keys = keys
+        return keys
+
+    # -- frames -------------------------------------------------------------------------------
+    def render(self, keys: list[int], on_frame: Callable[[int, RenderResult], None], aovs=None) -> None:
+        """Render every frame from the key frames' grids; ``on_frame(k, result)`` for each."""
+        spans = list(zip(keys, keys[1:])) or [(keys[0], keys[0])]
+        for i, j in spans:
+            last = j if j == keys[-1] else j - 1
+            for k in range(i, last + 1):
+                t0 = time.perf_counter()
+                bf = self.frame(k, i, j)
+                res = resolve_render(self.scenes[k], self.settings)
+                stats = {"frame_ms": bf.frame_ms, "keys": [i, j], "alpha": _alpha(self.scenes, i, j, k)}
+                result = RenderResult(
+                    beauty=bf.beauty(), aovs=bf.aovs(aovs), stats=stats,
+                    metadata=render_metadata(res, self.settings, bf.textures.info, stats, method="grid-path"),
+                )  # fmt: skip
+                self.report.frame_ms.append(1e3 * (time.perf_counter() - t0))
+                on_frame(k, result)
+            for x in [x for x in self.grids if x < j]:
+                del self.grids[x]  # grids behind the path are not needed again (a shared one stays referenced)
+
+
+__all__ = ["DEFAULT_ERROR_BOUND", "PathRenderer", "PathReport"]

@@ -1,0 +1,120 @@
+"""Camera paths: frames between two grids, and grids spaced by an error bound (issue 10)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from kernels import Camera, RenderSettings, preset, render
+from kernels.cli import camera_path
+from kernels.grid import AdaptiveGrid, GridFrame, default_levels
+from kernels.paths import BlendFrame
+from kernels.paths.schedule import PathRenderer
+from kernels.pipeline import resolve_render
+from kernels.scene import ValidationError
+from kernels.textures import SceneTextures
+from kernels.tracer import Tracer
+
+SETTINGS = RenderSettings(width=256, height=128, device="cpu", precision="float32", method="grid")
+
+
+def _scene(r, theta, phi=0.0):
+    sc = preset("thesis")
+    sc.camera = Camera(r, theta, phi)
+    return sc
+
+
+def _grid_frame(sc):
+    res = resolve_render(sc, SETTINGS)
+    lo, hi = default_levels(SETTINGS)
+    g = AdaptiveGrid(Tracer(res), SETTINGS, lo, hi).build()
+    f = GridFrame(g, SceneTextures(res))
+    return g, f
+
+
+def test_the_ends_are_the_grids_own_frames():
+    """α = 0 and α = 1 give each grid's frame bitwise, also with the camera turned in φ."""
+    a_scene, b_scene = _scene(50.0, 0.45 * math.pi, 0.3), _scene(44.0, 0.43 * math.pi, 0.3)
+    (ga, fa), (gb, fb) = _grid_frame(a_scene), _grid_frame(b_scene)
+    for grid_frame, phi in ((fa, 0.9), (fb, 0.9)):
+        grid_frame.phi_offset = phi - 0.3
+        grid_frame.generate()
+    bf = BlendFrame(ga, gb, SceneTextures(resolve_render(replace(a_scene, camera=Camera(50.0, 0.45 * math.pi, 0.9)), SETTINGS)))
+    bf.generate(0.0, 0.6, 0.6)
+    assert np.array_equal(bf.beauty(), fa.beauty())
+    for name, img in bf.aovs().items():
+        assert np.array_equal(img, fa.aovs()[name]), name
+    bf.textures = SceneTextures(resolve_render(replace(b_scene, camera=Camera(44.0, 0.43 * math.pi, 0.9)), SETTINGS))
+    bf.generate(1.0, 0.6, 0.6)
+    assert np.array_equal(bf.beauty(), fb.beauty())
+    with pytest.raises(ValueError, match="alpha"):
+        bf.generate(1.5)
+
+
+def test_interpolated_frames_converge_to_exact_frames():
+    """The middle frame of a span, against an exact trace of probe pixels, errs less as the span
+    shrinks; the measured order is about 1 (edges cross-fade between the grids' positions)."""
+    scenes = [_scene(r, th) for r, th in zip(np.linspace(50.0, 34.0, 17), np.linspace(0.45, 0.41, 17) * math.pi)]
+    path = PathRenderer(scenes, SETTINGS, probes=3000)
+    excess = []
+    for half in (8, 4, 2):
+        i, j, m = 8 - half, 8 + half, 8
+        base = max(path.probe_error(path.frame(x, x, x).beauty(), path.exact_probes(x)) for x in (i, j))
+        err = path.probe_error(path.frame(m, i, j).beauty(), path.exact_probes(m))
+        excess.append(err - base)
+    assert excess[0] > excess[1] > excess[2] > 0.0, excess
+    order = math.log(excess[0] / excess[2]) / math.log(4.0)
+    assert 0.6 < order < 2.5, (order, excess)  # measured 1.0-1.1 (256x128, float32)
+
+
+def test_error_bound_schedules_more_grids_when_tighter():
+    scenes = [replace(_scene(50.0, 0.45 * math.pi), camera=c) for c in camera_path(Camera(50.0, 0.45 * math.pi, 0.0), Camera(30.0, 0.40 * math.pi, 1.0), 13)]
+    loose = PathRenderer(scenes, SETTINGS, probes=2000)
+    keys_loose = loose.schedule(error_bound=8.0 / 255.0)
+    tight = PathRenderer(scenes, SETTINGS, probes=2000)
+    keys_tight = tight.schedule(error_bound=1.0 / 255.0)
+    assert keys_loose[0] == keys_tight[0] == 0 and keys_loose[-1] == keys_tight[-1] == 12
+    assert len(keys_tight) > len(keys_loose)
+    for p in tight.report.probes:  # every span kept passed its test
+        if not p["split"]:
+            assert p["error"] - p["baseline"] <= 1.0 / 255.0
+    uniform = PathRenderer(scenes, SETTINGS).schedule(frames_per_grid=4)
+    assert uniform == [0, 4, 8, 12]
+    frames = []
+    tight.render(keys_tight, lambda k, res: frames.append(k), aovs=())
+    assert frames == list(range(13))
+
+
+def test_an_orbit_path_traces_one_grid():
+    scenes = [_scene(30.0, 0.46 * math.pi, phi) for phi in np.linspace(0.0, 2.0, 9)]
+    path = PathRenderer(scenes, SETTINGS)
+    assert path.schedule() == [0, 8] and path.report.probes == []
+    path.render(path.report.keys, lambda k, res: None, aovs=())
+    assert len(path.report.grid_ms) == 1
+
+
+def test_crossing_the_disk_plane_never_loses_the_disk():
+    """From above the disk to below it at r = 50 (outside r_out = 40), where the direct image
+    thins to a line at θ = π/2: with the error-bound schedule the crossing is split and every
+    frame shows the disk. Measured (256x128): where the disk is the dominant fate differs from an
+    exact render by up to 1.45% of the image between grids (the disk's edges cross-fade, see
+    kernels/paths/interpolate.py), bounded here at 2%."""
+    thetas = np.linspace(0.44, 0.56, 7) * math.pi
+    scenes = [_scene(50.0, th) for th in thetas]
+    path = PathRenderer(scenes, SETTINGS, probes=2000)
+    keys = path.schedule()
+    assert len(keys) > 2  # the crossing is not one span
+    disk = []
+    path.render(keys, lambda k, res: disk.append(np.mean(res.aovs["fate"] == 2)), aovs=["fate"])
+    exact = [np.mean(render(sc, SETTINGS, aovs=["fate"]).aovs["fate"] == 2) for sc in scenes]
+    assert min(disk) > 0.0 and disk[0] == exact[0] and disk[-1] == exact[-1]
+    assert np.abs(np.array(disk) - np.array(exact)).max() < 0.02, (disk, exact)
+
+
+def test_a_path_into_the_horizon_names_the_frame():
+    scenes = [_scene(r, 0.45 * math.pi) for r in (50.0, 10.0, 0.9)]
+    with pytest.raises(ValidationError, match="frame 2: camera r = 0.9 is at or inside the horizon"):
+        PathRenderer(scenes, SETTINGS)
