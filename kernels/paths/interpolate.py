@@ -193,14 +193,16 @@ class BlendFrame:
     """Frames between two built grids of the same image, levels and variant (module docstring),
     shaded with ``textures`` (the frame's own scene: its camera sets the disk's redshift)."""
 
-    def __init__(self, a: AdaptiveGrid, b: AdaptiveGrid, textures: SceneTextures):
+    def __init__(self, a: AdaptiveGrid, b: AdaptiveGrid, textures: SceneTextures, out: tuple | None = None):
+        """``out``: (rgba, aov) buffers of a previous BlendFrame of the same image, to reuse."""
         if (a.variant, a.projection, a.levels, a.through, a.sample_offset) != (b.variant, b.projection, b.levels, b.through, b.sample_offset):
             raise ValueError("frames blend two grids of the same variant, image, levels and transparency")
         self.a, self.b, self.textures = a, b, textures
         n = a.width * a.height
         dev = a.variant.device
-        self.rgba = wp.zeros(n, dtype=wp.vec4f, device=dev)
-        self.aov = wp.zeros((len(GRID_AOV_NAMES), n), dtype=wp.float32, device=dev)
+        if out is None:
+            out = (wp.zeros(n, dtype=wp.vec4f, device=dev), wp.zeros((len(GRID_AOV_NAMES), n), dtype=wp.float32, device=dev))
+        self.rgba, self.aov = out
         self.frame_ms = 0.0
 
     @staticmethod

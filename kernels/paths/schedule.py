@@ -89,6 +89,7 @@ class PathRenderer:
         self.grids: dict[int, AdaptiveGrid] = {}
         self.report = PathReport()
         self._baseline: dict[int, float] = {}
+        self._out = None  # the frames' output buffers, allocated once
         n = settings.width * settings.height
         rng = np.random.default_rng(seed)
         self.probe_pixels = np.sort(rng.choice(n, size=min(probes, n), replace=False)).astype(np.int32)
@@ -118,7 +119,8 @@ class PathRenderer:
         """Frame k made from the grids of key frames i ≤ k ≤ j."""
         a, b = self.grid(i), self.grid(j)
         phi = self.scenes[k].camera.phi
-        bf = BlendFrame(a, b, self._textures(k))
+        bf = BlendFrame(a, b, self._textures(k), self._out)
+        self._out = (bf.rgba, bf.aov)
         bf.generate(_alpha(self.scenes, i, j, k), phi - a.built_phi, phi - b.built_phi)
         return bf
 
