@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import importlib
 import json
 import os
 import signal
@@ -66,6 +67,7 @@ def sequence_path(bl_scene, frame: int) -> str:
 
 
 _headers: dict[tuple[str, int, int], dict | None] = {}  # (path, size, mtime_ns): the panel asks on every redraw
+MAX_HEADERS = 4096  # cached headers kept (oldest dropped): a long session of re-bakes stays bounded
 
 
 def baked_header(path: str) -> dict | None:
@@ -80,6 +82,8 @@ def baked_header(path: str) -> dict | None:
             _headers[key] = bridge.engine_io().read_exr_header(path)
         except OSError:  # unreadable (truncated, foreign) file: treated as no bake, re-baked or reported stale
             _headers[key] = None
+        while len(_headers) > MAX_HEADERS:
+            del _headers[next(iter(_headers))]
     return _headers[key]
 
 
@@ -87,6 +91,11 @@ def baked_hash(path: str) -> str | None:
     """The parameter hash in an existing bake's header, or None (missing or unreadable file)."""
     header = baked_header(path)
     return None if header is None else header.get(HASH_KEY)
+
+
+def new_session():
+    """A fresh ``kernels.Session`` (device set-up kept between the frames of one sequence)."""
+    return importlib.import_module(bridge.engine().__name__ + ".session").Session()
 
 
 def on_frame(frame: int, exc: BaseException) -> BaseException:
@@ -109,6 +118,7 @@ class BakeJob:
     rays: int = 0  # geodesics traced (after the run)
     seconds: float = 0.0  # wall time of the engine render (after the run)
     compile_message: str | None = None  # set while the run waits for kernels to compile
+    session: object | None = None  # kernels.Session shared by the frames of a sequence (None: a fresh one)
     _cancel: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
 
@@ -129,7 +139,7 @@ class BakeJob:
             k = bridge.engine()
             warmup.ready_for(self.inp.settings, lambda: self.cancelled, self._compiling)
             t0 = time.perf_counter()
-            result = k.render(self.inp.scene, self.inp.settings, progress=self.progress)
+            result = k.render(self.inp.scene, self.inp.settings, progress=self.progress, session=self.session, aovs=())
             self.seconds = time.perf_counter() - t0
             s = self.inp.settings
             self.rays = int(result.stats.get("rays_traced", s.width * s.height))
@@ -429,9 +439,13 @@ def bake_still(bl_scene, depsgraph=None) -> BakeJob:
     return job
 
 
-def bake_frame_of_sequence(bl_scene, frame: int, depsgraph=None, key: bool = True, label: str | None = None) -> BakeJob:
-    """Bake one frame of the sequence (skipped when its EXR already has the same parameters)."""
+def bake_frame_of_sequence(
+    bl_scene, frame: int, depsgraph=None, key: bool = True, label: str | None = None, session=None
+) -> BakeJob:
+    """Bake one frame of the sequence (skipped when its EXR already has the same parameters).
+    ``session``: the engine session of the whole sequence (textures and buffers stay set up)."""
     job = prepare_frame(bl_scene, sequence_path(bl_scene, frame), frame, depsgraph)
+    job.session = session
     run_frame(job, frame, skip_if_current=True, label=label)
     if key:
         key_rotation(bl_scene, job, frame)
@@ -439,25 +453,32 @@ def bake_frame_of_sequence(bl_scene, frame: int, depsgraph=None, key: bool = Tru
 
 
 def bake_sequence(bl_scene, frame_start: int, frame_end: int, progress=None) -> list[BakeJob]:
-    """Bake every frame of [frame_start, frame_end] (resuming: up-to-date frames are skipped)."""
+    """Bake every frame of [frame_start, frame_end] (resuming: up-to-date frames are skipped).
+
+    All frames render with one engine session (issue 17): the sky, its summed-area table and the
+    work buffers are set up once, not per frame (a fresh set-up per frame on a new worker thread
+    grew the process by ~10 MiB a frame through malloc arenas, and cost time)."""
     if frame_end < frame_start:
         raise bridge.PlacementError(f"empty frame range {frame_start}..{frame_end}")
     bake_folder(bl_scene)  # an unusable folder fails before the first frame
     jobs = []
     original = bl_scene.frame_current
     count = frame_end - frame_start + 1
+    session = new_session()
     try:
         for n, frame in enumerate(range(frame_start, frame_end + 1)):
             bl_scene.frame_set(frame)
             depsgraph = bridge.evaluated_depsgraph()
             label = f"frame {frame} ({n + 1}/{count})"
-            job = bake_frame_of_sequence(bl_scene, frame, depsgraph, label=label)
+            job = bake_frame_of_sequence(bl_scene, frame, depsgraph, label=label, session=session)
+            job.session = None  # the list handed back does not keep the session's buffers alive
             if job.skipped and bpy.app.background:
                 print(f"Kerr: {label}: up to date, kept {job.path}", flush=True)
             jobs.append(job)
             if progress is not None and progress((n + 1) / count) is False:
                 raise bridge.engine().RenderCancelled("animation bake cancelled")
     finally:
+        session.clear()
         bl_scene.frame_set(original)
     apply_sequence(bl_scene, frame_start, frame_end)
     return jobs

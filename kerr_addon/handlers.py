@@ -46,6 +46,7 @@ class _Render:
     frame: int | None = None  # the frame about to render (render_pre)
     failed: str | None = None  # the message of the failure that stopped this render
     user_filepath: str | None = None  # the output path, while it is replaced by the failure's template
+    session = None  # Bake on Render: one engine session for the frames of this render (issue 17)
 
 
 R = _Render()
@@ -83,6 +84,13 @@ def fail_render(scene, message: str) -> None:
 @persistent
 def on_render_init(scene, *_args) -> None:
     R.active, R.frame, R.failed, R.user_filepath = True, None, None, None
+    _drop_session()
+
+
+def _drop_session() -> None:
+    if R.session is not None:
+        R.session.clear()
+    R.session = None
 
 
 @persistent
@@ -96,6 +104,7 @@ def on_render_done(scene, *_args) -> None:
     if R.user_filepath is not None:
         scene.render.filepath = R.user_filepath
     R.active, R.frame, R.failed, R.user_filepath = False, None, None, None
+    _drop_session()
     if failed is not None and command_line_render():
         print(f"Kerr: render failed: {failed}", file=sys.stderr, flush=True)
         sys.stdout.flush()
@@ -118,7 +127,10 @@ def sky_for_render(scene, depsgraph=None) -> bake.BakeJob | None:
         if not status.current:
             raise bridge.StaleBake(f"{status.message}; re-bake, or turn on Bake on Render")
         return None
-    job = bake.bake_frame_of_sequence(scene, frame, depsgraph)
+    if R.active and R.session is None:
+        R.session = bake.new_session()
+    job = bake.bake_frame_of_sequence(scene, frame, depsgraph, session=R.session if R.active else None)
+    job.session = None
     bake.apply_sequence(scene, scene.frame_start, scene.frame_end)  # the current Bake Folder
     bake.world_nodes(scene)[0].image.reload()  # a frame baked now replaces any cached (missing or stale) image
     state = "reused" if job.skipped else "baked"
@@ -160,3 +172,4 @@ def unregister() -> None:
         while fn in handlers:
             handlers.remove(fn)
     R.active, R.frame, R.failed, R.user_filepath = False, None, None, None
+    _drop_session()
