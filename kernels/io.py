@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -57,19 +58,57 @@ def write_png(path: str, beauty: np.ndarray, exposure: float = 0.0) -> None:
     _write(oiio, path, spec, img)
 
 
+TMP_MARK = ".tmp"  # <file>.tmp<pid>-<thread><ext>: a file being written (never read as a result)
+
+
 def _write(oiio, path: str, spec, data: np.ndarray) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}-{threading.get_ident()}{os.path.splitext(path)[1]}"
-    out = oiio.ImageOutput.create(tmp)
-    if out is None or not out.open(tmp, spec):
-        raise OutputError(f"cannot write {path}: {oiio.geterror()}")
-    ok = out.write_image(np.ascontiguousarray(data))
-    out.close()
-    if not ok:
-        os.remove(tmp)
-        raise OutputError(f"cannot write {path}: {oiio.geterror()}")
-    os.replace(tmp, path)  # atomic: a failed write never destroys a previous result
+    tmp = f"{path}{TMP_MARK}{os.getpid()}-{threading.get_ident()}{os.path.splitext(path)[1]}"
+    try:
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, spec):
+            raise OutputError(f"cannot write {path}: {oiio.geterror()}")
+        ok = out.write_image(np.ascontiguousarray(data))
+        ok = out.close() and ok  # the file's end is written on close: a full disk may fail only there
+        if not ok:
+            raise OutputError(f"cannot write {path}: {oiio.geterror() or out.geterror() or 'write failed'}")
+        os.replace(tmp, path)  # atomic: a failed write never destroys a previous result
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)  # no partial file left behind, whatever failed
+        raise
+
+
+def stale_temporaries(folder: str) -> list[str]:
+    """Files of :func:`_write` in ``folder`` left by a process that no longer runs (killed while
+    writing): their writer's pid is gone. A live writer's file (another process baking into the
+    same folder) is not listed."""
+    found = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return found
+    for name in names:
+        head, sep, tail = name.rpartition(TMP_MARK)
+        if not sep or not head or "-" not in tail:
+            continue
+        pid = tail.split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            found.append(os.path.join(folder, name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, not ours to signal
+        return True
+    return True
 
 
 class ExrWriter:

@@ -22,10 +22,11 @@ import importlib
 import json
 import os
 import signal
+import sys
 import tempfile
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import bpy
 from mathutils import Euler, Matrix
@@ -45,6 +46,8 @@ PARAMS_KEY = "bake_params"  # the hashed parameters themselves: says what change
 MAPPING_KEY = "blender_mapping_euler"
 PROGRESS_S = 2.0  # background mode: seconds between progress lines
 ROTATION_TOL = 1e-5  # largest |ΔR| entry of the world rotation still counted as the same
+FALLBACK_DEVICE = "cpu"  # where a bake goes when CUDA is unavailable or fails mid-bake
+CUDA_FAILURE_WORDS = ("cuda", "out of memory", "failed to allocate", "cudamalloc")
 
 
 def bake_folder(bl_scene) -> str:
@@ -60,6 +63,19 @@ def check_writable(folder: str) -> None:
             pass  # created and removed: the folder takes new files
     except OSError as exc:
         raise bridge.PathError(f"cannot write to the bake folder {folder}: {exc.strerror or exc}") from exc
+
+
+def sweep_temporaries(folder: str) -> list[str]:
+    """Remove the half-written files of bakes that were killed while writing (issue 17: no
+    partial file anywhere after a resume); files another live process is writing are kept."""
+    removed = []
+    for path in bridge.engine_io().stale_temporaries(folder):
+        with contextlib.suppress(OSError):
+            os.remove(path)
+            removed.append(path)
+    if removed:
+        print(f"Kerr: removed {len(removed)} partial file(s) of an interrupted bake in {folder}", file=sys.stderr, flush=True)
+    return removed
 
 
 def sequence_path(bl_scene, frame: int) -> str:
@@ -98,6 +114,25 @@ def new_session():
     return importlib.import_module(bridge.engine().__name__ + ".session").Session()
 
 
+def _devices() -> list[str]:
+    return importlib.import_module(bridge.engine().__name__ + ".variant").available_devices()
+
+
+def on_cuda(settings) -> bool:
+    """The bake asks for CUDA (explicitly, or AUTO, which takes CUDA where there is one)."""
+    return settings.device is None or str(settings.device).startswith("cuda")
+
+
+def device_failure(exc: BaseException) -> bool:
+    """A device failure the CPU can stand in for (CUDA out of memory, a failed allocation or
+    launch), as opposed to the scene's own errors and a cancel, which the CPU would repeat."""
+    k = bridge.engine()
+    if isinstance(exc, (k.RenderCancelled, k.ValidationError, k.SkyError)) or not isinstance(exc, (RuntimeError, MemoryError)):
+        return False
+    text = f"{type(exc).__name__}: {exc}".lower()
+    return isinstance(exc, MemoryError) or any(word in text for word in CUDA_FAILURE_WORDS)
+
+
 def on_frame(frame: int, exc: BaseException) -> BaseException:
     """The same expected error, its message naming the frame (a keyframed value can be out of range
     on one frame only)."""
@@ -119,6 +154,7 @@ class BakeJob:
     seconds: float = 0.0  # wall time of the engine render (after the run)
     compile_message: str | None = None  # set while the run waits for kernels to compile
     session: object | None = None  # kernels.Session shared by the frames of a sequence (None: a fresh one)
+    fallback: str | None = None  # why this bake ran on the CPU instead of CUDA (None: it did not)
     _cancel: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
 
@@ -139,7 +175,17 @@ class BakeJob:
             k = bridge.engine()
             warmup.ready_for(self.inp.settings, lambda: self.cancelled, self._compiling)
             t0 = time.perf_counter()
-            result = k.render(self.inp.scene, self.inp.settings, progress=self.progress, session=self.session, aovs=())
+            try:
+                result = k.render(self.inp.scene, self.inp.settings, progress=self.progress, session=self.session, aovs=())
+            except BaseException as exc:  # noqa: BLE001 - a CUDA failure is retried on the CPU, the rest re-raised
+                if not (on_cuda(self.inp.settings) and device_failure(exc)):
+                    raise
+                if self.session is not None:
+                    self.session.clear()  # let go of what the failed device holds
+                self.to_cpu(f"CUDA failed ({bridge.describe_error(exc)})")
+                warmup.ready_for(self.inp.settings, lambda: self.cancelled, self._compiling)
+                t0 = time.perf_counter()
+                result = k.render(self.inp.scene, self.inp.settings, progress=self.progress, session=self.session, aovs=())
             self.seconds = time.perf_counter() - t0
             s = self.inp.settings
             self.rays = int(result.stats.get("rays_traced", s.width * s.height))
@@ -155,6 +201,13 @@ class BakeJob:
         finally:
             self.fraction = 1.0
             self.done = True
+
+    def to_cpu(self, reason: str) -> None:
+        """Bake on the CPU instead (the device is not in the content hash: same key, same frame
+        within the CPU/CUDA agreement of docs/RELIABILITY.md); says so on stderr."""
+        self.inp.settings = replace(self.inp.settings, device=FALLBACK_DEVICE)
+        self.fallback = f"{reason}: baking on the CPU"
+        print(f"Kerr: {os.path.basename(self.path)}: {self.fallback}", file=sys.stderr, flush=True)
 
     def _compiling(self, message: str) -> None:
         self.compile_message = message
@@ -177,9 +230,13 @@ def prepare(bl_scene, path: str, depsgraph=None) -> BakeJob:
     bad values, a bake too large for the device's free memory, an unwritable bake folder."""
     inp = bridge.bake_input(bl_scene, depsgraph)
     bridge.validate(inp)
+    job = BakeJob(inp, path, inp.content_hash())
+    device = inp.settings.device
+    if device is not None and str(device).startswith("cuda") and device not in _devices():
+        job.to_cpu(f"CUDA device {device!r} is not available")
     bridge.check_memory(inp)
     check_writable(os.path.dirname(path))
-    return BakeJob(inp, path, inp.content_hash())
+    return job
 
 
 def run_job(job: BakeJob, skip_if_current: bool = False, label: str = "sky") -> BakeJob:
@@ -440,12 +497,16 @@ def bake_still(bl_scene, depsgraph=None) -> BakeJob:
 
 
 def bake_frame_of_sequence(
-    bl_scene, frame: int, depsgraph=None, key: bool = True, label: str | None = None, session=None
+    bl_scene, frame: int, depsgraph=None, key: bool = True, label: str | None = None, session=None,
+    fallback: str | None = None,
 ) -> BakeJob:
     """Bake one frame of the sequence (skipped when its EXR already has the same parameters).
-    ``session``: the engine session of the whole sequence (textures and buffers stay set up)."""
+    ``session``: the engine session of the whole sequence (textures and buffers stay set up);
+    ``fallback``: CUDA failed on an earlier frame, this one goes to the CPU at once (the reason)."""
     job = prepare_frame(bl_scene, sequence_path(bl_scene, frame), frame, depsgraph)
     job.session = session
+    if fallback is not None and job.fallback is None and on_cuda(job.inp.settings):
+        job.to_cpu(fallback)
     run_frame(job, frame, skip_if_current=True, label=label)
     if key:
         key_rotation(bl_scene, job, frame)
@@ -460,17 +521,20 @@ def bake_sequence(bl_scene, frame_start: int, frame_end: int, progress=None) -> 
     grew the process by ~10 MiB a frame through malloc arenas, and cost time)."""
     if frame_end < frame_start:
         raise bridge.PlacementError(f"empty frame range {frame_start}..{frame_end}")
-    bake_folder(bl_scene)  # an unusable folder fails before the first frame
+    sweep_temporaries(bake_folder(bl_scene))  # an unusable folder fails before the first frame
     jobs = []
     original = bl_scene.frame_current
     count = frame_end - frame_start + 1
     session = new_session()
+    fallback = None  # after CUDA failed once, the rest of the sequence is baked on the CPU
     try:
         for n, frame in enumerate(range(frame_start, frame_end + 1)):
             bl_scene.frame_set(frame)
             depsgraph = bridge.evaluated_depsgraph()
             label = f"frame {frame} ({n + 1}/{count})"
-            job = bake_frame_of_sequence(bl_scene, frame, depsgraph, label=label, session=session)
+            job = bake_frame_of_sequence(bl_scene, frame, depsgraph, label=label, session=session, fallback=fallback)
+            if job.fallback is not None and fallback is None:
+                fallback = f"{job.fallback.split(': baking')[0]} on frame {frame}"
             job.session = None  # the list handed back does not keep the session's buffers alive
             if job.skipped and bpy.app.background:
                 print(f"Kerr: {label}: up to date, kept {job.path}", flush=True)

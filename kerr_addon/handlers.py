@@ -127,8 +127,9 @@ def sky_for_render(scene, depsgraph=None) -> bake.BakeJob | None:
         if not status.current:
             raise bridge.StaleBake(f"{status.message}; re-bake, or turn on Bake on Render")
         return None
-    if R.active and R.session is None:
+    if R.active and R.session is None:  # the first frame this render bakes
         R.session = bake.new_session()
+        bake.sweep_temporaries(bake.bake_folder(scene))
     job = bake.bake_frame_of_sequence(scene, frame, depsgraph, session=R.session if R.active else None)
     job.session = None
     bake.apply_sequence(scene, scene.frame_start, scene.frame_end)  # the current Bake Folder
