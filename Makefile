@@ -50,3 +50,10 @@ clean:
 .PHONY: mutate
 mutate: venv
 	$(PY) tools/mutate.py
+
+# Fault-and-soak suite at full size, on demand (issue 17; CI runs the small one in tests/soak):
+# 1000-frame soak, 10 SIGKILLs of a 200-frame bake, full tmpfs (needs root), two writers, CUDA
+# failure -> CPU. Writes docs/soak.json; figures in docs/RELIABILITY.md.
+.PHONY: soak
+soak: venv
+	$(PY) tools/soak.py --size full --out docs/soak.json

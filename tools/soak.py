@@ -260,7 +260,8 @@ def kill_resume(work, cfg, seed=17) -> dict:
         if len(before) >= K:
             break
         c = Child(child_cmd(folder, 1, K))
-        target = rng.randint(0, max(0, K - len(before) - 1))  # frames this run completes before the kill
+        left = cfg["kills"] - len(kills)  # spread the kills over what is left, so few land after the last frame
+        target = rng.randint(0, max(0, (K - len(before)) // (left + 1)))  # frames this run completes before the kill
         pause = rng.uniform(0.0, 0.06)  # then a random moment inside the next frame (render, write, keying)
         while c.proc.poll() is None and c.done_frames < len(before) + target:
             time.sleep(0.005)
