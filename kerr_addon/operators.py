@@ -188,6 +188,7 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
     _timer = None
     _frames = ()
     _job = None
+    _session = None  # one engine session for the frames of this bake (issue 17)
 
     def _range(self, scene) -> tuple[int, int]:
         fs = scene.frame_start if self.frame_start < 0 else self.frame_start
@@ -217,6 +218,7 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
         self._original_frame = context.scene.frame_current
         self._index = 0
         self._baked = self._skipped = 0
+        self._session = bake.new_session()
         wm = context.window_manager
         self._timer = wm.event_timer_add(TIMER_S, window=context.window)
         wm.progress_begin(0, PROGRESS_STEPS)
@@ -267,12 +269,16 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
             self._skipped += 1
             self._index += 1
         else:
+            job.session = self._session
             self._job = job
             job.start()
         return {"PASS_THROUGH"}
 
     def _finish(self, context):
         super()._finish(context)
+        if self._session is not None:
+            self._session.clear()  # the device memory goes with the bake
+            self._session = None
         context.scene.frame_set(self._original_frame)
 
 
