@@ -19,7 +19,9 @@ from .scene import (
     INTENSITY_MODELS,
     LENSING_MODELS,
     PRESET_NAMES,
+    PROJECTIONS,
     REDSHIFT_MODELS,
+    SENSOR_FITS,
     TEMPERATURE_MODELS,
     TEXTURE_FILTERS,
     Camera,
@@ -97,8 +99,20 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
 def _add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> None:
     p.add_argument("--width", type=str, default=str(width))
     p.add_argument("--height", type=str, default=str(height))
-    p.add_argument("--projection", choices=("equirect", "pinhole"), default="equirect")
-    p.add_argument("--fov", type=str, default="60", help="pinhole horizontal field of view in degrees")
+    p.add_argument("--projection", choices=PROJECTIONS, default="equirect",
+                   help="equirect (360 degrees), pinhole (perspective) or a fisheye as Cycles' panoramic camera")
+    p.add_argument("--fov", type=str, default="60",
+                   help="field of view in degrees: pinhole across the --sensor-fit axis (default horizontal); fisheye-equidistant its fov")
+    p.add_argument("--lens", type=str, default=None, help="focal length in mm (pinhole, fisheye-equisolid); replaces --fov")
+    p.add_argument("--sensor", type=str, default=None, help="sensor WIDTH,HEIGHT in mm (default 36,24)")
+    p.add_argument("--sensor-fit", choices=SENSOR_FITS, default="horizontal",
+                   help="the axis the fov / sensor spans, as Blender's camera (auto: the larger)")
+    p.add_argument("--shift-x", type=str, default="0", help="lens shift, fraction of the fitted sensor (fisheye: of the frame)")
+    p.add_argument("--shift-y", type=str, default="0")
+    p.add_argument("--pixel-aspect", type=str, default="1", help="a pixel's width over its height")
+    p.add_argument("--margin", type=str, default="0", help="extra pixels on every side of the frame (included in --width/--height)")
+    p.add_argument("--look", type=str, default=None,
+                   help="camera rotation in its ZAMO frame: YAW,PITCH,ROLL in degrees, or 9 numbers (3x3 matrix, row-major)")
     p.add_argument("--precision", choices=("float32", "float64"), default="float64")
     p.add_argument("--device", type=str, default=None, help="cpu, cuda:N or auto (default)")
     p.add_argument("--tolerance", type=str, default=None, help="integrator tolerance (default per precision)")
@@ -166,6 +180,9 @@ def build_scene(args) -> Scene:
 
 
 def build_settings(args) -> RenderSettings:
+    sensor = (36.0, 24.0) if args.sensor is None else tuple(_float("sensor", t) for t in args.sensor.split(","))
+    if len(sensor) != 2:
+        raise CliError(f"--sensor expects WIDTH,HEIGHT in mm, got {args.sensor!r}")
     return RenderSettings(
         width=_int("width", args.width),
         height=_int("height", args.height),
@@ -179,7 +196,33 @@ def build_settings(args) -> RenderSettings:
         min_level=None if args.min_level is None else _int("min-level", args.min_level),
         max_level=None if args.max_level is None else _int("max-level", args.max_level),
         deform_bound=None if args.deform_bound is None else _float("deform-bound", args.deform_bound),
+        sensor_fit=args.sensor_fit,
+        lens_mm=None if args.lens is None else _float("lens", args.lens),
+        sensor_width_mm=sensor[0],
+        sensor_height_mm=sensor[1],
+        shift_x=_float("shift-x", args.shift_x),
+        shift_y=_float("shift-y", args.shift_y),
+        pixel_aspect=_float("pixel-aspect", args.pixel_aspect),
+        margin=_int("margin", args.margin),
+        look=parse_look(args.look),
     )
+
+
+def parse_look(text: str | None) -> tuple[float, ...] | None:
+    """``--look``: YAW,PITCH,ROLL in degrees (projection.look_matrix) or 9 numbers (a matrix)."""
+    from .projection import check_look, look_matrix
+
+    if text is None:
+        return None
+    parts = [_float("look", t) for t in text.split(",")]
+    if len(parts) == 3:
+        return look_matrix(*parts)
+    if len(parts) != 9:
+        raise CliError(f"--look expects YAW,PITCH,ROLL or 9 numbers, got {text!r}")
+    try:
+        return check_look(parts)
+    except ValueError as e:
+        raise CliError(f"--look: {e}") from None
 
 
 class _ProgressBar:

@@ -47,7 +47,18 @@ class Projection(Option):
     """Camera projection (kernels/projection.py)."""
 
     EQUIRECT = 0
-    PINHOLE = 1
+    PINHOLE = 1  # perspective: fov or lens over sensor, sensor fit, shift, pixel aspect
+    FISHEYE_EQUIDISTANT = 2  # Cycles' panoramic camera: θ proportional to the radius (fov)
+    FISHEYE_EQUISOLID = 3  # Cycles' panoramic camera: r = 2 f sin(θ/2) (lens over sensor)
+
+
+class SensorFit(Option):
+    """Which image axis the sensor (or field of view) spans, as Blender's camera defines it:
+    AUTO the larger of the frame's width and height (pixel aspect included)."""
+
+    AUTO = 0
+    HORIZONTAL = 1
+    VERTICAL = 2
 
 
 class Method(Option):
@@ -118,6 +129,7 @@ __all__ = [
     "Option",
     "Projection",
     "Redshift",
+    "SensorFit",
     "TemperatureModel",
     "TextureFilter",
     "warp_constants",

@@ -1,16 +1,40 @@
-"""Camera projections: pixel → look direction in the camera frame (forward, right, up).
+"""Camera projections: pixel → look direction in the camera's ZAMO frame (forward, right, up).
 
-Equirectangular (360°): pixel (i, j), j = 0 the top row, u = (i + ½)/W, v = (j + ½)/H,
-azimuth ψ = 2π(u − ½) (positive to the right), polar angle ϑ = πv (0 = up);
-N = sinϑ cosψ·forward + sinϑ sinψ·right + cosϑ·up; the image centre looks at the hole.
+Every projection maps continuous pixel coordinates (x, y) — (i + ½, j + ½) is the centre of
+pixel (i, j), j = 0 the top row; grid corners sit at integers — so the adaptive grid samples
+exactly the directions of the per-pixel renderer. An image may carry a ``margin`` of m extra
+pixels on every side (motion blur, overscan): the frame is then the central
+(W − 2m) × (H − 2m) pixels, x_f = x − m, y_f = y − m, and the formulas below use the frame's
+W_f, H_f; pixels in the margin continue the projection outwards.
 
-Pinhole: horizontal field of view ``fov``; pixel (i, j) looks along forward + x·right + y·up with
-x = (2(i + ½)/W − 1)·tan(fov/2), y = (1 − 2(j + ½)/H)·tan(fov/2)·H/W.
+Equirectangular (360°; no margin): u = x/W, v = y/H, azimuth ψ = 2π(u − ½) (positive to the
+right), polar angle ϑ = πv (0 = up); N = sinϑ cosψ·forward + sinϑ sinψ·right + cosϑ·up; the
+image centre looks at the hole.
 
-Both map continuous pixel coordinates (i, j may be fractional: grid corners sit at integers), so
-the adaptive grid samples exactly the same directions as the per-pixel renderer. The host
-:class:`Projection` owns the field of view and the image size; kernels get
-them as a :data:`ProjectionParams` struct.
+Perspective (``pinhole``), as Blender's camera (``BKE_camera_params_compute_viewplane``): the
+field of view ``fov`` spans the fitted axis (sensor fit AUTO: the larger of the frame's width
+W_f and height H_f·c, c = 1/pixel aspect = the height of a pixel over its width; HORIZONTAL,
+VERTICAL). With t = the half-width tangent (tan(fov/2), or its horizontal equivalent
+tan(fov/2)·W_f/(H_f·c) for a vertical fit) the pixel looks along forward + p_x·right + p_y·up,
+p_x = (2x_f/W_f − 1)·t + s_x, p_y = (1 − 2y_f/H_f)·t·H_f·c/W_f + s_y, with the lens shift
+s = shift·2·tan(fov/2) (Blender's shift is a fraction of the fitted sensor dimension). A lens of
+focal length f (mm) on a sensor of width/height (mm) is fov = 2 atan(sensor/2f), the sensor
+being the height for a VERTICAL fit and the width otherwise (Blender's ``BKE_camera_sensor_size``).
+
+Fisheye, as Cycles' panoramic camera (``fisheye_to_direction``, ``fisheye_equisolid_to_direction``
+in ``kernel/camera/projection.h``): the frame spans u = x_f/W_f + shift_x, v = 1 − y_f/H_f + shift_y
+over [0, 1]² (v up). Equidistant: d = (2(u − ½), 2(v − ½)), the angle from forward is
+θ = |d|·fov/2 (the fov spans the frame's width and its height). Equisolid: d = ((u − ½)·w_s,
+(v − ½)·h_s) on the sensor (mm; w_s, h_s the sensor fitted to the frame's aspect as Cycles'
+``blender_camera_sync`` does), θ = 2 asin(|d|/2f). Both look along
+cosθ·forward + sinθ (d/|d|)·(right, up). Cycles traces no ray beyond the fisheye circle (|d| > 1,
+|d| > 2f sin(fov/4)); there the formulas are continued (θ grows on; the equisolid argument is
+clamped at 1) so every pixel has a finite direction.
+
+The camera's orientation in its ZAMO frame (``look``: a rotation R, rows in (forward, right,
+up); :func:`look_matrix` builds it from yaw, pitch, roll) turns every look direction: N ← R·N,
+the columns of R being the camera's own forward, right and up. The host :class:`Projection` owns
+the parameters; kernels get them as a :data:`ProjectionParams` struct.
 """
 
 from __future__ import annotations
@@ -19,43 +43,91 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import warp as wp
 
 from .enums import Projection as ProjectionKind
-from .enums import warp_constants
+from .enums import SensorFit, warp_constants
 from .variant import TYPES, ScalarTypes, Variant, precision_struct
 
-EQUIRECT, PINHOLE = warp_constants(ProjectionKind)
+EQUIRECT, PINHOLE, FISHEYE_EQUIDISTANT, FISHEYE_EQUISOLID = warp_constants(ProjectionKind)
+
+IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+ORTHONORMAL_TOLERANCE = 1.0e-6  # |RᵀR − I| and |det R − 1| a look matrix may have (float32 input)
 
 
 @precision_struct
 def ProjectionParams(t: ScalarTypes):
     class ProjectionParams:
         kind: int  # kernels.enums.Projection
-        width: t.scalar  # image size in pixels
+        width: t.scalar  # image size in pixels, margins included
         height: t.scalar
-        tan_half_fov: t.scalar  # pinhole: tan of half the horizontal field of view
+        tan_half_fov: t.scalar  # pinhole: tangent of half the frame's width (after the sensor fit)
+        margin: t.scalar  # pixels outside the frame on every side
+        frame_w: t.scalar  # the frame's width W_f (pixels)
+        frame_h: t.scalar  # pinhole: H_f·c, the frame's height in pixel widths; fisheye: H_f
+        extent_x: t.scalar  # fisheye: the frame's extent in θ units (equidistant: fov; equisolid: w_s/f)
+        extent_y: t.scalar
+        shift_x: t.scalar  # lens shift in the plane's units (pinhole: tangents; fisheye: θ units)
+        shift_y: t.scalar
+        rotate: int  # ≠ 0: turn look directions by the rows below
+        rot_f: t.vec3  # rows of R: N ← (rot_f·N, rot_r·N, rot_u·N)
+        rot_r: t.vec3
+        rot_u: t.vec3
 
     return ProjectionParams
 
 
 @wp.func
-def look_direction(proj: Any, x: Any, y: Any):
-    """Unit look direction (forward, right, up) at continuous pixel position (x, y).
+def fisheye_direction(proj: Any, px: Any, py: Any):
+    """Unit direction (forward, right, up) of the fisheye plane point (px, py) (θ units)."""
+    zero = type(px)(0.0)
+    rho = wp.sqrt(px * px + py * py)
+    theta = rho
+    if proj.kind == FISHEYE_EQUISOLID:
+        theta = type(px)(2.0) * wp.asin(wp.min(type(px)(0.5) * rho, type(px)(1.0)))
+    if rho == zero:
+        return wp.vector(type(px)(1.0), zero, zero)
+    s = wp.sin(theta) / rho
+    return wp.vector(wp.cos(theta), s * px, s * py)
 
-    (x, y) = (i + ½, j + ½) is the centre of pixel (i, j); (0, 0) its top-left corner.
-    """
+
+@wp.func
+def camera_direction(proj: Any, x: Any, y: Any):
+    """Look direction at continuous pixel position (x, y) before the camera's rotation
+    (module docstring); unit length."""
     one = type(x)(1.0)
+    two = type(x)(2.0)
+    half = type(x)(0.5)
     width = proj.width
     height = proj.height
     if proj.kind == EQUIRECT:
-        psi = type(x)(2.0) * type(x)(wp.pi) * (x / width - type(x)(0.5))
+        psi = two * type(x)(wp.pi) * (x / width - half)
         vartheta = type(x)(wp.pi) * (y / height)
         st = wp.sin(vartheta)
         return wp.vector(st * wp.cos(psi), st * wp.sin(psi), wp.cos(vartheta))
-    px = (type(x)(2.0) * x / width - one) * proj.tan_half_fov
-    py = (one - type(x)(2.0) * y / height) * proj.tan_half_fov * height / width
-    return wp.normalize(wp.vector(one, px, py))
+    m = proj.margin
+    xf = x - m
+    yf = y - m
+    wf = proj.frame_w
+    hf = height - two * m
+    if proj.kind == PINHOLE:
+        px = (two * xf / wf - one) * proj.tan_half_fov + proj.shift_x
+        py = (one - two * yf / hf) * proj.tan_half_fov * proj.frame_h / wf + proj.shift_y
+        return wp.normalize(wp.vector(one, px, py))
+    px = (xf / wf - half) * proj.extent_x + proj.shift_x
+    py = (half - yf / hf) * proj.extent_y + proj.shift_y
+    return fisheye_direction(proj, px, py)
+
+
+@wp.func
+def look_direction(proj: Any, x: Any, y: Any):
+    """Unit look direction (forward, right, up) of the ZAMO frame at continuous pixel position
+    (x, y): (x, y) = (i + ½, j + ½) is the centre of pixel (i, j); (0, 0) its top-left corner."""
+    n = camera_direction(proj, x, y)
+    if proj.rotate != 0:
+        return wp.vector(wp.dot(proj.rot_f, n), wp.dot(proj.rot_r, n), wp.dot(proj.rot_u, n))
+    return n
 
 
 @wp.kernel
@@ -68,23 +140,78 @@ def pixel_looks_kernel(proj: Any, width: int, looks: wp.array(dtype=Any)):
     looks[tid] = look_direction(proj, x, y)
 
 
+@wp.kernel
+def looks_at_kernel(proj: Any, xy: wp.array(dtype=Any), looks: wp.array(dtype=Any)):
+    """Look direction at each continuous pixel position ``xy[i]``."""
+    i = wp.tid()
+    looks[i] = look_direction(proj, xy[i][0], xy[i][1])
+
+
 for _p, _t in TYPES.items():
     wp.overload(pixel_looks_kernel, {"proj": ProjectionParams[_p], "looks": wp.array(dtype=_t.vec3)})
+    wp.overload(looks_at_kernel, {"proj": ProjectionParams[_p], "xy": wp.array(dtype=_t.vec2), "looks": wp.array(dtype=_t.vec3)})
+
+
+def look_matrix(yaw_deg: float = 0.0, pitch_deg: float = 0.0, roll_deg: float = 0.0) -> tuple[float, ...]:
+    """The rotation (rows in forward, right, up; 9 numbers, row-major) of a camera turned by
+    ``yaw`` about up (positive: towards the right), then ``pitch`` about its right axis
+    (positive: towards up), then ``roll`` about its forward axis (positive: its right axis tilts
+    towards up). Degrees. R = R_up(yaw)·R_right(pitch)·R_forward(roll); columns = the camera's
+    forward, right, up."""
+    y, p, r = (math.radians(float(v)) for v in (yaw_deg, pitch_deg, roll_deg))
+    cy, sy, cp, sp, cr, sr = math.cos(y), math.sin(y), math.cos(p), math.sin(p), math.cos(r), math.sin(r)
+    yaw = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])  # forward → cos·f + sin·r
+    pitch = np.array([[cp, 0.0, -sp], [0.0, 1.0, 0.0], [sp, 0.0, cp]])  # forward → cos·f + sin·u
+    roll = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])  # right → cos·r + sin·u
+    return tuple(float(v) for v in (yaw @ pitch @ roll).ravel())
+
+
+def check_look(look) -> tuple[float, ...] | None:
+    """``look`` as 9 floats (row-major rotation) or None; ValueError unless it is a rotation."""
+    if look is None:
+        return None
+    m = np.asarray(look, dtype=np.float64).reshape(-1)
+    if m.size != 9 or not np.all(np.isfinite(m)):
+        raise ValueError(f"look must be 9 finite numbers (a 3x3 rotation, row-major), got {look!r}")
+    r = m.reshape(3, 3)
+    if np.abs(r.T @ r - np.eye(3)).max() > ORTHONORMAL_TOLERANCE or abs(np.linalg.det(r) - 1.0) > ORTHONORMAL_TOLERANCE:
+        raise ValueError("look must be a rotation (orthonormal rows, determinant +1)")
+    return tuple(float(v) for v in m)
+
+
+def fov_of_lens(lens_mm: float, sensor_mm: float) -> float:
+    """Field of view (degrees) of a lens of focal length ``lens_mm`` across ``sensor_mm``."""
+    return math.degrees(2.0 * math.atan(0.5 * float(sensor_mm) / float(lens_mm)))
 
 
 @dataclass(frozen=True)
 class Projection:
-    """A camera's projection: its kind, image size (pixels) and horizontal field of view."""
+    """A camera's projection (module docstring): kind, image size in pixels (margins included),
+    field of view or lens, sensor, sensor fit, shift, pixel aspect, margin and orientation."""
 
     kind: ProjectionKind
     width: int
     height: int
-    fov_deg: float = 60.0  # pinhole only
+    fov_deg: float = 60.0  # pinhole: across the fitted axis (lens None); fisheye-equidistant: the fisheye's fov
+    lens_mm: float | None = None  # pinhole, fisheye-equisolid: focal length (None: from fov_deg)
+    sensor_width_mm: float = 36.0
+    sensor_height_mm: float = 24.0
+    sensor_fit: SensorFit = SensorFit.HORIZONTAL
+    shift_x: float = 0.0  # fractions of the fitted sensor (pinhole) or of the frame (fisheye)
+    shift_y: float = 0.0
+    pixel_aspect: float = 1.0  # a pixel's width over its height (Blender: aspect x / aspect y)
+    margin: int = 0  # extra pixels on every side of the frame (not equirect)
+    look: tuple[float, ...] | None = None  # 3x3 rotation, row-major (None: the identity)
 
     @classmethod
     def of(cls, settings) -> Projection:
         """The projection of :class:`~kernels.scene.RenderSettings` (validated)."""
-        return cls(ProjectionKind.parse(settings.projection), int(settings.width), int(settings.height), float(settings.fov_deg))
+        return cls(
+            ProjectionKind.parse(settings.projection), int(settings.width), int(settings.height), float(settings.fov_deg),
+            None if settings.lens_mm is None else float(settings.lens_mm), float(settings.sensor_width_mm),
+            float(settings.sensor_height_mm), SensorFit.parse(settings.sensor_fit), float(settings.shift_x),
+            float(settings.shift_y), float(settings.pixel_aspect), int(settings.margin), check_look(settings.look),
+        )  # fmt: skip
 
     @property
     def wraps(self) -> bool:
@@ -92,23 +219,101 @@ class Projection:
         return self.kind == ProjectionKind.EQUIRECT
 
     @property
-    def tan_half_fov(self) -> float:
+    def frame_size(self) -> tuple[int, int]:
+        """(W_f, H_f): the frame inside the margins."""
+        return self.width - 2 * self.margin, self.height - 2 * self.margin
+
+    @property
+    def ycor(self) -> float:
+        """c: a pixel's height over its width (Blender's ``ycor``)."""
+        return 1.0 / self.pixel_aspect
+
+    @property
+    def horizontal_fit(self) -> bool:
+        """The fov / sensor spans the frame's width (AUTO: when the width is at least the height,
+        as Blender's ``BKE_camera_sensor_fit``)."""
+        if self.sensor_fit == SensorFit.AUTO:
+            w, h = self.frame_size
+            return w >= h * self.ycor
+        return self.sensor_fit == SensorFit.HORIZONTAL
+
+    @property
+    def fit_tan_half(self) -> float:
+        """Pinhole: tangent of half the field of view across the fitted axis."""
+        if self.lens_mm is not None:
+            sensor = self.sensor_width_mm if self.sensor_fit != SensorFit.VERTICAL else self.sensor_height_mm
+            return 0.5 * sensor / self.lens_mm
         return math.tan(math.radians(self.fov_deg) / 2.0)
 
     @property
+    def tan_half_fov(self) -> float:
+        """Pinhole: tangent of half the frame's width."""
+        t = self.fit_tan_half
+        if self.horizontal_fit:
+            return t
+        w, h = self.frame_size
+        return t * w / (h * self.ycor)
+
+    def fisheye_extent(self) -> tuple[float, float]:
+        """Fisheye: the frame's (width, height) in the plane's θ units (module docstring)."""
+        if self.kind == ProjectionKind.FISHEYE_EQUIDISTANT:
+            fov = math.radians(self.fov_deg)
+            return fov, fov
+        w, h = self.frame_size
+        xr, yr = w * self.pixel_aspect, float(h)  # the frame's width and height in pixel heights
+        horizontal = (xr > yr) if self.sensor_fit == SensorFit.AUTO else self.sensor_fit == SensorFit.HORIZONTAL
+        # Cycles' blender_camera_sync: AUTO fits the width when strictly wider, with the sensor width
+        sensor = self.sensor_height_mm if self.sensor_fit == SensorFit.VERTICAL else self.sensor_width_mm
+        lens = self.lens_mm
+        if lens is None:  # the fisheye circle (r = 2f sin(fov/4)) spans the fitted sensor
+            lens = sensor / (4.0 * math.sin(math.radians(self.fov_deg) / 4.0))
+        if horizontal:
+            return sensor / lens, sensor * yr / xr / lens
+        return sensor * xr / yr / lens, sensor / lens
+
+    def plane_shift(self) -> tuple[float, float]:
+        """The lens shift in the plane's units (module docstring)."""
+        if self.kind == ProjectionKind.PINHOLE:
+            s = 2.0 * self.fit_tan_half
+            return self.shift_x * s, self.shift_y * s
+        if self.kind == ProjectionKind.EQUIRECT:
+            return 0.0, 0.0
+        ex, ey = self.fisheye_extent()
+        return self.shift_x * ex, self.shift_y * ey
+
+    @property
     def pixel_angle(self) -> float:
-        """The angle one pixel spans at the image centre (radians): π/H for 360° images,
-        2 tan(fov/2)/W for a pinhole."""
+        """The smallest angle a pixel spans at the image centre (radians): π/H for 360° images,
+        its tangent extent 2t/W_f (× c vertically) for a pinhole, the fisheye's θ per pixel."""
         if self.kind == ProjectionKind.EQUIRECT:
             return math.pi / self.height
-        return 2.0 * self.tan_half_fov / self.width
+        w, h = self.frame_size
+        if self.kind == ProjectionKind.PINHOLE:
+            a = 2.0 * self.tan_half_fov / w
+            return a if self.ycor >= 1.0 else a * self.ycor
+        ex, ey = self.fisheye_extent()
+        return min(ex / w, ey / h)
 
     def params(self, precision: str):
         """The :data:`ProjectionParams` of this projection in ``precision``."""
-        T = TYPES[precision].scalar
+        t = TYPES[precision]
+        T = t.scalar
         p = ProjectionParams[precision]()
         p.kind = int(self.kind)
         p.width, p.height, p.tan_half_fov = T(self.width), T(self.height), T(self.tan_half_fov)
+        w, h = self.frame_size
+        p.margin, p.frame_w = T(self.margin), T(w)
+        if self.kind == ProjectionKind.PINHOLE:
+            p.frame_h = T(h * self.ycor)
+            p.extent_x = p.extent_y = T(0.0)
+        else:
+            ex, ey = self.fisheye_extent() if self.kind != ProjectionKind.EQUIRECT else (0.0, 0.0)
+            p.frame_h, p.extent_x, p.extent_y = T(h), T(ex), T(ey)
+        sx, sy = self.plane_shift()
+        p.shift_x, p.shift_y = T(sx), T(sy)
+        look = IDENTITY if self.look is None else self.look
+        p.rotate = int(self.look is not None and tuple(look) != IDENTITY)
+        p.rot_f, p.rot_r, p.rot_u = (t.vec3(*look[3 * k : 3 * k + 3]) for k in range(3))
         return p
 
     def pixel_looks(self, variant: Variant) -> wp.array:
@@ -118,10 +323,30 @@ class Projection:
         wp.launch(pixel_looks_kernel, dim=n, inputs=[self.params(variant.precision), self.width], outputs=[looks], device=variant.device)
         return looks
 
+    def looks_at(self, xy: np.ndarray, variant: Variant) -> np.ndarray:
+        """Host (N, 3) look directions at continuous pixel positions ``xy`` (N, 2)."""
+        xy = np.ascontiguousarray(xy, dtype=np.dtype(variant.precision)).reshape(-1, 2)
+        pts = wp.array(xy, dtype=variant.vec2, device=variant.device)
+        looks = wp.empty(len(xy), dtype=variant.vec3, device=variant.device)
+        wp.launch(looks_at_kernel, dim=len(xy), inputs=[self.params(variant.precision), pts], outputs=[looks], device=variant.device)
+        return looks.numpy()
+
 
 def pixel_looks(variant: Variant, settings) -> wp.array:
     """Device array of look directions through every pixel centre of ``settings``' image."""
     return Projection.of(settings).pixel_looks(variant)
 
 
-__all__ = ["EQUIRECT", "PINHOLE", "Projection", "ProjectionParams", "look_direction", "pixel_looks"]
+__all__ = [
+    "EQUIRECT",
+    "FISHEYE_EQUIDISTANT",
+    "FISHEYE_EQUISOLID",
+    "PINHOLE",
+    "Projection",
+    "ProjectionParams",
+    "check_look",
+    "fov_of_lens",
+    "look_direction",
+    "look_matrix",
+    "pixel_looks",
+]

@@ -11,8 +11,9 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from .enums import DiskMode, Intensity, Lensing, Method, Projection, Redshift, TemperatureModel, TextureFilter
+from .enums import DiskMode, Intensity, Lensing, Method, Projection, Redshift, SensorFit, TemperatureModel, TextureFilter
 from .metric import horizon_radius, isco_radius
+from .projection import check_look
 from .variant import CONSTANTS
 
 MAX_PIXELS = 16384 * 16384
@@ -26,6 +27,9 @@ LENSING_MODELS = Lensing.labels()
 TEXTURE_FILTERS = TextureFilter.labels()
 MAX_EXPOSURE_STOPS = 200.0
 PROJECTIONS = Projection.labels()
+SENSOR_FITS = SensorFit.labels()
+MAX_SHIFT = 10.0  # lens shift, in sensor (or frame) sizes
+MAX_PIXEL_ASPECT = 100.0  # and its inverse
 METHODS = Method.labels()
 DEFAULT_TOLERANCE = {p: c.default_tolerance for p, c in CONSTANTS.items()}
 MIN_TOLERANCE = {p: c.min_tolerance for p, c in CONSTANTS.items()}
@@ -115,6 +119,16 @@ class RenderSettings:
     min_level: int | None = None  # grid: coarsest level (None: 3 levels below max_level... see grid.default_levels)
     max_level: int | None = None  # grid: finest level (None: one-pixel blocks)
     deform_bound: float | None = None  # grid: sky deformation bound in radians (None: one pixel)
+    # The camera (kernels/projection.py): sensor, lens and shift as Blender's camera defines them.
+    sensor_fit: str = "horizontal"  # the axis fov_deg / the sensor spans: auto, horizontal, vertical
+    lens_mm: float | None = None  # pinhole, fisheye-equisolid: focal length (None: from fov_deg)
+    sensor_width_mm: float = 36.0
+    sensor_height_mm: float = 24.0
+    shift_x: float = 0.0  # fractions of the fitted sensor (pinhole) or of the frame (fisheye)
+    shift_y: float = 0.0
+    pixel_aspect: float = 1.0  # a pixel's width over its height
+    margin: int = 0  # extra pixels on every side of the frame (motion blur, overscan); in width/height
+    look: tuple[float, ...] | None = None  # camera rotation in its ZAMO frame, 3x3 row-major (projection.look_matrix)
 
     def resolved_tolerance(self) -> float:
         return DEFAULT_TOLERANCE[self.precision] if self.tolerance is None else float(self.tolerance)
@@ -214,6 +228,11 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
         fov = _finite("fov", s.fov_deg)
         if not 0.0 < fov < 180.0:
             raise ValidationError(f"pinhole fov must lie strictly between 0 and 180 degrees, got {fov}")
+    elif s.projection.startswith("fisheye"):
+        fov = _finite("fov", s.fov_deg)
+        if not 0.0 < fov <= 360.0:
+            raise ValidationError(f"fisheye fov must lie in (0, 360] degrees, got {fov}")
+    _validate_camera(s)
     if s.method not in METHODS:
         raise ValidationError(f"method must be one of {', '.join(METHODS)}, got {s.method!r}")
     if s.precision not in DEFAULT_TOLERANCE:
@@ -225,6 +244,33 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
         )
     if isinstance(s.max_steps, bool) or not isinstance(s.max_steps, (int, np.integer)) or s.max_steps < 1:
         raise ValidationError(f"max_steps must be a positive integer, got {s.max_steps!r}")
+
+
+def _validate_camera(s: RenderSettings) -> None:
+    """The sensor, lens, shift, pixel aspect, margin and orientation of ``s`` (validate)."""
+    if s.sensor_fit not in SENSOR_FITS:
+        raise ValidationError(f"sensor_fit must be one of {', '.join(SENSOR_FITS)}, got {s.sensor_fit!r}")
+    names = ["sensor_width_mm", "sensor_height_mm"] + ([] if s.lens_mm is None else ["lens_mm"])
+    for name in names:
+        if not _finite(name, getattr(s, name)) > 0.0:
+            raise ValidationError(f"{name} must be positive, got {getattr(s, name)!r}")
+    for name in ("shift_x", "shift_y"):
+        if abs(_finite(name, getattr(s, name))) > MAX_SHIFT:
+            raise ValidationError(f"{name} must lie within ±{MAX_SHIFT:g}, got {getattr(s, name)!r}")
+    aspect = _finite("pixel_aspect", s.pixel_aspect)
+    if not 1.0 / MAX_PIXEL_ASPECT <= aspect <= MAX_PIXEL_ASPECT:
+        raise ValidationError(f"pixel_aspect must lie in {1.0 / MAX_PIXEL_ASPECT:g}..{MAX_PIXEL_ASPECT:g}, got {aspect}")
+    m = s.margin
+    if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 0:
+        raise ValidationError(f"margin must be a non-negative integer (pixels), got {m!r}")
+    if m and s.projection == "equirect":
+        raise ValidationError("a 360° (equirect) image has no margin: it sees every direction already")
+    if 2 * m >= min(s.width, s.height):
+        raise ValidationError(f"margin {m} leaves no frame inside {s.width}x{s.height}")
+    try:
+        check_look(s.look)
+    except ValueError as e:
+        raise ValidationError(str(e)) from None
 
 
 def describe(scene: Scene, settings: RenderSettings, radii: tuple[float, float] | None = None) -> dict:

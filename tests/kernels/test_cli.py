@@ -49,6 +49,14 @@ def test_parse_angle():
         (["--device", "tpu:3"], "device"),
         (["--camera", "20,0.5pi,0"], "inside the disk"),
         (["--aov", "bogus"], "AOV"),
+        (["--projection", "pinhole", "--look", "1,2"], "YAW,PITCH,ROLL"),
+        (["--projection", "pinhole", "--look", "1,0,0,0,1,0,0,0,2"], "rotation"),
+        (["--projection", "pinhole", "--lens", "-3"], "lens"),
+        (["--projection", "pinhole", "--pixel-aspect", "0"], "pixel_aspect"),
+        (["--projection", "pinhole", "--margin", "8"], "margin"),
+        (["--margin", "2"], "equirect"),
+        (["--projection", "fisheye-equidistant", "--fov", "400"], "fisheye fov"),
+        (["--projection", "pinhole", "--sensor", "36"], "WIDTH,HEIGHT"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, message):
@@ -136,3 +144,19 @@ def test_bench_quick_writes_json(tmp_path):
     for r in rows:
         assert r["rays_per_s"] > 0 and r["mean_steps"] > 0
         assert 0 <= r["accuracy"]["fate_mismatch_fraction"] < 0.05
+
+
+def test_camera_options_reach_the_projection(tmp_path):
+    """--lens, --sensor-fit, --shift, --pixel-aspect, --margin and --look arrive in the settings
+    (written to the EXR header) and render."""
+    out = tmp_path / "c.exr"
+    args = ["render", *SMALL, "--projection", "pinhole", "--lens", "24", "--sensor", "36,24", "--sensor-fit", "auto",
+            "--shift-x", "0.1", "--shift-y", "-0.05", "--pixel-aspect", "1.5", "--margin", "2", "--look", "10,5,0"]  # fmt: skip
+    assert main([*args, "--out", str(out)]) == 0
+    s = read_exr_header(str(out))["settings"]
+    assert (s["lens_mm"], s["sensor_fit"], s["shift_x"], s["shift_y"], s["pixel_aspect"], s["margin"]) == (24.0, "auto", 0.1, -0.05, 1.5, 2)
+    from kernels.projection import look_matrix
+
+    assert s["look"] == pytest.approx(list(look_matrix(10, 5, 0)))
+    for kind in ("fisheye-equidistant", "fisheye-equisolid"):
+        assert main(["render", *SMALL, "--projection", kind, "--fov", "180", "--out", str(tmp_path / f"{kind}.png")]) == 0
