@@ -39,6 +39,15 @@ NODE_ENV = "Kerr Sky"
 NODE_MAPPING = "Kerr Mapping"
 NODE_COORDS = "Kerr Coordinates"
 NODE_BACKGROUND = "Kerr Background"
+# Camera mode: camera rays see the camera bake at their window coordinates, all other rays the sky.
+CAMERA_NAME = "kerr_camera.exr"
+IMAGE_CAMERA = "Kerr Camera"
+NODE_CAMERA_IMAGE = "Kerr Camera Image"
+NODE_CAMERA_MAPPING = "Kerr Camera Mapping"
+NODE_CAMERA_BACKGROUND = "Kerr Camera Background"
+NODE_LIGHT_PATH = "Kerr Light Path"
+NODE_MIX = "Kerr Camera Mix"
+CAMERA_NODES = (NODE_CAMERA_IMAGE, NODE_CAMERA_MAPPING, NODE_CAMERA_BACKGROUND, NODE_LIGHT_PATH, NODE_MIX)
 HASH_KEY = "param_hash"
 PARAMS_KEY = "bake_params"  # the hashed parameters themselves: says what changed when a bake is stale
 MAPPING_KEY = "blender_mapping_euler"
@@ -265,10 +274,16 @@ def _restore_sigint(previous, raw) -> None:
 # World
 
 
-def world_nodes(bl_scene):
+def world_nodes(bl_scene, camera: bool = False):
     """The world's Kerr nodes, created and linked if missing:
     Texture Coordinate (Generated = view direction) → Mapping (VECTOR) → Environment Texture →
-    Background → World Output. Returns (environment node, mapping node)."""
+    Background → World Output. Returns (environment node, mapping node).
+
+    ``camera``: camera mode — a Mix Shader in front of the output takes the sky's Background for
+    every ray but camera rays (Light Path "Is Camera Ray") and, for those, a second Background
+    showing the camera bake at the ray's window coordinates (Texture Coordinate "Window" →
+    Mapping (POINT: the frame inside the bake's margin) → Image Texture). Without ``camera`` the
+    camera-mode nodes are removed."""
     world = bl_scene.world
     if world is None:
         world = bpy.data.worlds.new("Kerr World")
@@ -292,7 +307,9 @@ def world_nodes(bl_scene):
     mapping.vector_type = "VECTOR"
     env = get(NODE_ENV, "ShaderNodeTexEnvironment", (-350, 300))
     env.projection = "EQUIRECTANGULAR"
-    background = next((n for n in nodes if n.bl_idname == "ShaderNodeBackground"), None)
+    background = nodes.get(NODE_BACKGROUND)
+    if background is None or background.bl_idname != "ShaderNodeBackground":
+        background = next((n for n in nodes if n.bl_idname == "ShaderNodeBackground" and n.name not in CAMERA_NODES), None)
     if background is None:
         background = get(NODE_BACKGROUND, "ShaderNodeBackground", (-50, 300))
     output = next((n for n in nodes if n.bl_idname == "ShaderNodeOutputWorld" and n.is_active_output), None)
@@ -302,7 +319,29 @@ def world_nodes(bl_scene):
     links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
     links.new(mapping.outputs["Vector"], env.inputs["Vector"])
     links.new(env.outputs["Color"], background.inputs["Color"])
-    links.new(background.outputs["Background"], output.inputs["Surface"])
+    if camera:
+        cam_mapping = get(NODE_CAMERA_MAPPING, "ShaderNodeMapping", (-600, 0))
+        cam_mapping.vector_type = "POINT"
+        image = get(NODE_CAMERA_IMAGE, "ShaderNodeTexImage", (-350, 0))
+        image.extension = "EXTEND"
+        image.interpolation = "Linear"
+        cam_background = get(NODE_CAMERA_BACKGROUND, "ShaderNodeBackground", (-50, 0))
+        light_path = get(NODE_LIGHT_PATH, "ShaderNodeLightPath", (-50, 600))
+        mix = get(NODE_MIX, "ShaderNodeMixShader", (100, 300))
+        links.new(coords.outputs["Window"], cam_mapping.inputs["Vector"])
+        links.new(cam_mapping.outputs["Vector"], image.inputs["Vector"])
+        links.new(image.outputs["Color"], cam_background.inputs["Color"])
+        links.new(light_path.outputs["Is Camera Ray"], mix.inputs[0])
+        links.new(background.outputs["Background"], mix.inputs[1])
+        links.new(cam_background.outputs["Background"], mix.inputs[2])
+        links.new(mix.outputs["Shader"], output.inputs["Surface"])
+        if image.image is None:
+            image.image = placeholder_image()
+    else:
+        for name in CAMERA_NODES:
+            if nodes.get(name) is not None:
+                nodes.remove(nodes[name])
+        links.new(background.outputs["Background"], output.inputs["Surface"])
     if env.image is None:
         env.image = placeholder_image()
     return env, mapping
@@ -357,6 +396,21 @@ def apply_still(bl_scene, job: BakeJob) -> None:
     env.image = _load_image(IMAGE_STILL, job.path, "FILE")
     _clear_rotation_animation(bl_scene, mapping)
     _rotation_socket(mapping).default_value = job.inp.placement.mapping_euler()
+
+
+def apply_camera_still(bl_scene, pair: CameraBake) -> None:
+    """Camera mode: show the camera bake to camera rays and the small full sky to all others."""
+    env, mapping = world_nodes(bl_scene, camera=True)
+    env.image = _load_image(IMAGE_STILL, pair.sky.path, "FILE")
+    _clear_rotation_animation(bl_scene, mapping)
+    _rotation_socket(mapping).default_value = pair.sky.inp.placement.mapping_euler()
+    tree = bl_scene.world.node_tree
+    tree.nodes[NODE_CAMERA_IMAGE].image = _load_image(IMAGE_CAMERA, pair.camera.path, "FILE")
+    s = pair.camera.inp.settings
+    m = s.margin  # window (0..1 over the frame) → the bake's uv: (window·frame + m) / (frame + 2m)
+    cam_mapping = tree.nodes[NODE_CAMERA_MAPPING]
+    cam_mapping.inputs["Scale"].default_value = ((s.width - 2 * m) / s.width, (s.height - 2 * m) / s.height, 1.0)
+    cam_mapping.inputs["Location"].default_value = (m / s.width, m / s.height, 0.0)
 
 
 def apply_sequence(bl_scene, frame_start: int, frame_end: int) -> None:
@@ -420,12 +474,114 @@ def run_frame(job: BakeJob, frame: int, skip_if_current: bool = False, label: st
         raise on_frame(frame, exc) from exc
 
 
-def bake_still(bl_scene, depsgraph=None) -> BakeJob:
-    """Bake the current frame to <bake folder>/kerr_sky.exr and show it in the world."""
+@dataclass
+class CameraBake:
+    """Camera mode's two bakes of one frame, run one after the other with one progress: the
+    camera's view (<bake folder>/kerr_camera.exr) and the small full sky (kerr_sky.exr). Offers
+    what the operators read of a :class:`BakeJob`."""
+
+    camera: BakeJob
+    sky: BakeJob
+    _thread: threading.Thread | None = None
+
+    @property
+    def jobs(self) -> tuple[BakeJob, BakeJob]:
+        return (self.camera, self.sky)
+
+    @property
+    def inp(self) -> bridge.BakeInput:
+        return self.camera.inp
+
+    @property
+    def path(self) -> str:
+        return self.camera.path
+
+    @property
+    def fraction(self) -> float:
+        return 0.5 * (self.camera.fraction + self.sky.fraction)
+
+    @property
+    def done(self) -> bool:
+        return self.sky.done or self.camera.error is not None
+
+    @property
+    def error(self) -> BaseException | None:
+        return self.camera.error or self.sky.error
+
+    @property
+    def rays(self) -> int:
+        return self.camera.rays + self.sky.rays
+
+    @property
+    def seconds(self) -> float:
+        return self.camera.seconds + self.sky.seconds
+
+    @property
+    def compile_message(self) -> str | None:
+        return self.camera.compile_message or self.sky.compile_message
+
+    @property
+    def cancelled(self) -> bool:
+        return self.camera.cancelled
+
+    def cancel(self) -> None:
+        for job in self.jobs:
+            job.cancel()
+
+    def run(self) -> None:
+        self.camera.run()
+        if self.camera.error is None:
+            self.sky.run()
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self.run, name="kerr-bake", daemon=True)
+        self._thread.start()
+
+    def join(self, timeout: float | None = None) -> None:
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def raise_error(self) -> None:
+        if self.error is not None:
+            raise self.error
+
+
+def prepare_still(bl_scene, depsgraph=None) -> BakeJob | CameraBake:
+    """The current frame's still bake: a :class:`CameraBake` in camera mode (where the camera
+    allows: bridge.bake_targets), else the full sky to <bake folder>/kerr_sky.exr."""
     frame = bl_scene.frame_current
-    job = prepare_frame(bl_scene, os.path.join(bake_folder(bl_scene), STILL_NAME), frame, depsgraph)
-    run_frame(job, frame)
-    apply_still(bl_scene, job)
+    folder = bake_folder(bl_scene)
+    sky_path = os.path.join(folder, STILL_NAME)
+    if bridge.bake_targets(bl_scene, depsgraph) == ("sky",):
+        return prepare_frame(bl_scene, sky_path, frame, depsgraph)
+    try:
+        inputs = [bridge.bake_input(bl_scene, depsgraph, target=t) for t in ("camera", "sky")]
+        for inp in inputs:
+            bridge.validate(inp)
+            bridge.check_memory(inp)
+        check_writable(folder)
+    except bridge.expected_errors() as exc:
+        raise on_frame(frame, exc) from exc
+    cam, sky = (BakeJob(inp, path, inp.content_hash()) for inp, path in zip(inputs, (os.path.join(folder, CAMERA_NAME), sky_path)))
+    return CameraBake(cam, sky)
+
+
+def apply_bake(bl_scene, job: BakeJob | CameraBake) -> None:
+    """Show a still bake (either kind) in the world."""
+    if isinstance(job, CameraBake):
+        apply_camera_still(bl_scene, job)
+    else:
+        apply_still(bl_scene, job)
+
+
+def bake_still(bl_scene, depsgraph=None) -> BakeJob | CameraBake:
+    """Bake the current frame (camera mode: the camera's view and the small full sky; else the
+    full sky to <bake folder>/kerr_sky.exr) and show it in the world."""
+    frame = bl_scene.frame_current
+    job = prepare_still(bl_scene, depsgraph)
+    for one in job.jobs if isinstance(job, CameraBake) else (job,):
+        run_frame(one, frame)
+    apply_bake(bl_scene, job)
     return job
 
 

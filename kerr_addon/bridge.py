@@ -270,9 +270,66 @@ def set_disk_properties(k, disk) -> None:
     k.disk_emission_map = disk.mode == "blackbody" and disk.texture is not None
 
 
-def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None) -> BakeInput:
+SENSOR_FITS = {"AUTO": "auto", "HORIZONTAL": "horizontal", "VERTICAL": "vertical"}
+FISHEYES = {"FISHEYE_EQUIDISTANT": "fisheye-equidistant", "FISHEYE_EQUISOLID": "fisheye-equisolid"}
+
+
+def camera_projection(cam_eval, render, placement: CameraPlacement, margin: int) -> dict | None:
+    """The engine's projection settings of a Blender camera object (evaluated) for a camera bake
+    (kernels/projection.py follows Blender's view plane and Cycles' fisheyes): the render's
+    resolution × percentage plus ``margin`` pixels a side, pixel aspect, lens, sensor and fit,
+    shift, and the camera's rotation in its ZAMO frame (columns: the camera's −Z, +X, +Y in the
+    frame (forward, right, up)). None where a camera bake cannot stand in for the full sky
+    (orthographic, equirectangular and other panoramas): those bake the full sky."""
+    data = cam_eval.data
+    kind = None
+    if data.type == "PERSP":
+        kind = "pinhole"
+    elif data.type == "PANO":
+        kind = FISHEYES.get(getattr(data, "panorama_type", None))
+    if kind is None:
+        return None
+    pct = render.resolution_percentage / 100.0
+    w = max(1, int(render.resolution_x * pct))
+    h = max(1, int(render.resolution_y * pct))
+    rot = cam_eval.matrix_world.to_3x3().normalized()
+    axes = Matrix((-rot.col[2], rot.col[0], rot.col[1])).transposed()  # columns forward, right, up (world)
+    look = placement.frame_world.transposed() @ axes
+    out = {
+        "projection": kind, "width": w + 2 * margin, "height": h + 2 * margin, "margin": int(margin),
+        "sensor_fit": SENSOR_FITS[data.sensor_fit], "sensor_width_mm": float(data.sensor_width),
+        "sensor_height_mm": float(data.sensor_height), "shift_x": float(data.shift_x), "shift_y": float(data.shift_y),
+        "pixel_aspect": float(render.pixel_aspect_x) / float(render.pixel_aspect_y),
+        "look": tuple(round(float(look[i][j]), 9) for i in range(3) for j in range(3)),
+    }  # fmt: skip
+    if kind == "fisheye-equidistant":
+        out["fov_deg"] = math.degrees(float(data.fisheye_fov))
+    else:
+        out["lens_mm"] = float(data.fisheye_lens if kind == "fisheye-equisolid" else data.lens)
+        if kind == "fisheye-equisolid":
+            out["fov_deg"] = math.degrees(float(data.fisheye_fov))
+    return out
+
+
+def bake_targets(bl_scene, depsgraph=None) -> tuple[str, ...]:
+    """What a bake of ``bl_scene`` writes: ("sky",) in Full Sky mode or for a camera that needs
+    the full sky, else ("camera", "sky") (the camera image and the small full sky)."""
+    if bl_scene.kerr.bake_mode != "CAMERA" or bl_scene.camera is None:
+        return ("sky",)
+    cam = bl_scene.camera
+    cam_eval = cam.evaluated_get(depsgraph) if depsgraph is not None else cam
+    if cam_eval.type != "CAMERA":
+        return ("sky",)
+    data = cam_eval.data
+    supported = data.type == "PERSP" or (data.type == "PANO" and getattr(data, "panorama_type", None) in FISHEYES)
+    return ("camera", "sky") if supported else ("sky",)
+
+
+def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, target: str = "sky") -> BakeInput:
     """Translate ``bl_scene`` (with its ``Scene.kerr`` properties) into engine inputs.
 
+    ``target`` "sky": the equirectangular full sky (Bake Width × Height in Full Sky mode, Sky
+    Width × Height in Camera mode); "camera": the scene camera's own view (camera_projection).
     With a ``depsgraph``, the evaluated (animated) values of that depsgraph are used: this is how
     a frame's bake is deterministic in background renders. ``camera_location`` overrides the
     viewer position (the viewport preview).
@@ -282,13 +339,22 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None) -> B
     k = scene_eval.kerr
     hole = hole_object(bl_scene)
     hole_eval = hole.evaluated_get(depsgraph) if depsgraph is not None else hole
-    if camera_location is None:
+    cam_eval = None
+    if camera_location is None or target == "camera":
         cam = camera or bl_scene.camera
         if cam is None:
             raise PlacementError("the scene has no camera")
         cam_eval = cam.evaluated_get(depsgraph) if depsgraph is not None else cam
-        camera_location = cam_eval.matrix_world.translation
+        if camera_location is None:
+            camera_location = cam_eval.matrix_world.translation
     placement = place_camera(hole_eval.matrix_world, camera_location, k.units_per_m)
+    view = {"projection": "equirect", "width": int(k.bake_width), "height": int(k.bake_height)}
+    if k.bake_mode == "CAMERA":
+        view.update(width=int(k.sky_width), height=int(k.sky_height))
+    if target == "camera":
+        view = camera_projection(cam_eval, scene_eval.render, placement, int(k.camera_margin))
+        if view is None:
+            raise PlacementError(f"camera {cam_eval.name!r} needs a full-sky bake (orthographic or equirectangular)")
 
     disk = engine_disk(k, k_mod)
     if k.sky_source == "IMAGE":
@@ -306,9 +372,7 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None) -> B
         mdot_msun_per_yr=float(k.mdot_msun_per_yr),
     )
     settings = k_mod.RenderSettings(
-        width=int(k.bake_width),
-        height=int(k.bake_height),
-        projection="equirect",
+        **view,
         precision=k.precision.lower(),
         device=DEVICES[k.device],
         tolerance=None if k.tolerance_auto else float(k.tolerance),

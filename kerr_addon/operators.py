@@ -45,6 +45,7 @@ class KERR_OT_add_black_hole(bpy.types.Operator):
             hole.location = cursor.location
         (context.collection or scene.collection).objects.link(hole)
         k.black_hole = hole
+        k.bake_mode = "CAMERA"  # new holes bake what the camera sees
         if scene.camera is None:
             cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
             cam.data.lens = 20.0
@@ -135,8 +136,7 @@ class KERR_OT_bake_sky(_ModalBakeMixin, bpy.types.Operator):
             return self.execute(context)
         scene = context.scene
         try:
-            path = os.path.join(bake.bake_folder(scene), bake.STILL_NAME)
-            self._job = bake.prepare_frame(scene, path, scene.frame_current, bridge.evaluated_depsgraph(context))
+            self._job = bake.prepare_still(scene, bridge.evaluated_depsgraph(context))
         except bridge.expected_errors() as exc:
             return _report_error(self, exc)
         wm = context.window_manager
@@ -159,7 +159,7 @@ class KERR_OT_bake_sky(_ModalBakeMixin, bpy.types.Operator):
             return {"PASS_THROUGH"}
         self._finish(context)
         if job.error is None:
-            bake.apply_still(context.scene, job)
+            bake.apply_bake(context.scene, job)
             self._report_done(job)
             return {"FINISHED"}
         if isinstance(job.error, bridge.engine().RenderCancelled):

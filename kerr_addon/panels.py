@@ -125,9 +125,15 @@ def draw_sky(layout, scene) -> None:
 def draw_bake(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
+    layout.prop(k, "bake_mode")
     col = layout.column(align=True)
-    col.prop(k, "bake_width", text="Resolution X")
-    col.prop(k, "bake_height", text="Y")
+    if k.bake_mode == "CAMERA":  # the camera image follows the render's resolution and the camera
+        col.prop(k, "sky_width", text="Full Sky X")
+        col.prop(k, "sky_height", text="Y")
+        layout.prop(k, "camera_margin")
+    else:
+        col.prop(k, "bake_width", text="Resolution X")
+        col.prop(k, "bake_height", text="Y")
     layout.prop(k, "bake_folder")
     row = layout.row(align=True)
     row.scale_y = 1.4

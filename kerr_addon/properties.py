@@ -78,6 +78,11 @@ SKY_SOURCES = (
     ("IMAGE", "Image", "An equirectangular image (u = φ/2π, v = θ/π in the black hole's frame)"),
 )
 
+BAKE_MODES = (
+    ("CAMERA", "Camera", "Trace what the scene camera sees at its resolution and projection; a small full-sky bake "
+     "serves everything else (reflections, lighting). A panoramic equirectangular or orthographic camera bakes the full sky"),
+    ("FULL_SKY", "Full Sky", "Trace the whole sky as one equirectangular image at the Width x Height below"),
+)
 METHODS = (
     ("GRID", "Adaptive Grid", "Trace rays only where the sky is distorted and interpolate (20-100x fewer rays at 1024-4096 px, "
      "within 1/255 of per-pixel)"),
@@ -285,6 +290,40 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         description="Equirectangular sky image (EXR, HDR, PNG, JPEG) in the black hole's frame; row 0 is local +Z",
         subtype="FILE_PATH",
         options=PATH_OPTIONS,
+    )
+    bake_mode: EnumProperty(
+        name="Bake Mode",
+        description="What the bake traces: the scene camera's own view, or the full sky",
+        items=BAKE_MODES,
+        default="FULL_SKY",  # files from before camera bakes keep theirs; Add Black Hole picks CAMERA
+        options=STATIC,
+    )
+    sky_width: IntProperty(
+        name="Sky Width",
+        description="Camera mode: width in pixels of the small full-sky bake that reflections, refraction and lighting see",
+        default=1024,
+        soft_min=64,
+        soft_max=8192,
+        subtype="PIXEL",
+        options=STATIC,
+    )
+    sky_height: IntProperty(
+        name="Sky Height",
+        description="Camera mode: height in pixels of the small full-sky bake (normally half the width)",
+        default=512,
+        soft_min=32,
+        soft_max=4096,
+        subtype="PIXEL",
+        options=STATIC,
+    )
+    camera_margin: IntProperty(
+        name="Margin",
+        description="Camera mode: extra pixels traced on every side of the frame, for motion blur and overscan",
+        default=16,
+        min=0,
+        soft_max=256,
+        subtype="PIXEL",
+        options=STATIC,
     )
     bake_width: IntProperty(
         name="Width",

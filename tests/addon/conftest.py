@@ -32,6 +32,7 @@ def hole_scene(addon, tmp_path):
     assert bpy.ops.kerr.add_black_hole() == {"FINISHED"}
     k = scene.kerr
     k.bake_width, k.bake_height = BAKE_W, BAKE_H
+    k.bake_mode = "FULL_SKY"  # the full-sky tests; camera-mode tests switch to CAMERA
     k.device = "CPU"
     k.bake_folder = str(tmp_path / "bake") + "/"
     return scene

@@ -31,7 +31,9 @@ def _write_image(path, value, size=(8, 4)):
 
 
 def _hash(scene):
-    return bridge.bake_input(scene).content_hash()
+    """The hashes of everything a bake of ``scene`` writes (camera mode: the camera's view and the
+    small full sky)."""
+    return tuple(bridge.bake_input(scene, target=t).content_hash() for t in bridge.bake_targets(scene))
 
 
 def _changed(value, prop):
@@ -63,6 +65,8 @@ def _context(scene, name, files):
         "disk_texture": {"disk_model": "TEXTURE", "disk_texture": files["a"]},
         "disk_emission_map": {"disk_model": "BLACKBODY", "disk_texture": files["a"]},
         "sky_image": {"sky_source": "IMAGE", "sky_image": files["a"]},
+        "bake_width": {"bake_mode": "FULL_SKY"},  # the full sky's size in Full Sky mode,
+        "bake_height": {"bake_mode": "FULL_SKY"},  # sky_width/sky_height in Camera mode
     }
     for key, value in needs.get(name, {}).items():
         setattr(k, key, value)
@@ -192,9 +196,51 @@ def test_resume_rebakes_exactly_the_frames_whose_inputs_changed(hole_scene):
     second = _stamps(paths)
     assert second[:2] == first[:2] and second[2] != first[2]
     scene.frame_set(3)
-    assert bake.baked_hash(paths[2]) == _hash(scene)
+    assert (bake.baked_hash(paths[2]),) == _hash(scene)
 
     scene.kerr.disk_exposure += 1.0  # not animated: every frame's image changes
     assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
     third = _stamps(paths)
     assert all(a != b for a, b in zip(second, third))
+
+
+@pytest.mark.parametrize(
+    "change",
+    ["lens", "shift_x", "sensor_fit", "resolution", "percentage", "pixel_aspect", "turn", "fisheye"],
+)
+def test_the_scene_cameras_projection_changes_the_camera_bake_only(hole_scene, change):
+    """Camera mode: the camera's lens, sensor fit, shift, resolution × percentage, pixel aspect
+    and orientation change the camera bake's hash, not the full sky's; a fisheye stays a camera bake."""
+    scene = hole_scene
+    scene.kerr.bake_mode = "CAMERA"
+    cam, render = scene.camera, scene.render
+    before = _hash(scene)
+    if change == "lens":
+        cam.data.lens *= 1.1
+    elif change == "shift_x":
+        cam.data.shift_x = 0.05
+    elif change == "sensor_fit":
+        cam.data.sensor_fit = "VERTICAL"
+    elif change == "resolution":
+        render.resolution_x += 2
+    elif change == "percentage":
+        render.resolution_percentage = 50
+    elif change == "pixel_aspect":
+        render.pixel_aspect_x = 1.5
+    elif change == "turn":
+        cam.rotation_euler.z += 0.01
+    elif change == "fisheye":
+        cam.data.type, cam.data.panorama_type = "PANO", "FISHEYE_EQUISOLID"
+    bpy.context.view_layer.update()
+    after = _hash(scene)
+    assert len(after) == 2 and after[0] != before[0] and after[1] == before[1]
+
+
+def test_equirectangular_and_orthographic_cameras_bake_the_full_sky(hole_scene):
+    scene = hole_scene
+    scene.kerr.bake_mode = "CAMERA"
+    assert bridge.bake_targets(scene) == ("camera", "sky")
+    scene.camera.data.type, scene.camera.data.panorama_type = "PANO", "EQUIRECTANGULAR"
+    assert bridge.bake_targets(scene) == ("sky",)
+    scene.camera.data.type = "ORTHO"
+    assert bridge.bake_targets(scene) == ("sky",)
