@@ -113,6 +113,8 @@ def _add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> N
     p.add_argument("--margin", type=str, default="0", help="extra pixels on every side of the frame (included in --width/--height)")
     p.add_argument("--look", type=str, default=None,
                    help="camera rotation in its ZAMO frame: YAW,PITCH,ROLL in degrees, or 9 numbers (3x3 matrix, row-major)")
+    p.add_argument("--samples", type=str, default="16",
+                   help="per-pixel method: up to this many rays (k x k) for pixels at a discontinuity of ray fates; 1: off")
     p.add_argument("--precision", choices=("float32", "float64"), default="float64")
     p.add_argument("--device", type=str, default=None, help="cpu, cuda:N or auto (default)")
     p.add_argument("--tolerance", type=str, default=None, help="integrator tolerance (default per precision)")
@@ -205,6 +207,7 @@ def build_settings(args) -> RenderSettings:
         pixel_aspect=_float("pixel-aspect", args.pixel_aspect),
         margin=_int("margin", args.margin),
         look=parse_look(args.look),
+        samples=_int("samples", args.samples),
     )
 
 

@@ -13,6 +13,7 @@ from typing import Callable, Iterable
 
 import warp as wp
 
+from .antialias import supersample_edges
 from .enums import Method
 from .grid import AdaptiveGrid, GridFrame, check_levels, default_levels
 from .pixel import batch_aovs, shade
@@ -84,11 +85,12 @@ def render_pixels(
     tracer.trace(looks, progress, out=batch)
     t2 = time.perf_counter()
     rgba, disk_aov = shade(textures, batch, projection, out=shaded)
+    aa = supersample_edges(tracer, textures, batch, projection, rgba, settings.samples) if settings.samples > 1 else {}
     beauty = to_host(rgba).reshape(settings.height, settings.width, 4)
     t3 = time.perf_counter()
     images = batch_aovs(batch, settings.height, settings.width, disk_aov, aovs)
     stats = ray_stats(batch.rays, n)
-    stats.update(setup_ms=1e3 * (t1 - t0), trace_ms=1e3 * (t2 - t1), shade_ms=1e3 * (t3 - t2))
+    stats.update(setup_ms=1e3 * (t1 - t0), trace_ms=1e3 * (t2 - t1), shade_ms=1e3 * (t3 - t2), **aa)
     stats["total_ms"] = 1e3 * (time.perf_counter() - t0)
     session.frames += 1
     metadata = render_metadata(res, settings, textures.info, stats)

@@ -30,6 +30,7 @@ PROJECTIONS = Projection.labels()
 SENSOR_FITS = SensorFit.labels()
 MAX_SHIFT = 10.0  # lens shift, in sensor (or frame) sizes
 MAX_PIXEL_ASPECT = 100.0  # and its inverse
+MAX_SAMPLES = 1024  # rays per edge pixel (32×32)
 METHODS = Method.labels()
 DEFAULT_TOLERANCE = {p: c.default_tolerance for p, c in CONSTANTS.items()}
 MIN_TOLERANCE = {p: c.min_tolerance for p, c in CONSTANTS.items()}
@@ -129,6 +130,7 @@ class RenderSettings:
     pixel_aspect: float = 1.0  # a pixel's width over its height
     margin: int = 0  # extra pixels on every side of the frame (motion blur, overscan); in width/height
     look: tuple[float, ...] | None = None  # camera rotation in its ZAMO frame, 3x3 row-major (projection.look_matrix)
+    samples: int = 1  # per pixel: the cap on rays per edge pixel (kernels/antialias.py); 1 = one ray per pixel
 
     def resolved_tolerance(self) -> float:
         return DEFAULT_TOLERANCE[self.precision] if self.tolerance is None else float(self.tolerance)
@@ -242,6 +244,8 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
         raise ValidationError(
             f"tolerance {tol:g} is outside {MIN_TOLERANCE[s.precision]:g}..1e-2 for {s.precision}"
         )
+    if isinstance(s.samples, bool) or not isinstance(s.samples, (int, np.integer)) or not 1 <= s.samples <= MAX_SAMPLES:
+        raise ValidationError(f"samples must be an integer in 1..{MAX_SAMPLES}, got {s.samples!r}")
     if isinstance(s.max_steps, bool) or not isinstance(s.max_steps, (int, np.integer)) or s.max_steps < 1:
         raise ValidationError(f"max_steps must be a positive integer, got {s.max_steps!r}")
 

@@ -381,6 +381,7 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
         min_level=None if k.grid_min_level_auto else int(k.grid_min_level),
         max_level=None if k.grid_max_level_auto else int(k.grid_max_level),
         deform_bound=None if k.deform_bound_auto else float(k.deform_bound),
+        samples=int(k.samples),
     )
     params = {
         "format": BAKE_FORMAT,

@@ -151,6 +151,8 @@ def draw_quality(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
     layout.prop(k, "method")
+    if k.method == "PIXEL":
+        layout.prop(k, "samples")
     layout.prop(k, "precision")
     layout.prop(k, "device")
     layout.prop(k, "tolerance_auto")

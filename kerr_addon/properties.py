@@ -343,6 +343,16 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         subtype="PIXEL",
         options=STATIC,
     )
+    samples: IntProperty(
+        name="Edge Samples",
+        description="Per Pixel method: up to this many rays (k x k) for pixels where neighbouring rays end differently "
+        "(the shadow's and the disk's edges); 1 turns the anti-aliasing off",
+        default=16,
+        min=1,
+        max=1024,
+        soft_max=256,
+        options=STATIC,
+    )
     method: EnumProperty(
         name="Method", description="How rays are distributed over the image", items=METHODS, default="GRID", options=STATIC
     )
