@@ -36,6 +36,7 @@ def build_scene(out: str, bake_width: int = 1024, device: str = "AUTO"):
     k = scene.kerr
     assert k.disk_model == "BLACKBODY", k.disk_model  # the presets render the physical disk
     k.disk_exposure, k.disk_auto_exposure = 0.0, True
+    k.bake_mode = "FULL_SKY"  # camera bakes for the demo: issue 11 item 6, not yet measured
     k.bake_width, k.bake_height = bake_width, bake_width // 2
     k.device = device
     k.bake_on_render = True  # `blender -b demo.blend -a` re-bakes (or reuses) every frame's sky

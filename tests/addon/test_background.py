@@ -42,6 +42,7 @@ CHILD = textwrap.dedent(
     scene = bpy.context.scene
     bpy.ops.kerr.add_black_hole()
     k = scene.kerr
+    k.bake_mode = "FULL_SKY"  # new holes bake the camera; this test times the full sky
     k.bake_width, k.bake_height, k.device, k.bake_folder = 64, 32, "CPU", {folder!r}
     bpy.ops.kerr.bake_sky()
     print("FIRST", bake.baked_hash({path!r}), flush=True)
