@@ -84,7 +84,7 @@ BAKE_MODES = (
     ("FULL_SKY", "Full Sky", "Trace the whole sky as one equirectangular image at the Width x Height below"),
 )
 METHODS = (
-    ("GRID", "Adaptive Grid", "Trace rays only where the sky is distorted and interpolate (20-100x fewer rays at 1024-4096 px, "
+    ("GRID", "Adaptive Grid", "Trace rays only where the sky is distorted and interpolate (20-100x fewer rays at 1024-4096 px: docs/BENCHMARKS.md, "
      "within 1/255 of per-pixel)"),
     ("PIXEL", "Per Pixel", "One geodesic per pixel (reference quality)"),
 )  # fmt: skip
