@@ -148,8 +148,25 @@ def on_frame(frame: int, exc: BaseException) -> BaseException:
     return type(exc)(f"frame {frame}: {bridge.describe_error(exc)}")
 
 
+class _OnThread:
+    """A bake run on a worker thread: ``run`` (the subclass's) in ``start``; ``error`` kept for the
+    caller's thread, which ``raise_error`` re-raises there."""
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self.run, name="kerr-bake", daemon=True)
+        self._thread.start()
+
+    def join(self, timeout: float | None = None) -> None:
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def raise_error(self) -> None:
+        if self.error is not None:
+            raise self.error
+
+
 @dataclass
-class BakeJob:
+class BakeJob(_OnThread):
     """One bake: engine inputs and the EXR path. ``run`` may be called from a worker thread."""
 
     inp: bridge.BakeInput
@@ -221,17 +238,6 @@ class BakeJob:
     def _compiling(self, message: str) -> None:
         self.compile_message = message
 
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self.run, name="kerr-bake", daemon=True)
-        self._thread.start()
-
-    def join(self, timeout: float | None = None) -> None:
-        if self._thread is not None:
-            self._thread.join(timeout)
-
-    def raise_error(self) -> None:
-        if self.error is not None:
-            raise self.error
 
 
 def prepare(bl_scene, path: str, depsgraph=None) -> BakeJob:
@@ -542,7 +548,7 @@ def run_frame(job: BakeJob, frame: int, skip_if_current: bool = False, label: st
 
 
 @dataclass
-class CameraBake:
+class CameraBake(_OnThread):
     """Camera mode's two bakes of one frame, run one after the other with one progress: the
     camera's view (<bake folder>/kerr_camera.exr) and the small full sky (kerr_sky.exr). Offers
     what the operators read of a :class:`BakeJob`."""
@@ -600,17 +606,6 @@ class CameraBake:
         if self.camera.error is None:
             self.sky.run()
 
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self.run, name="kerr-bake", daemon=True)
-        self._thread.start()
-
-    def join(self, timeout: float | None = None) -> None:
-        if self._thread is not None:
-            self._thread.join(timeout)
-
-    def raise_error(self) -> None:
-        if self.error is not None:
-            raise self.error
 
 
 def prepare_still(bl_scene, depsgraph=None) -> BakeJob | CameraBake:

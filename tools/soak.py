@@ -60,6 +60,7 @@ def child(args) -> int:
     scene = bpy.context.scene
     bpy.ops.kerr.add_black_hole()
     k = scene.kerr
+    k.bake_mode = "FULL_SKY"  # sequences of full-sky bakes at Bake Width x Height (camera mode bakes stills only)
     k.bake_width, k.bake_height, k.device, k.bake_folder = args.width, args.height, args.device, args.folder
     scene.frame_start, scene.frame_end = args.start, args.end
     for frame, spin in ((1, 0.0), (SPAN, 0.99)):
