@@ -25,14 +25,19 @@ def _oiio():
 
 
 def write_exr(path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None = None, metadata: dict | None = None) -> None:
-    """Write linear RGBA (half) plus named 32-bit float data channels and ``kerr:*`` header attributes."""
+    """Write linear RGBA (half) plus named 32-bit float data channels and ``kerr:*`` header attributes.
+
+    Half is what a texture of scene-referred radiance needs (11-bit mantissa, range to 65504) and
+    halves the file and its write. (OpenImageIO honours per-channel formats only where they
+    differ, so the image's own format is half when the beauty is all there is.)"""
     oiio = _oiio()
     h, w = beauty.shape[:2]
     aovs = aovs or {}
     names = ["R", "G", "B", "A", *aovs]
-    spec = oiio.ImageSpec(w, h, len(names), "float")
+    spec = oiio.ImageSpec(w, h, len(names), "float" if aovs else "half")
     spec.channelnames = tuple(names)
-    spec.channelformats = tuple([oiio.TypeDesc("half")] * 4 + [oiio.TypeDesc("float")] * len(aovs))
+    if aovs:
+        spec.channelformats = tuple([oiio.TypeDesc("half")] * 4 + [oiio.TypeDesc("float")] * len(aovs))
     spec.attribute("compression", "zip")
     for key, value in (metadata or {}).items():
         # Strings stay strings; everything else is JSON (floats keep their exact repr).

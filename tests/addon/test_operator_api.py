@@ -1,8 +1,8 @@
 """The operator path and the API path give the same image (MolecularNodes' op-vs-API tests).
 
 What the Bake Sky operator writes must equal ``kernels.render`` called on the engine input that
-the bridge builds from the same Blender scene: bitwise, channel by channel (the sky EXR holds the
-beauty as 32-bit float), and with the same content hash.
+the bridge builds from the same Blender scene: channel by channel, bitwise after the EXR's
+half-float rounding of the beauty (its documented format), and with the same content hash.
 """
 
 from __future__ import annotations
@@ -27,5 +27,5 @@ def test_bake_sky_operator_writes_what_render_returns(hole_scene, helpers, metho
     assert got.shape == want.shape == (helpers.BAKE_H, helpers.BAKE_W, 4)
     assert np.isfinite(want).all() and want[..., :3].max() > 0.0
     for c, name in enumerate("RGBA"):
-        np.testing.assert_array_equal(got[..., c], want[..., c], err_msg=name)
+        np.testing.assert_array_equal(got[..., c], want[..., c].astype(np.float16).astype(np.float32), err_msg=name)
     assert bake.baked_hash(path) == inp.content_hash()
