@@ -66,23 +66,32 @@ def render(
 
 def render_pixels(
     res: Resolved, settings: RenderSettings, progress: Progress = None, *, session: Session | None = None,
-    aovs: Iterable[str] | None = None,
+    aovs: Iterable[str] | None = None, rays: tuple[wp.array, wp.array] | None = None,
 ) -> RenderResult:  # fmt: skip
-    """Render a resolved scene with one geodesic per pixel (validated ``settings``)."""
+    """Render a resolved scene with one geodesic per pixel (validated ``settings``).
+
+    ``rays``: (looks, origins), a look direction and a camera (r, θ, φ) per pixel (the ODS eyes of
+    kernels/stereo.py) instead of the projection's looks from the scene's camera; no edge
+    supersampling then (``settings.samples`` must be 1)."""
     session = Session() if session is None else session
     t0 = time.perf_counter()
     textures = SceneTextures(res, cache=session.textures)  # loads textures first: a bad sky fails before tracing
     projection = Projection.of(settings)
     v = res.variant
     n = projection.width * projection.height
-    looks = session.buffer(("looks", v.device, v.precision, projection), lambda: projection.pixel_looks(v))
+    if rays is None:
+        looks, origins = session.buffer(("looks", v.device, v.precision, projection), lambda: projection.pixel_looks(v)), None
+    elif settings.samples != 1:
+        raise ValueError("per-ray origins have no edge supersampling: samples must be 1")
+    else:
+        looks, origins = rays
     batch = session.buffer(("rays", v.device, v.precision, n, res.through), lambda: RayBatch.allocate(n, v, res.through))
     shaded = session.buffer(
         ("shade", v.device, n), lambda: (wp.empty(n, dtype=wp.vec4f, device=v.device), wp.empty(n, dtype=wp.vec2f, device=v.device))
     )  # fmt: skip
     tracer = Tracer(res)
     t1 = time.perf_counter()
-    tracer.trace(looks, progress, out=batch)
+    tracer.trace(looks, progress, out=batch, origins=origins)
     t2 = time.perf_counter()
     rgba, disk_aov = shade(textures, batch, projection, out=shaded)
     aa = supersample_edges(tracer, textures, batch, projection, rgba, settings.samples) if settings.samples > 1 else {}

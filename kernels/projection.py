@@ -121,12 +121,18 @@ def camera_direction(proj: Any, x: Any, y: Any):
 
 
 @wp.func
+def rotate_look(rot_f: Any, rot_r: Any, rot_u: Any, n: Any):
+    """R·n for the rotation R of rows ``rot_f``, ``rot_r``, ``rot_u`` (the camera's orientation)."""
+    return wp.vector(wp.dot(rot_f, n), wp.dot(rot_r, n), wp.dot(rot_u, n))
+
+
+@wp.func
 def look_direction(proj: Any, x: Any, y: Any):
     """Unit look direction (forward, right, up) of the ZAMO frame at continuous pixel position
     (x, y): (x, y) = (i + ½, j + ½) is the centre of pixel (i, j); (0, 0) its top-left corner."""
     n = camera_direction(proj, x, y)
     if proj.rotate != 0:
-        return wp.vector(wp.dot(proj.rot_f, n), wp.dot(proj.rot_r, n), wp.dot(proj.rot_u, n))
+        return rotate_look(proj.rot_f, proj.rot_r, proj.rot_u, n)
     return n
 
 
@@ -349,4 +355,5 @@ __all__ = [
     "look_direction",
     "look_matrix",
     "pixel_looks",
+    "rotate_look",
 ]

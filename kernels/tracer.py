@@ -73,12 +73,11 @@ RECORD_FIELDS = ("fate", "steps", "sky", "hit", "consts", "length", "ham", "fina
 BEHIND_FIELDS = ("behind_fate", "behind_sky", "behind_hit")
 
 
-@wp.kernel
-def trace_kernel(looks: wp.array(dtype=Any), params: Any, offset: int, rays: wp.array(dtype=Any)):
-    """Ray ``offset + tid`` along ``looks[i]`` (fwd, right, up) into ``rays[i]``."""
-    i = wp.tid() + offset
+@wp.func
+def store_ray(look: Any, params: Any, i: int, rays: wp.array(dtype=Any)):
+    """Trace one ray along ``look`` (fwd, right, up) with ``params`` and write ``rays[i]``."""
     a = params.a
-    fate, steps, y, b, q, sigma, y_hit, fate2, y2 = trace_ray(looks[i], params)
+    fate, steps, y, b, q, sigma, y_hit, fate2, y2 = trace_ray(look, params)
     sky, hit = end_record(fate, y, y_hit, a, b)
     rays[i].fate = fate
     rays[i].steps = steps
@@ -99,11 +98,41 @@ def trace_kernel(looks: wp.array(dtype=Any), params: Any, offset: int, rays: wp.
         rays[i].behind_hit = hit
 
 
+@wp.kernel
+def trace_kernel(looks: wp.array(dtype=Any), params: Any, offset: int, rays: wp.array(dtype=Any)):
+    """Ray ``offset + tid`` along ``looks[i]`` (fwd, right, up) into ``rays[i]``."""
+    i = wp.tid() + offset
+    store_ray(looks[i], params, i, rays)
+
+
+@wp.kernel
+def trace_origins_kernel(
+    looks: wp.array(dtype=Any), origins: wp.array(dtype=Any), params: Any, offset: int, rays: wp.array(dtype=Any)
+):
+    """As :func:`trace_kernel`, each ray from its own ZAMO camera at ``origins[i]`` = (r, θ, φ)
+    (kernels/stereo.py: ODS eyes); ``looks[i]`` are in that camera's frame. The scene's stop and
+    escape radii stay those of ``params`` (resolved for the mono camera)."""
+    i = wp.tid() + offset
+    p = params
+    o = origins[i]
+    p.r_cam = o[0]
+    p.th_cam = o[1]
+    p.ph_cam = o[2]
+    store_ray(looks[i], p, i, rays)
+
+
 for _p, _t in TYPES.items():
     wp.overload(
         trace_kernel,
         {"looks": wp.array(dtype=_t.vec3), "params": TraceParams[_p], "rays": wp.array(dtype=RayRecord[_p])},
     )
+    wp.overload(
+        trace_origins_kernel,
+        {
+            "looks": wp.array(dtype=_t.vec3), "origins": wp.array(dtype=_t.vec3), "params": TraceParams[_p],
+            "rays": wp.array(dtype=RayRecord[_p]),
+        },
+    )  # fmt: skip
 
 
 @dataclass
@@ -155,15 +184,20 @@ class Tracer:
         progress: Callable[[float], bool] | None = None,
         chunk: int | None = None,
         out: RayBatch | None = None,
+        origins: wp.array | None = None,
     ) -> RayBatch:
         """Trace every look direction in ``looks`` (device array of vec3, (fwd, right, up)).
 
         ``out``: a preallocated batch (``RayBatch.allocate`` with at least as many rays, on this
         tracer's variant and with its ``through``) whose first n = len(looks) entries are written
         and which is returned, so that repeated calls allocate nothing; None: a new batch of n.
+        ``origins``: per-ray camera positions (vec3 (r, θ, φ), as many as ``looks``; each ray in
+        its own ZAMO frame, :func:`trace_origins_kernel`); None: every ray from the scene's camera.
         Raises ValueError if ``out`` is too small or its ``through`` differs.
         """
         n = looks.shape[0]
+        if origins is not None and origins.shape[0] != n:
+            raise ValueError(f"{origins.shape[0]} ray origins for {n} look directions")
         if out is None:
             out = RayBatch.allocate(n, self.variant, through=self.through)
         elif out.n < n or out.through != self.through:
@@ -178,7 +212,10 @@ class Tracer:
 
         def launch(start: int) -> None:
             count = min(chunk, n - start)
-            wp.launch(trace_kernel, dim=count, inputs=[looks, self.params, start, out.rays], device=dev)
+            if origins is None:
+                wp.launch(trace_kernel, dim=count, inputs=[looks, self.params, start, out.rays], device=dev)
+            else:
+                wp.launch(trace_origins_kernel, dim=count, inputs=[looks, origins, self.params, start, out.rays], device=dev)
 
         if cpu and len(starts) > 1:
             # Warp's CPU kernels run on the calling thread and release the GIL: one thread per core.
@@ -209,4 +246,4 @@ def cpu_count() -> int:
         return os.cpu_count() or 1
 
 
-__all__ = ["RayBatch", "RayRecord", "RenderCancelled", "TraceParams", "Tracer", "trace_kernel"]
+__all__ = ["RayBatch", "RayRecord", "RenderCancelled", "TraceParams", "Tracer", "trace_kernel", "trace_origins_kernel"]
