@@ -1,0 +1,134 @@
+"""Stereo eyes and ODS (kernels/stereo.py) against single-camera renders from the eyes' positions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from kernels import Camera, Disk, RenderSettings, Scene, ValidationError, render
+from kernels.stereo import Stereo, eye_view, ods_rays, render_stereo
+from kernels.variant import resolve_variant
+
+SCENE = Scene(spin=0.9, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=Disk(6.0, 40.0))
+PINHOLE = RenderSettings(width=64, height=32, projection="pinhole", fov_deg=30.0, device="cpu")
+EQUIRECT = RenderSettings(width=64, height=32, projection="equirect", device="cpu")
+IPD = 2.0  # M: a few pixels of disparity at 64 px (the thesis' IPD of 0.0136 M would be 0.03 px)
+ROW = 14  # a row through the shadow: the disk's near side runs across it on both sides
+
+
+def _varpi(r: float, theta: float, a: float) -> float:
+    """ϖ = Σ sinθ / ρ, written out independently of kernels.metric."""
+    delta = r * r - 2.0 * r + a * a
+    sigma2 = (r * r + a * a) ** 2 - a * a * delta * math.sin(theta) ** 2
+    return math.sqrt(sigma2 / (r * r + a * a * math.cos(theta) ** 2)) * math.sin(theta)
+
+
+def _hand_eye(sign: float) -> tuple[Scene, RenderSettings]:
+    """The parallel eye built by hand: φ moved by ±(IPD/2)/ϖ, the camera's axes turned back by
+    the same angle about the hole's z axis, whose components in (forward, right, up) at θ are
+    (−cosθ, 0, sinθ); that basis is left-handed, so the turn by −δφ reads +δφ in components."""
+    c = SCENE.camera
+    dphi = sign * 0.5 * IPD / _varpi(c.r, c.theta, SCENE.spin)
+    axis = np.array([-math.cos(c.theta), 0.0, math.sin(c.theta)])
+    look = Rotation.from_rotvec(dphi * axis).as_matrix()
+    scene = Scene(spin=SCENE.spin, camera=Camera(c.r, c.theta, c.phi + dphi), disk=SCENE.disk)
+    return scene, RenderSettings(**{**PINHOLE.__dict__, "look": tuple(look.ravel())})
+
+
+def _edge_x(disk_r: np.ndarray, level: float = 8.0) -> float:
+    """Sub-pixel x (pixel units, centres at i + ½) where the disk radius falls through ``level``
+    going right along the left half of the row: the disk's inner part left of the shadow."""
+    row = disk_r[: disk_r.size // 2]
+    i = int(np.nonzero((row[:-1] >= level) & (row[1:] < level) & (row[1:] > 0.0))[0][0])
+    return i + 0.5 + (row[i] - level) / (row[i] - row[i + 1])
+
+
+def test_ipd_zero_is_mono_bitwise():
+    mono = render(SCENE, PINHOLE)
+    pair = render_stereo(SCENE, PINHOLE, Stereo(ipd=0.0), "eyes")
+    for eye in ("left", "right"):
+        assert np.array_equal(pair[eye].beauty, mono.beauty)
+        assert all(np.array_equal(pair[eye].aovs[k], mono.aovs[k]) for k in mono.aovs)
+
+
+def test_parallel_disparity_matches_single_cameras_at_the_eyes():
+    pair = render_stereo(SCENE, PINHOLE, Stereo(ipd=IPD, convergence_mode="parallel"), "eyes")
+    x = {eye: _edge_x(pair[eye].aovs["disk.r"][ROW]) for eye in pair}
+    ref = {eye: _edge_x(render(*_hand_eye(s)).aovs["disk.r"][ROW]) for eye, s in (("left", -1.0), ("right", 1.0))}
+    disparity = x["left"] - x["right"]
+    # The same feature, the same place: the eyes are the hand-built cameras up to O(IPD²/r).
+    assert abs(x["left"] - ref["left"]) < 0.01 and abs(x["right"] - ref["right"]) < 0.01
+    # Parallel eyes see a near point further right with the left eye; its size is about
+    # f·IPD/Z (flat space, Z ≈ the camera's distance r to the disk's inner part).
+    focal_px = 0.5 * PINHOLE.width / math.tan(math.radians(PINHOLE.fov_deg) / 2.0)
+    flat = focal_px * IPD / SCENE.camera.r
+    assert 0.5 * flat < disparity < 1.5 * flat, (disparity, flat)
+
+
+def test_off_axis_convergence_moves_disparity_by_the_shift():
+    """Off-axis eyes differ from parallel ones by their frustum shifts only: the disparity drops
+    by f·IPD/D (zero disparity at D)."""
+    par = render_stereo(SCENE, PINHOLE, Stereo(ipd=IPD, convergence_mode="parallel"), "eyes")
+    off = render_stereo(SCENE, PINHOLE, Stereo(ipd=IPD, convergence_mode="off-axis", convergence=50.0), "eyes")
+    d_par = _edge_x(par["left"].aovs["disk.r"][ROW]) - _edge_x(par["right"].aovs["disk.r"][ROW])
+    d_off = _edge_x(off["left"].aovs["disk.r"][ROW]) - _edge_x(off["right"].aovs["disk.r"][ROW])
+    focal_px = 0.5 * PINHOLE.width / math.tan(math.radians(PINHOLE.fov_deg) / 2.0)
+    assert d_par - d_off == pytest.approx(focal_px * IPD / 50.0, abs=0.05)
+
+
+def test_toe_in_turns_each_eye_towards_the_axis():
+    st = Stereo(ipd=IPD, convergence_mode="toe-in", convergence=25.0)
+    _, left = eye_view(SCENE, PINHOLE, "left", st)
+    _, par = eye_view(SCENE, PINHOLE, "left", Stereo(ipd=IPD, convergence_mode="parallel"))
+    fwd_toe, fwd_par = np.reshape(left.look, (3, 3))[:, 0], np.reshape(par.look, (3, 3))[:, 0]
+    turn = math.atan2(np.cross(fwd_par, fwd_toe) @ np.reshape(par.look, (3, 3))[:, 2], fwd_par @ fwd_toe)
+    assert abs(turn) == pytest.approx(math.atan(0.5 * IPD / 25.0), rel=1e-12)
+    assert fwd_toe @ np.reshape(par.look, (3, 3))[:, 1] > 0.0  # the left eye turns right
+
+
+def test_ods_columns_equal_single_cameras_at_each_columns_eye():
+    """Each ODS column is what a single camera at that column's eye (origin and orientation of
+    the column's middle pixel) sees in that column. Not bitwise: the eye's side vector is
+    normalised per pixel, so a column's origins differ in the last bit from row to row."""
+    stereo = Stereo(ipd=IPD, convergence_mode="parallel")
+    ods = render_stereo(SCENE, EQUIRECT, stereo, "ods")
+    _, origins, rot = ods_rays(SCENE, EQUIRECT, "right", stereo, resolve_variant("cpu", "float64"))
+    w = EQUIRECT.width
+    for col in (12, 40):  # looking past the hole on either side of it
+        k = (EQUIRECT.height // 2) * w + col
+        cam = Camera(*(float(v) for v in origins[k]))
+        single = render(
+            Scene(spin=SCENE.spin, camera=cam, disk=SCENE.disk),
+            RenderSettings(**{**EQUIRECT.__dict__, "look": tuple(float(v) for v in rot[k].ravel())}),
+        )  # fmt: skip
+        a, b = ods["right"].aovs, single.aovs
+        assert np.array_equal(a["fate"][:, col], b["fate"][:, col])
+        for key in ("sky.theta", "sky.phi", "disk.r", "disk.phi"):
+            np.testing.assert_allclose(a[key][:, col], b[key][:, col], rtol=0, atol=1e-5)  # float32 AOVs
+    assert not np.array_equal(ods["left"].aovs["disk.r"], ods["right"].aovs["disk.r"])
+
+
+def test_ods_pole_merge_and_ipd_zero():
+    v = resolve_variant("cpu", "float64")
+    merged = Stereo(ipd=IPD, convergence_mode="parallel", pole_merge_from=math.radians(60), pole_merge_to=math.radians(75))
+    _, origins, _ = ods_rays(SCENE, EQUIRECT, "left", merged, v)
+    _, plain, _ = ods_rays(SCENE, EQUIRECT, "left", Stereo(ipd=0.0), v)
+    alt = np.abs(90.0 - (np.arange(EQUIRECT.height) + 0.5) * 180.0 / EQUIRECT.height)
+    rows = origins.reshape(EQUIRECT.height, EQUIRECT.width, 3)
+    assert np.array_equal(rows[alt > 75.0], plain.reshape(rows.shape)[alt > 75.0])  # merged at the poles
+    assert np.all(np.abs(rows[alt < 60.0][..., 2]) > 0.0)
+    zero = render_stereo(SCENE, EQUIRECT, Stereo(ipd=0.0), "ods")
+    mono = render(SCENE, EQUIRECT)
+    assert np.array_equal(zero["left"].beauty, mono.beauty)
+
+
+def test_bad_rigs_say_why():
+    with pytest.raises(ValidationError, match="ods needs a 360"):
+        ods_rays(SCENE, PINHOLE, "left", Stereo(ipd=1.0), resolve_variant("cpu", "float64"))
+    with pytest.raises(ValidationError, match="off-axis"):
+        eye_view(SCENE, EQUIRECT, "left", Stereo(ipd=1.0))
+    with pytest.raises(ValidationError, match="ipd"):
+        eye_view(SCENE, PINHOLE, "left", Stereo(ipd=-1.0))
