@@ -257,6 +257,8 @@ def cmd_render(args) -> int:
     if ext not in (".exr", ".png"):
         raise CliError(f"--out must end in .exr or .png, got {out!r}")
     aovs = _parse_aovs(args.aov)
+    if args.stereo != "off":
+        return _render_stereo(args, scene, settings, out, ext, aovs)
     t0 = time.perf_counter()
     result = render(scene, settings, progress=_ProgressBar())
     total_ms = 1e3 * (time.perf_counter() - t0)
@@ -275,6 +277,34 @@ def cmd_render(args) -> int:
         f"escaped {s['escaped_fraction']:.3f} horizon {s['horizon_fraction']:.3f} "
         f"disk {s['disk_fraction']:.3f} unresolved {s['unresolved_fraction']:.2e}"
         + (f"; grid: {s['rays_traced']} rays ({s['pixel_rays_ratio']:.1f}x fewer than per pixel)" if "rays_traced" in s else "")
+    )
+    return 0
+
+
+def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: str, aovs: list[str]) -> int:
+    """``render --stereo eyes|ods``: a multi-view EXR (views left, right; every AOV per view) and
+    a top-bottom PNG beside it (left on top); a .png ``--out`` gets the top-bottom PNG alone."""
+    from .io import write_multiview_exr, write_top_bottom_png
+    from .stereo import Stereo, render_stereo
+
+    rig = Stereo(
+        ipd=_float("ipd", args.ipd), convergence_mode=args.convergence_mode,
+        convergence=None if args.convergence is None else _float("convergence", args.convergence),
+    )  # fmt: skip
+    if args.stereo == "ods" and settings.samples != 1:
+        settings = replace(settings, samples=1)  # per-ray origins: no edge supersampling
+    t0 = time.perf_counter()
+    pair = render_stereo(scene, settings, rig, args.stereo, progress=_ProgressBar(), aovs=aovs)
+    total_ms = 1e3 * (time.perf_counter() - t0)
+    png = out if ext == ".png" else os.path.splitext(out)[0] + ".png"
+    if ext == ".exr":
+        meta = {**pair["left"].metadata, "total_ms": total_ms, "right_camera": pair["right"].metadata.get("camera")}
+        write_multiview_exr(out, {eye: (r.beauty, {k: r.aovs[k] for k in aovs}) for eye, r in pair.items()}, meta)
+    write_top_bottom_png(png, pair["left"].beauty, pair["right"].beauty, args.exposure)
+    trace = sum(r.stats["trace_ms"] for r in pair.values())
+    print(
+        f"wrote {out if ext == '.exr' else png}{' and ' + png if ext == '.exr' else ''}: stereo {args.stereo} "
+        f"ipd {rig.ipd:g} M, 2 x {settings.width}x{settings.height}, trace {trace:.0f} ms, total {total_ms:.0f} ms"
     )
     return 0
 
@@ -433,6 +463,13 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
     r.add_argument("--preview", action="store_true", help="with .exr: also write a PNG preview beside it")
     r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
+    r.add_argument("--stereo", choices=("off", "eyes", "ods"), default="off",
+                   help="eyes: a camera per eye; ods: omni-directional stereo for equirect (kernels/stereo.py); "
+                        "writes a multi-view EXR (views left, right) and a top-bottom PNG, left on top")
+    r.add_argument("--ipd", default="0.0136", help="stereo: interocular distance in M (default: 0.065 m when the hole is 10 m across at a = 0.999)")
+    r.add_argument("--convergence", default=None, help="stereo: convergence distance in M (default: the camera's r)")
+    r.add_argument("--convergence-mode", choices=("off-axis", "parallel", "toe-in"), default="off-axis",
+                   help="stereo: as Blender's camera stereo (ods: anything but parallel turns rays to meet at --convergence)")
     r.set_defaults(func=cmd_render)
     a = sub.add_parser("animate", help="render a camera path (one session, EXRs written in the background)")
     _add_scene_args(a)

@@ -44,6 +44,49 @@ def write_exr(path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None 
     _write(oiio, path, spec, data)
 
 
+def view_channel(name: str, view: str, default: str) -> str:
+    """OpenEXR multi-view channel name (ImfMultiView.h): the default view's channels keep their
+    names, the others carry the view before the last component (``R`` → ``right.R``,
+    ``disk.r`` → ``disk.right.r``)."""
+    if view == default:
+        return name
+    head, dot, last = name.rpartition(".")
+    return f"{head}{dot}{view}.{last}"
+
+
+def write_multiview_exr(
+    path: str, views: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]], metadata: dict | None = None
+) -> None:
+    """One single-part EXR holding every view (``views``: name → (beauty, aovs), the first the
+    default view) as OpenEXR defines multi-view files: a ``multiView`` string-vector attribute
+    naming the views and the channels named by :func:`view_channel`; RGBA half, AOVs float as
+    :func:`write_exr`. Blender reads it as a multi-view image (one image per view)."""
+    oiio = _oiio()
+    names_v = list(views)
+    default = names_v[0]
+    h, w = next(iter(views.values()))[0].shape[:2]
+    names, formats, planes = [], [], []
+    for view, (beauty, aovs) in views.items():
+        aovs = aovs or {}
+        names += [view_channel(c, view, default) for c in ("R", "G", "B", "A", *aovs)]
+        formats += [oiio.TypeDesc("half")] * 4 + [oiio.TypeDesc("float")] * len(aovs)
+        planes += [beauty.astype(np.float32)] + [np.asarray(a, np.float32)[..., None] for a in aovs.values()]
+    spec = oiio.ImageSpec(w, h, len(names), "float")
+    spec.channelnames = tuple(names)
+    spec.channelformats = tuple(formats)
+    spec.attribute("compression", "zip")
+    spec.attribute("multiView", oiio.TypeDesc(f"string[{len(names_v)}]"), tuple(names_v))
+    for key, value in (metadata or {}).items():
+        text = value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
+        spec.attribute(f"kerr:{key}", text)
+    _write(oiio, path, spec, np.concatenate(planes, axis=2))
+
+
+def write_top_bottom_png(path: str, top: np.ndarray, bottom: np.ndarray, exposure: float = 0.0) -> None:
+    """A stereo preview: ``top`` (the left eye, as VR players and 360° video expect) above ``bottom``."""
+    write_png(path, np.concatenate([top, bottom], axis=0), exposure)
+
+
 def to_preview(beauty: np.ndarray, exposure: float = 0.0) -> np.ndarray:
     """8-bit sRGB preview: exposure in stops, clip to [0, 1], sRGB encoding."""
     rgb = beauty[..., :3] * np.float32(2.0**exposure)

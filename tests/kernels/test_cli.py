@@ -160,3 +160,27 @@ def test_camera_options_reach_the_projection(tmp_path):
     assert s["look"] == pytest.approx(list(look_matrix(10, 5, 0)))
     for kind in ("fisheye-equidistant", "fisheye-equisolid"):
         assert main(["render", *SMALL, "--projection", kind, "--fov", "180", "--out", str(tmp_path / f"{kind}.png")]) == 0
+
+
+def test_stereo_writes_a_multiview_exr_and_a_top_bottom_png(tmp_path, capsys):
+    """--stereo eyes: views left and right (OpenEXR multiView; the default view's channels keep
+    their names, the right view's carry ``right``), every AOV per view, the PNG left on top."""
+    out = tmp_path / "pair.exr"
+    args = ["render", "--width", "32", "--height", "16", "--projection", "pinhole", "--fov", "30", "--samples", "1",
+            "--device", "cpu", "--stereo", "eyes", "--ipd", "2", "--aov", "disk.r,fate", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    inp = oiio.ImageInput.open(str(out))
+    spec = inp.spec()
+    assert tuple(spec.getattribute("multiView")) == ("left", "right")
+    names = set(spec.channelnames)
+    assert names == {"R", "G", "B", "A", "disk.r", "fate", "right.R", "right.G", "right.B", "right.A", "disk.right.r", "right.fate"}
+    px = inp.read_image("float")
+    inp.close()
+    ch = list(spec.channelnames)
+    left, right = px[..., ch.index("disk.r")], px[..., ch.index("disk.right.r")]
+    assert not np.array_equal(left, right)
+    header = read_exr_header(str(out))
+    assert header["stereo"]["ipd"] == 2.0 and header["stereo"]["eye"] == "left"
+    png = oiio.ImageBuf(str(tmp_path / "pair.png"))
+    assert (png.spec().width, png.spec().height) == (32, 32)
+    assert "stereo eyes" in capsys.readouterr().out
