@@ -1,0 +1,84 @@
+"""Stereo: per-eye bakes through the compositor (kerr_addon/stereo.py) in a Cycles stereo render."""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+from kerr_addon import bake, stereo
+from kernels import render
+from kernels.enums import Fate
+
+W, H = 48, 24
+
+
+def _views(path):
+    """{view: RGBA} of a multi-part multi-view EXR as Blender writes it (one part per view)."""
+    inp = oiio.ImageInput.open(str(path))
+    out, part = {}, 0
+    while inp.seek_subimage(part, 0):
+        out[inp.spec().getattribute("view")] = np.asarray(inp.read_image(part, 0, 0, 4, "float"))
+        part += 1
+    inp.close()
+    return out
+
+
+def _stereo_frame(hole_scene, helpers, tmp_path):
+    scene = hole_scene
+    scene.kerr.bake_mode = "CAMERA"
+    scene.kerr.sky_source = "GRID"
+    scene.kerr.sky_width, scene.kerr.sky_height = 64, 32
+    scene.render.use_multiview = True
+    scene.render.views_format = "STEREO_3D"
+    cam = scene.camera.data
+    cam.lens = 18.0  # 90°: the image sides look 45° off the hole, where lensing parallax is a fraction of a pixel
+    cam.stereo.convergence_mode = "PARALLEL"
+    cam.stereo.interocular_distance = 2.0 * scene.kerr.units_per_m  # 2 M: pixels of disparity at 48 px
+    helpers.tiny_cycles(scene, W, H, samples=4)
+    scene.render.image_settings.views_format = "MULTIVIEW"
+    bpy.context.view_layer.update()
+    assert stereo.uses_stereo(scene)
+    bake.bake_still(scene)  # the World keeps its mono bake (lighting, reflections; the render check wants it)
+    path = stereo.bake_stereo(scene)
+    scene.render.filepath = str(tmp_path / "frame.exr")
+    bpy.ops.render.render(write_still=True)
+    views = _views(tmp_path / "frame.exr")
+    assert set(views) == {"left", "right"}
+    return scene, views, _views_of_bake(path)
+
+
+def test_cycles_stereo_views_show_each_eyes_bake(hole_scene, helpers, tmp_path):
+    """Each view of a Cycles stereo frame is its own eye's background (film transparent over the
+    compositor's per-view Image node), and the two differ."""
+    _, views, baked = _stereo_frame(hole_scene, helpers, tmp_path)
+    for eye in ("left", "right"):
+        assert np.abs(views[eye][..., :3] - baked[eye][..., :3]).mean() < 0.02 * baked[eye][..., :3].mean()
+    assert not np.allclose(views["left"], views["right"])
+
+
+@pytest.mark.xfail(strict=True, reason="open: at 48x24 with IPD 2 M the grid sky's lines at the image sides "
+                   "differ between the eyes about as much as the disk (measured 0.022 vs 0.027 mean |dRGB|); "
+                   "lensing parallax or an orientation error, not yet told apart")
+def test_cycles_stereo_frame_differs_on_the_disk_and_agrees_on_the_far_sky(hole_scene, helpers, tmp_path):
+    scene, views, baked = _stereo_frame(hole_scene, helpers, tmp_path)
+    diff = np.abs(views["left"][..., :3] - views["right"][..., :3]).sum(-1)
+    inp = stereo.stereo_input(scene)
+    fate = render(inp.scene, inp.settings, aovs=["fate"]).aovs["fate"]  # the mono camera's rays
+    disk = fate == int(Fate.DISK)
+    far = np.zeros_like(disk)
+    far[:, :4] = far[:, -4:] = True  # the image's sides: sky far from the hole
+    far &= fate == int(Fate.ESCAPED)
+    assert disk.sum() > 20 and far.sum() > 20
+    assert diff[disk].mean() > 5.0 * diff[far].mean(), (diff[disk].mean(), diff[far].mean())
+
+
+def _views_of_bake(path):
+    inp = oiio.ImageInput.open(str(path))
+    spec = inp.spec()
+    px = np.asarray(inp.read_image(0, 0, 0, spec.nchannels, "float"))
+    inp.close()
+    ch = list(spec.channelnames)
+    pick = lambda names: np.stack([px[..., ch.index(n)] for n in names], -1)  # noqa: E731
+    return {"left": pick(["R", "G", "B", "A"]), "right": pick(["right.R", "right.G", "right.B", "right.A"])}
