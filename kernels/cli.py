@@ -423,6 +423,13 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_tradeoff(args) -> int:
+    from .tradeoff import run_tradeoff
+
+    run_tradeoff(args)
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m kernels", description="Kerr black-hole renderer")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -457,6 +464,18 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     b.add_argument("--pixel-only", action="store_true", help="skip the adaptive-grid benchmark")
     b.set_defaults(func=cmd_bench)
+    t = sub.add_parser("tradeoff", help="measure every knob's speed/accuracy trade against one reference, write JSON")
+    t.add_argument("--device", default=None, help="cpu, cuda:N or auto (default)")
+    t.add_argument("--out", default="out/tradeoff.json")
+    t.add_argument("--quality-out", default=None, help="also write the presets as quality.json here")
+    t.add_argument("--width", type=int, default=None, help="default 256 on cpu, 4096 on cuda, 64 with --quick")
+    t.add_argument("--height", type=int, default=None, help="default width / 2")
+    t.add_argument("--repeat", type=int, default=None, help="timed calls per point, best kept (default 3; --quick 1)")
+    t.add_argument("--frames", type=int, default=None, help="fly-in path frames (default 9; --quick 3)")
+    t.add_argument("--scenes", default=None,
+                   help="comma-separated subset of thesis,edge-on,close,fly-in (the presets need the three static scenes)")
+    t.add_argument("--quick", action="store_true", help="CI size: 64x32, fewer points")
+    t.set_defaults(func=cmd_tradeoff)
     return parser
 
 
