@@ -33,6 +33,9 @@ from .scene import (
 )
 
 EXIT_USAGE = 2
+QUALITY_LEVELS = ("draft", "preview", "final", "reference")  # kernels/tradeoff.py PRESET_NAMES
+QUALITY_FLAGS = {"method": "method", "precision": "precision", "tolerance": "tolerance", "samples": "samples",
+                 "min_level": "min_level", "max_level": "max_level"}  # preset knob -> render argument dest
 
 
 class CliError(Exception):
@@ -430,6 +433,22 @@ def cmd_tradeoff(args) -> int:
     return 0
 
 
+def apply_quality(args, argv: list[str]) -> None:
+    """Set the render arguments of preset ``args.quality`` that ``argv`` does not give explicitly."""
+    from .tradeoff import quality_knobs
+
+    given = _Parser(add_help=False)
+    _add_scene_args(given)
+    _add_settings_args(given, 1024, 512)
+    for action in given._actions:
+        action.default = argparse.SUPPRESS  # what parses is only what the command line gave
+    explicit = vars(given.parse_known_args(argv[1:])[0])
+    for knob, value in quality_knobs(args.quality).items():
+        dest = QUALITY_FLAGS[knob]
+        if dest not in explicit:
+            setattr(args, dest, None if value is None else str(value))
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m kernels", description="Kerr black-hole renderer")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -440,6 +459,9 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
     r.add_argument("--preview", action="store_true", help="with .exr: also write a PNG preview beside it")
     r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
+    r.add_argument("--quality", choices=QUALITY_LEVELS, default=None,
+                   help="measured preset of method, precision, tolerance, samples and grid levels (kernels/data/"
+                        "quality.json); flags given explicitly override it")
     r.set_defaults(func=cmd_render)
     a = sub.add_parser("animate", help="render a camera path (one session, EXRs written in the background)")
     _add_scene_args(a)
@@ -487,6 +509,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         args = make_parser().parse_args(argv)
+        if getattr(args, "quality", None):
+            apply_quality(args, sys.argv[1:] if argv is None else argv)
         return args.func(args)
     except (CliError, ValidationError, VariantError, SkyError, OutputError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -323,7 +323,9 @@ def pareto(points: list[tuple[float, float]]) -> list[int]:
 def candidates(rows: list[dict]) -> list[dict]:
     """Settings measured on every static scene (pixel and grid families), with the worst error and
     the mean time over scenes."""
-    fams = ("precision_tolerance", "grid_precision", "grid_max_level", "grid_min_level", "grid_deform_bound")
+    # The deformation bound stays at its default in presets: it is given in radians at the sweep's
+    # size, and the sweep finds it buys nothing beyond one pixel (docs/TRADEOFF.md).
+    fams = ("precision_tolerance", "grid_precision", "grid_max_level", "grid_min_level")
     by: dict[str, list[dict]] = {}
     for r in rows:
         if r["family"] in fams:
@@ -413,6 +415,22 @@ def summarise(measured: dict[str, dict]) -> dict:
 
 
 # -- the command --------------------------------------------------------------------------------------
+QUALITY_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "quality.json")
+QUALITY_KNOBS = ("method", "precision", "tolerance", "samples", "min_level", "max_level")
+
+
+def load_quality(path: str = QUALITY_PATH) -> dict:
+    """The shipped presets (``kernels/data/quality.json``, written by ``--quality-out``)."""
+    with open(path) as f:
+        return json.load(f)
+
+
+def quality_knobs(name: str, path: str = QUALITY_PATH) -> dict:
+    """The render settings of preset ``name`` (draft, preview, final, reference); absent: default."""
+    knobs = load_quality(path)["presets"][name]["knobs"]
+    return {k: knobs.get(k) for k in QUALITY_KNOBS}
+
+
 def commit() -> str:
     try:
         here = os.path.dirname(os.path.abspath(__file__))
@@ -480,4 +498,4 @@ def _write(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
-__all__ = ["REFERENCE", "derive_presets", "measure_presets", "pareto", "run_tradeoff", "static_scenes"]
+__all__ = ["QUALITY_PATH", "REFERENCE", "derive_presets", "load_quality", "measure_presets", "pareto", "quality_knobs", "run_tradeoff", "static_scenes"]

@@ -6,7 +6,7 @@ import math
 
 import bpy
 
-from . import bake, bridge, operators
+from . import bake, bridge, operators, presets
 
 
 def camera_lines(scene) -> list[str]:
@@ -150,6 +150,11 @@ def draw_bake(layout, scene) -> None:
 def draw_quality(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
+    layout.prop(k, "quality")
+    line = presets.quality_summary(k.quality)
+    if line:
+        layout.label(text=line, icon="INFO")
+    layout.label(text="Advanced")
     layout.prop(k, "method")
     if k.method == "PIXEL":
         layout.prop(k, "samples")

@@ -54,3 +54,56 @@ def apply_preset(bl_scene, name: str) -> None:
     k.mdot_msun_per_yr = p.mdot_msun_per_yr
     bridge.set_disk_properties(k, p.disk)
     place_scene_camera(bl_scene, p.camera.r, p.camera.theta, p.camera.phi)
+
+
+# -- quality tiers: knobs measured by ``python -m kernels tradeoff`` (kernels/data/quality.json) --
+QUALITY_LEVELS = (
+    ("CUSTOM", "Custom", "The knobs under Advanced, as set"),
+    ("DRAFT", "Draft", "Cheapest measured setting within 4/255 mean sRGB error of the reference"),
+    ("PREVIEW", "Preview", "Cheapest measured setting within 1/255 mean sRGB error of the reference"),
+    ("FINAL", "Final", "Cheapest measured setting within 0.25/255 and no ray fate changed off the edges"),
+    ("REFERENCE", "Reference", "The sweep's reference: float64, tolerance 1e-12, one geodesic per pixel"),
+)
+QUALITY_FILE = ("data", "quality.json")  # inside the engine package
+_quality: dict | None = None
+
+
+def quality_table() -> dict:
+    """The shipped quality presets (read once): ``{"presets": {name: {"knobs", "summary"}}, ...}``."""
+    global _quality
+    if _quality is None:
+        import json
+        import os
+
+        path = os.path.join(os.path.dirname(bridge.engine().__file__), *QUALITY_FILE)
+        with open(path) as f:
+            _quality = json.load(f)
+    return _quality
+
+
+def apply_quality(k, level: str) -> None:
+    """Set the raw knobs of ``Scene.kerr`` (``k``) from the quality preset ``level`` (CUSTOM: none)."""
+    if level == "CUSTOM":
+        return
+    knobs = quality_table()["presets"][level.lower()]["knobs"]
+    k.method = knobs["method"].upper()
+    k.precision = knobs["precision"].upper()
+    k.tolerance_auto = knobs.get("tolerance") is None
+    if knobs.get("tolerance") is not None:
+        k.tolerance = float(knobs["tolerance"])
+    k.samples = int(knobs.get("samples", 1))
+    for name, auto in (("min_level", "grid_min_level_auto"), ("max_level", "grid_max_level_auto")):
+        setattr(k, auto, knobs.get(name) is None)
+        if knobs.get(name) is not None:
+            setattr(k, "grid_" + name, int(knobs[name]))
+    k.deform_bound_auto = True  # presets keep the default bound (one pixel): the sweep found no gain beyond it
+
+
+def quality_summary(level: str) -> str | None:
+    """One line for the panel: the preset's measured cost and error, and where it was measured."""
+    if level == "CUSTOM":
+        return None
+    q = quality_table()
+    s = q["presets"][level.lower()]["summary"]
+    return (f"{s['wall_ms_mean']:.0f} ms at {q['width']}x{q['height']} on {q['device']}, "
+            f"error {255 * s['supersampled_mean_abs_worst']:.2f}/255 mean")  # fmt: skip

@@ -20,6 +20,8 @@ from bpy.props import (
     StringProperty,
 )
 
+from . import presets
+
 STATIC = set()  # options for properties a user would not keyframe
 PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"}  # file paths accept "//" (the .blend file's folder)
 
@@ -352,6 +354,14 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         max=1024,
         soft_max=256,
         options=STATIC,
+    )
+    quality: EnumProperty(
+        name="Quality",
+        description="A measured tier of the knobs under Advanced (kernels/data/quality.json); Custom keeps them as set",
+        items=presets.QUALITY_LEVELS,
+        default="CUSTOM",
+        options=STATIC,
+        update=lambda self, _context: presets.apply_quality(self, self.quality),
     )
     method: EnumProperty(
         name="Method", description="How rays are distributed over the image", items=METHODS, default="GRID", options=STATIC
