@@ -33,6 +33,9 @@ from .scene import (
 )
 
 EXIT_USAGE = 2
+QUALITY_LEVELS = ("draft", "preview", "final", "reference")  # kernels/tradeoff.py PRESET_NAMES
+QUALITY_FLAGS = {"method": "method", "precision": "precision", "tolerance": "tolerance", "samples": "samples",
+                 "min_level": "min_level", "max_level": "max_level"}  # preset knob -> render argument dest
 
 
 class CliError(Exception):
@@ -453,6 +456,29 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_tradeoff(args) -> int:
+    from .tradeoff import run_tradeoff
+
+    run_tradeoff(args)
+    return 0
+
+
+def apply_quality(args, argv: list[str]) -> None:
+    """Set the render arguments of preset ``args.quality`` that ``argv`` does not give explicitly."""
+    from .tradeoff import quality_knobs
+
+    given = _Parser(add_help=False)
+    _add_scene_args(given)
+    _add_settings_args(given, 1024, 512)
+    for action in given._actions:
+        action.default = argparse.SUPPRESS  # what parses is only what the command line gave
+    explicit = vars(given.parse_known_args(argv[1:])[0])
+    for knob, value in quality_knobs(args.quality).items():
+        dest = QUALITY_FLAGS[knob]
+        if dest not in explicit:
+            setattr(args, dest, None if value is None else str(value))
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m kernels", description="Kerr black-hole renderer")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -470,6 +496,9 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--convergence", default=None, help="stereo: convergence distance in M (default: the camera's r)")
     r.add_argument("--convergence-mode", choices=("off-axis", "parallel", "toe-in"), default="off-axis",
                    help="stereo: as Blender's camera stereo (ods: anything but parallel turns rays to meet at --convergence)")
+    r.add_argument("--quality", choices=QUALITY_LEVELS, default=None,
+                   help="measured preset of method, precision, tolerance, samples and grid levels (kernels/data/"
+                        "quality.json); flags given explicitly override it")
     r.set_defaults(func=cmd_render)
     a = sub.add_parser("animate", help="render a camera path (one session, EXRs written in the background)")
     _add_scene_args(a)
@@ -494,6 +523,18 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     b.add_argument("--pixel-only", action="store_true", help="skip the adaptive-grid benchmark")
     b.set_defaults(func=cmd_bench)
+    t = sub.add_parser("tradeoff", help="measure every knob's speed/accuracy trade against one reference, write JSON")
+    t.add_argument("--device", default=None, help="cpu, cuda:N or auto (default)")
+    t.add_argument("--out", default="out/tradeoff.json")
+    t.add_argument("--quality-out", default=None, help="also write the presets as quality.json here")
+    t.add_argument("--width", type=int, default=None, help="default 256 on cpu, 4096 on cuda, 64 with --quick")
+    t.add_argument("--height", type=int, default=None, help="default width / 2")
+    t.add_argument("--repeat", type=int, default=None, help="timed calls per point, best kept (default 3; --quick 1)")
+    t.add_argument("--frames", type=int, default=None, help="fly-in path frames (default 9; --quick 3)")
+    t.add_argument("--scenes", default=None,
+                   help="comma-separated subset of thesis,edge-on,close,fly-in (the presets need the three static scenes)")
+    t.add_argument("--quick", action="store_true", help="CI size: 64x32, fewer points")
+    t.set_defaults(func=cmd_tradeoff)
     return parser
 
 
@@ -505,6 +546,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         args = make_parser().parse_args(argv)
+        if getattr(args, "quality", None):
+            apply_quality(args, sys.argv[1:] if argv is None else argv)
         return args.func(args)
     except (CliError, ValidationError, VariantError, SkyError, OutputError) as e:
         print(f"error: {e}", file=sys.stderr)
