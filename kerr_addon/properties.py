@@ -103,6 +103,13 @@ DEVICES = (
 )
 
 
+def _apply_quality(self, _context) -> None:
+    """Quality's update: set the knobs of the chosen tier. A module-level function, not a lambda
+    in the annotation: Blender evaluates the (postponed) annotation in a namespace of its own, and
+    a lambda made there cannot see this module's names when it is called."""
+    presets.apply_quality(self, self.quality)
+
+
 class KerrSceneProperties(bpy.types.PropertyGroup):
     black_hole: PointerProperty(
         name="Black Hole",
@@ -361,7 +368,7 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         items=presets.QUALITY_LEVELS,
         default="CUSTOM",
         options=STATIC,
-        update=lambda self, _context: presets.apply_quality(self, self.quality),
+        update=_apply_quality,
     )
     method: EnumProperty(
         name="Method", description="How rays are distributed over the image", items=METHODS, default="GRID", options=STATIC
