@@ -240,10 +240,11 @@ class BakeJob(_OnThread):
 
 
 
-def prepare(bl_scene, path: str, depsgraph=None) -> BakeJob:
+def prepare(bl_scene, path: str, depsgraph=None, target: str = "sky") -> BakeJob:
     """Read the scene (main thread) into a job baking to ``path``; raises expected errors early:
-    bad values, a bake too large for the device's free memory, an unwritable bake folder."""
-    inp = bridge.bake_input(bl_scene, depsgraph)
+    bad values, a bake too large for the device's free memory, an unwritable bake folder.
+    ``target``: bridge.bake_input's ("sequence" for a frame of a sequence)."""
+    inp = bridge.bake_input(bl_scene, depsgraph, target=target)
     bridge.validate(inp)
     job = BakeJob(inp, path, inp.content_hash())
     device = inp.settings.device
@@ -534,7 +535,7 @@ def _rotation_fcurves(tree, path):
 def prepare_frame(bl_scene, path: str, frame: int, depsgraph=None) -> BakeJob:
     """:func:`prepare` for one frame; an expected error names the frame."""
     try:
-        return prepare(bl_scene, path, depsgraph)
+        return prepare(bl_scene, path, depsgraph, target="sequence")
     except bridge.expected_errors() as exc:
         raise on_frame(frame, exc) from exc
 
@@ -736,6 +737,13 @@ def world_bake_path(bl_scene, frame: int) -> str | None:
     return os.path.join(os.path.dirname(path), SEQUENCE_NAME.format(frame=n + iu.frame_offset))
 
 
+def world_shows_sequence(bl_scene) -> bool:
+    """The world's Kerr texture is an image sequence (Bake Animation / Bake on Render)."""
+    world = bl_scene.world
+    env = world.node_tree.nodes.get(NODE_ENV) if world is not None and world.node_tree is not None else None
+    return env is not None and env.image is not None and env.image.source == "SEQUENCE"
+
+
 def world_rotation_at(bl_scene, frame: int) -> Matrix | None:
     """The Kerr Mapping node's rotation at ``frame`` (its F-curves where keyed), as a matrix."""
     world = bl_scene.world
@@ -763,7 +771,7 @@ def bake_status(bl_scene, frame: int, depsgraph=None) -> BakeStatus:
     if header is None:
         return BakeStatus(False, f"frame {frame}: no baked sky at {path}", path)
     try:
-        inp = bridge.bake_input(bl_scene, depsgraph)
+        inp = bridge.bake_input(bl_scene, depsgraph, target="sequence" if world_shows_sequence(bl_scene) else "sky")
     except bridge.expected_errors() as exc:
         return BakeStatus(False, f"frame {frame}: {bridge.describe_error(exc)}", path)
     if header.get(HASH_KEY) != inp.content_hash():

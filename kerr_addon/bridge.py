@@ -328,8 +328,11 @@ def bake_targets(bl_scene, depsgraph=None) -> tuple[str, ...]:
 def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, target: str = "sky") -> BakeInput:
     """Translate ``bl_scene`` (with its ``Scene.kerr`` properties) into engine inputs.
 
-    ``target`` "sky": the equirectangular full sky (Bake Width × Height in Full Sky mode, Sky
-    Width × Height in Camera mode); "camera": the scene camera's own view (camera_projection).
+    ``target`` "sky": the equirectangular full sky of a still (Bake Width × Height in Full Sky mode,
+    Sky Width × Height in Camera mode, where the camera's own bake serves camera rays);
+    "sequence": the full sky of a frame of a sequence (Bake Width × Height in either mode: camera
+    bakes are stills only, so the sequence's sky is what camera rays see); "camera": the scene
+    camera's own view (camera_projection).
     With a ``depsgraph``, the evaluated (animated) values of that depsgraph are used: this is how
     a frame's bake is deterministic in background renders. ``camera_location`` overrides the
     viewer position (the viewport preview).
@@ -349,7 +352,7 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
             camera_location = cam_eval.matrix_world.translation
     placement = place_camera(hole_eval.matrix_world, camera_location, k.units_per_m)
     view = {"projection": "equirect", "width": int(k.bake_width), "height": int(k.bake_height)}
-    if k.bake_mode == "CAMERA":
+    if k.bake_mode == "CAMERA" and target == "sky":
         view.update(width=int(k.sky_width), height=int(k.sky_height))
     if target == "camera":
         view = camera_projection(cam_eval, scene_eval.render, placement, int(k.camera_margin))
