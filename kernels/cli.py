@@ -340,6 +340,31 @@ def camera_path(start: Camera, end: Camera, frames: int) -> list[Camera]:
     return out
 
 
+def read_path(path: str) -> tuple[list[Camera], list[float | None]]:
+    """A camera path file: a JSON list with one entry per frame, ``{"camera": [r, theta, phi]}``
+    (radians) and optionally ``"spin": a``. Returns the cameras and the spins (None: the scene's)."""
+    import json
+
+    try:
+        with open(path) as f:
+            frames = json.load(f)
+    except (OSError, ValueError) as e:
+        raise CliError(f"cannot read the path {path}: {e}") from None
+    if not isinstance(frames, list) or not frames:
+        raise CliError(f"{path}: a path is a non-empty JSON list of frames")
+    cameras, spins = [], []
+    for k, entry in enumerate(frames):
+        cam = entry.get("camera") if isinstance(entry, dict) else None
+        if not (isinstance(cam, list) and len(cam) == 3 and all(isinstance(v, (int, float)) for v in cam)):
+            raise CliError(f"{path}: frame {k} needs \"camera\": [r, theta, phi] (numbers), got {entry!r}")
+        spin = entry.get("spin")
+        if spin is not None and not isinstance(spin, (int, float)):
+            raise CliError(f"{path}: frame {k}: spin must be a number, got {spin!r}")
+        cameras.append(Camera(*map(float, cam)))
+        spins.append(None if spin is None else float(spin))
+    return cameras, spins
+
+
 def frame_path(pattern: str, frame: int) -> str:
     """``pattern`` with its last run of ``#`` replaced by the zero-padded frame number."""
     run = list(re.finditer(r"#+", pattern))[-1]
@@ -360,18 +385,26 @@ def cmd_animate(args) -> int:
 
     base = build_scene(args)
     settings = build_settings(args)
-    frames = _int("frames", args.frames)
-    if frames < 1:
-        raise CliError(f"--frames must be at least 1, got {frames}")
+    if args.path is not None:
+        if args.start or args.end:
+            raise CliError("--path gives every frame's camera: leave out --from and --to")
+        cameras, spins = read_path(args.path)
+        frames = len(cameras)
+    else:
+        frames = _int("frames", args.frames)
+        if frames < 1:
+            raise CliError(f"--frames must be at least 1, got {frames}")
     if args.out is not None:
         if not args.out.endswith(".exr") or "#" not in os.path.basename(args.out):
             raise CliError(f"--out must be a frame pattern ending in .exr with a run of '#', got {args.out!r}")
-    start = parse_camera(args.start) if args.start else base.camera
-    end = parse_camera(args.end) if args.end else start
+    if args.path is None:
+        start = parse_camera(args.start) if args.start else base.camera
+        end = parse_camera(args.end) if args.end else start
+        cameras, spins = camera_path(start, end, frames), [None] * frames
     aovs = _parse_aovs(args.aov)
     scenes = []
-    for k, cam in enumerate(camera_path(start, end, frames)):
-        scene = replace(base, camera=cam)
+    for k, (cam, spin) in enumerate(zip(cameras, spins)):
+        scene = replace(base, camera=cam) if spin is None else replace(base, camera=cam, spin=spin)
         try:
             validate(scene, settings)
         except ValidationError as e:
@@ -506,6 +539,8 @@ def make_parser() -> argparse.ArgumentParser:
     a.add_argument("--from", dest="start", help="first camera R,THETA,PHI (default: --camera / the preset's)")
     a.add_argument("--to", dest="end", help="last camera R,THETA,PHI (default: the first); straight in r, theta, phi")
     a.add_argument("--frames", default="2", help="number of frames, both ends included")
+    a.add_argument("--path", default=None,
+                   help='JSON list of frames, each {"camera": [r, theta, phi], "spin": a (optional)}, instead of --from/--to')
     a.add_argument("--out", default=None, help="frame pattern, e.g. out/anim/frame_####.exr (frames from 0); none: render only")
     a.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
     a.add_argument("--report", default=None, help="write timings as JSON here")

@@ -152,3 +152,20 @@ def test_cancel_during_frame_generation_is_honoured():
     with pytest.raises(RenderCancelled):
         render(_path(0), settings, progress)
     assert calls.count(1.0) == 2
+
+
+def test_cli_animate_follows_a_path_file(tmp_path, capsys):
+    """--path: one camera (and optionally spin) per frame; a bad entry names its frame."""
+    path = tmp_path / "path.json"
+    path.write_text(json.dumps([
+        {"camera": [50.0, 1.4, 0.0]}, {"camera": [45.0, 1.38, 0.2], "spin": 0.9}, {"camera": [40.0, 1.36, 0.4]},
+    ]))  # fmt: skip
+    out = tmp_path / "p" / "f_##.exr"
+    assert main(["animate", "--device", "cpu", "--precision", "float32", "--width", "64", "--height", "32",
+                 "--path", str(path), "--out", str(out)]) == 0  # fmt: skip
+    headers = [read_exr_header(str(tmp_path / "p" / f"f_{k:02d}.exr")) for k in range(3)]
+    assert [h["camera"]["r"] for h in headers] == [50.0, 45.0, 40.0]
+    assert [h["spin"] for h in headers] == [0.999, 0.9, 0.999]
+    path.write_text(json.dumps([{"camera": [50.0, 1.4, 0.0]}, {"camera": [45.0, 1.38]}]))
+    assert main(["animate", "--device", "cpu", "--width", "64", "--height", "32", "--path", str(path)]) == 2
+    assert "frame 1 needs" in capsys.readouterr().err
