@@ -225,6 +225,14 @@ def main(argv=None) -> int:
         if not args.no_aot:
             try:
                 cuda = not (args.no_cuda or args.cuda_bundle)
+                if cuda:
+                    print(
+                        f"compiling the CUDA kernels for sm_{', sm_'.join(map(str, args.cuda_arch))} and PTX "
+                        f"{', '.join(map(str, args.ptx_arch))} with NVRTC: minutes per module and architecture on "
+                        f"{os.cpu_count()} cores (7-8 min for the grid frame on 2); EXTENSION_FLAGS=--no-cuda skips it, "
+                        "--cuda-bundle DIR uses CUDA code built on a GPU host (docs/BENCHMARKS.md)",
+                        flush=True,
+                    )
                 manifest_aot = build_bundle(bundle, args.cuda_arch, args.ptx_arch, cuda)
                 for i, other in enumerate(args.cuda_bundle):  # e.g. one per group of architectures
                     manifest_aot = merge_cuda(bundle, manifest_aot, other, keep_cuda=i > 0)
