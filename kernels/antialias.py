@@ -15,9 +15,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
 import warp as wp
 
+from .grid.lattice import count_kernel
 from .pixel import shade
 from .projection import Projection, ProjectionParams, look_direction
 from .tracer import RayBatch, RayRecord, Tracer
@@ -91,13 +91,30 @@ for _p, _t in TYPES.items():
     wp.overload(subpixel_looks_kernel, {"proj": ProjectionParams[_p], "looks": wp.array(dtype=_t.vec3)})
 
 
-def edge_pixels(batch: RayBatch, projection: Projection) -> np.ndarray:
-    """Indices (int32, row-major) of the edge pixels of a first pass (module docstring)."""
+@wp.kernel
+def compact_edges_kernel(edge: wp.array(dtype=wp.int32), offs: wp.array(dtype=wp.int32), pixels: wp.array(dtype=wp.int32)):
+    """pixels[offs[i]] = i for every flagged pixel i (offs: the exclusive prefix sum of edge)."""
+    i = wp.tid()
+    if edge[i] != 0:
+        pixels[offs[i]] = i
+
+
+def edge_pixels(batch: RayBatch, projection: Projection) -> wp.array:
+    """Indices (int32, row-major, ascending) of the edge pixels of a first pass (module docstring),
+    found and compacted on the device; one count is read back."""
     shape = _shape(projection)
     dev = batch.rays.device
-    edge = wp.empty(projection.width * projection.height, dtype=wp.int32, device=dev)
-    wp.launch(edge_kernel, dim=edge.shape[0], inputs=[batch.rays, shape], outputs=[edge], device=dev)
-    return np.flatnonzero(edge.numpy()).astype(np.int32)
+    n = projection.width * projection.height
+    edge = wp.empty(n, dtype=wp.int32, device=dev)
+    wp.launch(edge_kernel, dim=n, inputs=[batch.rays, shape], outputs=[edge], device=dev)
+    offs = wp.empty(n, dtype=wp.int32, device=dev)
+    wp.utils.array_scan(edge, offs, inclusive=False)
+    count = wp.zeros(1, dtype=wp.int32, device=dev)
+    wp.launch(count_kernel, dim=1, inputs=[n, edge, offs, count], device=dev)
+    pixels = wp.empty(int(count.numpy()[0]), dtype=wp.int32, device=dev)
+    if pixels.shape[0]:
+        wp.launch(compact_edges_kernel, dim=n, inputs=[edge, offs], outputs=[pixels], device=dev)
+    return pixels
 
 
 def _shape(projection: Projection) -> ImageShape:
@@ -113,19 +130,21 @@ def supersample_edges(
     replaced in place) with k×k rays each (module docstring). Returns stats: edge pixels, k, the
     extra rays traced."""
     k = rays_per_side(samples)
-    pixels = edge_pixels(batch, projection) if k > 1 else np.zeros(0, np.int32)
-    stats = {"aa_edge_pixels": int(len(pixels)), "aa_rays_per_side": int(k), "aa_rays": int(len(pixels)) * k * k}
-    if len(pixels) == 0:
+    m = 0
+    if k > 1:
+        idx = edge_pixels(batch, projection)
+        m = idx.shape[0]
+    stats = {"aa_edge_pixels": int(m), "aa_rays_per_side": int(k), "aa_rays": int(m) * k * k}
+    if m == 0:
         return stats
     v = tracer.variant
     dev = v.device
-    n = len(pixels) * k * k
-    idx = wp.array(pixels, dtype=wp.int32, device=dev)
+    n = m * k * k
     looks = wp.empty(n, dtype=v.vec3, device=dev)
     wp.launch(subpixel_looks_kernel, dim=n, inputs=[projection.params(v.precision), idx, _shape(projection), k], outputs=[looks], device=dev)
     sub = tracer.trace(looks, progress)
     sub_rgba, _disk = shade(textures, sub)
-    wp.launch(box_filter_kernel, dim=len(pixels), inputs=[sub_rgba, idx, k], outputs=[rgba], device=dev)
+    wp.launch(box_filter_kernel, dim=m, inputs=[sub_rgba, idx, k], outputs=[rgba], device=dev)
     return stats
 
 
