@@ -90,6 +90,7 @@ class PathRenderer:
         self.report = PathReport()
         self._baseline: dict[int, float] = {}
         self._out = None  # the frames' output buffers, allocated once
+        self._looks = None  # the probe pixels' look directions
         n = settings.width * settings.height
         rng = np.random.default_rng(seed)
         self.probe_pixels = np.sort(rng.choice(n, size=min(probes, n), replace=False)).astype(np.int32)
@@ -115,6 +116,14 @@ class PathRenderer:
     def _textures(self, k: int) -> SceneTextures:
         return SceneTextures(resolve_render(self.scenes[k], self.settings), cache=self.session.textures)
 
+    def _probe_looks(self, variant) -> wp.array:
+        """The probe pixels' look directions: the same for every frame of the path (one projection),
+        gathered once."""
+        if self._looks is None:
+            looks = Projection.of(self.settings).pixel_looks(variant)
+            self._looks = wp.array(looks.numpy()[self.probe_pixels], dtype=variant.vec3, device=variant.device)
+        return self._looks
+
     def frame(self, k: int, i: int, j: int) -> BlendFrame:
         """Frame k made from the grids of key frames i ≤ k ≤ j."""
         a, b = self.grid(i), self.grid(j)
@@ -127,12 +136,10 @@ class PathRenderer:
     # -- judging a span -----------------------------------------------------------------------
     def exact_probes(self, k: int) -> np.ndarray:
         """sRGB (0..1) of the probe pixels of frame k traced exactly, one ray each."""
-        res = resolve_render(self.scenes[k], self.settings)
-        v = res.variant
-        looks_all = Projection.of(self.settings).pixel_looks(v)
-        looks = wp.array(looks_all.numpy()[self.probe_pixels], dtype=v.vec3, device=v.device)
-        batch = Tracer(res).trace(looks)
-        rgba, _ = shade(self._textures(k), batch)
+        textures = self._textures(k)
+        res = textures.resolved
+        batch = Tracer(res).trace(self._probe_looks(res.variant))
+        rgba, _ = shade(textures, batch)
         self.report.probe_rays += len(self.probe_pixels)
         return to_preview(rgba.numpy()[None, :, :])[0].astype(np.float64) / 255.0
 
@@ -179,7 +186,7 @@ class PathRenderer:
             for k in range(i, last + 1):
                 t0 = time.perf_counter()
                 bf = self.frame(k, i, j)
-                res = resolve_render(self.scenes[k], self.settings)
+                res = bf.textures.resolved
                 stats = {"frame_ms": bf.frame_ms, "keys": [i, j], "alpha": _alpha(self.scenes, i, j, k)}
                 result = RenderResult(
                     beauty=bf.beauty(), aovs=bf.aovs(aovs), stats=stats,
