@@ -17,6 +17,7 @@ import time
 import numpy as np
 import warp as wp
 
+from .bench_grid import render_wall_ms
 from .pixel import shade
 from .projection import pixel_looks
 from .resolved import resolve
@@ -114,8 +115,6 @@ def bench_pixel(device: str | None, width: int, height: int, repeat: int, scene_
         shade_s = time.perf_counter() - t0
         d = batch.numpy()
         n = width * height
-        from .bench_grid import render_wall_ms
-
         wall, wall_cold = render_wall_ms(scene, s, repeat)
         results.append(
             {

@@ -419,42 +419,41 @@ def cmd_animate(args) -> int:
     per_frame = []
     path_report = None
     t_start = time.perf_counter()
-    if interpolate:
-        from .paths.schedule import PathRenderer
 
-        path = PathRenderer(scenes, settings)
-        keys = path.schedule(
-            None if args.error_bound is None else _float("error-bound", args.error_bound),
-            None if args.frames_per_grid is None else _int("frames-per-grid", args.frames_per_grid),
-        )
+    def write(k, result):
+        if writer is not None:
+            writer.submit(frame_path(args.out, k), result.beauty, {n: result.aovs[n] for n in aovs}, result.metadata)
 
-        def on_frame(k, result):
-            if writer is not None:
-                writer.submit(frame_path(args.out, k), result.beauty, {n: result.aovs[n] for n in aovs}, result.metadata)
-            per_frame.append({"frame": k, "wall_ms": path.report.frame_ms[-1], "frame_ms": result.stats["frame_ms"],
-                              "keys": result.stats["keys"], "alpha": result.stats["alpha"]})  # fmt: skip
-
-        try:
-            path.render(keys, on_frame, aovs=aovs)
-        finally:
-            if writer is not None:
-                writer.close()
-        r = path.report
-        path_report = {"grids": keys, "grid_ms": r.grid_ms, "rays_traced": r.rays_traced, "probe_rays": r.probe_rays,
-                       "probes": r.probes, "mean_grid_ms": float(np.mean(r.grid_ms))}  # fmt: skip
-        scenes = []  # rendered
     try:
-        for k, scene in enumerate(scenes):
-            t0 = time.perf_counter()
-            result = session.render(scene, settings, aovs=aovs)
-            if writer is not None:
-                writer.submit(frame_path(args.out, k), result.beauty, {n: result.aovs[n] for n in aovs}, result.metadata)
-            st = result.stats
-            per_frame.append({
-                "frame": k, "wall_ms": 1e3 * (time.perf_counter() - t0), "trace_ms": st["trace_ms"],
-                "frame_ms": st.get("frame_ms", st.get("shade_ms")), "setup_ms": st["setup_ms"],
-                "rays": st.get("rays_traced", settings.width * settings.height),
-            })  # fmt: skip
+        if interpolate:
+            from .paths.schedule import PathRenderer
+
+            path = PathRenderer(scenes, settings)
+            keys = path.schedule(
+                None if args.error_bound is None else _float("error-bound", args.error_bound),
+                None if args.frames_per_grid is None else _int("frames-per-grid", args.frames_per_grid),
+            )
+
+            def on_frame(k, result):
+                write(k, result)
+                per_frame.append({"frame": k, "wall_ms": path.report.frame_ms[-1], "frame_ms": result.stats["frame_ms"],
+                                  "keys": result.stats["keys"], "alpha": result.stats["alpha"]})  # fmt: skip
+
+            path.render(keys, on_frame, aovs=aovs)
+            r = path.report
+            path_report = {"grids": keys, "grid_ms": r.grid_ms, "rays_traced": r.rays_traced, "probe_rays": r.probe_rays,
+                           "probes": r.probes, "mean_grid_ms": float(np.mean(r.grid_ms))}  # fmt: skip
+        else:
+            for k, scene in enumerate(scenes):
+                t0 = time.perf_counter()
+                result = session.render(scene, settings, aovs=aovs)
+                write(k, result)
+                st = result.stats
+                per_frame.append({
+                    "frame": k, "wall_ms": 1e3 * (time.perf_counter() - t0), "trace_ms": st["trace_ms"],
+                    "frame_ms": st.get("frame_ms", st.get("shade_ms")), "setup_ms": st["setup_ms"],
+                    "rays": st.get("rays_traced", settings.width * settings.height),
+                })  # fmt: skip
     finally:
         if writer is not None:
             writer.close()
