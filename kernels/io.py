@@ -28,7 +28,7 @@ def write_exr(path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None 
     """Write linear RGBA (half) plus named 32-bit float data channels and ``kerr:*`` header attributes.
 
     Half is what a texture of scene-referred radiance needs (11-bit mantissa, range to 65504) and
-    halves the file and its write. (OpenImageIO honours per-channel formats only where they
+    halves the beauty's bytes. (OpenImageIO honours per-channel formats only where they
     differ, so the image's own format is half when the beauty is all there is.)"""
     oiio = _oiio()
     h, w = beauty.shape[:2]

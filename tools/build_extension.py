@@ -229,7 +229,7 @@ def main(argv=None) -> int:
                     print(
                         f"compiling the CUDA kernels for sm_{', sm_'.join(map(str, args.cuda_arch))} and PTX "
                         f"{', '.join(map(str, args.ptx_arch))} with NVRTC: minutes per module and architecture on "
-                        f"{os.cpu_count()} cores (7-8 min for the grid frame on 2); EXTENSION_FLAGS=--no-cuda skips it, "
+                        f"{os.cpu_count()} cores (the grid frame's sm_86 CUBIN took 466 s on 2); EXTENSION_FLAGS=--no-cuda skips it, "
                         "--cuda-bundle DIR uses CUDA code built on a GPU host (docs/BENCHMARKS.md)",
                         flush=True,
                     )
