@@ -218,16 +218,7 @@ class Tracer:
                 wp.launch(trace_origins_kernel, dim=count, inputs=[looks, origins, self.params, start, out.rays], device=dev)
 
         if cpu and len(starts) > 1:
-            # Warp's CPU kernels run on the calling thread and release the GIL: one thread per core.
-            workers = max(1, min(len(starts), cpu_count()))
-            with ThreadPoolExecutor(max_workers=workers) as pool:
-                futures = [pool.submit(launch, s) for s in starts]
-                for k, f in enumerate(futures):
-                    f.result()
-                    if progress is not None and progress((k + 1) / len(starts)) is False:
-                        for g in futures:
-                            g.cancel()
-                        raise RenderCancelled("render cancelled")
+            run_on_cores(starts, launch, progress)
         else:
             for k, s in enumerate(starts):
                 launch(s)
@@ -237,6 +228,20 @@ class Tracer:
                         raise RenderCancelled("render cancelled")
         wp.synchronize_device(dev)
         return out
+
+
+def run_on_cores(starts: list[int], launch: Callable[[int], None], progress: Callable[[float], bool] | None = None) -> None:
+    """``launch(start)`` for every start, one thread per core (Warp's CPU kernels run on the
+    calling thread and release the GIL); ``progress`` is told the fraction done after each, in
+    order, and False cancels the rest (RenderCancelled)."""
+    with ThreadPoolExecutor(max_workers=max(1, min(len(starts), cpu_count()))) as pool:
+        futures = [pool.submit(launch, s) for s in starts]
+        for k, f in enumerate(futures):
+            f.result()
+            if progress is not None and progress((k + 1) / len(starts)) is False:
+                for g in futures:
+                    g.cancel()
+                raise RenderCancelled("render cancelled")
 
 
 def cpu_count() -> int:

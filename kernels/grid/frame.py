@@ -26,7 +26,6 @@ belongs to stars rendered as points, not to a texture.
 from __future__ import annotations
 
 import time
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Callable, Iterable
 
 import numpy as np
@@ -40,7 +39,7 @@ from ..results import to_host
 from ..scene import ValidationError
 from ..shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
 from ..textures import SceneTextures, SkyTextures
-from ..tracer import RayRecord, RenderCancelled, cpu_count
+from ..tracer import RayRecord, run_on_cores
 from ..variant import TYPES, ScalarTypes, precision_struct
 from .lattice import AdaptiveGrid
 from .refine import LEAF, lattice_x
@@ -559,32 +558,23 @@ class GridFrame:
         dev = g.variant.device
         sky = self.textures.sky()
         n = g.width * g.height
-        chunks = [(0, n)]
-        if not g.variant.is_cuda:
-            chunks = [(s, min(CPU_CHUNK, n - s)) for s in range(0, n, CPU_CHUNK)]
         wp.synchronize_device(dev)
         t0 = time.perf_counter()
         self.aov.zero_()
 
-        def launch(first: int, count: int) -> None:
+        def launch(first: int) -> None:
             fp = self.params()
             fp.first = first
             wp.launch(
-                frame_kernel, dim=count, inputs=[fp, g.block_state, g.level_offset, g.points, sky, self.textures.disk],
+                frame_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
+                inputs=[fp, g.block_state, g.level_offset, g.points, sky, self.textures.disk],
                 outputs=[self.rgba, self.aov], device=dev,
             )  # fmt: skip
 
-        if len(chunks) == 1:
-            launch(*chunks[0])
-        else:  # Warp's CPU kernels run on the calling thread and release the GIL
-            with ThreadPoolExecutor(max_workers=min(len(chunks), cpu_count())) as pool:
-                futures = [pool.submit(launch, *c) for c in chunks]
-                for f in futures:
-                    f.result()
-                    if progress is not None and progress(1.0) is False:
-                        for other in futures:
-                            other.cancel()
-                        raise RenderCancelled("render cancelled")
+        if g.variant.is_cuda:
+            launch(0)
+        else:
+            run_on_cores(list(range(0, n, CPU_CHUNK)), launch, None if progress is None else lambda _f: progress(1.0))
         wp.synchronize_device(dev)
         self.frame_ms = 1e3 * (time.perf_counter() - t0)
 

@@ -25,7 +25,6 @@ are not implemented), so the spacing of grids is chosen by the error bound
 from __future__ import annotations
 
 import time
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -53,7 +52,7 @@ from ..grid.lattice import AdaptiveGrid
 from ..results import to_host
 from ..shading import DiskShading, disk_over
 from ..textures import SceneTextures, SkyTextures
-from ..tracer import RayRecord, cpu_count
+from ..tracer import RayRecord, run_on_cores
 from ..variant import TYPES, ScalarTypes, precision_struct
 
 
@@ -222,24 +221,21 @@ class BlendFrame:
         T = g.variant.scalar
         sky = self.textures.sky()
         n = g.width * g.height
-        chunks = [(0, n)] if g.variant.is_cuda else [(s, min(CPU_CHUNK, n - s)) for s in range(0, n, CPU_CHUNK)]
         wp.synchronize_device(dev)
         t0 = time.perf_counter()
         self.aov.zero_()
 
-        def launch(first: int, count: int) -> None:
+        def launch(first: int) -> None:
             wp.launch(
-                blend_kernel, dim=count,
+                blend_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
                 inputs=[self._view(self.a, phi_offset_a, first), self._view(self.b, phi_offset_b, first), T(alpha), sky, self.textures.disk],
                 outputs=[self.rgba, self.aov], device=dev,
             )  # fmt: skip
 
-        if len(chunks) == 1:
-            launch(*chunks[0])
+        if g.variant.is_cuda:
+            launch(0)
         else:
-            with ThreadPoolExecutor(max_workers=min(len(chunks), cpu_count())) as pool:
-                for f in [pool.submit(launch, *c) for c in chunks]:
-                    f.result()
+            run_on_cores(list(range(0, n, CPU_CHUNK)), launch)
         wp.synchronize_device(dev)
         self.frame_ms = 1e3 * (time.perf_counter() - t0)
 
