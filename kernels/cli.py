@@ -572,6 +572,18 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def install_shipped_kernels(device: str | None) -> None:
+    """Seed Warp's kernel cache from the compiled kernels shipped with the engine (``kernels/_aot``,
+    or ``$KERR_AOT_DIR``) before the first launch, so that a fresh farm worker or CI machine does
+    not compile for minutes; says so on stderr when something must still be compiled."""
+    from . import aot
+    from .variant import resolve_variant
+
+    status = aot.install(resolve_variant(device).device, os.environ.get("KERR_AOT_DIR", aot.BUNDLE_DIR))
+    if status.needs_compile:
+        print(status.message(), file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     from .io import OutputError
     from .tracer import RenderCancelled
@@ -582,6 +594,8 @@ def main(argv: list[str] | None = None) -> int:
         args = make_parser().parse_args(argv)
         if getattr(args, "quality", None):
             apply_quality(args, sys.argv[1:] if argv is None else argv)
+        if hasattr(args, "device"):
+            install_shipped_kernels(args.device)
         return args.func(args)
     except (CliError, ValidationError, VariantError, SkyError, OutputError) as e:
         print(f"error: {e}", file=sys.stderr)

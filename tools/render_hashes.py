@@ -21,6 +21,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
+from kernels.cli import install_shipped_kernels  # noqa: E402
 from kernels import RenderSettings, preset, render  # noqa: E402
 
 SCENES = ("thesis", "edge-on", "close", "see-through")
@@ -63,6 +64,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", help="write the fingerprints here (JSON)")
     p.add_argument("--compare", help="compare against this JSON; exit 1 on any difference")
     args = p.parse_args(argv)
+    install_shipped_kernels(args.device)  # a bundle in $KERR_AOT_DIR / kernels/_aot spares the compile
     got = fingerprints(args.device, args.width, args.height)
     if args.out:
         with open(args.out, "w") as f:
