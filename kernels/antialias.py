@@ -23,6 +23,8 @@ from .projection import Projection, ProjectionParams, look_direction
 from .tracer import RayBatch, RayRecord, Tracer
 from .variant import TYPES
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 
 def rays_per_side(samples: int) -> int:
     """k of the k×k sub-pixel lattice allowed by ``samples`` rays per pixel."""

@@ -30,6 +30,8 @@ import warp as wp
 
 from .metric import isco_radius, kerr_delta, kerr_sigma2, zamo_frame  # isco_radius re-exported: [BPT72] Eq. 2.21
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 __all__ = [
     "isco_radius",
     "kepler_omega",

@@ -21,6 +21,8 @@ from .textures import SceneTextures
 from .tracer import RayBatch, RayRecord
 from .variant import TYPES
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 ProjectionParams64 = ProjectionParams["float64"]
 
 

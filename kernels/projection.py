@@ -50,6 +50,8 @@ from .enums import Projection as ProjectionKind
 from .enums import SensorFit, warp_constants
 from .variant import TYPES, ScalarTypes, Variant, precision_struct
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 EQUIRECT, PINHOLE, FISHEYE_EQUIDISTANT, FISHEYE_EQUISOLID = warp_constants(ProjectionKind)
 
 IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)

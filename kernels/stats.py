@@ -17,6 +17,8 @@ from .enums import Fate
 from .tracer import RayRecord
 from .variant import TYPES
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 N_FATES = len(Fate)
 BINS = 1024
 

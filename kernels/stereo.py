@@ -42,6 +42,8 @@ from .scene import Camera, RenderSettings, Scene, ValidationError
 from .session import Session
 from .variant import TYPES, Variant
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 EYES = ("left", "right")
 EYE_SIGN = {"left": -1.0, "right": 1.0}
 MODES = ("off", "eyes", "ods")

@@ -20,6 +20,8 @@ from .geodesic import end_record, hamiltonian_rel, trace_ray
 from .resolved import Resolved
 from .variant import TYPES, ScalarTypes, Variant, init_warp, precision_struct
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 
 class RenderCancelled(RuntimeError):
     """The progress callback asked to stop."""

@@ -56,6 +56,19 @@ def fingerprints(device: str, width: int, height: int) -> dict:
     return out
 
 
+def build_info(device: str) -> dict:
+    """What the binaries depend on beyond the source: the card, the CUDA driver (which JIT-compiles
+    PTX: another driver may fuse float32 multiply-adds differently) and Warp's CUDA toolkit.
+    Fingerprints compare bitwise only where these agree."""
+    import warp as wp
+    from warp._src import context
+
+    wp.init()
+    rt = context.runtime
+    return {"card": wp.get_device(device).name, "warp": wp.__version__, "cuda_driver": rt.driver_version,
+            "cuda_toolkit": rt.toolkit_version}  # fmt: skip
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--device", default="cpu")
@@ -68,7 +81,8 @@ def main(argv=None) -> int:
     got = fingerprints(args.device, args.width, args.height)
     if args.out:
         with open(args.out, "w") as f:
-            json.dump({"device": args.device, "width": args.width, "height": args.height, "renders": got}, f, indent=1)
+            json.dump({"device": args.device, **build_info(args.device), "width": args.width, "height": args.height,
+                       "renders": got}, f, indent=1)  # fmt: skip
     if args.compare:
         with open(args.compare) as f:
             want = json.load(f)["renders"]

@@ -12,6 +12,8 @@ from ..tracer import RayRecord
 from ..variant import TYPES
 from .lattice import AdaptiveGrid
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 
 @wp.kernel
 def grid_image_kernel(

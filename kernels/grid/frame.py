@@ -44,6 +44,8 @@ from ..variant import TYPES, ScalarTypes, precision_struct
 from .lattice import AdaptiveGrid
 from .refine import LEAF, lattice_x
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 FOOTPRINT, POINT = warp_constants(TextureFilter)  # how frame generation samples the sky
 BACKGROUND_MODES = {m.label: int(m) for m in TextureFilter}
 CPU_CHUNK = 1 << 16  # pixels per CPU launch of the frame (cancel latency: a chunk's time, ~20 ms)

@@ -37,6 +37,8 @@ from ..variant import TYPES, ScalarTypes, Variant, precision_struct
 from .levels import check_levels, default_deform_bound, nearest_disk_distance, pixel_level
 from .refine import REFINED, LevelArgs, RefineParams, classify_behind_kernel, classify_kernel, dilate_disk_edge_kernel
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 
 @precision_struct
 def LatticeParams(t: ScalarTypes):

@@ -36,6 +36,8 @@ from ..geodesic import DISK, ESCAPED, wrap_pi
 from ..tracer import RayRecord
 from ..variant import TYPES, ScalarTypes, precision_struct
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 ABSENT, LEAF, REFINED, REFINED_DISK_EDGE = warp_constants(BlockState)
 
 

@@ -55,6 +55,8 @@ from ..textures import SceneTextures, SkyTextures
 from ..tracer import RayRecord, run_on_cores
 from ..variant import TYPES, ScalarTypes, precision_struct
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 
 @precision_struct
 def GridView(t: ScalarTypes):

@@ -156,3 +156,14 @@ def test_no_import_circle_in_kernels():
 
     for n in sorted(graph):
         visit(n, [])
+
+
+def test_every_engine_module_compiles_forward_code_only():
+    """No engine kernel is differentiated, so no module may carry Warp's adjoint code: it more than
+    doubles the compile (CPU: tracer 30 s -> 14 s, grid.frame 56 s -> 21 s, docs/BENCHMARKS.md)
+    that every fresh kernel cache pays. A new kernel module must set the option too."""
+    from kernels import aot
+
+    modules = aot.engine_modules()
+    assert len(modules) >= 10
+    assert [m.name for m in modules if m.options.get("enable_backward", True)] == []

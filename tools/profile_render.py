@@ -1,0 +1,83 @@
+"""Where a warm ``render()`` spends its wall time, host and device: cProfile of one engine-session
+render after a warm-up, the device synchronised at the end, written as JSON (top functions by
+own time and by cumulative time).
+
+    python tools/profile_render.py --device cuda:0 --method grid --width 4096 --height 2048 --out out/profile.json
+
+On CUDA the host blocks where it waits for the device (a copy to the host, a statistics read
+back), so that wait shows under the function that blocks; kernel times themselves are in the
+render's ``stats``. Issue 16 asks where the ~90 ms of a 4K GPU frame outside the kernels go.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import os
+import pstats
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import warp as wp  # noqa: E402
+
+from kernels import RenderSettings, preset  # noqa: E402
+from kernels.cli import install_shipped_kernels  # noqa: E402
+from kernels.session import Session  # noqa: E402
+
+
+def top(stats: pstats.Stats, key: str, n: int) -> list[dict]:
+    stats.sort_stats(key)
+    rows = []
+    for func in stats.fcn_list[:n]:
+        cc, nc, tt, ct, _ = stats.stats[func]
+        rows.append({"function": f"{os.path.basename(func[0])}:{func[1]}({func[2]})", "calls": nc,
+                     "own_ms": 1e3 * tt, "cumulative_ms": 1e3 * ct})  # fmt: skip
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--method", default="grid")
+    p.add_argument("--precision", default="float32")
+    p.add_argument("--scene", default="thesis")
+    p.add_argument("--width", type=int, default=1024)
+    p.add_argument("--height", type=int, default=512)
+    p.add_argument("--top", type=int, default=25)
+    p.add_argument("--out", required=True)
+    args = p.parse_args(argv)
+    install_shipped_kernels(args.device)
+    settings = RenderSettings(width=args.width, height=args.height, method=args.method, precision=args.precision, device=args.device)
+    session, scene = Session(), preset(args.scene)
+    session.render(scene, settings, aovs=())  # warm-up: compiled kernels, textures, buffers
+    t = time.perf_counter()
+    res = session.render(scene, settings, aovs=())
+    wp.synchronize()
+    unprofiled_ms = 1e3 * (time.perf_counter() - t)
+    prof = cProfile.Profile()
+    t = time.perf_counter()
+    prof.enable()
+    session.render(scene, settings, aovs=())
+    wp.synchronize()
+    prof.disable()
+    profiled_ms = 1e3 * (time.perf_counter() - t)
+    stats = pstats.Stats(prof)
+    report = {"device": args.device, "card": wp.get_device(args.device).name, "method": args.method,
+              "precision": args.precision, "scene": args.scene, "width": args.width, "height": args.height,
+              "wall_ms": unprofiled_ms, "profiled_wall_ms": profiled_ms,
+              "stats": {k: v for k, v in res.stats.items() if k.endswith("_ms")},
+              "by_own_time": top(stats, "tottime", args.top), "by_cumulative": top(stats, "cumulative", args.top)}  # fmt: skip
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, "w", encoding="utf-8") as f:
+        json.dump(report, f, indent=1)
+    print(f"wall {unprofiled_ms:.1f} ms; " + ", ".join(f"{k} {v:.1f}" for k, v in report["stats"].items()))
+    for row in report["by_own_time"][:12]:
+        print(f"{row['own_ms']:9.2f} ms own {row['cumulative_ms']:9.2f} cum  {row['calls']:5d}  {row['function']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
