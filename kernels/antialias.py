@@ -8,15 +8,29 @@ fates (escaped, horizon, disk, unresolved) or, behind a see-through disk, behind
 becomes their mean (a box filter over the pixel). The sub-pixel rays are shaded as unrelated
 rays (sky bilinear at the ray's direction, the disk without a footprint): at k ≥ 2 the lattice
 itself filters.
+
+The adaptive grid (kernels/grid/) has no ray per pixel; its frame interpolates each pixel from the
+four corner rays of the pixel's leaf block. There a pixel's *class* is the set of what those
+corners show: each corner's fate and, on the disk, its image order's parity (the sign of p_θ at
+the hit: the direct image meets the disk on the camera's face, the first lensed image on the
+other, and so on alternately: the photon rings), and the same of what lies behind a see-through
+disk. A grid pixel is an edge pixel where its class holds more than one member (its corners
+differ: the frame blended them by coverage) or differs from one of its four neighbours' (an edge
+can cross a pixel between its block's corners: without these, 9 of the 286 edge pixels of
+tools/aa_bench.py's shot were missed); its sub-pixel rays are traced exactly and their box filter
+replaces the frame's colour, as above.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import warp as wp
 
+from .geodesic import DISK
+from .grid.frame import FrameParams, pixel_block
 from .grid.lattice import count_kernel
 from .pixel import shade
 from .projection import Projection, ProjectionParams, look_direction
@@ -86,8 +100,60 @@ def box_filter_kernel(sub: wp.array(dtype=wp.vec4f), pixels: wp.array(dtype=wp.i
     rgba[pixels[e]] = acc / float(kk)
 
 
+@wp.func
+def image_class(fate: int, hit: Any):
+    """Bit of a ray's image: 2·fate, + 1 on the disk where p_θ > 0 at the hit (module docstring)."""
+    bit = 2 * fate
+    if fate == DISK and hit[3] < type(hit[3])(0.0):
+        bit += 1
+    return bit
+
+
+@wp.func
+def record_class(r: Any):
+    """Class bits (module docstring) of one grid point: its image (bits 0..7), what lies behind it (8..15)."""
+    return (1 << image_class(r.fate, r.hit)) | (1 << (8 + image_class(r.behind_fate, r.behind_hit)))
+
+
+@wp.kernel
+def grid_class_kernel(
+    fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any),
+    classes: wp.array(dtype=wp.int32),
+):  # fmt: skip
+    """classes[t] = the union of the class bits of the four corners of pixel t's leaf block."""
+    t = wp.tid()
+    level, cell, w, r0, r1, r2, r3 = pixel_block(fp, state, level_offset, points, t)
+    classes[t] = record_class(r0) | record_class(r1) | record_class(r2) | record_class(r3)
+
+
+@wp.kernel
+def class_edge_kernel(classes: wp.array(dtype=wp.int32), shape: ImageShape, edge: wp.array(dtype=wp.int32)):
+    """edge[i] = 1 where pixel i's class holds more than one image in front or behind (more than one
+    bit in either byte) or differs from one of its four neighbours'."""
+    i = wp.tid()
+    w = shape.width
+    x = i % w
+    y = i // w
+    c = classes[i]
+    front = c & 255
+    behind = c >> 8
+    mixed = int(0)
+    if (front & (front - 1)) != 0 or (behind & (behind - 1)) != 0:
+        mixed = 1
+    for q in range(4):
+        nx = x + wp.where(q == 0, -1, wp.where(q == 1, 1, 0))
+        ny = y + wp.where(q == 2, -1, wp.where(q == 3, 1, 0))
+        if shape.wrap != 0:
+            nx = (nx + w) % w
+        if nx >= 0 and nx < w and ny >= 0 and ny < shape.height:
+            if classes[ny * w + nx] != c:
+                mixed = 1
+    edge[i] = mixed
+
+
 for _p, _t in TYPES.items():
     wp.overload(edge_kernel, {"rays": wp.array(dtype=RayRecord[_p])})
+    wp.overload(grid_class_kernel, {"fp": FrameParams[_p], "points": wp.array(dtype=RayRecord[_p])})
     wp.overload(subpixel_looks_kernel, {"proj": ProjectionParams[_p], "looks": wp.array(dtype=_t.vec3)})
 
 
@@ -100,13 +166,31 @@ def compact_edges_kernel(edge: wp.array(dtype=wp.int32), offs: wp.array(dtype=wp
 
 
 def edge_pixels(batch: RayBatch, projection: Projection) -> wp.array:
-    """Indices (int32, row-major, ascending) of the edge pixels of a first pass (module docstring),
-    found and compacted on the device; one count is read back."""
-    shape = _shape(projection)
-    dev = batch.rays.device
+    """Indices (int32, row-major, ascending) of the edge pixels of a per-pixel first pass (module
+    docstring), found and compacted on the device; one count is read back."""
     n = projection.width * projection.height
+    edge = wp.empty(n, dtype=wp.int32, device=batch.rays.device)
+    wp.launch(edge_kernel, dim=n, inputs=[batch.rays, _shape(projection)], outputs=[edge], device=edge.device)
+    return compact(edge)
+
+
+def grid_edge_pixels(frame) -> wp.array:
+    """Indices (int32, row-major, ascending) of the edge pixels of a grid frame (``GridFrame``,
+    module docstring), classified and compacted on the device; one count is read back."""
+    g = frame.grid
+    dev = g.variant.device
+    n = g.width * g.height
+    classes = wp.empty(n, dtype=wp.int32, device=dev)
+    wp.launch(grid_class_kernel, dim=n, inputs=[frame.params(), g.block_state, g.level_offset, g.points], outputs=[classes], device=dev)
     edge = wp.empty(n, dtype=wp.int32, device=dev)
-    wp.launch(edge_kernel, dim=n, inputs=[batch.rays, shape], outputs=[edge], device=dev)
+    wp.launch(class_edge_kernel, dim=n, inputs=[classes, _shape(g.projection)], outputs=[edge], device=dev)
+    return compact(edge)
+
+
+def compact(edge: wp.array) -> wp.array:
+    """Indices (int32, ascending) of the non-zero flags of ``edge``, on its device (prefix sum)."""
+    dev = edge.device
+    n = edge.shape[0]
     offs = wp.empty(n, dtype=wp.int32, device=dev)
     wp.utils.array_scan(edge, offs, inclusive=False)
     count = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -126,16 +210,33 @@ def _shape(projection: Projection) -> ImageShape:
 def supersample_edges(
     tracer: Tracer, textures, batch: RayBatch, projection: Projection, rgba: wp.array, samples: int, progress=None
 ) -> dict:
-    """Re-render the edge pixels of a first pass (``batch``, its colours ``rgba`` on the device,
-    replaced in place) with k×k rays each (module docstring). Returns stats: edge pixels, k, the
-    extra rays traced."""
+    """Re-render the edge pixels of a per-pixel first pass (``batch``, its colours ``rgba`` on the
+    device, replaced in place) with k×k rays each (module docstring). Returns stats: edge pixels,
+    k, the extra rays traced."""
     k = rays_per_side(samples)
-    m = 0
-    if k > 1:
-        idx = edge_pixels(batch, projection)
-        m = idx.shape[0]
+    idx = edge_pixels(batch, projection) if k > 1 else None
+    return supersample_pixels(tracer, textures, projection, idx, k, rgba, progress)
+
+
+def supersample_grid_edges(tracer: Tracer, textures, frame, samples: int, progress=None) -> dict:
+    """Re-render the edge pixels of a generated grid frame (``GridFrame``; its ``rgba`` replaced in
+    place) with k×k exactly traced rays each (module docstring). Returns the stats of
+    :func:`supersample_edges` and the time taken."""
+    t0 = time.perf_counter()
+    k = rays_per_side(samples)
+    idx = grid_edge_pixels(frame) if k > 1 else None
+    stats = supersample_pixels(tracer, textures, frame.grid.projection, idx, k, frame.rgba, progress)
+    wp.synchronize_device(frame.rgba.device)
+    stats["aa_ms"] = 1e3 * (time.perf_counter() - t0)
+    return stats
+
+
+def supersample_pixels(tracer: Tracer, textures, projection: Projection, idx: wp.array | None, k: int, rgba: wp.array, progress=None) -> dict:
+    """rgba[idx[e]] = the box filter of k×k rays over pixel idx[e] (sub-pixel lattice, shaded
+    as unrelated rays); None or no pixels: nothing."""
+    m = 0 if idx is None else idx.shape[0]
     stats = {"aa_edge_pixels": int(m), "aa_rays_per_side": int(k), "aa_rays": int(m) * k * k}
-    if m == 0:
+    if m == 0 or k < 2:
         return stats
     v = tracer.variant
     dev = v.device
@@ -148,4 +249,4 @@ def supersample_edges(
     return stats
 
 
-__all__ = ["edge_pixels", "rays_per_side", "supersample_edges"]
+__all__ = ["edge_pixels", "grid_edge_pixels", "rays_per_side", "supersample_edges", "supersample_grid_edges"]

@@ -13,7 +13,7 @@ from typing import Callable, Iterable
 
 import warp as wp
 
-from .antialias import supersample_edges
+from .antialias import supersample_edges, supersample_grid_edges
 from .enums import Method
 from .grid import AdaptiveGrid, GridFrame, check_levels, default_levels
 from .pixel import batch_aovs, shade
@@ -127,6 +127,8 @@ def render_grid(
     ``deform_bound`` in radians (None: ``grid.default_deform_bound``); ``background`` "footprint"
     (summed-area table over the pixel footprint) or "point" (bilinear at the pixel centre, as the
     per-pixel renderer); ``sample_offset`` ½ puts lattice points on pixel centres (verification).
+    ``settings.samples`` > 1: the frame's edge pixels are supersampled with exact rays
+    (kernels/antialias.py).
 
     Raises ValidationError, VariantError, SkyError or RenderCancelled.
     """
@@ -151,12 +153,14 @@ def render_grid(
         grid.build(progress)
     frame.phi_offset = float(scene.camera.phi) - grid.built_phi
     frame.generate(progress)
+    aa = supersample_grid_edges(tracer, textures, frame, settings.samples, progress) if settings.samples > 1 else {}
     beauty = frame.beauty()
     images = frame.aovs(aovs)
     stats = {f"grid_{k}": v for k, v in ray_stats(grid.points, grid.n_points, grid.point_level).items()}
     stats.update(frame_stats(frame.aov))
     stats.update(grid.stats())
     stats.update(setup_ms=1e3 * (t1 - t0), frame_ms=frame.frame_ms, trace_ms=0.0 if reused else grid.grid_build_ms)
+    stats.update(aa)
     stats["grid_reused"] = reused
     stats["total_ms"] = 1e3 * (time.perf_counter() - t0)
     session.frames += 1

@@ -1,0 +1,71 @@
+"""Edge anti-aliasing of the adaptive grid's frames converges to the 16×16-supersampled,
+box-filtered per-pixel reference (issue 11 item 3)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from kernels import RenderSettings, preset, render
+
+REF = 16  # rays per side of the reference
+
+
+@pytest.fixture(scope="module")
+def shot():
+    """The thesis scene on a black sky (only the shadow's and the disk's edges alias), a 32×16
+    pinhole view, the per-pixel renderer at 16× the resolution box-filtered, and the edge pixels
+    (whose 256 reference rays do not share one fate)."""
+    scene = preset("thesis")
+    scene.sky = "builtin:black"
+    s = RenderSettings(width=32, height=16, projection="pinhole", fov_deg=30.0, device="cpu", precision="float32", method="grid")
+    big = render(scene, replace(s, method="pixel", width=s.width * REF, height=s.height * REF, samples=1), aovs=("fate",))
+    h, w = s.height, s.width
+    ref = big.beauty[..., :3].reshape(h, REF, w, REF, 3).mean(axis=(1, 3))
+    fate = big.aovs["fate"].reshape(h, REF, w, REF)
+    edge = fate.min(axis=(1, 3)) != fate.max(axis=(1, 3))
+    return scene, s, ref, edge
+
+
+def test_grid_edge_error_falls_as_samples_grow_and_reaches_the_reference(shot):
+    scene, s, ref, edge = shot
+    assert edge.sum() > 40
+    errors, rays = [], []
+    for samples in (1, 4, 16, 64, 256):
+        r = render(scene, replace(s, samples=samples), aovs=())
+        errors.append(float(np.abs(r.beauty[..., :3] - ref)[edge].mean()))
+        rays.append(r.stats.get("aa_rays", 0))
+    # Measured (32x16, fov 30°, float32, 84 reference edge pixels, 159 found): mean edge error 0.110,
+    # 0.051, 0.0156, 0.0048, 0.0 for 1, 4, 16, 64, 256 samples.
+    assert all(b < 0.75 * a for a, b in zip(errors, errors[1:])), errors
+    assert rays[0] == 0 and rays[1] < rays[2] < rays[3] < rays[4]
+    # 256 samples: 16×16 rays per edge pixel are the reference's own rays, so every edge pixel the
+    # detection found equals the reference up to the order of the sum; one it missed would not.
+    assert errors[-1] < 1e-6, errors
+
+
+def test_grid_aa_changes_only_the_pixels_it_supersampled(shot):
+    scene, s, _ref, _edge = shot
+    one = render(scene, replace(s, samples=1), aovs=())
+    aa = render(scene, replace(s, samples=16), aovs=())
+    assert not any(k.startswith("aa_") for k in one.stats)
+    assert aa.stats["aa_rays"] == 16 * aa.stats["aa_edge_pixels"] > 0
+    changed = np.any(one.beauty != aa.beauty, axis=-1)
+    assert 0 < changed.sum() <= aa.stats["aa_edge_pixels"]
+    assert aa.stats["rays_traced"] == one.stats["rays_traced"]  # the grid itself is unchanged
+
+
+def test_grid_aa_finds_the_edges_of_a_see_through_disk_behind_it():
+    """Behind a see-through disk the shadow's edge is seen through the disk: the pixels there have
+    one front fate (disk) and two behind fates, and are supersampled."""
+    scene = preset("thesis")
+    scene.sky = "builtin:black"
+    scene.disk = replace(scene.disk, opacity=0.6)
+    s = RenderSettings(width=32, height=16, projection="pinhole", fov_deg=30.0, device="cpu", precision="float32", method="grid")
+    opaque = preset("thesis")
+    opaque.sky = "builtin:black"
+    n_through = render(scene, replace(s, samples=4), aovs=()).stats["aa_edge_pixels"]
+    n_opaque = render(opaque, replace(s, samples=4), aovs=()).stats["aa_edge_pixels"]
+    assert n_through > n_opaque  # measured: 262 against 159
