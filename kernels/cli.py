@@ -117,7 +117,8 @@ def _add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> N
     p.add_argument("--look", type=str, default=None,
                    help="camera rotation in its ZAMO frame: YAW,PITCH,ROLL in degrees, or 9 numbers (3x3 matrix, row-major)")
     p.add_argument("--samples", type=str, default="16",
-                   help="per-pixel method: up to this many rays (k x k) for pixels at a discontinuity of ray fates; 1: off")
+                   help="anti-aliasing, both methods: up to this many rays (k x k) for pixels at a discontinuity of ray fates "
+                        "or disk images; 1: off")
     p.add_argument("--precision", choices=("float32", "float64"), default="float64")
     p.add_argument("--device", type=str, default=None, help="cpu, cuda:N or auto (default)")
     p.add_argument("--tolerance", type=str, default=None, help="integrator tolerance (default per precision)")

@@ -156,8 +156,7 @@ def draw_quality(layout, scene) -> None:
         layout.label(text=line, icon="INFO")
     layout.label(text="Advanced")
     layout.prop(k, "method")
-    if k.method == "PIXEL":
-        layout.prop(k, "samples")
+    layout.prop(k, "samples")  # edge anti-aliasing, both methods
     layout.prop(k, "precision")
     layout.prop(k, "device")
     layout.prop(k, "tolerance_auto")

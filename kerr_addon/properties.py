@@ -354,7 +354,7 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
     )
     samples: IntProperty(
         name="Edge Samples",
-        description="Per Pixel method: up to this many rays (k x k) for pixels where neighbouring rays end differently "
+        description="Anti-aliasing (both methods): up to this many rays (k x k) for pixels where neighbouring rays end differently "
         "(the shadow's and the disk's edges); 1 turns the anti-aliasing off",
         default=16,
         min=1,
