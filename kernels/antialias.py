@@ -30,11 +30,11 @@ from typing import Any
 import warp as wp
 
 from .geodesic import DISK
-from .grid.frame import FrameParams, pixel_block
+from .grid.frame import CPU_CHUNK, FrameParams, pixel_block
 from .grid.lattice import count_kernel
 from .pixel import shade
 from .projection import Projection, ProjectionParams, look_direction
-from .tracer import RayBatch, RayRecord, Tracer
+from .tracer import RayBatch, RayRecord, Tracer, run_on_cores
 from .variant import TYPES
 
 
@@ -120,8 +120,9 @@ def grid_class_kernel(
     fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any),
     classes: wp.array(dtype=wp.int32),
 ):  # fmt: skip
-    """classes[t] = the union of the class bits of the four corners of pixel t's leaf block."""
-    t = wp.tid()
+    """classes[t] = the union of the class bits of the four corners of pixel t's leaf block
+    (t = tid + ``fp.first``: the CPU classifies in chunks over its cores)."""
+    t = wp.tid() + fp.first
     level, cell, w, r0, r1, r2, r3 = pixel_block(fp, state, level_offset, points, t)
     classes[t] = record_class(r0) | record_class(r1) | record_class(r2) | record_class(r3)
 
@@ -181,7 +182,19 @@ def grid_edge_pixels(frame) -> wp.array:
     dev = g.variant.device
     n = g.width * g.height
     classes = wp.empty(n, dtype=wp.int32, device=dev)
-    wp.launch(grid_class_kernel, dim=n, inputs=[frame.params(), g.block_state, g.level_offset, g.points], outputs=[classes], device=dev)
+
+    def launch(first: int) -> None:
+        fp = frame.params()
+        fp.first = first
+        wp.launch(
+            grid_class_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
+            inputs=[fp, g.block_state, g.level_offset, g.points], outputs=[classes], device=dev,
+        )  # fmt: skip
+
+    if g.variant.is_cuda:
+        launch(0)
+    else:
+        run_on_cores(list(range(0, n, CPU_CHUNK)), launch)
     edge = wp.empty(n, dtype=wp.int32, device=dev)
     wp.launch(class_edge_kernel, dim=n, inputs=[classes, _shape(g.projection)], outputs=[edge], device=dev)
     return compact(edge)
