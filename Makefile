@@ -21,7 +21,7 @@ venv: $(VENV)/.ready
 # The main job: headless Blender scene with a black hole, baked sky, one Cycles frame
 # -> out/demo.blend, out/demo.png (bake in out/kerr_bake/).
 demo: venv
-	$(PY) -m kerr_addon.demo --out out --bake-width 2048 --width 960 --samples 16
+	$(PY) -m kerr_addon.demo --out out --width 960 --samples 16
 
 # The engine alone: thesis scene as EXR (beauty + AOVs) and PNG preview.
 render: venv

@@ -281,6 +281,7 @@ def cmd_render(args) -> int:
         f"escaped {s['escaped_fraction']:.3f} horizon {s['horizon_fraction']:.3f} "
         f"disk {s['disk_fraction']:.3f} unresolved {s['unresolved_fraction']:.2e}"
         + (f"; grid: {s['rays_traced']} rays ({s['pixel_rays_ratio']:.1f}x fewer than per pixel)" if "rays_traced" in s else "")
+        + (f"; edge AA: {s['aa_edge_pixels']} pixels, {s['aa_rays']} rays" if s.get("aa_rays") else "")
     )
     return 0
 

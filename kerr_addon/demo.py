@@ -46,9 +46,10 @@ SHOT = {
 }
 
 
-def build_scene(out: str, width: int = 960, device: str = "AUTO", shot: dict | None = None):
+def build_scene(out: str, width: int = 960, device: str = "AUTO", shot: dict | None = None, bake: bool = True):
     """Factory-empty file with the shot's black hole, camera and render settings, camera-mode
-    bakes made; saved to out/demo.blend. Returns (scene, path of the .blend, bake seconds)."""
+    bakes made (unless not ``bake``); saved to out/demo.blend. Returns (scene, path of the .blend,
+    bake seconds)."""
     from . import presets, register
 
     shot = {**SHOT, **(shot or {})}
@@ -73,6 +74,8 @@ def build_scene(out: str, width: int = 960, device: str = "AUTO", shot: dict | N
     k.bake_on_render = True  # `blender -b demo.blend -a` re-bakes (or reuses) every frame's sky
     place_camera(scene, shot)
     set_render(scene, width)
+    if not bake:
+        return scene, blend, 0.0
     t0 = time.perf_counter()
     if bpy.ops.kerr.bake_sky() != {"FINISHED"}:
         raise RuntimeError("bake failed")

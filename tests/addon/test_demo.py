@@ -10,6 +10,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
+import kerr_addon  # noqa: E402
 from kerr_addon import bridge, demo  # noqa: E402
 
 WIDTH = 128  # the demo's 16:9 frame at 128×72
@@ -38,6 +39,7 @@ def shot(tmp_path_factory):
     crop = (slice(m, m + h), slice(m, m + w))
     kerr = scene.kerr
     yield {"rgb": rgb, "fate": r.aovs["fate"][crop], "g": r.aovs["disk.g"][crop], "kerr": kerr}
+    kerr_addon.unregister()  # build_scene registered the add-on; the other tests register their own
     bpy.ops.wm.read_factory_settings(use_empty=True)
 
 
