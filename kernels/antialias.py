@@ -1,4 +1,4 @@
-"""Adaptive anti-aliasing of the per-pixel renderer at discontinuities (issue 11 item 3).
+"""Adaptive anti-aliasing of both renderers at discontinuities (issue 11 item 3).
 
 One ray per pixel aliases where the image is discontinuous: the shadow's edge, the disk's edges,
 the thin higher-order images. After the first pass, a pixel whose 3×3 neighbourhood mixes ray
@@ -102,7 +102,8 @@ def box_filter_kernel(sub: wp.array(dtype=wp.vec4f), pixels: wp.array(dtype=wp.i
 
 @wp.func
 def image_class(fate: int, hit: Any):
-    """Bit of a ray's image: 2·fate, + 1 on the disk where p_θ > 0 at the hit (module docstring)."""
+    """Bit of a ray's image: 2·fate, + 1 on the disk where p_θ < 0 at the hit (the direct image
+    of a camera above the disk; module docstring)."""
     bit = 2 * fate
     if fate == DISK and hit[3] < type(hit[3])(0.0):
         bit += 1
