@@ -5,7 +5,6 @@ from __future__ import annotations
 import bpy
 import numpy as np
 import OpenImageIO as oiio
-import pytest
 
 from kerr_addon import bake, stereo
 from kernels import render
@@ -58,12 +57,15 @@ def test_cycles_stereo_views_show_each_eyes_bake(hole_scene, helpers, tmp_path):
     assert not np.allclose(views["left"], views["right"])
 
 
-@pytest.mark.xfail(strict=True, reason="open: at 48x24 with IPD 2 M the grid sky's lines at the image sides "
-                   "differ between the eyes about as much as the disk (measured 0.022 vs 0.027 mean |dRGB|); "
-                   "lensing parallax or an orientation error, not yet told apart")
 def test_cycles_stereo_frame_differs_on_the_disk_and_agrees_on_the_far_sky(hole_scene, helpers, tmp_path):
+    """Each view is its eye's physical image pixel for pixel, on the disk and on the far sky, and
+    the views differ on the disk. The far sky is not the same in both views, nor should it be: at
+    r = 50 with IPD 2 M the sky 45° off the hole moves by its lensing parallax, 0.2 px here (its
+    size and sign are checked against Schwarzschild's closed form in
+    tests/kernels/test_stereo.py::test_far_sky_parallax_is_the_closed_form_lensing); the grid sky's
+    one-pixel lines turn that into RGB differences as large as the disk's 1 px disparity, which
+    is why this test compares with the eyes' images rather than the two views with each other."""
     scene, views, baked = _stereo_frame(hole_scene, helpers, tmp_path)
-    diff = np.abs(views["left"][..., :3] - views["right"][..., :3]).sum(-1)
     inp = stereo.stereo_input(scene)
     fate = render(inp.scene, inp.settings, aovs=["fate"]).aovs["fate"]  # the mono camera's rays
     disk = fate == int(Fate.DISK)
@@ -71,7 +73,10 @@ def test_cycles_stereo_frame_differs_on_the_disk_and_agrees_on_the_far_sky(hole_
     far[:, :4] = far[:, -4:] = True  # the image's sides: sky far from the hole
     far &= fate == int(Fate.ESCAPED)
     assert disk.sum() > 20 and far.sum() > 20
-    assert diff[disk].mean() > 5.0 * diff[far].mean(), (diff[disk].mean(), diff[far].mean())
+    for eye in ("left", "right"):  # film transparent: nothing of the scene's own lies over the background
+        for region in (disk, far):
+            assert np.array_equal(views[eye][region], baked[eye][region])
+    assert np.abs(views["left"][disk] - views["right"][disk]).mean() > 1e-3
 
 
 def _views_of_bake(path):

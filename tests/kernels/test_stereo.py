@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+import reference_kerr as ref
 from kernels import Camera, Disk, RenderSettings, Scene, ValidationError, render
 from kernels.stereo import Stereo, eye_view, ods_rays, render_stereo
 from kernels.variant import resolve_variant
@@ -66,6 +67,55 @@ def test_parallel_disparity_matches_single_cameras_at_the_eyes():
     focal_px = 0.5 * PINHOLE.width / math.tan(math.radians(PINHOLE.fov_deg) / 2.0)
     flat = focal_px * IPD / SCENE.camera.r
     assert 0.5 * flat < disparity < 1.5 * flat, (disparity, flat)
+
+
+def test_far_sky_parallax_is_the_closed_form_lensing():
+    """a = 0: the far sky seen by each parallel eye at r = 50, 45° off the hole, is where
+    Schwarzschild's orbit integral (tests/reference_kerr.py, Darwin's form) sends a photon from
+    that eye, with the eye built here as a flat translation by ±IPD/2 along the camera's right
+    vector and the camera's axes kept. The eyes then disagree by the lensing parallax (0.20 px at
+    48 px across 90°), which an eye frame turned the wrong way (its δφ = IPD/2/r, 0.6 px each)
+    or an offset of the wrong sign would change by more than a pixel."""
+    w, h = 48, 24
+    scene = Scene(spin=0.0, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=None)
+    st = RenderSettings(width=w, height=h, projection="pinhole", fov_deg=90.0, device="cpu", precision="float64", tolerance=1e-10)
+    pair = render_stereo(scene, st, Stereo(ipd=IPD, convergence_mode="parallel"), "eyes")
+    th, ph = scene.camera.theta, scene.camera.phi
+    e_r = np.array([math.sin(th) * math.cos(ph), math.sin(th) * math.sin(ph), math.cos(th)])
+    e_th = np.array([math.cos(th) * math.cos(ph), math.cos(th) * math.sin(ph), -math.sin(th)])
+    e_ph = np.array([-math.sin(ph), math.cos(ph), 0.0])
+    axes = np.stack([-e_r, e_ph, -e_th], 1)  # forward, right, up as Cartesian columns
+    cols = list(range(4)) + list(range(w - 4, w))
+    x = (np.array(cols) + 0.5) * 2.0 / w - 1.0  # tan of the angle off the axis: 90° across
+    pixel = math.radians(90.0) / w
+    sky = {}
+    for eye, s in (("left", -1.0), ("right", 1.0)):
+        origin = scene.camera.r * e_r + s * 0.5 * IPD * e_ph
+        r_o = float(np.linalg.norm(origin))
+        got, want = [], []
+        for j in range(h):
+            y = 0.5 - (j + 0.5) / h  # up is +, rows run down; square pixels: h/w of the width
+            for k, i in enumerate(cols):
+                look = axes @ np.array([1.0, x[k], y * 2.0 * h / w])
+                look /= np.linalg.norm(look)
+                out = origin / r_o
+                cos_psi = float(-look @ out)  # angle off the direction to the hole
+                b = r_o * math.sqrt(1.0 - cos_psi**2) / math.sqrt(1.0 - 2.0 / r_o)  # static observer
+                tang = look - (look @ out) * out
+                tang /= np.linalg.norm(tang)
+                sweep = ref._sweep_to_turning_point(b, 0.0) + (1.0 if cos_psi > 0 else -1.0) * ref._sweep_to_turning_point(b, 1.0 / r_o)
+                want.append(out * math.cos(sweep) + tang * math.sin(sweep))  # the asymptote's direction
+                t_inf, p_inf = pair[eye].aovs["sky.theta"][j, i], pair[eye].aovs["sky.phi"][j, i]
+                got.append([math.sin(t_inf) * math.cos(p_inf), math.sin(t_inf) * math.sin(p_inf), math.cos(t_inf)])
+        sky[eye] = np.array(got), np.array(want)
+        assert np.all(pair[eye].aovs["fate"][:, cols] == 0)
+        err = np.arccos(np.clip((sky[eye][0] * sky[eye][1]).sum(-1), -1.0, 1.0))
+        assert err.max() < 1e-4, err.max()  # measured 2.6e-5 rad: the escape tail beyond r = 1000
+    angle = lambda u, v: np.arccos(np.clip((u * v).sum(-1), -1.0, 1.0))  # noqa: E731
+    parallax_ref = angle(sky["left"][1], sky["right"][1])
+    parallax = angle(sky["left"][0], sky["right"][0])
+    assert np.abs(parallax - parallax_ref).max() < 1e-4
+    assert 0.1 * pixel < parallax_ref.mean() < 0.3 * pixel  # 0.20 px: real, and no orientation error's 1.2 px
 
 
 def test_off_axis_convergence_moves_disparity_by_the_shift():
