@@ -292,7 +292,7 @@ def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: 
 
     rig = Stereo(
         ipd=_float("ipd", args.ipd), convergence_mode=args.convergence_mode,
-        convergence=None if args.convergence is None else _float("convergence", args.convergence),
+        convergence=None if args.convergence is None else _float("convergence", args.convergence), pivot=args.pivot,
     )  # fmt: skip
     if args.stereo == "ods" and settings.samples != 1:
         settings = replace(settings, samples=1)  # per-ray origins: no edge supersampling
@@ -528,6 +528,8 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--convergence", default=None, help="stereo: convergence distance in M (default: the camera's r)")
     r.add_argument("--convergence-mode", choices=("off-axis", "parallel", "toe-in"), default="off-axis",
                    help="stereo: as Blender's camera stereo (ods: anything but parallel turns rays to meet at --convergence)")
+    r.add_argument("--pivot", choices=("center", "left", "right"), default="center",
+                   help="stereo: the eye that stays at the camera, as Blender's stereo pivot (center: neither)")
     r.add_argument("--quality", choices=QUALITY_LEVELS, default=None,
                    help="measured preset of method, precision, tolerance, samples and grid levels (kernels/data/"
                         "quality.json); flags given explicitly override it")

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 import reference_kerr as ref
 from kernels import Camera, Disk, RenderSettings, Scene, ValidationError, render
-from kernels.stereo import Stereo, eye_view, ods_rays, render_stereo
+from kernels.stereo import Stereo, blender_eye, eye_view, ods_rays, render_stereo
 from kernels.variant import resolve_variant
 
 SCENE = Scene(spin=0.9, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=Disk(6.0, 40.0))
@@ -139,6 +139,59 @@ def test_toe_in_turns_each_eye_towards_the_axis():
     assert fwd_toe @ np.reshape(par.look, (3, 3))[:, 1] > 0.0  # the left eye turns right
 
 
+def _blender_eye_matrix(ipd, conv, mode, pivot, left):
+    """The eye's 4x4 model matrix in the camera's local frame (x right, y up, camera looking
+    along −z), composed as Blender's camera_stereo3d_model_matrix does it (blenkernel camera.cc):
+    a pivot eye is the camera; else fac ½ (centre) or 1, signed + for the left eye; toe-in
+    composes rot·translate·rot (left/right pivot) or [rot | translate] (centre) with the turn
+    about y of atan(IPD/2/D) per rot; parallel and off-axis only translate by −IPD·fac_signed."""
+    if (pivot == "left" and left) or (pivot == "right" and not left):
+        return np.eye(4)
+    fac = 0.5 if pivot == "center" else 1.0
+    signed = fac if left else -fac
+
+    def translate(x):
+        m = np.eye(4)
+        m[0, 3] = x
+        return m
+
+    if mode != "toe-in":
+        return translate(-ipd * signed)
+    if pivot == "center":
+        fac, signed = -fac, -signed
+    angle = math.atan(0.5 * ipd / conv) / fac * signed
+    rot = np.eye(4)
+    rot[:3, :3] = Rotation.from_rotvec([0.0, -angle, 0.0]).as_matrix()  # forward (−z) turns to +x for angle > 0
+    if pivot == "center":
+        return translate(ipd * signed) @ rot
+    return rot @ translate(-ipd * signed) @ rot
+
+
+@pytest.mark.parametrize("pivot", ["center", "left", "right"])
+@pytest.mark.parametrize("mode", ["parallel", "off-axis", "toe-in"])
+def test_eyes_are_blenders_rig(mode, pivot):
+    """Each eye's position, turn and lens shift are those of Blender's stereo camera: its model
+    matrix (above) and camera_stereo3d_shift_x (IPD/sensor_x · lens/D · fac, in units of the
+    fitted sensor: here a vertical fit on a 36 x 24 mm sensor, where that is not IPD/D)."""
+    conv = 25.0
+    rig = Stereo(ipd=IPD, convergence_mode=mode, convergence=conv, pivot=pivot)
+    settings = RenderSettings(**{**PINHOLE.__dict__, "lens_mm": 30.0, "sensor_fit": "vertical"})
+    for eye in ("left", "right"):
+        left = eye == "left"
+        m = _blender_eye_matrix(IPD, conv, mode, pivot, left)
+        offset, turn, fac = blender_eye(rig, eye, conv)
+        to_ours = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # (x, y, z) -> (forward, right, up)
+        np.testing.assert_allclose(offset, to_ours @ m[:3, 3], atol=1e-12)
+        fwd = to_ours @ m[:3, :3] @ np.array([0.0, 0.0, -1.0])
+        assert math.atan2(fwd[1], fwd[0]) == pytest.approx(turn, abs=1e-12)
+        sc, st = eye_view(SCENE, settings, eye, rig)
+        moved = not ((pivot == "left" and left) or (pivot == "right" and not left))
+        fac_signed = (0.5 if pivot == "center" else 1.0) * (1.0 if left else -1.0)
+        want = IPD / 36.0 * (30.0 / conv) * fac_signed if mode == "off-axis" and moved else 0.0
+        assert st.shift_x == pytest.approx(want, abs=1e-15)
+        assert (sc.camera != SCENE.camera) == moved
+
+
 def test_ods_columns_equal_single_cameras_at_each_columns_eye():
     """Each ODS column is what a single camera at that column's eye (origin and orientation of
     the column's middle pixel) sees in that column. Not bitwise: the eye's side vector is
@@ -180,5 +233,10 @@ def test_bad_rigs_say_why():
         ods_rays(SCENE, PINHOLE, "left", Stereo(ipd=1.0), resolve_variant("cpu", "float64"))
     with pytest.raises(ValidationError, match="off-axis"):
         eye_view(SCENE, EQUIRECT, "left", Stereo(ipd=1.0))
+    fisheye = RenderSettings(**{**PINHOLE.__dict__, "projection": "fisheye-equidistant", "fov_deg": 180.0})
+    with pytest.raises(ValidationError, match="no panoramic camera"):
+        eye_view(SCENE, fisheye, "left", Stereo(ipd=1.0))
+    with pytest.raises(ValidationError, match="pivot"):
+        eye_view(SCENE, PINHOLE, "left", Stereo(ipd=1.0, pivot="middle"))
     with pytest.raises(ValidationError, match="ipd"):
         eye_view(SCENE, PINHOLE, "left", Stereo(ipd=-1.0))
