@@ -35,11 +35,28 @@ pole-merge altitudes: ×cos(½π (|asin n·u| − from)/(to − from)) between `
 rays meet at D. Every ray has its own origin and ZAMO frame (``trace_origins_kernel``); stop and
 escape radii and the shading's camera redshift stay the mono camera's (the eyes' ZAMO redshift
 differs by O(IPD·M/r²)).
+
+Warped stereo (``warped``, pinhole, parallel or off-axis): the thesis' cheap pair from one trace
+([Z23] §7.2): every pixel of the mono image moves sideways by its disparity, Eq. 7.1
+d = (½ IPD/p)·z/(z_s + z), which is a flat off-axis rig's: with f the focal length in pixels and
+Z the depth, the left eye's content moves by f·(IPD/2)·(1/Z − 1/D) (the right eye's by the
+negative), Eq. 7.1 with ½ IPD/p = f·IPD/(2D), z_s = D and z = Z − D. The depth is the
+geodesic's affine length (E = 1: the distance travelled in flat space) times the look direction's
+forward component, so that the warp is exact in flat space (the thesis took the length itself).
+The background is at Z = ∞ and moves by −f·(IPD/2)/D, the same formula's limit, in image space
+with the same sign as the disk's far parts (the thesis' code applied the offset to the sky's φ,
+with the opposite sign); the shadow's rays take the length they travelled to the horizon, so a
+hole at D has about zero disparity, as the thesis chose. A see-through disk's pixels take the
+depth of what lies behind it. Each row is warped forward as a 1D mesh ([Z23] §7.2 warps the grid
+summary's quads): neighbours of one fate whose disparities differ by less than a pixel are joined
+and resampled, nearer content wins, and the gaps a nearer surface uncovers are filled from the
+farther side. Its disparity error against the physical pair is measured in docs/STEREO.md.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 from typing import Any, Iterable
 
@@ -48,15 +65,21 @@ import warp as wp
 
 from .enums import SensorFit
 from .metric import kerr_delta, kerr_rho2, zamo_frame
+from .geodesic import ESCAPED
 from .pipeline import render, render_pixels, resolve_render
+from .pixel import shade
 from .projection import IDENTITY, Projection, rotate_look
+from .results import RenderResult, render_metadata, to_host
 from .scene import Camera, RenderSettings, Scene, ValidationError
 from .session import Session
+from .textures import SceneTextures
+from .tracer import RayBatch, RayRecord, Tracer
 from .variant import TYPES, Variant
 
 EYES = ("left", "right")
 EYE_SIGN = {"left": -1.0, "right": 1.0}
-MODES = ("off", "eyes", "ods")
+MODES = ("off", "eyes", "ods", "warped")
+FAR = wp.constant(1.0e30)  # M: the depth of the sky (Z = ∞ in the warp)
 CONVERGENCE_MODES = ("off-axis", "parallel", "toe-in")  # Blender: OFFAXIS, PARALLEL, TOE
 PIVOTS = ("center", "left", "right")  # Blender: CameraStereoData.pivot CENTER, LEFT, RIGHT
 MIN_VARPI = 1.0e-9  # M: an eye beside a camera on the spin axis has no φ to move along
@@ -237,6 +260,239 @@ def device_rays(dirs: np.ndarray, origins: np.ndarray, rot: np.ndarray, variant:
     return looks, wp.array(np.ascontiguousarray(origins, dt), dtype=variant.vec3, device=dev)
 
 
+@wp.func
+def sky_unit(rec: Any):
+    """The celestial direction (θ∞, φ∞) of an escaped ray as a unit vector of the hole's frame."""
+    th = float(rec.sky[0])
+    ph = float(rec.sky[1])
+    return wp.vec3(wp.sin(th) * wp.cos(ph), wp.sin(th) * wp.sin(ph), wp.cos(th))
+
+
+@wp.func
+def sky_step(rays: wp.array(dtype=Any), c: int, m: int, p: int):
+    """The sky direction's change over one pixel towards the neighbours m, p (−1: none): central
+    where both escaped, one-sided where one did, 0 where neither."""
+    sc = sky_unit(rays[c])
+    if m >= 0 and p >= 0 and rays[m].fate == ESCAPED and rays[p].fate == ESCAPED:
+        return 0.5 * (sky_unit(rays[p]) - sky_unit(rays[m]))
+    if p >= 0 and rays[p].fate == ESCAPED:
+        return sky_unit(rays[p]) - sc
+    if m >= 0 and rays[m].fate == ESCAPED:
+        return sc - sky_unit(rays[m])
+    return wp.vec3(0.0, 0.0, 0.0)
+
+
+@wp.func
+def look_step(looks: wp.array(dtype=Any), axes: wp.mat33, m: int, p: int, c: int):
+    """The look direction's change over one pixel towards m, p (−1: none), in the hole's frame."""
+    lo = c
+    hi = c
+    scale = float(1.0)
+    if m >= 0 and p >= 0:
+        lo = m
+        hi = p
+        scale = 0.5
+    elif p >= 0:
+        hi = p
+    elif m >= 0:
+        lo = m
+    return scale * (axes * wp.vec3(looks[hi]) - axes * wp.vec3(looks[lo]))
+
+
+@wp.func
+def tangent_basis(v: wp.vec3, right: wp.vec3, up: wp.vec3):
+    """Orthonormal (e1, e2) perpendicular to unit ``v``, e1 along the camera's right, e2 its up."""
+    e1 = right - wp.dot(right, v) * v
+    e1 = e1 / wp.max(wp.length(e1), 1.0e-12)
+    e2 = up - wp.dot(up, v) * v - wp.dot(up, e1) * e1
+    e2 = e2 / wp.max(wp.length(e2), 1.0e-12)
+    return e1, e2
+
+
+@wp.kernel
+def warp_disparity_kernel(
+    rays: wp.array(dtype=Any), looks: wp.array(dtype=Any), rig: wp.vec4, axes: wp.mat33, width: int,
+    shift: wp.array(dtype=float), depth: wp.array(dtype=float),
+):  # fmt: skip
+    """The left eye's disparity (pixels, + right) and depth (M) of each mono pixel. ``rig`` = (k =
+    f·IPD/2, k/D, IPD/2, L the hole's distance, 0: the sky at infinity); ``axes``: the camera's
+    (forward, right, up) in the hole's frame, as columns. [Z23] Eq. 7.1 as the flat off-axis rig's
+    d = k·(1/Z − 1/D) (module docstring); the sky's shift from the thin lens at L,
+    J_n⁻¹ (I − A⁻¹) Δ with Δ the lens' apparent move and A = J_s J_n⁻¹ the sky direction's
+    Jacobian over the image angles (module docstring)."""
+    i = wp.tid()
+    rec = rays[i]
+    if rec.fate != ESCAPED:
+        z = wp.max(float(rec.length) * float(looks[i][0]), 1.0e-6)  # depth along the axis, not the path length
+        depth[i] = z
+        shift[i] = rig[0] / z - rig[1]
+        return
+    depth[i] = float(FAR)
+    shift[i] = -rig[1]
+    if rig[3] <= 0.0:
+        return
+    x = i % width
+    y = i / width
+    height = rays.shape[0] / width
+    mx = int(-1)
+    px = int(-1)
+    my = int(-1)
+    py = int(-1)
+    if x > 0:
+        mx = i - 1
+    if x + 1 < width:
+        px = i + 1
+    if y + 1 < height:
+        my = i + width  # the row below: image up is −y
+    if y > 0:
+        py = i - width
+    right = wp.vec3(axes[0, 1], axes[1, 1], axes[2, 1])
+    up = wp.vec3(axes[0, 2], axes[1, 2], axes[2, 2])
+    n = wp.normalize(axes * wp.vec3(looks[i]))
+    s = sky_unit(rec)
+    f1, f2 = tangent_basis(n, right, up)
+    e1, e2 = tangent_basis(s, right, up)
+    dnx = look_step(looks, axes, mx, px, i)
+    dny = look_step(looks, axes, my, py, i)
+    dsx = sky_step(rays, i, mx, px)
+    dsy = sky_step(rays, i, my, py)
+    jn = wp.mat22(wp.dot(f1, dnx), wp.dot(f1, dny), wp.dot(f2, dnx), wp.dot(f2, dny))  # image angle per pixel
+    js = wp.mat22(wp.dot(e1, dsx), wp.dot(e1, dsy), wp.dot(e2, dsx), wp.dot(e2, dsy))  # sky angle per pixel
+    if wp.abs(wp.determinant(jn)) < 1.0e-20 or wp.abs(wp.determinant(js)) < 1.0e-20:
+        return
+    a_inv = jn * wp.inverse(js)  # A⁻¹ = J_n J_s⁻¹
+    lens_move = rig[2] / rig[3] * wp.vec2(wp.dot(f1, right), wp.dot(f2, right))  # the left eye at −IPD/2: the lens moves right
+    moved = wp.inverse(jn) * ((wp.identity(n=2, dtype=float) - a_inv) * lens_move)
+    depth[i] = float(FAR)
+    shift[i] = moved[0] - rig[1]
+
+
+@wp.func
+def warp_splat(out: wp.array2d(dtype=wp.vec4f), zbuf: wp.array2d(dtype=float), row: int, px: int, c: wp.vec4f, z: float):
+    """Write colour ``c`` of depth ``z`` into pixel ``px`` of the eye's row unless nearer content is there."""
+    width = out.shape[1]
+    if px >= 0 and px < width:
+        if z < zbuf[row, px]:
+            zbuf[row, px] = z
+            out[row, px] = c
+
+
+@wp.kernel
+def warp_rows_kernel(
+    rgba: wp.array(dtype=wp.vec4f), rays: wp.array(dtype=Any), shift: wp.array(dtype=float), depth: wp.array(dtype=float),
+    width: int, sign: float, out: wp.array2d(dtype=wp.vec4f), zbuf: wp.array2d(dtype=float),
+):  # fmt: skip
+    """One row of one eye (``sign`` +1 left, −1 right): a forward 1D mesh warp (module
+    docstring), then the uncovered pixels filled from their farther neighbour."""
+    row = wp.tid()
+    base = row * width
+    for x in range(width):
+        zbuf[row, x] = float(FAR) * 10.0
+        out[row, x] = wp.vec4f(0.0, 0.0, 0.0, 0.0)
+    for x in range(width):
+        i = base + x
+        xa = float(x) + 0.5 + sign * shift[i]
+        warp_splat(out, zbuf, row, int(wp.floor(xa)), rgba[i], depth[i])
+        if x + 1 < width:
+            j = i + 1
+            xb = float(x) + 1.5 + sign * shift[j]
+            if rays[i].fate == rays[j].fate and wp.abs(xb - xa) < 2.0 and wp.abs(xb - xa) > 0.0:
+                lo = wp.min(xa, xb)
+                hi = wp.max(xa, xb)
+                for px in range(int(wp.ceil(lo - 0.5)), int(wp.floor(hi - 0.5)) + 1):
+                    t = (float(px) + 0.5 - xa) / (xb - xa)
+                    warp_splat(out, zbuf, row, px, rgba[i] * (1.0 - t) + rgba[j] * t, depth[i] * (1.0 - t) + depth[j] * t)
+    for x in range(width):  # gaps: the farther of the nearest filled pixels on either side
+        if zbuf[row, x] > float(FAR):
+            left = int(-1)
+            for q in range(x):
+                if zbuf[row, x - 1 - q] <= float(FAR) and left < 0:
+                    left = x - 1 - q
+            right = int(-1)
+            for q in range(width - 1 - x):
+                if zbuf[row, x + 1 + q] <= float(FAR) and right < 0:
+                    right = x + 1 + q
+            pick = left
+            if pick < 0 or (right >= 0 and zbuf[row, right] > zbuf[row, left]):
+                pick = right
+            if pick >= 0:
+                out[row, x] = out[row, pick]
+
+
+for _p, _t in TYPES.items():
+    wp.overload(warp_disparity_kernel, {"rays": wp.array(dtype=RayRecord[_p]), "looks": wp.array(dtype=_t.vec3)})
+    wp.overload(warp_rows_kernel, {"rays": wp.array(dtype=RayRecord[_p])})
+
+
+def warped_focal_px(settings: RenderSettings) -> float:
+    """f: the pinhole's focal length in pixel widths (the frame's half width over tan of half its fov)."""
+    proj = Projection.of(settings)
+    return 0.5 * proj.frame_size[0] / proj.tan_half_fov
+
+
+def render_warped(
+    scene: Scene, settings: RenderSettings, stereo: Stereo, progress=None, *, session=None, background: str = "lens",
+) -> dict:  # fmt: skip
+    """{"left", "right": RenderResult} warped from one mono trace (module docstring; beauty only,
+    per pixel, no edge supersampling); each result's ``aovs`` holds its "disparity" (pixels, the
+    shift its own content got, + right) and "depth" (M) at the mono pixels. ``background``
+    "lens": the sky's depth from the thin lens; "infinity": the thesis' constant offset (with the
+    disk's sign), kept for comparison."""
+    if background not in ("lens", "infinity"):
+        raise ValidationError(f"warped background must be lens or infinity, got {background!r}")
+    if settings.projection != "pinhole":
+        raise ValidationError(f"warped stereo shifts a pinhole image sideways, got {settings.projection!r}: use eyes or ods")
+    if stereo.convergence_mode == "toe-in":
+        raise ValidationError("warped stereo is a parallel or off-axis pair (toe-in turns the eyes): use eyes for toe-in")
+    if stereo.pivot != "center":
+        raise ValidationError("warped stereo moves both eyes by IPD/2 (pivot center): use eyes for a left/right pivot")
+    if settings.method != "pixel":
+        raise ValidationError("warped stereo warps a per-pixel trace: use method pixel")
+    conv = stereo.check(scene.camera)
+    session = Session() if session is None else session
+    st = replace(settings, samples=1)
+    t0 = time.perf_counter()
+    res = resolve_render(scene, st)
+    v = res.variant
+    textures = SceneTextures(res, cache=session.textures)
+    projection = Projection.of(st)
+    n, w, h = projection.width * projection.height, projection.width, projection.height
+    looks = session.buffer(("looks", v.device, v.precision, projection), lambda: projection.pixel_looks(v))
+    batch = RayBatch.allocate(n, v, res.through)
+    t1 = time.perf_counter()
+    Tracer(res).trace(looks, progress, out=batch)
+    t2 = time.perf_counter()
+    rgba, _ = shade(textures, batch, projection)
+    f = warped_focal_px(st)
+    inv_d = 0.0 if stereo.convergence_mode == "parallel" else 1.0 / conv
+    axes = frame_axes(scene.camera.theta, scene.camera.phi) @ _look(st)  # the camera's (forward, right, up) in the hole's frame
+    k = f * 0.5 * stereo.ipd
+    rig = wp.vec4(k, k * inv_d, 0.5 * stereo.ipd, float(scene.camera.r) if background == "lens" else 0.0)
+    shift = wp.empty(n, dtype=float, device=v.device)
+    depth = wp.empty(n, dtype=float, device=v.device)
+    wp.launch(
+        warp_disparity_kernel, dim=n, inputs=[batch.rays, looks, rig, wp.mat33(*axes.ravel()), w],
+        outputs=[shift, depth], device=v.device,
+    )  # fmt: skip
+    eyes = {}
+    for eye in EYES:
+        out = wp.empty((h, w), dtype=wp.vec4f, device=v.device)
+        zbuf = wp.empty((h, w), dtype=float, device=v.device)
+        sign = -EYE_SIGN[eye]  # the left eye's content moves by +shift
+        wp.launch(warp_rows_kernel, dim=h, inputs=[rgba, batch.rays, shift, depth, w, float(sign)], outputs=[out, zbuf], device=v.device)
+        eyes[eye] = (out, sign)
+    host_shift = shift.numpy().reshape(h, w)
+    host_depth = depth.numpy().reshape(h, w)
+    t3 = time.perf_counter()
+    stats = {"setup_ms": 1e3 * (t1 - t0), "trace_ms": 1e3 * (t2 - t1), "warp_ms": 1e3 * (t3 - t2), "rays": n}
+    out = {}
+    for eye, (img, sign) in eyes.items():
+        beauty = to_host(img).reshape(h, w, 4)
+        stats_eye = {**stats, "total_ms": 1e3 * (time.perf_counter() - t0)}
+        meta = render_metadata(res, st, textures.info, stats_eye)
+        out[eye] = RenderResult(beauty=beauty, aovs={"disparity": sign * host_shift, "depth": host_depth}, metadata=meta, stats=stats_eye)
+    session.frames += 1
+    return out
 def render_stereo(
     scene: Scene, settings: RenderSettings, stereo: Stereo, mode: str = "eyes", progress=None, *, session=None,
     aovs: Iterable[str] | None = None,
@@ -247,6 +503,11 @@ def render_stereo(
     session = Session() if session is None else session
     if mode not in MODES[1:]:
         raise ValidationError(f"stereo mode must be one of {', '.join(MODES[1:])}, got {mode!r}")
+    if mode == "warped":
+        out = render_warped(scene, settings, stereo, progress, session=session)
+        for eye in EYES:
+            out[eye].metadata["stereo"] = {"mode": mode, "eye": eye, **stereo.__dict__}
+        return out
     out = {}
     for eye in EYES:
         if mode == "eyes":
@@ -266,5 +527,5 @@ def render_stereo(
 
 __all__ = [
     "CONVERGENCE_MODES", "EYES", "MODES", "PIVOTS", "Stereo", "blender_eye", "carried_look", "device_rays", "displaced", "eye_view", "frame_axes",
-    "ods_rays", "render_stereo",
+    "ods_rays", "render_stereo", "render_warped", "warped_focal_px",
 ]  # fmt: skip
