@@ -294,7 +294,9 @@ def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: 
         ipd=_float("ipd", args.ipd), convergence_mode=args.convergence_mode,
         convergence=None if args.convergence is None else _float("convergence", args.convergence), pivot=args.pivot,
     )  # fmt: skip
-    if args.stereo == "ods" and settings.samples != 1:
+    if args.stereo == "warped" and aovs:
+        raise ValidationError("--stereo warped writes the beauty alone (a warp of the mono image): drop --aov, or use eyes")
+    if args.stereo in ("ods", "warped") and settings.samples != 1:
         settings = replace(settings, samples=1)  # per-ray origins: no edge supersampling
     t0 = time.perf_counter()
     pair = render_stereo(scene, settings, rig, args.stereo, progress=_ProgressBar(), aovs=aovs)
@@ -304,7 +306,7 @@ def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: 
         meta = {**pair["left"].metadata, "total_ms": total_ms, "right_camera": pair["right"].metadata.get("camera")}
         write_multiview_exr(out, {eye: (r.beauty, {k: r.aovs[k] for k in aovs}) for eye, r in pair.items()}, meta)
     write_top_bottom_png(png, pair["left"].beauty, pair["right"].beauty, args.exposure)
-    trace = sum(r.stats["trace_ms"] for r in pair.values())
+    trace = sum(r.stats["trace_ms"] for r in pair.values()) if args.stereo != "warped" else pair["left"].stats["trace_ms"]  # one trace
     print(
         f"wrote {out if ext == '.exr' else png}{' and ' + png if ext == '.exr' else ''}: stereo {args.stereo} "
         f"ipd {rig.ipd:g} M, 2 x {settings.width}x{settings.height}, trace {trace:.0f} ms, total {total_ms:.0f} ms"
@@ -521,8 +523,9 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
     r.add_argument("--preview", action="store_true", help="with .exr: also write a PNG preview beside it")
     r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
-    r.add_argument("--stereo", choices=("off", "eyes", "ods"), default="off",
-                   help="eyes: a camera per eye; ods: omni-directional stereo for equirect (kernels/stereo.py); "
+    r.add_argument("--stereo", choices=("off", "eyes", "ods", "warped"), default="off",
+                   help="eyes: a camera per eye; ods: omni-directional stereo for equirect; warped: the thesis' warp of one "
+                        "trace, pinhole (kernels/stereo.py, docs/STEREO.md); "
                         "writes a multi-view EXR (views left, right) and a top-bottom PNG, left on top")
     r.add_argument("--ipd", default="0.0136", help="stereo: interocular distance in M (default: 0.065 m when the hole is 10 m across at a = 0.999)")
     r.add_argument("--convergence", default=None, help="stereo: convergence distance in M (default: the camera's r)")

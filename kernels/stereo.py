@@ -47,7 +47,13 @@ The background is at Z = ∞ and moves by −f·(IPD/2)/D, the same formula's li
 with the same sign as the disk's far parts (the thesis' code applied the offset to the sky's φ,
 with the opposite sign); the shadow's rays take the length they travelled to the horizon, so a
 hole at D has about zero disparity, as the thesis chose. A see-through disk's pixels take the
-depth of what lies behind it. Each row is warped forward as a 1D mesh ([Z23] §7.2 warps the grid
+depth of what lies behind it. The background's disparity is not the thesis' constant either:
+a lensed image of the sky moves as the image of a thin lens at the hole's distance L does, by
+J_n⁻¹ (I − A⁻¹) Δ (Δ the hole's apparent move, −(eye offset)/L; A the Jacobian of the sky
+direction over the image angles, from the mono trace's neighbouring pixels; J_n the image angles
+per pixel): A = I far from the hole gives the sky at infinity, A → ∞ at the photon ring gives
+the hole's own disparity. On the lens' critical curves (A singular) the formula diverges; the
+horizontal shift is held between infinity's and the hole's. Each row is warped forward as a 1D mesh ([Z23] §7.2 warps the grid
 summary's quads): neighbours of one fate whose disparities differ by less than a pixel are joined
 and resampled, nearer content wins, and the gaps a nearer surface uncovers are filled from the
 farther side. Its disparity error against the physical pair is measured in docs/STEREO.md.
@@ -65,7 +71,7 @@ import warp as wp
 
 from .enums import SensorFit
 from .metric import kerr_delta, kerr_rho2, zamo_frame
-from .geodesic import ESCAPED
+from .geodesic import ESCAPED, HORIZON
 from .pipeline import render, render_pixels, resolve_render
 from .pixel import shade
 from .projection import IDENTITY, Projection, rotate_look
@@ -309,6 +315,24 @@ def tangent_basis(v: wp.vec3, right: wp.vec3, up: wp.vec3):
     return e1, e2
 
 
+@wp.func
+def beside_shadow(rays: wp.array(dtype=Any), mx: int, px: int, my: int, py: int):
+    """A neighbour (−1: none) of the pixel fell into the hole."""
+    near = False
+    for q in range(4):
+        nb = mx
+        if q == 1:
+            nb = px
+        elif q == 2:
+            nb = my
+        elif q == 3:
+            nb = py
+        if nb >= 0:
+            if rays[nb].fate == HORIZON:
+                near = True
+    return near
+
+
 @wp.kernel
 def warp_disparity_kernel(
     rays: wp.array(dtype=Any), looks: wp.array(dtype=Any), rig: wp.vec4, axes: wp.mat33, width: int,
@@ -358,13 +382,16 @@ def warp_disparity_kernel(
     dsy = sky_step(rays, i, my, py)
     jn = wp.mat22(wp.dot(f1, dnx), wp.dot(f1, dny), wp.dot(f2, dnx), wp.dot(f2, dny))  # image angle per pixel
     js = wp.mat22(wp.dot(e1, dsx), wp.dot(e1, dsy), wp.dot(e2, dsx), wp.dot(e2, dsy))  # sky angle per pixel
-    if wp.abs(wp.determinant(jn)) < 1.0e-20 or wp.abs(wp.determinant(js)) < 1.0e-20:
+    lens_move = rig[2] / rig[3] * wp.vec2(wp.dot(f1, right), wp.dot(f2, right))  # the left eye at −IPD/2: the lens moves right
+    hole = (wp.inverse(jn) * lens_move)[0]  # A → ∞: the sky moves with the hole
+    if wp.abs(wp.determinant(js)) < 1.0e-20:  # no sky neighbours to difference: beside the shadow, the hole's
+        if beside_shadow(rays, mx, px, my, py):
+            shift[i] = hole - rig[1]
         return
     a_inv = jn * wp.inverse(js)  # A⁻¹ = J_n J_s⁻¹
-    lens_move = rig[2] / rig[3] * wp.vec2(wp.dot(f1, right), wp.dot(f2, right))  # the left eye at −IPD/2: the lens moves right
     moved = wp.inverse(jn) * ((wp.identity(n=2, dtype=float) - a_inv) * lens_move)
     depth[i] = float(FAR)
-    shift[i] = moved[0] - rig[1]
+    shift[i] = wp.clamp(moved[0], wp.min(hole, 0.0), wp.max(hole, 0.0)) - rig[1]  # held between infinity and the hole
 
 
 @wp.func

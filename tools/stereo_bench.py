@@ -6,8 +6,10 @@ physical pair (across the image and near the shadow edge).
 
 The true disparity of a mono pixel is where its eye sees the same thing, found in the eye's own
 render: the same disk point (disk r, φ as a point of the plane) or the same sky direction
-(θ∞, φ∞ as a unit vector), nearest in a window of rows j−1..j+1 and ±``reach`` columns, then
-refined to sub-pixel by one Gauss–Newton step on the eye image's central differences. A match
+(θ∞, φ∞ as a unit vector), searched in a window of rows j−1..j+1 and ±``reach`` columns, then
+refined to sub-pixel by one Gauss–Newton step on the eye image's central differences; the
+candidate taken is the nearest in the image whose feature lies within 1.5 pixels' change of the
+mono pixel's (a farther one can be another lensed image of the same disk point). A match
 whose residual is above a tenth of a pixel's change is dropped (another lensed image, an edge).
 """
 
@@ -55,16 +57,17 @@ def true_disparity(mono: dict, eye: dict, reach: int) -> np.ndarray:
     best = np.full((h, w), np.inf)
     pick = np.zeros((h, w, 2), int)
     jj, ii = np.mgrid[0:h, 0:w]
-    for dj in (-1, 0, 1):
-        for di in range(-reach, reach + 1):
-            j2, i2 = jj + dj, ii + di
-            ok = (j2 >= 1) & (j2 < h - 1) & (i2 >= 1) & (i2 < w - 1)
-            j2c, i2c = np.clip(j2, 0, h - 1), np.clip(i2, 0, w - 1)
-            same = ok & (fate_e[j2c, i2c] == fate_m) & np.isin(fate_m, (int(Fate.DISK), int(Fate.ESCAPED)))
-            dist = np.where(same, np.linalg.norm(fe[j2c, i2c] - fm, axis=-1), np.inf)
-            better = dist < best
-            best[better] = dist[better]
-            pick[better] = np.stack([j2c, i2c], -1)[better]
+    step_m = np.maximum(np.linalg.norm(np.gradient(fm, axis=1), axis=-1), np.linalg.norm(np.gradient(fm, axis=0), axis=-1))
+    offsets = sorted(((dj, di) for dj in (-1, 0, 1) for di in range(-reach, reach + 1)), key=lambda o: (abs(o[1]), abs(o[0])))
+    for dj, di in offsets:  # the nearest candidate in the image that is within a pixel's change: not another lensed image
+        j2, i2 = jj + dj, ii + di
+        ok = (j2 >= 1) & (j2 < h - 1) & (i2 >= 1) & (i2 < w - 1) & ~np.isfinite(best)
+        j2c, i2c = np.clip(j2, 0, h - 1), np.clip(i2, 0, w - 1)
+        same = ok & (fate_e[j2c, i2c] == fate_m) & np.isin(fate_m, (int(Fate.DISK), int(Fate.ESCAPED)))
+        dist = np.where(same, np.linalg.norm(fe[j2c, i2c] - fm, axis=-1), np.inf)
+        take = dist <= 1.5 * step_m
+        best[take] = dist[take]
+        pick[take] = np.stack([j2c, i2c], -1)[take]
     found = np.isfinite(best)
     pj, pi = pick[..., 0], pick[..., 1]
     gx = 0.5 * (fe[pj, np.minimum(pi + 1, w - 1)] - fe[pj, np.maximum(pi - 1, 0)])
@@ -100,7 +103,7 @@ def stats(a: np.ndarray) -> dict:
     if a.size == 0:
         return {"n": 0}
     return {"n": int(a.size), "mean": float(a.mean()), "mean_abs": float(np.abs(a).mean()),
-            "p99_abs": float(np.percentile(np.abs(a), 99)), "max_abs": float(np.abs(a).max())}
+            "median_abs": float(np.median(np.abs(a))), "p99_abs": float(np.percentile(np.abs(a), 99)), "max_abs": float(np.abs(a).max())}
 
 
 def near_shadow(fate: np.ndarray, px: int) -> np.ndarray:

@@ -192,6 +192,70 @@ def test_eyes_are_blenders_rig(mode, pivot):
         assert (sc.camera != SCENE.camera) == moved
 
 
+def test_warped_ipd_zero_is_mono_bitwise():
+    mono = render(SCENE, PINHOLE)
+    pair = render_stereo(SCENE, PINHOLE, Stereo(ipd=0.0), "warped")
+    for eye in ("left", "right"):
+        assert np.array_equal(pair[eye].beauty, mono.beauty)
+
+
+@pytest.mark.parametrize("mode", ["parallel", "off-axis"])
+def test_warped_disk_edge_moves_as_in_the_physical_pair(mode):
+    """The warp moves the disk's inner part by what the two physical eyes see: at IPD 2 M the
+    parallel eyes see it 2.39 px either way, the warp (depth = affine length along the axis)
+    2.30 px; off-axis at D = r = 50 both put it within 0.1 px of the mono image. The 0.1 px is the
+    measured gap between the flat depth and the lensed one (docs/STEREO.md)."""
+    rig = Stereo(ipd=IPD, convergence_mode=mode)
+    eyes = render_stereo(SCENE, PINHOLE, rig, "eyes")
+    warped = render_stereo(SCENE, PINHOLE, rig, "warped")
+    x_mono = _edge_x(render(SCENE, PINHOLE).aovs["disk.r"][ROW])
+    i = int(x_mono)
+    for eye in ("left", "right"):
+        physical = _edge_x(eyes[eye].aovs["disk.r"][ROW]) - x_mono
+        shift = warped[eye].aovs["disparity"][ROW, i : i + 2].mean()
+        assert abs(shift - physical) < 0.15, (eye, shift, physical)
+        x_warped = _edge_x(_warped_disk_r(warped[eye].aovs["disparity"][ROW], render(SCENE, PINHOLE).aovs["disk.r"][ROW]))
+        assert abs(x_warped - x_mono - shift) < 0.1  # the image moved where its disparity says
+    if mode == "parallel":
+        assert _edge_x(eyes["left"].aovs["disk.r"][ROW]) > x_mono + 1.0  # the left eye sees a near point further right
+
+
+def _warped_disk_r(shift_row, disk_r_row):
+    """disk r of a row moved by its shift, linear between pixel centres (what the warp does to colour)."""
+    x = np.arange(disk_r_row.size) + 0.5 + shift_row
+    keep = disk_r_row > 0.0
+    return np.interp(np.arange(disk_r_row.size) + 0.5, x[keep], disk_r_row[keep], left=0.0, right=0.0)
+
+
+def test_warped_sky_parallax_from_the_thin_lens():
+    """The warped sky's disparity at the image sides of the closed-form scene above (a = 0, 45° off
+    the hole, parallel eyes, IPD 2 M) is the thin lens' 0.16 px against the physical pair's 0.20
+    (Schwarzschild's orbit integral), not the 0 of a sky at infinity; near the shadow the sky
+    moves with the hole (zero disparity beside it for D = r)."""
+    scene = Scene(spin=0.0, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=None)
+    st = RenderSettings(width=48, height=24, projection="pinhole", fov_deg=90.0, device="cpu", precision="float64", tolerance=1e-10)
+    pair = render_stereo(scene, st, Stereo(ipd=IPD, convergence_mode="parallel"), "warped")
+    d = pair["left"].aovs["disparity"] - pair["right"].aovs["disparity"]
+    sides = np.concatenate([d[:, :4], d[:, -4:]], 1)
+    assert 0.12 < sides.mean() < 0.22, sides.mean()  # physical 0.20 mean (the test above); the thin lens: 0.155
+    off = render_stereo(scene, st, Stereo(ipd=IPD), "warped")  # off-axis, D = r
+    fate = render(scene, st).aovs["fate"]
+    hole = fate == 1
+    near = hole.copy()
+    near[:, 1:] |= hole[:, :-1]
+    near[:, :-1] |= hole[:, 1:]
+    ring = near & (fate == 0)  # sky pixels beside the shadow, left and right of it
+    flat_far = -st.width / 2 * IPD / 50.0  # f·(IPD/2)/D · 2 with f = 24 px: a sky at infinity
+    assert np.abs(off["left"].aovs["disparity"] - off["right"].aovs["disparity"])[ring].max() < 0.5 * abs(flat_far)
+
+
+def test_warped_refuses_what_it_cannot_warp():
+    with pytest.raises(ValidationError, match="pinhole"):
+        render_stereo(SCENE, EQUIRECT, Stereo(ipd=1.0), "warped")
+    with pytest.raises(ValidationError, match="toe-in"):
+        render_stereo(SCENE, PINHOLE, Stereo(ipd=1.0, convergence_mode="toe-in"), "warped")
+
+
 def test_ods_columns_equal_single_cameras_at_each_columns_eye():
     """Each ODS column is what a single camera at that column's eye (origin and orientation of
     the column's middle pixel) sees in that column. Not bitwise: the eye's side vector is
