@@ -34,7 +34,7 @@ import sys
 import bpy
 from bpy.app.handlers import persistent
 
-from . import bake, bridge
+from . import bake, bridge, stereo
 
 FAILED_EXIT_CODE = 1
 CLI_RENDER_ARGS = ("-a", "--render-anim", "-f", "--render-frame")
@@ -85,6 +85,7 @@ def fail_render(scene, message: str) -> None:
 def on_render_init(scene, *_args) -> None:
     R.active, R.frame, R.failed, R.user_filepath = True, None, None, None
     _drop_session()
+    stereo.prepare_render(scene)  # the per-eye compositor set up before the job (kerr_addon/stereo.py)
 
 
 def _drop_session() -> None:
@@ -147,6 +148,7 @@ def on_frame_change_post(scene, depsgraph=None) -> None:
         return  # a sub-frame evaluation (motion blur): the frame's own bake is used (module docstring)
     try:
         sky_for_render(scene, depsgraph)
+        stereo.for_render(scene, depsgraph, session=R.session)  # per-eye backgrounds (kerr_addon/stereo.py)
     except bridge.expected_errors() as exc:
         fail_render(scene, bridge.describe_error(exc))
     except bridge.engine().RenderCancelled:

@@ -6,7 +6,7 @@ import math
 
 import bpy
 
-from . import bake, bridge, operators, presets
+from . import bake, bridge, operators, presets, stereo
 
 
 def camera_lines(scene) -> list[str]:
@@ -140,6 +140,8 @@ def draw_bake(layout, scene) -> None:
     row.operator(operators.KERR_OT_bake_sky.bl_idname, icon="RENDER_STILL")
     row.operator(operators.KERR_OT_bake_animation.bl_idname, text="Bake Animation", icon="RENDER_ANIMATION")
     layout.prop(k, "bake_on_render")
+    layout.prop(k, "stereo")
+    layout.label(text=stereo.describe(scene))
     draw_status(layout, scene)
     layout.prop(k, "preview_enabled")
     sub = layout.column()

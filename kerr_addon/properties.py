@@ -461,6 +461,15 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         subtype="DIR_PATH",
         options=PATH_OPTIONS,
     )
+    stereo: EnumProperty(
+        name="Stereo",
+        description="Follow Multi-View: with Stereoscopy on (Stereo 3D) bakes also render each eye from the camera's "
+        "stereo settings and lay them under the render through the compositor (the World stays mono for lighting). "
+        "Mono: bake the World alone",
+        items=(("AUTO", "Follow Multi-View", "Per-eye backgrounds when the scene renders stereo"), ("OFF", "Mono", "No per-eye bakes")),
+        default="AUTO",
+        options=STATIC,
+    )
     bake_on_render: BoolProperty(
         name="Bake on Render",
         description="Bake each frame's sky just before it renders (for background and render-farm renders); "
