@@ -16,7 +16,8 @@ from kerr_addon import bake, bridge, presets, properties
 
 # Properties that do not change the baked image (where it goes, where it runs, the viewport), and
 # the Quality selector, which only sets other properties (those are hashed themselves).
-NOT_HASHED = {"black_hole", "device", "bake_folder", "bake_on_render", "preview_enabled", "preview_width", "quality"}
+NOT_HASHED = {"black_hole", "device", "bake_folder", "bake_on_render", "preview_enabled", "preview_width", "quality",
+              "stereo"}  # stereo: whether eyes are baked too; the World's mono bake does not depend on it (the eyes have their own hash)
 
 
 def _write_image(path, value, size=(8, 4)):
