@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+import reference_kerr as ref
 from kernels import Camera, Disk, RenderSettings, Scene, ValidationError, render
-from kernels.stereo import Stereo, eye_view, ods_rays, render_stereo
+from kernels.stereo import Stereo, blender_eye, eye_view, ods_rays, render_stereo
 from kernels.variant import resolve_variant
 
 SCENE = Scene(spin=0.9, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=Disk(6.0, 40.0))
@@ -68,6 +69,55 @@ def test_parallel_disparity_matches_single_cameras_at_the_eyes():
     assert 0.5 * flat < disparity < 1.5 * flat, (disparity, flat)
 
 
+def test_far_sky_parallax_is_the_closed_form_lensing():
+    """a = 0: the far sky seen by each parallel eye at r = 50, 45° off the hole, is where
+    Schwarzschild's orbit integral (tests/reference_kerr.py, Darwin's form) sends a photon from
+    that eye, with the eye built here as a flat translation by ±IPD/2 along the camera's right
+    vector and the camera's axes kept. The eyes then disagree by the lensing parallax (0.20 px at
+    48 px across 90°), which an eye frame turned the wrong way (its δφ = IPD/2/r, 0.6 px each)
+    or an offset of the wrong sign would change by more than a pixel."""
+    w, h = 48, 24
+    scene = Scene(spin=0.0, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=None)
+    st = RenderSettings(width=w, height=h, projection="pinhole", fov_deg=90.0, device="cpu", precision="float64", tolerance=1e-10)
+    pair = render_stereo(scene, st, Stereo(ipd=IPD, convergence_mode="parallel"), "eyes")
+    th, ph = scene.camera.theta, scene.camera.phi
+    e_r = np.array([math.sin(th) * math.cos(ph), math.sin(th) * math.sin(ph), math.cos(th)])
+    e_th = np.array([math.cos(th) * math.cos(ph), math.cos(th) * math.sin(ph), -math.sin(th)])
+    e_ph = np.array([-math.sin(ph), math.cos(ph), 0.0])
+    axes = np.stack([-e_r, e_ph, -e_th], 1)  # forward, right, up as Cartesian columns
+    cols = list(range(4)) + list(range(w - 4, w))
+    x = (np.array(cols) + 0.5) * 2.0 / w - 1.0  # tan of the angle off the axis: 90° across
+    pixel = math.radians(90.0) / w
+    sky = {}
+    for eye, s in (("left", -1.0), ("right", 1.0)):
+        origin = scene.camera.r * e_r + s * 0.5 * IPD * e_ph
+        r_o = float(np.linalg.norm(origin))
+        got, want = [], []
+        for j in range(h):
+            y = 0.5 - (j + 0.5) / h  # up is +, rows run down; square pixels: h/w of the width
+            for k, i in enumerate(cols):
+                look = axes @ np.array([1.0, x[k], y * 2.0 * h / w])
+                look /= np.linalg.norm(look)
+                out = origin / r_o
+                cos_psi = float(-look @ out)  # angle off the direction to the hole
+                b = r_o * math.sqrt(1.0 - cos_psi**2) / math.sqrt(1.0 - 2.0 / r_o)  # static observer
+                tang = look - (look @ out) * out
+                tang /= np.linalg.norm(tang)
+                sweep = ref._sweep_to_turning_point(b, 0.0) + (1.0 if cos_psi > 0 else -1.0) * ref._sweep_to_turning_point(b, 1.0 / r_o)
+                want.append(out * math.cos(sweep) + tang * math.sin(sweep))  # the asymptote's direction
+                t_inf, p_inf = pair[eye].aovs["sky.theta"][j, i], pair[eye].aovs["sky.phi"][j, i]
+                got.append([math.sin(t_inf) * math.cos(p_inf), math.sin(t_inf) * math.sin(p_inf), math.cos(t_inf)])
+        sky[eye] = np.array(got), np.array(want)
+        assert np.all(pair[eye].aovs["fate"][:, cols] == 0)
+        err = np.arccos(np.clip((sky[eye][0] * sky[eye][1]).sum(-1), -1.0, 1.0))
+        assert err.max() < 1e-4, err.max()  # measured 2.6e-5 rad: the escape tail beyond r = 1000
+    angle = lambda u, v: np.arccos(np.clip((u * v).sum(-1), -1.0, 1.0))  # noqa: E731
+    parallax_ref = angle(sky["left"][1], sky["right"][1])
+    parallax = angle(sky["left"][0], sky["right"][0])
+    assert np.abs(parallax - parallax_ref).max() < 1e-4
+    assert 0.1 * pixel < parallax_ref.mean() < 0.3 * pixel  # 0.20 px: real, and no orientation error's 1.2 px
+
+
 def test_off_axis_convergence_moves_disparity_by_the_shift():
     """Off-axis eyes differ from parallel ones by their frustum shifts only: the disparity drops
     by f·IPD/D (zero disparity at D)."""
@@ -87,6 +137,123 @@ def test_toe_in_turns_each_eye_towards_the_axis():
     turn = math.atan2(np.cross(fwd_par, fwd_toe) @ np.reshape(par.look, (3, 3))[:, 2], fwd_par @ fwd_toe)
     assert abs(turn) == pytest.approx(math.atan(0.5 * IPD / 25.0), rel=1e-12)
     assert fwd_toe @ np.reshape(par.look, (3, 3))[:, 1] > 0.0  # the left eye turns right
+
+
+def _blender_eye_matrix(ipd, conv, mode, pivot, left):
+    """The eye's 4x4 model matrix in the camera's local frame (x right, y up, camera looking
+    along −z), composed as Blender's camera_stereo3d_model_matrix does it (blenkernel camera.cc):
+    a pivot eye is the camera; else fac ½ (centre) or 1, signed + for the left eye; toe-in
+    composes rot·translate·rot (left/right pivot) or [rot | translate] (centre) with the turn
+    about y of atan(IPD/2/D) per rot; parallel and off-axis only translate by −IPD·fac_signed."""
+    if (pivot == "left" and left) or (pivot == "right" and not left):
+        return np.eye(4)
+    fac = 0.5 if pivot == "center" else 1.0
+    signed = fac if left else -fac
+
+    def translate(x):
+        m = np.eye(4)
+        m[0, 3] = x
+        return m
+
+    if mode != "toe-in":
+        return translate(-ipd * signed)
+    if pivot == "center":
+        fac, signed = -fac, -signed
+    angle = math.atan(0.5 * ipd / conv) / fac * signed
+    rot = np.eye(4)
+    rot[:3, :3] = Rotation.from_rotvec([0.0, -angle, 0.0]).as_matrix()  # forward (−z) turns to +x for angle > 0
+    if pivot == "center":
+        return translate(ipd * signed) @ rot
+    return rot @ translate(-ipd * signed) @ rot
+
+
+@pytest.mark.parametrize("pivot", ["center", "left", "right"])
+@pytest.mark.parametrize("mode", ["parallel", "off-axis", "toe-in"])
+def test_eyes_are_blenders_rig(mode, pivot):
+    """Each eye's position, turn and lens shift are those of Blender's stereo camera: its model
+    matrix (above) and camera_stereo3d_shift_x (IPD/sensor_x · lens/D · fac, in units of the
+    fitted sensor: here a vertical fit on a 36 x 24 mm sensor, where that is not IPD/D)."""
+    conv = 25.0
+    rig = Stereo(ipd=IPD, convergence_mode=mode, convergence=conv, pivot=pivot)
+    settings = RenderSettings(**{**PINHOLE.__dict__, "lens_mm": 30.0, "sensor_fit": "vertical"})
+    for eye in ("left", "right"):
+        left = eye == "left"
+        m = _blender_eye_matrix(IPD, conv, mode, pivot, left)
+        offset, turn, fac = blender_eye(rig, eye, conv)
+        to_ours = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # (x, y, z) -> (forward, right, up)
+        np.testing.assert_allclose(offset, to_ours @ m[:3, 3], atol=1e-12)
+        fwd = to_ours @ m[:3, :3] @ np.array([0.0, 0.0, -1.0])
+        assert math.atan2(fwd[1], fwd[0]) == pytest.approx(turn, abs=1e-12)
+        sc, st = eye_view(SCENE, settings, eye, rig)
+        moved = not ((pivot == "left" and left) or (pivot == "right" and not left))
+        fac_signed = (0.5 if pivot == "center" else 1.0) * (1.0 if left else -1.0)
+        want = IPD / 36.0 * (30.0 / conv) * fac_signed if mode == "off-axis" and moved else 0.0
+        assert st.shift_x == pytest.approx(want, abs=1e-15)
+        assert (sc.camera != SCENE.camera) == moved
+
+
+def test_warped_ipd_zero_is_mono_bitwise():
+    mono = render(SCENE, PINHOLE)
+    pair = render_stereo(SCENE, PINHOLE, Stereo(ipd=0.0), "warped")
+    for eye in ("left", "right"):
+        assert np.array_equal(pair[eye].beauty, mono.beauty)
+
+
+@pytest.mark.parametrize("mode", ["parallel", "off-axis"])
+def test_warped_disk_edge_moves_as_in_the_physical_pair(mode):
+    """The warp moves the disk's inner part by what the two physical eyes see: at IPD 2 M the
+    parallel eyes see it 2.39 px either way, the warp (depth = affine length along the axis)
+    2.30 px; off-axis at D = r = 50 both put it within 0.1 px of the mono image. The 0.1 px is the
+    measured gap between the flat depth and the lensed one (docs/STEREO.md)."""
+    rig = Stereo(ipd=IPD, convergence_mode=mode)
+    eyes = render_stereo(SCENE, PINHOLE, rig, "eyes")
+    warped = render_stereo(SCENE, PINHOLE, rig, "warped")
+    x_mono = _edge_x(render(SCENE, PINHOLE).aovs["disk.r"][ROW])
+    i = int(x_mono)
+    for eye in ("left", "right"):
+        physical = _edge_x(eyes[eye].aovs["disk.r"][ROW]) - x_mono
+        shift = warped[eye].aovs["disparity"][ROW, i : i + 2].mean()
+        assert abs(shift - physical) < 0.15, (eye, shift, physical)
+        x_warped = _edge_x(_warped_disk_r(warped[eye].aovs["disparity"][ROW], render(SCENE, PINHOLE).aovs["disk.r"][ROW]))
+        assert abs(x_warped - x_mono - shift) < 0.1  # the image moved where its disparity says
+    if mode == "parallel":
+        assert _edge_x(eyes["left"].aovs["disk.r"][ROW]) > x_mono + 1.0  # the left eye sees a near point further right
+
+
+def _warped_disk_r(shift_row, disk_r_row):
+    """disk r of a row moved by its shift, linear between pixel centres (what the warp does to colour)."""
+    x = np.arange(disk_r_row.size) + 0.5 + shift_row
+    keep = disk_r_row > 0.0
+    return np.interp(np.arange(disk_r_row.size) + 0.5, x[keep], disk_r_row[keep], left=0.0, right=0.0)
+
+
+def test_warped_sky_parallax_from_the_thin_lens():
+    """The warped sky's disparity at the image sides of the closed-form scene above (a = 0, 45° off
+    the hole, parallel eyes, IPD 2 M) is the thin lens' 0.16 px against the physical pair's 0.20
+    (Schwarzschild's orbit integral), not the 0 of a sky at infinity; near the shadow the sky
+    moves with the hole (zero disparity beside it for D = r)."""
+    scene = Scene(spin=0.0, camera=Camera(50.0, 0.45 * math.pi, 0.0), disk=None)
+    st = RenderSettings(width=48, height=24, projection="pinhole", fov_deg=90.0, device="cpu", precision="float64", tolerance=1e-10)
+    pair = render_stereo(scene, st, Stereo(ipd=IPD, convergence_mode="parallel"), "warped")
+    d = pair["left"].aovs["disparity"] - pair["right"].aovs["disparity"]
+    sides = np.concatenate([d[:, :4], d[:, -4:]], 1)
+    assert 0.12 < sides.mean() < 0.22, sides.mean()  # physical 0.20 mean (the test above); the thin lens: 0.155
+    off = render_stereo(scene, st, Stereo(ipd=IPD), "warped")  # off-axis, D = r
+    fate = render(scene, st).aovs["fate"]
+    hole = fate == 1
+    near = hole.copy()
+    near[:, 1:] |= hole[:, :-1]
+    near[:, :-1] |= hole[:, 1:]
+    ring = near & (fate == 0)  # sky pixels beside the shadow, left and right of it
+    flat_far = -st.width / 2 * IPD / 50.0  # f·(IPD/2)/D · 2 with f = 24 px: a sky at infinity
+    assert np.abs(off["left"].aovs["disparity"] - off["right"].aovs["disparity"])[ring].max() < 0.5 * abs(flat_far)
+
+
+def test_warped_refuses_what_it_cannot_warp():
+    with pytest.raises(ValidationError, match="pinhole"):
+        render_stereo(SCENE, EQUIRECT, Stereo(ipd=1.0), "warped")
+    with pytest.raises(ValidationError, match="toe-in"):
+        render_stereo(SCENE, PINHOLE, Stereo(ipd=1.0, convergence_mode="toe-in"), "warped")
 
 
 def test_ods_columns_equal_single_cameras_at_each_columns_eye():
@@ -130,5 +297,10 @@ def test_bad_rigs_say_why():
         ods_rays(SCENE, PINHOLE, "left", Stereo(ipd=1.0), resolve_variant("cpu", "float64"))
     with pytest.raises(ValidationError, match="off-axis"):
         eye_view(SCENE, EQUIRECT, "left", Stereo(ipd=1.0))
+    fisheye = RenderSettings(**{**PINHOLE.__dict__, "projection": "fisheye-equidistant", "fov_deg": 180.0})
+    with pytest.raises(ValidationError, match="no panoramic camera"):
+        eye_view(SCENE, fisheye, "left", Stereo(ipd=1.0))
+    with pytest.raises(ValidationError, match="pivot"):
+        eye_view(SCENE, PINHOLE, "left", Stereo(ipd=1.0, pivot="middle"))
     with pytest.raises(ValidationError, match="ipd"):
         eye_view(SCENE, PINHOLE, "left", Stereo(ipd=-1.0))
