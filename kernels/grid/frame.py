@@ -377,20 +377,16 @@ def behind_color_at(
 
 
 @wp.func
-def pixel_block(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), t: int):
-    """Pixel t of a grid's frame: the level of the leaf block containing its centre, its
-    ``pixel_cell``, the centre's bilinear weights in the block and the block's four corner records
-    (turned by ``fp.phi_offset``)."""
-    i = t % fp.width
-    j = t // fp.width
+def pixel_block_at(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), xi: Any, yj: Any):  # fmt: skip
+    """``pixel_block`` of a pixel-sized square whose top-left corner is at (xi, yj) in pixel
+    units, anywhere in the image (kernels/paths: a pixel of one frame read at the point of
+    another grid's image where the same feature lies)."""
     offset = fp.offset
     finest_px = fp.finest_px
     gw = fp.gw
     zero = type(offset)(0.0)
     one = type(offset)(1.0)
     half = type(offset)(0.5)
-    xi = type(offset)(float(i))
-    yj = type(offset)(float(j))
     # Pixel centre in lattice units, its finest block and its leaf block.
     uc = (xi + half - offset) / finest_px
     vc = (yj + half - offset) / finest_px
@@ -416,6 +412,16 @@ def pixel_block(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array
         r3 = turned(r3, fp.phi_offset)
     w = bilinear_weights(wp.clamp((uc - bx0) / kf, zero, one), wp.clamp((vc - by0) / kf, zero, one))
     return level, pixel_cell(xi, yj, bx0, by0, kf), w, r0, r1, r2, r3
+
+
+@wp.func
+def pixel_block(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), t: int):
+    """Pixel t of a grid's frame: the level of the leaf block containing its centre, its
+    ``pixel_cell``, the centre's bilinear weights in the block and the block's four corner records
+    (turned by ``fp.phi_offset``)."""
+    i = t % fp.width
+    j = t // fp.width
+    return pixel_block_at(fp, state, level_offset, points, type(fp.offset)(float(i)), type(fp.offset)(float(j)))
 
 
 @wp.func
