@@ -42,7 +42,8 @@ from ..grid.frame import (
     disk_samples,
     fate_coverage,
     interp_hit,
-    pixel_block,
+    pixel_block_at,
+    pixel_cell,
     sky_color,
     sky_samples,
     weighted_mean4,
@@ -53,20 +54,8 @@ from ..results import to_host
 from ..shading import DiskShading, disk_over
 from ..textures import SceneTextures, SkyTextures
 from ..tracer import RayRecord, run_on_cores
-from ..variant import TYPES, ScalarTypes, precision_struct
-
-
-@precision_struct
-def GridView(t: ScalarTypes):
-    class GridView:
-        """One grid as frame generation reads it."""
-
-        fp: FrameParams[t.name]
-        state: wp.array(dtype=wp.int32)
-        level_offset: wp.array(dtype=wp.int32)
-        points: wp.array(dtype=RayRecord[t.name])
-
-    return GridView
+from ..variant import TYPES
+from .summary import GridView, Stretch, grid_view, stretch, stretched_corner
 
 
 @wp.func
@@ -107,13 +96,27 @@ def blend_value(a: Any, b: Any, alpha: Any):
 
 @wp.kernel
 def blend_kernel(
-    ga: Any, gb: Any, alpha: Any, sky: SkyTextures, ds: DiskShading, rgba: wp.array(dtype=wp.vec4f), aov: wp.array2d(dtype=wp.float32)
+    ga: Any, gb: Any, alpha: Any, st: Stretch, sky: SkyTextures, ds: DiskShading,
+    rgba: wp.array(dtype=wp.vec4f), aov: wp.array2d(dtype=wp.float32),
 ):  # fmt: skip
-    """Pixel t of the frame at ``alpha`` between grids ``ga`` and ``gb`` (module docstring)."""
+    """Pixel t of the frame at ``alpha`` between grids ``ga`` and ``gb`` (module docstring), each
+    grid read where ``st`` puts the pixel's feature in it (kernels/paths/summary.py)."""
     t = wp.tid() + ga.fp.first
     zero = type(alpha)(0.0)
-    level_a, cell, wa, a0, a1, a2, a3 = pixel_block(ga.fp, ga.state, ga.level_offset, ga.points, t)
-    level_b, cell_b, wb, b0, b1, b2, b3 = pixel_block(gb.fp, gb.state, gb.level_offset, gb.points, t)
+    one = type(alpha)(1.0)
+    xi = type(ga.fp.offset)(float(t % ga.fp.width))
+    yj = type(ga.fp.offset)(float(t // ga.fp.width))
+    xa = xi
+    ya = yj
+    xb = xi
+    yb = yj
+    if alpha > zero:  # the ends read their own grid at the pixel itself: α = 0, 1 are its frames
+        xa, ya = stretched_corner(st, ga.fp, xi, yj, float(alpha), 0)
+    if alpha < one:
+        xb, yb = stretched_corner(st, gb.fp, xi, yj, float(alpha), 1)
+    level_a, cell, wa, a0, a1, a2, a3 = pixel_block_at(ga.fp, ga.state, ga.level_offset, ga.points, xa, ya)
+    level_b, cell_b, wb, b0, b1, b2, b3 = pixel_block_at(gb.fp, gb.state, gb.level_offset, gb.points, xb, yb)
+    own = pixel_cell(xi, yj, cell[2], cell[3], cell[4])  # the frame's pixel: its solid angle
     fa = wp.vec4i(a0.fate, a1.fate, a2.fate, a3.fate)
     fb = wp.vec4i(b0.fate, b1.fate, b2.fate, b3.fate)
     wa_esc, wa_disk, cov_a = fate_coverage(wa, fa)
@@ -136,7 +139,7 @@ def blend_kernel(
                     ps[q] = p_q
         else:
             th, ph, ts, ps = sky_samples(gb.fp, cell_b, wb_esc, fb, b0.sky, b1.sky, b2.sky, b3.sky)
-        c_sky, mag = sky_color(sky, ga.fp, cell, th, ph, ts, ps)
+        c_sky, mag = sky_color(sky, ga.fp, own, th, ph, ts, ps)
         color = color + float(cov[0]) * c_sky
     hc = wp.vector(zero, zero, zero, zero)
     g_disk = float(0.0)
@@ -163,7 +166,7 @@ def blend_kernel(
             b_c = weighted_mean4(wb_disk, b0.consts[0], b1.consts[0], b2.consts[0], b3.consts[0])
             l_c = weighted_mean4(wb_disk, b0.length, b1.length, b2.length, b3.length)
             rq, pq = disk_samples(gb.fp, cell_b, hc, fb, b0.hit, b1.hit, b2.hit, b3.hit)
-        c_d, g_disk, T_disk, mu = disk_color(ds, ga.fp, cell, hc, rq, pq, wp.float64(b_c), wp.float64(l_c))
+        c_d, g_disk, T_disk, mu = disk_color(ds, ga.fp, own, hc, rq, pq, wp.float64(b_c), wp.float64(l_c))
         if ga.fp.through != 0:
             c_back = behind_color_at(ds, sky, ga.fp, cell, wa, a0, a1, a2, a3, mu)
             if alpha > zero:
@@ -192,25 +195,20 @@ class BlendFrame:
     """Frames between two built grids of the same image, levels and variant (module docstring),
     shaded with ``textures`` (the frame's own scene: its camera sets the disk's redshift)."""
 
-    def __init__(self, a: AdaptiveGrid, b: AdaptiveGrid, textures: SceneTextures, out: tuple | None = None):
-        """``out``: (rgba, aov) buffers of a previous BlendFrame of the same image, to reuse."""
+    def __init__(self, a: AdaptiveGrid, b: AdaptiveGrid, textures: SceneTextures, out: tuple | None = None, warp: Stretch | None = None):
+        """``out``: (rgba, aov) buffers of a previous BlendFrame of the same image, to reuse;
+        ``warp``: the two grids' matched summaries (kernels/paths/summary.stretch), None: each
+        grid read at the pixel itself (edges cross-fade)."""
         if (a.variant, a.projection, a.levels, a.through, a.sample_offset) != (b.variant, b.projection, b.levels, b.through, b.sample_offset):
             raise ValueError("frames blend two grids of the same variant, image, levels and transparency")
         self.a, self.b, self.textures = a, b, textures
+        self.warp = stretch(None, None, a.variant.device) if warp is None else warp
         n = a.width * a.height
         dev = a.variant.device
         if out is None:
             out = (wp.zeros(n, dtype=wp.vec4f, device=dev), wp.zeros((len(GRID_AOV_NAMES), n), dtype=wp.float32, device=dev))
         self.rgba, self.aov = out
         self.frame_ms = 0.0
-
-    @staticmethod
-    def _view(grid: AdaptiveGrid, phi_offset: float, first: int):
-        v = grid.variant.struct(GridView)()
-        v.fp = frame_params(grid, phi_offset=phi_offset)
-        v.fp.first = first
-        v.state, v.level_offset, v.points = grid.block_state, grid.level_offset, grid.points
-        return v
 
     def generate(self, alpha: float, phi_offset_a: float = 0.0, phi_offset_b: float = 0.0) -> None:
         """The frame at ``alpha`` ∈ [0, 1]; each grid turned by its own φ offset."""
@@ -228,7 +226,7 @@ class BlendFrame:
         def launch(first: int) -> None:
             wp.launch(
                 blend_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
-                inputs=[self._view(self.a, phi_offset_a, first), self._view(self.b, phi_offset_b, first), T(alpha), sky, self.textures.disk],
+                inputs=[grid_view(self.a, phi_offset_a, first), grid_view(self.b, phi_offset_b, first), T(alpha), self.warp, sky, self.textures.disk],
                 outputs=[self.rgba, self.aov], device=dev,
             )  # fmt: skip
 

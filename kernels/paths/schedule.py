@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -34,6 +35,7 @@ from ..session import Session
 from ..textures import SceneTextures
 from ..tracer import Tracer
 from .interpolate import BlendFrame
+from .summary import DEFAULT_ANGLES, DEFAULT_MAX_SEGMENTS, DEFAULT_SAMPLES, DiskSummary, check_summary_options, stretch, summary_origin
 
 DEFAULT_ERROR_BOUND = 1.0 / 255.0  # mean |ΔsRGB| the interpolation may add
 DEFAULT_PROBES = 4096  # pixels traced exactly to judge a span
@@ -47,6 +49,7 @@ class PathReport:
     frame_ms: list[float] = field(default_factory=list)
     rays_traced: int = 0
     probe_rays: int = 0
+    summary_ms: list[float] = field(default_factory=list)  # disk summaries built (one per grid)
 
 
 def _geodesic_key(scene: Scene) -> tuple:
@@ -72,7 +75,18 @@ def _alpha(scenes: list[Scene], i: int, j: int, k: int) -> float:
 class PathRenderer:
     """Grids and frames of one path (``scenes``: one per frame; ``settings``: method grid)."""
 
-    def __init__(self, scenes: list[Scene], settings: RenderSettings, probes: int = DEFAULT_PROBES, seed: int = 0):
+    def __init__(
+        self, scenes: list[Scene], settings: RenderSettings, probes: int = DEFAULT_PROBES, seed: int = 0, warp: bool = True,
+        angles: int = DEFAULT_ANGLES, samples: int = DEFAULT_SAMPLES, max_segments: int = DEFAULT_MAX_SEGMENTS,
+    ):  # fmt: skip
+        """``warp``: frames between grids read each grid where the shadow's and the disk's edges
+        lie (kernels/paths/summary.py, with ``angles``, ``samples``, ``max_segments``); False:
+        each grid at the pixel itself (edges cross-fade)."""
+        check_summary_options(angles, samples, max_segments)
+        self.warp, self.summary_options = bool(warp), (int(angles), int(samples), int(max_segments))
+        self._summaries: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # grid -> its summary (or None)
+        self._stretches: dict[tuple[int, int], object] = {}
+        self._origin = False  # the walks' origin, found once (one projection)
         if not scenes:
             raise ValidationError("a path needs at least one frame")
         self.scenes = scenes
@@ -124,11 +138,34 @@ class PathRenderer:
             self._looks = wp.array(looks.numpy()[self.probe_pixels], dtype=variant.vec3, device=variant.device)
         return self._looks
 
+    def summary(self, k: int) -> DiskSummary | None:
+        """The disk summary of key frame k's grid (built once), None without the warp or when no
+        pixel looks at the hole."""
+        g = self.grid(k)
+        if g not in self._summaries:
+            if self._origin is False:
+                looks = Projection.of(self.settings).pixel_looks(g.variant).numpy()
+                self._origin = summary_origin(looks, self.settings.width) if self.warp else None
+            s = None
+            if self._origin is not None:
+                t0 = time.perf_counter()
+                s = DiskSummary(g, self._origin, *self.summary_options).build()
+                wp.synchronize_device(g.variant.device)
+                self.report.summary_ms.append(1e3 * (time.perf_counter() - t0))
+            self._summaries[g] = s
+        return self._summaries[g]
+
+    def _stretch(self, i: int, j: int):
+        if (i, j) not in self._stretches:
+            a, b = self.grid(i), self.grid(j)
+            self._stretches[(i, j)] = None if a is b else stretch(self.summary(i), self.summary(j), a.variant.device)
+        return self._stretches[(i, j)]
+
     def frame(self, k: int, i: int, j: int) -> BlendFrame:
         """Frame k made from the grids of key frames i ≤ k ≤ j."""
         a, b = self.grid(i), self.grid(j)
         phi = self.scenes[k].camera.phi
-        bf = BlendFrame(a, b, self._textures(k), self._out)
+        bf = BlendFrame(a, b, self._textures(k), self._out, None if i == j else self._stretch(i, j))
         self._out = (bf.rgba, bf.aov)
         bf.generate(_alpha(self.scenes, i, j, k), phi - a.built_phi, phi - b.built_phi)
         return bf
@@ -195,7 +232,8 @@ class PathRenderer:
                 self.report.frame_ms.append(1e3 * (time.perf_counter() - t0))
                 on_frame(k, result)
             for x in [x for x in self.grids if x < j]:
-                del self.grids[x]  # grids behind the path are not needed again (a shared one stays referenced)
+                del self.grids[x]
+            self._stretches.pop((i, j), None)  # grids behind the path are not needed again (a shared one stays referenced)
 
 
 __all__ = ["DEFAULT_ERROR_BOUND", "PathRenderer", "PathReport"]
