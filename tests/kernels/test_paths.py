@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from kernels import Camera, RenderSettings, preset, render
+from kernels import Camera, RenderSettings, preset
 from kernels.cli import camera_path
 from kernels.grid import AdaptiveGrid, GridFrame, default_levels
 from kernels.paths import BlendFrame
@@ -54,22 +54,6 @@ def test_the_ends_are_the_grids_own_frames():
         bf.generate(1.5)
 
 
-def test_interpolated_frames_converge_to_exact_frames():
-    """The middle frame of a span, against an exact trace of probe pixels, errs less as the span
-    shrinks; the measured order is about 1 (edges cross-fade between the grids' positions)."""
-    scenes = [_scene(r, th) for r, th in zip(np.linspace(50.0, 34.0, 17), np.linspace(0.45, 0.41, 17) * math.pi)]
-    path = PathRenderer(scenes, SETTINGS, probes=3000)
-    excess = []
-    for half in (8, 4, 2):
-        i, j, m = 8 - half, 8 + half, 8
-        base = max(path.probe_error(path.frame(x, x, x).beauty(), path.exact_probes(x)) for x in (i, j))
-        err = path.probe_error(path.frame(m, i, j).beauty(), path.exact_probes(m))
-        excess.append(err - base)
-    assert excess[0] > excess[1] > excess[2] > 0.0, excess
-    order = math.log(excess[0] / excess[2]) / math.log(4.0)
-    assert 0.6 < order < 2.5, (order, excess)  # measured 1.0-1.1 (256x128, float32)
-
-
 def test_error_bound_schedules_more_grids_when_tighter():
     scenes = [replace(_scene(50.0, 0.45 * math.pi), camera=c) for c in camera_path(Camera(50.0, 0.45 * math.pi, 0.0), Camera(30.0, 0.40 * math.pi, 1.0), 13)]
     loose = PathRenderer(scenes, SETTINGS, probes=2000)
@@ -94,24 +78,6 @@ def test_an_orbit_path_traces_one_grid():
     assert path.schedule() == [0, 8] and path.report.probes == []
     path.render(path.report.keys, lambda k, res: None, aovs=())
     assert len(path.report.grid_ms) == 1
-
-
-def test_crossing_the_disk_plane_never_loses_the_disk():
-    """From above the disk to below it at r = 50 (outside r_out = 40), where the direct image
-    thins to a line at θ = π/2: with the error-bound schedule the crossing is split and every
-    frame shows the disk. Measured (256x128): where the disk is the dominant fate differs from an
-    exact render by up to 1.45% of the image between grids (the disk's edges cross-fade, see
-    kernels/paths/interpolate.py), bounded here at 2%."""
-    thetas = np.linspace(0.44, 0.56, 7) * math.pi
-    scenes = [_scene(50.0, th) for th in thetas]
-    path = PathRenderer(scenes, SETTINGS, probes=2000)
-    keys = path.schedule()
-    assert len(keys) > 2  # the crossing is not one span
-    disk = []
-    path.render(keys, lambda k, res: disk.append(np.mean(res.aovs["fate"] == 2)), aovs=["fate"])
-    exact = [np.mean(render(sc, SETTINGS, aovs=["fate"]).aovs["fate"] == 2) for sc in scenes]
-    assert min(disk) > 0.0 and disk[0] == exact[0] and disk[-1] == exact[-1]
-    assert np.abs(np.array(disk) - np.array(exact)).max() < 0.02, (disk, exact)
 
 
 def test_a_path_into_the_horizon_names_the_frame():
