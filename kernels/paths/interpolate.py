@@ -1,9 +1,14 @@
 """Frames between two grids ([Z23] ch. 5): a camera path needs grids at a few positions only.
 
 A frame at fraction α between grid A (traced at one camera position) and grid B (another) is
-made per pixel on the device: in each grid the pixel's leaf block gives the coverage of each fate
-and, for the sky and the disk, the interpolated values at the pixel's centre and corners
-(kernels/grid/frame.py's ``sky_samples``/``disk_samples``). Then
+made per pixel on the device. Each grid is read where the pixel's feature lies in it: the disk
+summaries of the two grids (kernels/paths/summary.py: radial walks from the shadow's centre, the
+shadow's and the disk segments' edges matched between A and B) give, per pixel, the point of A's
+and of B's image at the same fraction between the same edges, so the shadow's edge and the disk's
+edges move continuously from their place in A to their place in B ([VE21]'s shadow stretch and
+[Z23] §5.2's box interpolation, as one radial warp). At those points each grid's leaf block gives
+the coverage of each fate and, for the sky and the disk, the interpolated values at the pixel's
+centre and corners (kernels/grid/frame.py's ``sky_samples``/``disk_samples``). Then
 
 - the coverages are blended linearly, (1 − α)·A + α·B;
 - where both grids see the sky, the celestial directions at the centre and at each corner are
@@ -13,13 +18,14 @@ and, for the sky and the disk, the interpolated values at the pixel's centre and
   blended and the disk is shaded once, with the frame's own camera for the redshift;
 - where only one grid sees a fate, that grid's values stand (its coverage fades with α).
 
-α = 0 and α = 1 give the grids' own frames exactly. The camera's φ is free in both grids
-(kernels/grid/store.py): each grid turns its points by its own ``phi_offset``.
+α = 0 and α = 1 read their grid at the pixel itself and give the grids' own frames exactly. The
+camera's φ is free in both grids (kernels/grid/store.py): each grid turns its points by its own
+``phi_offset``.
 
-Limits, measured in docs/BENCHMARKS.md: the shadow's and the disk's edges cross-fade between
-their positions in A and B rather than move (the thesis' disk summary and [VE21]'s shadow stretch
-are not implemented), so the spacing of grids is chosen by the error bound
-(kernels/paths/schedule.py) rather than assumed.
+Limits, measured in docs/BENCHMARKS.md: a segment seen in one grid only (a disk image appearing,
+the direct image thinning to a line where the camera crosses the disk plane) still cross-fades,
+so the spacing of grids is chosen by the error bound (kernels/paths/schedule.py) rather than
+assumed.
 """
 
 from __future__ import annotations

@@ -8,6 +8,8 @@ is interpolated and compared with an exact trace of a sparse set of its pixels (
 span is split there when the interpolated frame's mean sRGB error exceeds the error the key
 frames' own grids have against the same kind of exact trace by more than ``error_bound``.
 ``frames_per_grid`` K instead puts a grid on every K-th frame (the thesis' uniform spacing).
+Each key frame's grid gets its disk summary once (kernels/paths/summary.py) and each span its
+matched summaries once; frames between grids are warped by them (``warp=False``: cross-faded).
 
 Frames whose camera differs from a key frame's only in φ use that grid turned (kernels/grid/
 store.py): an orbit needs one grid whatever the bound.
