@@ -9,7 +9,8 @@ options against the error.
 
 Paths: the thesis' (r = 50, θ from 0.40π to 0.45π; here also φ from 0 to 0.5), a fly-in from
 r = 40 to r = 8 at θ = 0.45π and a climb across the disk plane from θ = 0.30π to 0.70π at r = 50;
-grid method, float32. Error: mean and p99 |ΔsRGB| and PSNR of each frame against the exact grid
+grid method, float32. Times include each frame's copy to the host (beauty and the fate AOV), not
+the benchmark's own error measurement. Error: mean and p99 |ΔsRGB| and PSNR of each frame against the exact grid
 render of that frame (kernels.bench_grid.image_error), averaged over the frames, and the fraction
 of pixels whose dominant fate differs from the exact frame's; amortized = (grid builds + summaries
 + frames) / frames.
@@ -66,14 +67,16 @@ def run_path(scenes, settings, exact, warp: bool, **kind) -> dict:
     path = PathRenderer(scenes, settings, warp=warp, **opts)
     t0 = time.perf_counter()
     keys = path.schedule(**kind)
-    errors, fate = [], []
+    errors, fate, judged = [], [], [0.0]
 
     def on_frame(k, res):
+        t1 = time.perf_counter()
         errors.append(image_error(res.beauty, exact[k][0]))
         fate.append(float(np.mean(res.aovs["fate"] != exact[k][1])))
+        judged[0] += time.perf_counter() - t1
 
     path.render(keys, on_frame, aovs=("fate",))
-    total_ms = 1e3 * (time.perf_counter() - t0)
+    total_ms = 1e3 * (time.perf_counter() - t0 - judged[0])  # without the host's error measurement
     rep = path.report
     return {
         **kind, **opts, "warp": warp, "grids": len(keys), "keys": keys, "amortized_ms": total_ms / len(scenes),

@@ -85,6 +85,18 @@ class Stretch:
     end: wp.array(dtype=float)  # where the warp has decayed to none, per walk
 
 
+@wp.struct
+class Walks:
+    """One grid's summary on the device: per walk up to ``cap`` transitions (module docstring)."""
+
+    cap: int
+    radius: wp.array(dtype=float)  # walks × cap, pixels from the origin, increasing
+    label: wp.array(dtype=wp.int32)  # fate before × 4 + fate after
+    count: wp.array(dtype=wp.int32)  # transitions kept
+    found: wp.array(dtype=wp.int32)  # transitions found (more than cap: the outer ones are lost)
+    end: wp.array(dtype=float)  # where the walk left the image, or the walk radius
+
+
 @wp.func
 def classify(g: Any, x: float, y: float):
     """The grid's dominant fate at image point (x, y) (pixel units) and, on the disk, the affine
@@ -126,14 +138,11 @@ def new_segment(c0: int, l0: float, c1: int, l1: float):
 
 
 @wp.kernel
-def walk_kernel(
-    g: Any, ox: float, oy: float, walk_radius: float, samples: int, cap: int,
-    radius: wp.array(dtype=float), label: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
-    end: wp.array(dtype=float), found: wp.array(dtype=wp.int32),
-):  # fmt: skip
+def walk_kernel(g: Any, ox: float, oy: float, walk_radius: float, samples: int, out: Walks):
     """Walk k of the summary (module docstring): its transitions, their labels and its end."""
     k = wp.tid()
-    psi = 2.0 * wp.pi * float(k) / float(count.shape[0])
+    cap = out.cap
+    psi = 2.0 * wp.pi * float(k) / float(out.count.shape[0])
     dx = wp.cos(psi)
     dy = wp.sin(psi)
     c0, l0 = classify(g, wrap_x(g.fp, ox), oy)
@@ -162,15 +171,15 @@ def walk_kernel(
                 else:
                     hi = mid
             if n < cap:
-                radius[k * cap + n] = 0.5 * (lo + hi)
-                label[k * cap + n] = c0 * 4 + c1
+                out.radius[k * cap + n] = 0.5 * (lo + hi)
+                out.label[k * cap + n] = c0 * 4 + c1
             n += 1
         c0 = c1
         l0 = l1
         rho0 = rho
-    count[k] = wp.min(n, cap)
-    found[k] = n
-    end[k] = stop
+    out.count[k] = wp.min(n, cap)
+    out.found[k] = n
+    out.end[k] = stop
 
 
 @wp.func
@@ -195,30 +204,27 @@ def outer_matches(la: wp.array(dtype=wp.int32), lb: wp.array(dtype=wp.int32), ba
 
 
 @wp.kernel
-def match_kernel(
-    cap: int, rad_a: wp.array(dtype=float), lab_a: wp.array(dtype=wp.int32), n_a: wp.array(dtype=wp.int32), end_a: wp.array(dtype=float),
-    rad_b: wp.array(dtype=float), lab_b: wp.array(dtype=wp.int32), n_b: wp.array(dtype=wp.int32), end_b: wp.array(dtype=float),
-    ra: wp.array(dtype=float), rb: wp.array(dtype=float), count: wp.array(dtype=wp.int32), end: wp.array(dtype=float),
-):  # fmt: skip
-    """Walk k of two summaries matched (module docstring)."""
+def match_kernel(a: Walks, b: Walks, st: Stretch):
+    """Walk k of two summaries matched into ``st`` (module docstring)."""
     k = wp.tid()
+    cap = a.cap
     base = k * cap
-    na = n_a[k]
-    nb = n_b[k]
+    na = a.count[k]
+    nb = b.count[k]
     first = int(0)
     if na > 0 and nb > 0:
-        if lab_a[base] // 4 == HORIZON and lab_b[base] // 4 == HORIZON:  # the shadow's edge
+        if a.label[base] // 4 == HORIZON and b.label[base] // 4 == HORIZON:  # the shadow's edge
             first = 1
-            ra[base] = rad_a[base]
-            rb[base] = rad_b[base]
-    total = first + outer_matches(lab_a, lab_b, base, first, na, first, nb)
+            st.ra[base] = a.radius[base]
+            st.rb[base] = b.radius[base]
+    total = first + outer_matches(a.label, b.label, base, first, na, first, nb)
     p = total - 1
     i = na - 1
     j = nb - 1
     while i >= first and j >= first:
-        if lab_a[base + i] == lab_b[base + j]:
-            ra[base + p] = rad_a[base + i]
-            rb[base + p] = rad_b[base + j]
+        if a.label[base + i] == b.label[base + j]:
+            st.ra[base + p] = a.radius[base + i]
+            st.rb[base + p] = b.radius[base + j]
             p -= 1
             i -= 1
             j -= 1
@@ -229,8 +235,8 @@ def match_kernel(
         else:
             i -= 1
             j -= 1
-    count[k] = total
-    end[k] = wp.max(end_a[k], end_b[k])
+    st.count[k] = total
+    st.end[k] = wp.max(a.end[k], b.end[k])
 
 
 @wp.func
@@ -319,28 +325,29 @@ class DiskSummary:
         self.angles, self.samples, self.cap = int(angles), int(samples), 2 * int(max_segments) + 2
         self.walk_radius = 0.5 * min(grid.width, grid.height)
         dev = grid.variant.device
-        self.radius = wp.zeros(self.angles * self.cap, dtype=float, device=dev)
-        self.label = wp.zeros(self.angles * self.cap, dtype=wp.int32, device=dev)
-        self.count = wp.zeros(self.angles, dtype=wp.int32, device=dev)
-        self.found = wp.zeros(self.angles, dtype=wp.int32, device=dev)
-        self.end = wp.zeros(self.angles, dtype=float, device=dev)
+        self.walks = Walks()
+        self.walks.cap = self.cap
+        self.walks.radius = wp.zeros(self.angles * self.cap, dtype=float, device=dev)
+        self.walks.label = wp.zeros(self.angles * self.cap, dtype=wp.int32, device=dev)
+        self.walks.count = wp.zeros(self.angles, dtype=wp.int32, device=dev)
+        self.walks.found = wp.zeros(self.angles, dtype=wp.int32, device=dev)
+        self.walks.end = wp.zeros(self.angles, dtype=float, device=dev)
 
     def build(self) -> DiskSummary:
         g = self.grid
         wp.launch(
-            walk_kernel, dim=self.angles,
-            inputs=[grid_view(g), self.origin[0], self.origin[1], self.walk_radius, self.samples, self.cap],
-            outputs=[self.radius, self.label, self.count, self.end, self.found], device=g.variant.device,
+            walk_kernel, dim=self.angles, inputs=[grid_view(g), self.origin[0], self.origin[1], self.walk_radius, self.samples],
+            outputs=[self.walks], device=g.variant.device,
         )  # fmt: skip
         return self
 
     def host(self) -> dict[str, np.ndarray]:
         """The summary's arrays on the host (tests, debugging)."""
-        return {k: getattr(self, k).numpy() for k in ("radius", "label", "count", "found", "end")}
+        return {k: getattr(self.walks, k).numpy() for k in ("radius", "label", "count", "found", "end")}
 
     def overflow(self) -> int:
         """Walks that found more transitions than kept (their outer ones are lost)."""
-        return int(np.sum(self.found.numpy() > self.cap))
+        return int(np.sum(self.walks.found.numpy() > self.cap))
 
 
 def stretch(a: DiskSummary | None, b: DiskSummary | None, device) -> Stretch:
@@ -358,11 +365,7 @@ def stretch(a: DiskSummary | None, b: DiskSummary | None, device) -> Stretch:
     st.rb = wp.zeros(a.angles * a.cap, dtype=float, device=device)
     st.count = wp.zeros(a.angles, dtype=wp.int32, device=device)
     st.end = wp.zeros(a.angles, dtype=float, device=device)
-    wp.launch(
-        match_kernel, dim=a.angles,
-        inputs=[a.cap, a.radius, a.label, a.count, a.end, b.radius, b.label, b.count, b.end],
-        outputs=[st.ra, st.rb, st.count, st.end], device=device,
-    )  # fmt: skip
+    wp.launch(match_kernel, dim=a.angles, inputs=[a.walks, b.walks], outputs=[st], device=device)
     return st
 
 
