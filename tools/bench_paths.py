@@ -123,9 +123,13 @@ def main(argv=None) -> int:
             show(f"thesis, {k} frames/grid", spacing[-1])
     sweep = []
     k_sweep = min(20, args.frames - 1)
+    tried = set()
     for value in [int(x) for x in args.sweep.split(",") if x]:  # the summary's options, on one span
         for name in ("angles", "samples"):
             opts = {"angles": DEFAULT_ANGLES, "samples": DEFAULT_SAMPLES, name: value}
+            if tuple(opts.values()) in tried:
+                continue
+            tried.add(tuple(opts.values()))
             sweep.append(run_path(scenes[: k_sweep + 1], settings, exact, True, frames_per_grid=k_sweep, **opts))
             show(f"thesis frames 0-{k_sweep}, {opts}", sweep[-1])
     bounded = []

@@ -167,9 +167,11 @@ class PathRenderer:
         """Frame k made from the grids of key frames i ≤ k ≤ j."""
         a, b = self.grid(i), self.grid(j)
         phi = self.scenes[k].camera.phi
-        bf = BlendFrame(a, b, self._textures(k), self._out, None if i == j else self._stretch(i, j))
+        alpha = _alpha(self.scenes, i, j, k)
+        ends = alpha in (0.0, 1.0)  # a grid's own frame: read at the pixel itself, no summary needed
+        bf = BlendFrame(a, b, self._textures(k), self._out, None if ends else self._stretch(i, j))
         self._out = (bf.rgba, bf.aov)
-        bf.generate(_alpha(self.scenes, i, j, k), phi - a.built_phi, phi - b.built_phi)
+        bf.generate(alpha, phi - a.built_phi, phi - b.built_phi)
         return bf
 
     # -- judging a span -----------------------------------------------------------------------

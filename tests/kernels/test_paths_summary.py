@@ -17,6 +17,7 @@ from kernels.bench_grid import image_error
 from kernels.cli import main
 from kernels.geodesic import HORIZON
 from kernels.grid import AdaptiveGrid, default_levels
+from kernels.paths import BlendFrame
 from kernels.paths.schedule import PathRenderer
 from kernels.paths.summary import DiskSummary, summary_origin
 from kernels.pipeline import resolve_render
@@ -89,11 +90,13 @@ def test_with_the_warp_the_ends_are_still_the_grids_own_frames():
     """α = 0 and α = 1 read each grid at the pixel itself: bitwise the grids' own frames, AOVs too."""
     scenes = [_scene(50.0, th, 0.2) for th in np.linspace(0.45, 0.43, 3) * math.pi]
     path = PathRenderer(scenes, SETTINGS)
-    for k in (0, 2):
+    warp = path._stretch(0, 2)
+    assert warp.enabled == 1
+    for k, alpha in ((0, 0.0), (2, 1.0)):
         own = path.frame(k, k, k)
         beauty, aovs = own.beauty(), own.aovs()
-        between = path.frame(k, 0, 2)
-        assert path._stretch(0, 2).enabled == 1
+        between = BlendFrame(path.grid(0), path.grid(2), path._textures(k), warp=warp)
+        between.generate(alpha)
         assert np.array_equal(between.beauty(), beauty)
         for name, img in between.aovs().items():
             assert np.array_equal(img, aovs[name]), name
