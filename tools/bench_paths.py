@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 import warp as wp  # noqa: E402
 
 from kernels import Camera, RenderSettings, preset  # noqa: E402
-from kernels.bench_grid import image_error  # noqa: E402
+from kernels.io import to_preview  # noqa: E402
 from kernels.paths.schedule import DEFAULT_ERROR_BOUND, PathRenderer  # noqa: E402
 from kernels.paths.summary import DEFAULT_ANGLES, DEFAULT_SAMPLES  # noqa: E402
 from kernels.session import Session  # noqa: E402
@@ -56,9 +56,25 @@ PATHS = {
 
 
 def exact_frames(session: Session, scenes, settings):
-    t0 = time.perf_counter()
-    out = [session.render(sc, settings, aovs=("fate",)) for sc in scenes]
-    return [(r.beauty, r.aovs["fate"]) for r in out], 1e3 * (time.perf_counter() - t0) / len(scenes)
+    """Each frame's exact render, kept as its 8-bit sRGB preview and fate (8 GB, not 32, for 200
+    frames at 4096×2048)."""
+    out, ms = [], 0.0
+    for sc in scenes:
+        t0 = time.perf_counter()
+        r = session.render(sc, settings, aovs=("fate",))
+        ms += 1e3 * (time.perf_counter() - t0)
+        out.append((to_preview(r.beauty), r.aovs["fate"].astype(np.uint8)))
+    return out, ms / len(scenes)
+
+
+def preview_error(test: np.ndarray, reference: np.ndarray) -> dict[str, float]:
+    """kernels.bench_grid.image_error of a frame against a reference already made a preview."""
+    d = np.abs(to_preview(test).astype(np.float64) - reference.astype(np.float64)) / 255.0
+    mse = float(np.mean(d * d))
+    return {
+        "mean_abs": float(d.mean()), "p99_abs": float(np.percentile(d, 99.0)),
+        "psnr_db": float("inf") if mse == 0.0 else 10.0 * math.log10(1.0 / mse),
+    }  # fmt: skip
 
 
 def run_path(scenes, settings, exact, warp: bool, **kind) -> dict:
@@ -71,7 +87,7 @@ def run_path(scenes, settings, exact, warp: bool, **kind) -> dict:
 
     def on_frame(k, res):
         t1 = time.perf_counter()
-        errors.append(image_error(res.beauty, exact[k][0]))
+        errors.append(preview_error(res.beauty, exact[k][0]))
         fate.append(float(np.mean(res.aovs["fate"] != exact[k][1])))
         judged[0] += time.perf_counter() - t1
 
@@ -107,6 +123,7 @@ def main(argv=None) -> int:
     p.add_argument("--path-frames", type=int, default=21, help="frames of each path of the error-bounded schedule")
     p.add_argument("--spacings", default="1,2,4,5,10,20,40")
     p.add_argument("--sweep", default="64,128,256,512", help="summary angles to try (samples likewise), '' to skip")
+    p.add_argument("--parts", default="spacing,sweep,paths", help="which parts to run (comma-separated)")
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
     variant = resolve_variant(args.device, "float32")
@@ -116,15 +133,16 @@ def main(argv=None) -> int:
     session.render(scenes[0], settings, aovs=())  # warm-up (compile, textures)
     exact, exact_ms = exact_frames(session, scenes, settings)
     print(f"exact per-frame grid renders: {exact_ms:.1f} ms a frame", flush=True)
+    parts = set(args.parts.split(","))
     spacing = []
-    for k in [int(x) for x in args.spacings.split(",")]:
+    for k in [int(x) for x in args.spacings.split(",")] if "spacing" in parts else []:
         for warp in (False, True) if k > 1 else (True,):  # one frame per grid: no frame between grids
             spacing.append(run_path(scenes, settings, exact, warp, frames_per_grid=k))
             show(f"thesis, {k} frames/grid", spacing[-1])
     sweep = []
     k_sweep = min(20, args.frames - 1)
     tried = set()
-    for value in [int(x) for x in args.sweep.split(",") if x]:  # the summary's options, on one span
+    for value in [int(x) for x in args.sweep.split(",") if x] if "sweep" in parts else []:  # the options, on one span
         for name in ("angles", "samples"):
             opts = {"angles": DEFAULT_ANGLES, "samples": DEFAULT_SAMPLES, name: value}
             if tuple(opts.values()) in tried:
@@ -133,7 +151,7 @@ def main(argv=None) -> int:
             sweep.append(run_path(scenes[: k_sweep + 1], settings, exact, True, frames_per_grid=k_sweep, **opts))
             show(f"thesis frames 0-{k_sweep}, {opts}", sweep[-1])
     bounded = []
-    for name, (desc, camera) in PATHS.items():
+    for name, (desc, camera) in PATHS.items() if "paths" in parts else ():
         pscenes = _path(args.path_frames, camera)
         pexact, pexact_ms = exact_frames(session, pscenes, settings)
         for warp in (False, True):
