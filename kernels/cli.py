@@ -582,13 +582,14 @@ def make_parser() -> argparse.ArgumentParser:
 def install_shipped_kernels(device: str | None) -> None:
     """Seed Warp's kernel cache from the compiled kernels shipped with the engine (``kernels/_aot``,
     or ``$KERR_AOT_DIR``) before the first launch, so that a fresh farm worker or CI machine does
-    not compile for minutes; says so on stderr when something must still be compiled."""
+    not compile for minutes; says so (on stdout, with the other progress lines: stderr is kept
+    for errors) when something must still be compiled."""
     from . import aot
     from .variant import resolve_variant
 
     status = aot.install(resolve_variant(device).device, os.environ.get("KERR_AOT_DIR", aot.BUNDLE_DIR))
     if status.needs_compile:
-        print(status.message(), file=sys.stderr)
+        print(status.message(), flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -41,6 +41,8 @@ from ..scene import ValidationError
 from ..tracer import RayRecord
 from ..variant import TYPES, ScalarTypes, precision_struct
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 DEFAULT_ANGLES = 256  # walks per summary (measured: docs/BENCHMARKS.md, paths)
 DEFAULT_SAMPLES = 256  # steps per walk
 DEFAULT_MAX_SEGMENTS = 8  # segment boxes per walk; 2·max + 2 transitions are kept
