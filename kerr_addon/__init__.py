@@ -2,21 +2,24 @@
 
 The engine (``kernels``) is imported lazily by :mod:`.bridge` on the first bake, so registering
 the add-on stays fast and does not load Warp; in the UI, :mod:`.warmup` then loads (or compiles)
-the kernels on a background thread a moment after the add-on is enabled.
+the kernels on a background thread a moment after the add-on is enabled. The Blender modules are
+imported by :func:`register`, so that :mod:`.sequence` (the farm's steps) imports without ``bpy``.
 """
 
 from __future__ import annotations
 
-from . import handlers, operators, panels, preview, properties, warmup
 
-MODULES = (properties, operators, panels, handlers, preview, warmup)
+def _modules():
+    from . import handlers, operators, panels, preview, properties, warmup
+
+    return (properties, operators, panels, handlers, preview, warmup)
 
 
 def register() -> None:
-    for module in MODULES:
+    for module in _modules():
         module.register()
 
 
 def unregister() -> None:
-    for module in reversed(MODULES):
+    for module in reversed(_modules()):
         module.unregister()

@@ -32,9 +32,12 @@ import bpy
 from mathutils import Euler, Matrix
 
 from . import bridge, warmup
+from .sequence import FRAME_NAMES, HASH_KEY, MAPPING_KEY, PARAMS_KEY, SEQUENCE_KEY
 
 STILL_NAME = "kerr_sky.exr"
-SEQUENCE_NAME = "kerr_sky_{frame:04d}.exr"
+SEQUENCE_NAME = FRAME_NAMES["sky"]
+CAMERA_SEQUENCE_NAME = FRAME_NAMES["camera"]  # camera mode: each frame's camera bake
+IMAGE_CAMERA_SEQUENCE = "Kerr Camera Sequence"
 IMAGE_STILL = "Kerr Sky"
 IMAGE_SEQUENCE = "Kerr Sky Sequence"
 NODE_ENV = "Kerr Sky"
@@ -50,9 +53,8 @@ NODE_CAMERA_BACKGROUND = "Kerr Camera Background"
 NODE_LIGHT_PATH = "Kerr Light Path"
 NODE_MIX = "Kerr Camera Mix"
 CAMERA_NODES = (NODE_CAMERA_IMAGE, NODE_CAMERA_MAPPING, NODE_CAMERA_BACKGROUND, NODE_LIGHT_PATH, NODE_MIX)
-HASH_KEY = "param_hash"
-PARAMS_KEY = "bake_params"  # the hashed parameters themselves: says what changed when a bake is stale
-MAPPING_KEY = "blender_mapping_euler"
+# HASH_KEY, PARAMS_KEY (the hashed parameters themselves: says what changed when a bake is stale) and
+# MAPPING_KEY are the EXR header keys, shared with kerr_addon.sequence.
 PROGRESS_S = 2.0  # background mode: seconds between progress lines
 ROTATION_TOL = 1e-5  # largest |ΔR| entry of the world rotation still counted as the same
 FALLBACK_DEVICE = "cpu"  # where a bake goes when CUDA is unavailable or fails mid-bake
@@ -87,8 +89,9 @@ def sweep_temporaries(folder: str) -> list[str]:
     return removed
 
 
-def sequence_path(bl_scene, frame: int) -> str:
-    return os.path.join(bake_folder(bl_scene), SEQUENCE_NAME.format(frame=frame))
+def sequence_path(bl_scene, frame: int, layer: str = "sky") -> str:
+    """A frame's file of a sequence: the (full or, in camera mode, small) sky, or the camera bake."""
+    return os.path.join(bake_folder(bl_scene), FRAME_NAMES[layer].format(frame=frame))
 
 
 _headers: dict[tuple[str, int, int], dict | None] = {}  # (path, size, mtime_ns): the panel asks on every redraw
@@ -116,6 +119,18 @@ def baked_hash(path: str) -> str | None:
     """The parameter hash in an existing bake's header, or None (missing or unreadable file)."""
     header = baked_header(path)
     return None if header is None else header.get(HASH_KEY)
+
+
+def is_current(path: str, content_hash: str) -> bool:
+    """The EXR at ``path`` was baked exactly (not made from stored grids: no ``kerr:sequence``)
+    from these parameters."""
+    header = baked_header(path)
+    return header is not None and header.get(HASH_KEY) == content_hash and SEQUENCE_KEY not in header
+
+
+def frame_is_current(job) -> bool:
+    """Every image of a job (a :class:`BakeJob` or both of a :class:`CameraBake`) is current."""
+    return all(is_current(j.path, j.content_hash) for j in (job.jobs if isinstance(job, CameraBake) else (job,)))
 
 
 def new_session():
@@ -262,7 +277,7 @@ def run_job(job: BakeJob, skip_if_current: bool = False, label: str = "sky") -> 
     (``label``, percent, rays/s) and, if it is the main thread, Ctrl-C cancels the bake
     (RenderCancelled; the previous EXR is kept).
     """
-    if skip_if_current and baked_hash(job.path) == job.content_hash:
+    if skip_if_current and is_current(job.path, job.content_hash):
         job.skipped = job.done = True
         return job
     if not bpy.app.background:
@@ -480,22 +495,35 @@ def apply_camera_still(bl_scene, pair: CameraBake) -> None:
     _rotation_socket(mapping).default_value = pair.sky.inp.placement.mapping_euler()
     tree = bl_scene.world.node_tree
     tree.nodes[NODE_CAMERA_IMAGE].image = _load_image(IMAGE_CAMERA, pair.camera.path, "FILE")
-    s = pair.camera.inp.settings
+    _camera_window(bl_scene, pair.camera.inp.settings)
+
+
+def _camera_window(bl_scene, s) -> None:
+    """The Camera Mapping node: the render's window coordinates onto the bake inside its margin."""
+    tree = bl_scene.world.node_tree
     m = s.margin  # window (0..1 over the frame) → the bake's uv: (window·frame + m) / (frame + 2m)
     cam_mapping = tree.nodes[NODE_CAMERA_MAPPING]
     cam_mapping.inputs["Scale"].default_value = ((s.width - 2 * m) / s.width, (s.height - 2 * m) / s.height, 1.0)
     cam_mapping.inputs["Location"].default_value = (m / s.width, m / s.height, 0.0)
 
 
-def apply_sequence(bl_scene, frame_start: int, frame_end: int) -> None:
-    """Point the world at the image sequence kerr_sky_####.exr, numbered by scene frame."""
-    env, _mapping = world_nodes(bl_scene)
-    first = sequence_path(bl_scene, frame_start)
-    if env.image is None or env.image.name != IMAGE_SEQUENCE or not os.path.isfile(bpy.path.abspath(env.image.filepath)):
-        env.image = _load_image(IMAGE_SEQUENCE, first, "SEQUENCE")
+def apply_sequence(bl_scene, frame_start: int, frame_end: int, camera_settings=None) -> None:
+    """Point the world at the image sequence kerr_sky_####.exr, numbered by scene frame; with
+    ``camera_settings`` (a camera bake's RenderSettings) camera rays see kerr_camera_####.exr."""
+    env, _mapping = world_nodes(bl_scene, camera=camera_settings is not None)
+    _show_sequence(env, IMAGE_SEQUENCE, sequence_path(bl_scene, frame_start), frame_start, frame_end)
+    if camera_settings is not None:
+        image = bl_scene.world.node_tree.nodes[NODE_CAMERA_IMAGE]
+        _show_sequence(image, IMAGE_CAMERA_SEQUENCE, sequence_path(bl_scene, frame_start, "camera"), frame_start, frame_end)
+        _camera_window(bl_scene, camera_settings)
+
+
+def _show_sequence(node, name: str, first: str, frame_start: int, frame_end: int) -> None:
+    if node.image is None or node.image.name != name or not os.path.isfile(bpy.path.abspath(node.image.filepath)):
+        node.image = _load_image(name, first, "SEQUENCE")
     else:
-        env.image.filepath = bpy.path.relpath(first) if bpy.data.filepath else first
-    iu = env.image_user
+        node.image.filepath = bpy.path.relpath(first) if bpy.data.filepath else first
+    iu = node.image_user
     iu.frame_start = frame_start  # file number = frame − frame_start + 1 + offset = frame
     iu.frame_offset = frame_start - 1
     iu.frame_duration = frame_end - frame_start + 1
@@ -504,9 +532,16 @@ def apply_sequence(bl_scene, frame_start: int, frame_end: int) -> None:
 
 def key_rotation(bl_scene, job: BakeJob, frame: int) -> None:
     """Keyframe (constant interpolation) the mapping rotation of one frame of a sequence."""
-    _env, mapping = world_nodes(bl_scene)
+    key_mapping(bl_scene, job.inp.placement.mapping_euler(), frame)
+
+
+def key_mapping(bl_scene, euler, frame: int) -> None:
+    """Keyframe (constant interpolation) the mapping rotation ``euler`` (XYZ) at ``frame``."""
+    mapping = bl_scene.world.node_tree.nodes.get(NODE_MAPPING) if bl_scene.world and bl_scene.world.node_tree else None
+    if mapping is None:
+        _env, mapping = world_nodes(bl_scene)
     sock = _rotation_socket(mapping)
-    sock.default_value = job.inp.placement.mapping_euler()
+    sock.default_value = tuple(euler)
     tree = bl_scene.world.node_tree
     tree.keyframe_insert(sock.path_from_id("default_value"), frame=frame, keytype="KEYFRAME")
     for fc in _rotation_fcurves(tree, sock.path_from_id("default_value")):
@@ -602,6 +637,23 @@ class CameraBake(_OnThread):
         for job in self.jobs:
             job.cancel()
 
+    @property
+    def skipped(self) -> bool:
+        return self.camera.skipped and self.sky.skipped
+
+    @property
+    def fallback(self) -> str | None:
+        return self.camera.fallback or self.sky.fallback
+
+    @property
+    def session(self):
+        return self.camera.session
+
+    @session.setter
+    def session(self, value) -> None:
+        for job in self.jobs:
+            job.session = value
+
     def run(self) -> None:
         self.camera.run()
         if self.camera.error is None:
@@ -612,11 +664,26 @@ class CameraBake(_OnThread):
 def prepare_still(bl_scene, depsgraph=None) -> BakeJob | CameraBake:
     """The current frame's still bake: a :class:`CameraBake` in camera mode (where the camera
     allows: bridge.bake_targets), else the full sky to <bake folder>/kerr_sky.exr."""
-    frame = bl_scene.frame_current
     folder = bake_folder(bl_scene)
-    sky_path = os.path.join(folder, STILL_NAME)
+    return _prepare_bake(bl_scene, bl_scene.frame_current, depsgraph, os.path.join(folder, CAMERA_NAME),
+                         os.path.join(folder, STILL_NAME))  # fmt: skip
+
+
+def prepare_sequence_frame(bl_scene, frame: int, depsgraph=None) -> BakeJob | CameraBake:
+    """One frame of a sequence baked exactly: in camera mode (where the camera allows) its camera
+    bake kerr_camera_####.exr and its small full sky kerr_sky_####.exr, else the full sky at
+    Bake Width × Height to kerr_sky_####.exr."""
+    return _prepare_bake(bl_scene, frame, depsgraph, sequence_path(bl_scene, frame, "camera"), sequence_path(bl_scene, frame),
+                         full_sky="sequence")  # fmt: skip
+
+
+def _prepare_bake(bl_scene, frame, depsgraph, camera_path: str, sky_path: str, full_sky: str = "sky") -> BakeJob | CameraBake:
     if bridge.bake_targets(bl_scene, depsgraph) == ("sky",):
-        return prepare_frame(bl_scene, sky_path, frame, depsgraph)
+        try:
+            return prepare(bl_scene, sky_path, depsgraph, target=full_sky)
+        except bridge.expected_errors() as exc:
+            raise on_frame(frame, exc) from exc
+    folder = os.path.dirname(sky_path)
     try:
         inputs = [bridge.bake_input(bl_scene, depsgraph, target=t) for t in ("camera", "sky")]
         for inp in inputs:
@@ -625,7 +692,7 @@ def prepare_still(bl_scene, depsgraph=None) -> BakeJob | CameraBake:
         check_writable(folder)
     except bridge.expected_errors() as exc:
         raise on_frame(frame, exc) from exc
-    cam, sky = (BakeJob(inp, path, inp.content_hash()) for inp, path in zip(inputs, (os.path.join(folder, CAMERA_NAME), sky_path)))
+    cam, sky = (BakeJob(inp, path, inp.content_hash()) for inp, path in zip(inputs, (camera_path, sky_path)))
     return CameraBake(cam, sky)
 
 
@@ -655,11 +722,14 @@ def bake_frame_of_sequence(
     """Bake one frame of the sequence (skipped when its EXR already has the same parameters).
     ``session``: the engine session of the whole sequence (textures and buffers stay set up);
     ``fallback``: CUDA failed on an earlier frame, this one goes to the CPU at once (the reason)."""
-    job = prepare_frame(bl_scene, sequence_path(bl_scene, frame), frame, depsgraph)
-    job.session = session
-    if fallback is not None and job.fallback is None and on_cuda(job.inp.settings):
-        job.to_cpu(fallback)
-    run_frame(job, frame, skip_if_current=True, label=label)
+    job = prepare_sequence_frame(bl_scene, frame, depsgraph)
+    pair = isinstance(job, CameraBake)
+    for one in job.jobs if pair else (job,):
+        one.session = session
+        if fallback is not None and one.fallback is None and on_cuda(one.inp.settings):
+            one.to_cpu(fallback)
+        name = os.path.basename(one.path).split("_")[1] if pair else None  # "camera" or "sky"
+        run_frame(one, frame, skip_if_current=True, label=f"{label or f'frame {frame}'}{f' {name}' if pair else ''}")
     if key:
         key_rotation(bl_scene, job, frame)
     return job
@@ -696,7 +766,8 @@ def bake_sequence(bl_scene, frame_start: int, frame_end: int, progress=None) -> 
     finally:
         session.clear()
         bl_scene.frame_set(original)
-    apply_sequence(bl_scene, frame_start, frame_end)
+    camera = next((j.camera.inp.settings for j in jobs if isinstance(j, CameraBake)), None)
+    apply_sequence(bl_scene, frame_start, frame_end, camera)
     return jobs
 
 
@@ -711,15 +782,16 @@ class BakeStatus:
     path: str | None = None  # the EXR the world shows at that frame
 
 
-def world_bake_path(bl_scene, frame: int) -> str | None:
-    """The EXR the world's Kerr texture shows at ``frame`` (None: no baked image in the world).
+def world_bake_path(bl_scene, frame: int, node: str = NODE_ENV) -> str | None:
+    """The EXR the world's Kerr texture (``node``: or the camera mode's camera image) shows at
+    ``frame`` (None: no baked image in the world).
 
     For an image sequence this is Blender's own mapping of a scene frame to a file number
     (``BKE_image_user_frame_get``): clamped to the sequence unless it is cyclic, then the offset.
     """
     world = bl_scene.world
     tree = world.node_tree if world is not None else None
-    env = tree.nodes.get(NODE_ENV) if tree is not None else None
+    env = tree.nodes.get(node) if tree is not None else None
     img = env.image if env is not None else None
     if img is None or img.source not in ("FILE", "SEQUENCE") or not img.filepath:
         return None
@@ -734,7 +806,14 @@ def world_bake_path(bl_scene, frame: int) -> str | None:
         n = length if n == 0 else n
     else:
         n = min(max(n, 0), length)
-    return os.path.join(os.path.dirname(path), SEQUENCE_NAME.format(frame=n + iu.frame_offset))
+    name = CAMERA_SEQUENCE_NAME if node == NODE_CAMERA_IMAGE else SEQUENCE_NAME
+    return os.path.join(os.path.dirname(path), name.format(frame=n + iu.frame_offset))
+
+
+def world_shows_camera(bl_scene) -> bool:
+    """The world has camera mode's nodes (camera rays see the camera bake)."""
+    world = bl_scene.world
+    return world is not None and world.node_tree is not None and NODE_CAMERA_IMAGE in world.node_tree.nodes
 
 
 def world_shows_sequence(bl_scene) -> bool:
@@ -763,22 +842,35 @@ def _json(value):
 
 def bake_status(bl_scene, frame: int, depsgraph=None) -> BakeStatus:
     """Compare the bake the world shows at ``frame`` with the scene at that frame (``depsgraph``:
-    evaluated for that frame; None: the scene as it is): content hash and world rotation."""
-    path = world_bake_path(bl_scene, frame)
+    evaluated for that frame; None: the scene as it is): content hash and world rotation; in
+    camera mode also the camera bake camera rays see."""
+    camera = world_shows_camera(bl_scene)
+    sky_target = "sky" if camera or not world_shows_sequence(bl_scene) else "sequence"
+    status = _image_status(bl_scene, frame, depsgraph, NODE_ENV, sky_target)
+    if status.current and camera:
+        cam = _image_status(bl_scene, frame, depsgraph, NODE_CAMERA_IMAGE, "camera")
+        if not cam.current:
+            return cam
+    return status
+
+
+def _image_status(bl_scene, frame: int, depsgraph, node: str, target: str) -> BakeStatus:
+    what_image = "camera view" if target == "camera" else "sky"
+    path = world_bake_path(bl_scene, frame, node)
     if path is None:
         return BakeStatus(False, "not baked yet: Bake Sky, Bake Animation, or turn on Bake on Render")
     header = baked_header(path)
     if header is None:
-        return BakeStatus(False, f"frame {frame}: no baked sky at {path}", path)
+        return BakeStatus(False, f"frame {frame}: no baked {what_image} at {path}", path)
     try:
-        inp = bridge.bake_input(bl_scene, depsgraph, target="sequence" if world_shows_sequence(bl_scene) else "sky")
+        inp = bridge.bake_input(bl_scene, depsgraph, target=target)
     except bridge.expected_errors() as exc:
         return BakeStatus(False, f"frame {frame}: {bridge.describe_error(exc)}", path)
     if header.get(HASH_KEY) != inp.content_hash():
         baked, now = header.get(PARAMS_KEY) or {}, _json(inp.params)
         changed = sorted(key for key in now if baked.get(key) != now[key]) if isinstance(baked, dict) else []
         what = ", ".join(changed) if changed else "the bake's parameters"
-        return BakeStatus(False, f"frame {frame}: the baked sky is out of date ({what} changed since the bake)", path)
+        return BakeStatus(False, f"frame {frame}: the baked {what_image} is out of date ({what} changed since the bake)", path)
     rotation = world_rotation_at(bl_scene, frame)
     need = inp.placement.mapping_rotation()
     if rotation is None or max(abs(rotation[i][j] - need[i][j]) for i in range(3) for j in range(3)) > ROTATION_TOL:

@@ -330,9 +330,10 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
 
     ``target`` "sky": the equirectangular full sky of a still (Bake Width × Height in Full Sky mode,
     Sky Width × Height in Camera mode, where the camera's own bake serves camera rays);
-    "sequence": the full sky of a frame of a sequence (Bake Width × Height in either mode: camera
-    bakes are stills only, so the sequence's sky is what camera rays see); "camera": the scene
-    camera's own view (camera_projection).
+    "sequence": the full sky of a frame of a sequence where it is the only image (Bake Width ×
+    Height in either mode: Full Sky mode, or a camera that needs the full sky); a camera-mode
+    sequence bakes "camera" and "sky" per frame, as stills do; "camera": the scene camera's own
+    view (camera_projection).
     With a ``depsgraph``, the evaluated (animated) values of that depsgraph are used: this is how
     a frame's bake is deterministic in background renders. ``camera_location`` overrides the
     viewer position (the viewport preview).

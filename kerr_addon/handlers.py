@@ -34,7 +34,7 @@ import sys
 import bpy
 from bpy.app.handlers import persistent
 
-from . import bake, bridge
+from . import animation, bake, bridge
 
 FAILED_EXIT_CODE = 1
 CLI_RENDER_ARGS = ("-a", "--render-anim", "-f", "--render-frame")
@@ -130,13 +130,28 @@ def sky_for_render(scene, depsgraph=None) -> bake.BakeJob | None:
     if R.active and R.session is None:  # the first frame this render bakes
         R.session = bake.new_session()
         bake.sweep_temporaries(bake.bake_folder(scene))
+    made = animation.frame_from_plan(scene, frame, depsgraph, session=R.session if R.active else None)
+    if made is not None:  # a frame of the bake folder's plan, made from its stored grids (or kept)
+        _reload_world_images(scene)
+        state = "made from stored grids" if made.frames_made else "reused"
+        print(f"Kerr: frame {frame}: sky {state} ({bake.sequence_path(scene, frame)})", file=sys.stderr)
+        return None
     job = bake.bake_frame_of_sequence(scene, frame, depsgraph, session=R.session if R.active else None)
     job.session = None
-    bake.apply_sequence(scene, scene.frame_start, scene.frame_end)  # the current Bake Folder
-    bake.world_nodes(scene)[0].image.reload()  # a frame baked now replaces any cached (missing or stale) image
+    camera = job.camera.inp.settings if isinstance(job, bake.CameraBake) else None
+    bake.apply_sequence(scene, scene.frame_start, scene.frame_end, camera)  # the current Bake Folder
+    _reload_world_images(scene)
     state = "reused" if job.skipped else "baked"
     print(f"Kerr: frame {frame}: sky {state} ({job.path})", file=sys.stderr)
     return job
+
+
+def _reload_world_images(scene) -> None:
+    """A frame baked now replaces any cached (missing or stale) image of the world's Kerr nodes."""
+    nodes = scene.world.node_tree.nodes
+    for name in (bake.NODE_ENV, bake.NODE_CAMERA_IMAGE):
+        if name in nodes and nodes[name].image is not None:
+            nodes[name].image.reload()
 
 
 @persistent
@@ -147,7 +162,7 @@ def on_frame_change_post(scene, depsgraph=None) -> None:
         return  # a sub-frame evaluation (motion blur): the frame's own bake is used (module docstring)
     try:
         sky_for_render(scene, depsgraph)
-    except bridge.expected_errors() as exc:
+    except animation.expected_errors() as exc:
         fail_render(scene, bridge.describe_error(exc))
     except bridge.engine().RenderCancelled:
         fail_render(scene, f"frame {scene.frame_current}: sky bake cancelled")

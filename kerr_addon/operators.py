@@ -12,7 +12,7 @@ import os
 import bpy
 from bpy.props import EnumProperty, IntProperty
 
-from . import bake, bridge, presets
+from . import animation, bake, bridge, presets
 
 TIMER_S = 0.1
 PROGRESS_STEPS = 1000
@@ -79,9 +79,10 @@ class _ModalBakeMixin:
     """Shared end of the modal bakes: stop the worker thread, the timer and the progress bar."""
 
     def cancel(self, context):  # Blender closes the window or file mid-bake
-        if self._job is not None:
-            self._job.cancel()
-            self._job.join()
+        for job in (self._job, getattr(self, "_sequence", None)):
+            if job is not None:
+                job.cancel()
+                job.join()
         self._finish(context)
 
     _told = False  # the compile message has been shown
@@ -175,8 +176,9 @@ class KERR_OT_bake_sky(_ModalBakeMixin, bpy.types.Operator):
 
 
 class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
-    """Bake the sky of every frame in the range to an EXR image sequence in the bake folder; frames already
-    baked with the same parameters are kept, so an interrupted bake resumes (Esc cancels)"""
+    """Bake the sky of every frame in the range to an EXR image sequence in the bake folder (with Stored Grids,
+    from grids traced at a few frames); grids and frames already baked with the same parameters are kept, so an
+    interrupted bake resumes (Esc cancels)"""
 
     bl_idname = "kerr.bake_animation"
     bl_label = "Bake Sky Animation"
@@ -195,9 +197,21 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
         fe = scene.frame_end if self.frame_end < 0 else self.frame_end
         return fs, fe
 
+    _sequence = None  # Stored Grids: the animation.SequenceJob in flight
+
     def execute(self, context):
         scene = context.scene
         fs, fe = self._range(scene)
+        if animation.uses_grids(scene):
+            try:
+                job = animation.bake_animation(scene, fs, fe)
+            except animation.expected_errors() as exc:
+                return _report_error(self, exc)
+            except bridge.engine().RenderCancelled:
+                self.report({"WARNING"}, f"Kerr: frames {fs}–{fe}: cancelled; rerun to resume")
+                return {"CANCELLED"}
+            self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {job.progress.line()}")
+            return {"FINISHED"}
         try:
             jobs = bake.bake_sequence(scene, fs, fe)
         except bridge.expected_errors() as exc:
@@ -218,7 +232,15 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
         self._original_frame = context.scene.frame_current
         self._index = 0
         self._baked = self._skipped = 0
-        self._session = bake.new_session()
+        self._camera_settings = None
+        if animation.uses_grids(context.scene):
+            try:
+                self._sequence = animation.prepare(context.scene, fs, fe)  # every frame evaluated here
+            except animation.expected_errors() as exc:
+                return _report_error(self, exc)
+            self._sequence.start()
+        else:
+            self._session = bake.new_session()
         wm = context.window_manager
         self._timer = wm.event_timer_add(TIMER_S, window=context.window)
         wm.progress_begin(0, PROGRESS_STEPS)
@@ -226,6 +248,8 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
     def modal(self, context, event):
+        if self._sequence is not None:
+            return self._modal_sequence(context, event)
         scene = context.scene
         if event.type == "ESC" and event.value == "PRESS":
             if self._job is not None:
@@ -254,17 +278,19 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
             self._index += 1
         if self._index >= n:
             self._finish(context)
-            bake.apply_sequence(scene, *self._range_fs_fe)
+            bake.apply_sequence(scene, *self._range_fs_fe, self._camera_settings)
             self.report({"INFO"}, f"Kerr: {self._baked} frames baked, {self._skipped} already up to date")
             return {"FINISHED"}
         frame = self._frames[self._index]
         scene.frame_set(frame)
         try:
-            job = bake.prepare_frame(scene, bake.sequence_path(scene, frame), frame, bridge.evaluated_depsgraph(context))
+            job = bake.prepare_sequence_frame(scene, frame, bridge.evaluated_depsgraph(context))
         except bridge.expected_errors() as exc:
             self._finish(context)
             return _report_error(self, exc)
-        if bake.baked_hash(job.path) == job.content_hash:
+        if isinstance(job, bake.CameraBake):
+            self._camera_settings = job.camera.inp.settings
+        if bake.frame_is_current(job):
             bake.key_rotation(scene, job, frame)
             self._skipped += 1
             self._index += 1
@@ -273,6 +299,33 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
             self._job = job
             job.start()
         return {"PASS_THROUGH"}
+
+    def _modal_sequence(self, context, event):
+        """Stored Grids: the worker thread plans, bakes grids and makes frames; this shows its progress."""
+        job = self._sequence
+        if event.type == "ESC" and event.value == "PRESS":
+            job.cancel()  # at the next grid or frame (or inside a grid's trace); finished ones are kept
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        context.window_manager.progress_update(int(job.fraction * PROGRESS_STEPS))
+        if context.workspace is not None:
+            context.workspace.status_text_set(f"Kerr: {job.progress.phase}: {job.progress.line()} (Esc cancels)")
+        if not job.done:
+            return {"PASS_THROUGH"}
+        self._sequence = None
+        self._told = True  # the status text is cleared by _finish
+        self._finish(context)
+        fs, fe = self._range_fs_fe
+        if job.error is None:
+            animation.apply_plan(context.scene, job.plan)
+            self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {job.progress.line()}")
+            return {"FINISHED"}
+        if isinstance(job.error, bridge.engine().RenderCancelled):
+            self.report({"WARNING"}, f"Kerr: frames {fs}–{fe}: cancelled ({job.progress.line()}); rerun to resume")
+            return {"CANCELLED"}
+        if isinstance(job.error, animation.expected_errors()):
+            return _report_error(self, job.error)
+        raise job.error
 
     def _finish(self, context):
         super()._finish(context)

@@ -139,6 +139,12 @@ def draw_bake(layout, scene) -> None:
     row.scale_y = 1.4
     row.operator(operators.KERR_OT_bake_sky.bl_idname, icon="RENDER_STILL")
     row.operator(operators.KERR_OT_bake_animation.bl_idname, text="Bake Animation", icon="RENDER_ANIMATION")
+    layout.prop(k, "sequence_method")
+    if k.sequence_method == "GRIDS":
+        sub = layout.column(align=True)
+        sub.active = k.method == "GRID"  # the per-pixel method bakes every frame
+        sub.prop(k, "sequence_error_bound")
+        sub.prop(k, "sequence_frames_per_grid")
     layout.prop(k, "bake_on_render")
     draw_status(layout, scene)
     layout.prop(k, "preview_enabled")

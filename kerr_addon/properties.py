@@ -91,6 +91,13 @@ METHODS = (
     ("PIXEL", "Per Pixel", "One geodesic per pixel (reference quality)"),
 )  # fmt: skip
 
+SEQUENCE_METHODS = (
+    ("GRIDS", "Stored Grids", "Bake Animation traces grids at a few frames, chosen so that the frames interpolated between "
+     "them stay within the error bound, and makes every frame from the two grids around it (adaptive grid method "
+     "only; the per-pixel method bakes every frame)"),
+    ("EXACT", "Every Frame", "Bake Animation traces every frame on its own"),
+)  # fmt: skip
+
 PRECISIONS = (
     ("FLOAT64", "Double", "64-bit floating point: accurate near the photon sphere"),
     ("FLOAT32", "Single", "32-bit floating point: faster on consumer GPUs, less accurate near the shadow edge"),
@@ -350,6 +357,29 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         soft_min=32,
         soft_max=4096,
         subtype="PIXEL",
+        options=STATIC,
+    )
+    sequence_method: EnumProperty(
+        name="Sequence", description="How Bake Animation makes the frames of a sequence", items=SEQUENCE_METHODS,
+        default="GRIDS", options=STATIC,
+    )  # fmt: skip
+    sequence_error_bound: FloatProperty(
+        name="Error Bound",
+        description="Stored grids: the mean sRGB error (0 to 1; 1/255 is one 8-bit level) that interpolating between grids "
+        "may add to a frame, judged by the engine on a few thousand exactly traced pixels; smaller traces more grids",
+        default=1.0 / 255.0,
+        soft_min=1e-4,
+        soft_max=0.05,
+        precision=5,
+        options=STATIC,
+    )
+    sequence_frames_per_grid: IntProperty(
+        name="Frames per Grid",
+        description="Stored grids: a grid every this many frames instead of the error bound (the thesis' uniform "
+        "spacing); 0 uses the error bound",
+        default=0,
+        soft_min=0,
+        soft_max=100,
         options=STATIC,
     )
     samples: IntProperty(

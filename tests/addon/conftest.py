@@ -33,6 +33,7 @@ def hole_scene(addon, tmp_path):
     k = scene.kerr
     k.bake_width, k.bake_height = BAKE_W, BAKE_H
     k.bake_mode = "FULL_SKY"  # the full-sky tests; camera-mode tests switch to CAMERA
+    k.sequence_method = "EXACT"  # sequences baked frame by frame; the stored-grid tests (test_sequence.py) switch to GRIDS
     k.device = "CPU"
     k.bake_folder = str(tmp_path / "bake") + "/"
     return scene

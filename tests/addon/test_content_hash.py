@@ -16,7 +16,10 @@ from kerr_addon import bake, bridge, presets, properties
 
 # Properties that do not change the baked image (where it goes, where it runs, the viewport), and
 # the Quality selector, which only sets other properties (those are hashed themselves).
-NOT_HASHED = {"black_hole", "device", "bake_folder", "bake_on_render", "preview_enabled", "preview_width", "quality"}
+# How Bake Animation makes a sequence (stored grids, their error bound or spacing) is not in a frame's
+# hash either: a frame made from grids carries its plan entry in the header (kerr:sequence) instead.
+NOT_HASHED = {"black_hole", "device", "bake_folder", "bake_on_render", "preview_enabled", "preview_width", "quality",
+              "sequence_method", "sequence_error_bound", "sequence_frames_per_grid"}  # fmt: skip
 
 
 def _write_image(path, value, size=(8, 4)):

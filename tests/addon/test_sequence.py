@@ -1,0 +1,234 @@
+"""Bake Animation on stored grids (issue 10, item 7): frames evaluated through the depsgraph, the
+engine's schedule, resume without re-tracing, Bake on Render from stored grids, the farm's steps."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import bpy
+import numpy as np
+import pytest
+
+from kerr_addon import animation, bake, bridge, handlers, presets, sequence
+
+FRAMES = (1, 5)
+
+
+def _key(scene, frame, r, theta, phi=0.0):
+    presets.place_scene_camera(scene, r, theta, phi)
+    scene.camera.keyframe_insert("location", frame=frame)
+    scene.camera.keyframe_insert("rotation_euler", frame=frame)
+
+
+@pytest.fixture
+def path_scene(hole_scene):
+    """Frames 1-5, the camera keyframed from r = 50 to 40 while it climbs in θ, a driver on the spin."""
+    scene = hole_scene
+    k = scene.kerr
+    k.sequence_method = "GRIDS"
+    k.precision = "FLOAT32"
+    scene.frame_start, scene.frame_end = FRAMES
+    _key(scene, 1, 50.0, 0.40 * math.pi)
+    _key(scene, 5, 40.0, 0.45 * math.pi, 0.4)
+    fc = scene.driver_add("kerr.spin")
+    fc.driver.type = "SCRIPTED"
+    fc.driver.expression = "0.9 + 0.01 * frame"  # 0.91 ... 0.95
+    return scene
+
+
+@pytest.fixture
+def traces(monkeypatch):
+    """Counts the engine's traces (every ray batch: grid levels and the schedule's probes)."""
+    tracer = bridge.engine().Tracer
+    calls = []
+    trace = tracer.trace
+
+    def counting(self, looks, *a, **kw):
+        calls.append(int(looks.shape[0]))
+        return trace(self, looks, *a, **kw)
+
+    monkeypatch.setattr(tracer, "trace", counting)
+    return calls
+
+
+def _plan(scene):
+    return sequence.load_plan(bake.bake_folder(scene))
+
+
+def test_frames_are_the_scenes_the_depsgraph_evaluates(path_scene):
+    """A keyframed camera, a Limit Distance constraint and a driver: every frame's engine scene is
+    the camera position and spin the evaluated depsgraph has at that frame."""
+    scene = path_scene
+    cam, hole = scene.camera, scene.kerr.black_hole
+    units = scene.kerr.units_per_m
+    limit = cam.constraints.new("LIMIT_DISTANCE")
+    limit.target, limit.distance, limit.limit_mode = hole, 45.0 * units, "LIMITDIST_INSIDE"  # keeps r ≤ 45 M
+    frames = animation.evaluate(scene, *FRAMES)
+    for f in range(FRAMES[0], FRAMES[1] + 1):
+        scene.frame_set(f)
+        dg = bpy.context.evaluated_depsgraph_get()
+        p = np.array(cam.evaluated_get(dg).matrix_world.translation) - np.array(hole.evaluated_get(dg).matrix_world.translation)
+        r = float(np.linalg.norm(p))  # the hole's Empty is not rotated: its frame is the world's
+        got = frames[f]["sky"].scene
+        assert got.camera.r == pytest.approx(r / units, rel=1e-6)
+        assert got.camera.theta == pytest.approx(math.acos(p[2] / r), abs=1e-6)
+        assert got.camera.phi == pytest.approx(math.atan2(p[1], p[0]), abs=1e-6)
+        assert got.spin == pytest.approx(0.9 + 0.01 * f, abs=1e-6)  # the driver
+    assert frames[1]["sky"].scene.camera.r == pytest.approx(45.0, rel=1e-6)  # the constraint, not the keyed 50 M
+
+
+def test_the_schedule_is_the_engines(path_scene):
+    scene = path_scene
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    plan = _plan(scene)
+    layer = plan.layers[0]
+    inputs = [plan.input(f, layer) for f in plan.frames]
+    renderer = bridge.engine().paths.schedule.PathRenderer([x.scene for x in inputs], inputs[0].settings)
+    expected = [plan.frames.start + x for x in renderer.schedule(scene.kerr.sequence_error_bound)]
+    assert plan.data["runs"][0]["keys"] == expected
+    scene.kerr.sequence_frames_per_grid = 2  # the thesis' uniform spacing: grids on frames 1, 3, 5
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    assert _plan(scene).data["runs"][0]["keys"] == [1, 3, 5]
+    for f in plan.frames:
+        scene.frame_set(f)
+        assert bake.bake_status(scene, f).current, f
+
+
+def test_an_interrupted_bake_resumes_without_re_tracing(path_scene, traces):
+    scene = path_scene
+    scene.kerr.sequence_frames_per_grid = 2  # three grids: 1, 3, 5
+    job = animation.prepare(scene, *FRAMES)
+    stop_after = {"grids": 2}
+
+    def interrupt():  # the user presses Esc after the second grid
+        if job.progress.phase == "grids" and job.progress.grids_done == stop_after["grids"]:
+            job.cancel()
+
+    job.progress.on_step = interrupt
+    job.run()
+    assert isinstance(job.error, bridge.engine().RenderCancelled)
+    first = len(traces)
+    assert first > 0 and job.progress.grids_built == 2
+    traces.clear()
+
+    job = animation.prepare(scene, *FRAMES)  # resumed: one grid left, then the frames
+    stop_after["frames"] = 3
+    job.progress.on_step = lambda: job.progress.frames_done == 3 and job.cancel()
+    job.run()
+    assert isinstance(job.error, bridge.engine().RenderCancelled)
+    assert job.progress.grids_built == 1 and job.progress.frames_made == 3
+    traces_of_one_grid = len(traces)
+    traces.clear()
+
+    job = animation.prepare(scene, *FRAMES)  # resumed again: only the two frames left, nothing traced
+    job.run()
+    job.raise_error()
+    assert (job.progress.grids_built, job.progress.frames_made, len(traces)) == (0, 2, 0)
+    assert traces_of_one_grid * 3 >= first  # the first run traced two grids, the second one
+
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}  # all done: nothing made, nothing traced
+    assert traces == []
+
+
+def _read_frames(scene, layers=("sky",)):
+    return {(f, layer): bake.sequence_path(scene, f, layer) for f in range(FRAMES[0], FRAMES[1] + 1) for layer in layers}
+
+
+def test_bake_on_render_makes_the_bake_animation_frame_bitwise(path_scene, helpers, tmp_path, capfd):
+    scene = path_scene
+    scene.kerr.sequence_frames_per_grid = 2
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    files = _read_frames(scene)
+    baked = {key: helpers.read_rgba(path) for key, path in files.items()}
+    plan = _plan(scene)
+    os.remove(files[(2, "sky")])  # a frame between grids 1 and 3 ...
+    os.remove(os.path.join(plan.folder, plan.grid_entry("sky", 3)["file"]))  # ... and one of its grids
+    scene.kerr.bake_on_render = True
+    helpers.tiny_cycles(scene, 16, 8, samples=1)
+    scene.frame_start = scene.frame_end = 2  # a farm task rendering frame 2 alone
+    scene.render.filepath = str(tmp_path / "out" / "frame_")
+    capfd.readouterr()
+    bpy.ops.render.render(animation=True)
+    assert "made from stored grids" in capfd.readouterr().err
+    np.testing.assert_array_equal(helpers.read_rgba(files[(2, "sky")]), baked[(2, "sky")])
+    assert (tmp_path / "out" / "frame_0002.exr").is_file()
+    scene.frame_set(2)
+    assert bake.bake_status(scene, 2).current
+
+
+def test_the_farm_steps_make_the_same_frames(path_scene, helpers, tmp_path):
+    """Plan once; grids and frames in separate calls that read the plan file only (as separate
+    farm tasks would); the frames equal those of one Bake Animation."""
+    scene = path_scene
+    scene.kerr.sequence_frames_per_grid = 2
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    once = {key: helpers.read_rgba(p) for key, p in _read_frames(scene).items()}
+    scene.kerr.bake_folder = str(tmp_path / "farm") + "/"
+    plan = animation.plan(scene, *FRAMES)
+    assert [g["frame"] for g in plan.grids] == [1, 3, 5]
+    path = plan.path
+    for i in range(len(plan.grids)):
+        sequence.bake_grids(path, i, i)
+    for a, b in ((1, 2), (3, 5)):
+        sequence.bake_frames(path, a, b)
+    farm = {key: helpers.read_rgba(p) for key, p in _read_frames(scene).items()}
+    for key in once:
+        np.testing.assert_array_equal(farm[key], once[key], err_msg=str(key))
+
+
+def test_camera_mode_sequence_frames_equal_camera_stills(path_scene, helpers):
+    scene = path_scene
+    k = scene.kerr
+    k.bake_mode = "CAMERA"
+    k.sky_width, k.sky_height, k.camera_margin = 32, 16, 2
+    r = scene.render
+    r.resolution_x, r.resolution_y, r.resolution_percentage = 40, 20, 100
+    k.sequence_frames_per_grid = 1  # every frame its own grid: a key frame's frame is its grid's
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    assert _plan(scene).layers == ["camera", "sky"]
+    frames = {key: helpers.read_rgba(p) for key, p in _read_frames(scene, ("camera", "sky")).items()}
+    assert frames[(1, "camera")].shape == (24, 44, 4) and frames[(1, "sky")].shape == (16, 32, 4)
+    assert bake.world_shows_camera(scene) and bake.world_shows_sequence(scene)
+    for f in range(FRAMES[0], FRAMES[1] + 1):
+        scene.frame_set(f)
+        assert bake.bake_status(scene, f).current, f
+    for f in (1, 3):  # a still replaces the world's sequence: compared after the status checks
+        scene.frame_set(f)
+        still = bake.bake_still(scene, bridge.evaluated_depsgraph())
+        assert isinstance(still, bake.CameraBake)
+        np.testing.assert_array_equal(frames[(f, "camera")], helpers.read_rgba(still.camera.path))
+        np.testing.assert_array_equal(frames[(f, "sky")], helpers.read_rgba(still.sky.path))
+
+
+@pytest.mark.parametrize("case, message", [
+    ("horizon", r"Kerr: frames 1–2: the camera path passes through the horizon"),
+    ("disk", r"Kerr: frames 1–2: the camera path passes through the opaque disk"),
+    ("inside", r"Kerr: frame 2: .*horizon"),
+])  # fmt: skip
+def test_a_path_through_the_hole_or_the_disk_names_its_frames(hole_scene, case, message, traces):
+    scene = hole_scene
+    scene.kerr.sequence_method = "GRIDS"
+    scene.frame_start, scene.frame_end = 1, 2
+    if case == "horizon":  # from one side of the hole to the other in one frame
+        scene.kerr.disk_enabled = False
+        _key(scene, 1, 30.0, 0.5 * math.pi, 0.0)
+        _key(scene, 2, 30.0, 0.5 * math.pi, math.pi)
+    elif case == "disk":  # across the disk plane at r = 20, inside the disk (6-40 M)
+        _key(scene, 1, 20.0, 0.3 * math.pi)
+        _key(scene, 2, 20.0, 0.7 * math.pi)
+    else:
+        scene.kerr.units_per_m = 1.0
+        _key(scene, 1, 30.0, 0.45 * math.pi)
+        _key(scene, 2, 0.9, 0.45 * math.pi)  # r+ = 1.04 M at a = 0.999
+    with pytest.raises(RuntimeError, match=message):
+        bpy.ops.kerr.bake_animation()
+    assert traces == []  # refused before anything is traced
+
+
+def test_an_unsaved_file_is_refused_with_what_to_do(path_scene, traces):
+    path_scene.kerr.bake_folder = "//kerr_bake/"
+    with pytest.raises(RuntimeError, match=r"Kerr: .*not saved yet: save the file first or choose an absolute folder"):
+        bpy.ops.kerr.bake_animation()
+    assert traces == []
+    assert handlers.R.active is False
