@@ -40,7 +40,7 @@ import math
 import os
 import threading
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 
 PLAN_NAME = "kerr_sequence.json"
 GRID_FOLDER = "kerr_grids"
@@ -126,9 +126,11 @@ def decode_input(entry: dict, folder: str, device: str | None = "plan") -> Frame
     return FrameInput(scene, k.RenderSettings(**st), entry["hash"], entry["params"], tuple(entry["mapping"]))
 
 
-def _settings_key(settings) -> str:
-    """The settings that must agree within a run (one projection, one variant): all but the device."""
-    return json.dumps({f.name: getattr(settings, f.name) for f in fields(settings) if f.name != "device"}, sort_keys=True, default=str)
+def _settings_key(settings, look: bool = True) -> str:
+    """The settings that must agree within a run (one projection, one variant): all but the device
+    (and, with ``look`` False, the camera's orientation, compared to a tolerance: :func:`_same_run`)."""
+    skip = ("device",) if look else ("device", "look")
+    return json.dumps({f.name: getattr(settings, f.name) for f in fields(settings) if f.name not in skip}, sort_keys=True, default=str)
 
 
 def grid_key(inp: FrameInput) -> str:
@@ -277,12 +279,27 @@ def _cartesian(cam) -> tuple[float, float, float]:
     return (cam.r * st * math.cos(cam.phi), cam.r * st * math.sin(cam.phi), cam.r * math.cos(cam.theta))
 
 
+LOOK_TOL = 1e-6  # largest |ΔR| entry of two camera orientations in one run: 1e-6 rad, the bridge's camera rounding
+
+
+def _same_run(a: FrameInput, b: FrameInput) -> bool:
+    """Frames one grid schedule can serve: the same settings (one projection) and disk
+    transparency, the camera's orientation within LOOK_TOL (the float32 noise of a camera that
+    tracks the hole)."""
+    through = [x.scene.disk is not None and x.scene.disk.opacity < 1.0 for x in (a, b)]
+    if _settings_key(a.settings, look=False) != _settings_key(b.settings, look=False) or through[0] != through[1]:
+        return False
+    identity = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    la, lb = (x.settings.look or identity for x in (a, b))
+    return max(abs(p - q) for p, q in zip(la, lb)) <= LOOK_TOL
+
+
 def _runs(frames: list[int], inputs: list[FrameInput]) -> list[tuple[int, int]]:
-    """(first, last) frames of the runs of equal settings and disk transparency."""
+    """(first, last) frames of the runs of frames that one schedule serves (:func:`_same_run`
+    with the run's first frame)."""
     runs, start = [], 0
-    key = lambda x: (_settings_key(x.settings), x.scene.disk is not None and x.scene.disk.opacity < 1.0)  # noqa: E731
     for n in range(1, len(frames) + 1):
-        if n == len(frames) or key(inputs[n]) != key(inputs[start]):
+        if n == len(frames) or not _same_run(inputs[start], inputs[n]):
             runs.append((frames[start], frames[n - 1]))
             start = n
     return runs
@@ -395,15 +412,18 @@ def write_plan(folder: str, frames: dict[int, dict[str, FrameInput]], error_boun
         if old.data.get("id") == pid:
             return old
     layers = list(frames[order[0]])
-    for layer in layers:
-        check_path(order, [frames[f][layer] for f in order])
+    check_path(order, [frames[f][layers[0]] for f in order])
+    frames = {f: dict(v) for f, v in frames.items()}  # the caller's inputs are left as they are
     schedule = _sub("paths.schedule")
     runs, grids = [], []
     os.makedirs(os.path.join(folder, GRID_FOLDER), exist_ok=True)
     for layer in layers:
         for first, last in _runs(order, [frames[f][layer] for f in order]):
             span = list(range(first, last + 1))
-            inputs = [frames[f][layer] for f in span]
+            settings = frames[first][layer].settings  # the run's: its frames' orientations differ by ≤ LOOK_TOL
+            inputs = [replace(frames[f][layer], settings=settings) for f in span]
+            for f, inp in zip(span, inputs):
+                frames[f][layer] = inp
             renderer = schedule.PathRenderer([x.scene for x in inputs], inputs[0].settings)
             for local, inp in enumerate(inputs):  # stored grids: the schedule reads them instead of tracing
                 entry = {"file": grid_file(grid_key(inp))}

@@ -201,6 +201,24 @@ def test_camera_mode_sequence_frames_equal_camera_stills(path_scene, helpers):
         np.testing.assert_array_equal(frames[(f, "sky")], helpers.read_rgba(still.sky.path))
 
 
+def test_a_camera_tracking_the_hole_is_one_run_of_grids(path_scene):
+    """A Track To constraint keeps the camera aimed at the hole: its orientation in the ZAMO frame
+    is the same on every frame up to float32 noise, so one schedule serves the whole path."""
+    scene = path_scene
+    scene.kerr.bake_mode = "CAMERA"
+    scene.kerr.sky_width, scene.kerr.sky_height, scene.kerr.camera_margin = 32, 16, 0
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 32, 16, 100
+    track = scene.camera.constraints.new("TRACK_TO")
+    track.target, track.track_axis, track.up_axis = scene.kerr.black_hole, "TRACK_NEGATIVE_Z", "UP_Y"
+    scene.kerr.sequence_frames_per_grid = 4  # grids on frames 1 and 5
+    frames = animation.evaluate(scene, *FRAMES)
+    looks = np.array([frames[f]["camera"].settings.look for f in range(FRAMES[0], FRAMES[1] + 1)])
+    np.testing.assert_allclose(looks, np.tile(np.eye(3).ravel(), (5, 1)), atol=sequence.LOOK_TOL)  # aimed at the hole
+    plan = animation.plan(scene, *FRAMES)
+    runs = [(r["layer"], r["first"], r["last"], r["keys"]) for r in plan.data["runs"]]
+    assert runs == [("camera", 1, 5, [1, 5]), ("sky", 1, 5, [1, 5])]
+
+
 @pytest.mark.parametrize("case, message", [
     ("horizon", r"Kerr: frames 1–2: the camera path passes through the horizon"),
     ("disk", r"Kerr: frames 1–2: the camera path passes through the opaque disk"),
