@@ -149,7 +149,13 @@ class SequenceJob(bake._OnThread):
 def prepare(bl_scene, frame_start: int, frame_end: int) -> SequenceJob:
     """Main thread: the bake folder (an unsaved file's '//' folder is refused), every frame
     evaluated; raises the expected errors naming the frame."""
-    folder = bake.bake_folder(bl_scene)
+    if bl_scene.kerr.method != "GRID":
+        raise bridge.PlacementError("stored-grid sequences need the Adaptive Grid method (Per Pixel bakes every frame: "
+                                    "Sequence 'Every Frame')")  # fmt: skip
+    try:
+        folder = bake.bake_folder(bl_scene)
+    except bridge.PathError as exc:
+        raise bridge.PathError(f"frames {frame_start}–{frame_end}: {exc}") from None
     frames = evaluate(bl_scene, frame_start, frame_end)
     bake.check_writable(folder)
     bake.sweep_temporaries(folder)

@@ -12,7 +12,7 @@ import os
 import bpy
 from bpy.props import EnumProperty, IntProperty
 
-from . import animation, bake, bridge, presets
+from . import animation, bake, bridge, presets, sequence
 
 TIMER_S = 0.1
 PROGRESS_STEPS = 1000
@@ -335,7 +335,88 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
         context.scene.frame_set(self._original_frame)
 
 
-CLASSES = (KERR_OT_add_black_hole, KERR_OT_apply_preset, KERR_OT_bake_sky, KERR_OT_bake_animation)
+class _SequenceStep:
+    """The farm's steps of a sequence on stored grids (docs/ADDON.md, "Sequences on stored grids"),
+    one operator each, for ``blender -b shot.blend --python-expr 'import bpy; bpy.ops.kerr.…'``:
+    synchronous, a line per grid and frame in background mode."""
+
+    bl_options = {"REGISTER"}
+
+    def _range(self, scene) -> tuple[int, int]:
+        fs = scene.frame_start if self.frame_start < 0 else self.frame_start
+        fe = scene.frame_end if self.frame_end < 0 else self.frame_end
+        return fs, fe
+
+    @staticmethod
+    def _progress(what: str) -> sequence.Progress:
+        p = sequence.Progress()
+        if bpy.app.background:
+            p.on_step = lambda: print(f"Kerr: {what}: {p.line()}", flush=True)
+        return p
+
+    def execute(self, context):
+        try:
+            text = self.step(context.scene)
+        except animation.expected_errors() as exc:
+            return _report_error(self, exc)
+        self.report({"INFO"}, f"Kerr: {text}")
+        return {"FINISHED"}
+
+
+class KERR_OT_sequence_plan(_SequenceStep, bpy.types.Operator):
+    """Evaluate every frame of the range and write the grid schedule of a stored-grid sequence (kerr_sequence.json)
+    to the bake folder; the grids the schedule traces are stored on the way"""
+
+    bl_idname = "kerr.sequence_plan"
+    bl_label = "Plan Sequence"
+
+    frame_start: IntProperty(name="Start", description="First frame (-1: the scene's start)", default=-1)
+    frame_end: IntProperty(name="End", description="Last frame (-1: the scene's end)", default=-1)
+
+    def step(self, scene) -> str:
+        plan = animation.plan(scene, *self._range(scene), self._progress("plan"))
+        return f"frames {plan.frames.start}–{plan.frames.stop - 1}: {len(plan.grids)} grids planned in {plan.path}"
+
+
+class KERR_OT_sequence_bake_grids(_SequenceStep, bpy.types.Operator):
+    """Bake the grids First..Last of the bake folder's sequence plan (grids already stored are kept)"""
+
+    bl_idname = "kerr.sequence_bake_grids"
+    bl_label = "Bake Sequence Grids"
+
+    first: IntProperty(name="First", description="First grid (index into the plan's grids, from 0)", default=0)
+    last: IntProperty(name="Last", description="Last grid (-1: the plan's last)", default=-1)
+
+    def step(self, scene) -> str:
+        path = sequence.plan_path(bake.bake_folder(scene))
+        p = sequence.bake_grids(path, self.first, None if self.last < 0 else self.last, animation.bake_device(scene),
+                                self._progress("grids"))  # fmt: skip
+        return f"{p.line()}, {p.rays} rays"
+
+
+class KERR_OT_sequence_bake_frames(_SequenceStep, bpy.types.Operator):
+    """Make the frames Start..End of the bake folder's sequence plan from its stored grids (frames already made are
+    kept) and show the sequence in the world"""
+
+    bl_idname = "kerr.sequence_bake_frames"
+    bl_label = "Bake Sequence Frames"
+
+    frame_start: IntProperty(name="Start", description="First frame (-1: the plan's start)", default=-1)
+    frame_end: IntProperty(name="End", description="Last frame (-1: the plan's end)", default=-1)
+
+    def step(self, scene) -> str:
+        plan = sequence.load_plan(sequence.plan_path(bake.bake_folder(scene)))
+        fs = plan.frames.start if self.frame_start < 0 else self.frame_start
+        fe = plan.frames.stop - 1 if self.frame_end < 0 else self.frame_end
+        p = sequence.bake_frames(plan, fs, fe, animation.bake_device(scene), self._progress("frames"))
+        animation.apply_plan(scene, plan)
+        return f"frames {fs}–{fe}: {p.line()}"
+
+
+CLASSES = (
+    KERR_OT_add_black_hole, KERR_OT_apply_preset, KERR_OT_bake_sky, KERR_OT_bake_animation, KERR_OT_sequence_plan,
+    KERR_OT_sequence_bake_grids, KERR_OT_sequence_bake_frames,
+)  # fmt: skip
 
 
 def menu_add(self, _context):

@@ -486,7 +486,11 @@ def bake_grids(plan: Plan | str, first: int = 0, last: int | None = None, device
     end) to their files; a grid already stored is kept. Returns the progress (counts)."""
     plan = load_plan(plan) if isinstance(plan, str) else plan
     progress = progress or Progress()
-    entries = plan.grids[first : None if last is None else last + 1]
+    n = len(plan.grids)
+    last = n - 1 if last is None else last
+    if not 0 <= first <= last < n:
+        raise SequenceError(f"grids {first}..{last}: the plan {plan.path} has {n} grids (0..{n - 1})")
+    entries = plan.grids[first : last + 1]
     progress.phase, progress.grids_total = "grids", progress.grids_total + len(entries)
     for entry in entries:
         progress.check()

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
+import sys
 
 import bpy
 import numpy as np
@@ -13,6 +15,7 @@ import pytest
 from kerr_addon import animation, bake, bridge, handlers, presets, sequence
 
 FRAMES = (1, 5)
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def _key(scene, frame, r, theta, phi=0.0):
@@ -158,23 +161,34 @@ def test_bake_on_render_makes_the_bake_animation_frame_bitwise(path_scene, helpe
 
 
 def test_the_farm_steps_make_the_same_frames(path_scene, helpers, tmp_path):
-    """Plan once; grids and frames in separate calls that read the plan file only (as separate
-    farm tasks would); the frames equal those of one Bake Animation."""
+    """Plan once (an operator, in Blender); grids and frames as separate tasks that read the plan
+    file only: operators, the Python API, and a plain Python without bpy (``python -m kerr_addon``);
+    the frames equal those of one Bake Animation, bit for bit."""
     scene = path_scene
     scene.kerr.sequence_frames_per_grid = 2
     assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
     once = {key: helpers.read_rgba(p) for key, p in _read_frames(scene).items()}
     scene.kerr.bake_folder = str(tmp_path / "farm") + "/"
-    plan = animation.plan(scene, *FRAMES)
+    assert bpy.ops.kerr.sequence_plan() == {"FINISHED"}
+    plan = _plan(scene)
     assert [g["frame"] for g in plan.grids] == [1, 3, 5]
-    path = plan.path
-    for i in range(len(plan.grids)):
-        sequence.bake_grids(path, i, i)
-    for a, b in ((1, 2), (3, 5)):
-        sequence.bake_frames(path, a, b)
+    env = {**os.environ, "PYTHONPATH": REPO}
+    run = subprocess.run([sys.executable, "-c", "import sys; sys.modules['bpy'] = None; from kerr_addon.__main__ import main; "
+                          f"raise SystemExit(main(['grids', {plan.path!r}, '0', '0']))"],
+                         env=env, capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert "grids 1/1 (1 built)" in run.stdout
+    assert bpy.ops.kerr.sequence_bake_grids(first=1) == {"FINISHED"}
+    assert bpy.ops.kerr.sequence_bake_frames(frame_start=1, frame_end=2) == {"FINISHED"}
+    progress = sequence.bake_frames(plan.path, 3, 5)
+    assert (progress.grids_built, progress.frames_made) == (0, 3)  # the grids were all stored
     farm = {key: helpers.read_rgba(p) for key, p in _read_frames(scene).items()}
     for key in once:
         np.testing.assert_array_equal(farm[key], once[key], err_msg=str(key))
+    bad = subprocess.run([sys.executable, "-m", "kerr_addon", "grids", plan.path, "3", "7"], env=env, cwd=REPO,
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert bad.returncode == 2 and "the plan" in bad.stderr and "has 3 grids (0..2)" in bad.stderr
+    assert "Traceback" not in bad.stderr
 
 
 def test_camera_mode_sequence_frames_equal_camera_stills(path_scene, helpers):
