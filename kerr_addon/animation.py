@@ -159,6 +159,7 @@ def prepare(bl_scene, frame_start: int, frame_end: int) -> SequenceJob:
     frames = evaluate(bl_scene, frame_start, frame_end)
     bake.check_writable(folder)
     bake.sweep_temporaries(folder)
+    sequence.sweep(folder)  # the grids and the plan of a killed bake
     bound, per_grid = schedule_options(bl_scene)
     return SequenceJob(folder, frames, bound, per_grid, bake_device(bl_scene))
 

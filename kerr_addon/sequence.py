@@ -154,7 +154,7 @@ def frame_file(layer: str, frame: int) -> str:
 
 
 def _write_json(path: str, data: dict) -> None:
-    tmp = f"{path}.tmp{os.getpid()}"
+    tmp = f"{path}.tmp{os.getpid()}-{threading.get_ident()}"  # kernels.io's pattern: swept when its writer is gone
     with open(tmp, "w") as f:
         json.dump(data, f, indent=1, sort_keys=True)
     os.replace(tmp, path)
@@ -228,6 +228,33 @@ class Plan:
         i, j = self.span(frame, layer)
         return {"plan": self.data["id"], "layer": layer, "keys": [i, j],
                 "grids": [self.grid_entry(layer, i)["key"], self.grid_entry(layer, j)["key"]]}  # fmt: skip
+
+
+def sweep(folder: str) -> list[str]:
+    """Remove what killed writers left in the bake folder and its grid folder: kernels.io's
+    temporaries and kernels.grid.store's (``<grid>.npz.tmp<pid>.npz``), where that pid is gone."""
+    found = list(_sub("io").stale_temporaries(folder))
+    grids = os.path.join(folder, GRID_FOLDER)
+    for name in os.listdir(grids) if os.path.isdir(grids) else ():
+        pid = name.rpartition(".tmp")[2].removesuffix(".npz")
+        if ".npz.tmp" in name and pid.isdigit() and not _alive(int(pid)):
+            found.append(os.path.join(grids, name))
+    for path in found:
+        with contextlib.suppress(OSError):
+            os.remove(path)
+    return found
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, not ours to signal
+        return True
+    return True
 
 
 def plan_path(folder: str) -> str:

@@ -134,6 +134,62 @@ def test_an_interrupted_bake_resumes_without_re_tracing(path_scene, traces):
     assert traces == []
 
 
+KILLED_CHILD = """
+import sys, math, time
+sys.path.insert(0, {repo!r})
+import bpy, kerr_addon
+from kerr_addon import presets, sequence
+bpy.ops.wm.read_factory_settings(use_empty=True)
+kerr_addon.register()
+scene = bpy.context.scene
+bpy.ops.kerr.add_black_hole()
+k = scene.kerr
+k.bake_width, k.bake_height, k.bake_mode, k.device, k.bake_folder = 64, 32, "FULL_SKY", "CPU", {folder!r}
+k.sequence_method, k.precision, k.sequence_frames_per_grid = "GRIDS", "FLOAT32", 2
+scene.frame_start, scene.frame_end = 1, 5
+for f, r, th, ph in ((1, 50.0, 0.40, 0.0), (5, 40.0, 0.45, 0.4)):
+    presets.place_scene_camera(scene, r, th * math.pi, ph)
+    scene.camera.keyframe_insert("location", frame=f)
+    scene.camera.keyframe_insert("rotation_euler", frame=f)
+fc = scene.driver_add("kerr.spin")
+fc.driver.type, fc.driver.expression = "SCRIPTED", "0.9 + 0.01 * frame"
+step = sequence.Progress.step
+def stall(self):  # the process is killed here, with two frames written
+    step(self)
+    if self.phase == "frames" and self.frames_done == 2:
+        print("STALLED", flush=True)
+        time.sleep(600)
+sequence.Progress.step = stall
+bpy.ops.kerr.bake_animation()
+"""
+
+
+def test_a_killed_bake_resumes_without_re_tracing(path_scene, tmp_path, traces):
+    """The process is killed (SIGKILL: no handler runs) after its grids and two frames: the next
+    Bake Animation traces nothing and makes the three frames left."""
+    scene = path_scene
+    scene.kerr.sequence_frames_per_grid = 2
+    folder = bake.bake_folder(scene)
+    code = KILLED_CHILD.format(repo=REPO, folder=folder + "/")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines = []
+        for line in proc.stdout:
+            lines.append(line)
+            if line.startswith("STALLED"):
+                break
+        assert lines and lines[-1].startswith("STALLED"), "".join(lines)
+    finally:
+        proc.kill()
+        proc.wait(60)
+    assert len(os.listdir(os.path.join(folder, sequence.GRID_FOLDER))) == 3
+    job = animation.prepare(scene, *FRAMES)
+    job.run()
+    job.raise_error()
+    assert (job.progress.grids_built, job.progress.frames_made, len(traces)) == (0, 3, 0)
+    assert not [n for n in os.listdir(folder) if ".tmp" in n]
+
+
 def _read_frames(scene, layers=("sky",)):
     return {(f, layer): bake.sequence_path(scene, f, layer) for f in range(FRAMES[0], FRAMES[1] + 1) for layer in layers}
 
