@@ -11,6 +11,7 @@ stored grids".
 
 from __future__ import annotations
 
+import importlib
 import json
 
 from . import sequence
@@ -38,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({"plan": plan.path, "grids": len(plan.grids), "frame_start": plan.frames.start,
                               "frame_end": plan.frames.stop - 1, "layers": plan.layers}))  # fmt: skip
             return 0
+        device = plan.input(plan.frames.start, plan.layers[0]).settings.device if device == "plan" else device
+        importlib.import_module(k.__name__ + ".cli").install_shipped_kernels(device)  # before the first launch
         p = sequence.Progress(on_step=lambda: print(f"Kerr: {args.step}: {p.line()}", flush=True))
         if args.step == "grids":
             sequence.bake_grids(plan, args.first or 0, args.last, device, p)

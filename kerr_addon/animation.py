@@ -20,11 +20,11 @@ import os
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import bpy
 
-from . import bake, bridge, sequence
+from . import bake, bridge, sequence, warmup
 
 
 def uses_grids(bl_scene) -> bool:
@@ -130,9 +130,14 @@ class SequenceJob(bake._OnThread):
     def cancel(self) -> None:
         self.progress.cancel()
 
+    def _compiling(self, message: str) -> None:
+        self.compile_message = message
+
     def run(self) -> None:
         session = bake.new_session()
         try:
+            first = next(iter(self.frames[min(self.frames)].values())).settings
+            warmup.ready_for(replace(first, device=self.device), lambda: self.cancelled, self._compiling)
             p = self.progress
             self.plan = sequence.write_plan(self.folder, self.frames, self.error_bound, self.frames_per_grid, p)
             p.frames_total = len(self.plan.frames) * len(self.plan.layers)
@@ -225,6 +230,7 @@ def frame_from_plan(bl_scene, frame: int, depsgraph=None, session=None) -> seque
     if set(now) != set(plan.layers) or any(now[layer].content_hash != plan.frame_hash(frame, layer) for layer in now):
         print(f"Kerr: frame {frame}: the scene differs from the plan {path}; baking the frame exactly", file=sys.stderr, flush=True)
         return None
+    warmup.ready_for(replace(now[plan.layers[0]].settings, device=bake_device(bl_scene)))
     progress = sequence.bake_frames(plan, frame, frame, device=bake_device(bl_scene), session=session)
     apply_plan(bl_scene, plan, frames=[frame])
     return progress

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import replace
 
 import bpy
 from bpy.props import EnumProperty, IntProperty
 
-from . import animation, bake, bridge, presets, sequence
+from . import animation, bake, bridge, presets, sequence, warmup
 
 TIMER_S = 0.1
 PROGRESS_STEPS = 1000
@@ -356,7 +357,10 @@ class _SequenceStep:
 
     def execute(self, context):
         try:
-            text = self.step(context.scene)
+            scene = context.scene
+            settings = bridge.bake_input(scene, bridge.evaluated_depsgraph(context)).settings
+            warmup.ready_for(replace(settings, device=animation.bake_device(scene)))  # the kernels, before a launch
+            text = self.step(scene)
         except animation.expected_errors() as exc:
             return _report_error(self, exc)
         self.report({"INFO"}, f"Kerr: {text}")

@@ -1,33 +1,22 @@
 """Sequences on stored grids (issue 10, item 7): plan, bake grids, bake frames — without ``bpy``.
 
-A sequence is baked in three steps that a farm can run as separate tasks; each reads and writes
-files in the bake folder only, so any worker that mounts the folder can take any step:
+Three steps a farm can run as separate tasks; each reads and writes files in the bake folder only
+(docs/ADDON.md, "Sequences on stored grids", has the API, the files and the plan's fields):
 
-1. :func:`write_plan` (called by :func:`kerr_addon.animation.plan` after the depsgraph has been
-   evaluated per frame): the engine's grid schedule (``kernels.paths.schedule.PathRenderer``:
-   grids at a few key frames, chosen by the error bound or every K frames) for each layer,
-   written to ``kerr_sequence.json`` with every frame's engine inputs. Grids the schedule traced
-   to test its spans are stored on the way.
-2. :func:`bake_grids` ``(plan, first, last)``: the grids ``first..last`` of the plan's list,
-   each to ``kerr_grids/kerr_grid_<key>.npz`` (``key``: the SHA-256 of what its geodesics depend
-   on); a grid already stored under its key is kept.
-3. :func:`bake_frames` ``(plan, first, last)``: the frames ``first..last`` (Blender frame
-   numbers), each made on the device from the two stored grids around it (a grid missing from
-   the folder is baked first) and written atomically to ``kerr_sky_####.exr`` (and
-   ``kerr_camera_####.exr`` in camera mode). A frame whose file carries the same content hash
-   and the same plan entry is kept.
+1. :func:`write_plan` (called by ``kerr_addon.animation.plan`` once the depsgraph has been
+   evaluated per frame): the engine's grid schedule (``kernels.paths.schedule.PathRenderer``) for
+   each layer and run of frames, written to ``kerr_sequence.json`` with every frame's inputs.
+2. :func:`bake_grids` ``(plan, first, last)``: grids of the plan's list, each to
+   ``kerr_grids/kerr_grid_<key>.npz``; a grid stored under its key is kept.
+3. :func:`bake_frames` ``(plan, first, last)``: frames made on the device from the two stored
+   grids around each, written atomically to ``kerr_sky_####.exr`` (and ``kerr_camera_####.exr``
+   in camera mode); a frame with the same content hash and plan entry is kept.
 
-Layers: in Full Sky mode one, ``sky`` (the equirect at Bake Width × Height); in camera mode two,
-``camera`` (the camera's own projection at the render's resolution, what camera rays see) and
-``sky`` (the small full sky for every other ray), each scheduled on its own. The schedule needs
-one projection per run of frames (the grid is traced in image space), so frames are grouped into
-runs of equal settings; a camera whose lens or orientation (in its ZAMO frame) changes starts a
-new run at that frame.
-
-Every file name follows from the plan (frame numbers, content hashes), paths inside the plan
-are relative to the bake folder, and frames are made only from stored grids: whichever worker
-makes a frame, and whether it is made by Bake Animation or by Bake on Render, its pixels are the
-same. Nothing here imports ``bpy``.
+Layers: ``sky`` (Full Sky mode: the equirect at Bake Width × Height; camera mode: the small full
+sky) and, in camera mode, ``camera`` (the camera's projection at the render's resolution). A grid
+is traced in image space, so a schedule serves a run of frames with one projection
+(:func:`_same_run`). Frames are made only from stored grids: whichever worker or step makes a
+frame, its pixels are the same.
 """
 
 from __future__ import annotations
@@ -231,17 +220,16 @@ class Plan:
 
 
 def sweep(folder: str) -> list[str]:
-    """Remove what killed writers left in the bake folder and its grid folder: kernels.io's
-    temporaries and kernels.grid.store's (``<grid>.npz.tmp<pid>.npz``), where that pid is gone."""
-    found = list(_sub("io").stale_temporaries(folder))
+    """Remove the grid files killed writers left half-written (``<grid>.npz.tmp<pid>.npz`` of
+    kernels.grid.store, whose pid is gone); the plan's temporaries follow kernels.io's pattern."""
     grids = os.path.join(folder, GRID_FOLDER)
+    found = []
     for name in os.listdir(grids) if os.path.isdir(grids) else ():
         pid = name.rpartition(".tmp")[2].removesuffix(".npz")
         if ".npz.tmp" in name and pid.isdigit() and not _alive(int(pid)):
-            found.append(os.path.join(grids, name))
-    for path in found:
-        with contextlib.suppress(OSError):
-            os.remove(path)
+            with contextlib.suppress(OSError):
+                os.remove(os.path.join(grids, name))
+                found.append(name)
     return found
 
 
@@ -451,12 +439,8 @@ def write_plan(folder: str, frames: dict[int, dict[str, FrameInput]], error_boun
             inputs = [replace(frames[f][layer], settings=settings) for f in span]
             for f, inp in zip(span, inputs):
                 frames[f][layer] = inp
-            renderer = schedule.PathRenderer([x.scene for x in inputs], inputs[0].settings)
-            for local, inp in enumerate(inputs):  # stored grids: the schedule reads them instead of tracing
-                entry = {"file": grid_file(grid_key(inp))}
-                if (grid := _load_grid(folder, entry, inp)) is not None:
-                    renderer.grids[local] = grid
-            renderer.grid = _storing(renderer, folder, inputs, progress)
+            renderer = schedule.PathRenderer([x.scene for x in inputs], settings)
+            renderer.grid = _stored_grids(renderer, folder, inputs, progress)
             keys = [span[x] for x in renderer.schedule(error_bound, frames_per_grid)]
             progress.rays += renderer.report.probe_rays
             runs.append({"layer": layer, "first": first, "last": last, "keys": keys, "probes": renderer.report.probes})
@@ -485,13 +469,18 @@ def _grid_entries(layer: str, keys: list[int], inputs: list[FrameInput]) -> list
     return list(by_geodesic.values())
 
 
-def _storing(renderer, folder: str, inputs: list[FrameInput], progress: Progress):
-    """``renderer.grid`` that stores each grid it traces at a frame's own camera (under that
-    frame's grid key) as soon as it is built, and checks for a cancel between grids."""
+def _stored_grids(renderer, folder: str, inputs: list[FrameInput], progress: Progress):
+    """``renderer.grid`` that loads a grid stored under the frame's grid key instead of tracing it,
+    stores each grid it traces at a frame's own camera as soon as it is built, and checks for a
+    cancel between grids."""
     build = renderer.grid
 
     def grid(local: int):
         progress.check()
+        if local not in renderer.grids:
+            stored = _load_grid(folder, {"file": grid_file(grid_key(inputs[local]))}, inputs[local])
+            if stored is not None:
+                renderer.grids[local] = stored
         traced = len(renderer.report.grid_ms)
         g = build(local)
         if len(renderer.report.grid_ms) > traced:  # traced now, at this frame's camera (not shared)

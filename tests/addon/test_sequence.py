@@ -98,6 +98,16 @@ def test_the_schedule_is_the_engines(path_scene):
         assert bake.bake_status(scene, f).current, f
 
 
+def test_background_progress_counts_grids_and_frames(path_scene, monkeypatch, capfd):
+    monkeypatch.setattr(bake, "PROGRESS_S", 0.0)  # a line per poll, however short the bake
+    path_scene.kerr.sequence_frames_per_grid = 2
+    capfd.readouterr()
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "Kerr: frames 1–5: planning grids (error bound None, frames per grid 2)" in out
+    assert "Kerr: frames 1–5: done: grids 3/3 (3 built), frames 5/5 (5 made)" in out
+
+
 def test_an_interrupted_bake_resumes_without_re_tracing(path_scene, traces):
     scene = path_scene
     scene.kerr.sequence_frames_per_grid = 2  # three grids: 1, 3, 5
