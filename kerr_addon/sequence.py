@@ -510,10 +510,20 @@ def bake_grids(plan: Plan | str, first: int = 0, last: int | None = None, device
     progress.phase, progress.grids_total = "grids", progress.grids_total + len(entries)
     for entry in entries:
         progress.check()
-        ensure_grid(plan, entry, device, progress)
+        if not _stored(plan.folder, entry):  # the frames step loads (and checks) it in full
+            ensure_grid(plan, entry, device, progress)
         progress.grids_done += 1
         progress.step()
     return progress
+
+
+def _stored(folder: str, entry: dict) -> bool:
+    """A readable grid file is stored under the entry's key (its name)."""
+    try:
+        with _sub("grid.store").np.load(os.path.join(folder, entry["file"])) as z:
+            return "meta" in z.files and "points" in z.files
+    except (OSError, ValueError):
+        return False
 
 
 def ensure_grid(plan: Plan, entry: dict, device: str | None, progress: Progress):
@@ -560,14 +570,15 @@ def bake_frames(plan: Plan | str, first: int | None = None, last: int | None = N
     progress.frames_total = progress.frames_done + len(wanted) * len(plan.layers)
     session = session or _sub("session").Session()
     for layer in plan.layers:
-        cache: dict[tuple[int, int], tuple] = {}  # the span's renderer and grids, while its frames are made
+        cache: dict[tuple[int, int], tuple] = {}  # the span's renderer, while its frames are made
+        held: dict[str, object] = {}  # its grids by key: the next span starts on the last one's end grid
         for f in wanted:
             progress.check()
             if not frame_is_done(plan, f, layer):
                 span = plan.span(f, layer)
                 if span not in cache:
-                    cache.clear()  # grids of earlier spans are not needed again
-                    cache[span] = _span_renderer(plan, layer, span, device, progress, session)
+                    cache.clear()  # earlier spans are not needed again
+                    cache[span] = _span_renderer(plan, layer, span, device, progress, session, held)
                 _write_frame(plan, layer, f, span, cache[span], device)
                 progress.frames_made += 1
             progress.frames_done += 1
@@ -575,15 +586,21 @@ def bake_frames(plan: Plan | str, first: int | None = None, last: int | None = N
     return progress
 
 
-def _span_renderer(plan: Plan, layer: str, span: tuple[int, int], device, progress: Progress, session):
-    """The engine's PathRenderer over the frames i..j of a span, holding the two stored grids."""
+def _span_renderer(plan: Plan, layer: str, span: tuple[int, int], device, progress: Progress, session, held: dict):
+    """The engine's PathRenderer over the frames i..j of a span, holding the two stored grids
+    (``held``: the grids loaded for the previous span, by key; left holding this span's)."""
     i, j = span
     inputs = [plan.input(f, layer, device) for f in range(i, j + 1)]
     renderer = _sub("paths.schedule").PathRenderer([x.scene for x in inputs], inputs[0].settings)
     renderer.session = session
-    ga, gb = (plan.grid_entry(layer, x) for x in span)
-    renderer.grids[0] = ensure_grid(plan, ga, device, progress)
-    renderer.grids[j - i] = renderer.grids[0] if gb is ga else ensure_grid(plan, gb, device, progress)
+    entries = [plan.grid_entry(layer, x) for x in span]
+    grids = {}
+    for e in entries:
+        if e["key"] not in grids:
+            grids[e["key"]] = held[e["key"]] if e["key"] in held else ensure_grid(plan, e, device, progress)
+    held.clear()
+    held.update(grids)
+    renderer.grids[0], renderer.grids[j - i] = (grids[e["key"]] for e in entries)
     return renderer, inputs
 
 
