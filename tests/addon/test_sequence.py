@@ -65,6 +65,10 @@ def test_frames_are_the_scenes_the_depsgraph_evaluates(path_scene):
     scene = path_scene
     cam, hole = scene.camera, scene.kerr.black_hole
     units = scene.kerr.units_per_m
+    for frame, x, r_out in ((1, 0.0, 40.0), (5, 0.5, 30.0)):  # the hole's Empty and the disk keyframed too
+        hole.location.x, scene.kerr.disk_r_out = x, r_out
+        hole.keyframe_insert("location", frame=frame)
+        scene.keyframe_insert("kerr.disk_r_out", frame=frame)
     limit = cam.constraints.new("LIMIT_DISTANCE")
     limit.target, limit.distance, limit.limit_mode = hole, 45.0 * units, "LIMITDIST_INSIDE"  # keeps r ≤ 45 M
     frames = animation.evaluate(scene, *FRAMES)
@@ -78,6 +82,8 @@ def test_frames_are_the_scenes_the_depsgraph_evaluates(path_scene):
         assert got.camera.theta == pytest.approx(math.acos(p[2] / r), abs=1e-6)
         assert got.camera.phi == pytest.approx(math.atan2(p[1], p[0]), abs=1e-6)
         assert got.spin == pytest.approx(0.9 + 0.01 * f, abs=1e-6)  # the driver
+        r_out = scene.evaluated_get(dg).kerr.disk_r_out  # keyframed (Bézier easing): 40 on frame 1 ... 30 on frame 5
+        assert got.disk.r_out == pytest.approx(r_out) and (30.0 < r_out < 40.0 or f in FRAMES)
     assert frames[1]["sky"].scene.camera.r == pytest.approx(45.0, rel=1e-6)  # the constraint, not the keyed 50 M
 
 
