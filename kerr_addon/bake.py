@@ -723,13 +723,13 @@ def bake_frame_of_sequence(
     ``session``: the engine session of the whole sequence (textures and buffers stay set up);
     ``fallback``: CUDA failed on an earlier frame, this one goes to the CPU at once (the reason)."""
     job = prepare_sequence_frame(bl_scene, frame, depsgraph)
-    pair = isinstance(job, CameraBake)
-    for one in job.jobs if pair else (job,):
+    label = label or f"frame {frame}"
+    parts = zip((f"{label} camera", f"{label} sky"), job.jobs) if isinstance(job, CameraBake) else ((label, job),)
+    for name, one in parts:
         one.session = session
         if fallback is not None and one.fallback is None and on_cuda(one.inp.settings):
             one.to_cpu(fallback)
-        name = os.path.basename(one.path).split("_")[1] if pair else None  # "camera" or "sky"
-        run_frame(one, frame, skip_if_current=True, label=f"{label or f'frame {frame}'}{f' {name}' if pair else ''}")
+        run_frame(one, frame, skip_if_current=True, label=name)
     if key:
         key_rotation(bl_scene, job, frame)
     return job
