@@ -139,7 +139,7 @@ class SequenceJob(bake._OnThread):
             first = next(iter(self.frames[min(self.frames)].values())).settings
             warmup.ready_for(replace(first, device=self.device), lambda: self.cancelled, self._compiling)
             p = self.progress
-            self.plan = sequence.write_plan(self.folder, self.frames, self.error_bound, self.frames_per_grid, p)
+            self.plan = sequence.write_plan(self.folder, self.frames, self.error_bound, self.frames_per_grid, p, session)
             p.frames_total = len(self.plan.frames) * len(self.plan.layers)
             sequence.bake_grids(self.plan, device=self.device, progress=p)
             sequence.bake_frames(self.plan, device=self.device, progress=p, session=session)

@@ -409,12 +409,13 @@ def _store_grid(folder: str, entry: dict, grid) -> None:
 
 
 def write_plan(folder: str, frames: dict[int, dict[str, FrameInput]], error_bound: float | None = None,
-               frames_per_grid: int | None = None, progress: Progress | None = None) -> Plan:  # fmt: skip
+               frames_per_grid: int | None = None, progress: Progress | None = None, session=None) -> Plan:  # fmt: skip
     """Schedule the grids of ``frames`` ({frame: {layer: FrameInput}}, consecutive frame numbers)
     and write the plan to ``<folder>/kerr_sequence.json``. An existing plan of the same inputs
     (plan id) is kept as it is; grids already stored are loaded, not traced again, and the grids
     the schedule traces are stored as soon as they are built. Raises the engine's errors naming
-    the frame (a path through the horizon, a bad value), RenderCancelled."""
+    the frame (a path through the horizon, a bad value), RenderCancelled. ``session``: a
+    ``kernels.Session`` the schedule's frames share (the frames step can reuse it)."""
     progress = progress or Progress()
     progress.phase = "plan"
     order = sorted(frames)
@@ -440,6 +441,8 @@ def write_plan(folder: str, frames: dict[int, dict[str, FrameInput]], error_boun
             for f, inp in zip(span, inputs):
                 frames[f][layer] = inp
             renderer = schedule.PathRenderer([x.scene for x in inputs], settings)
+            if session is not None:
+                renderer.session = session  # textures and tables set up once for the whole bake
             renderer.grid = _stored_grids(renderer, folder, inputs, progress)
             keys = [span[x] for x in renderer.schedule(error_bound, frames_per_grid)]
             progress.rays += renderer.report.probe_rays
