@@ -97,6 +97,7 @@ def bake_device(bl_scene) -> str | None:
     """The scene's device for grids and frames made here (CUDA where asked for and present)."""
     device = bridge.DEVICES[bl_scene.kerr.device]
     if device is not None and device.startswith("cuda") and device not in bake._devices():
+        print(f"Kerr: CUDA device {device!r} is not available: baking the sequence on the CPU", file=sys.stderr, flush=True)
         return bake.FALLBACK_DEVICE
     return device
 
