@@ -118,7 +118,9 @@ def _add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> N
                    help="camera rotation in its ZAMO frame: YAW,PITCH,ROLL in degrees, or 9 numbers (3x3 matrix, row-major)")
     p.add_argument("--samples", type=str, default="16",
                    help="per-pixel method: up to this many rays (k x k) for pixels at a discontinuity of ray fates; 1: off")
-    p.add_argument("--precision", choices=("float32", "float64"), default="float64")
+    p.add_argument("--precision", choices=("float32", "float64", "auto"), default="auto",
+                   help="auto (default): chosen with the tolerance from the camera's distance and pixel so that the "
+                        "sky-direction error stays within half a pixel (kernels/autoprecision.py)")
     p.add_argument("--device", type=str, default=None, help="cpu, cuda:N or auto (default)")
     p.add_argument("--tolerance", type=str, default=None, help="integrator tolerance (default per precision)")
     p.add_argument("--max-steps", type=str, default="20000")
@@ -254,7 +256,7 @@ def cmd_render(args) -> int:
     from .pipeline import render
 
     scene = build_scene(args)
-    settings = build_settings(args)
+    settings, choice = _settle_precision(args, [scene], build_settings(args))
     out = args.out
     ext = os.path.splitext(out)[1].lower()
     if ext not in (".exr", ".png"):
@@ -266,6 +268,7 @@ def cmd_render(args) -> int:
     result = render(scene, settings, progress=_ProgressBar())
     total_ms = 1e3 * (time.perf_counter() - t0)
     result.metadata["total_ms"] = total_ms
+    result.metadata["precision_choice"] = choice.as_dict()  # the CLI's (a preset's precision may have been replaced)
     if ext == ".exr":
         chosen = {k: result.aovs[k] for k in aovs}
         write_exr(out, result.beauty, chosen, result.metadata)
@@ -410,6 +413,7 @@ def cmd_animate(args) -> int:
         except ValidationError as e:
             raise CliError(f"frame {k}: {e}") from None
         scenes.append(scene)
+    settings, _ = _settle_precision(args, scenes, settings)
     variant = resolve_variant(settings.device, settings.precision)
     interpolate = args.error_bound is not None or args.frames_per_grid is not None
     if interpolate and settings.method != "grid":
@@ -481,6 +485,19 @@ def cmd_animate(args) -> int:
     return 0
 
 
+def _settle_precision(args, scenes: list[Scene], settings: RenderSettings):
+    """(settings, choice): the precision and tolerance for these frames (kernels/autoprecision.py),
+    printed; a ``--quality`` preset's precision counts as a preset's, not as the user's."""
+    from .autoprecision import settle_frames
+
+    source = "preset" if getattr(args, "quality", None) and "precision" not in getattr(args, "quality_explicit", ()) else None
+    settings, choice = settle_frames(scenes, settings, source)
+    print(choice.message)
+    if choice.warning:
+        print(f"warning: {choice.warning}", file=sys.stderr)
+    return settings, choice
+
+
 def cmd_bench(args) -> int:
     from .bench import run_bench
 
@@ -505,6 +522,7 @@ def apply_quality(args, argv: list[str]) -> None:
     for action in given._actions:
         action.default = argparse.SUPPRESS  # what parses is only what the command line gave
     explicit = vars(given.parse_known_args(argv[1:])[0])
+    args.quality_explicit = set(explicit)
     for knob, value in quality_knobs(args.quality).items():
         dest = QUALITY_FLAGS[knob]
         if dest not in explicit:

@@ -14,6 +14,7 @@ from typing import Callable, Iterable
 import warp as wp
 
 from .antialias import supersample_edges
+from .autoprecision import settle
 from .enums import Method
 from .grid import AdaptiveGrid, GridFrame, check_levels, default_levels
 from .pixel import batch_aovs, shade
@@ -51,17 +52,25 @@ def render(
     ``session``: set-up kept between renders (kernels/session.py; None: a fresh one, kept for
     this render only). ``aovs``: the AOV images to return (None: all the method has; ``()``:
     none, the beauty alone is copied from the device). Raises ValidationError, VariantError,
-    SkyError or RenderCancelled (``progress`` returned False)."""
+    SkyError or RenderCancelled (``progress`` returned False).
+
+    ``settings.precision`` "auto": precision and tolerance chosen from the camera's distance and
+    pixel (kernels/autoprecision.py); the choice, and a warning where an explicit precision is not
+    known to be safe for the scene, are in ``metadata["precision_choice"]``."""
+    settings, choice = settle(scene, settings)
     validate(scene, settings)
     if Method.parse(settings.method) == Method.GRID:
         lo, hi = default_levels(settings)
-        return render_grid(
+        result = render_grid(
             scene, settings,
             lo if settings.min_level is None else settings.min_level,
             hi if settings.max_level is None else settings.max_level,
             settings.deform_bound, progress, session=session, aovs=aovs,
         )  # fmt: skip
-    return render_pixels(resolve_render(scene, settings), settings, progress, session=session, aovs=aovs)
+    else:
+        result = render_pixels(resolve_render(scene, settings), settings, progress, session=session, aovs=aovs)
+    result.metadata["precision_choice"] = choice.as_dict()
+    return result
 
 
 def render_pixels(

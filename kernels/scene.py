@@ -216,6 +216,8 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
             raise ValidationError(f"{name} must be positive")
 
     s = settings
+    if s.precision == "auto":  # chosen by kernels.autoprecision before a render; checked as float64 until then
+        s = replace(s, precision="float64")
     for name in ("width", "height"):
         v = getattr(s, name)
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
@@ -238,7 +240,7 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
     if s.method not in METHODS:
         raise ValidationError(f"method must be one of {', '.join(METHODS)}, got {s.method!r}")
     if s.precision not in DEFAULT_TOLERANCE:
-        raise ValidationError(f"precision must be float32 or float64, got {s.precision!r}")
+        raise ValidationError(f"precision must be float32, float64 or auto, got {s.precision!r}")
     tol = _finite("tolerance", s.resolved_tolerance())
     if not MIN_TOLERANCE[s.precision] <= tol <= 1.0e-2:
         raise ValidationError(

@@ -159,22 +159,25 @@ def health(v: dict, spin: float) -> dict:
 
 
 def footprint(sky: np.ndarray, escaped: np.ndarray, shape: tuple[int, int], wraps: bool) -> np.ndarray:
-    """Per pixel, the largest great-circle angle to its right and lower neighbours' directions
-    (those that escaped; inf where none did)."""
+    """Per pixel, the largest great-circle angle to its four neighbours' directions (those that
+    escaped; inf where none did): how much sky one pixel spans, lensing included. Rows do not wrap;
+    columns wrap in a 360° image."""
     h, w = shape
     th, ph = sky[:, 0].reshape(h, w), sky[:, 1].reshape(h, w)
     esc = escaped.reshape(h, w)
     fp = np.zeros((h, w))
     have = np.zeros((h, w), bool)
-    for axis in (0, 1):
-        n = h if axis == 0 else w
-        if n < 2:
+    for axis, step in ((0, 1), (0, -1), (1, 1), (1, -1)):
+        if (h, w)[axis] < 2:
             continue
-        th2, ph2, esc2 = (np.roll(x, -1, axis) for x in (th, ph, esc))
+        th2, ph2, esc2 = (np.roll(x, -step, axis) for x in (th, ph, esc))
         valid = esc & esc2
-        if not (wraps and axis == 1):  # the last row/column has no neighbour beyond it
-            sl = (slice(-1, None), slice(None)) if axis == 0 else (slice(None), slice(-1, None))
-            valid[sl] = False
+        if not (wraps and axis == 1):  # no neighbour beyond the first/last row (column)
+            edge = -1 if step == 1 else 0
+            if axis == 0:
+                valid[edge, :] = False
+            else:
+                valid[:, edge] = False
         d = _angle_between(th, ph, th2, ph2)
         fp = np.where(valid, np.maximum(fp, d), fp)
         have |= valid
@@ -199,6 +202,7 @@ def compare(v: dict, ref: dict) -> dict:
         out.update(sky_angle_p99_rad=float(np.percentile(ang, 99)), sky_angle_max_rad=float(ang.max()),
                    sky_px_p99=float(np.percentile(ang, 99)) / v["pixel_angle"],
                    sky_footprint_p99=float(np.percentile(ang / fp, 99)), sky_pixels=int(sky.sum()))  # fmt: skip
+        out["image_shift_p99_rad"] = out["sky_footprint_p99"] * v["pixel_angle"]
     return out
 
 
@@ -258,36 +262,44 @@ def _cell_line(c: dict) -> str:
 
 # -- the precision rule's table ----------------------------------------------------------------------
 def rule_table(report: dict) -> dict:
-    """Per setting and matrix radius index: the worst (over spins, θ, views) sky-direction error
-    p99 in rad, off-edge fate mismatch and unresolved excess over the reference; plus each
-    setting's cost relative to the cheapest (total trace time over the matrix)."""
-    n_r = report["n_r"]
+    """The precision rule's table (kernels/autoprecision.py): per setting, per matrix radius column
+    k and camera angle θ_j, the worst over spins and both views of the image shift p99 (rad at the
+    camera: the sky-direction error over the lens's local magnification, ``image_shift_p99_rad``),
+    of the off-edge fate mismatch, of the unresolved rays beyond the reference's and of the
+    non-finite values; and each setting's cost relative to the cheapest (its total trace time
+    over the matrix, on the matrix's device)."""
+    n_r, thetas = report["n_r"], report["thetas"]
     cells = [c for c in report["cells"] if "refused" not in c]
     table, cost = {}, {}
     for key in report["settings"]:
-        rows = []
+        grid = []
         for k in range(n_r):
-            worst = {"sky_angle_p99_rad": 0.0, "fate_off_edge": 0.0, "unresolved_excess": 0.0, "nonfinite": 0}
-            rs = []
-            for c in cells:
-                if radii(c["spin"], n_r)[k] != c["r"]:
-                    continue
-                rs.append(c["r"])
-                for v in c["views"].values():
-                    e, ref = v[key], v["reference"]
-                    worst["sky_angle_p99_rad"] = max(worst["sky_angle_p99_rad"], e.get("sky_angle_p99_rad", 0.0))
-                    worst["fate_off_edge"] = max(worst["fate_off_edge"], e["fate_mismatch_off_edge_fraction"])
-                    worst["unresolved_excess"] = max(worst["unresolved_excess"], e["unresolved_fraction"] - ref["unresolved_fraction"])
-                    worst["nonfinite"] = max(worst["nonfinite"], e["nonfinite"])
-            rows.append({"r_min": min(rs), "r_max": max(rs), **worst})
-        table[key] = rows
+            row = []
+            for th in thetas:
+                worst = {"image_shift_p99_rad": 0.0, "sky_angle_p99_rad": 0.0, "fate_off_edge": 0.0,
+                         "unresolved_excess": 0.0, "nonfinite": 0, "cells": 0}  # fmt: skip
+                for c in cells:
+                    if c["theta"] != th or radii(c["spin"], n_r)[k] != c["r"]:
+                        continue
+                    worst["cells"] += 1
+                    for v in c["views"].values():
+                        e, ref = v[key], v["reference"]
+                        for q in ("image_shift_p99_rad", "sky_angle_p99_rad"):
+                            worst[q] = max(worst[q], e.get(q, 0.0))
+                        worst["fate_off_edge"] = max(worst["fate_off_edge"], e["fate_mismatch_off_edge_fraction"])
+                        worst["unresolved_excess"] = max(worst["unresolved_excess"], e["unresolved_fraction"] - ref["unresolved_fraction"])
+                        worst["nonfinite"] = max(worst["nonfinite"], e["nonfinite"])
+                row.append(worst)
+            grid.append(row)
+        table[key] = grid
         cost[key] = sum(v[key]["trace_ms"] for c in cells for v in c["views"].values())
     cheapest = min(cost.values())
+    r_cols = [[min(radii(a, n_r)[k] for a in report["spins"]), max(radii(a, n_r)[k] for a in report["spins"])] for k in range(n_r)]
     return {
         "source": "tools/extremes.py --rule-out (the extremes matrix)", "created": report["created"],
         "device": report["device"], "card": report["card"], "commit": report["commit"], "reference": report["reference"],
-        "sizes": report["sizes"], "spins": report["spins"], "thetas": report["thetas"],
-        "settings": report["settings"], "relative_cost": {k: v / cheapest for k, v in cost.items()}, "by_radius": table,
+        "sizes": report["sizes"], "spins": report["spins"], "thetas": thetas, "r_columns": r_cols,
+        "settings": report["settings"], "relative_cost": {k: v / cheapest for k, v in cost.items()}, "worst": table,
     }  # fmt: skip
 
 

@@ -7,6 +7,10 @@ points are measured against the supersampled reference, camera-bake points again
 own reference (the legend says so). Errors below ``FLOOR_255`` are drawn at the floor.
 
     .venv/bin/python tools/plot_tradeoff.py docs/bench/2026-12-16_cpu_tradeoff_256.json --out docs/figures/tradeoff
+
+The extremes matrix of tools/extremes.py is drawn by :func:`draw_extremes` (``tools/extremes.py
+--plot FILE.json``): one heat map per quantity, a panel per spin (columns) and precision (rows),
+each panel camera r (x) × camera θ (y), colour log10 of the value.
 """
 
 from __future__ import annotations
@@ -145,6 +149,112 @@ def figure(report: dict, scene: str, out: str) -> None:
     if not buf.write(out):
         raise RuntimeError(f"cannot write {out}: {buf.geterror()}")
     print(f"wrote {out}")
+
+
+# -- the extremes matrix (tools/extremes.py) ------------------------------------------------------------
+# (file stem, view, key, scale, title, unit): what each heat map shows.
+EXTREMES_FIGURES = (
+    ("unresolved", "sky", "unresolved_fraction", 1.0, "unresolved rays (fate 3), whole-sky view", "fraction of pixels"),
+    ("hamiltonian", "sky", "ham_p99", 1.0, "drift of H = 0 at the ray's end, p99, whole-sky view", "|H| / its largest terms"),
+    ("carter", "sky", "carter_p99", 1.0, "drift of Carter's Q at the ray's end, p99, whole-sky view", "|dQ| / Q's largest terms"),
+    ("sky_px", "framed", "sky_px_p99", 1.0, "sky-direction error p99 vs reference, framed view", "camera pixels (error / pixel angle)"),
+    ("sky_rad", "framed", "sky_angle_p99_rad", 1.0, "sky-direction error p99 vs reference, framed view", "rad (great circle)"),
+    ("fate", "sky", "fate_mismatch_fraction", 1.0, "fate mismatch vs reference, whole-sky view", "fraction of pixels"),
+    ("srgb", "sky", "srgb_mean_abs", 255.0, "beauty: mean |dsRGB| vs reference, whole-sky view", "x 1/255 (8-bit sRGB)"),
+)
+CELL = 26
+VIRIDIS = ((0.267, 0.005, 0.329), (0.230, 0.322, 0.546), (0.128, 0.567, 0.551), (0.369, 0.789, 0.383), (0.993, 0.906, 0.144))
+ZERO, REFUSED, MISSING = (1.0, 1.0, 1.0), (0.55, 0.55, 0.55), (0.9, 0.75, 0.75)
+
+
+def colour(t: float) -> tuple[float, float, float]:
+    """Viridis (5 anchors, linear between) at t ∈ [0, 1]."""
+    t = min(1.0, max(0.0, t)) * (len(VIRIDIS) - 1)
+    k = min(int(t), len(VIRIDIS) - 2)
+    f = t - k
+    return tuple((1 - f) * a + f * b for a, b in zip(VIRIDIS[k], VIRIDIS[k + 1]))
+
+
+def draw_extremes(report: dict, out_dir: str, settings=("float32@1e-05", "float64@1e-08")) -> list[str]:
+    """One PNG per quantity of EXTREMES_FIGURES; returns the paths written."""
+    return [heat_map(report, fig, settings, os.path.join(out_dir, f"extremes_{report['device'].split(':')[0]}_{fig[0]}.png")) for fig in EXTREMES_FIGURES]
+
+
+def heat_map(report: dict, fig: tuple, settings, out: str) -> str:
+    stem, view, key, scale, title, unit = fig
+    spins, thetas, n_r = report["spins"], report["thetas"], report["n_r"]
+    cells = {}
+    for c in report["cells"]:
+        cells[(c["spin"], round(c["r"], 9), c["theta"])] = c
+    radii_of = {a: sorted({r for (s, r, _) in cells if s == a}) for a in spins}
+    vals = []
+    for c in report["cells"]:
+        for s in settings:
+            v = c.get("views", {}).get(view, {}).get(s, {}).get(key)
+            if v is not None and v > 0.0:
+                vals.append(scale * v)
+    lo = math.floor(math.log10(min(vals))) if vals else -8
+    hi = math.ceil(math.log10(max(vals))) if vals else 0
+    hi = max(hi, lo + 1)
+    left, top, gap, bar = 110, 90, 34, 120
+    pw, ph = n_r * CELL, len(thetas) * CELL
+    width = left + len(spins) * (pw + gap) + bar
+    height = top + len(settings) * (ph + 60) + 70
+    buf = oiio.ImageBuf(oiio.ImageSpec(width, height, 3, oiio.FLOAT))
+    iba.fill(buf, (1.0, 1.0, 1.0))
+    ref = report["reference"]
+    text(buf, 10, 22, f"Extremes matrix: {title}. Colour: log10 of the value in {unit}", 16)
+    text(buf, 10, 42, f"reference: {ref['precision']} tol {ref['tolerance']:g}, per pixel, same run; views {report['sizes']['sky'][0]}x"
+         f"{report['sizes']['sky'][1]} equirect, {report['sizes']['framed'][0]}x{report['sizes']['framed'][1]} pinhole spanning "
+         f"+-{report['frame_m']:g} M; disk ISCO..{report['disk']['r_out']:g} M", 12)  # fmt: skip
+    text(buf, 10, 60, f"{report['device']} ({report['card']}), {report['created'][:10]}, commit {report['commit']}, warp {report['warp']}"
+         f"; grey: refused (camera inside the disk); white: exactly 0; pink: not measured", 12)  # fmt: skip
+    for row, s in enumerate(settings):
+        y0 = top + row * (ph + 60)
+        prec, tol = s.split("@")
+        text(buf, 10, y0 + ph / 2, f"{prec}", 13)
+        text(buf, 10, y0 + ph / 2 + 16, f"tol {tol}", 13)
+        for col, a in enumerate(spins):
+            x0 = left + col * (pw + gap)
+            if row == 0:
+                text(buf, x0 + 10, y0 - 8, f"a = {a:g}", 13)
+            rs = radii_of[a]
+            for i, r in enumerate(rs):
+                for j, th in enumerate(thetas):
+                    c = cells[(a, r, th)]
+                    v = c.get("views", {}).get(view, {}).get(s, {}).get(key) if "refused" not in c else None
+                    if "refused" in c:
+                        col_ = REFUSED
+                    elif v is None:
+                        col_ = MISSING
+                    elif v <= 0.0:
+                        col_ = ZERO
+                    else:
+                        col_ = colour((math.log10(scale * v) - lo) / (hi - lo))
+                    cx, cy = x0 + i * CELL, y0 + (len(thetas) - 1 - j) * CELL  # θ = π/2 on top
+                    iba.fill(buf, col_, oiio.ROI(cx, cx + CELL, cy, cy + CELL))
+            iba.render_box(buf, x0, y0, x0 + pw - 1, y0 + ph - 1, BLACK)
+            text(buf, x0, y0 + ph + 14, f"{rs[0]:.3g}", 10)
+            text(buf, x0 + pw - 26, y0 + ph + 14, f"{rs[-1]:.0e}".replace("e+0", "e"), 10)
+            text(buf, x0 + 2, y0 + ph + 28, "r [M], log", 10)
+        for j, th in enumerate(thetas):
+            lab = "pi/2" if th == 0.5 * math.pi else f"{th:g}"
+            text(buf, left - 40, y0 + (len(thetas) - 1 - j) * CELL + CELL / 2 + 4, lab, 10)
+        text(buf, left - 46, y0 - 8, "theta [rad]", 10)
+    bx, by, bh = width - bar + 30, top, len(settings) * (ph + 60) - 60  # colour bar
+    for k in range(bh):
+        iba.fill(buf, colour(1.0 - k / (bh - 1)), oiio.ROI(bx, bx + 18, by + k, by + k + 1))
+    iba.render_box(buf, bx, by, bx + 18, by + bh, BLACK)
+    for d in range(lo, hi + 1):
+        y = by + bh * (1.0 - (d - lo) / (hi - lo))
+        iba.render_line(buf, bx + 18, int(y), bx + 24, int(y), BLACK)
+        text(buf, bx + 27, y + 4, f"1e{d}", 11)
+    text(buf, bx - 10, by + bh + 20, unit[:22], 10)
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    buf.set_write_format(oiio.UINT8)
+    if not buf.write(out):
+        raise RuntimeError(f"cannot write {out}: {buf.geterror()}")
+    return out
 
 
 def main() -> int:

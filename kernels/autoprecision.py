@@ -1,0 +1,187 @@
+"""Precision and tolerance chosen by the scene (issue 11 item 5), from the extremes matrix.
+
+float32 loses accuracy where the camera is far and its pixels are small: a ray's position is
+rounded to ~1e-7 of r at every step, which moves its impact parameter by ~1e-7·r, and the lens
+amplifies that near the hole. The extremes matrix (tools/extremes.py) measures the sky-direction
+error p99 of every (precision, tolerance) of its ``SETTINGS`` against the float64 1e-12 reference,
+per camera radius, over spins a ∈ {0, ±0.5, 0.9, 0.99, 0.999, 0.9999}, camera θ from 1e-4 to π/2
+and two views (the whole sky and a narrow one framing the hole); ``kernels/data/precision.json``
+is its table (``tools/extremes.py --rule-out``): per setting and radius column the worst error,
+the worst change of fate off the edges and the worst excess of unresolved rays, and the setting's
+cost relative to the cheapest.
+
+The rule: a setting is *safe* for a camera at r whose pixel spans p radians
+(:attr:`kernels.projection.Projection.pixel_angle`) when, in both matrix columns bracketing r, its
+worst sky-direction error is at most ``PIXEL_FRACTION``·p and it changed no fate off the edges and
+left no more rays unresolved than the reference. A tolerance between the measured ones is judged
+by the next looser one measured (errors grow with the tolerance). Beyond the matrix (r > its
+largest radius, a tolerance looser than any measured) nothing is known: not safe.
+
+- ``precision="auto"``: the cheapest safe setting (tolerance too, unless given: then the cheaper
+  precision that is safe at that tolerance); none safe: the most accurate one measured, said so.
+- a preset's precision (``source="preset"``): kept when safe, else replaced by the automatic choice.
+- an explicit precision: kept; when it is not safe, :attr:`PrecisionChoice.warning` says so and
+  what ``auto`` would pick.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, replace
+
+from .projection import Projection
+from .scene import RenderSettings, Scene, ValidationError, validate
+
+RULE_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "precision.json")
+AUTO = "auto"
+PIXEL_FRACTION = 0.5  # the bound: half a pixel, a margin for scenes between the matrix's cells
+SOURCES = ("auto", "preset", "explicit")
+_table: dict | None = None
+
+
+def rule_table(path: str = RULE_PATH) -> dict:
+    """The shipped table (read once)."""
+    global _table
+    if path != RULE_PATH:
+        with open(path) as f:
+            return json.load(f)
+    if _table is None:
+        with open(path) as f:
+            _table = json.load(f)
+    return _table
+
+
+@dataclass(frozen=True)
+class PrecisionChoice:
+    """What a render uses and why (recorded as ``metadata["precision_choice"]``)."""
+
+    precision: str
+    tolerance: float
+    source: str  # auto, preset, explicit
+    r: float  # camera radius (M)
+    pixel_rad: float  # the camera's pixel angle
+    bound_rad: float  # PIXEL_FRACTION · pixel_rad
+    predicted_rad: float | None  # worst matrix sky-direction error p99 at this r; None: not measured
+    safe: bool
+    reason: str
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    @property
+    def message(self) -> str:
+        """One line for the CLI and the add-on."""
+        return f"precision {self.precision}, tolerance {self.tolerance:g} ({self.source}: {self.reason})"
+
+    @property
+    def warning(self) -> str | None:
+        return None if self.safe or self.source != "explicit" else self.reason
+
+
+def _settings_of(table: dict) -> list[tuple[str, float]]:
+    out = []
+    for key in table["settings"]:
+        p, t = key.split("@")
+        out.append((p, float(t)))
+    return out
+
+
+def predicted_error(precision: str, tolerance: float, r: float, table: dict | None = None) -> tuple[float | None, str]:
+    """(worst sky-direction error p99 in rad, or None where unmeasured or unusable, and why) of
+    ``precision`` at ``tolerance`` for a camera at ``r``, from the matrix (module docstring)."""
+    table = rule_table() if table is None else table
+    tols = sorted(t for p, t in _settings_of(table) if p == precision and t >= tolerance * (1.0 - 1e-9))
+    if not tols:
+        return None, f"{precision} at tolerance {tolerance:g} is looser than the extremes matrix measured"
+    key = f"{precision}@{tols[0]:g}"
+    rows = table["by_radius"][key]
+    if r > rows[-1]["r_max"] * (1.0 + 1e-9):
+        return None, f"camera r = {r:.4g} is beyond the extremes matrix (r <= {rows[-1]['r_max']:.4g})"
+    lo = max([k for k, row in enumerate(rows) if row["r_min"] <= r] or [0])
+    hi = min([k for k, row in enumerate(rows) if row["r_max"] >= r] or [len(rows) - 1])
+    worst = 0.0
+    for row in rows[min(lo, hi) : max(lo, hi) + 1]:
+        if row["fate_off_edge"] > 0.0 or row["unresolved_excess"] > 0.0 or row["nonfinite"]:
+            return math.inf, f"{key} changed fates or left rays unresolved near r = {r:.4g} in the extremes matrix"
+        worst = max(worst, row["sky_angle_p99_rad"])
+    return worst, f"{key}: sky-direction error up to {worst:.2g} rad near r = {r:.4g} in the extremes matrix"
+
+
+def _pixel_angle(settings: RenderSettings) -> float:
+    return float(Projection.of(settings).pixel_angle)
+
+
+def stand_in(settings: RenderSettings) -> RenderSettings:
+    """``settings`` with a concrete precision (float64) where it is ``auto``: for validation."""
+    return replace(settings, precision="float64") if settings.precision == AUTO else settings
+
+
+def choose(scene: Scene, settings: RenderSettings, source: str | None = None, table: dict | None = None) -> PrecisionChoice:
+    """The precision and tolerance for ``scene`` and ``settings`` (module docstring). ``source``:
+    None means "auto" when ``settings.precision`` is ``auto``, else "explicit". Raises
+    ValidationError for unusable input."""
+    table = rule_table() if table is None else table
+    validate(scene, stand_in(settings))
+    source = source or (AUTO if settings.precision == AUTO else "explicit")
+    if source not in SOURCES:
+        raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
+    r = float(scene.camera.r)
+    pixel = _pixel_angle(settings)
+    bound = PIXEL_FRACTION * pixel
+    common = {"r": r, "pixel_rad": pixel, "bound_rad": bound}
+    if settings.precision != AUTO:
+        tol = settings.resolved_tolerance()
+        err, why = predicted_error(settings.precision, tol, r, table)
+        safe = err is not None and err <= bound
+        if safe or source == "explicit":
+            note = f"{why}, {'within' if safe else 'more than'} half this camera's pixel ({pixel:.2g} rad)"
+            if not safe:
+                auto = choose(scene, replace(settings, precision=AUTO, tolerance=None), table=table)
+                note += f"; --precision auto would pick {auto.precision} at tolerance {auto.tolerance:g}"
+            return PrecisionChoice(settings.precision, tol, source, predicted_rad=err, safe=safe, reason=note, **common)
+        auto = choose(scene, replace(settings, precision=AUTO, tolerance=None), table=table)
+        return replace(auto, source="preset", reason=f"the preset's {settings.precision} at {tol:g} is not safe here ({why}); {auto.reason}")
+    cost = table["relative_cost"]
+    candidates = sorted(_settings_of(table), key=lambda pt: cost[f"{pt[0]}@{pt[1]:g}"])
+    if settings.tolerance is not None:  # the tolerance is the user's: choose the precision alone
+        t = float(settings.tolerance)
+        candidates = [(p, t) for p in dict.fromkeys(p for p, _ in candidates)]
+    for p, t in candidates:
+        try:
+            validate(scene, replace(settings, precision=p, tolerance=t))
+        except ValidationError:
+            continue  # e.g. a tolerance below float32's floor
+        err, why = predicted_error(p, t, r, table)
+        if err is not None and err <= bound:
+            return PrecisionChoice(p, t, source, predicted_rad=err, safe=True,
+                                   reason=f"the cheapest measured setting within half a pixel ({pixel:.2g} rad) at r = {r:.4g}: {why}", **common)  # fmt: skip
+    p, t = ("float64", float(settings.tolerance)) if settings.tolerance is not None else min(
+        _settings_of(table), key=lambda pt: (pt[0] != "float64", pt[1]))  # fmt: skip
+    err, why = predicted_error(p, t, r, table)
+    return PrecisionChoice(p, t, source, predicted_rad=err, safe=False,
+                           reason=f"no measured setting is known to stay within half a pixel ({pixel:.2g} rad) here: the most accurate, {why}", **common)  # fmt: skip
+
+
+def settle(scene: Scene, settings: RenderSettings, source: str | None = None) -> tuple[RenderSettings, PrecisionChoice]:
+    """(``settings`` with the chosen precision and tolerance, the choice)."""
+    c = choose(scene, settings, source)
+    return replace(settings, precision=c.precision, tolerance=c.tolerance), c
+
+
+def settle_frames(scenes: list[Scene], settings: RenderSettings, source: str | None = None) -> tuple[RenderSettings, PrecisionChoice]:
+    """One choice for a sequence: every frame's, the most expensive of them (a sequence keeps one
+    precision: its session, grids and interpolation are per precision)."""
+    table = rule_table()
+    cost = table["relative_cost"]
+    choices = [choose(s, settings, source, table) for s in scenes]
+
+    def rank(c: PrecisionChoice):
+        return (c.safe, -cost.get(f"{c.precision}@{c.tolerance:g}", math.inf))
+
+    c = min(choices, key=rank)
+    return replace(settings, precision=c.precision, tolerance=c.tolerance), c
+
+
+__all__ = ["AUTO", "PIXEL_FRACTION", "PrecisionChoice", "choose", "predicted_error", "rule_table", "settle", "settle_frames", "stand_in"]
