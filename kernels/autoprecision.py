@@ -19,7 +19,8 @@ largest radius, a tolerance looser than any measured) nothing is known: not safe
 
 - ``precision="auto"``: the cheapest safe setting (tolerance too, unless given: then the cheaper
   precision that is safe at that tolerance); none safe: the most accurate one measured, said so.
-- a preset's precision (``source="preset"``): kept when safe, else replaced by the automatic choice.
+- a preset's precision (``source="preset"``), or the default float64 where the user asked for
+  none (``"default"``, the CLI): kept when safe, else replaced by the automatic choice.
 - an explicit precision: kept; when it is not safe, :attr:`PrecisionChoice.warning` says so and
   what ``auto`` would pick.
 """
@@ -37,7 +38,7 @@ from .scene import RenderSettings, Scene, ValidationError, validate
 RULE_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "precision.json")
 AUTO = "auto"
 PIXEL_FRACTION = 0.5  # the bound: half a pixel, a margin for scenes between the matrix's cells
-SOURCES = ("auto", "preset", "explicit")
+SOURCES = ("auto", "preset", "default", "explicit")
 _table: dict | None = None
 
 
@@ -59,7 +60,7 @@ class PrecisionChoice:
 
     precision: str
     tolerance: float
-    source: str  # auto, preset, explicit
+    source: str  # auto, preset, default (the engine's float64 where none was asked for), explicit
     r: float  # camera radius (M)
     pixel_rad: float  # the camera's pixel angle
     bound_rad: float  # PIXEL_FRACTION · pixel_rad
@@ -88,25 +89,39 @@ def _settings_of(table: dict) -> list[tuple[str, float]]:
     return out
 
 
-def predicted_error(precision: str, tolerance: float, r: float, table: dict | None = None) -> tuple[float | None, str]:
-    """(worst sky-direction error p99 in rad, or None where unmeasured or unusable, and why) of
-    ``precision`` at ``tolerance`` for a camera at ``r``, from the matrix (module docstring)."""
+def _bracket(values: list[tuple[float, float]], x: float) -> tuple[int, int] | None:
+    """Indices (lo, hi) of the measured ranges [v0, v1] (ascending) around ``x``; None outside."""
+    if x < values[0][0] * (1.0 - 1e-9) or x > values[-1][1] * (1.0 + 1e-9):
+        return None
+    lo = max(k for k, v in enumerate(values) if v[0] <= x * (1.0 + 1e-9))
+    hi = min(k for k, v in enumerate(values) if v[1] >= x * (1.0 - 1e-9))
+    return min(lo, hi), max(lo, hi)
+
+
+def predicted_error(precision: str, tolerance: float, r: float, theta: float, table: dict | None = None) -> tuple[float | None, str]:
+    """(the worst image shift p99 in rad that the matrix measured around this camera, or None where
+    it measured nothing, inf where the setting changed fates or left rays unresolved; and why) of
+    ``precision`` at ``tolerance`` for a camera at (r, θ) (module docstring)."""
     table = rule_table() if table is None else table
     tols = sorted(t for p, t in _settings_of(table) if p == precision and t >= tolerance * (1.0 - 1e-9))
     if not tols:
         return None, f"{precision} at tolerance {tolerance:g} is looser than the extremes matrix measured"
     key = f"{precision}@{tols[0]:g}"
-    rows = table["by_radius"][key]
-    if r > rows[-1]["r_max"] * (1.0 + 1e-9):
-        return None, f"camera r = {r:.4g} is beyond the extremes matrix (r <= {rows[-1]['r_max']:.4g})"
-    lo = max([k for k, row in enumerate(rows) if row["r_min"] <= r] or [0])
-    hi = min([k for k, row in enumerate(rows) if row["r_max"] >= r] or [len(rows) - 1])
-    worst = 0.0
-    for row in rows[min(lo, hi) : max(lo, hi) + 1]:
-        if row["fate_off_edge"] > 0.0 or row["unresolved_excess"] > 0.0 or row["nonfinite"]:
-            return math.inf, f"{key} changed fates or left rays unresolved near r = {r:.4g} in the extremes matrix"
-        worst = max(worst, row["sky_angle_p99_rad"])
-    return worst, f"{key}: sky-direction error up to {worst:.2g} rad near r = {r:.4g} in the extremes matrix"
+    th = min(theta, math.pi - theta)  # the metric and the disk are symmetric about the equator
+    rk = _bracket([tuple(c) for c in table["r_columns"]], r)
+    tj = _bracket([(t, t) for t in table["thetas"]], th)
+    if rk is None or tj is None:
+        return None, f"camera (r = {r:.4g}, theta = {theta:.3g}) lies outside the extremes matrix"
+    worst, measured = 0.0, 0
+    for row in table["worst"][key][rk[0] : rk[1] + 1]:
+        for w in row[tj[0] : tj[1] + 1]:
+            if w["fate_off_edge"] > 0.0 or w["unresolved_excess"] > 0.0 or w["nonfinite"]:
+                return math.inf, f"{key} changed fates or left rays unresolved near r = {r:.4g} in the extremes matrix"
+            measured += w["sky_views"]
+            worst = max(worst, w["image_shift_p99_rad"])
+    if not measured:
+        return None, f"no ray escaped in the extremes matrix's cells around r = {r:.4g}, theta = {theta:.3g}"
+    return worst, f"{key}: the image moved up to {worst:.2g} rad (p99) near r = {r:.4g}, theta = {theta:.3g} in the extremes matrix"
 
 
 def _pixel_angle(settings: RenderSettings) -> float:
@@ -127,13 +142,13 @@ def choose(scene: Scene, settings: RenderSettings, source: str | None = None, ta
     source = source or (AUTO if settings.precision == AUTO else "explicit")
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
-    r = float(scene.camera.r)
+    r, theta = float(scene.camera.r), float(scene.camera.theta)
     pixel = _pixel_angle(settings)
     bound = PIXEL_FRACTION * pixel
     common = {"r": r, "pixel_rad": pixel, "bound_rad": bound}
     if settings.precision != AUTO:
         tol = settings.resolved_tolerance()
-        err, why = predicted_error(settings.precision, tol, r, table)
+        err, why = predicted_error(settings.precision, tol, r, theta, table)
         safe = err is not None and err <= bound
         if safe or source == "explicit":
             note = f"{why}, {'within' if safe else 'more than'} half this camera's pixel ({pixel:.2g} rad)"
@@ -142,7 +157,8 @@ def choose(scene: Scene, settings: RenderSettings, source: str | None = None, ta
                 note += f"; --precision auto would pick {auto.precision} at tolerance {auto.tolerance:g}"
             return PrecisionChoice(settings.precision, tol, source, predicted_rad=err, safe=safe, reason=note, **common)
         auto = choose(scene, replace(settings, precision=AUTO, tolerance=None), table=table)
-        return replace(auto, source="preset", reason=f"the preset's {settings.precision} at {tol:g} is not safe here ({why}); {auto.reason}")
+        whose = "the preset's" if source == "preset" else "the default"
+        return replace(auto, source=source, reason=f"{whose} {settings.precision} at {tol:g} is not safe here ({why}); {auto.reason}")
     cost = table["relative_cost"]
     candidates = sorted(_settings_of(table), key=lambda pt: cost[f"{pt[0]}@{pt[1]:g}"])
     if settings.tolerance is not None:  # the tolerance is the user's: choose the precision alone
@@ -153,13 +169,13 @@ def choose(scene: Scene, settings: RenderSettings, source: str | None = None, ta
             validate(scene, replace(settings, precision=p, tolerance=t))
         except ValidationError:
             continue  # e.g. a tolerance below float32's floor
-        err, why = predicted_error(p, t, r, table)
+        err, why = predicted_error(p, t, r, theta, table)
         if err is not None and err <= bound:
             return PrecisionChoice(p, t, source, predicted_rad=err, safe=True,
                                    reason=f"the cheapest measured setting within half a pixel ({pixel:.2g} rad) at r = {r:.4g}: {why}", **common)  # fmt: skip
     p, t = ("float64", float(settings.tolerance)) if settings.tolerance is not None else min(
         _settings_of(table), key=lambda pt: (pt[0] != "float64", pt[1]))  # fmt: skip
-    err, why = predicted_error(p, t, r, table)
+    err, why = predicted_error(p, t, r, theta, table)
     return PrecisionChoice(p, t, source, predicted_rad=err, safe=False,
                            reason=f"no measured setting is known to stay within half a pixel ({pixel:.2g} rad) here: the most accurate, {why}", **common)  # fmt: skip
 

@@ -118,9 +118,10 @@ def _add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> N
                    help="camera rotation in its ZAMO frame: YAW,PITCH,ROLL in degrees, or 9 numbers (3x3 matrix, row-major)")
     p.add_argument("--samples", type=str, default="16",
                    help="per-pixel method: up to this many rays (k x k) for pixels at a discontinuity of ray fates; 1: off")
-    p.add_argument("--precision", choices=("float32", "float64", "auto"), default="auto",
-                   help="auto (default): chosen with the tolerance from the camera's distance and pixel so that the "
-                        "sky-direction error stays within half a pixel (kernels/autoprecision.py)")
+    p.add_argument("--precision", choices=("float32", "float64", "auto"), default=None,
+                   help="default float64, raised where the extremes matrix finds it moves the image by more than half a "
+                        "pixel for this camera; auto: the cheapest measured precision and tolerance that does not "
+                        "(kernels/autoprecision.py); float32/float64: kept, with a warning where unsafe")
     p.add_argument("--device", type=str, default=None, help="cpu, cuda:N or auto (default)")
     p.add_argument("--tolerance", type=str, default=None, help="integrator tolerance (default per precision)")
     p.add_argument("--max-steps", type=str, default="20000")
@@ -195,7 +196,7 @@ def build_settings(args) -> RenderSettings:
         height=_int("height", args.height),
         projection=args.projection,
         fov_deg=_float("fov", args.fov),
-        precision=args.precision,
+        precision=args.precision or "float64",
         device=args.device,
         tolerance=None if args.tolerance is None else _float("tolerance", args.tolerance),
         max_steps=_int("max-steps", args.max_steps),
@@ -490,7 +491,11 @@ def _settle_precision(args, scenes: list[Scene], settings: RenderSettings):
     printed; a ``--quality`` preset's precision counts as a preset's, not as the user's."""
     from .autoprecision import settle_frames
 
-    source = "preset" if getattr(args, "quality", None) and "precision" not in getattr(args, "quality_explicit", ()) else None
+    source = None  # the user's: auto, or float32/float64 kept
+    if getattr(args, "quality", None) and "precision" not in getattr(args, "quality_explicit", ()):
+        source = "preset"
+    elif args.precision is None:
+        source = "default"
     settings, choice = settle_frames(scenes, settings, source)
     print(choice.message)
     if choice.warning:

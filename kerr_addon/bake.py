@@ -181,6 +181,7 @@ class BakeJob(_OnThread):
     compile_message: str | None = None  # set while the run waits for kernels to compile
     session: object | None = None  # kernels.Session shared by the frames of a sequence (None: a fresh one)
     fallback: str | None = None  # why this bake ran on the CPU instead of CUDA (None: it did not)
+    precision_choice: dict | None = None  # the engine's metadata["precision_choice"] (kernels/autoprecision.py)
     _cancel: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
 
@@ -215,6 +216,7 @@ class BakeJob(_OnThread):
             self.seconds = time.perf_counter() - t0
             s = self.inp.settings
             self.rays = int(result.stats.get("rays_traced", s.width * s.height))
+            self.precision_choice = result.metadata.get("precision_choice")
             metadata = {
                 **{key: v for key, v in result.metadata.items() if key != "stats"},
                 HASH_KEY: self.content_hash,

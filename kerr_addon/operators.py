@@ -23,6 +23,18 @@ def _report_error(op, exc: BaseException) -> set[str]:
     return {"CANCELLED"}
 
 
+def _report_precision(op, job) -> bool:
+    """Say which precision and tolerance the engine used (kernels/autoprecision.py): INFO, or a
+    WARNING when the extremes matrix does not know them to be safe for this camera. True if warned."""
+    c = job.precision_choice
+    if not c:
+        return False
+    warn = not c.get("safe", True)
+    op.report({"WARNING"} if warn else {"INFO"},
+              f"Kerr: precision {c['precision']}, tolerance {c['tolerance']:g} ({c['source']}: {c['reason']})")  # fmt: skip
+    return warn
+
+
 class KERR_OT_add_black_hole(bpy.types.Operator):
     """Add a black hole (an Empty; its local +Z is the spin axis) and the world nodes showing its baked sky"""
 
@@ -172,6 +184,7 @@ class KERR_OT_bake_sky(_ModalBakeMixin, bpy.types.Operator):
     def _report_done(self, job):
         s = job.inp.settings
         self.report({"INFO"}, f"Kerr: baked {s.width}x{s.height} sky to {job.path}")
+        _report_precision(self, job)
 
 
 class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
@@ -250,6 +263,8 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
                     return _report_error(self, bake.on_frame(self._frames[self._index], job.error))
                 raise job.error
             bake.key_rotation(scene, job, self._frames[self._index])
+            if not getattr(self, "_precision_warned", False) and not (job.precision_choice or {}).get("safe", True):
+                self._precision_warned = _report_precision(self, job)  # once per sequence
             self._baked += 1
             self._index += 1
         if self._index >= n:

@@ -264,8 +264,9 @@ def _cell_line(c: dict) -> str:
 def rule_table(report: dict) -> dict:
     """The precision rule's table (kernels/autoprecision.py): per setting, per matrix radius column
     k and camera angle θ_j, the worst over spins and both views of the image shift p99 (rad at the
-    camera: the sky-direction error over the lens's local magnification, ``image_shift_p99_rad``),
-    of the off-edge fate mismatch, of the unresolved rays beyond the reference's and of the
+    camera: the sky-direction error over the lens's local magnification, ``image_shift_p99_rad``;
+    ``sky_views`` counts the views it was measured in: 0 where no ray escaped or the cells were
+    refused), of the off-edge fate mismatch, of the unresolved rays beyond the reference's and of the
     non-finite values; and each setting's cost relative to the cheapest (its total trace time
     over the matrix, on the matrix's device)."""
     n_r, thetas = report["n_r"], report["thetas"]
@@ -277,13 +278,14 @@ def rule_table(report: dict) -> dict:
             row = []
             for th in thetas:
                 worst = {"image_shift_p99_rad": 0.0, "sky_angle_p99_rad": 0.0, "fate_off_edge": 0.0,
-                         "unresolved_excess": 0.0, "nonfinite": 0, "cells": 0}  # fmt: skip
+                         "unresolved_excess": 0.0, "nonfinite": 0, "cells": 0, "sky_views": 0}  # fmt: skip
                 for c in cells:
-                    if c["theta"] != th or radii(c["spin"], n_r)[k] != c["r"]:
+                    if c["theta"] != th or not math.isclose(radii(c["spin"], n_r)[k], c["r"], rel_tol=1e-3):  # r rounded in the JSON
                         continue
                     worst["cells"] += 1
                     for v in c["views"].values():
                         e, ref = v[key], v["reference"]
+                        worst["sky_views"] += int("image_shift_p99_rad" in e)
                         for q in ("image_shift_p99_rad", "sky_angle_p99_rad"):
                             worst[q] = max(worst[q], e.get(q, 0.0))
                         worst["fate_off_edge"] = max(worst["fate_off_edge"], e["fate_mismatch_off_edge_fraction"])
@@ -303,11 +305,23 @@ def rule_table(report: dict) -> dict:
     }  # fmt: skip
 
 
-def _write(path: str, data: dict) -> None:
+def rounded(x, digits: int = 4):
+    """``x`` with every float to ``digits`` significant digits (the matrix JSON stays small; errors
+    are not known better than that)."""
+    if isinstance(x, float):
+        return float(f"{x:.{digits}g}") if math.isfinite(x) else x
+    if isinstance(x, dict):
+        return {k: rounded(v, digits) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [rounded(v, digits) for v in x]
+    return x
+
+
+def _write(path: str, data: dict, indent: int | None = 1) -> None:
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     tmp = path + ".tmp"
     with open(tmp, "w") as f:
-        json.dump(data, f, indent=1, default=float)
+        json.dump(data, f, indent=indent, default=float, separators=None if indent else (",", ":"))
     os.replace(tmp, path)
 
 
@@ -329,9 +343,10 @@ def main(argv=None) -> int:
                                 sizes={"sky": (16, 8), "framed": (8, 8)})  # fmt: skip
         else:
             report = run_matrix(args.device)
+        report = rounded(report)  # the rule's table is made from what the JSON holds
         dev = "cpu" if report["device"] == "cpu" else "gpu"
         out = args.out or os.path.join("docs", "bench", f"{time.strftime('%Y-%m-%d')}_{dev}_extremes.json")
-        _write(out, report)
+        _write(out, report, indent=None)
         print(f"wrote {out} ({report['wall_s']:.0f} s)")
         if args.rule_out:
             _write(args.rule_out, rule_table(report))

@@ -238,7 +238,7 @@ def heat_map(report: dict, fig: tuple, settings, out: str) -> str:
             text(buf, x0 + pw - 26, y0 + ph + 14, f"{rs[-1]:.0e}".replace("e+0", "e"), 10)
             text(buf, x0 + 2, y0 + ph + 28, "r [M], log", 10)
         for j, th in enumerate(thetas):
-            lab = "pi/2" if th == 0.5 * math.pi else f"{th:g}"
+            lab = "pi/2" if abs(th - 0.5 * math.pi) < 1e-3 else f"{th:g}"  # 4 digits in the JSON
             text(buf, left - 40, y0 + (len(thetas) - 1 - j) * CELL + CELL / 2 + 4, lab, 10)
         text(buf, left - 46, y0 - 8, "theta [rad]", 10)
     bx, by, bh = width - bar + 30, top, len(settings) * (ph + 60) - 60  # colour bar

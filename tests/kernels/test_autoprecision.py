@@ -1,0 +1,147 @@
+"""kernels/autoprecision.py: the precision rule, checked on scenes the extremes matrix did not use,
+and where it shows (render metadata, the CLI)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from kernels import Camera, Disk, RenderSettings, Scene, ValidationError, validate
+from kernels.autoprecision import PIXEL_FRACTION, RULE_PATH, choose, predicted_error, rule_table
+from kernels.cli import main
+from kernels.metric import horizon_radius
+from kernels.pipeline import render
+from kernels.projection import look_matrix
+from kernels.session import Session
+from kernels.tradeoff import REFERENCE
+from tools import extremes as X
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _pinhole(width: int, height: int, fov: float, **kw) -> RenderSettings:
+    return RenderSettings(width=width, height=height, projection="pinhole", fov_deg=fov, device="cpu", samples=1, **kw)
+
+
+# Scenes the matrix did not use (its spins are 0, ±0.5, 0.9, 0.99, 0.999, 0.9999; its θ 1e-4, 0.01,
+# 0.2, 0.7, 1.2, π/2; its radii r+ + 0.05 ... 1e4 in 6 log steps; its views 64x32 and 32x32):
+UNSEEN = {
+    # far and narrow, as the issue's hidden scene (r = 1e4, 0.25°): pixels of 3.6e-5 rad
+    "far-narrow": (Scene(spin=0.7, camera=Camera(5000.0, 1.0, 0.3), disk=Disk(None, 25.0)), _pinhole(48, 24, 0.1)),
+    # just outside the horizon near the equator, a 10° view out of the hole's shadow (yaw 180°):
+    # every ray escapes, after a long climb out
+    "near-horizon-out": (Scene(spin=0.8, camera=Camera(horizon_radius(0.8) + 0.08, 1.5, 0.0), disk=None),
+                         _pinhole(48, 24, 10.0, look=look_matrix(180.0, 0.0, 0.0))),
+    # an ordinary shot
+    "ordinary": (Scene(spin=0.3, camera=Camera(30.0, 1.35, 0.0), disk=Disk(None, 18.0)), _pinhole(48, 24, 40.0)),
+}
+
+
+def _measure(scene: Scene, settings: RenderSettings, precision: str, tolerance: float, ref) -> dict:
+    v = X.trace_view(scene, replace(settings, precision=precision, tolerance=tolerance), Session())
+    return {**X.health(v, scene.spin), **X.compare(v, ref)}
+
+
+@pytest.fixture(scope="module")
+def unseen():
+    out = {}
+    for name, (scene, settings) in UNSEEN.items():
+        ref = X.trace_view(scene, replace(settings, precision=REFERENCE["precision"], tolerance=REFERENCE["tolerance"]), Session())
+        c = choose(scene, replace(settings, precision="auto"))
+        out[name] = (scene, settings, ref, c, _measure(scene, settings, c.precision, c.tolerance, ref))
+    return out
+
+
+@pytest.mark.parametrize("name", UNSEEN)
+def test_auto_choice_keeps_the_image_within_a_pixel(unseen, name):
+    """Measured against the float64 1e-12 reference on a scene the rule was not derived from: the
+    image moves by less than the pixel (p99), no fate changes off the edges, no extra unresolved
+    rays, nothing non-finite."""
+    scene, settings, ref, c, m = unseen[name]
+    assert c.safe and c.source == "auto", c
+    assert m["image_shift_p99_rad"] < c.pixel_rad, (name, c, m)
+    assert m["fate_mismatch_off_edge_fraction"] == 0.0 and m["nonfinite"] == 0, m
+    assert m["unresolved_fraction"] <= X.health(ref, scene.spin)["unresolved_fraction"], m
+
+
+def test_the_rule_rejects_what_really_fails(unseen):
+    """Not vacuous: near the horizon, looking out, float32 at 1e-3 (the tolerance of the shipped
+    'final' preset) moves the image by more than a pixel (measured: 2.7 px), and the rule picked
+    something else, which holds (test above)."""
+    scene, settings, ref, c, _ = unseen["near-horizon-out"]
+    m = _measure(scene, settings, "float32", 1e-3, ref)
+    assert m["image_shift_p99_rad"] > c.pixel_rad, m
+    assert not choose(scene, replace(settings, precision="float32", tolerance=1e-3)).safe
+    assert (c.precision, c.tolerance) != ("float32", 1e-3)
+
+
+def test_explicit_precision_is_kept_and_warned_about_when_unsafe(unseen):
+    scene, settings, *_ = unseen["near-horizon-out"]
+    c = choose(scene, replace(settings, precision="float32", tolerance=1e-3))
+    assert (c.precision, c.tolerance, c.source, c.safe) == ("float32", 1e-3, "explicit", False)
+    assert c.warning and "auto would pick" in c.warning
+    ok = choose(scene, replace(settings, precision="float64", tolerance=1e-10))
+    assert ok.safe and ok.warning is None
+
+
+@pytest.mark.parametrize("source", ["preset", "default"])
+def test_a_presets_or_the_defaults_unsafe_precision_is_replaced(unseen, source):
+    scene, settings, *_ = unseen["near-horizon-out"]
+    c = choose(scene, replace(settings, precision="float32", tolerance=1e-3), source=source)
+    auto = choose(scene, replace(settings, precision="auto"))
+    assert (c.precision, c.tolerance, c.source) == (auto.precision, auto.tolerance, source) and c.safe
+    kept = choose(scene, replace(settings, precision="float64", tolerance=1e-10), source=source)
+    assert (kept.precision, kept.tolerance, kept.safe) == ("float64", 1e-10, True)
+
+
+def test_outside_the_matrix_nothing_is_claimed():
+    scene = Scene(spin=0.5, camera=Camera(5.0e4, 1.0, 0.0), disk=None)
+    c = choose(scene, _pinhole(32, 16, 0.01, precision="auto"))
+    assert not c.safe and c.precision == "float64" and "outside the extremes matrix" in c.reason
+    assert predicted_error("float32", 5e-3, 50.0, 1.0)[0] is None  # looser than any tolerance measured
+
+
+def test_shipped_rule_is_the_committed_matrix_summarised():
+    """kernels/data/precision.json is tools/extremes.py's table of the matrix JSON in docs/bench
+    (same commit and date), not hand-written."""
+    table = rule_table()
+    matrices = sorted((ROOT / "docs" / "bench").glob("*_cpu_extremes.json"))
+    assert matrices, "no committed CPU extremes matrix"
+    for m in matrices:
+        report = json.loads(m.read_text())
+        if report["commit"] == table["commit"] and report["created"] == table["created"]:
+            assert json.loads(json.dumps(X.rule_table(report), default=float)) == json.loads(Path(RULE_PATH).read_text())
+            return
+    pytest.fail(f"no docs/bench matrix has the rule's commit {table['commit']} / {table['created']}")
+
+
+def test_render_records_the_choice():
+    scene = Scene(spin=0.5, camera=Camera(40.0, 1.3, 0.0), disk=None)
+    res = render(scene, RenderSettings(width=16, height=8, device="cpu", precision="auto", samples=1), aovs=())
+    c = res.metadata["precision_choice"]
+    assert c["source"] == "auto" and c["safe"] and c["precision"] in ("float32", "float64")
+    assert res.metadata["settings"]["precision"] == c["precision"]
+
+
+def test_validate_accepts_auto_and_names_it():
+    validate(Scene(), RenderSettings(width=8, height=4, precision="auto"))
+    with pytest.raises(ValidationError, match="float32, float64 or auto"):
+        validate(Scene(), RenderSettings(width=8, height=4, precision="float16"))
+
+
+def test_cli_prints_the_choice_and_warns_about_an_unsafe_explicit_one(tmp_path, capsys):
+    base = ["render", "--width", "32", "--height", "16", "--device", "cpu", "--samples", "1", "--no-disk",
+            "--camera", "5000,1.0,0", "--projection", "pinhole", "--fov", "0.02"]  # fmt: skip
+    assert main([*base, "--out", str(tmp_path / "a.png")]) == 0
+    out = capsys.readouterr()
+    assert "precision float64, tolerance 1e-08 (default: " in out.out and "warning" not in out.err
+    assert main([*base, "--precision", "auto", "--out", str(tmp_path / "a.png")]) == 0
+    out = capsys.readouterr()
+    assert "(auto: " in out.out and "warning" not in out.err
+    assert main([*base, "--precision", "float32", "--tolerance", "1e-3", "--out", str(tmp_path / "b.png")]) == 0
+    out = capsys.readouterr()
+    assert "precision float32, tolerance 0.001 (explicit" in out.out and "warning:" in out.err
