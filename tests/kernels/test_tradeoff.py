@@ -67,6 +67,17 @@ def test_fresh_quick_presets_are_ordered(quick):
     _check_order(quality["presets"], cheapest=False)
 
 
+def test_quick_sweep_remeasures_the_presets_on_the_held_out_scene(quick):
+    """Every preset is re-rendered on the held-out scene, with a verdict on its claim (the verdict
+    itself is asserted on the shipped 256x128 sweep: test_trade_presets.py)."""
+    report, quality = quick
+    assert report["holdout_scene"]["camera"][0] == 35.0
+    for name in PRESET_NAMES:
+        h = quality["presets"][name]["holdout"]
+        assert isinstance(h["holds"], bool) and h["wall_ms"] > 0.0
+        assert 0.0 <= h["srgb_mean_abs"] <= 1.0 and 0.0 <= h["supersampled_mean_abs"] <= 1.0
+
+
 def test_pareto_keeps_only_undominated_points():
     pts = [(1.0, 5.0), (2.0, 1.0), (3.0, 2.0), (0.5, 9.0), (4.0, 0.5)]
     assert sorted(pareto(pts)) == [0, 1, 3, 4]
