@@ -1,21 +1,25 @@
 """Precision and tolerance chosen by the scene (issue 11 item 5), from the extremes matrix.
 
-float32 loses accuracy where the camera is far and its pixels are small: a ray's position is
-rounded to ~1e-7 of r at every step, which moves its impact parameter by ~1e-7·r, and the lens
-amplifies that near the hole. The extremes matrix (tools/extremes.py) measures the sky-direction
-error p99 of every (precision, tolerance) of its ``SETTINGS`` against the float64 1e-12 reference,
-per camera radius, over spins a ∈ {0, ±0.5, 0.9, 0.99, 0.999, 0.9999}, camera θ from 1e-4 to π/2
-and two views (the whole sky and a narrow one framing the hole); ``kernels/data/precision.json``
-is its table (``tools/extremes.py --rule-out``): per setting and radius column the worst error,
-the worst change of fate off the edges and the worst excess of unresolved rays, and the setting's
-cost relative to the cheapest.
+float32 loses accuracy where the camera's pixels are small: a ray's position is rounded to ~6e-8
+of r at every step, which moves its impact parameter by ~1e-7·r and so the picture by an angle of
+~1e-7 seen from the camera (the same at r = 40 and at 1e4), more near the axis and the horizon.
+The extremes matrix (tools/extremes.py) measures, for every (precision, tolerance) of its
+``SETTINGS`` against the float64 1e-12 reference, the *image shift*: the sky-direction error p99
+divided by the lens's local magnification (the angle at the camera by which the picture moves;
+the raw sky-direction error is unbounded at the shadow's edge, whatever the precision), over
+spins a ∈ {0, ±0.5, 0.9, 0.99, 0.999, 0.9999}, radii r₊ + 0.05 .. 1e4, camera angles θ 1e-4 .. π/2
+and two views (the whole sky and a narrow one framing the hole). ``kernels/data/precision.json``
+is its table (``tools/extremes.py --rule-out``): per setting, radius column and θ, the worst
+image shift, the worst change of fate off the edges and the worst excess of unresolved rays, and
+each setting's cost relative to the cheapest.
 
-The rule: a setting is *safe* for a camera at r whose pixel spans p radians
-(:attr:`kernels.projection.Projection.pixel_angle`) when, in both matrix columns bracketing r, its
-worst sky-direction error is at most ``PIXEL_FRACTION``·p and it changed no fate off the edges and
-left no more rays unresolved than the reference. A tolerance between the measured ones is judged
-by the next looser one measured (errors grow with the tolerance). Beyond the matrix (r > its
-largest radius, a tolerance looser than any measured) nothing is known: not safe.
+The rule: a setting is *safe* for a camera at (r, θ) whose pixel spans p radians
+(:attr:`kernels.projection.Projection.pixel_angle`) when, in the matrix cells around (r, θ) (the
+bracketing radius columns and angles; θ and π − θ alike), it moved the image by at most
+``PIXEL_FRACTION``·p, changed no fate off the edges and left no more rays unresolved than the
+reference. A tolerance between the measured ones is judged by the next looser one measured.
+Outside the matrix (r beyond 1e4, θ within 1e-4 of the axis, a tolerance looser than 1e-3) nothing
+is known: not safe.
 
 - ``precision="auto"``: the cheapest safe setting (tolerance too, unless given: then the cheaper
   precision that is safe at that tolerance); none safe: the most accurate one measured, said so.

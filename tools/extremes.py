@@ -200,9 +200,11 @@ def compare(v: dict, ref: dict) -> dict:
         ang = _angle_between(s[sky, 0], s[sky, 1], sr[sky, 0], sr[sky, 1])
         fp = footprint(sr, fr == ESCAPED, (h, w), v["wraps"])[sky]
         out.update(sky_angle_p99_rad=float(np.percentile(ang, 99)), sky_angle_max_rad=float(ang.max()),
-                   sky_px_p99=float(np.percentile(ang, 99)) / v["pixel_angle"],
-                   sky_footprint_p99=float(np.percentile(ang / fp, 99)), sky_pixels=int(sky.sum()))  # fmt: skip
-        out["image_shift_p99_rad"] = out["sky_footprint_p99"] * v["pixel_angle"]
+                   sky_px_p99=float(np.percentile(ang, 99)) / v["pixel_angle"], sky_pixels=int(sky.sum()))  # fmt: skip
+        near = np.isfinite(fp)  # a pixel with no escaped neighbour has no footprint to compare with
+        if near.any():
+            out["sky_footprint_p99"] = float(np.percentile(ang[near] / fp[near], 99))
+            out["image_shift_p99_rad"] = out["sky_footprint_p99"] * v["pixel_angle"]
     return out
 
 
@@ -258,6 +260,31 @@ def _cell_line(c: dict) -> str:
     f = c["views"]["framed"]
     parts = [f"{k}: sky {f[k].get('sky_px_p99', float('nan')):.2g}px unres {f[k]['unresolved_fraction']:.2g}" for k in ("float32@1e-05", "float64@1e-08") if k in f]
     return f"{head}: " + "; ".join(parts)
+
+
+# -- one scene, every setting, and what the precision rule picks for it -------------------------------
+def check_scene(scene: Scene, settings: RenderSettings, session: Session | None = None, table=None) -> dict:
+    """Every setting of SETTINGS measured on ``scene`` seen through ``settings`` against the
+    reference, with the precision rule's verdict on each and its automatic choice (a scene the
+    matrix did not use: the rule's test)."""
+    from dataclasses import replace
+
+    from kernels.autoprecision import choose
+
+    session = session or Session()
+    ref = trace_view(scene, replace(settings, precision=REFERENCE["precision"], tolerance=REFERENCE["tolerance"]), session)
+    auto = choose(scene, replace(settings, precision="auto", tolerance=None), table=table)
+    out = {"scene": {"spin": scene.spin, "camera": [scene.camera.r, scene.camera.theta, scene.camera.phi],
+                     "disk": None if scene.disk is None else [scene.disk.r_in, scene.disk.r_out]},
+           "view": {"projection": settings.projection, "fov_deg": settings.fov_deg, "size": [settings.width, settings.height],
+                    "look": settings.look},
+           "reference": {**health(ref, scene.spin), "trace_ms": ref["ms"]}, "auto": auto.as_dict(), "settings": {}}  # fmt: skip
+    for precision, tol in SETTINGS:
+        v = trace_view(scene, replace(settings, precision=precision, tolerance=tol), session)
+        verdict = choose(scene, replace(settings, precision=precision, tolerance=tol), table=table)
+        out["settings"][f"{precision}@{tol:g}"] = {**health(v, scene.spin), **compare(v, ref), "trace_ms": v["ms"],
+                                                   "rule_safe": verdict.safe, "rule_predicted_rad": verdict.predicted_rad}  # fmt: skip
+    return out
 
 
 # -- the precision rule's table ----------------------------------------------------------------------
@@ -333,7 +360,29 @@ def main(argv=None) -> int:
     p.add_argument("--figures", default=None, help="also draw the heat maps into this folder (needs OpenImageIO)")
     p.add_argument("--plot", default=None, metavar="JSON", help="only draw the figures of an existing matrix JSON")
     p.add_argument("--quick", action="store_true", help="CI size: 2 spins, 2 radii, 2 angles, 16x8 views")
+    p.add_argument("--check", default=None, metavar="A,R,THETA",
+                   help="instead: measure every setting on one scene (spin, camera r and theta; thesis disk ISCO..20 M) "
+                        "seen through --fov/--size, with the precision rule's verdicts")
+    p.add_argument("--fov", type=float, default=0.25, help="--check: pinhole horizontal field (degrees)")
+    p.add_argument("--size", default="256x128", help="--check: WIDTHxHEIGHT")
     args = p.parse_args(argv)
+    if not args.plot:
+        from kernels.cli import install_shipped_kernels
+
+        install_shipped_kernels(args.device)  # a fresh GPU host: the shipped compiled kernels, not minutes of compiling
+    if args.check:
+        a, r, th = (float(x) for x in args.check.split(","))
+        w, h = (int(x) for x in args.size.lower().split("x"))
+        variant = resolve_variant(args.device, "float64")
+        settings = RenderSettings(width=w, height=h, projection="pinhole", fov_deg=args.fov, device=variant.device, samples=1)
+        t0 = time.perf_counter()
+        out = {"tool": "tools/extremes.py --check", "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "device": variant.device,
+               "card": device_name(variant), "commit": commit(), "reference": REFERENCE,
+               **check_scene(Scene(spin=a, camera=Camera(r, th, 0.0), disk=Disk(None, DISK_R_OUT)), settings)}  # fmt: skip
+        out["wall_s"] = time.perf_counter() - t0
+        _write(args.out or "out/extremes_check.json", rounded(out))
+        print(f"wrote {args.out or 'out/extremes_check.json'}: auto {out['auto']['precision']} {out['auto']['tolerance']:g}")
+        return 0
     if args.plot:
         with open(args.plot) as f:
             report = json.load(f)

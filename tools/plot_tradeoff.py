@@ -152,15 +152,20 @@ def figure(report: dict, scene: str, out: str) -> None:
 
 
 # -- the extremes matrix (tools/extremes.py) ------------------------------------------------------------
-# (file stem, view, key, scale, title, unit): what each heat map shows.
+# (file stem, view ("both": the larger of the two), key, scale, title, unit, settings (None: the
+# precisions' defaults)): what each heat map shows.
+LOOSE_AND_TIGHT = ("float32@0.001", "float32@1e-05", "float32@1e-06", "float64@1e-08")
 EXTREMES_FIGURES = (
-    ("unresolved", "sky", "unresolved_fraction", 1.0, "unresolved rays (fate 3), whole-sky view", "fraction of pixels"),
-    ("hamiltonian", "sky", "ham_p99", 1.0, "drift of H = 0 at the ray's end, p99, whole-sky view", "|H| / its largest terms"),
-    ("carter", "sky", "carter_p99", 1.0, "drift of Carter's Q at the ray's end, p99, whole-sky view", "|dQ| / Q's largest terms"),
-    ("sky_px", "framed", "sky_px_p99", 1.0, "sky-direction error p99 vs reference, framed view", "camera pixels (error / pixel angle)"),
-    ("sky_rad", "framed", "sky_angle_p99_rad", 1.0, "sky-direction error p99 vs reference, framed view", "rad (great circle)"),
-    ("fate", "sky", "fate_mismatch_fraction", 1.0, "fate mismatch vs reference, whole-sky view", "fraction of pixels"),
-    ("srgb", "sky", "srgb_mean_abs", 255.0, "beauty: mean |dsRGB| vs reference, whole-sky view", "x 1/255 (8-bit sRGB)"),
+    ("image_shift", "both", "image_shift_p99_rad", 1.0, "image shift p99 (sky error / lens magnification), worse of both views; "
+     "the precision rule's quantity", "rad at the camera", None),
+    ("unresolved", "sky", "unresolved_fraction", 1.0, "unresolved rays (fate 3), whole-sky view", "fraction of pixels", LOOSE_AND_TIGHT),
+    ("hamiltonian", "sky", "ham_p99", 1.0, "drift of H = 0 at the ray's end, p99, whole-sky view", "|H| / its largest terms", None),
+    ("carter", "sky", "carter_p99", 1.0, "drift of Carter's Q at the ray's end, p99, whole-sky view", "|dQ| / Q's largest terms", None),
+    ("sky_px", "framed", "sky_px_p99", 1.0, "sky-direction error p99 vs reference, framed view (lensing included)",
+     "camera pixels (error / pixel angle)", None),
+    ("sky_rad", "framed", "sky_angle_p99_rad", 1.0, "sky-direction error p99 vs reference, framed view", "rad (great circle)", None),
+    ("fate", "sky", "fate_mismatch_fraction", 1.0, "fate mismatch vs reference, whole-sky view", "fraction of pixels", LOOSE_AND_TIGHT),
+    ("srgb", "sky", "srgb_mean_abs", 255.0, "beauty: mean |dsRGB| vs reference, whole-sky view", "x 1/255 (8-bit sRGB)", None),
 )
 CELL = 26
 VIRIDIS = ((0.267, 0.005, 0.329), (0.230, 0.322, 0.546), (0.128, 0.567, 0.551), (0.369, 0.789, 0.383), (0.993, 0.906, 0.144))
@@ -176,12 +181,21 @@ def colour(t: float) -> tuple[float, float, float]:
 
 
 def draw_extremes(report: dict, out_dir: str, settings=("float32@1e-05", "float64@1e-08")) -> list[str]:
-    """One PNG per quantity of EXTREMES_FIGURES; returns the paths written."""
-    return [heat_map(report, fig, settings, os.path.join(out_dir, f"extremes_{report['device'].split(':')[0]}_{fig[0]}.png")) for fig in EXTREMES_FIGURES]
+    """One PNG per quantity of EXTREMES_FIGURES (rows: its settings, or ``settings``); returns the paths."""
+    dev = report["device"].split(":")[0]
+    return [heat_map(report, fig, [s for s in (fig[6] or settings) if s in report["settings"]], os.path.join(out_dir, f"extremes_{dev}_{fig[0]}.png"))
+            for fig in EXTREMES_FIGURES]  # fmt: skip
+
+
+def _cell_value(c: dict, view: str, setting: str, key: str):
+    views = ("sky", "framed") if view == "both" else (view,)
+    vals = [c.get("views", {}).get(v, {}).get(setting, {}).get(key) for v in views]
+    vals = [v for v in vals if v is not None]
+    return max(vals) if vals else None
 
 
 def heat_map(report: dict, fig: tuple, settings, out: str) -> str:
-    stem, view, key, scale, title, unit = fig
+    stem, view, key, scale, title, unit, _ = fig
     spins, thetas, n_r = report["spins"], report["thetas"], report["n_r"]
     cells = {}
     for c in report["cells"]:
@@ -190,7 +204,7 @@ def heat_map(report: dict, fig: tuple, settings, out: str) -> str:
     vals = []
     for c in report["cells"]:
         for s in settings:
-            v = c.get("views", {}).get(view, {}).get(s, {}).get(key)
+            v = _cell_value(c, view, s, key)
             if v is not None and v > 0.0:
                 vals.append(scale * v)
     lo = math.floor(math.log10(min(vals))) if vals else -8
@@ -199,7 +213,7 @@ def heat_map(report: dict, fig: tuple, settings, out: str) -> str:
     left, top, gap, bar = 110, 90, 34, 120
     pw, ph = n_r * CELL, len(thetas) * CELL
     width = left + len(spins) * (pw + gap) + bar
-    height = top + len(settings) * (ph + 60) + 70
+    height = top + len(settings) * (ph + 60) + 10
     buf = oiio.ImageBuf(oiio.ImageSpec(width, height, 3, oiio.FLOAT))
     iba.fill(buf, (1.0, 1.0, 1.0))
     ref = report["reference"]
@@ -208,7 +222,7 @@ def heat_map(report: dict, fig: tuple, settings, out: str) -> str:
          f"{report['sizes']['sky'][1]} equirect, {report['sizes']['framed'][0]}x{report['sizes']['framed'][1]} pinhole spanning "
          f"+-{report['frame_m']:g} M; disk ISCO..{report['disk']['r_out']:g} M", 12)  # fmt: skip
     text(buf, 10, 60, f"{report['device']} ({report['card']}), {report['created'][:10]}, commit {report['commit']}, warp {report['warp']}"
-         f"; grey: refused (camera inside the disk); white: exactly 0; pink: not measured", 12)  # fmt: skip
+         f"; grey: refused (camera inside the disk); white: exactly 0; pink: nothing to measure (no pixel escaped in both)", 12)  # fmt: skip
     for row, s in enumerate(settings):
         y0 = top + row * (ph + 60)
         prec, tol = s.split("@")
@@ -222,7 +236,7 @@ def heat_map(report: dict, fig: tuple, settings, out: str) -> str:
             for i, r in enumerate(rs):
                 for j, th in enumerate(thetas):
                     c = cells[(a, r, th)]
-                    v = c.get("views", {}).get(view, {}).get(s, {}).get(key) if "refused" not in c else None
+                    v = _cell_value(c, view, s, key) if "refused" not in c else None
                     if "refused" in c:
                         col_ = REFUSED
                     elif v is None:
@@ -240,7 +254,7 @@ def heat_map(report: dict, fig: tuple, settings, out: str) -> str:
         for j, th in enumerate(thetas):
             lab = "pi/2" if abs(th - 0.5 * math.pi) < 1e-3 else f"{th:g}"  # 4 digits in the JSON
             text(buf, left - 40, y0 + (len(thetas) - 1 - j) * CELL + CELL / 2 + 4, lab, 10)
-        text(buf, left - 46, y0 - 8, "theta [rad]", 10)
+        text(buf, 10, y0 - 8, "theta [rad] (y)", 10)
     bx, by, bh = width - bar + 30, top, len(settings) * (ph + 60) - 60  # colour bar
     for k in range(bh):
         iba.fill(buf, colour(1.0 - k / (bh - 1)), oiio.ROI(bx, bx + 18, by + k, by + k + 1))

@@ -50,7 +50,7 @@ def test_reference_conserves_h_and_q(quick):
     """The float64 1e-12 reference: |H| and Carter's Q drift stay below 1e-9 of their terms at every
     ray's end. A bound, not a fit: each accepted step's local error is at most 1e-12 relative,
     rays take at most max_steps = 2e4 steps, so even errors adding up in one direction stay within
-    2e4 × 1e-12 = 2e-8 (measured: at most ~1e-10 over the full matrix)."""
+    2e4 × 1e-12 = 2e-8 (measured over the full matrix: p99 ≤ 3.3e-10, max 8.0e-9 for |H|, 1.3e-9 for Q)."""
     report, _, _ = quick
     for c, name, v in _views(report):
         ref = v["reference"]
