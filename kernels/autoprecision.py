@@ -82,7 +82,8 @@ class PrecisionChoice:
 
     @property
     def warning(self) -> str | None:
-        return None if self.safe or self.source != "explicit" else self.reason
+        """Why the choice is not known to be safe (an explicit one, or nothing measured is), else None."""
+        return None if self.safe else self.reason
 
 
 def _settings_of(table: dict) -> list[tuple[str, float]]:
