@@ -593,6 +593,12 @@ class CameraBake(_OnThread):
         return self.camera.seconds + self.sky.seconds
 
     @property
+    def precision_choice(self) -> dict | None:
+        """The camera view's precision choice, or the sky's where only that one is not known to be safe."""
+        choices = [j.precision_choice for j in self.jobs if j.precision_choice]
+        return next((c for c in choices if not c.get("safe", True)), choices[0] if choices else None)
+
+    @property
     def compile_message(self) -> str | None:
         return self.camera.compile_message or self.sky.compile_message
 
