@@ -196,6 +196,7 @@ class BakeJob(_OnThread):
     compile_message: str | None = None  # set while the run waits for kernels to compile
     session: object | None = None  # kernels.Session shared by the frames of a sequence (None: a fresh one)
     fallback: str | None = None  # why this bake ran on the CPU instead of CUDA (None: it did not)
+    precision_choice: dict | None = None  # the engine's metadata["precision_choice"] (kernels/autoprecision.py)
     _cancel: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
 
@@ -230,6 +231,7 @@ class BakeJob(_OnThread):
             self.seconds = time.perf_counter() - t0
             s = self.inp.settings
             self.rays = int(result.stats.get("rays_traced", s.width * s.height))
+            self.precision_choice = result.metadata.get("precision_choice")
             metadata = {
                 **{key: v for key, v in result.metadata.items() if key != "stats"},
                 HASH_KEY: self.content_hash,
@@ -624,6 +626,12 @@ class CameraBake(_OnThread):
     @property
     def seconds(self) -> float:
         return self.camera.seconds + self.sky.seconds
+
+    @property
+    def precision_choice(self) -> dict | None:
+        """The camera view's precision choice, or the sky's where only that one is not known to be safe."""
+        choices = [j.precision_choice for j in self.jobs if j.precision_choice]
+        return next((c for c in choices if not c.get("safe", True)), choices[0] if choices else None)
 
     @property
     def compile_message(self) -> str | None:
