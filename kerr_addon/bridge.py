@@ -387,6 +387,11 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
         deform_bound=None if k.deform_bound_auto else float(k.deform_bound),
         samples=int(k.samples),
     )
+    if k.quality != "CUSTOM":
+        # A Quality tier's precision is a default, not the artist's explicit choice: where the
+        # extremes matrix finds it unsafe for this camera it is raised (kernels/autoprecision.py),
+        # as the CLI does for --quality, instead of baking with a warning.
+        settings, _ = importlib.import_module(k_mod.__name__ + ".autoprecision").settle(scene, settings, source="preset")
     params = {
         "format": BAKE_FORMAT,
         "spin": scene.spin,
