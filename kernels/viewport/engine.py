@@ -1,0 +1,245 @@
+"""Free movement around the hole: one update per redraw, never waiting for a grid ([Z23] ch. 6).
+
+:class:`ViewportEngine` keeps the scene's textures, a :class:`~kernels.viewport.cache.GridCache`
+of 360° grids at the nodes of a :class:`~kernels.viewport.view.ViewLattice` and a
+:class:`~kernels.viewport.cache.GridBuilder` thread. :meth:`ViewportEngine.update` (the drawing
+path) for a :class:`~kernels.viewport.view.View`:
+
+1. finds the view's cell and its four corners' bilinear weights in (ln r, θ);
+2. asks the builder for what is missing and what comes next (prediction): the corners of the
+   cell, then of the cells the view is moving into, from its velocity in (ln r / h_r, θ / h_θ)
+   over the last redraws extrapolated ``LOOKAHEAD_S`` ahead; the request replaces the previous
+   one, so a reversal drops the nodes of the old direction;
+3. draws from the corners that are stored (weights renormalised over them); with none stored,
+   from the nearest stored grid(s) of the scene (a *miss*: the frame is less accurate, never
+   late); with no grid at all yet, nothing (``frame`` is None: the first grid is on its way);
+4. launches :mod:`kernels.viewport.frame`'s kernel (on CUDA on the engine's own stream; the
+   drawing path never synchronises the device, so a build on the builder's stream never holds
+   it up) and, on :meth:`frame_host`, copies the display frame out.
+
+Nothing in ``update`` waits for a build: the builder publishes a grid with one dictionary
+insertion, and the drawing thread only takes that dictionary's lock for look-ups
+(``stats()["lock_wait_ms_max"]`` measures it).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import warp as wp
+
+from ..enums import Projection as ProjectionKind
+from ..grid import default_levels
+from ..pipeline import resolve_render
+from ..projection import Projection
+from ..scene import Camera, RenderSettings, Scene, ValidationError
+from ..session import Session
+from ..textures import SceneTextures
+from ..tracer import Tracer
+from .cache import GridBuilder, GridCache, NodeGrids, StoredGrid, geodesic_key
+from .frame import view_kernel
+from .view import View, ViewLattice
+
+LOOKAHEAD_S = 0.5  # how far ahead of the motion grids are requested
+VELOCITY_SMOOTHING = 0.5  # weight of the newest redraw in the velocity estimate
+GRID_HEIGHT_RANGE = (128, 4096)  # rows of the 360° grids chosen for a view (grid_height_for)
+
+
+def grid_height_for(view: View) -> int:
+    """Rows of a 360° grid whose pixel (π/H) is nearest the view's pixel angle (a power of two,
+    within ``GRID_HEIGHT_RANGE``): finer grids cost memory and build time the view cannot show."""
+    pixel = 2.0 * math.tan(math.radians(view.fov_deg) / 2.0) / view.width
+    h = 2 ** round(math.log2(math.pi / pixel))
+    return int(min(max(h, GRID_HEIGHT_RANGE[0]), GRID_HEIGHT_RANGE[1]))
+
+
+@dataclass
+class UpdateResult:
+    """One redraw: the device frames (None before the first grid), what was drawn from, timings."""
+
+    rgba: wp.array | None  # linear RGBA, row-major (H·W)
+    display: wp.array | None  # sRGB-encoded RGBA for display
+    width: int
+    height: int
+    nodes: list  # (node, weight) drawn from
+    hit: bool  # every corner of the view's cell was stored
+    corners_hit: int  # of the corners with weight > 0
+    corners_wanted: int
+    update_ms: float
+    message: str = ""
+
+
+class ViewportEngine:
+    """Free-view frames of one scene (module docstring). ``grid``: the 360° grids' settings
+    (projection equirect; width = 2·height; precision, device, tolerance, levels); ``lattice``:
+    the node spacing (None: ``ViewLattice.for_error_bound()``)."""
+
+    def __init__(self, scene: Scene, grid: RenderSettings, lattice: ViewLattice | None = None, max_grids: int = 16,
+                 session: Session | None = None, start: bool = True):  # fmt: skip
+        if grid.projection != "equirect":
+            raise ValidationError("viewport grids are 360° (equirect) grids")
+        self.scene = scene
+        self.settings = replace(grid, method="grid")
+        self.lattice = ViewLattice.for_error_bound() if lattice is None else lattice
+        self.session = Session() if session is None else session
+        probe = self._scene_at(50.0, 0.3)  # any valid camera: checks the scene once
+        res = resolve_render(probe, self.settings)
+        self.variant = res.variant
+        lo, hi = default_levels(self.settings)
+        self.levels = (grid.min_level if grid.min_level is not None else lo, grid.max_level if grid.max_level is not None else hi)
+        self.geo = geodesic_key(scene, self.settings, self.levels)
+        self.textures = SceneTextures(res, cache=self.session.textures)
+        self._sky = self.textures.sky()  # builds the sky's summed-area table now, not on a redraw
+        self._ds = self.textures.disk
+        self.cache = GridCache(max_grids)
+        self._preload(res)
+        self.stream = wp.Stream(self.variant.device) if self.variant.is_cuda else None
+        self.builder = GridBuilder(self.cache, NodeGrids(scene, self.settings, self.levels, self.lattice), self.variant.device)
+        self._buffers: dict[tuple, tuple] = {}
+        self._last: tuple[float, float, float] | None = None  # (t, x, y) of the last update, cell units
+        self._velocity = (0.0, 0.0)
+        self.updates = 0
+        self.hits = 0
+        self.corner_hits = 0
+        self.corner_wanted = 0
+        self.result: UpdateResult | None = None
+
+    def _scene_at(self, r: float, theta: float, phi: float = 0.0) -> Scene:
+        return replace(self.scene, camera=Camera(r=r, theta=theta, phi=phi))
+
+    def _preload(self, res) -> None:
+        """Load (or compile) every module the builder and the frame use, on this thread, before
+        the builder starts: two threads must not load one Warp module at once."""
+        dev = self.variant.device
+        from ..grid import frame as grid_frame
+        from ..grid import lattice, refine
+        from .. import tracer
+        from . import frame
+
+        for m in (frame, grid_frame, lattice, refine, tracer):
+            wp.load_module(m, device=dev)
+        Tracer(res)
+
+    # -- the drawing path ---------------------------------------------------------------------
+    def _out(self, width: int, height: int) -> tuple:
+        key = (width, height)
+        if key not in self._buffers:
+            dev = self.variant.device
+            n = width * height
+            self._buffers = {key: (wp.zeros(n, dtype=wp.vec4f, device=dev), wp.zeros(n, dtype=wp.vec4f, device=dev),
+                                   wp.zeros(n, dtype=wp.vec4f, device="cpu", pinned=self.variant.is_cuda))}  # fmt: skip
+        return self._buffers[key]
+
+    def _predict(self, view: View, now: float) -> list[tuple[float, tuple]]:
+        """(priority, key) of the nodes to build: the cell's corners, then the cells ahead."""
+        lat = self.lattice
+        x, y = math.log(view.r) / lat.h_r, view.theta / lat.h_theta
+        if self._last is not None:
+            dt = max(now - self._last[0], 1e-3)
+            vx, vy = (x - self._last[1]) / dt, (y - self._last[2]) / dt
+            s = VELOCITY_SMOOTHING
+            self._velocity = (s * vx + (1 - s) * self._velocity[0], s * vy + (1 - s) * self._velocity[1])
+        self._last = (now, x, y)
+        wanted: dict[tuple, float] = {}
+        for node, _w in lat.corners(view.r, view.theta):
+            wanted[(self.geo, node)] = 0.0
+        vx, vy = self._velocity
+        steps = max(1, math.ceil(math.hypot(vx, vy) * LOOKAHEAD_S))
+        for k in range(1, min(steps, 4) + 1):
+            f = k / steps * LOOKAHEAD_S
+            xr, yr = x + vx * f, y + vy * f
+            rr, tt = math.exp(xr * lat.h_r), min(max(yr * lat.h_theta, 0.0), math.pi)
+            for node, _w in lat.corners(rr, tt):
+                wanted.setdefault((self.geo, node), float(k) + lat.distance(node, rr, tt) * 0.1)
+        i, j, _a, _b = lat.cell(view.r, view.theta)
+        sx, sy = (1 if vx > 0 else -1 if vx < 0 else 0), (1 if vy > 0 else -1 if vy < 0 else 0)
+        for di, dj in ((sx, 0), (0, sy), (sx, sy)):  # the neighbouring cells in the direction of motion
+            if (di, dj) != (0, 0):
+                for ci in (0, 1):
+                    for cj in (0, 1):
+                        wanted.setdefault((self.geo, (i + di + ci, j + dj + cj)), 0.5 + 0.5 * (abs(di) + abs(dj)))
+        return [(p, k) for k, p in wanted.items()]
+
+    def _grids(self, view: View) -> tuple[list[tuple[StoredGrid, float]], bool, int, int]:
+        corners = [(n, w) for n, w in self.lattice.corners(view.r, view.theta) if w > 0.0]
+        self.cache.pinned = {(self.geo, n) for n, _w in self.lattice.corners(view.r, view.theta)}
+        have = [(g, w) for g, w in ((self.cache.get((self.geo, n)), w) for n, w in corners) if g is not None]
+        hit = len(have) == len(corners)
+        if not have:  # the nearest stored grids, up to four, by distance in cell units
+            stored = sorted(self.cache.items(self.geo), key=lambda item: self.lattice.distance(item[0], view.r, view.theta))
+            if stored:
+                d0 = self.lattice.distance(stored[0][0], view.r, view.theta)
+                near = [g for n, g in stored[:4] if self.lattice.distance(n, view.r, view.theta) <= d0 + 1e-9]
+                have = [(g, 1.0) for g in near]
+        total = sum(w for _g, w in have)
+        return [(g, w / total) for g, w in have], hit, sum(1 for n, _w in corners if (self.geo, n) in self.cache), len(corners)
+
+    def update(self, view: View) -> UpdateResult:
+        """The frame of ``view`` (module docstring); ValidationError for a view the engine cannot
+        draw (inside the horizon, NaN ...). Never waits for a grid build."""
+        t0 = time.perf_counter()
+        view.check()
+        resolve_render(self._scene_at(view.r, view.theta, view.phi), self.settings)  # the view itself must be valid
+        self.builder.request(self._predict(view, time.monotonic()))
+        grids, hit, n_hit, n_want = self._grids(view)
+        self.updates += 1
+        self.hits += int(hit)
+        self.corner_hits += n_hit
+        self.corner_wanted += n_want
+        if not grids:
+            self.result = UpdateResult(None, None, view.width, view.height, [], False, 0, n_want,
+                                       1e3 * (time.perf_counter() - t0), "tracing the first grid")  # fmt: skip
+            return self.result
+        v = self.variant
+        rgba, display, _host = self._out(view.width, view.height)
+        proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg,
+                          shift_x=view.shift_x, shift_y=view.shift_y, look=view.look).params(v.precision)  # fmt: skip
+        views = [g.view(v, view.phi) for g, _w in grids]
+        weights = [w for _g, w in grids] + [0.0] * (4 - len(grids))
+        views += [views[0]] * (4 - len(views))
+        ds = self._ds
+        ds.r_cam, ds.th_cam = wp.float64(view.r), wp.float64(view.theta)  # the view's own redshift
+        wp.launch(view_kernel, dim=view.width * view.height, inputs=[proj, *views, v.vec4(*weights), self._sky, ds],
+                  outputs=[rgba, display], device=v.device, stream=self.stream)  # fmt: skip
+        nodes = [(g.node, w) for g, w in grids]
+        self.result = UpdateResult(rgba, display, view.width, view.height, nodes, hit, n_hit, n_want, 1e3 * (time.perf_counter() - t0))
+        return self.result
+
+    def frame_host(self, linear: bool = False) -> np.ndarray | None:
+        """The last update's frame on the host, (H, W, 4) float32, row 0 = top (sRGB-encoded for
+        display; ``linear``: the linear frame). Waits for the frame's own kernel only."""
+        r = self.result
+        if r is None or r.rgba is None:
+            return None
+        host = self._out(r.width, r.height)[2]
+        wp.copy(host, r.rgba if linear else r.display, stream=self.stream)
+        if self.stream is not None:
+            wp.synchronize_stream(self.stream)
+        return host.numpy().reshape(r.height, r.width, 4).copy()
+
+    # -- reports --------------------------------------------------------------------------------
+    def stats(self) -> dict:
+        b = self.builder
+        return {
+            "updates": self.updates,
+            "cell_hit_rate": self.hits / max(self.updates, 1),
+            "corner_hit_rate": self.corner_hits / max(self.corner_wanted, 1),
+            "grids_built": b.built,
+            "grid_build_ms": list(b.build_ms),
+            "grids_stored": len(self.cache),
+            "failed_nodes": {str(k[1]): v for k, v in b.errors.items()},
+            "lock_wait_ms_max": 1e3 * self.cache.lock_wait_s,
+            "grid": [self.settings.width, self.settings.height, *self.levels],
+            "lattice": {"h_r": self.lattice.h_r, "n_theta": self.lattice.n_theta},
+        }
+
+    def close(self) -> None:
+        """Stop the builder and drop the grids."""
+        self.builder.stop()
+        self.cache.clear()
+
+
+__all__ = ["LOOKAHEAD_S", "UpdateResult", "ViewportEngine", "grid_height_for"]
