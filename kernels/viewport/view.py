@@ -31,11 +31,13 @@ from ..projection import check_look
 from ..scene import ValidationError
 
 SNAP = 1e-9  # cell fractions this close to 0 or 1 are snapped: a view on a node is that node's grid
-# Measured (docs/VIEWPORT.md, tools/replay_nav.py --convergence, CPU): mean sRGB error a view at the
-# middle of a cell adds over a grid traced at the view itself, for a cell of (h_r, h_θ) below.
-MEASURED_SPACING = (0.2, math.pi / 16)
-MEASURED_ERROR = 1.0 / 255.0  # replaced by the measured value when the measurement lands
-DEFAULT_ERROR_BOUND = 2.0 / 255.0  # issue 15's target for the preview
+# Measured (docs/VIEWPORT.md; tools/replay_nav.py --convergence, CPU, 96x54 views, 256-row grids, six
+# views of the recorded navigation): the mean sRGB error a view in the middle of a cell adds over
+# a view on a node (both against exact per-pixel renders), for cells of (h_r, h_θ) below. Measured
+# order 1.3-1.4 per halving, so the linear model errs on the safe side for smaller bounds.
+MEASURED_SPACING = (0.05, math.pi / 64)
+MEASURED_ERROR = 1.54 / 255.0
+DEFAULT_ERROR_BOUND = 1.0 / 255.0  # added by the interpolation, as the camera paths' bound (kernels/paths/schedule.py)
 
 
 @dataclass(frozen=True)
@@ -146,7 +148,7 @@ class ViewLattice:
     in θ (``n_theta`` even)."""
 
     h_r: float = MEASURED_SPACING[0]
-    n_theta: int = 16
+    n_theta: int = 64
 
     def __post_init__(self):
         if not (self.h_r > 0.0 and math.isfinite(self.h_r)):

@@ -1,0 +1,214 @@
+"""Free movement in the viewport (issue 15): four-grid frames, the lattice, the builder thread."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import warp as wp
+
+from kernels import Camera, RenderSettings, preset, render
+from kernels.color import srgb_encode
+from kernels.enums import Projection as ProjectionKind
+from kernels.grid import GridFrame
+from kernels.io import to_preview
+from kernels.projection import Projection, look_matrix
+from kernels.scene import ValidationError
+from kernels.viewport import View, ViewLattice, ViewportEngine, perspective_matrix, view_from_matrices, view_matrix_looking_at
+from kernels.viewport.frame import view_kernel
+
+GRID = RenderSettings(width=256, height=128, projection="equirect", precision="float32", device="cpu")
+LATTICE = ViewLattice(0.2, 16)
+W, H = 48, 27
+
+
+@pytest.fixture(scope="module")
+def engine():
+    eng = ViewportEngine(preset("thesis"), GRID, LATTICE, max_grids=12)
+    yield eng
+    eng.close()
+
+
+def _ready(eng, view):
+    eng.update(view)
+    assert eng.builder.wait_idle(120.0)
+    res = eng.update(view)
+    assert res.hit
+    return res
+
+
+def _launch(eng, view, grids_weights):
+    """The view kernel with explicit (stored grid, weight) slots (four)."""
+    v = eng.variant
+    rgba, display, _h = eng._out(view.width, view.height)
+    proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg, look=view.look).params(v.precision)
+    views = [g.view(v, view.phi) for g, _w in grids_weights]
+    ds = eng._ds
+    ds.r_cam, ds.th_cam = wp.float64(view.r), wp.float64(view.theta)
+    wp.launch(view_kernel, dim=view.width * view.height, inputs=[proj, *views, v.vec4(*[w for _g, w in grids_weights]), eng._sky, ds],
+              outputs=[rgba, display], device=v.device)  # fmt: skip
+    return rgba.numpy().reshape(view.height, view.width, 4).copy()
+
+
+def test_lattice_nodes_snap_to_one_corner():
+    for i, j in ((0, 0), (19, 6), (-3, 14), (25, 7)):
+        r, th = LATTICE.node(i, j)
+        weights = [w for _n, w in LATTICE.corners(r, th)]
+        assert sorted(weights) == [0.0, 0.0, 0.0, 1.0]
+        assert [n for n, w in LATTICE.corners(r, th) if w == 1.0] == [(i, j)]
+    assert sum(w for _n, w in LATTICE.corners(47.0, 1.3)) == pytest.approx(1.0)
+    with pytest.raises(ValidationError):
+        ViewLattice(0.2, 15)  # an odd row count would put a node in the disk plane
+
+
+def test_four_grid_blend_at_a_corner_is_that_grid_bitwise(engine):
+    """At a node the blend is that node's grid bitwise: zero-weight grids add exactly nothing, in
+    any slot (the kernel skips them), and a fate seen by one grid takes its values unchanged."""
+    view = View(50.0, 0.45 * math.pi, 0.4, W, H, 50.0, look=look_matrix(8.0, -4.0, 2.0))
+    res = _ready(engine, view)
+    grids = [engine.cache.get((engine.geo, n)) for n, _w in LATTICE.corners(view.r, view.theta)]
+    assert len({id(g) for g in grids}) == 4
+    inside = engine.frame_host(linear=True)
+    for k, g in enumerate(grids):
+        r, th = LATTICE.node(*g.node)
+        at = replace(view, r=r, theta=th)
+        res = engine.update(at)
+        assert res.nodes == [(g.node, 1.0)]
+        alone = engine.frame_host(linear=True)
+        slots = [(h, 1.0 if h is g else 0.0) for h in grids[k:] + grids[:k]][::-1]  # g in another slot
+        assert np.array_equal(_launch(engine, at, slots), alone)
+        assert not np.array_equal(alone, inside)
+        display = engine.frame_host()
+        np.testing.assert_allclose(display[..., :3], srgb_encode(alone[..., :3]), atol=2e-6)  # the device twin
+
+
+def test_single_grid_on_its_own_image_matches_grid_frame(engine):
+    """Sampling a grid at continuous points (point_block, the corners' weights) reproduces
+    GridFrame's pixel-centre sampling when the view is the grid's own equirect image: equal to
+    float32 round-off of the look → image-point round trip (≈1e-5 px)."""
+    view = View(50.0, 0.45 * math.pi, 0.0, W, H, 50.0)
+    _ready(engine, view)
+    node = LATTICE.corners(view.r, view.theta)[0][0]
+    g = engine.cache.get((engine.geo, node))
+    v = engine.variant
+    n = GRID.width * GRID.height
+    rgba, display = wp.zeros(n, dtype=wp.vec4f), wp.zeros(n, dtype=wp.vec4f)
+    proj = Projection(ProjectionKind.EQUIRECT, GRID.width, GRID.height).params(v.precision)
+    r, th = LATTICE.node(*node)
+    ds = engine._ds
+    ds.r_cam, ds.th_cam = wp.float64(r), wp.float64(th)
+    views = [g.view(v, 0.0)] * 4
+    wp.launch(view_kernel, dim=n, inputs=[proj, *views, v.vec4(1.0, 0.0, 0.0, 0.0), engine._sky, ds], outputs=[rgba, display])
+    ours = rgba.numpy().reshape(GRID.height, GRID.width, 4)
+
+    class _Grid:  # GridFrame reads these attributes of an AdaptiveGrid
+        variant, width, height = v, GRID.width, GRID.height
+        block_state, level_offset, points = g.state, g.level_offset, g.points
+
+    frame = GridFrame.__new__(GridFrame)
+    frame.grid, frame.textures = _Grid, engine.textures
+    frame.rgba, frame.aov = wp.zeros(n, dtype=wp.vec4f), wp.zeros((11, n), dtype=wp.float32)
+    frame.params = lambda: g.fp
+    g.fp.phi_offset = v.scalar(0.0)
+    frame.background, frame.magnify_sky, frame.phi_offset = "footprint", False, 0.0
+    frame.generate()
+    ref = frame.beauty()
+    d = np.abs(to_preview(ours).astype(int) - to_preview(ref).astype(int))
+    assert d.mean() < 0.01 and (d > 1).mean() < 1e-3, (d.mean(), (d > 1).mean())
+
+
+def test_reversal_never_blocks(engine):
+    """With the builder stuck in a build, every update still returns (from the nearest stored
+    grids), through a move into new cells and a reversal; released, the builder fills them in."""
+    base = View(50.0, 0.45 * math.pi, 0.0, W, H, 50.0)
+    _ready(engine, base)
+    engine.builder.gate = threading.Event()  # the next build waits: a slow builder
+    path = [replace(base, r=50.0 * math.exp(0.06 * k)) for k in range(8)] + [replace(base, r=50.0 * math.exp(0.06 * (7 - k))) for k in range(8)]
+    times, hits, drawn = [], [], []
+
+    def navigate():
+        for view in path:
+            t0 = time.perf_counter()
+            res = engine.update(view)
+            times.append(time.perf_counter() - t0)
+            hits.append(res.hit)
+            drawn.append(res.rgba is not None)
+
+    try:
+        nav = threading.Thread(target=navigate, daemon=True)
+        nav.start()
+        nav.join(60.0)  # an update that waited for the stuck build would never return
+        assert not nav.is_alive() and len(times) == len(path)
+        assert all(drawn)  # every redraw drew, from what is stored
+        assert engine.builder.building is not None  # the builder was stuck in a build throughout
+        assert not all(hits)  # the path left the stored cell: those frames used the fallback
+        assert engine.cache.lock_wait_s < 0.05
+    finally:
+        engine.builder.gate.set()
+        engine.builder.gate = None
+    assert engine.builder.wait_idle(120.0)
+    _ready(engine, path[3])  # asked for again, built, and drawn from its own cell
+
+
+def test_view_from_matrices():
+    eye = 30.0 * np.array([math.sin(1.2) * math.cos(0.5), math.sin(1.2) * math.sin(0.5), math.cos(1.2)])
+    vm, pm = view_matrix_looking_at(eye, np.zeros(3)), perspective_matrix(60.0, 2.0)
+    pm[0, 2] = 0.2  # an off-centre frustum: a lens shift of 0.1 frame widths
+    v = view_from_matrices(vm, pm, np.eye(4), 1.0, 64, 32)
+    assert (v.r, v.theta, v.phi, v.fov_deg) == pytest.approx((30.0, 1.2, 0.5, 60.0))
+    np.testing.assert_allclose(np.reshape(v.look, (3, 3)), np.eye(3), atol=1e-9)  # looking at the hole, up = north
+    assert v.shift_x == pytest.approx(0.1) and v.shift_y == 0.0
+    hole = np.eye(4)
+    hole[:3, 3] = (5.0, 0.0, 0.0)
+    hole[:3, :3] *= 3.0  # the Empty's scale is ignored; units per M set the length
+    v2 = view_from_matrices(vm, pm, hole, 2.0, 64, 32)
+    assert v2.r == pytest.approx(np.linalg.norm(eye - hole[:3, 3]) / 2.0)
+    with pytest.raises(ValidationError):
+        view_from_matrices(vm, np.diag([1.0, 1.0, -0.01, 1.0]), np.eye(4), 1.0, 64, 32)  # orthographic
+
+
+def test_bad_views_are_refused(engine):
+    with pytest.raises(ValidationError, match="horizon"):
+        engine.update(View(1.0, 1.0, 0.0, W, H))
+    with pytest.raises(ValidationError, match="finite"):
+        engine.update(View(float("nan"), 1.0, 0.0, W, H))
+    with pytest.raises(ValidationError, match="size"):
+        engine.update(View(50.0, 1.0, 0.0, 0, H))
+
+
+def _exact(view):
+    s = RenderSettings(width=view.width, height=view.height, projection="pinhole", fov_deg=view.fov_deg, look=view.look,
+                       precision="float32", device="cpu", method="pixel")  # fmt: skip
+    return render(replace(preset("thesis"), camera=Camera(view.r, view.theta, view.phi)), s, aovs=()).beauty
+
+
+def test_frames_converge_to_exact_renders_as_the_lattice_is_refined():
+    """The error a view in the middle of a cell adds over a view on a node (both against the exact
+    per-pixel render of the view) shrinks as the lattice is refined, at least at first order (the
+    disk's and the shadow's edges cross-fade over a band proportional to the spacing). Measured
+    here 1.7 and 4.6 per halving; tools/replay_nav.py --convergence over six views 1.4 and 1.3
+    (docs/VIEWPORT.md)."""
+    base = View(30.0, 0.42 * math.pi, 0.2, 40, 24, 50.0)
+    added = []
+    for k in range(3):
+        lat = ViewLattice(0.2 / 2**k, 16 * 2**k)
+        eng = ViewportEngine(preset("thesis"), GRID, lat, max_grids=8)
+        try:
+            i, j, _a, _b = lat.cell(base.r, base.theta)
+            (r0, t0), (r1, t1) = lat.node(i, j), lat.node(i + 1, j + 1)
+            err = []
+            for r, th in ((math.sqrt(r0 * r1), 0.5 * (t0 + t1)), (r0, t0)):
+                view = replace(base, r=r, theta=th)
+                _ready(eng, view)
+                d = np.abs(to_preview(eng.frame_host(linear=True)).astype(float) - to_preview(_exact(view)).astype(float))
+                err.append(d.mean())
+            added.append(err[0] - err[1])
+        finally:
+            eng.close()
+    assert added[0] > added[1] > added[2] > 0.0, added
+    orders = [math.log2(a / b) for a, b in zip(added, added[1:])]
+    assert min(orders) >= 1.0, (added, orders)
