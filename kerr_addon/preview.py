@@ -1,163 +1,205 @@
-"""Viewport preview: the lensed sky seen from the current 3D view, drawn over the viewport.
+"""Viewport preview: the lensed sky seen from the current 3D view, at the viewport's resolution.
 
-A low-resolution equirectangular bake is rendered (worker thread) from the view's position
-whenever the view has moved or a parameter changed (:func:`needs_update`) and the last render is
-at least ``THROTTLE_S`` old; every redraw then resamples it along the view's own rays (a rotation
-of the view needs no new render) and draws the result, sRGB-encoded, with the GPU module's
-``IMAGE`` shader in a ``SpaceView3D`` ``'WINDOW'``/``'POST_PIXEL'`` handler. Perspective views only.
-Nothing here runs in background mode (no GPU): ``register`` adds no handler there. The logic
-(:func:`view_position`, :func:`preview_input`, :func:`render_preview`, :func:`preview_image`) needs no
-GPU and is tested headless.
+Every redraw of a perspective 3D view turns its view and window matrices into an engine view
+(``kernels.viewport.view_from_matrices``: position r, θ, φ in the hole's frame, orientation, the
+frustum with its lens shift) and asks the scene's ``kernels.viewport.ViewportEngine`` for the
+frame: interpolated from the four grids around the view, grids built ahead of the motion on the
+engine's own thread, never waited for (docs/VIEWPORT.md). The frame is drawn, sRGB-encoded, with
+the GPU module's ``IMAGE`` shader in a ``SpaceView3D`` ``'WINDOW'``/``'POST_PIXEL'`` handler; a
+timer redraws while the builder still has grids to make. The engine is made on a worker thread
+(it loads, or once compiles, its kernels): until then the viewport says so.
+
+Camera preview (issue 15, item 5): with ``Scene.kerr_camera_preview`` on, a ``frame_change_post``
+handler draws the scene camera's view at the current frame (evaluated: keyframes, constraints)
+into the image ``KERR_CAMERA_PREVIEW`` (the render's resolution × percentage) through the same engine, so scrubbing the timeline updates
+it (Image Editor, or an image plane); in the 3D view's camera view the viewport shows the same.
+
+Nothing draws in background mode (no GPU); the logic (:func:`view_of`, :func:`engine_for`,
+:func:`update`, :func:`camera_view`, :func:`on_frame_change`) needs no GPU and is tested headless.
 """
 
 from __future__ import annotations
 
-import sys
-import time
+import importlib
+import threading
 
 import bpy
 import numpy as np
-from mathutils import Matrix, Vector
+from bpy.app.handlers import persistent
 
-from . import bake, bridge, warmup
+from . import bridge, warmup
 
-THROTTLE_S = 0.3
-POLL_S = 0.1
-MOVE_EPS = 1e-4  # Blender units: smaller moves of the view reuse the last preview bake
-DRAW_WIDTH = 192  # pixels across the viewport of the resampled preview
+POLL_S = 0.05  # redraw period while grids are being built
+CAMERA_IMAGE = "KERR_CAMERA_PREVIEW"
 
 
 class _State:
     handle = None
-    job: bake.BakeJob | None = None
-    job_position = None
-    job_key: str | None = None
-    bake_pixels: np.ndarray | None = None  # (H, W, 4), row 0 = top
-    rotation: np.ndarray | None = None
-    position = None
-    key: str | None = None  # parameters (all but the camera) of the shown bake
-    last_start = 0.0
+    engine = None  # kernels.viewport.ViewportEngine of ``key``
+    key: tuple | None = None
+    starting: threading.Thread | None = None
+    start_error: str | None = None
     texture = None
-    texture_key = None
     error: str | None = None
+    message: str | None = None
 
 
 S = _State()
 
 
-def view_position(view_matrix) -> Vector:
-    """World position of a perspective 3D view's eye (the view matrix maps world to eye space)."""
-    return Matrix(view_matrix).inverted().translation
-
-
-def preview_input(scene, position) -> bridge.BakeInput:
-    """Engine inputs of a preview bake seen from ``position``: the scene's parameters at the
-    preview's resolution, single precision and default tolerance. Raises the expected errors."""
-    k = scene.kerr
-    inp = bridge.bake_input(scene, camera_location=position)
-    inp.settings.width = int(k.preview_width)
-    inp.settings.height = max(int(k.preview_width) // 2, 1)
-    inp.settings.precision = "float32"
-    inp.settings.tolerance = None
-    inp.settings.min_level = inp.settings.max_level = None  # the user's levels are for the full bake size
-    inp.params["settings"].update(width=inp.settings.width, height=inp.settings.height, precision="float32",
-                                  tolerance=None, min_level=None, max_level=None)  # fmt: skip
-    bridge.validate(inp)
-    return inp
+def viewport():
+    """``kernels.viewport`` (the engine's free-view preview)."""
+    return importlib.import_module(bridge.engine().__name__ + ".viewport")
 
 
 def parameters_key(inp: bridge.BakeInput) -> str:
-    """Hash of everything but the camera: a change means the shown preview is stale."""
+    """Hash of everything but the camera: a change means the engine's grids are for other inputs."""
     params = {key: v for key, v in inp.params.items() if key != "camera"}
     return bridge.BakeInput(None, None, None, params).content_hash()
 
 
-def render_preview(inp: bridge.BakeInput, progress=None) -> np.ndarray:
-    """The preview bake, (H, W, 4) linear RGBA, row 0 = top (no EXR; any thread)."""
-    return bridge.engine().render(inp.scene, inp.settings, progress=progress).beauty
+def preview_input(scene, position) -> bridge.BakeInput:
+    """Engine inputs of the scene seen from ``position`` (validated; raises the expected errors)."""
+    inp = bridge.bake_input(scene, camera_location=position)
+    bridge.validate(inp)
+    return inp
 
 
-def _start_job(scene, position) -> None:
-    """Start a preview bake from ``position`` (main thread reads the scene; the engine runs apart)."""
+def grid_settings(inp: bridge.BakeInput, height: int):
+    """The 360° grids' settings: the scene's device and tolerance, single precision, ``height`` rows."""
+    k = bridge.engine()
+    s = inp.settings
+    return k.RenderSettings(width=2 * height, height=height, projection="equirect", precision="float32", device=s.device,
+                            max_steps=s.max_steps, method="grid")  # fmt: skip
+
+
+def view_of(scene, view_matrix, window_matrix, width: int, height: int):
+    """The engine view of a 3D view (its matrices, the region's size) in ``scene``'s hole frame."""
+    k = scene.kerr
+    hole = bridge.hole_object(scene)
+    return viewport().view_from_matrices(
+        np.array(view_matrix), np.array(window_matrix), np.array(hole.matrix_world), float(k.units_per_m), int(width), int(height)
+    )  # fmt: skip
+
+
+def engine_for(scene, view, wait: bool = False):
+    """The engine of ``scene``'s parameters (all but the camera) for views like ``view``; made on a
+    worker thread (None until it is ready, unless ``wait``). A parameter change drops the old one."""
+    inp = preview_input(scene, _position(scene))
+    vp = viewport()
+    key = (parameters_key(inp), vp.grid_height_for(view))
+    if S.key != key:
+        _drop_engine()
+        S.key, S.start_error = key, None
+        settings = grid_settings(inp, key[1])
+
+        def start():
+            try:
+                warmup.ready_for(settings)
+                eng = vp.ViewportEngine(inp.scene, settings)
+                if S.key == key:
+                    S.engine = eng
+                else:
+                    eng.close()
+            except BaseException as exc:  # noqa: BLE001 - shown in the viewport by the main thread
+                S.start_error = bridge.describe_error(exc) if isinstance(exc, bridge.expected_errors()) else repr(exc)
+
+        S.starting = threading.Thread(target=start, name="kerr-viewport-engine", daemon=True)
+        S.starting.start()
+    if wait and S.starting is not None:
+        S.starting.join()
+    if S.start_error:
+        raise bridge.engine().ValidationError(S.start_error)
+    return S.engine
+
+
+def _position(scene):
+    """A valid viewer position for the engine's inputs, 100 M up the spin axis (the inputs'
+    camera is not used: every view is free; a view's own position is checked per redraw)."""
+    from mathutils import Vector
+
+    m = bridge.hole_object(scene).matrix_world
+    return m.translation + m.to_3x3().normalized() @ Vector((0.0, 0.0, 100.0 * float(scene.kerr.units_per_m)))
+
+
+def update(scene, view, wait: bool = False):
+    """The host frame (H, W, 4) sRGB-encoded, row 0 = top, of ``view``, or None with
+    ``S.message`` saying why (the engine is starting, the first grid is being traced). Expected
+    errors (a view inside the horizon, bad parameters) are kept in ``S.error``, never raised."""
+    S.error = S.message = None
     try:
-        inp = preview_input(scene, position)
+        eng = engine_for(scene, view, wait)
+        if eng is None:
+            S.message = "Kerr preview: loading kernels"
+            return None
+        res = eng.update(view)
+    except bridge.expected_errors() as exc:
+        S.error = bridge.describe_error(exc)
+        return None
+    if res.rgba is None:
+        S.message = f"Kerr preview: {res.message}"
+        return None
+    return eng.frame_host(copy=False)  # valid until the next update; drawing copies it
+
+
+def camera_view(scene, depsgraph=None, width: int | None = None):
+    """The engine view of ``scene``'s camera (evaluated in ``depsgraph``) at the render's aspect,
+    ``width`` pixels across (None: the render resolution × percentage)."""
+    cam = scene.camera
+    if cam is None:
+        raise bridge.PlacementError("the scene has no camera")
+    depsgraph = depsgraph or bpy.context.evaluated_depsgraph_get()
+    cam_eval = cam.evaluated_get(depsgraph)
+    r = scene.render
+    pct = r.resolution_percentage / 100.0
+    w, h = max(1, int(r.resolution_x * pct)), max(1, int(r.resolution_y * pct))
+    if width is not None:
+        w, h = int(width), max(1, round(int(width) * h / w))
+    window = cam_eval.calc_matrix_camera(depsgraph, x=w, y=h, scale_x=r.pixel_aspect_x, scale_y=r.pixel_aspect_y)
+    return view_of(scene, cam_eval.matrix_world.inverted(), window, w, h)
+
+
+@persistent
+def on_frame_change(scene, depsgraph=None) -> None:
+    """frame_change_post: with the camera preview on, the camera's view at this frame into the
+    image ``CAMERA_IMAGE`` (module docstring). Expected errors go to ``S.error`` (the panel)."""
+    if not getattr(scene, "kerr_camera_preview", False) or scene.kerr.black_hole is None or scene.camera is None:
+        return
+    try:
+        view = camera_view(scene, depsgraph)  # the render's resolution × percentage
     except bridge.expected_errors() as exc:
         S.error = bridge.describe_error(exc)
         return
-    job = _PreviewJob(inp, "", "")
-    S.job, S.job_position, S.job_key = job, position.copy(), parameters_key(inp)
-    S.last_start, S.error = time.monotonic(), None
-    job.start()
-    if not bpy.app.timers.is_registered(_poll):
-        bpy.app.timers.register(_poll, first_interval=POLL_S)
-
-
-class _PreviewJob(bake.BakeJob):
-    """A bake kept in memory (no EXR)."""
-
-    pixels: np.ndarray | None = None
-
-    def run(self) -> None:
-        try:
-            warmup.ready_for(self.inp.settings, lambda: self.cancelled, self._compiling)
-            self.pixels = render_preview(self.inp, self.progress)
-        except BaseException as exc:  # noqa: BLE001 - shown in the viewport by the main thread
-            self.error = exc
-        finally:
-            self.fraction = 1.0
-            self.done = True
+    frame = update(scene, view)
+    if frame is None:
+        return
+    img = bpy.data.images.get(CAMERA_IMAGE)
+    if img is None or tuple(img.size) != (view.width, view.height):
+        if img is not None:
+            bpy.data.images.remove(img)
+        img = bpy.data.images.new(CAMERA_IMAGE, view.width, view.height, alpha=True, float_buffer=True)
+        img.colorspace_settings.name = "Non-Color"  # the pixels are sRGB-encoded already
+    img.pixels.foreach_set(np.ascontiguousarray(frame[::-1], dtype=np.float32).ravel())  # Blender rows start at the bottom
+    img.update()
+    _tag_redraw()
 
 
 def _tag_redraw() -> None:
-    for window in bpy.context.window_manager.windows:
+    wm = bpy.context.window_manager
+    for window in wm.windows if wm is not None else ():
         for area in window.screen.areas:
-            if area.type == "VIEW_3D":
+            if area.type in ("VIEW_3D", "IMAGE_EDITOR"):
                 area.tag_redraw()
 
 
 def _poll():
-    """Timer: collect a finished preview bake and redraw the viewports."""
-    job = S.job
-    if job is None:
-        return None
-    if not job.done:
-        if job.compile_message:
-            _tag_redraw()  # show the compile message while the preview waits
+    """Timer: redraw while the engine is starting or its builder still has grids to make."""
+    eng = S.engine
+    if (S.starting is not None and S.starting.is_alive()) or (eng is not None and not eng.builder.idle):
+        _tag_redraw()
         return POLL_S
-    S.job = None
-    if job.error is None:
-        S.bake_pixels, S.position, S.key = job.pixels, S.job_position, S.job_key
-        S.rotation = np.array(job.inp.placement.mapping_rotation())
-    elif isinstance(job.error, bridge.expected_errors()):
-        S.error = bridge.describe_error(job.error)
-        S.position, S.key = S.job_position, S.job_key  # do not retry the same failing input on every redraw
-    elif isinstance(job.error, bridge.engine().RenderCancelled):
-        pass
-    else:
-        print(f"Kerr preview failed: {job.error!r}", file=sys.stderr)
-        S.error = type(job.error).__name__
-        S.position, S.key = S.job_position, S.job_key
     _tag_redraw()
     return None
-
-
-def needs_update(scene, position) -> bool:
-    """The shown preview is from elsewhere (moved more than ``MOVE_EPS``) or for other parameters."""
-    if S.position is None or (position - S.position).length > MOVE_EPS:
-        return True
-    try:
-        return parameters_key(preview_input(scene, position)) != S.key
-    except bridge.expected_errors() as exc:
-        S.error = bridge.describe_error(exc)
-        return False
-
-
-def preview_image(bake_pixels: np.ndarray, rotation: np.ndarray, inv_view_proj: np.ndarray, width: int, height: int):
-    """The viewport's (height, width, 4) sRGB-encoded preview from an equirect bake (row 0 = top)."""
-    dirs = bridge.look_directions_world(inv_view_proj, width, height)
-    rgba = bridge.sample_bake(bake_pixels, rotation, dirs).astype(np.float32)
-    srgb = bridge.engine_color().srgb_encode(rgba[..., :3]).astype(np.float32)  # clips to [0, 1]
-    return np.concatenate([srgb, np.ones_like(srgb[..., :1])], axis=-1)
 
 
 def draw() -> None:
@@ -172,33 +214,27 @@ def draw() -> None:
     if not rv3d.is_perspective:
         _draw_text(region, "Kerr preview: perspective views only")
         return
-    position = view_position(rv3d.view_matrix)
-    if S.job is None and needs_update(scene, position):
-        if time.monotonic() - S.last_start > THROTTLE_S:
-            _start_job(scene, position)
-        elif not bpy.app.timers.is_registered(_retry):
-            bpy.app.timers.register(_retry, first_interval=THROTTLE_S)
-    if S.bake_pixels is not None:
-        _draw_image(rv3d, region)
-    if S.error:
-        _draw_text(region, f"Kerr preview: {S.error}")
-    elif S.job is not None and S.job.compile_message:
-        _draw_text(region, S.job.compile_message)  # the preview waits for the kernels (once)
+    try:
+        view = view_of(scene, rv3d.view_matrix, rv3d.window_matrix, region.width, region.height)
+    except bridge.expected_errors() as exc:
+        _draw_text(region, f"Kerr preview: {bridge.describe_error(exc)}")
+        return
+    frame = update(scene, view)
+    if frame is not None:
+        _draw_image(region, frame)
+    if S.error or S.message:
+        _draw_text(region, S.error and f"Kerr preview: {S.error}" or S.message)
+    if not bpy.app.timers.is_registered(_poll):
+        bpy.app.timers.register(_poll, first_interval=POLL_S)
 
 
-def _draw_image(rv3d, region) -> None:
+def _draw_image(region, frame: np.ndarray) -> None:
     import gpu
     from gpu_extras.batch import batch_for_shader
 
-    w = DRAW_WIDTH
-    h = max(int(round(w * region.height / max(region.width, 1))), 1)
-    key = (tuple(map(tuple, rv3d.perspective_matrix)), w, h, id(S.bake_pixels))
-    if key != S.texture_key:
-        inv = np.array(rv3d.perspective_matrix.inverted())
-        img = preview_image(S.bake_pixels, S.rotation, inv, w, h)[::-1]  # GPU rows start at the bottom
-        buf = gpu.types.Buffer("FLOAT", w * h * 4, np.ascontiguousarray(img, np.float32).ravel())
-        S.texture = gpu.types.GPUTexture((w, h), format="RGBA16F", data=buf)
-        S.texture_key = key
+    h, w = frame.shape[:2]
+    buf = gpu.types.Buffer("FLOAT", w * h * 4, np.ascontiguousarray(frame[::-1], np.float32).ravel())  # GPU rows start at the bottom
+    S.texture = gpu.types.GPUTexture((w, h), format="RGBA16F", data=buf)
     shader = gpu.shader.from_builtin("IMAGE")  # sRGB-encoded texture into the viewport's frame buffer
     rw, rh = region.width, region.height
     batch = batch_for_shader(
@@ -222,12 +258,23 @@ def _draw_text(region, text: str) -> None:
     blf.draw(font, text)
 
 
-def _retry():
-    _tag_redraw()
-    return None
+def _drop_engine() -> None:
+    if S.starting is not None:
+        S.starting.join()
+    if S.engine is not None:
+        S.engine.close()
+    S.engine = S.key = S.starting = None
 
 
 def register() -> None:
+    bpy.types.Scene.kerr_camera_preview = bpy.props.BoolProperty(
+        name="Camera Preview",
+        description="While the timeline moves, draw the scene camera's view of the black hole into the image "
+        f"{CAMERA_IMAGE} (interpolated from grids built in the background; not a bake)",
+        default=False,
+    )
+    if on_frame_change not in bpy.app.handlers.frame_change_post:
+        bpy.app.handlers.frame_change_post.append(on_frame_change)
     if bpy.app.background:
         return
     S.handle = bpy.types.SpaceView3D.draw_handler_add(draw, (), "WINDOW", "POST_PIXEL")
@@ -237,12 +284,11 @@ def unregister() -> None:
     if S.handle is not None:
         bpy.types.SpaceView3D.draw_handler_remove(S.handle, "WINDOW")
         S.handle = None
-    for fn in (_poll, _retry):
-        if bpy.app.timers.is_registered(fn):
-            bpy.app.timers.unregister(fn)
-    if S.job is not None:
-        S.job.cancel()
-        S.job.join()
-    S.job = S.job_position = S.job_key = S.bake_pixels = S.rotation = S.position = S.key = None
-    S.texture = S.texture_key = S.error = None
-    S.last_start = 0.0
+    if bpy.app.timers.is_registered(_poll):
+        bpy.app.timers.unregister(_poll)
+    while on_frame_change in bpy.app.handlers.frame_change_post:
+        bpy.app.handlers.frame_change_post.remove(on_frame_change)
+    _drop_engine()
+    del bpy.types.Scene.kerr_camera_preview
+    S.texture = S.error = S.message = S.start_error = None
+

@@ -7,7 +7,7 @@ The navigation (kernels/viewport/navigation.py: orbit, dolly in to r = 6, a pass
 plane, a quick reversal) is shown one view per redraw at ``--fps`` (a redraw that finishes early
 waits for the next one, as a viewport does, so the builder thread gets the time a viewport would
 give it). Per redraw: ``ViewportEngine.update`` plus the copy of the display frame to the host
-(what the add-on draws), timed; then, after the replay (so that it does not slow the builder), each
+(what the add-on draws), timed; a copy of the linear frame, untimed; then, after the replay (so that it does not slow the builder), each
 frame's error against an exact per-pixel render of its view (mean |ΔsRGB| of the 8-bit previews).
 Before the first redraw the first view's cell is built (the viewport was open before moving).
 ``--convergence`` instead measures the error of views at cell centres for a lattice refined
@@ -72,11 +72,13 @@ def replay(args) -> dict:
             time.sleep(min(0.001, max(0.0, due - time.perf_counter())))
         t = time.perf_counter()
         res = engine.update(view)
-        linear = engine.frame_host(linear=True) if res.rgba is not None else None
+        if res.rgba is not None:
+            engine.frame_host(copy=False)  # what the add-on draws
         frame_ms.append(1e3 * (time.perf_counter() - t))
         update_ms.append(res.update_ms)
-        previews.append(linear if (k % args.error_every == 0) else None)
-        rows.append({"k": k, "leg": leg, "r": view.r, "theta": view.theta, "ms": frame_ms[-1], "hit": res.hit,
+        keep = res.rgba is not None and k % args.error_every == 0
+        previews.append(engine.frame_host(linear=True) if keep else None)  # untimed: for the error
+        rows.append({"k": k, "leg": leg, "r": view.r, "theta": view.theta, "ms": frame_ms[-1], "hit": res.hit, "found": res.found,
                      "corners": [res.corners_hit, res.corners_wanted], "drawn_from": [list(n) for n, _w in res.nodes]})  # fmt: skip
     stats = engine.stats()
     engine.close()

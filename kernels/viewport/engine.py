@@ -6,13 +6,15 @@ of 360° grids at the nodes of a :class:`~kernels.viewport.view.ViewLattice` and
 path) for a :class:`~kernels.viewport.view.View`:
 
 1. finds the view's cell and its four corners' bilinear weights in (ln r, θ);
-2. asks the builder for what is missing and what comes next (prediction): the corners of the
-   cell, then of the cells the view is moving into, from its velocity in (ln r / h_r, θ / h_θ)
-   over the last redraws extrapolated ``LOOKAHEAD_S`` ahead; the request replaces the previous
-   one, so a reversal drops the nodes of the old direction;
-3. draws from the corners that are stored (weights renormalised over them); with none stored,
-   from the nearest stored grid(s) of the scene (a *miss*: the frame is less accurate, never
-   late); with no grid at all yet, nothing (``frame`` is None: the first grid is on its way);
+2. asks the builder for what is missing and what comes next (prediction, ``_predict``): from
+   the view's velocity in (ln r / h_r, θ / h_θ) over the last redraws and the recent build time,
+   the cell it will be in when a build is done, on a lattice coarse enough for the builder to
+   keep up, then its cell now and the cells ahead; the request replaces the previous one, so a
+   reversal drops the nodes of the old direction;
+3. draws from the cell's corners when all are stored (a prefetch *hit*); else (a *miss*: the
+   frame is less accurate, never late) from the finest complete cell of a coarser lattice
+   (every 2nd, 4th … node), else from the cell's stored corners (weights renormalised), else
+   from the nearest stored grids; with no grid at all yet, nothing (``rgba`` is None);
 4. launches :mod:`kernels.viewport.frame`'s kernel (on CUDA on the engine's own stream; the
    drawing path never synchronises the device, so a build on the builder's stream never holds
    it up) and, on :meth:`frame_host`, copies the display frame out.
@@ -45,7 +47,7 @@ from .view import View, ViewLattice
 
 LOOKAHEAD_S = 0.5  # how far ahead of the motion grids are requested
 VELOCITY_SMOOTHING = 0.5  # weight of the newest redraw in the velocity estimate
-GRID_HEIGHT_RANGE = (128, 4096)  # rows of the 360° grids chosen for a view (grid_height_for)
+GRID_HEIGHT_RANGE = (128, 2048)  # 4096×2048: 8.4e6 points, 0.8 GB a grid at float32  # rows of the 360° grids chosen for a view (grid_height_for)
 
 
 def grid_height_for(view: View) -> int:
@@ -65,11 +67,12 @@ class UpdateResult:
     width: int
     height: int
     nodes: list  # (node, weight) drawn from
-    hit: bool  # every corner of the view's cell was stored
+    hit: bool  # every corner of the view's cell was stored (a prefetch hit)
     corners_hit: int  # of the corners with weight > 0
     corners_wanted: int
     update_ms: float
     message: str = ""
+    found: str = ""  # how the grids were found: cell, coarse, partial or nearest (ViewportEngine._grids)
 
 
 class ViewportEngine:
@@ -103,6 +106,8 @@ class ViewportEngine:
         self._velocity = (0.0, 0.0)
         self.updates = 0
         self.hits = 0
+        self._drawn: set = set()
+        self.found: dict[str, int] = {}  # redraws by how their grids were found (_grids)
         self.corner_hits = 0
         self.corner_wanted = 0
         self.result: UpdateResult | None = None
@@ -129,12 +134,23 @@ class ViewportEngine:
         if key not in self._buffers:
             dev = self.variant.device
             n = width * height
-            self._buffers = {key: (wp.zeros(n, dtype=wp.vec4f, device=dev), wp.zeros(n, dtype=wp.vec4f, device=dev),
-                                   wp.zeros(n, dtype=wp.vec4f, device="cpu", pinned=self.variant.is_cuda))}  # fmt: skip
+            # empty, not zeros: a fill would go to the device's current stream (the builder's while it builds)
+            self._buffers = {key: (wp.empty(n, dtype=wp.vec4f, device=dev), wp.empty(n, dtype=wp.vec4f, device=dev),
+                                   wp.empty(n, dtype=wp.vec4f, device="cpu", pinned=self.variant.is_cuda))}  # fmt: skip
         return self._buffers[key]
 
+    def _build_s(self) -> float:
+        """Recent build time (s): how far ahead of the view a requested grid is needed."""
+        ms = self.builder.build_ms[-8:]
+        return 1e-3 * float(np.median(ms)) if ms else 0.05
+
     def _predict(self, view: View, now: float) -> list[tuple[float, tuple]]:
-        """(priority, key) of the nodes to build: the cell's corners, then the cells ahead."""
+        """(priority, key) of the nodes to build, most urgent first: the corners of the cell the
+        view will be in two builds from now and of its cell now, on the finest lattice whose cells
+        it crosses in no less than two builds (every s-th node: a fast move is drawn from coarser
+        cells than the builder cannot keep up with at full density); then the fine cells now and
+        ahead up to ``LOOKAHEAD_S``, the neighbouring cells in the direction of motion, and coarse
+        cells further ahead."""
         lat = self.lattice
         x, y = math.log(view.r) / lat.h_r, view.theta / lat.h_theta
         if self._last is not None:
@@ -143,39 +159,72 @@ class ViewportEngine:
             s = VELOCITY_SMOOTHING
             self._velocity = (s * vx + (1 - s) * self._velocity[0], s * vy + (1 - s) * self._velocity[1])
         self._last = (now, x, y)
-        wanted: dict[tuple, float] = {}
-        for node, _w in lat.corners(view.r, view.theta):
-            wanted[(self.geo, node)] = 0.0
         vx, vy = self._velocity
-        steps = max(1, math.ceil(math.hypot(vx, vy) * LOOKAHEAD_S))
-        for k in range(1, min(steps, 4) + 1):
-            f = k / steps * LOOKAHEAD_S
-            xr, yr = x + vx * f, y + vy * f
-            rr, tt = math.exp(xr * lat.h_r), min(max(yr * lat.h_theta, 0.0), math.pi)
-            for node, _w in lat.corners(rr, tt):
-                wanted.setdefault((self.geo, node), float(k) + lat.distance(node, rr, tt) * 0.1)
-        i, j, _a, _b = lat.cell(view.r, view.theta)
-        sx, sy = (1 if vx > 0 else -1 if vx < 0 else 0), (1 if vy > 0 else -1 if vy < 0 else 0)
-        for di, dj in ((sx, 0), (0, sy), (sx, sy)):  # the neighbouring cells in the direction of motion
-            if (di, dj) != (0, 0):
-                for ci in (0, 1):
-                    for cj in (0, 1):
-                        wanted.setdefault((self.geo, (i + di + ci, j + dj + cj)), 0.5 + 0.5 * (abs(di) + abs(dj)))
+        speed = math.hypot(vx, vy)  # fine cells per second
+        wanted: dict[tuple, float] = {}
+
+        def add(t: float, s: int, priority: float) -> None:
+            rr = math.exp((x + vx * t) * lat.h_r)
+            tt = min(max((y + vy * t) * lat.h_theta, 0.0), math.pi)
+            for node, _w in lat.corners(rr, tt, s):
+                wanted.setdefault((self.geo, node), priority)
+
+        t_b = self._build_s()
+        levels = [1] + lat.coarse_steps()
+        s0 = next((s for s in levels if 2.0 * speed * t_b <= s), levels[-1])
+        add(2.0 * t_b, s0, 0.0)
+        add(0.0, s0, 0.5)
+        add(t_b, 1, 1.0)
+        add(0.0, 1, 1.5)
+        if speed > 1e-6:
+            n_ahead = max(2, min(8, math.ceil(LOOKAHEAD_S / t_b)))
+            for k in range(2, n_ahead + 1):
+                add(k * LOOKAHEAD_S / n_ahead, 1, 2.0 + k)
+            i, j, _a, _b = lat.cell(view.r, view.theta)
+            sx, sy = (1 if vx > 0 else -1 if vx < 0 else 0), (1 if vy > 0 else -1 if vy < 0 else 0)
+            for di, dj in ((sx, 0), (0, sy), (sx, sy)):  # the neighbouring cells in the direction of motion
+                if (di, dj) != (0, 0):
+                    for ci in (0, 1):
+                        for cj in (0, 1):
+                            wanted.setdefault((self.geo, (i + di + ci, j + dj + cj)), 3.5)
+            for s in levels[1:3]:
+                add(LOOKAHEAD_S, s, 20.0)
         return [(p, k) for k, p in wanted.items()]
 
-    def _grids(self, view: View) -> tuple[list[tuple[StoredGrid, float]], bool, int, int]:
-        corners = [(n, w) for n, w in self.lattice.corners(view.r, view.theta) if w > 0.0]
-        self.cache.pinned = {(self.geo, n) for n, _w in self.lattice.corners(view.r, view.theta)}
-        have = [(g, w) for g, w in ((self.cache.get((self.geo, n)), w) for n, w in corners) if g is not None]
-        hit = len(have) == len(corners)
-        if not have:  # the nearest stored grids, up to four, by distance in cell units
-            stored = sorted(self.cache.items(self.geo), key=lambda item: self.lattice.distance(item[0], view.r, view.theta))
+    def _stored(self, corners) -> tuple[list[tuple[StoredGrid, float]], bool]:
+        have = [(g, w) for g, w in ((self.cache.get((self.geo, n)), w) for n, w in corners if w > 0.0) if g is not None]
+        return have, len(have) == sum(1 for _n, w in corners if w > 0.0)
+
+    def _grids(self, view: View) -> tuple[list[tuple[StoredGrid, float]], str, int, int]:
+        """The grids to draw from and how they were found: "cell" (the view's cell, complete),
+        "coarse" (a complete cell of every 2nd, 4th … node), "partial" (the cell's stored corners,
+        weights renormalised) or "nearest" (the nearest stored grids)."""
+        lat = self.lattice
+        fine = lat.corners(view.r, view.theta)
+        pinned = {(self.geo, n) for n, _w in fine}
+        have, complete = self._stored(fine)
+        n_hit, n_want = len(have), sum(1 for _n, w in fine if w > 0.0)
+        how = "cell"
+        if not complete:
+            for s in lat.coarse_steps():
+                corners = lat.corners(view.r, view.theta, s)
+                coarse, ok = self._stored(corners)
+                if ok:
+                    have, how = coarse, "coarse"
+                    pinned |= {(self.geo, n) for n, _w in corners}
+                    break
+            else:
+                how = "partial" if have else "nearest"
+        if how == "nearest":  # the nearest stored grids, up to four, by distance in cell units
+            stored = sorted(self.cache.items(self.geo), key=lambda item: lat.distance(item[0], view.r, view.theta))
             if stored:
-                d0 = self.lattice.distance(stored[0][0], view.r, view.theta)
-                near = [g for n, g in stored[:4] if self.lattice.distance(n, view.r, view.theta) <= d0 + 1e-9]
-                have = [(g, 1.0) for g in near]
+                d0 = lat.distance(stored[0][0], view.r, view.theta)
+                have = [(g, 1.0) for n, g in stored[:4] if lat.distance(n, view.r, view.theta) <= d0 + 1e-9]
+        drawn = {(self.geo, g.node) for g, _w in have}
+        self.cache.pinned = pinned | drawn | self._drawn  # never dropped while a frame may still read them
+        self._drawn = drawn
         total = sum(w for _g, w in have)
-        return [(g, w / total) for g, w in have], hit, sum(1 for n, _w in corners if (self.geo, n) in self.cache), len(corners)
+        return [(g, w / total) for g, w in have], how, n_hit, n_want
 
     def update(self, view: View) -> UpdateResult:
         """The frame of ``view`` (module docstring); ValidationError for a view the engine cannot
@@ -184,9 +233,11 @@ class ViewportEngine:
         view.check()
         resolve_render(self._scene_at(view.r, view.theta, view.phi), self.settings)  # the view itself must be valid
         self.builder.request(self._predict(view, time.monotonic()))
-        grids, hit, n_hit, n_want = self._grids(view)
+        grids, how, n_hit, n_want = self._grids(view)
+        hit = how == "cell"
         self.updates += 1
         self.hits += int(hit)
+        self.found[how] = self.found.get(how, 0) + 1
         self.corner_hits += n_hit
         self.corner_wanted += n_want
         if not grids:
@@ -205,12 +256,13 @@ class ViewportEngine:
         wp.launch(view_kernel, dim=view.width * view.height, inputs=[proj, *views, v.vec4(*weights), self._sky, ds],
                   outputs=[rgba, display], device=v.device, stream=self.stream)  # fmt: skip
         nodes = [(g.node, w) for g, w in grids]
-        self.result = UpdateResult(rgba, display, view.width, view.height, nodes, hit, n_hit, n_want, 1e3 * (time.perf_counter() - t0))
+        self.result = UpdateResult(rgba, display, view.width, view.height, nodes, hit, n_hit, n_want, 1e3 * (time.perf_counter() - t0), found=how)
         return self.result
 
-    def frame_host(self, linear: bool = False) -> np.ndarray | None:
+    def frame_host(self, linear: bool = False, copy: bool = True) -> np.ndarray | None:
         """The last update's frame on the host, (H, W, 4) float32, row 0 = top (sRGB-encoded for
-        display; ``linear``: the linear frame). Waits for the frame's own kernel only."""
+        display; ``linear``: the linear frame). Waits for the frame's own kernel only. ``copy``
+        False: the engine's own host buffer, valid until the next call."""
         r = self.result
         if r is None or r.rgba is None:
             return None
@@ -218,7 +270,8 @@ class ViewportEngine:
         wp.copy(host, r.rgba if linear else r.display, stream=self.stream)
         if self.stream is not None:
             wp.synchronize_stream(self.stream)
-        return host.numpy().reshape(r.height, r.width, 4).copy()
+        out = host.numpy().reshape(r.height, r.width, 4)
+        return out.copy() if copy else out
 
     # -- reports --------------------------------------------------------------------------------
     def stats(self) -> dict:
@@ -227,6 +280,7 @@ class ViewportEngine:
             "updates": self.updates,
             "cell_hit_rate": self.hits / max(self.updates, 1),
             "corner_hit_rate": self.corner_hits / max(self.corner_wanted, 1),
+            "drawn_from": dict(self.found),
             "grids_built": b.built,
             "grid_build_ms": list(b.build_ms),
             "grids_stored": len(self.cache),

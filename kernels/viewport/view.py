@@ -174,24 +174,34 @@ class ViewLattice:
         """(r, θ) of node (i, j)."""
         return math.exp(i * self.h_r), (j + 0.5) * self.h_theta
 
-    def cell(self, r: float, theta: float) -> tuple[int, int, float, float]:
-        """(i, j, a, b): the cell (i, j) … (i + 1, j + 1) holding (r, θ) and the fractions (a, b) ∈
-        [0, 1]² of the way across it. Views nearer a pole than the first row lie in the edge
-        cell with b clamped (they are drawn from the edge row's grids)."""
-        x = math.log(r) / self.h_r
-        y = theta / self.h_theta - 0.5
+    def cell(self, r: float, theta: float, s: int = 1) -> tuple[int, int, float, float]:
+        """(i, j, a, b): the cell (i, j) … (i + s, j + s) of the lattice of every s-th node
+        (s = 1: the lattice itself; coarser cells are the fallback while fine grids are missing)
+        holding (r, θ), and the fractions (a, b) ∈ [0, 1]² of the way across it. Views nearer a
+        pole than the first row lie in the edge cell with b clamped (drawn from the edge row)."""
+        x = math.log(r) / self.h_r / s
+        y = (theta / self.h_theta - 0.5) / s
         i = math.floor(x)
-        j = min(max(math.floor(y), 0), self.n_theta - 2)
+        j = min(max(math.floor(y), 0), (self.n_theta - 1) // s - 1)
         a, b = x - i, min(max(y - j, 0.0), 1.0)
         a = 0.0 if a < SNAP else (1.0 if a > 1.0 - SNAP else a)
         b = 0.0 if b < SNAP else (1.0 if b > 1.0 - SNAP else b)
-        return i, j, a, b
+        return s * i, s * j, a, b
 
-    def corners(self, r: float, theta: float) -> list[tuple[tuple[int, int], float]]:
-        """The four corner nodes of the view's cell with their bilinear weights, in the order
-        (i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)."""
-        i, j, a, b = self.cell(r, theta)
-        return [((i, j), (1.0 - a) * (1.0 - b)), ((i + 1, j), a * (1.0 - b)), ((i, j + 1), (1.0 - a) * b), ((i + 1, j + 1), a * b)]
+    def corners(self, r: float, theta: float, s: int = 1) -> list[tuple[tuple[int, int], float]]:
+        """The four corner nodes of the view's cell (of every s-th node) with their bilinear
+        weights, in the order (i, j), (i + s, j), (i, j + s), (i + s, j + s)."""
+        i, j, a, b = self.cell(r, theta, s)
+        return [((i, j), (1.0 - a) * (1.0 - b)), ((i + s, j), a * (1.0 - b)), ((i, j + s), (1.0 - a) * b), ((i + s, j + s), a * b)]
+
+    def coarse_steps(self) -> list[int]:
+        """The coarser lattices (every s-th node) the fallback may use: s = 2, 4, … while at
+        least one cell spans θ."""
+        out, s = [], 2
+        while (self.n_theta - 1) // s >= 1 and s <= 16:
+            out.append(s)
+            s *= 2
+        return out
 
     def distance(self, node: tuple[int, int], r: float, theta: float) -> float:
         """Distance from (r, θ) to a node in cell units (ln r / h_r, θ / h_θ)."""

@@ -1,4 +1,5 @@
-"""The viewport preview's logic without a GPU: view matrix → camera (r, θ, φ) → low-res render → resampling."""
+"""The viewport preview's logic without a GPU: view matrices → engine view → four-grid frame at the
+view's resolution, and the camera preview that follows the timeline (issue 15)."""
 
 from __future__ import annotations
 
@@ -7,84 +8,93 @@ import math
 import bpy
 import numpy as np
 import pytest
-from mathutils import Matrix
 
 from kerr_addon import bridge, preview
 
 
-def _srgb(x):
-    x = np.clip(x, 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+def _wait_grids():
+    assert preview.S.engine is not None
+    assert preview.S.engine.builder.wait_idle(120.0)
 
 
 def test_preview_is_inert_in_background_mode(addon):
     assert bpy.app.background
     assert preview.S.handle is None  # no draw handler without a window / GPU
     assert not bpy.app.timers.is_registered(preview._poll)
+    assert preview.on_frame_change in bpy.app.handlers.frame_change_post
+    assert addon.kerr_camera_preview is False
 
 
-def test_view_to_preview_image(hole_scene):
+def test_view_of_the_scene_camera(hole_scene):
     scene = hole_scene
-    k = scene.kerr
-    k.sky_source = "BLACK"
-    k.preview_width = 64
     cam = scene.camera
-    w, h = 33, 19  # odd: the centre pixel's ray is the view axis
-    view = cam.matrix_world.inverted()  # a 3D view looking through the scene camera
-    proj = cam.calc_matrix_camera(bpy.context.evaluated_depsgraph_get(), x=w, y=h)
-    position = preview.view_position(view)
-    assert (position - cam.matrix_world.translation).length < 1e-5
+    w, h = 64, 36
+    dg = bpy.context.evaluated_depsgraph_get()
+    view = preview.view_of(scene, cam.matrix_world.inverted(), cam.calc_matrix_camera(dg, x=w, y=h), w, h)
+    placement = bridge.place_camera(scene.kerr.black_hole.matrix_world, cam.matrix_world.translation, scene.kerr.units_per_m)
+    assert (view.r, view.theta, view.phi) == pytest.approx((placement.r, placement.theta, placement.phi), abs=1e-5)
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
+    ref = bridge.camera_projection(cam, scene.render, placement, 0)  # the camera bake's projection (mathutils)
+    np.testing.assert_allclose(view.look, ref["look"], atol=1e-5)
+    assert view.fov_deg == pytest.approx(math.degrees(2.0 * math.atan(0.5 * ref["sensor_width_mm"] / ref["lens_mm"])), abs=1e-4)
+    assert (view.width, view.height) == (w, h)
 
-    inp = preview.preview_input(scene, position)
-    assert (inp.placement.r, inp.placement.theta, inp.placement.phi) == pytest.approx((50.0, 0.45 * math.pi, 0.0), abs=1e-4)
-    s = inp.settings
-    assert (s.width, s.height, s.precision, s.tolerance) == (64, 32, "float32", None)
-    assert inp.params["settings"]["width"] == 64  # the key describes what is rendered
 
-    job = preview._PreviewJob(inp, "", "")
-    job.run()  # what the worker thread runs
-    assert job.error is None and job.done
-    pixels = job.pixels
-    assert pixels.shape == (32, 64, 4) and np.isfinite(pixels).all()
+def test_update_draws_at_the_views_resolution(hole_scene):
+    scene = hole_scene
+    view = preview.camera_view(scene, width=48)
+    assert (view.width, view.height) == (48, round(48 * scene.render.resolution_y / scene.render.resolution_x))
+    first = preview.update(scene, view, wait=True)
+    assert first is None and "first grid" in preview.S.message  # the grids are traced, not waited for
+    _wait_grids()
+    img = preview.update(scene, view)
+    assert img.shape == (view.height, view.width, 4) and np.isfinite(img).all()
+    assert img.min() >= 0.0 and img.max() <= 1.0
+    # the camera is above the disk plane, looking at the hole: the disk's near side fills the lower part
+    assert img[-view.height // 4 :, :, :3].mean() > 2.0 * img[: view.height // 4, :, :3].mean()
+    assert preview.S.error is None
+    # a parameter change makes a new engine (its grids are for other inputs); a move does not
+    eng = preview.S.engine
+    preview.update(scene, view.__class__(**{**view.__dict__, "r": view.r * 1.01}))
+    assert preview.S.engine is eng
+    scene.kerr.spin = 0.5
+    preview.update(scene, view, wait=True)
+    assert preview.S.engine is not eng
 
-    # the timer hands the finished job to the draw state
-    preview.S.job, preview.S.job_position, preview.S.job_key = job, position.copy(), preview.parameters_key(inp)
-    assert preview._poll() is None
-    assert preview.S.bake_pixels is pixels and preview.S.job is None
-    rotation = preview.S.rotation
-    np.testing.assert_allclose(rotation, np.array(inp.placement.mapping_rotation()))
 
-    inv = np.array((proj @ view).inverted())
-    img = preview.preview_image(pixels, rotation, inv, w, h)
-    assert img.shape == (h, w, 4) and img.min() >= 0.0 and img.max() <= 1.0
-    # the view axis looks at the hole: the bake's centre pixel (its "forward")
-    # (exactly on a pixel corner of the bake: any of the four pixels around it, by round-off)
-    centre = img[h // 2, w // 2, :3]
-    around = _srgb(pixels[15:17, 31:33, :3]).reshape(-1, 3)
-    assert np.abs(around - centre).max(axis=-1).min() < 1e-6, (centre, around)
-    # the camera is above the disk plane: the near side of the disk fills the lower part of the view
-    assert img[-4:, :, :3].mean() > 2.0 * img[:4, :, :3].mean()
-
-    # rotating the view in place reuses the bake; moving it or changing a parameter does not
-    assert not preview.needs_update(scene, position)
-    turned = (Matrix.Rotation(0.2, 4, "Y") @ view)
-    assert (preview.view_position(turned) - position).length < 1e-5
-    assert not preview.needs_update(scene, preview.view_position(turned))
-    moved = position.copy()
-    moved.x += 0.01
-    assert preview.needs_update(scene, moved)
-    k.spin = 0.5
-    assert preview.needs_update(scene, position)
-    k.spin = 0.999
-    k.disk_exposure = 1.0
-    assert preview.needs_update(scene, position)
+def test_camera_preview_follows_the_timeline(hole_scene):
+    scene = hole_scene
+    cam = scene.camera
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 96, 54, 50
+    start = cam.location.copy()
+    cam.keyframe_insert("location", frame=1)
+    cam.location = start * 0.8
+    cam.keyframe_insert("location", frame=10)
+    scene.kerr_camera_preview = True
+    scene.frame_set(1)
+    preview.engine_for(scene, preview.camera_view(scene), wait=True)
+    scene.frame_set(1)
+    _wait_grids()
+    scene.frame_set(1)
+    img = bpy.data.images[preview.CAMERA_IMAGE]
+    assert tuple(img.size) == (48, 27)  # the render's size × percentage
+    a = np.array(img.pixels[:])
+    scene.frame_set(10)
+    _wait_grids()
+    scene.frame_set(10)
+    b = np.array(img.pixels[:])
+    assert np.isfinite(b).all() and np.abs(a - b).mean() > 1e-3  # the camera moved in: another image
 
 
 def test_preview_errors_are_kept_for_display(hole_scene):
     scene = hole_scene
+    view = preview.camera_view(scene, width=32)
     scene.kerr.disk_inner_isco = False
     scene.kerr.disk_r_in = 100.0  # r_in > r_out
-    preview._start_job(scene, scene.camera.matrix_world.translation.copy())
-    assert preview.S.job is None and "r_in" in preview.S.error
+    assert preview.update(scene, view) is None and "r_in" in preview.S.error
     with pytest.raises(bridge.engine().ValidationError):
         preview.preview_input(scene, scene.camera.matrix_world.translation)
+    scene.kerr.disk_r_in = 6.0
+    inside = view.__class__(**{**view.__dict__, "r": 1.0})  # inside the horizon
+    preview.update(scene, inside, wait=True)
+    assert "horizon" in preview.S.error
