@@ -89,7 +89,7 @@ def engine_for(scene, view, wait: bool = False):
     vp = viewport()
     key = (parameters_key(inp), vp.grid_height_for(view))
     if S.key != key:
-        _drop_engine()
+        _drop_engine(wait=False)  # the drawing thread waits neither for a build nor for a start
         S.key, S.start_error = key, None
         settings = grid_settings(inp, key[1])
 
@@ -258,11 +258,13 @@ def _draw_text(region, text: str) -> None:
     blf.draw(font, text)
 
 
-def _drop_engine() -> None:
-    if S.starting is not None:
+def _drop_engine(wait: bool = True) -> None:
+    """Drop the engine; ``wait`` False (a redraw): an engine still starting closes itself when it
+    finds its key replaced, and the builder's build in progress is not waited for."""
+    if wait and S.starting is not None:
         S.starting.join()
     if S.engine is not None:
-        S.engine.close()
+        S.engine.close(wait)
     S.engine = S.key = S.starting = None
 
 

@@ -200,14 +200,17 @@ class GridBuilder:
             time.sleep(0.002)
         return True
 
-    def stop(self) -> None:
+    def stop(self, wait: bool = True) -> None:
+        """Stop after the build in progress; ``wait`` False: return at once (the drawing thread
+        must not wait for that build: the thread ends by itself)."""
         with self._cv:
             self._stop = True
             self._pending = []
             self._cv.notify()
         if self.gate is not None:
             self.gate.set()
-        self._thread.join()
+        if wait:
+            self._thread.join()
 
 
 class NodeGrids:

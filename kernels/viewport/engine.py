@@ -158,6 +158,8 @@ class ViewportEngine:
             vx, vy = (x - self._last[1]) / dt, (y - self._last[2]) / dt
             s = VELOCITY_SMOOTHING
             self._velocity = (s * vx + (1 - s) * self._velocity[0], s * vy + (1 - s) * self._velocity[1])
+            if (x, y) == self._last[1:]:
+                self._velocity = (0.0, 0.0)  # the view stopped: nothing ahead to fetch ([Z23] §6.2's first case)
         self._last = (now, x, y)
         vx, vy = self._velocity
         speed = math.hypot(vx, vy)  # fine cells per second
@@ -290,9 +292,10 @@ class ViewportEngine:
             "lattice": {"h_r": self.lattice.h_r, "n_theta": self.lattice.n_theta},
         }
 
-    def close(self) -> None:
-        """Stop the builder and drop the grids."""
-        self.builder.stop()
+    def close(self, wait: bool = True) -> None:
+        """Stop the builder and drop the grids (``wait`` False: without waiting for the build in
+        progress, which then ends the builder's thread by itself)."""
+        self.builder.stop(wait)
         self.cache.clear()
 
 

@@ -2,9 +2,9 @@
 
 :func:`recorded_navigation` returns ``n`` OpenGL view matrices (world → eye; the hole at the
 origin, its spin axis +Z, 1 world unit = 1 M) of an artist flying around the hole, in four legs:
-an orbit at r = 50 above the disk plane, a dolly in to r = 6, a pass across the disk plane (θ
-from 0.45π to 0.60π outside the disk, out to r = 45), and a quick reversal (the pass turned back at
-three times the speed). The eye looks at the hole with a slow sway (the orientation is free).
+an orbit at r = 50 above the disk plane, a pass across the disk plane (θ from 0.45π to 0.60π at
+r = 50, outside the disk), a quick reversal (back to 0.45π at three times the speed, then still)
+and a dolly in to r = 6. The eye looks at the hole with a slow sway (the orientation is free).
 :func:`views` converts them with :func:`~kernels.viewport.view.view_from_matrices`, as the add-on
 converts Blender's.
 """
@@ -17,7 +17,7 @@ import numpy as np
 
 from .view import View, perspective_matrix, view_from_matrices, view_matrix_looking_at
 
-LEGS = ("orbit", "dolly", "disk-pass", "reversal")
+LEGS = ("orbit", "disk-pass", "reversal", "dolly")
 
 
 def _eye(r: float, theta: float, phi: float) -> np.ndarray:
@@ -31,14 +31,12 @@ def navigation_positions(n: int = 300) -> list[tuple[str, float, float, float]]:
     for t in np.linspace(0.0, 1.0, k[0], endpoint=False):
         out.append(("orbit", 50.0, 0.45 * math.pi, 0.8 * math.pi * t))
     phi0 = 0.8 * math.pi
-    for t in np.linspace(0.0, 1.0, k[1], endpoint=False):
+    for t in np.linspace(0.0, 1.0, k[1], endpoint=False):  # across the plane, beyond r_out = 40
+        out.append(("disk-pass", 50.0, (0.45 + 0.15 * t) * math.pi, phi0))
+    for t in np.linspace(0.0, 1.0, k[2], endpoint=False):  # back at three times the speed, then still
+        out.append(("reversal", 50.0, (0.60 - 0.15 * min(1.0, 3.0 * t)) * math.pi, phi0))
+    for t in np.linspace(0.0, 1.0, k[3]):
         out.append(("dolly", 50.0 * (6.0 / 50.0) ** t, 0.45 * math.pi, phi0 + 0.1 * t))
-    r_pass = 45.0  # beyond r_out = 40: the pass crosses the plane outside the disk
-    for t in np.linspace(0.0, 1.0, k[2], endpoint=False):
-        out.append(("disk-pass", 6.0 + (r_pass - 6.0) * min(1.0, 4.0 * t), 0.45 * math.pi + 0.15 * math.pi * t, phi0 + 0.1))
-    last = out[-1]
-    for t in np.linspace(0.0, 1.0, k[3]):  # back over the pass at three times its speed, then still
-        out.append(("reversal", r_pass, last[2] - 0.15 * math.pi * min(1.0, 3.0 * t), phi0 + 0.1))
     return out
 
 

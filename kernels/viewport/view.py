@@ -30,6 +30,7 @@ import numpy as np
 from ..projection import check_look
 from ..scene import ValidationError
 
+MAX_COARSE = 4  # the coarsest fallback lattice: every 4th node
 SNAP = 1e-9  # cell fractions this close to 0 or 1 are snapped: a view on a node is that node's grid
 # Measured (docs/VIEWPORT.md; tools/replay_nav.py --convergence, CPU, 96x54 views, 256-row grids, six
 # views of the recorded navigation): the mean sRGB error a view in the middle of a cell adds over
@@ -195,10 +196,11 @@ class ViewLattice:
         return [((i, j), (1.0 - a) * (1.0 - b)), ((i + s, j), a * (1.0 - b)), ((i, j + s), (1.0 - a) * b), ((i + s, j + s), a * b)]
 
     def coarse_steps(self) -> list[int]:
-        """The coarser lattices (every s-th node) the fallback may use: s = 2, 4, … while at
-        least one cell spans θ."""
+        """The coarser lattices (every s-th node) the fallback may use: s = 2 and 4 where a cell
+        still spans θ (coarser cells add more error than the nearest grid: measured on the
+        replay, docs/VIEWPORT.md)."""
         out, s = [], 2
-        while (self.n_theta - 1) // s >= 1 and s <= 16:
+        while (self.n_theta - 1) // s >= 1 and s <= MAX_COARSE:
             out.append(s)
             s *= 2
         return out

@@ -35,6 +35,7 @@ def engine():
 
 def _ready(eng, view):
     eng.update(view)
+    eng.update(view)  # the view stopped: only its own cell is asked for
     assert eng.builder.wait_idle(120.0)
     res = eng.update(view)
     assert res.hit
