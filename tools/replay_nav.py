@@ -80,6 +80,7 @@ def replay(args) -> dict:
         previews.append(engine.frame_host(linear=True) if keep else None)  # untimed: for the error
         rows.append({"k": k, "leg": leg, "r": view.r, "theta": view.theta, "ms": frame_ms[-1], "hit": res.hit, "found": res.found,
                      "corners": [res.corners_hit, res.corners_wanted], "drawn_from": [list(n) for n, _w in res.nodes]})  # fmt: skip
+    replay_s = time.perf_counter() - start
     stats = engine.stats()
     engine.close()
     errors = []
@@ -103,6 +104,8 @@ def replay(args) -> dict:
         "error_per_leg": per_leg,
         **stats,
         "grid_build_ms": stats_ms(stats["grid_build_ms"]) if stats["grid_build_ms"] else None,
+        "grid_build_wall_ms": stats_ms(stats["grid_build_wall_ms"]) if stats["grid_build_wall_ms"] else None,
+        "replay_s": replay_s,
         "frames": rows,
     }
 

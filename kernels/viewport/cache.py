@@ -140,6 +140,7 @@ class GridBuilder:
         self.building: tuple | None = None
         self.built = 0
         self.build_ms: list[float] = []
+        self.build_wall_ms: list[float] = []  # from taking a request to publishing the grid
         self.errors: dict[tuple, str] = {}  # nodes whose build failed (e.g. inside the horizon), not retried
         self.gate: threading.Event | None = None  # tests: a build waits for it (a slow builder)
         self._thread = threading.Thread(target=self._run, name="kerr-viewport-grids", daemon=True)
@@ -173,6 +174,7 @@ class GridBuilder:
             key = self._next()
             if key is None:
                 return
+            t0 = time.perf_counter()
             try:
                 if self.gate is not None:
                     self.gate.wait()
@@ -185,6 +187,7 @@ class GridBuilder:
                 self.cache.put(key, grid)
                 self.built += 1
                 self.build_ms.append(grid.build_ms)
+                self.build_wall_ms.append(1e3 * (time.perf_counter() - t0))
             except Exception as exc:  # noqa: BLE001 - a node that cannot be traced is skipped, with its reason
                 self.errors[key] = f"{type(exc).__name__}: {exc}"
             finally:

@@ -42,7 +42,7 @@ from ..session import Session
 from ..textures import SceneTextures
 from ..tracer import Tracer
 from .cache import GridBuilder, GridCache, NodeGrids, StoredGrid, geodesic_key
-from .frame import view_kernel
+from .frame import ViewGrids, view_kernel
 from .view import View, ViewLattice
 
 LOOKAHEAD_S = 0.5  # how far ahead of the motion grids are requested
@@ -56,6 +56,17 @@ def grid_height_for(view: View) -> int:
     pixel = 2.0 * math.tan(math.radians(view.fov_deg) / 2.0) / view.width
     h = 2 ** round(math.log2(math.pi / pixel))
     return int(min(max(h, GRID_HEIGHT_RANGE[0]), GRID_HEIGHT_RANGE[1]))
+
+
+def view_grids(variant, grids: list, phi: float):
+    """The kernel's :data:`~kernels.viewport.frame.ViewGrids` of up to four (stored grid, weight),
+    each turned by the view's φ (unused slots repeat the first grid with weight 0)."""
+    out = variant.struct(ViewGrids)()
+    views = [g.view(variant, phi) for g, _w in grids]
+    views += [views[0]] * (4 - len(views))
+    out.g0, out.g1, out.g2, out.g3 = views
+    out.weights = variant.vec4(*([w for _g, w in grids] + [0.0] * (4 - len(grids))))
+    return out
 
 
 @dataclass
@@ -137,6 +148,8 @@ class ViewportEngine:
             # empty, not zeros: a fill would go to the device's current stream (the builder's while it builds)
             self._buffers = {key: (wp.empty(n, dtype=wp.vec4f, device=dev), wp.empty(n, dtype=wp.vec4f, device=dev),
                                    wp.empty(n, dtype=wp.vec4f, device="cpu", pinned=self.variant.is_cuda))}  # fmt: skip
+            if self.variant.is_cuda:  # stream-ordered allocations: ready for the drawing stream (once per size)
+                wp.synchronize_device(dev)
         return self._buffers[key]
 
     def _build_s(self) -> float:
@@ -250,12 +263,9 @@ class ViewportEngine:
         rgba, display, _host = self._out(view.width, view.height)
         proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg,
                           shift_x=view.shift_x, shift_y=view.shift_y, look=view.look).params(v.precision)  # fmt: skip
-        views = [g.view(v, view.phi) for g, _w in grids]
-        weights = [w for _g, w in grids] + [0.0] * (4 - len(grids))
-        views += [views[0]] * (4 - len(views))
         ds = self._ds
         ds.r_cam, ds.th_cam = wp.float64(view.r), wp.float64(view.theta)  # the view's own redshift
-        wp.launch(view_kernel, dim=view.width * view.height, inputs=[proj, *views, v.vec4(*weights), self._sky, ds],
+        wp.launch(view_kernel, dim=view.width * view.height, inputs=[proj, view_grids(v, grids, view.phi), self._sky, ds],
                   outputs=[rgba, display], device=v.device, stream=self.stream)  # fmt: skip
         nodes = [(g.node, w) for g, w in grids]
         self.result = UpdateResult(rgba, display, view.width, view.height, nodes, hit, n_hit, n_want, 1e3 * (time.perf_counter() - t0), found=how)
@@ -285,6 +295,7 @@ class ViewportEngine:
             "drawn_from": dict(self.found),
             "grids_built": b.built,
             "grid_build_ms": list(b.build_ms),
+            "grid_build_wall_ms": list(b.build_wall_ms),
             "grids_stored": len(self.cache),
             "failed_nodes": {str(k[1]): v for k, v in b.errors.items()},
             "lock_wait_ms_max": 1e3 * self.cache.lock_wait_s,
@@ -299,4 +310,4 @@ class ViewportEngine:
         self.cache.clear()
 
 
-__all__ = ["LOOKAHEAD_S", "UpdateResult", "ViewportEngine", "grid_height_for"]
+__all__ = ["LOOKAHEAD_S", "UpdateResult", "ViewportEngine", "grid_height_for", "view_grids"]

@@ -64,6 +64,20 @@ def CornerGrid(t: ScalarTypes):
     return CornerGrid
 
 
+@precision_struct
+def ViewGrids(t: ScalarTypes):
+    class ViewGrids:
+        """The (up to) four grids of a view and their bilinear weights (0: unused slot)."""
+
+        g0: CornerGrid[t.name]
+        g1: CornerGrid[t.name]
+        g2: CornerGrid[t.name]
+        g3: CornerGrid[t.name]
+        weights: t.vec4
+
+    return ViewGrids
+
+
 @wp.func
 def point_block(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), x: Any, y: Any):
     """kernels/grid/frame.py's ``pixel_block`` at a continuous point (x, y) of the grid's image
@@ -220,13 +234,11 @@ def grid_sample(g: Any, sky: SkyTextures, ds: DiskShading, xc: Any, yc: Any, xs:
 
 
 @wp.kernel
-def view_kernel(
-    proj: Any, g0: Any, g1: Any, g2: Any, g3: Any, weights: Any, sky: SkyTextures, ds: DiskShading,
-    rgba: wp.array(dtype=wp.vec4f), display: wp.array(dtype=wp.vec4f),
-):  # fmt: skip
-    """Pixel t of the view from grids g0..g3 blended with ``weights`` (module docstring)."""
+def view_kernel(proj: Any, grids: Any, sky: SkyTextures, ds: DiskShading, rgba: wp.array(dtype=wp.vec4f), display: wp.array(dtype=wp.vec4f)):
+    """Pixel t of the view from ``grids`` (module docstring)."""
     t = wp.tid()
-    fp = g0.fp
+    fp = grids.g0.fp
+    weights = grids.weights
     zero = type(fp.offset)(0.0)
     one = type(fp.offset)(1.0)
     half = type(fp.offset)(0.5)
@@ -275,13 +287,13 @@ def view_kernel(
             b = zero
             back_k = wp.vec3f(0.0, 0.0, 0.0)
             if k == 0:
-                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(g0, sky, ds, xc, yc, xs, ys)
+                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(grids.g0, sky, ds, xc, yc, xs, ys)
             elif k == 1:
-                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(g1, sky, ds, xc, yc, xs, ys)
+                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(grids.g1, sky, ds, xc, yc, xs, ys)
             elif k == 2:
-                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(g2, sky, ds, xc, yc, xs, ys)
+                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(grids.g2, sky, ds, xc, yc, xs, ys)
             else:
-                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(g3, sky, ds, xc, yc, xs, ys)
+                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(grids.g3, sky, ds, xc, yc, xs, ys)
             cov = cov + wk * cov_k
             if cov_k[0] > zero:
                 if n_sky == 0:
@@ -365,14 +377,8 @@ def view_kernel(
     display[t] = wp.vec4f(srgb_encode_channel(color[0]), srgb_encode_channel(color[1]), srgb_encode_channel(color[2]), 1.0)
 
 
-for _p, _t in TYPES.items():
-    wp.overload(
-        view_kernel,
-        {
-            "proj": ProjectionParams[_p], "g0": CornerGrid[_p], "g1": CornerGrid[_p], "g2": CornerGrid[_p],
-            "g3": CornerGrid[_p], "weights": _t.vec4,
-        },
-    )  # fmt: skip
+for _p in TYPES:
+    wp.overload(view_kernel, {"proj": ProjectionParams[_p], "grids": ViewGrids[_p]})
 
 
-__all__ = ["CornerGrid", "equirect_point", "point_block", "srgb_encode_channel", "view_kernel"]
+__all__ = ["CornerGrid", "ViewGrids", "equirect_point", "point_block", "srgb_encode_channel", "view_kernel"]

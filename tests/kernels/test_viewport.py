@@ -19,6 +19,7 @@ from kernels.io import to_preview
 from kernels.projection import Projection, look_matrix
 from kernels.scene import ValidationError
 from kernels.viewport import View, ViewLattice, ViewportEngine, perspective_matrix, view_from_matrices, view_matrix_looking_at
+from kernels.viewport.engine import view_grids
 from kernels.viewport.frame import view_kernel
 
 GRID = RenderSettings(width=256, height=128, projection="equirect", precision="float32", device="cpu")
@@ -47,10 +48,9 @@ def _launch(eng, view, grids_weights):
     v = eng.variant
     rgba, display, _h = eng._out(view.width, view.height)
     proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg, look=view.look).params(v.precision)
-    views = [g.view(v, view.phi) for g, _w in grids_weights]
     ds = eng._ds
     ds.r_cam, ds.th_cam = wp.float64(view.r), wp.float64(view.theta)
-    wp.launch(view_kernel, dim=view.width * view.height, inputs=[proj, *views, v.vec4(*[w for _g, w in grids_weights]), eng._sky, ds],
+    wp.launch(view_kernel, dim=view.width * view.height, inputs=[proj, view_grids(v, grids_weights, view.phi), eng._sky, ds],
               outputs=[rgba, display], device=v.device)  # fmt: skip
     return rgba.numpy().reshape(view.height, view.width, 4).copy()
 
@@ -102,8 +102,7 @@ def test_single_grid_on_its_own_image_matches_grid_frame(engine):
     r, th = LATTICE.node(*node)
     ds = engine._ds
     ds.r_cam, ds.th_cam = wp.float64(r), wp.float64(th)
-    views = [g.view(v, 0.0)] * 4
-    wp.launch(view_kernel, dim=n, inputs=[proj, *views, v.vec4(1.0, 0.0, 0.0, 0.0), engine._sky, ds], outputs=[rgba, display])
+    wp.launch(view_kernel, dim=n, inputs=[proj, view_grids(v, [(g, 1.0)], 0.0), engine._sky, ds], outputs=[rgba, display])
     ours = rgba.numpy().reshape(GRID.height, GRID.width, 4)
 
     class _Grid:  # GridFrame reads these attributes of an AdaptiveGrid
