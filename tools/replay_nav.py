@@ -52,7 +52,7 @@ def stats_ms(xs: list[float]) -> dict:
 
 def grid_settings(args, first_view) -> RenderSettings:
     h = args.grid_height or grid_height_for(first_view)
-    return RenderSettings(width=2 * h, height=h, projection="equirect", precision="float32", device=args.device)
+    return RenderSettings(width=2 * h, height=h, projection="equirect", precision="float32", device=args.device, max_steps=args.max_steps)
 
 
 def replay(args) -> dict:
@@ -150,14 +150,15 @@ def main(argv=None) -> int:
     p.add_argument("--h-r", type=float, default=None, help="lattice spacing in ln r (default: ViewLattice.for_error_bound())")
     p.add_argument("--n-theta", type=int, default=None, help="lattice rows over θ ∈ [0, π] (even; default: as --h-r)")
     p.add_argument("--max-grids", type=int, default=24)
+    p.add_argument("--max-steps", type=int, default=RenderSettings.max_steps, help="integration steps a grid's ray may take")
     p.add_argument("--error-every", type=int, default=1, help="compare every N-th frame with an exact render")
     p.add_argument("--convergence", action="store_true")
     p.add_argument("--samples", type=int, default=6, help="--convergence: views taken from the navigation")
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
     try:
-        if min(args.width, args.height, args.frames, args.error_every, args.samples) < 1 or not args.fps > 0:
-            raise ValidationError("width, height, frames, error-every and samples must be >= 1 and fps > 0")
+        if min(args.width, args.height, args.frames, args.error_every, args.samples, args.max_steps) < 1 or not args.fps > 0:
+            raise ValidationError("width, height, frames, error-every, samples and max-steps must be >= 1 and fps > 0")
         variant = resolve_variant(args.device, "float32")
         default = ViewLattice.for_error_bound()
         args.h_r = default.h_r if args.h_r is None else args.h_r
@@ -171,6 +172,7 @@ def main(argv=None) -> int:
     result.update(
         created=time.strftime("%Y-%m-%d %H:%M:%S"), device=device_name(variant), device_arg=args.device,
         view=[args.width, args.height, args.fov], frames_total=args.frames, fps=args.fps, wall_s=time.time() - t0,
+        max_steps=args.max_steps, load_average=os.getloadavg(),
         python=platform.python_version(), note="thesis scene, float32; CPU timings on a shared 2-core machine" if variant.device == "cpu" else "",
     )  # fmt: skip
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)

@@ -212,3 +212,18 @@ def test_frames_converge_to_exact_renders_as_the_lattice_is_refined():
     assert added[0] > added[1] > added[2] > 0.0, added
     orders = [math.log2(a / b) for a, b in zip(added, added[1:])]
     assert min(orders) >= 1.0, (added, orders)
+
+
+def test_replay_tool_refuses_bad_arguments(tmp_path, capsys):
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[2] / "tools" / "replay_nav.py"
+    spec = importlib.util.spec_from_file_location("replay_nav", path)
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    for argv in (["--width", "0"], ["--h-r", "-1"], ["--n-theta", "7"], ["--fps", "0"]):
+        assert tool.main([*argv, "--out", str(tmp_path / "r.json")]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("replay_nav: ") and err.count("\n") == 1
+    assert not (tmp_path / "r.json").exists()
