@@ -32,12 +32,13 @@ from ..scene import ValidationError
 
 MAX_COARSE = 4  # the coarsest fallback lattice: every 4th node
 SNAP = 1e-9  # cell fractions this close to 0 or 1 are snapped: a view on a node is that node's grid
-# Measured (docs/VIEWPORT.md; tools/replay_nav.py --convergence, CPU, 96x54 views, 256-row grids, six
-# views of the recorded navigation): the mean sRGB error a view in the middle of a cell adds over
-# a view on a node (both against exact per-pixel renders), for cells of (h_r, h_θ) below. Measured
-# order 1.3-1.4 per halving, so the linear model errs on the safe side for smaller bounds.
+# Measured (docs/VIEWPORT.md; docs/bench/2026-12-16_cpu_viewport_convergence.json: tools/replay_nav.py
+# --convergence, CPU, 96x54 views, 256-row grids, six views of the recorded navigation): the mean
+# sRGB error a view in the middle of a cell adds over a view on a node (both against exact
+# per-pixel renders) for cells of (h_r, h_θ) below. Measured order 1.14-1.16 per halving, so the
+# linear model errs on the safe side for smaller bounds.
 MEASURED_SPACING = (0.05, math.pi / 64)
-MEASURED_ERROR = 1.54 / 255.0
+MEASURED_ERROR = 3.35 / 255.0
 DEFAULT_ERROR_BOUND = 1.0 / 255.0  # added by the interpolation, as the camera paths' bound (kernels/paths/schedule.py)
 
 

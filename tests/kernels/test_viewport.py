@@ -190,7 +190,7 @@ def test_frames_converge_to_exact_renders_as_the_lattice_is_refined():
     """The error a view in the middle of a cell adds over a view on a node (both against the exact
     per-pixel render of the view) shrinks as the lattice is refined, at least at first order (the
     disk's and the shadow's edges cross-fade over a band proportional to the spacing). Measured
-    here 1.7 and 4.6 per halving; tools/replay_nav.py --convergence over six views 1.4 and 1.3
+    here 1.7 and 4.6 per halving; tools/replay_nav.py --convergence over six views 1.16 and 1.14
     (docs/VIEWPORT.md)."""
     base = View(30.0, 0.42 * math.pi, 0.2, 40, 24, 50.0)
     added = []
