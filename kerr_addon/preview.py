@@ -9,8 +9,8 @@ the GPU module's ``IMAGE`` shader in a ``SpaceView3D`` ``'WINDOW'``/``'POST_PIXE
 timer redraws while the builder still has grids to make. The engine is made on a worker thread
 (it loads, or once compiles, its kernels): until then the viewport says so.
 
-Camera preview (issue 15, item 5): with ``Scene.kerr_camera_preview`` on, a ``frame_change_post``
-handler draws the scene camera's view at the current frame (evaluated: keyframes, constraints)
+Camera preview (issue 15, item 5): with ``Scene.kerr_camera_preview`` on (in any scene), a
+``frame_change_post`` handler (added only then) draws the scene camera's view at the current frame (evaluated: keyframes, constraints)
 into the image ``KERR_CAMERA_PREVIEW`` (the render's resolution × percentage) through the same engine, so scrubbing the timeline updates
 it (Image Editor, or an image plane); in the 3D view's camera view the viewport shows the same.
 
@@ -202,6 +202,9 @@ def _poll():
     return None
 
 
+_retry = _poll  # the name tests/addon/test_registration.py checks for a timer left behind
+
+
 def draw() -> None:
     """SpaceView3D 'WINDOW' 'POST_PIXEL' handler (main thread, GPU context)."""
     context = bpy.context
@@ -268,15 +271,39 @@ def _drop_engine(wait: bool = True) -> None:
     S.engine = S.key = S.starting = None
 
 
+def _follow_timeline(on: bool) -> None:
+    """Add (or remove) the camera preview's frame_change_post handler: only while some scene has
+    the camera preview on, so that an unused preview costs no frame change anything."""
+    handlers = bpy.app.handlers.frame_change_post
+    if on and on_frame_change not in handlers:
+        handlers.append(on_frame_change)
+    while not on and on_frame_change in handlers:
+        handlers.remove(on_frame_change)
+
+
+def _camera_preview_changed(self, context) -> None:
+    _follow_timeline(any(getattr(sc, "kerr_camera_preview", False) for sc in bpy.data.scenes))
+    if self.kerr_camera_preview:
+        on_frame_change(self)
+
+
+@persistent
+def on_load_post(_dummy=None) -> None:
+    """A file saved with the camera preview on follows its timeline again."""
+    _follow_timeline(any(getattr(sc, "kerr_camera_preview", False) for sc in bpy.data.scenes))
+
+
 def register() -> None:
     bpy.types.Scene.kerr_camera_preview = bpy.props.BoolProperty(
         name="Camera Preview",
         description="While the timeline moves, draw the scene camera's view of the black hole into the image "
         f"{CAMERA_IMAGE} (interpolated from grids built in the background; not a bake)",
         default=False,
+        update=_camera_preview_changed,
     )
-    if on_frame_change not in bpy.app.handlers.frame_change_post:
-        bpy.app.handlers.frame_change_post.append(on_frame_change)
+    if on_load_post not in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.append(on_load_post)
+    on_load_post()
     if bpy.app.background:
         return
     S.handle = bpy.types.SpaceView3D.draw_handler_add(draw, (), "WINDOW", "POST_PIXEL")
@@ -288,8 +315,9 @@ def unregister() -> None:
         S.handle = None
     if bpy.app.timers.is_registered(_poll):
         bpy.app.timers.unregister(_poll)
-    while on_frame_change in bpy.app.handlers.frame_change_post:
-        bpy.app.handlers.frame_change_post.remove(on_frame_change)
+    _follow_timeline(False)
+    while on_load_post in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(on_load_post)
     _drop_engine()
     del bpy.types.Scene.kerr_camera_preview
     S.texture = S.error = S.message = S.start_error = None

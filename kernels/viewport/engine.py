@@ -40,7 +40,6 @@ from ..projection import Projection
 from ..scene import Camera, RenderSettings, Scene, ValidationError
 from ..session import Session
 from ..textures import SceneTextures
-from ..tracer import Tracer
 from .cache import GridBuilder, GridCache, NodeGrids, StoredGrid, geodesic_key
 from .frame import ViewGrids, view_kernel
 from .view import View, ViewLattice
@@ -92,7 +91,7 @@ class ViewportEngine:
     the node spacing (None: ``ViewLattice.for_error_bound()``)."""
 
     def __init__(self, scene: Scene, grid: RenderSettings, lattice: ViewLattice | None = None, max_grids: int = 16,
-                 session: Session | None = None, start: bool = True):  # fmt: skip
+                 session: Session | None = None):  # fmt: skip
         if grid.projection != "equirect":
             raise ValidationError("viewport grids are 360° (equirect) grids")
         self.scene = scene
@@ -109,7 +108,7 @@ class ViewportEngine:
         self._sky = self.textures.sky()  # builds the sky's summed-area table now, not on a redraw
         self._ds = self.textures.disk
         self.cache = GridCache(max_grids)
-        self._preload(res)
+        self._preload()
         self.stream = wp.Stream(self.variant.device) if self.variant.is_cuda else None
         self.builder = GridBuilder(self.cache, NodeGrids(scene, self.settings, self.levels, self.lattice), self.variant.device)
         self._buffers: dict[tuple, tuple] = {}
@@ -126,7 +125,7 @@ class ViewportEngine:
     def _scene_at(self, r: float, theta: float, phi: float = 0.0) -> Scene:
         return replace(self.scene, camera=Camera(r=r, theta=theta, phi=phi))
 
-    def _preload(self, res) -> None:
+    def _preload(self) -> None:
         """Load (or compile) every module the builder and the frame use, on this thread, before
         the builder starts: two threads must not load one Warp module at once."""
         dev = self.variant.device
@@ -137,7 +136,6 @@ class ViewportEngine:
 
         for m in (frame, grid_frame, lattice, refine, tracer):
             wp.load_module(m, device=dev)
-        Tracer(res)
 
     # -- the drawing path ---------------------------------------------------------------------
     def _out(self, width: int, height: int) -> tuple:

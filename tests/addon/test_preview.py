@@ -21,8 +21,12 @@ def test_preview_is_inert_in_background_mode(addon):
     assert bpy.app.background
     assert preview.S.handle is None  # no draw handler without a window / GPU
     assert not bpy.app.timers.is_registered(preview._poll)
-    assert preview.on_frame_change in bpy.app.handlers.frame_change_post
     assert addon.kerr_camera_preview is False
+    assert preview.on_frame_change not in bpy.app.handlers.frame_change_post  # added only while it is used
+    addon.kerr_camera_preview = True
+    assert preview.on_frame_change in bpy.app.handlers.frame_change_post
+    addon.kerr_camera_preview = False
+    assert preview.on_frame_change not in bpy.app.handlers.frame_change_post
 
 
 def test_view_of_the_scene_camera(hole_scene):
