@@ -31,18 +31,21 @@ import numpy as np  # noqa: E402
 
 from kernels import Camera, RenderSettings, preset  # noqa: E402
 from kernels.bench_grid import image_error  # noqa: E402
-from kernels.pipeline import render  # noqa: E402
 from kernels.scene import ValidationError  # noqa: E402
+from kernels.session import Session  # noqa: E402
 from kernels.variant import VariantError, device_name, resolve_variant  # noqa: E402
 from kernels.viewport import ViewLattice, ViewportEngine, grid_height_for  # noqa: E402
 from kernels.viewport.navigation import views  # noqa: E402
+
+
+REFERENCE = Session()  # the exact renders' textures and buffers, kept between frames
 
 
 def exact(scene, view, device: str) -> np.ndarray:
     """The view rendered per pixel (float32, default tolerance): the reference."""
     s = RenderSettings(width=view.width, height=view.height, projection="pinhole", fov_deg=view.fov_deg, look=view.look,
                        shift_x=view.shift_x, shift_y=view.shift_y, precision="float32", device=device, method="pixel")  # fmt: skip
-    return render(replace(scene, camera=Camera(view.r, view.theta, view.phi)), s, aovs=()).beauty
+    return REFERENCE.render(replace(scene, camera=Camera(view.r, view.theta, view.phi)), s, aovs=()).beauty
 
 
 def stats_ms(xs: list[float]) -> dict:
