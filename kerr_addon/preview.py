@@ -27,7 +27,7 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
-from . import bridge, warmup
+from . import bridge, handlers, warmup
 
 POLL_S = 0.05  # redraw period while grids are being built
 CAMERA_IMAGE = "KERR_CAMERA_PREVIEW"
@@ -165,6 +165,8 @@ def on_frame_change(scene, depsgraph=None) -> None:
     image ``CAMERA_IMAGE`` (module docstring). Expected errors go to ``S.error`` (the panel)."""
     if not getattr(scene, "kerr_camera_preview", False) or scene.kerr.black_hole is None or scene.camera is None:
         return
+    if handlers.R.active:
+        return  # a render (or a farm's -a) is running: its frames are baked, not previewed
     try:
         view = camera_view(scene, depsgraph)  # the render's resolution × percentage
     except bridge.expected_errors() as exc:

@@ -9,7 +9,7 @@ import bpy
 import numpy as np
 import pytest
 
-from kerr_addon import bridge, preview
+from kerr_addon import bridge, handlers, preview
 
 
 def _wait_grids():
@@ -88,6 +88,12 @@ def test_camera_preview_follows_the_timeline(hole_scene):
     scene.frame_set(10)
     b = np.array(img.pixels[:])
     assert np.isfinite(b).all() and np.abs(a - b).mean() > 1e-3  # the camera moved in: another image
+    handlers.R.active = True  # a render is running: its frames are baked, not previewed
+    try:
+        scene.frame_set(1)
+        assert np.array_equal(np.array(img.pixels[:]), b)
+    finally:
+        handlers.R.active = False
 
 
 def test_preview_errors_are_kept_for_display(hole_scene):
