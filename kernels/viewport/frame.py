@@ -50,6 +50,8 @@ from ..textures import SkyTextures
 from ..tracer import RayRecord
 from ..variant import TYPES, ScalarTypes, precision_struct
 
+wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+
 
 @precision_struct
 def CornerGrid(t: ScalarTypes):
