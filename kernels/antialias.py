@@ -19,13 +19,19 @@ differ: the frame blended them by coverage) or differs from one of its four neig
 can cross a pixel between its block's corners: without these, 9 of the 286 edge pixels of
 tools/aa_bench.py's shot were missed); its sub-pixel rays are traced exactly and their box filter
 replaces the frame's colour, as above.
+
+A frame made between two grids (kernels/paths/interpolate.py) reads each grid's leaf block where
+the disk summary's warp puts the pixel's feature in that grid; its class is the union of both
+blocks' classes as the frame reads them (one block only at α = 0 or 1, the pixel itself: a key
+frame's class is its grid's frame's), so a pixel where the two grids disagree is an edge pixel
+too, and its sub-pixel rays are traced from the frame's own camera.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import Any, Callable
 
 import warp as wp
 
@@ -198,8 +204,15 @@ def grid_edge_pixels(frame) -> wp.array:
         launch(0)
     else:
         run_on_cores(list(range(0, n, CPU_CHUNK)), launch)
-    edge = wp.empty(n, dtype=wp.int32, device=dev)
-    wp.launch(class_edge_kernel, dim=n, inputs=[classes, _shape(g.projection)], outputs=[edge], device=dev)
+    return class_edge_pixels(classes, g.projection)
+
+
+def class_edge_pixels(classes: wp.array, projection: Projection) -> wp.array:
+    """Indices (int32, row-major, ascending) of the edge pixels of a frame given each pixel's class
+    bits (``record_class`` unions; module docstring), flagged and compacted on the device."""
+    n = projection.width * projection.height
+    edge = wp.empty(n, dtype=wp.int32, device=classes.device)
+    wp.launch(class_edge_kernel, dim=n, inputs=[classes, _shape(projection)], outputs=[edge], device=classes.device)
     return compact(edge)
 
 
@@ -238,11 +251,21 @@ def supersample_grid_edges(tracer: Tracer, textures, frame, samples: int, progre
     """Re-render the edge pixels of a generated grid frame (``GridFrame``; its ``rgba`` replaced in
     place) with k×k exactly traced rays each (module docstring). Returns the stats of
     :func:`supersample_edges` and the time taken."""
+    return supersample_frame_edges(tracer, textures, frame.grid.projection, lambda: grid_edge_pixels(frame), frame.rgba, samples, progress)
+
+
+def supersample_frame_edges(
+    tracer: Tracer, textures, projection: Projection, find_edges: Callable[[], wp.array], rgba: wp.array, samples: int, progress=None
+) -> dict:  # fmt: skip
+    """Re-render the edge pixels that ``find_edges()`` returns (called only when ``samples`` allows
+    k ≥ 2; device indices, as :func:`grid_edge_pixels`) of a frame made from grids (``rgba`` on the
+    device, replaced in place) with k×k rays traced exactly from ``tracer``'s camera. Returns the
+    stats of :func:`supersample_edges` and the time taken (``aa_ms``)."""
     t0 = time.perf_counter()
     k = rays_per_side(samples)
-    idx = grid_edge_pixels(frame) if k > 1 else None
-    stats = supersample_pixels(tracer, textures, frame.grid.projection, idx, k, frame.rgba, progress)
-    wp.synchronize_device(frame.rgba.device)
+    idx = find_edges() if k > 1 else None
+    stats = supersample_pixels(tracer, textures, projection, idx, k, rgba, progress)
+    wp.synchronize_device(rgba.device)
     stats["aa_ms"] = 1e3 * (time.perf_counter() - t0)
     return stats
 
@@ -265,4 +288,7 @@ def supersample_pixels(tracer: Tracer, textures, projection: Projection, idx: wp
     return stats
 
 
-__all__ = ["edge_pixels", "grid_edge_pixels", "rays_per_side", "supersample_edges", "supersample_grid_edges"]
+__all__ = [
+    "class_edge_pixels", "edge_pixels", "grid_edge_pixels", "rays_per_side", "record_class", "supersample_edges",
+    "supersample_frame_edges", "supersample_grid_edges",
+]  # fmt: skip

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from ..antialias import class_edge_pixels, record_class, supersample_frame_edges
 from ..geodesic import wrap_2pi, wrap_pi
 from ..grid.frame import (
     CPU_CHUNK,
@@ -59,7 +60,7 @@ from ..grid.lattice import AdaptiveGrid
 from ..results import to_host
 from ..shading import DiskShading, disk_over
 from ..textures import SceneTextures, SkyTextures
-from ..tracer import RayRecord, run_on_cores
+from ..tracer import RayRecord, Tracer, run_on_cores
 from ..variant import TYPES
 from .summary import GridView, Stretch, grid_view, stretch, stretched_corner
 
@@ -195,8 +196,36 @@ def blend_kernel(
     )  # fmt: skip
 
 
+@wp.kernel
+def blend_class_kernel(ga: Any, gb: Any, alpha: Any, st: Stretch, classes: wp.array(dtype=wp.int32)):
+    """classes[t] = the class bits (kernels/antialias.py) of the leaf blocks that ``blend_kernel``
+    reads for pixel t: grid A's where α < 1, grid B's where α > 0, each where ``st`` puts it."""
+    t = wp.tid() + ga.fp.first
+    zero = type(alpha)(0.0)
+    one = type(alpha)(1.0)
+    xi = type(ga.fp.offset)(float(t % ga.fp.width))
+    yj = type(ga.fp.offset)(float(t // ga.fp.width))
+    c = int(0)
+    if alpha < one:
+        xa = xi
+        ya = yj
+        if alpha > zero:
+            xa, ya = stretched_corner(st, ga.fp, xi, yj, float(alpha), 0)
+        level_a, cell_a, wa, a0, a1, a2, a3 = pixel_block_at(ga.fp, ga.state, ga.level_offset, ga.points, xa, ya)
+        c = c | record_class(a0) | record_class(a1) | record_class(a2) | record_class(a3)
+    if alpha > zero:
+        xb = xi
+        yb = yj
+        if alpha < one:
+            xb, yb = stretched_corner(st, gb.fp, xi, yj, float(alpha), 1)
+        level_b, cell_b, wb, b0, b1, b2, b3 = pixel_block_at(gb.fp, gb.state, gb.level_offset, gb.points, xb, yb)
+        c = c | record_class(b0) | record_class(b1) | record_class(b2) | record_class(b3)
+    classes[t] = c
+
+
 for _p in TYPES:
     wp.overload(blend_kernel, {"ga": GridView[_p], "gb": GridView[_p], "alpha": TYPES[_p].scalar})
+    wp.overload(blend_class_kernel, {"ga": GridView[_p], "gb": GridView[_p], "alpha": TYPES[_p].scalar})
 
 
 class BlendFrame:
@@ -217,6 +246,7 @@ class BlendFrame:
             out = (wp.zeros(n, dtype=wp.vec4f, device=dev), wp.zeros((len(GRID_AOV_NAMES), n), dtype=wp.float32, device=dev))
         self.rgba, self.aov = out
         self.frame_ms = 0.0
+        self._made = None  # (alpha, φ offset of A, of B) of the last generate()
 
     def generate(self, alpha: float, phi_offset_a: float = 0.0, phi_offset_b: float = 0.0) -> None:
         """The frame at ``alpha`` ∈ [0, 1]; each grid turned by its own φ offset."""
@@ -244,6 +274,39 @@ class BlendFrame:
             run_on_cores(list(range(0, n, CPU_CHUNK)), launch)
         wp.synchronize_device(dev)
         self.frame_ms = 1e3 * (time.perf_counter() - t0)
+        self._made = (float(alpha), float(phi_offset_a), float(phi_offset_b))
+
+    def classes(self) -> wp.array:
+        """Per pixel (int32, on the device) the class bits of the blocks the last frame read
+        (``blend_class_kernel``), launched as ``generate`` launches."""
+        if self._made is None:
+            raise ValueError("generate() a frame before classifying its pixels")
+        alpha, phi_a, phi_b = self._made
+        g = self.a
+        dev = g.variant.device
+        n = g.width * g.height
+        out = wp.empty(n, dtype=wp.int32, device=dev)
+
+        def launch(first: int) -> None:
+            wp.launch(
+                blend_class_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
+                inputs=[grid_view(self.a, phi_a, first), grid_view(self.b, phi_b, first), g.variant.scalar(alpha), self.warp],
+                outputs=[out], device=dev,
+            )  # fmt: skip
+
+        if g.variant.is_cuda:
+            launch(0)
+        else:
+            run_on_cores(list(range(0, n, CPU_CHUNK)), launch)
+        return out
+
+    def supersample_edges(self, tracer: Tracer, samples: int, progress=None) -> dict:
+        """Replace the last frame's edge pixels (kernels/antialias.py: classes differing within a
+        pixel, between its two grids or from a 4-neighbour) with the box filter of up to
+        ``samples`` rays traced exactly by ``tracer`` (the frame's own camera). Stats as
+        ``antialias.supersample_frame_edges``; ``samples`` 1: nothing changes."""
+        find = lambda: class_edge_pixels(self.classes(), self.a.projection)  # noqa: E731
+        return supersample_frame_edges(tracer, self.textures, self.a.projection, find, self.rgba, samples, progress)
 
     def beauty(self) -> np.ndarray:
         return to_host(self.rgba).reshape(self.a.height, self.a.width, 4)
@@ -254,4 +317,4 @@ class BlendFrame:
         return {name: to_host(self.aov[GRID_AOV_NAMES.index(name)]).reshape(shape) for name in names}
 
 
-__all__ = ["BlendFrame", "GridView", "blend_kernel"]
+__all__ = ["BlendFrame", "GridView", "blend_class_kernel", "blend_kernel"]

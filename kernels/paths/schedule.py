@@ -11,6 +11,11 @@ frames' own grids have against the same kind of exact trace by more than ``error
 Each key frame's grid gets its disk summary once (kernels/paths/summary.py) and each span its
 matched summaries once; frames between grids are warped by them (``warp=False``: cross-faded).
 
+With ``settings.samples`` > 1 every frame, key frames included, has its edge pixels traced
+exactly from its own camera (kernels/antialias.py), as a still's are; spans are judged on the
+frames before that (the probes are one exact ray per pixel, not a pixel's box filter, and the
+schedule does not depend on ``samples``).
+
 Frames whose camera differs from a key frame's only in φ use that grid turned (kernels/grid/
 store.py): an orbit needs one grid whatever the bound.
 """
@@ -52,6 +57,7 @@ class PathReport:
     rays_traced: int = 0
     probe_rays: int = 0
     summary_ms: list[float] = field(default_factory=list)  # disk summaries built (one per grid)
+    aa_rays: int = 0  # sub-pixel rays of the frames' edge pixels (settings.samples > 1)
 
 
 def _geodesic_key(scene: Scene) -> tuple:
@@ -163,8 +169,10 @@ class PathRenderer:
             self._stretches[(i, j)] = None if a is b else stretch(self.summary(i), self.summary(j), a.variant.device)
         return self._stretches[(i, j)]
 
-    def frame(self, k: int, i: int, j: int) -> BlendFrame:
-        """Frame k made from the grids of key frames i ≤ k ≤ j."""
+    def frame(self, k: int, i: int, j: int, antialias: bool = True) -> BlendFrame:
+        """Frame k made from the grids of key frames i ≤ k ≤ j; with ``antialias`` and
+        ``settings.samples`` > 1 its edge pixels are traced exactly from frame k's camera
+        (kernels/antialias.py; the stats in ``aa_stats``)."""
         a, b = self.grid(i), self.grid(j)
         phi = self.scenes[k].camera.phi
         alpha = _alpha(self.scenes, i, j, k)
@@ -172,6 +180,10 @@ class PathRenderer:
         bf = BlendFrame(a, b, self._textures(k), self._out, None if ends else self._stretch(i, j))
         self._out = (bf.rgba, bf.aov)
         bf.generate(alpha, phi - a.built_phi, phi - b.built_phi)
+        bf.aa_stats = {}
+        if antialias and self.settings.samples > 1:
+            bf.aa_stats = bf.supersample_edges(Tracer(bf.textures.resolved), self.settings.samples)
+            self.report.aa_rays += bf.aa_stats["aa_rays"]
         return bf
 
     # -- judging a span -----------------------------------------------------------------------
@@ -195,9 +207,9 @@ class PathRenderer:
         m = (i + j) // 2
         for x in (i, j):  # the key frames' own error against the exact probes (footprint filtering, grid)
             if x not in self._baseline:
-                self._baseline[x] = self.probe_error(self.frame(x, x, x).beauty(), self.exact_probes(x))
+                self._baseline[x] = self.probe_error(self.frame(x, x, x, antialias=False).beauty(), self.exact_probes(x))
         baseline = max(self._baseline[i], self._baseline[j])
-        error = self.probe_error(self.frame(m, i, j).beauty(), self.exact_probes(m))
+        error = self.probe_error(self.frame(m, i, j, antialias=False).beauty(), self.exact_probes(m))
         split = error - baseline > error_bound
         self.report.probes.append({"span": [i, j], "middle": m, "error": error, "baseline": baseline, "split": split})
         if not split:
@@ -228,7 +240,7 @@ class PathRenderer:
                 t0 = time.perf_counter()
                 bf = self.frame(k, i, j)
                 res = bf.textures.resolved
-                stats = {"frame_ms": bf.frame_ms, "keys": [i, j], "alpha": _alpha(self.scenes, i, j, k)}
+                stats = {"frame_ms": bf.frame_ms, "keys": [i, j], "alpha": _alpha(self.scenes, i, j, k), **bf.aa_stats}
                 result = RenderResult(
                     beauty=bf.beauty(), aovs=bf.aovs(aovs), stats=stats,
                     metadata=render_metadata(res, self.settings, bf.textures.info, stats, method="grid-path"),
