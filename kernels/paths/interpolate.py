@@ -18,6 +18,10 @@ centre and corners (kernels/grid/frame.py's ``sky_samples``/``disk_samples``). T
   blended and the disk is shaded once, with the frame's own camera for the redshift;
 - where only one grid sees a fate, that grid's values stand (its coverage fades with α).
 
+Edge anti-aliasing (``supersample_edges``; kernels/antialias.py): a pixel's class is the union of
+the classes of the blocks it read in A and in B, so pixels at an edge in either grid, or where the
+two disagree, get sub-pixel rays traced exactly from the frame's own camera.
+
 α = 0 and α = 1 read their grid at the pixel itself and give the grids' own frames exactly. The
 camera's φ is free in both grids (kernels/grid/store.py): each grid turns its points by its own
 ``phi_offset``.
