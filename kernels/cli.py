@@ -450,7 +450,7 @@ def cmd_animate(args) -> int:
 
             path.render(keys, on_frame, aovs=aovs)
             r = path.report
-            path_report = {"grids": keys, "grid_ms": r.grid_ms, "rays_traced": r.rays_traced, "probe_rays": r.probe_rays,
+            path_report = {"grids": keys, "grid_ms": r.grid_ms, "rays_traced": r.rays_traced, "probe_rays": r.probe_rays, "aa_rays": r.aa_rays,
                            "probes": r.probes, "mean_grid_ms": float(np.mean(r.grid_ms))}  # fmt: skip
         else:
             for k, scene in enumerate(scenes):

@@ -29,7 +29,7 @@ from mathutils import Matrix, Vector
 from . import budget
 
 # Bumped when the meaning of a baked image (or of its content hash) changes for the same parameters.
-BAKE_FORMAT = 4  # 2: the physical (blackbody) disk and its options; 3: file inputs hashed by content; 4: grid bakes anti-aliased (samples)
+BAKE_FORMAT = 5  # 2: the physical (blackbody) disk and its options; 3: file inputs hashed by content; 4: grid bakes anti-aliased (samples); 5: frames made from stored grids anti-aliased too
 
 _engine = None
 

@@ -42,13 +42,15 @@ def path_scene(hole_scene):
 
 @pytest.fixture
 def traces(monkeypatch):
-    """Counts the engine's traces (every ray batch: grid levels and the schedule's probes)."""
+    """Counts the engine's traces of grids and the schedule's probes (every ray batch but the edge
+    pixels' sub-pixel rays, kernels/antialias.py, which every frame made from grids traces anew)."""
     tracer = bridge.engine().Tracer
     calls = []
     trace = tracer.trace
 
     def counting(self, looks, *a, **kw):
-        calls.append(int(looks.shape[0]))
+        if not sys._getframe(1).f_globals["__name__"].endswith(".antialias"):
+            calls.append(int(looks.shape[0]))
         return trace(self, looks, *a, **kw)
 
     monkeypatch.setattr(tracer, "trace", counting)
