@@ -11,8 +11,9 @@ from __future__ import annotations
 
 def _modules():
     from . import handlers, operators, panels, preview, properties, warmup
+    from .farm import scene as farm
 
-    return (properties, operators, panels, handlers, preview, warmup)
+    return (properties, operators, farm, panels, handlers, preview, warmup)
 
 
 def register() -> None:
