@@ -28,14 +28,14 @@ def main(argv: list[str] | None = None) -> int:
     ex.add_argument("--frame-device", choices=DEVICES, default="AUTO")
     ex.add_argument("--scene", help="scene name (default: the file's active scene)")
     args = ap.parse_args(argv)
+    if not os.path.isfile(args.blend):
+        print(f"error: no such file: {args.blend}", file=sys.stderr)
+        return 2
     try:
         import bpy
     except ImportError:
         print("error: exporting reads the .blend and needs the bpy module (pip install bpy, or run inside Blender: "
               "blender -b FILE --python-expr \"import bpy; bpy.ops.kerr.export_farm_job(directory='DIR')\")", file=sys.stderr)  # fmt: skip
-        return 2
-    if not os.path.isfile(args.blend):
-        print(f"error: no such file: {args.blend}", file=sys.stderr)
         return 2
     from .. import animation, register
     from .scene import job_from_scene
