@@ -90,7 +90,7 @@ def measure(args) -> dict:
             io.write_exr(os.path.join(work, "again.exr"), np.ascontiguousarray(pixels), None, header)
             writes.append(time.perf_counter() - s)
         out["cpu_file_s"] = {"grid_setup": min(news), "grid_load": min(loads), "grid_save": min(saves), "exr_read": min(reads), "exr_write": min(writes)}
-        out["exr_dtype"] = str(pixels.dtype)
+        out["exr_format"] = f"{buf.spec().format} x {buf.spec().nchannels}, {buf.spec().get_string_attribute('compression')}"
     return out
 
 

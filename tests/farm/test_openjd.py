@@ -167,3 +167,21 @@ def test_the_command_line_exports_the_operators_bundle(shot, tmp_path):
     bad = subprocess.run(cmd[:4] + [str(shared / "missing.blend"), str(tmp_path / "x")], env=env, cwd=REPO,
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert bad.returncode == 2 and "no such file" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@pytest.mark.skipif(not os.environ.get("KERR_FARM_FULL"), reason="set KERR_FARM_FULL=1: the whole job in one openjd run (~2 min)")
+def test_the_whole_job_with_a_grids_step_in_one_run(shot, openjd, pixels):
+    """Plan, a Grids step of 2 tasks, frames and renders: `openjd run --step Render --run-dependencies`
+    runs every step in order; the sky frames equal a local Bake Animation's."""
+    scene, shared = shot
+    bundle = shared / "job"
+    _export(bundle, grid_tasks=2, frames_per_task=2, renders_per_task=6)
+    done = openjd.run(bundle, "Render", "--run-dependencies")
+    assert "Running step 'Plan'" in done.stdout and "Running step 'Grids'" in done.stdout
+    assert len(list((shared / "kerr_bake" / "kerr_grids").glob("*.npz"))) == 3
+    scene.kerr.bake_folder = "//local_bake/"
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    for f in FRAMES:
+        name = f"kerr_sky_{f:04d}.exr"
+        np.testing.assert_array_equal(pixels(shared / "kerr_bake" / name), pixels(shared / "local_bake" / name), err_msg=name)
+        assert (shared / "render" / f"shot_{f:04d}.exr").is_file()
