@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 from dataclasses import dataclass
 
 SPEC = "jobtemplate-2023-09"
@@ -39,6 +38,7 @@ TEMPLATES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file_
 FLAMENCO_JOB_TYPE = "kerr_sequence.js"  # Flamenco's custom job type (docs/FARM.md), copied into the bundle
 DEVICES = ("AUTO", "CPU", "CUDA")  # the add-on's Device values (Scene.kerr.device)
 GRID_DEVICES = ("CUDA", "CPU")
+NAME_MAX = 128  # characters of an OpenJD job name
 PYTHON_EXIT = ["--python-exit-code", "1"]  # a Python error in a step fails its task (Blender exits 0 otherwise)
 
 
@@ -171,7 +171,7 @@ def job_template(job: FarmJob) -> dict:
     out = "{{Param.SharedDir}}/{{Param.RenderOutput}}"
     steps.append(_step("Render", render_args("{{Param.FrameDevice}}", out, first, last),
                        "Blender renders the frames; each frame's sky is the Frames step's EXR", "Frames", _chunk_space(renders)))  # fmt: skip
-    return {"specificationVersion": SPEC, "name": job.name, "parameterDefinitions": params, "steps": steps}
+    return {"specificationVersion": SPEC, "name": job.name[:NAME_MAX], "parameterDefinitions": params, "steps": steps}
 
 
 def parameter_values(job: FarmJob, shared_dir: str) -> dict:
@@ -199,11 +199,6 @@ def _write_text(path: str, text: str) -> str:
         f.write(text)
     os.replace(tmp, path)
     return path
-
-
-def copy_flamenco_job_type(scripts_dir: str) -> str:
-    """Install Flamenco's job type into a Manager's ``scripts/`` folder (docs/FARM.md)."""
-    return shutil.copy2(os.path.join(TEMPLATES, FLAMENCO_JOB_TYPE), scripts_dir)
 
 
 # ---------------------------------------------------------------------------------------------
