@@ -72,8 +72,12 @@ def job_from_scene(bl_scene, blend_path: str, shared_dir: str | None = None, **o
     return job
 
 
+LABELS = {"AUTO": ("Auto", "CUDA where the worker has it, else the CPU"), "CPU": ("CPU", "The CPU"),
+          "CUDA": ("CUDA", "The first CUDA device; a worker without one fails the task")}
+
+
 def _enum(values):
-    return [(v, v.title() if v != "CUDA" else v, "") for v in values]
+    return [(v, *LABELS[v]) for v in values]
 
 
 class KERR_OT_export_farm_job(bpy.types.Operator):
