@@ -24,6 +24,12 @@ def _oiio():
     return oiio
 
 
+# OpenImageIO stamps an EXR with the time it was written (the capDate attribute) unless the spec
+# names one: a fixed stamp makes a frame made twice the same bytes, which a farm that reruns a task
+# or compares a worker's files relies on. The bake's inputs are in the kerr:* attributes instead.
+EXR_DATETIME = "2000:01:01 00:00:00"
+
+
 def write_exr(path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None = None, metadata: dict | None = None) -> None:
     """Write linear RGBA (half) plus named 32-bit float data channels and ``kerr:*`` header attributes.
 
@@ -39,6 +45,7 @@ def write_exr(path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None 
     if aovs:
         spec.channelformats = tuple([oiio.TypeDesc("half")] * 4 + [oiio.TypeDesc("float")] * len(aovs))
     spec.attribute("compression", "zip")
+    spec.attribute("DateTime", EXR_DATETIME)
     for key, value in (metadata or {}).items():
         # Strings stay strings; everything else is JSON (floats keep their exact repr).
         text = value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
@@ -81,6 +88,7 @@ def write_multiview_exr(
     spec.channelformats = tuple(formats)
     spec.attribute("compression", "zip")
     spec.attribute("multiView", oiio.TypeDesc(f"string[{len(names_v)}]"), tuple(names_v))
+    spec.attribute("DateTime", EXR_DATETIME)
     for key, value in (metadata or {}).items():
         text = value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
         spec.attribute(f"kerr:{key}", text)

@@ -31,18 +31,6 @@ def _template(bundle) -> dict:
     return document_string_to_object(document=text, document_type=DocumentType.YAML)
 
 
-CAPDATE = b"capDate\x00string\x00\x13\x00\x00\x00"  # OpenEXR's capture date: 19 characters, written by OpenImageIO
-
-
-def _undated(data: bytes) -> bytes:
-    """An EXR's bytes with the value of its capDate attribute (the time OpenImageIO wrote it) blanked:
-    everything else, header and pixels, is compared as it is."""
-    at = data.find(CAPDATE)
-    assert at > 0, "no capDate in the EXR header"
-    at += len(CAPDATE)
-    return data[:at] + b"\x00" * 19 + data[at + 19 :]
-
-
 def test_the_job_runs_in_openjd_and_renders_the_local_frames(shot, openjd, pixels):
     scene, shared = shot
     bundle = shared / "job"
@@ -84,7 +72,7 @@ def test_the_job_runs_in_openjd_and_renders_the_local_frames(shot, openjd, pixel
     assert "frames 1–3: grids 0/0 (0 built), frames 3/3 (1 made)" in again.stdout
     assert {f: os.stat(sky[f]).st_mtime_ns for f in (1, 3)} == kept
     assert {f: sky[f].read_bytes() for f in FRAMES if f != 2} == {f: b for f, b in farm_sky.items() if f != 2}
-    assert _undated(sky[2].read_bytes()) == _undated(farm_sky[2])  # remade: the same bytes but for the date
+    assert sky[2].read_bytes() == farm_sky[2]  # remade: the same bytes (kernels.io fixes the EXR's date stamp)
 
 
 def test_the_template_and_its_requirements(shot, tmp_path):
