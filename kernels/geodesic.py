@@ -219,6 +219,18 @@ def camera_ray(look: Any, r: Any, theta: Any, a: Any, sin2_floor: Any):
     b = e_f * varpi * n_ph
     b_over_sin = e_f * sigma_over_rho * n_ph
     q = pth * pth + cs * cs * (b_over_sin * b_over_sin - a * a)
+    # A ray whose θ turning point lies inside the floor, "on the axis" (sin²θ_min ≈ b²/(q + a² + b²),
+    # from Θ = 0), is traced as the axis-crossing ray b = 0 it is within sin θ_min ≤ √sin2_floor:
+    # its look turned onto its meridian, as for a camera on the axis. Followed with b ≠ 0 through
+    # the floored b/sin²θ terms it came out up to 7e-2 rad off in float32 (sinθ_min 1e-7 .. 3e-7;
+    # tests/kernels/test_pole_rays.py).
+    if b != type(r)(0.0) and b * b < sin2_floor * wp.max(q + a * a + b * b, type(r)(0.0)):
+        n_th = wp.sqrt(n_th * n_th + n_ph * n_ph) * wp.where(n_th < type(r)(0.0), type(r)(-1.0), type(r)(1.0))
+        e_f = type(r)(1.0) / alpha
+        pr = e_f * rho * n_r / wp.sqrt(delta)
+        pth = e_f * rho * n_th
+        b = type(r)(0.0)
+        q = pth * pth - cs * cs * a * a
     return pr, pth, b, q, dphi
 
 

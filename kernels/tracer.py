@@ -8,6 +8,7 @@ at its lattice points, so a new per-ray output is one field here and one line in
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ from typing import Any, Callable
 import numpy as np
 import warp as wp
 
-from .geodesic import end_record, hamiltonian_rel, trace_ray
+from .geodesic import DISK, ESCAPED, end_record, hamiltonian_rel, trace_ray
 from .resolved import Resolved
 from .variant import TYPES, ScalarTypes, Variant, init_warp, precision_struct
 
@@ -45,6 +46,7 @@ def TraceParams(t: ScalarTypes):
         sin2_floor: t.scalar  # floor of sin²θ in b/sin²θ
         max_steps: int
         through: int  # ≠ 0: a see-through disk, the ray goes on past its first hit
+        south: int  # ≠ 0: the camera is south of the equator, th_cam = π − θ: rays traced mirrored (store_ray)
 
     return TraceParams
 
@@ -76,21 +78,47 @@ BEHIND_FIELDS = ("behind_fate", "behind_sky", "behind_hit")
 
 
 @wp.func
+def mirrored_end(fate: int, sky: Any, hit: Any, y: Any):
+    """A ray's sky, disk hit and end state seen through the equatorial mirror θ → π − θ,
+    p_θ → −p_θ (the Kerr metric and the disk are symmetric under it)."""
+    pi = type(y[0])(wp.pi)
+    if fate == ESCAPED:
+        sky = wp.vector(pi - sky[0], sky[1])
+    if fate == DISK:
+        hit = wp.vector(hit[0], hit[1], hit[2], -hit[3])
+    return sky, hit, wp.vector(y[0], pi - y[1], y[2], y[3], -y[4])
+
+
+@wp.func
 def store_ray(look: Any, params: Any, i: int, rays: wp.array(dtype=Any)):
-    """Trace one ray along ``look`` (fwd, right, up) with ``params`` and write ``rays[i]``."""
+    """Trace one ray along ``look`` (fwd, right, up) with ``params`` and write ``rays[i]``.
+
+    A camera south of the equator (``params.south``) is traced as its mirror image in the north
+    (θ → π − θ, up → −up) and the results mirrored back: float32 resolves θ next to 0 to 1e-45 but
+    next to π only to one ulp of π (2.4e-7 rad), and rays that turn close to the south axis lost
+    accuracy (sky errors to 4.5e-3 rad) and stalled for up to 10⁴ steps (tests/kernels/test_pole_rays.py)."""
     a = params.a
-    fate, steps, y, b, q, sigma, y_hit, fate2, y2 = trace_ray(look, params)
+    look_t = look
+    if params.south != 0:
+        look_t = wp.vector(look[0], look[1], -look[2])
+    fate, steps, y, b, q, sigma, y_hit, fate2, y2 = trace_ray(look_t, params)
     sky, hit = end_record(fate, y, y_hit, a, b)
+    ham = hamiltonian_rel(y, a, b, q, params.sin2_floor)
+    sky2, hit2 = sky, hit
+    if params.through != 0:
+        sky2, hit2 = end_record(fate2, y2, y2, a, b)
+    if params.south != 0:
+        sky, hit, y = mirrored_end(fate, sky, hit, y)
+        sky2, hit2, y2 = mirrored_end(fate2, sky2, hit2, y2)
     rays[i].fate = fate
     rays[i].steps = steps
     rays[i].sky = sky
     rays[i].hit = hit
     rays[i].consts = wp.vector(b, q)
     rays[i].length = sigma
-    rays[i].ham = hamiltonian_rel(y, a, b, q, params.sin2_floor)
+    rays[i].ham = ham
     rays[i].final = y
     if params.through != 0:
-        sky2, hit2 = end_record(fate2, y2, y2, a, b)
         rays[i].behind_fate = fate2
         rays[i].behind_sky = sky2
         rays[i].behind_hit = hit2
@@ -119,6 +147,10 @@ def trace_origins_kernel(
     o = origins[i]
     p.r_cam = o[0]
     p.th_cam = o[1]
+    p.south = 0
+    if o[1] > type(o[1])(0.5) * type(o[1])(wp.pi):
+        p.th_cam = type(o[1])(wp.pi) - o[1]
+        p.south = 1
     p.ph_cam = o[2]
     store_ray(looks[i], p, i, rays)
 
@@ -172,7 +204,9 @@ class Tracer:
         T = v.scalar
         c = res.scene.camera
         p = v.struct(TraceParams)()
-        p.a, p.r_cam, p.th_cam, p.ph_cam = T(res.spin), T(c.r), T(c.theta), T(c.phi)
+        south = c.theta > 0.5 * math.pi  # traced as its northern mirror image (store_ray)
+        p.a, p.r_cam, p.th_cam, p.ph_cam = T(res.spin), T(c.r), T(math.pi - c.theta if south else c.theta), T(c.phi)
+        p.south = int(south)
         p.r_in, p.r_out, p.tol = T(res.r_in), T(res.r_out), T(res.tolerance)
         p.r_stop, p.r_esc = T(res.r_stop), T(res.r_escape)
         p.h_min, p.sin2_floor = T(v.constants.h_min), T(v.constants.sin2_floor)
