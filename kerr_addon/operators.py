@@ -13,7 +13,7 @@ from dataclasses import replace
 import bpy
 from bpy.props import EnumProperty, IntProperty
 
-from . import animation, bake, bridge, presets, sequence, warmup
+from . import animation, bake, bridge, presets, sequence, stereo, warmup
 
 TIMER_S = 0.1
 PROGRESS_STEPS = 1000
@@ -92,7 +92,7 @@ class _ModalBakeMixin:
     """Shared end of the modal bakes: stop the worker thread, the timer and the progress bar."""
 
     def cancel(self, context):  # Blender closes the window or file mid-bake
-        for job in (self._job, getattr(self, "_sequence", None)):
+        for job in (self._job, getattr(self, "_sequence", None), getattr(self, "_stereo", None)):
             if job is not None:
                 job.cancel()
                 job.join()
@@ -225,13 +225,26 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
                 self.report({"WARNING"}, f"Kerr: frames {fs}–{fe}: cancelled; rerun to resume")
                 return {"CANCELLED"}
             self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {job.progress.line()}")
-            return {"FINISHED"}
+            return self._execute_stereo(scene, fs, fe)
         try:
             jobs = bake.bake_sequence(scene, fs, fe)
         except bridge.expected_errors() as exc:
             return _report_error(self, exc)
         skipped = sum(j.skipped for j in jobs)
         self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {len(jobs) - skipped} baked, {skipped} already up to date")
+        return self._execute_stereo(scene, fs, fe)
+
+    def _execute_stereo(self, scene, fs, fe):
+        """The eyes of every frame where the scene renders stereo (kerr_addon/stereo.py)."""
+        try:
+            job = stereo.bake_stereo_sequence(scene, fs, fe)
+        except animation.expected_errors() as exc:
+            return _report_error(self, exc)
+        except bridge.engine().RenderCancelled:
+            self.report({"WARNING"}, f"Kerr: frames {fs}–{fe}: stereo eyes cancelled; rerun to resume")
+            return {"CANCELLED"}
+        if job is not None:
+            self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {job.line()}")
         return {"FINISHED"}
 
     def invoke(self, context, _event):
@@ -261,7 +274,11 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
+    _stereo = None  # the stereo.SequenceEyes in flight, after the mono frames
+
     def modal(self, context, event):
+        if self._stereo is not None:
+            return self._modal_stereo(context, event)
         if self._sequence is not None:
             return self._modal_sequence(context, event)
         scene = context.scene
@@ -296,7 +313,7 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
             self._finish(context)
             bake.apply_sequence(scene, *self._range_fs_fe, self._camera_settings)
             self.report({"INFO"}, f"Kerr: {self._baked} frames baked, {self._skipped} already up to date")
-            return {"FINISHED"}
+            return self._start_stereo(context)
         frame = self._frames[self._index]
         scene.frame_set(frame)
         try:
@@ -335,13 +352,57 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
         if job.error is None:
             animation.apply_plan(context.scene, job.plan)
             self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {job.progress.line()}")
-            return {"FINISHED"}
+            return self._start_stereo(context)
         if isinstance(job.error, bridge.engine().RenderCancelled):
             self.report({"WARNING"}, f"Kerr: frames {fs}–{fe}: cancelled ({job.progress.line()}); rerun to resume")
             return {"CANCELLED"}
         if isinstance(job.error, animation.expected_errors()):
             return _report_error(self, job.error)
         raise job.error
+
+    def _start_stereo(self, context):
+        """After the mono frames: the eyes of every frame on a worker thread, where the scene
+        renders stereo (kerr_addon/stereo.py); FINISHED where there is nothing to bake."""
+        try:
+            job = stereo.prepare_sequence(context.scene, *self._range_fs_fe)
+        except animation.expected_errors() as exc:
+            return _report_error(self, exc)
+        if job is None:
+            return {"FINISHED"}
+        if not job.pending:
+            stereo.finish_sequence(context.scene, job)
+            self.report({"INFO"}, f"Kerr: {job.line()}")
+            return {"FINISHED"}
+        self._stereo = job
+        job.start()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(TIMER_S, window=context.window)
+        wm.progress_begin(0, PROGRESS_STEPS)
+        return {"PASS_THROUGH"}
+
+    def _modal_stereo(self, context, event):
+        """The eyes' pass: progress in the bar and the status text; Esc cancels after the frame's trace."""
+        job = self._stereo
+        if event.type == "ESC" and event.value == "PRESS":
+            job.cancel()
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        context.window_manager.progress_update(int(job.fraction * PROGRESS_STEPS))
+        if context.workspace is not None:
+            context.workspace.status_text_set(f"Kerr: {job.line()} (Esc cancels)")
+        if not job.done:
+            return {"PASS_THROUGH"}
+        self._stereo = None
+        self._told = True  # the status text is cleared by _finish
+        self._finish(context)
+        if isinstance(job.error, bridge.engine().RenderCancelled):
+            self.report({"WARNING"}, f"Kerr: {job.line()}: cancelled; rerun to resume")
+            return {"CANCELLED"}
+        if isinstance(job.error, animation.expected_errors()):
+            return _report_error(self, job.error)
+        stereo.finish_sequence(context.scene, job)  # a bug re-raises here
+        self.report({"INFO"}, f"Kerr: {job.line()}")
+        return {"FINISHED"}
 
     def _finish(self, context):
         super()._finish(context)

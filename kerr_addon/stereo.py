@@ -15,9 +15,15 @@ for ODS); Mono bakes the World alone. Stills bake <bake folder>/kerr_stereo.exr;
 Bake on Render bake kerr_stereo_####.exr per frame, reusing a frame whose header holds the same
 parameter hash (an interrupted bake resumes), and point the compositor at the frame being
 rendered (:func:`for_render`, called before each frame renders).
-Not done: ODS in Blender (an equirectangular camera with spherical stereo needs its full-sky view
-turned by the camera, which the camera bake does not do yet): such a camera is refused with a
-message, and so are orthographic cameras.
+ODS: an equirectangular camera with spherical stereo (Cycles) bakes each eye as a full 360° image
+in the camera's orientation at the render's resolution with the engine's ODS (per-pixel eye
+positions on the circle of radius IPD/2 about the world's +Z, pole merge, convergence unless
+parallel: Cycles' ``spherical_stereo_transform``; Blender applies no pivot to spherical stereo).
+Bake Animation bakes every frame's eyes after the mono frames (:func:`prepare_sequence`, a
+:class:`SequenceEyes` job on a worker thread; resumable, progress in the modal operator and on
+stdout in background mode), so that ``blender -b -a`` renders the stereo frames without baking.
+Orthographic cameras, and equirectangular ones with partial latitude/longitude ranges, are
+refused with a message.
 """
 
 from __future__ import annotations
@@ -29,8 +35,11 @@ from dataclasses import replace
 import hashlib
 import json
 import sys
+import threading
+import time
+from dataclasses import dataclass, field
 
-from . import bridge
+from . import bake, bridge
 from .bake import HASH_KEY, bake_folder, baked_hash, check_writable
 
 STEREO_NAME = "kerr_stereo.exr"
@@ -66,8 +75,9 @@ def rig(bl_scene, camera=None):
     ods = cam.data.type == "PANO" and getattr(cam.data, "panorama_type", "") == "EQUIRECTANGULAR" and st.use_spherical_stereo
     del k_mod
     mode = CONVERGENCE[st.convergence_mode]
-    if cam.data.type == "PANO" and mode == "off-axis":
+    if cam.data.type == "PANO" and mode == "off-axis" and not ods:
         mode = "parallel"  # Blender shifts no panoramic camera (BKE_camera_multiview_shift_x)
+    # ODS: Cycles converges at D unless parallel (convergence_distance FLT_MAX only for PARALLEL)
     return Stereo(
         ipd=float(st.interocular_distance) / upm, convergence_mode=mode, pivot=PIVOT[st.pivot],
         convergence=float(st.convergence_distance) / upm,
@@ -76,15 +86,92 @@ def rig(bl_scene, camera=None):
     ), ("ods" if ods else "eyes")  # fmt: skip
 
 
-def stereo_input(bl_scene, depsgraph=None):
-    """The engine input of the camera's own view (bridge.camera_projection) at the render's
-    resolution: no margin, the compositor lays it pixel for pixel under the render. A camera
-    without a camera bake (orthographic, equirectangular) raises PlacementError: ODS in Blender
-    needs the camera's rotation on the full-sky bake, not done yet."""
+def stereo_input(bl_scene, depsgraph=None, mode: str = "eyes"):
+    """The engine input of the camera's own view at the render's resolution: no margin, the
+    compositor lays it pixel for pixel under the render. "eyes": the camera bake's view
+    (bridge.camera_projection; an orthographic camera raises PlacementError); "ods": the
+    equirectangular 360° view in the camera's orientation (:func:`ods_view`)."""
+    if mode == "ods":
+        return ods_view(bl_scene, depsgraph)
     inp = bridge.bake_input(bl_scene, depsgraph, target="camera")
     s = inp.settings
     m = s.margin
     return replace(inp, settings=replace(s, margin=0, width=s.width - 2 * m, height=s.height - 2 * m))
+
+
+def _camera_axes(cam_eval, placement):
+    """The camera's rotation in its ZAMO frame, rows-major 9 numbers (bridge.camera_projection's
+    "look": columns the camera's −Z, +X, +Y in (forward, right, up))."""
+    from mathutils import Matrix
+
+    rot = cam_eval.matrix_world.to_3x3().normalized()
+    look = placement.frame_world.transposed() @ Matrix((-rot.col[2], rot.col[0], rot.col[1])).transposed()
+    return tuple(round(float(look[i][j]), 9) for i in range(3) for j in range(3))
+
+
+def ods_view(bl_scene, depsgraph=None):
+    """An equirectangular camera's view: the engine's equirect (image centre the camera's −Z,
+    right its +X, top its +Y: Cycles' ``direction_to_equirectangular`` with the default ranges)
+    at the render's resolution, turned by the camera. Partial latitude/longitude ranges raise
+    PlacementError (the engine's equirect spans the full sphere)."""
+    cam = bl_scene.camera
+    cam_eval = cam.evaluated_get(depsgraph) if depsgraph is not None else cam
+    data = cam_eval.data
+    full = (data.longitude_min, data.longitude_max, data.latitude_min, data.latitude_max)
+    if any(abs(v - w) > 1e-5 for v, w in zip(full, (-math.pi, math.pi, -0.5 * math.pi, 0.5 * math.pi))):
+        raise bridge.PlacementError(f"camera {cam.name!r}: ODS stereo needs the full latitude/longitude range "
+                                    "(−90°..90°, −180°..180°)")  # fmt: skip
+    inp = bridge.bake_input(bl_scene, depsgraph, target="sky")
+    r = (bl_scene.evaluated_get(depsgraph) if depsgraph is not None else bl_scene).render
+    pct = r.resolution_percentage / 100.0
+    w, h = max(1, int(r.resolution_x * pct)), max(1, int(r.resolution_y * pct))
+    settings = replace(inp.settings, projection="equirect", width=w, height=h, look=_camera_axes(cam_eval, inp.placement))
+    params = {**inp.params, "settings": {n: getattr(settings, n) for n in settings.__dataclass_fields__ if n != "device"}}
+    return replace(inp, settings=settings, params=params)
+
+
+def world_up(inp) -> tuple[float, float, float]:
+    """Blender's world +Z (Cycles' spherical stereo up) in the camera's ZAMO frame (forward, right, up)."""
+    up = inp.placement.frame_world.transposed() @ __import__("mathutils").Vector((0.0, 0.0, 1.0))
+    return tuple(round(float(v), 9) for v in up)
+
+
+@dataclass
+class EyesFrame:
+    """What one frame's eyes bake needs (main thread), rendered by :func:`render_eyes` (any thread)."""
+
+    inp: object
+    stereo: object
+    mode: str
+    path: str
+    digest: str
+
+    @property
+    def current(self) -> bool:
+        return baked_hash(self.path) == self.digest
+
+
+def eyes_frame(bl_scene, depsgraph=None, frame: int | None = None) -> EyesFrame:
+    """The eyes' engine input, rig, file and parameter hash of ``frame`` (None: the still)."""
+    stereo, mode = rig(bl_scene)
+    inp = stereo_input(bl_scene, depsgraph, mode)
+    bridge.validate(inp)
+    if mode == "ods":
+        stereo = replace(stereo, up=world_up(inp))
+    return EyesFrame(inp, stereo, mode, stereo_path(bl_scene, frame), stereo_hash(inp, stereo, mode))
+
+
+def render_eyes(spec: EyesFrame, session=None, progress=None) -> None:
+    """Render both eyes of ``spec`` into its multi-view EXR (views left, right; written atomically)."""
+    from kernels.io import write_multiview_exr
+    from kernels.stereo import render_stereo
+
+    inp = spec.inp
+    settings = inp.settings if spec.mode == "eyes" else replace(inp.settings, samples=1, method="pixel")
+    pair = render_stereo(inp.scene, settings, spec.stereo, spec.mode, progress, aovs=(), session=session)
+    check_writable(os.path.dirname(spec.path))
+    meta = {HASH_KEY: spec.digest, "content_hash": inp.content_hash(), "stereo": {"mode": spec.mode, **spec.stereo.__dict__}}
+    write_multiview_exr(spec.path, {eye: (r.beauty, {}) for eye, r in pair.items()}, meta)
 
 
 def stereo_path(bl_scene, frame: int | None = None) -> str:
@@ -103,41 +190,121 @@ def bake_stereo(bl_scene, depsgraph=None, frame: int | None = None, session=None
     """Render both eyes of the scene camera into :func:`stereo_path` (multi-view: views left,
     right) unless that file holds the same parameters already, and (``apply``) point the
     compositor at it; returns the path."""
-    from kernels.io import write_multiview_exr
-    from kernels.stereo import render_stereo
-
-    inp = stereo_input(bl_scene, depsgraph)
-    bridge.validate(inp)
-    stereo, mode = rig(bl_scene)
-    path = stereo_path(bl_scene, frame)
-    digest = stereo_hash(inp, stereo, mode)
-    if baked_hash(path) != digest:
-        settings = inp.settings if mode == "eyes" else replace(inp.settings, samples=1, method="pixel")
-        pair = render_stereo(inp.scene, settings, stereo, mode, aovs=(), session=session)
-        folder = bake_folder(bl_scene)
-        check_writable(folder)
-        meta = {HASH_KEY: digest, "content_hash": inp.content_hash(), "stereo": {"mode": mode, **stereo.__dict__}}
-        write_multiview_exr(path, {eye: (r.beauty, {}) for eye, r in pair.items()}, meta)
+    spec = eyes_frame(bl_scene, depsgraph, frame)
+    if not spec.current:
+        render_eyes(spec, session)
     if apply:
-        apply_compositor(bl_scene, path)
-    return path
+        apply_compositor(bl_scene, spec.path)
+    return spec.path
 
 
-def bake_stereo_sequence(bl_scene, frame_start: int, frame_end: int, session=None) -> list[str]:
-    """Both eyes of every frame (resumable: frames baked with the same parameters are kept); the
-    scene is left at ``frame_start``'s bake."""
-    import bpy
+@dataclass
+class SequenceEyes(bake._OnThread):
+    """The eyes of a frame range: ``pending`` frames rendered on a worker thread (no ``bpy``), the
+    others kept (their files hold the same parameter hash). Progress: ``fraction``, ``line()``."""
 
-    paths = []
+    frames: dict  # frame -> EyesFrame, every frame of the range
+    pending: list  # the frames to render
+    frames_done: int = 0
+    fraction: float = 0.0
+    error: BaseException | None = None
+    done: bool = False
+    compile_message: str | None = None
+    _cancel: threading.Event = field(default_factory=threading.Event)
+    _thread: threading.Thread | None = None
+
+    @property
+    def cancelled(self) -> bool:
+        return self._cancel.is_set()
+
+    def cancel(self) -> None:
+        self._cancel.set()
+
+    def line(self) -> str:
+        kept = len(self.frames) - len(self.pending)
+        return f"stereo eyes: {self.frames_done}/{len(self.pending)} frames baked, {kept} already up to date"
+
+    def run(self) -> None:
+        session = bake.new_session()
+        n = max(len(self.pending), 1)
+        try:
+            for frame in self.pending:
+
+                def progress(f, base=self.frames_done):
+                    self.fraction = max(self.fraction, (base + 0.999 * float(f)) / n)
+                    return not self._cancel.is_set()
+
+                if self.cancelled:
+                    raise bridge.engine().RenderCancelled("stereo eyes cancelled")
+                try:
+                    render_eyes(self.frames[frame], session, progress)
+                except bridge.expected_errors() as exc:
+                    raise bake.on_frame(frame, exc) from exc
+                self.frames_done += 1
+                self.fraction = self.frames_done / n
+        except BaseException as exc:  # noqa: BLE001 - handed to the main thread, re-raised or reported there
+            self.error = exc
+        finally:
+            session.clear()
+            self.done = True
+
+
+def prepare_sequence(bl_scene, frame_start: int, frame_end: int) -> SequenceEyes | None:
+    """Bake Animation's stereo pass, main thread: every frame's eyes evaluated (None where the
+    scene's stereo is not active); raises the expected errors naming the frame."""
+    if not active(bl_scene) or bl_scene.kerr.black_hole is None:
+        return None
+    frames = {}
     current = bl_scene.frame_current
     try:
         for frame in range(frame_start, frame_end + 1):
             bl_scene.frame_set(frame)
-            paths.append(bake_stereo(bl_scene, bpy.context.evaluated_depsgraph_get(), frame, session=session, apply=False))
+            try:
+                frames[frame] = eyes_frame(bl_scene, bridge.evaluated_depsgraph(), frame)
+            except bridge.expected_errors() as exc:
+                raise bake.on_frame(frame, exc) from exc
     finally:
         bl_scene.frame_set(current)
-    apply_compositor(bl_scene, paths[0])
-    return paths
+    pending = [f for f, spec in frames.items() if not spec.current]
+    if pending:
+        check_writable(bake_folder(bl_scene))
+    return SequenceEyes(frames, pending)
+
+
+def finish_sequence(bl_scene, job: SequenceEyes) -> None:
+    """Main thread, after the job: re-raise its error, else show the current frame's eyes (the
+    range's first where the current frame lies outside it) through the compositor."""
+    job.raise_error()
+    frame = bl_scene.frame_current if bl_scene.frame_current in job.frames else min(job.frames)
+    apply_compositor(bl_scene, job.frames[frame].path)
+
+
+def bake_stereo_sequence(bl_scene, frame_start: int, frame_end: int, session=None) -> SequenceEyes | None:
+    """Bake Animation's stereo pass, synchronous: both eyes of every frame (resumable: frames
+    baked with the same parameters are kept); background mode prints a line per frame and Ctrl-C
+    cancels, keeping the finished frames. None where stereo is not active."""
+    import bpy
+
+    job = prepare_sequence(bl_scene, frame_start, frame_end)
+    if job is None:
+        return None
+    label = f"frames {frame_start}–{frame_end}"
+    if not bpy.app.background:
+        job.run()
+    else:
+        print(f"Kerr: {label}: baking stereo eyes of {len(job.pending)} frames ({len(job.frames) - len(job.pending)} up to date)", flush=True)
+        last, seen = time.perf_counter(), 0
+        with bake.sigint_cancels(job):
+            job.start()
+            while not job.done:
+                job.join(0.1)
+                if job.frames_done != seen or time.perf_counter() - last >= bake.PROGRESS_S:
+                    seen, last = job.frames_done, time.perf_counter()
+                    print(f"Kerr: {label}: {job.line()} ({100 * job.fraction:.0f}%)", flush=True)
+            job.join()
+        print(f"Kerr: {label}: {'cancelled, finished frames are kept: ' if job.cancelled else ''}{job.line()}", flush=True)
+    finish_sequence(bl_scene, job)
+    return job
 
 
 def for_render(bl_scene, depsgraph=None, session=None) -> str | None:
@@ -152,9 +319,7 @@ def for_render(bl_scene, depsgraph=None, session=None) -> str | None:
         apply_compositor(bl_scene, path, during_render=True)
         print(f"Kerr: frame {frame}: stereo eyes ({path})", file=sys.stderr)
         return path
-    inp = stereo_input(bl_scene, depsgraph)
-    stereo, mode = rig(bl_scene)
-    digest = stereo_hash(inp, stereo, mode)
+    digest = eyes_frame(bl_scene, depsgraph, frame).digest
     for path in (stereo_path(bl_scene, frame), stereo_path(bl_scene)):
         if baked_hash(path) == digest:
             apply_compositor(bl_scene, path, during_render=True)
@@ -170,8 +335,10 @@ def prepare_render(bl_scene) -> None:
     if active(bl_scene) and bl_scene.kerr.black_hole is not None:
         if bl_scene.kerr.bake_on_render:  # the image must exist with its views before the job: bake the first frame now
             bake_stereo(bl_scene, None, bl_scene.frame_current)
-        elif os.path.isfile(stereo_path(bl_scene)):
-            apply_compositor(bl_scene, stereo_path(bl_scene))
+        else:  # a baked sequence's frame (Bake Animation), else the still
+            path = next((p for p in (stereo_path(bl_scene, bl_scene.frame_current), stereo_path(bl_scene)) if os.path.isfile(p)), None)
+            if path is not None:
+                apply_compositor(bl_scene, path)
 
 
 def describe(bl_scene) -> str:
@@ -184,6 +351,10 @@ def describe(bl_scene) -> str:
         return "Stereo: no scene camera"
     st = bl_scene.camera.data.stereo
     upm = float(bl_scene.kerr.units_per_m)
+    if rig(bl_scene)[1] == "ods":
+        merge = f", pole merge {math.degrees(st.pole_merge_angle_from):.0f}–{math.degrees(st.pole_merge_angle_to):.0f}°" if st.use_pole_merge else ""
+        return (f"Stereo: ODS 360° ({'parallel' if st.convergence_mode == 'PARALLEL' else 'converging'}{merge}), IPD "
+                f"{st.interocular_distance:g} ({st.interocular_distance / upm:.3g} M), per-eye background in the compositor, World mono")
     return (f"Stereo: eyes {CONVERGENCE[st.convergence_mode]}, IPD {st.interocular_distance:g} "
             f"({st.interocular_distance / upm:.3g} M), per-eye background in the compositor, World mono")
 
@@ -238,6 +409,6 @@ def _is_ours(tree, bl_scene, img) -> bool:
 
 
 __all__ = [
-    "active", "apply_compositor", "prepare_render", "bake_stereo", "bake_stereo_sequence", "describe", "for_render", "rig", "stereo_hash",
+    "EyesFrame", "SequenceEyes", "eyes_frame", "finish_sequence", "ods_view", "prepare_sequence", "render_eyes", "world_up", "active", "apply_compositor", "prepare_render", "bake_stereo", "bake_stereo_sequence", "describe", "for_render", "rig", "stereo_hash",
     "stereo_input", "stereo_path", "uses_stereo",
 ]  # fmt: skip

@@ -1,5 +1,7 @@
-"""Stereo animations in Blender: Bake on Render bakes each frame's eyes (resumable) and the
-compositor lays each frame's own eyes under it, in Cycles and EEVEE (kerr_addon/stereo.py)."""
+"""Stereo animations in Blender: Bake on Render and Bake Animation bake each frame's eyes
+(resumable) and the compositor lays each frame's own eyes under it, in Cycles and EEVEE
+(kerr_addon/stereo.py). One render per engine: the second renders' reuse and re-bake go through
+the add-on's render handlers without Cycles."""
 
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from kerr_addon import bridge, panels, presets, stereo
+from kerr_addon import bake, bridge, handlers, panels, presets, stereo
 
 W, H = 32, 16
 
@@ -36,12 +38,13 @@ def _bake_views(path):
     return {"left": pick(["R", "G", "B", "A"]), "right": pick(["right.R", "right.G", "right.B", "right.A"])}
 
 
-def _stereo_animation(scene, helpers, tmp_path, engine="CYCLES"):
+def _stereo_scene(scene, helpers, tmp_path, engine="CYCLES", bake_on_render=True):
+    """Frames 1-2, the camera keyframed from r = 50 to 40, stereo on (IPD 2 M), tiny renders."""
     k = scene.kerr
     k.bake_mode = "CAMERA"
     k.sky_source = "GRID"
     k.sky_width, k.sky_height = 32, 16
-    k.bake_on_render = True
+    k.bake_on_render = bake_on_render
     scene.render.use_multiview = True
     scene.render.views_format = "STEREO_3D"
     scene.camera.data.stereo.interocular_distance = 2.0 * k.units_per_m
@@ -51,39 +54,84 @@ def _stereo_animation(scene, helpers, tmp_path, engine="CYCLES"):
         cam.keyframe_insert("location", frame=frame)
         cam.keyframe_insert("rotation_euler", frame=frame)
     helpers.tiny_cycles(scene, W, H, samples=1)
+    scene.world.cycles.sampling_method = "NONE"  # no importance map of the Kerr world (film transparent: not seen)
+    scene.world.probe_resolution = "128"  # EEVEE's world probe, for lighting only
     if engine != "CYCLES":
         scene.render.engine = engine
+        scene.eevee.taa_render_samples = 1  # one sample: the background is the compositor's image
     scene.render.image_settings.views_format = "MULTIVIEW"
     scene.frame_start, scene.frame_end = 1, 2
     scene.render.filepath = str(tmp_path / "out" / "frame_")
+    return scene
+
+
+def _render_animation(tmp_path):
     bpy.ops.render.render(animation=True)
     return [_views(tmp_path / "out" / f"frame_{f:04d}.exr") for f in (1, 2)]
 
 
-@pytest.mark.parametrize("engine", ["CYCLES", "BLENDER_EEVEE"])
-def test_animation_shows_each_frames_own_eyes(hole_scene, helpers, tmp_path, engine):
-    scene = hole_scene
-    frames = _stereo_animation(scene, helpers, tmp_path, engine)
-    baked = [stereo.stereo_path(scene, f) for f in (1, 2)]
-    assert all(os.path.isfile(p) for p in baked)
-    eyes = [_bake_views(p) for p in baked]
+def _stamps(scene):
+    return [os.stat(stereo.stereo_path(scene, f)).st_mtime_ns for f in (1, 2)]
+
+
+def _assert_views_are_the_eyes(scene, frames):
+    """Each frame's views are that frame's own eyes (film transparent, nothing else in the scene)."""
+    eyes = [_bake_views(stereo.stereo_path(scene, f)) for f in (1, 2)]
     assert np.abs(eyes[0]["left"] - eyes[1]["left"]).max() > 0.05  # the camera moved: other eyes
     for views, eye_pair in zip(frames, eyes):
         assert set(views) == {"left", "right"}
-        for eye in ("left", "right"):  # film transparent over the frame's own bake, nothing else in the scene
+        for eye in ("left", "right"):
             np.testing.assert_allclose(views[eye][..., :3], eye_pair[eye][..., :3], atol=2e-3)  # half floats
         assert not np.allclose(views["left"], views["right"])
 
 
-def test_a_second_render_reuses_the_eyes_and_a_change_rebakes_them(hole_scene, helpers, tmp_path):
-    scene = hole_scene
-    _stereo_animation(scene, helpers, tmp_path)
-    stamps = [os.stat(stereo.stereo_path(scene, f)).st_mtime_ns for f in (1, 2)]
-    bpy.ops.render.render(animation=True)
-    assert [os.stat(stereo.stereo_path(scene, f)).st_mtime_ns for f in (1, 2)] == stamps  # resumed: nothing re-baked
+def _render_handlers(scene):
+    """What a render does with the add-on's handlers, frame by frame, without the render itself
+    (the handlers' own path: render_init, then render_pre and frame_change_post per frame)."""
+    handlers.on_render_init(scene)
+    try:
+        for f in (1, 2):
+            scene.frame_set(f)
+            handlers.on_render_pre(scene)
+            handlers.on_frame_change_post(scene, bpy.context.evaluated_depsgraph_get())
+            assert handlers.R.failed is None, handlers.R.failed
+    finally:
+        handlers.on_render_done(scene)
+
+
+def test_bake_on_render_shows_each_frames_own_eyes_reuses_them_and_rebakes_on_a_change(hole_scene, helpers, tmp_path):
+    """Cycles: a two-frame Bake on Render animation shows each frame's own eyes; a second render
+    re-bakes nothing; a changed IPD re-bakes every frame's eyes."""
+    scene = _stereo_scene(hole_scene, helpers, tmp_path)
+    frames = _render_animation(tmp_path)
+    _assert_views_are_the_eyes(scene, frames)
+    stamps = _stamps(scene)
+    _render_handlers(scene)
+    assert _stamps(scene) == stamps  # resumed: nothing re-baked
     scene.camera.data.stereo.interocular_distance *= 2.0
-    bpy.ops.render.render(animation=True)
-    assert all(os.stat(stereo.stereo_path(scene, f)).st_mtime_ns != t for f, t in zip((1, 2), stamps))
+    _render_handlers(scene)
+    assert all(t != u for t, u in zip(_stamps(scene), stamps))
+
+
+def test_bake_animation_bakes_the_eyes_once_and_a_render_bakes_nothing(hole_scene, helpers, tmp_path, capfd):
+    """EEVEE: Bake Animation bakes each frame's eyes (with progress lines in background mode); a
+    second Bake Animation bakes nothing; a render without Bake on Render shows each frame's eyes
+    and bakes nothing."""
+    scene = _stereo_scene(hole_scene, helpers, tmp_path, engine="BLENDER_EEVEE", bake_on_render=False)
+    capfd.readouterr()
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "stereo eyes: 2/2 frames baked, 0 already up to date" in out
+    for f in (1, 2):  # each file is its own frame's eyes, by their parameters
+        scene.frame_set(f)
+        assert bake.baked_hash(stereo.stereo_path(scene, f)) == stereo.eyes_frame(scene, bpy.context.evaluated_depsgraph_get(), f).digest
+    stamps = _stamps(scene)
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    assert "stereo eyes: 0/0 frames baked, 2 already up to date" in capfd.readouterr().out
+    assert _stamps(scene) == stamps
+    frames = _render_animation(tmp_path)
+    assert _stamps(scene) == stamps  # the render baked nothing
+    _assert_views_are_the_eyes(scene, frames)
 
 
 def test_without_bake_on_render_missing_eyes_stop_the_frame(hole_scene, helpers, tmp_path):
