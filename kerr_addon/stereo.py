@@ -79,7 +79,8 @@ def rig(bl_scene, camera=None):
         mode = "parallel"  # Blender shifts no panoramic camera (BKE_camera_multiview_shift_x)
     # ODS: Cycles converges at D unless parallel (convergence_distance FLT_MAX only for PARALLEL)
     return Stereo(
-        ipd=float(st.interocular_distance) / upm, convergence_mode=mode, pivot=PIVOT[st.pivot],
+        ipd=float(st.interocular_distance) / upm, convergence_mode=mode,
+        pivot="center" if ods else PIVOT[st.pivot],  # Blender applies no pivot to spherical stereo (RE_engine_get_camera_model_matrix)
         convergence=float(st.convergence_distance) / upm,
         pole_merge_from=float(st.pole_merge_angle_from) if pole else None,
         pole_merge_to=float(st.pole_merge_angle_to) if pole else None,
@@ -132,7 +133,9 @@ def ods_view(bl_scene, depsgraph=None):
 
 def world_up(inp) -> tuple[float, float, float]:
     """Blender's world +Z (Cycles' spherical stereo up) in the camera's ZAMO frame (forward, right, up)."""
-    up = inp.placement.frame_world.transposed() @ __import__("mathutils").Vector((0.0, 0.0, 1.0))
+    from mathutils import Vector
+
+    up = inp.placement.frame_world.transposed() @ Vector((0.0, 0.0, 1.0))
     return tuple(round(float(v), 9) for v in up)
 
 
