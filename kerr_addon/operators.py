@@ -381,7 +381,7 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
         return {"PASS_THROUGH"}
 
     def _modal_stereo(self, context, event):
-        """The eyes' pass: progress in the bar and the status text; Esc cancels after the frame's trace."""
+        """The eyes' pass: progress in the bar and the status text; Esc cancels (inside the trace; finished frames are kept)."""
         job = self._stereo
         if event.type == "ESC" and event.value == "PRESS":
             job.cancel()

@@ -80,7 +80,7 @@ def rig(bl_scene, camera=None):
     # ODS: Cycles converges at D unless parallel (convergence_distance FLT_MAX only for PARALLEL)
     return Stereo(
         ipd=float(st.interocular_distance) / upm, convergence_mode=mode,
-        pivot="center" if ods else PIVOT[st.pivot],  # Blender applies no pivot to spherical stereo (RE_engine_get_camera_model_matrix)
+        pivot="center" if ods else PIVOT[st.pivot],  # no pivot for spherical stereo (RE_engine_get_camera_model_matrix)
         convergence=float(st.convergence_distance) / upm,
         pole_merge_from=float(st.pole_merge_angle_from) if pole else None,
         pole_merge_to=float(st.pole_merge_angle_to) if pole else None,
@@ -295,7 +295,8 @@ def bake_stereo_sequence(bl_scene, frame_start: int, frame_end: int, session=Non
     if not bpy.app.background:
         job.run()
     else:
-        print(f"Kerr: {label}: baking stereo eyes of {len(job.pending)} frames ({len(job.frames) - len(job.pending)} up to date)", flush=True)
+        kept = len(job.frames) - len(job.pending)
+        print(f"Kerr: {label}: baking stereo eyes of {len(job.pending)} frames ({kept} up to date)", flush=True)
         last, seen = time.perf_counter(), 0
         with bake.sigint_cancels(job):
             job.start()
@@ -339,7 +340,8 @@ def prepare_render(bl_scene) -> None:
         if bl_scene.kerr.bake_on_render:  # the image must exist with its views before the job: bake the first frame now
             bake_stereo(bl_scene, None, bl_scene.frame_current)
         else:  # a baked sequence's frame (Bake Animation), else the still
-            path = next((p for p in (stereo_path(bl_scene, bl_scene.frame_current), stereo_path(bl_scene)) if os.path.isfile(p)), None)
+            paths = (stereo_path(bl_scene, bl_scene.frame_current), stereo_path(bl_scene))
+            path = next((p for p in paths if os.path.isfile(p)), None)
             if path is not None:
                 apply_compositor(bl_scene, path)
 
@@ -412,6 +414,7 @@ def _is_ours(tree, bl_scene, img) -> bool:
 
 
 __all__ = [
-    "EyesFrame", "SequenceEyes", "eyes_frame", "finish_sequence", "ods_view", "prepare_sequence", "render_eyes", "world_up", "active", "apply_compositor", "prepare_render", "bake_stereo", "bake_stereo_sequence", "describe", "for_render", "rig", "stereo_hash",
+    "EyesFrame", "SequenceEyes", "eyes_frame", "finish_sequence", "ods_view", "prepare_sequence", "render_eyes", "world_up",
+    "active", "apply_compositor", "prepare_render", "bake_stereo", "bake_stereo_sequence", "describe", "for_render", "rig", "stereo_hash",
     "stereo_input", "stereo_path", "uses_stereo",
 ]  # fmt: skip
