@@ -150,12 +150,13 @@ def stale_temporaries(folder: str) -> list[str]:
         if not sep or not head or "-" not in tail:
             continue
         pid = tail.split("-", 1)[0]
-        if pid.isdigit() and not _alive(int(pid)):
+        if pid.isdigit() and not process_alive(int(pid)):
             found.append(os.path.join(folder, name))
     return found
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs (its temporaries are then not stale)."""
     if pid == os.getpid():
         return True
     try:

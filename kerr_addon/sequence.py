@@ -226,23 +226,11 @@ def sweep(folder: str) -> list[str]:
     found = []
     for name in os.listdir(grids) if os.path.isdir(grids) else ():
         pid = name.rpartition(".tmp")[2].removesuffix(".npz")
-        if ".npz.tmp" in name and pid.isdigit() and not _alive(int(pid)):
+        if ".npz.tmp" in name and pid.isdigit() and not _sub("io").process_alive(int(pid)):
             with contextlib.suppress(OSError):
                 os.remove(os.path.join(grids, name))
                 found.append(name)
     return found
-
-
-def _alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # exists, not ours to signal
-        return True
-    return True
 
 
 def plan_path(folder: str) -> str:
