@@ -42,7 +42,10 @@ def _count(counts: dict) -> None:
     trace = tracer.Tracer.trace
 
     def counted_trace(self, *a, **kw):
-        counts["traces"] += 1
+        # The edge pixels' sub-pixel rays (kernels/antialias.py) that every frame made from grids
+        # traces are counted apart from grid and probe traces.
+        aa = sys._getframe(1).f_globals.get("__name__", "").endswith(".antialias")
+        counts["aa_traces" if aa else "traces"] += 1
         if os.environ.get("KERR_STANDIN_NO_TRACE") == "1":
             raise RuntimeError("stand-in: this worker must not trace (KERR_STANDIN_NO_TRACE=1)")
         return trace(self, *a, **kw)
@@ -70,7 +73,7 @@ def main(argv: list[str]) -> int:
     import kerr_addon
     from kerr_addon import handlers
 
-    counts = {"traces": 0, "launches": 0}
+    counts = {"traces": 0, "aa_traces": 0, "launches": 0}
     _count(counts)
     real = handlers.command_line_render  # the pip module has no binary path: it would never count as `blender -a`
     handlers.command_line_render = lambda argv=None, background=None, binary=None: real(argv, background, binary or "blender")

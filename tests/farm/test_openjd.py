@@ -45,7 +45,8 @@ def test_the_job_runs_in_openjd_and_renders_the_local_frames(shot, openjd, pixel
     openjd.run(bundle, "Render", "--no-run-dependencies", KERR_STANDIN_NO_TRACE="1")  # a worker that cannot trace
     runs = openjd.entries()
     assert [r["argv"][-1] for r in runs[-2:]] == ["-a", "-a"] and len(runs) == 5
-    assert runs[0]["traces"] > 0 and [r["traces"] for r in runs[1:]] == [0, 0, 0, 0]  # only step 1 traces
+    assert runs[0]["traces"] > 0 and [r["traces"] for r in runs[1:]] == [0, 0, 0, 0]  # only step 1 traces grids
+    assert [r["aa_traces"] for r in runs[3:]] == [0, 0]  # the renders trace nothing at all
     assert [r["launches"] for r in runs[3:]] == [0, 0]  # the renders launch no Warp kernel: the skies are files
 
     bake = shared / "kerr_bake"
