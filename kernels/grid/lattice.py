@@ -21,6 +21,7 @@ Layout (stable API; later work interpolates two grids and summarises the disk fr
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -122,7 +123,7 @@ for _p, _t in TYPES.items():
     wp.overload(scatter_kernel, {"rays": wp.array(dtype=RayRecord[_p]), "points": wp.array(dtype=RayRecord[_p])})
 
 
-FORMAT = 1  # of grid keys and stored grids (kernels/grid/store.py)
+FORMAT = 2  # of grid keys and stored grids (kernels/grid/store.py); 2: the whole projection in the key
 
 
 def grid_key(grid: AdaptiveGrid) -> dict:
@@ -141,13 +142,22 @@ def grid_key(grid: AdaptiveGrid) -> dict:
         "precision": grid.variant.precision,
         "tolerance": res.tolerance,
         "max_steps": res.max_steps,
-        "projection": [p.kind.label, p.width, p.height, p.fov_deg],
+        # The whole projection: a grid traced for another lens, sensor, shift, margin or camera
+        # orientation holds other rays (format 1 recorded only kind, size and fov).
+        "projection": {f.name: _plain(getattr(p, f.name)) for f in dataclasses.fields(p)},
         "levels": [grid.min_level, grid.max_level],
         "deform_bound": grid.deform_bound,
         "disk_bound": grid.disk_bound,
         "sample_offset": grid.sample_offset,
         "dilate_disk_edge": grid.dilate_disk_edge,
     }
+
+
+def _plain(value):
+    """A projection field as JSON: enums by label, the look matrix as a list."""
+    if hasattr(value, "label"):
+        return value.label
+    return list(value) if isinstance(value, tuple) else value
 
 
 def content_hash(key: dict) -> str:

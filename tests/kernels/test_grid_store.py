@@ -99,3 +99,23 @@ def test_a_saved_grid_makes_the_same_frame(tmp_path):
     (tmp_path / "bad.npz").write_bytes(b"not a grid")
     with pytest.raises(GridFileError, match="cannot read"):
         load(str(tmp_path / "bad.npz"), again)
+
+
+def _yaw(deg):
+    """A rotation about the camera's up axis, row-major (fwd, right, up)."""
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+
+
+@pytest.mark.parametrize("change", [{"look": _yaw(5.0)}, {"shift_x": 0.1}, {"sensor_fit": "vertical"}, {"margin": 4}])
+def test_a_grid_of_another_camera_projection_is_refused(tmp_path, change):
+    """Same scene and size, another orientation, shift, sensor fit or margin: other rays, so the
+    stored grid must not serve (its key holds the whole projection)."""
+    base = RenderSettings(width=48, height=32, device="cpu", precision="float32", method="grid", projection="pinhole", fov_deg=40.0)
+    grid, _ = _grid_and_frame(_orbit(0.3), base)
+    grid.build()
+    path = str(tmp_path / "g.npz")
+    save(grid, path)
+    other, _ = _grid_and_frame(_orbit(0.3), replace(base, **change))
+    with pytest.raises(GridFileError, match="another scene .*projection"):
+        load(path, other)
