@@ -379,30 +379,24 @@ def behind_color_at(
 
 
 @wp.func
-def pixel_block_at(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), xi: Any, yj: Any):  # fmt: skip
-    """``pixel_block`` of a pixel-sized square whose top-left corner is at (xi, yj) in pixel
-    units, anywhere in the image (kernels/paths: a pixel of one frame read at the point of
-    another grid's image where the same feature lies)."""
-    offset = fp.offset
-    finest_px = fp.finest_px
+def leaf_block(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), u: Any, v: Any):  # fmt: skip
+    """The leaf block holding the lattice point (u, v) (finest cells; u already wrapped on a 360°
+    grid): its level, corner (bx0, by0) and size k in finest cells, the point's bilinear weights in
+    it and its four corner records turned by ``fp.phi_offset``."""
+    zero = type(u)(0.0)
+    one = type(u)(1.0)
     gw = fp.gw
-    zero = type(offset)(0.0)
-    one = type(offset)(1.0)
-    half = type(offset)(0.5)
-    # Pixel centre in lattice units, its finest block and its leaf block.
-    uc = (xi + half - offset) / finest_px
-    vc = (yj + half - offset) / finest_px
-    cx = wp.clamp(int(wp.floor(uc)), 0, fp.nx - 1)
-    cy = wp.clamp(int(wp.floor(vc)), 0, fp.ny - 1)
+    cx = wp.clamp(int(wp.floor(u)), 0, fp.nx - 1)
+    cy = wp.clamp(int(wp.floor(v)), 0, fp.ny - 1)
     level = find_leaf(cx, cy, fp, state, level_offset)
     sh = fp.max_level - level
     k = 1 << sh
     gx0 = (cx >> sh) * k
     gy0 = (cy >> sh) * k
     gx1 = lattice_x(gx0 + k, gw, fp.wrap)
-    kf = type(offset)(float(k))
-    bx0 = type(offset)(float(gx0))
-    by0 = type(offset)(float(gy0))
+    kf = type(u)(float(k))
+    bx0 = type(u)(float(gx0))
+    by0 = type(u)(float(gy0))
     r0 = points[gy0 * gw + gx0]
     r1 = points[gy0 * gw + gx1]
     r2 = points[(gy0 + k) * gw + gx0]
@@ -412,8 +406,21 @@ def pixel_block_at(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.ar
         r1 = turned(r1, fp.phi_offset)
         r2 = turned(r2, fp.phi_offset)
         r3 = turned(r3, fp.phi_offset)
-    w = bilinear_weights(wp.clamp((uc - bx0) / kf, zero, one), wp.clamp((vc - by0) / kf, zero, one))
-    return level, pixel_cell(xi, yj, bx0, by0, kf), w, r0, r1, r2, r3
+    w = bilinear_weights(wp.clamp((u - bx0) / kf, zero, one), wp.clamp((v - by0) / kf, zero, one))
+    return level, wp.vector(bx0, by0, kf), w, r0, r1, r2, r3
+
+
+@wp.func
+def pixel_block_at(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), xi: Any, yj: Any):  # fmt: skip
+    """``pixel_block`` of a pixel-sized square whose top-left corner is at (xi, yj) in pixel
+    units, anywhere in the image (kernels/paths: a pixel of one frame read at the point of
+    another grid's image where the same feature lies)."""
+    half = type(fp.offset)(0.5)
+    # Pixel centre in lattice units, its leaf block.
+    uc = (xi + half - fp.offset) / fp.finest_px
+    vc = (yj + half - fp.offset) / fp.finest_px
+    level, blk, w, r0, r1, r2, r3 = leaf_block(fp, state, level_offset, points, uc, vc)
+    return level, pixel_cell(xi, yj, blk[0], blk[1], blk[2]), w, r0, r1, r2, r3
 
 
 @wp.func

@@ -36,14 +36,12 @@ from ..grid.frame import (
     FrameParams,
     bilinear_weights,
     fate_coverage,
-    find_leaf,
     group_weights,
     interp_hit,
     interp_sky,
-    turned,
+    leaf_block,
     weighted_mean4,
 )
-from ..grid.refine import lattice_x
 from ..projection import ProjectionParams, look_direction
 from ..shading import DiskShading, disk_over, disk_shade
 from ..textures import SkyTextures
@@ -86,37 +84,13 @@ def point_block(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array
     (pixels; x wraps on a 360° grid) instead of a pixel centre: the block (x, y, size) in finest
     lattice cells, the point's (u, v) in finest cells (u ∈ [0, nx) on a 360° grid), its bilinear
     weights in the block and the block's corner records turned by ``fp.phi_offset``."""
-    offset = fp.offset
-    zero = type(offset)(0.0)
-    one = type(offset)(1.0)
-    gw = fp.gw
-    nxf = type(offset)(float(fp.nx))
-    u = (x - offset) / fp.finest_px
-    v = (y - offset) / fp.finest_px
+    nxf = type(x)(float(fp.nx))
+    u = (x - fp.offset) / fp.finest_px
+    v = (y - fp.offset) / fp.finest_px
     if fp.wrap != 0:
         u = u - nxf * wp.floor(u / nxf)
-    cx = wp.clamp(int(wp.floor(u)), 0, fp.nx - 1)
-    cy = wp.clamp(int(wp.floor(v)), 0, fp.ny - 1)
-    level = find_leaf(cx, cy, fp, state, level_offset)
-    sh = fp.max_level - level
-    k = 1 << sh
-    gx0 = (cx >> sh) * k
-    gy0 = (cy >> sh) * k
-    gx1 = lattice_x(gx0 + k, gw, fp.wrap)
-    kf = type(offset)(float(k))
-    bx0 = type(offset)(float(gx0))
-    by0 = type(offset)(float(gy0))
-    r0 = points[gy0 * gw + gx0]
-    r1 = points[gy0 * gw + gx1]
-    r2 = points[(gy0 + k) * gw + gx0]
-    r3 = points[(gy0 + k) * gw + gx1]
-    if fp.phi_offset != zero:
-        r0 = turned(r0, fp.phi_offset)
-        r1 = turned(r1, fp.phi_offset)
-        r2 = turned(r2, fp.phi_offset)
-        r3 = turned(r3, fp.phi_offset)
-    w = bilinear_weights(wp.clamp((u - bx0) / kf, zero, one), wp.clamp((v - by0) / kf, zero, one))
-    return wp.vector(bx0, by0, kf), wp.vector(u, v), w, r0, r1, r2, r3
+    level, blk, w, r0, r1, r2, r3 = leaf_block(fp, state, level_offset, points, u, v)
+    return blk, wp.vector(u, v), w, r0, r1, r2, r3
 
 
 @wp.func
