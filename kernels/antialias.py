@@ -41,9 +41,9 @@ from .grid.lattice import count_kernel
 from .pixel import shade
 from .projection import Projection, ProjectionParams, look_direction
 from .tracer import RayBatch, RayRecord, Tracer, run_on_cores
-from .variant import TYPES
+from .variant import MODULE_OPTIONS, TYPES
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 
 def rays_per_side(samples: int) -> int:

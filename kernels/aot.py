@@ -53,14 +53,13 @@ from dataclasses import dataclass, field
 
 import warp as wp
 
+from .variant import PORTABLE_CPU_FLAGS
+
 PACKAGE = __package__ or __name__.rpartition(".")[0]  # "kernels", or "<extension package>.kernels" inside Blender
 BUNDLE_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_aot")  # inside the extension
 MANIFEST = "manifest.json"
 BUNDLE_FORMAT = 1
 
-# Warp's default CPU flags less -march=native: LLVM's generic target for the architecture (x86-64,
-# aarch64). One flag string for every platform matters: the flags are part of each module's hash,
-# for its CUDA binaries too, so one CUDA build serves all platforms.
 CUBIN_ARCHS = (75, 80, 86, 89, 90)  # Turing .. Hopper; NVRTC of CUDA 13 starts at sm_75
 PTX_ARCHS = (90,)  # JIT-compiled by the driver on newer cards (Blackwell: sm_100, sm_120)
 CPU_BLOCK_DIM = 1  # a CPU launch without block_dim loads this variant
@@ -102,8 +101,8 @@ def overload_count(module) -> int:
 
 
 def portable_cpu_flags() -> str:
-    """Warp's CPU compiler flags with ``-march=native`` removed (the generic CPU target)."""
-    return " ".join(f for f in (wp.config.cpu_compiler_flags or "").split() if f != "-march=native")
+    """The engine modules' CPU compiler flags: the generic target (variant.PORTABLE_CPU_FLAGS)."""
+    return PORTABLE_CPU_FLAGS
 
 
 def set_cpu_flags(modules, flags: str | None) -> None:

@@ -29,8 +29,9 @@ import numpy as np
 import warp as wp
 
 from .metric import isco_radius, kerr_delta, kerr_sigma2, zamo_frame  # isco_radius re-exported: [BPT72] Eq. 2.21
+from .variant import MODULE_OPTIONS
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 __all__ = [
     "isco_radius",

@@ -19,9 +19,9 @@ from .projection import EQUIRECT, Projection, ProjectionParams, look_direction
 from .shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
 from .textures import SceneTextures
 from .tracer import RayBatch, RayRecord
-from .variant import TYPES
+from .variant import MODULE_OPTIONS, TYPES
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 ProjectionParams64 = ProjectionParams["float64"]
 

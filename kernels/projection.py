@@ -48,9 +48,9 @@ import warp as wp
 
 from .enums import Projection as ProjectionKind
 from .enums import SensorFit, warp_constants
-from .variant import TYPES, ScalarTypes, Variant, precision_struct
+from .variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, precision_struct
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 EQUIRECT, PINHOLE, FISHEYE_EQUIDISTANT, FISHEYE_EQUISOLID = warp_constants(ProjectionKind)
 

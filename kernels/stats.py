@@ -15,9 +15,9 @@ import warp as wp
 
 from .enums import Fate
 from .tracer import RayRecord
-from .variant import TYPES
+from .variant import MODULE_OPTIONS, TYPES
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 N_FATES = len(Fate)
 BINS = 1024

@@ -80,9 +80,9 @@ from .scene import Camera, RenderSettings, Scene, ValidationError
 from .session import Session
 from .textures import SceneTextures
 from .tracer import RayBatch, RayRecord, Tracer
-from .variant import TYPES, Variant
+from .variant import MODULE_OPTIONS, TYPES, Variant
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 EYES = ("left", "right")
 EYE_SIGN = {"left": -1.0, "right": 1.0}

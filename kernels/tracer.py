@@ -19,9 +19,9 @@ import warp as wp
 
 from .geodesic import DISK, ESCAPED, end_record, hamiltonian_rel, trace_ray
 from .resolved import Resolved
-from .variant import TYPES, ScalarTypes, Variant, init_warp, precision_struct
+from .variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, init_warp, precision_struct
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 
 class RenderCancelled(RuntimeError):

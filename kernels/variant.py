@@ -56,6 +56,16 @@ CONSTANTS = {
 }
 PRECISIONS = tuple(TYPES)
 
+# Warp's default CPU flags less -march=native: LLVM's generic target for the architecture (x86-64,
+# aarch64). The flags are part of every module's hash, for its CUDA binaries too: with the host's
+# own features the hash (and the cache entries, and a CPU frame's bits) would change from machine
+# to machine, so shipped kernels would match only where they were built, and two CPU farm workers
+# could render the same frame differently.
+PORTABLE_CPU_FLAGS = "-mllvm=-inline-threshold=9000 -mllvm=-inline-cold-callsite-threshold=3000 -mllvm=-slp-recursion-max-depth=4"
+# Every kernel module's options: forward kernels only (nothing is differentiated: no adjoint code
+# to compile) and the portable CPU target. Set first thing in each module: wp.set_module_options.
+MODULE_OPTIONS = {"enable_backward": False, "cpu_compiler_flags": PORTABLE_CPU_FLAGS}
+
 
 class PrecisionStruct:
     """A Warp struct declared once and built for each precision (``warp.fem``'s dynamic structs

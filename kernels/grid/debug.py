@@ -9,10 +9,10 @@ import warp as wp
 
 from ..geodesic import DISK, ESCAPED, HORIZON
 from ..tracer import RayRecord
-from ..variant import TYPES
+from ..variant import MODULE_OPTIONS, TYPES
 from .lattice import AdaptiveGrid
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 
 @wp.kernel

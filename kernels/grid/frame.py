@@ -40,11 +40,11 @@ from ..scene import ValidationError
 from ..shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
 from ..textures import SceneTextures, SkyTextures
 from ..tracer import RayRecord, run_on_cores
-from ..variant import TYPES, ScalarTypes, precision_struct
+from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
 from .lattice import AdaptiveGrid
 from .refine import LEAF, lattice_x
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 FOOTPRINT, POINT = warp_constants(TextureFilter)  # how frame generation samples the sky
 BACKGROUND_MODES = {m.label: int(m) for m in TextureFilter}

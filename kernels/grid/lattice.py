@@ -34,11 +34,11 @@ import warp as wp
 from ..projection import Projection, ProjectionParams, look_direction
 from ..scene import RenderSettings, ValidationError
 from ..tracer import BEHIND_FIELDS, RECORD_FIELDS, RayBatch, RayRecord, Tracer
-from ..variant import TYPES, ScalarTypes, Variant, precision_struct
+from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, precision_struct
 from .levels import check_levels, default_deform_bound, nearest_disk_distance, pixel_level
 from .refine import REFINED, LevelArgs, RefineParams, classify_behind_kernel, classify_kernel, dilate_disk_edge_kernel
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 
 @precision_struct

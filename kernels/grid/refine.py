@@ -34,9 +34,9 @@ import warp as wp
 from ..enums import BlockState, warp_constants
 from ..geodesic import DISK, ESCAPED, wrap_pi
 from ..tracer import RayRecord
-from ..variant import TYPES, ScalarTypes, precision_struct
+from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 ABSENT, LEAF, REFINED, REFINED_DISK_EDGE = warp_constants(BlockState)
 

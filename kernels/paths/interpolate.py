@@ -65,10 +65,10 @@ from ..results import to_host
 from ..shading import DiskShading, disk_over
 from ..textures import SceneTextures, SkyTextures
 from ..tracer import RayRecord, Tracer, run_on_cores
-from ..variant import TYPES
+from ..variant import MODULE_OPTIONS, TYPES
 from .summary import GridView, Stretch, grid_view, stretch, stretched_corner
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 
 @wp.func

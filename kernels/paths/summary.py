@@ -39,9 +39,9 @@ from ..grid.frame import FrameParams, argmax4, fate_coverage, frame_params, pixe
 from ..grid.lattice import AdaptiveGrid
 from ..scene import ValidationError
 from ..tracer import RayRecord
-from ..variant import TYPES, ScalarTypes, precision_struct
+from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 DEFAULT_ANGLES = 256  # walks per summary (measured: docs/BENCHMARKS.md, paths)
 DEFAULT_SAMPLES = 256  # steps per walk

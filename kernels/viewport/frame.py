@@ -46,9 +46,9 @@ from ..projection import ProjectionParams, look_direction
 from ..shading import DiskShading, disk_over, disk_shade
 from ..textures import SkyTextures
 from ..tracer import RayRecord
-from ..variant import TYPES, ScalarTypes, precision_struct
+from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
 
-wp.set_module_options({"enable_backward": False})  # forward kernels only: no adjoint code to compile
+wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 
 @precision_struct

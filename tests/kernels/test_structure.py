@@ -163,7 +163,10 @@ def test_every_engine_module_compiles_forward_code_only():
     doubles the compile (CPU: tracer 30 s -> 14 s, grid.frame 56 s -> 21 s, docs/BENCHMARKS.md)
     that every fresh kernel cache pays. A new kernel module must set the option too."""
     from kernels import aot
+    from kernels.variant import PORTABLE_CPU_FLAGS
 
     modules = aot.engine_modules()
     assert len(modules) >= 10
     assert [m.name for m in modules if m.options.get("enable_backward", True)] == []
+    # one CPU target on every machine: the hashes (and the shipped kernels' names) do not vary
+    assert [m.name for m in modules if m.options.get("cpu_compiler_flags") != PORTABLE_CPU_FLAGS] == []
