@@ -104,7 +104,7 @@ def render_pixels(
     t2 = time.perf_counter()
     rgba, disk_aov = shade(textures, batch, projection, out=shaded)
     aa = supersample_edges(tracer, textures, batch, projection, rgba, settings.samples) if settings.samples > 1 else {}
-    beauty = to_host(rgba).reshape(settings.height, settings.width, 4)
+    beauty = to_host(rgba, session.host).reshape(settings.height, settings.width, 4)
     t3 = time.perf_counter()
     images = batch_aovs(batch, settings.height, settings.width, disk_aov, aovs)
     stats = ray_stats(batch.rays, n)
@@ -163,8 +163,8 @@ def render_grid(
     frame.phi_offset = float(scene.camera.phi) - grid.built_phi
     frame.generate(progress)
     aa = supersample_grid_edges(tracer, textures, frame, settings.samples, progress) if settings.samples > 1 else {}
-    beauty = frame.beauty()
-    images = frame.aovs(aovs)
+    beauty = frame.beauty(session.host)
+    images = frame.aovs(aovs, session.host)
     stats = {f"grid_{k}": v for k, v in ray_stats(grid.points, grid.n_points, grid.point_level).items()}
     stats.update(frame_stats(frame.aov))
     stats.update(grid.stats())

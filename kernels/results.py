@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import warp as wp
 
 from .resolved import Resolved
 from .scene import RenderSettings, describe
@@ -22,11 +24,50 @@ class RenderResult:
     stats: dict[str, Any] = field(default_factory=dict)
 
 
-def to_host(arr) -> np.ndarray:
+def to_host(arr, pool: HostBuffers | None = None) -> np.ndarray:
     """A host copy of a Warp array that the caller owns (on the CPU ``numpy()`` is a view of the
-    device buffer, which a session reuses for its next frame)."""
-    a = arr.numpy()
-    return a.copy() if arr.device.is_cpu else a
+    device buffer, which a session reuses for its next frame). ``pool``: a CUDA array goes into
+    one of its page-locked buffers (:class:`HostBuffers`) instead of a fresh pageable array."""
+    if arr.device.is_cpu:
+        return arr.numpy().copy()
+    return arr.numpy() if pool is None else pool.copy(arr)
+
+
+class HostBuffers:
+    """Page-locked host buffers that frames leave a CUDA device through (issue 16).
+
+    ``wp.array.numpy()`` copies into a fresh pageable array: the driver stages it through its own
+    pinned memory and every frame faults its pages in anew, so a 4K RGBA frame (128 MiB) takes
+    tens of milliseconds. Here a buffer is allocated once per shape and reused as soon as nothing
+    outside holds the array handed out for it (a weak reference tells), so a caller that keeps a
+    frame (an EXR written on a background thread, a cached result) never sees it overwritten;
+    beyond ``limit`` buffers of one shape in use at once, the copy falls back to ``numpy()``."""
+
+    def __init__(self, limit: int = 3):
+        self.limit = int(limit)
+        self._pools: dict[tuple, list[list]] = {}  # (dtype, shape, device) -> [[buffer, weakref]]
+        self.allocated = 0
+
+    def copy(self, arr) -> np.ndarray:
+        """``arr`` copied into a free buffer (page-locked for a CUDA array), complete when this
+        returns."""
+        pool = self._pools.setdefault((arr.dtype, arr.shape, str(arr.device)), [])
+        entry = next((e for e in pool if e[1] is None or e[1]() is None), None)
+        if entry is None:
+            if len(pool) >= self.limit:
+                return arr.numpy()
+            entry = [wp.empty(arr.shape, dtype=arr.dtype, device="cpu", pinned=arr.device.is_cuda), None]
+            pool.append(entry)
+            self.allocated += 1
+        wp.copy(entry[0], arr)
+        if arr.device.is_cuda:
+            wp.synchronize_stream(arr.device.stream)  # the copy into page-locked memory is asynchronous
+        view = entry[0].numpy()
+        entry[1] = weakref.ref(view)  # alive while the caller holds view or anything made from it
+        return view
+
+    def clear(self) -> None:
+        self._pools.clear()
 
 
 def render_metadata(res: Resolved, settings: RenderSettings, disk_info: dict, stats: dict, **extra) -> dict:
@@ -43,4 +84,4 @@ def render_metadata(res: Resolved, settings: RenderSettings, disk_info: dict, st
     }
 
 
-__all__ = ["AOV_NAMES", "RenderResult", "render_metadata", "to_host"]
+__all__ = ["AOV_NAMES", "HostBuffers", "RenderResult", "render_metadata", "to_host"]

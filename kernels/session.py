@@ -11,7 +11,9 @@ by Warp for the process.
     for scene in frames:
         result = session.render(scene, settings, aovs=())   # beauty only
 
-Results never alias a session's buffers: every array handed out is the caller's own copy.
+Results never alias a session's work buffers: every array handed out is the caller's own copy
+(from a CUDA device, in a page-locked host buffer that is reused only once the caller has let
+go of the array: kernels/results.HostBuffers).
 """
 
 from __future__ import annotations
@@ -19,17 +21,20 @@ from __future__ import annotations
 from collections import OrderedDict
 from typing import Callable, Iterable
 
+from .results import HostBuffers
 from .textures import TextureCache
 
 
 class Session:
     """Set-up kept across renders (module docstring). ``max_textures`` and ``max_buffers`` bound
-    what it holds: the least recently used entries are dropped beyond them."""
+    what it holds: the least recently used entries are dropped beyond them. ``host_buffers``:
+    page-locked host buffers per image shape that a caller may hold at once."""
 
-    def __init__(self, max_textures: int = 16, max_buffers: int = 8):
+    def __init__(self, max_textures: int = 16, max_buffers: int = 8, host_buffers: int = 3):
         self.textures = TextureCache(max_textures)
         self.max_buffers = int(max_buffers)
         self._buffers: OrderedDict[tuple, object] = OrderedDict()
+        self.host = HostBuffers(host_buffers)  # page-locked buffers frames leave a CUDA device by (0: none)
         self.frames = 0
 
     def buffer(self, key: tuple, build: Callable[[], object]):
@@ -53,6 +58,7 @@ class Session:
         """Drop everything held on the device."""
         self.textures.clear()
         self._buffers.clear()
+        self.host.clear()
 
 
 __all__ = ["Session"]

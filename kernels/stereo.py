@@ -516,7 +516,7 @@ def render_warped(
     stats = {"setup_ms": 1e3 * (t1 - t0), "trace_ms": 1e3 * (t2 - t1), "warp_ms": 1e3 * (t3 - t2), "rays": n}
     out = {}
     for eye, (img, sign) in eyes.items():
-        beauty = to_host(img).reshape(h, w, 4)
+        beauty = to_host(img, session.host).reshape(h, w, 4)
         stats_eye = {**stats, "total_ms": 1e3 * (time.perf_counter() - t0)}
         meta = render_metadata(res, st, textures.info, stats_eye)
         out[eye] = RenderResult(beauty=beauty, aovs={"disparity": sign * host_shift, "depth": host_depth}, metadata=meta, stats=stats_eye)

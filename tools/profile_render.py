@@ -38,6 +38,25 @@ def top(stats: pstats.Stats, key: str, n: int) -> list[dict]:
     return rows
 
 
+def cuda_activity(session: Session, scene, settings) -> dict:
+    """Device time of every kernel launch, copy and memset of one more render (Warp's activity
+    timing), summed per name: which launches and copies the device spends the frame on, and
+    how many there are (a launch-bound build shows many short ones)."""
+    wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+    t = time.perf_counter()
+    session.render(scene, settings, aovs=())
+    wp.synchronize()
+    wall_ms = 1e3 * (time.perf_counter() - t)
+    rows: dict[str, dict] = {}
+    for r in wp.timing_end():
+        row = rows.setdefault(r.name, {"name": r.name, "count": 0, "device_ms": 0.0})
+        row["count"] += 1
+        row["device_ms"] += r.elapsed
+    ordered = sorted(rows.values(), key=lambda row: -row["device_ms"])
+    return {"wall_ms": wall_ms, "device_ms": sum(r["device_ms"] for r in ordered),
+            "activities": sum(r["count"] for r in ordered), "by_name": ordered}  # fmt: skip
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--device", default="cpu")
@@ -47,11 +66,12 @@ def main(argv=None) -> int:
     p.add_argument("--width", type=int, default=1024)
     p.add_argument("--height", type=int, default=512)
     p.add_argument("--top", type=int, default=25)
+    p.add_argument("--host-buffers", type=int, default=3, help="page-locked frame buffers (0: copies to fresh numpy arrays)")
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
     install_shipped_kernels(args.device)
     settings = RenderSettings(width=args.width, height=args.height, method=args.method, precision=args.precision, device=args.device)
-    session, scene = Session(), preset(args.scene)
+    session, scene = Session(host_buffers=args.host_buffers), preset(args.scene)
     session.render(scene, settings, aovs=())  # warm-up: compiled kernels, textures, buffers
     t = time.perf_counter()
     res = session.render(scene, settings, aovs=())
@@ -65,15 +85,22 @@ def main(argv=None) -> int:
     prof.disable()
     profiled_ms = 1e3 * (time.perf_counter() - t)
     stats = pstats.Stats(prof)
+    activity = cuda_activity(session, scene, settings) if wp.get_device(args.device).is_cuda else None
     report = {"device": args.device, "card": wp.get_device(args.device).name, "method": args.method,
               "precision": args.precision, "scene": args.scene, "width": args.width, "height": args.height,
+              "host_buffers": args.host_buffers,
               "wall_ms": unprofiled_ms, "profiled_wall_ms": profiled_ms,
               "stats": {k: v for k, v in res.stats.items() if k.endswith("_ms")},
-              "by_own_time": top(stats, "tottime", args.top), "by_cumulative": top(stats, "cumulative", args.top)}  # fmt: skip
+              "by_own_time": top(stats, "tottime", args.top), "by_cumulative": top(stats, "cumulative", args.top),
+              "cuda_activity": activity}  # fmt: skip
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w", encoding="utf-8") as f:
         json.dump(report, f, indent=1)
     print(f"wall {unprofiled_ms:.1f} ms; " + ", ".join(f"{k} {v:.1f}" for k, v in report["stats"].items()))
+    if activity:
+        print(f"device activity {activity['device_ms']:.1f} ms in {activity['activities']} launches/copies (wall {activity['wall_ms']:.1f} ms)")
+        for row in activity["by_name"][:12]:
+            print(f"{row['device_ms']:9.2f} ms {row['count']:5d}x  {row['name']}")
     for row in report["by_own_time"][:12]:
         print(f"{row['own_ms']:9.2f} ms own {row['cumulative_ms']:9.2f} cum  {row['calls']:5d}  {row['function']}")
     return 0

@@ -35,7 +35,7 @@ from ..enums import TextureFilter, warp_constants
 from ..footprint import quad_solid_angle, sample_bilinear_wrap_u, sky_footprint_color, sky_unit
 from ..geodesic import DISK, ESCAPED, HORIZON, UNRESOLVED, wrap_2pi, wrap_pi
 from ..projection import ProjectionParams, look_direction
-from ..results import to_host
+from ..results import HostBuffers, to_host
 from ..scene import ValidationError
 from ..shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
 from ..textures import SceneTextures, SkyTextures
@@ -593,15 +593,15 @@ class GridFrame:
         wp.synchronize_device(dev)
         self.frame_ms = 1e3 * (time.perf_counter() - t0)
 
-    def beauty(self) -> np.ndarray:
-        """The frame's RGBA, (H, W, 4) float32: the caller's own copy."""
-        return to_host(self.rgba).reshape(self.grid.height, self.grid.width, 4)
+    def beauty(self, pool: HostBuffers | None = None) -> np.ndarray:
+        """The frame's RGBA, (H, W, 4) float32: the caller's own copy (``pool``: see ``to_host``)."""
+        return to_host(self.rgba, pool).reshape(self.grid.height, self.grid.width, 4)
 
-    def aovs(self, names: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+    def aovs(self, names: Iterable[str] | None = None, pool: HostBuffers | None = None) -> dict[str, np.ndarray]:
         """AOV images (``names``, default all of ``GRID_AOV_NAMES``), (H, W) float32 copies."""
         shape = (self.grid.height, self.grid.width)
         names = GRID_AOV_NAMES if names is None else names
-        return {name: to_host(self.aov[GRID_AOV_NAMES.index(name)]).reshape(shape) for name in names}
+        return {name: to_host(self.aov[GRID_AOV_NAMES.index(name)], pool).reshape(shape) for name in names}
 
 
 __all__ = ["BACKGROUND_MODES", "GRID_AOV_NAMES", "MAX_MAGNIFICATION", "FrameParams", "GridFrame", "frame_kernel", "frame_params"]

@@ -61,7 +61,7 @@ from ..grid.frame import (
     write_aovs,
 )
 from ..grid.lattice import AdaptiveGrid
-from ..results import to_host
+from ..results import HostBuffers, to_host
 from ..shading import DiskShading, disk_over
 from ..textures import SceneTextures, SkyTextures
 from ..tracer import RayRecord, Tracer, run_on_cores
@@ -312,13 +312,13 @@ class BlendFrame:
         find = lambda: class_edge_pixels(self.classes(), self.a.projection)  # noqa: E731
         return supersample_frame_edges(tracer, self.textures, self.a.projection, find, self.rgba, samples, progress)
 
-    def beauty(self) -> np.ndarray:
-        return to_host(self.rgba).reshape(self.a.height, self.a.width, 4)
+    def beauty(self, pool: HostBuffers | None = None) -> np.ndarray:
+        return to_host(self.rgba, pool).reshape(self.a.height, self.a.width, 4)
 
-    def aovs(self, names=None) -> dict[str, np.ndarray]:
+    def aovs(self, names=None, pool: HostBuffers | None = None) -> dict[str, np.ndarray]:
         shape = (self.a.height, self.a.width)
         names = GRID_AOV_NAMES if names is None else names
-        return {name: to_host(self.aov[GRID_AOV_NAMES.index(name)]).reshape(shape) for name in names}
+        return {name: to_host(self.aov[GRID_AOV_NAMES.index(name)], pool).reshape(shape) for name in names}
 
 
 __all__ = ["BlendFrame", "GridView", "blend_class_kernel", "blend_kernel"]

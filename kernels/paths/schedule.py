@@ -242,7 +242,7 @@ class PathRenderer:
                 res = bf.textures.resolved
                 stats = {"frame_ms": bf.frame_ms, "keys": [i, j], "alpha": _alpha(self.scenes, i, j, k), **bf.aa_stats}
                 result = RenderResult(
-                    beauty=bf.beauty(), aovs=bf.aovs(aovs), stats=stats,
+                    beauty=bf.beauty(self.session.host), aovs=bf.aovs(aovs, self.session.host), stats=stats,
                     metadata=render_metadata(res, self.settings, bf.textures.info, stats, method="grid-path"),
                 )  # fmt: skip
                 self.report.frame_ms.append(1e3 * (time.perf_counter() - t0))

@@ -57,6 +57,34 @@ def test_results_are_the_callers_own():
     assert np.array_equal(first.beauty, before[0]) and np.array_equal(first.aovs["fate"], before[1])
 
 
+@pytest.mark.parametrize("device", ["cpu", "cuda:0"])
+def test_host_buffers_are_reused_only_once_let_go(device):
+    """The pool a frame leaves the device by (page-locked on CUDA; the logic is the same on the
+    CPU): a buffer whose array the caller still holds, even through a reshaped view, is never
+    written again; once dropped it is reused; beyond the limit a fresh copy is made."""
+    import warp as wp
+
+    from kernels.results import HostBuffers
+
+    if device != "cpu" and not wp.is_cuda_available():
+        pytest.skip("no CUDA device")
+    pool = HostBuffers(limit=2)
+    src = wp.array(np.arange(8, dtype=np.float32), device=device)
+    held = pool.copy(src).reshape(2, 4)
+    src.fill_(7.0)
+    second = pool.copy(src)
+    assert pool.allocated == 2 and held.ravel().tolist() == list(range(8)) and second.tolist() == [7.0] * 8
+    third = pool.copy(src)  # both buffers held: a copy of its own, outside the pool
+    assert pool.allocated == 2 and not np.shares_memory(third, held) and not np.shares_memory(third, second)
+    del second
+    src.fill_(3.0)
+    again = pool.copy(src)
+    assert pool.allocated == 2 and again.tolist() == [3.0] * 8 and held.ravel().tolist() == list(range(8))
+    del held, again
+    pool.copy(src)
+    assert pool.allocated == 2
+
+
 def test_aovs_only_when_asked_for():
     settings = RenderSettings(width=W, height=H, device="cpu", precision="float64")
     full = render(_path(1), settings)
@@ -95,16 +123,18 @@ def test_textures_follow_their_content(tmp_path):
     assert esc.any() and np.allclose(c.beauty[esc, :3], 2.0 * a.beauty[esc, :3], rtol=1e-6)
 
 
-def test_exr_writer_writes_in_the_background_and_reports_failures(tmp_path):
+@pytest.mark.parametrize("workers", [1, 3])
+def test_exr_writer_writes_in_the_background_and_reports_failures(tmp_path, workers):
     img = np.random.default_rng(1).random((8, 16, 4)).astype(np.float32)
-    with ExrWriter(depth=1) as w:
-        for k in range(4):
+    with ExrWriter(depth=1, workers=workers) as w:
+        for k in range(6):
             w.submit(str(tmp_path / f"f{k}.exr"), img * k, {"fate": img[..., 0]}, {"frame": k})
-    assert w.written == 4
-    assert read_exr_header(str(tmp_path / "f3.exr"))["frame"] == 3
+    assert w.written == 6
+    for k in range(6):
+        assert read_exr_header(str(tmp_path / f"f{k}.exr"))["frame"] == k
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    w = ExrWriter()
+    w = ExrWriter(workers=workers)
     w.submit(str(blocker / "a.exr"), img)  # a folder that cannot exist
     with pytest.raises(OSError):
         w.close()
