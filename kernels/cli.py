@@ -386,7 +386,7 @@ def cmd_animate(args) -> int:
 
     import numpy as np
 
-    from .io import ExrWriter
+    from .io import ExrWriter, default_writers
     from .scene import validate
     from .session import Session
     from .variant import device_name, resolve_variant
@@ -423,8 +423,10 @@ def cmd_animate(args) -> int:
     interpolate = args.error_bound is not None or args.frames_per_grid is not None
     if interpolate and settings.method != "grid":
         raise CliError("--error-bound and --frames-per-grid interpolate grids: use --method grid")
-    session = Session()
-    writer = ExrWriter() if args.out else None
+    writers = default_writers()
+    # a page-locked buffer for every frame the writers may hold, and one for the frame being made
+    session = Session(host_buffers=2 * writers + 1)
+    writer = ExrWriter(depth=writers, workers=writers) if args.out else None
     per_frame = []
     path_report = None
     t_start = time.perf_counter()

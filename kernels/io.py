@@ -50,9 +50,10 @@ def write_exr(path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None 
         # Strings stay strings; everything else is JSON (floats keep their exact repr).
         text = value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
         spec.attribute(f"kerr:{key}", text)
-    data = np.concatenate(
-        [beauty.astype(np.float32)] + [np.asarray(a, np.float32)[..., None] for a in aovs.values()], axis=2
-    )
+    if aovs:
+        data = np.concatenate([np.asarray(beauty, np.float32)] + [np.asarray(a, np.float32)[..., None] for a in aovs.values()], axis=2)
+    else:
+        data = np.asarray(beauty, np.float32)  # no copy: OpenImageIO converts to half as it writes
     _write(oiio, path, spec, data)
 
 
@@ -168,19 +169,31 @@ def process_alive(pid: int) -> bool:
     return True
 
 
-class ExrWriter:
-    """Writes EXRs (:func:`write_exr`, atomic per file) on a background thread, overlapped with
-    the caller's next frame. At most ``depth`` frames wait; ``submit`` blocks beyond that, so the
-    memory held stays bounded. A failed write is raised by the next ``submit`` or by ``close``
-    (the files written before it are complete; no partial file is left)."""
+def default_writers() -> int:
+    """Writer threads for a sequence: a 4K frame's compression takes a few hundred milliseconds
+    of one core (OpenEXR spreads each file over its own threads too), so a many-core host keeps up
+    with the device only with several files in flight; half the cores, at most 4."""
+    return max(1, min(4, (os.cpu_count() or 2) // 2))
 
-    def __init__(self, depth: int = 2):
+
+class ExrWriter:
+    """Writes EXRs (:func:`write_exr`, atomic per file) on background threads, overlapped with
+    the caller's next frames. At most ``depth`` frames wait beside the ``workers`` being written;
+    ``submit`` blocks beyond that, so the memory held stays bounded. A failed write is raised by
+    the next ``submit`` or by ``close`` (the files written before it are complete; no partial file
+    is left; nothing queued after the failure is written)."""
+
+    def __init__(self, depth: int = 2, workers: int = 1):
         self._queue: queue.Queue = queue.Queue(maxsize=max(1, int(depth)))
         self._error: BaseException | None = None
+        self._lock = threading.Lock()
         self.written = 0
-        self.seconds = 0.0  # time spent writing, on the writer's thread
-        self._thread = threading.Thread(target=self._run, name="kerr-exr-writer", daemon=True)
-        self._thread.start()
+        self.seconds = 0.0  # time spent writing, summed over the writer threads
+        self._threads = [
+            threading.Thread(target=self._run, name=f"kerr-exr-writer-{k}", daemon=True) for k in range(max(1, int(workers)))
+        ]  # fmt: skip
+        for t in self._threads:
+            t.start()
 
     def _run(self) -> None:
         while True:
@@ -192,10 +205,13 @@ class ExrWriter:
             t0 = time.perf_counter()
             try:
                 write_exr(*item)
-                self.written += 1
+                with self._lock:
+                    self.written += 1
             except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread by submit/close
-                self._error = exc
-            self.seconds += time.perf_counter() - t0
+                with self._lock:
+                    self._error = self._error or exc
+            with self._lock:
+                self.seconds += time.perf_counter() - t0
 
     def _raise(self) -> None:
         if self._error is not None:
@@ -209,9 +225,11 @@ class ExrWriter:
 
     def close(self) -> None:
         """Wait for every queued file; raise the first failure."""
-        if self._thread.is_alive():
+        alive = [t for t in self._threads if t.is_alive()]
+        for _ in alive:
             self._queue.put(None)
-            self._thread.join()
+        for t in alive:
+            t.join()
         self._raise()
 
     def __enter__(self) -> ExrWriter:
