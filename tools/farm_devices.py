@@ -95,6 +95,10 @@ def main(argv=None) -> int:
     ap.add_argument("--retrace", action="store_true", help="also let each device trace its own grids")
     ap.add_argument("--out", required=True)
     ap.add_argument("--keep", help="keep the work folder here (default: a temporary folder, removed)")
+    ap.add_argument("--plan", help="the plan folder of another run (--keep DIR/plan), its grids baked there: frames "
+                    "are made from copies of it instead of a new plan (a worker of another kind, another machine)")
+    ap.add_argument("--reference", help="frames made elsewhere from the same plan (another run's DIR/<device>_a): "
+                    "every run is compared with them too")
     args = ap.parse_args(argv)
     from kernels import cli
 
@@ -108,12 +112,17 @@ def main(argv=None) -> int:
     try:
         for d in {grid_device, *args.devices}:
             cli.install_shipped_kernels(d)
-        base = os.path.join(work, "plan")
-        os.makedirs(base)
-        t0 = time.perf_counter()
-        plan = sequence.write_plan(base, frame_inputs(args.frames, args.width, args.height, grid_device), None, args.frames_per_grid)
-        g = sequence.bake_grids(plan, device=grid_device)
-        result["plan"] = {"grids": len(plan.grids), "grids_built": g.grids_built, "rays": g.rays, "wall_s": time.perf_counter() - t0}
+        if args.plan:
+            base = args.plan
+            plan = sequence.load_plan(sequence.plan_path(base))
+            result["plan"] = {"from": args.plan, "grids": len(plan.grids)}
+        else:
+            base = os.path.join(work, "plan")
+            os.makedirs(base)
+            t0 = time.perf_counter()
+            plan = sequence.write_plan(base, frame_inputs(args.frames, args.width, args.height, grid_device), None, args.frames_per_grid)
+            g = sequence.bake_grids(plan, device=grid_device)
+            result["plan"] = {"grids": len(plan.grids), "grids_built": g.grids_built, "rays": g.rays, "wall_s": time.perf_counter() - t0}
         frames = list(plan.frames)
         folders = {}
         for d in args.devices:
@@ -124,12 +133,14 @@ def main(argv=None) -> int:
                 folders[d, "traced"] = copy_plan(base, os.path.join(work, f"{d.replace(':', '_')}_traced"), grids=False)
                 result["runs"][f"{d} traced"] = make_frames(folders[d, "traced"], d)
         ref = args.devices[0]
-        for (d, run), folder in folders.items():
-            if (d, run) != (ref, "a"):
-                per_frame = compare(folders[ref, "a"], folder, frames)
-                result["compare"][f"{d} {run} vs {ref} a"] = {
-                    "max_abs": max(x["max_abs"] for x in per_frame), "max_rel": max(x["max_rel"] for x in per_frame),
-                    "per_frame": per_frame}  # fmt: skip
+        pairs = [(f"{d} {run} vs {ref} a", folders[ref, "a"], folder) for (d, run), folder in folders.items() if (d, run) != (ref, "a")]
+        if args.reference:
+            pairs += [(f"{d} {run} vs reference", args.reference, folder) for (d, run), folder in folders.items()]
+        for name, a_dir, b_dir in pairs:
+            per_frame = compare(a_dir, b_dir, frames)
+            result["compare"][name] = {
+                "max_abs": max(x["max_abs"] for x in per_frame), "max_rel": max(x["max_rel"] for x in per_frame),
+                "per_frame": per_frame}  # fmt: skip
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
