@@ -18,6 +18,7 @@ import os
 import pstats
 import sys
 import time
+from dataclasses import replace
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -66,29 +67,40 @@ def main(argv=None) -> int:
     p.add_argument("--width", type=int, default=1024)
     p.add_argument("--height", type=int, default=512)
     p.add_argument("--top", type=int, default=25)
+    p.add_argument("--still", action="store_true", help="the same camera every call (a grid render then reuses its grid)")
     p.add_argument("--host-buffers", type=int, default=3, help="page-locked frame buffers (0: copies to fresh numpy arrays)")
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
     install_shipped_kernels(args.device)
     settings = RenderSettings(width=args.width, height=args.height, method=args.method, precision=args.precision, device=args.device)
-    session, scene = Session(host_buffers=args.host_buffers), preset(args.scene)
-    session.render(scene, settings, aovs=())  # warm-up: compiled kernels, textures, buffers
+    session, base = Session(host_buffers=args.host_buffers), preset(args.scene)
+    frames = iter(range(1, 100))
+
+    def next_scene():
+        """The scene with the camera moved a little each call, as in a sequence: a grid render
+        rebuilds its grid (the same camera would reuse the session's grid and skip the build)."""
+        if args.still:
+            return base
+        cam = base.camera
+        return replace(base, camera=replace(cam, r=cam.r * (1.0 + 1e-4 * next(frames))))
+
+    session.render(next_scene(), settings, aovs=())  # warm-up: compiled kernels, textures, buffers
     t = time.perf_counter()
-    res = session.render(scene, settings, aovs=())
+    res = session.render(next_scene(), settings, aovs=())
     wp.synchronize()
     unprofiled_ms = 1e3 * (time.perf_counter() - t)
     prof = cProfile.Profile()
     t = time.perf_counter()
     prof.enable()
-    session.render(scene, settings, aovs=())
+    session.render(next_scene(), settings, aovs=())
     wp.synchronize()
     prof.disable()
     profiled_ms = 1e3 * (time.perf_counter() - t)
     stats = pstats.Stats(prof)
-    activity = cuda_activity(session, scene, settings) if wp.get_device(args.device).is_cuda else None
+    activity = cuda_activity(session, next_scene(), settings) if wp.get_device(args.device).is_cuda else None
     report = {"device": args.device, "card": wp.get_device(args.device).name, "method": args.method,
               "precision": args.precision, "scene": args.scene, "width": args.width, "height": args.height,
-              "host_buffers": args.host_buffers,
+              "host_buffers": args.host_buffers, "still": args.still,
               "wall_ms": unprofiled_ms, "profiled_wall_ms": profiled_ms,
               "stats": {k: v for k, v in res.stats.items() if k.endswith("_ms")},
               "by_own_time": top(stats, "tottime", args.top), "by_cumulative": top(stats, "cumulative", args.top),
