@@ -136,6 +136,16 @@ def trace_kernel(looks: wp.array(dtype=Any), params: Any, offset: int, rays: wp.
 
 
 @wp.kernel
+def trace_count_kernel(looks: wp.array(dtype=Any), params: Any, count: wp.array(dtype=wp.int32), rays: wp.array(dtype=Any)):
+    """As :func:`trace_kernel` from offset 0 for the first ``count[0]`` looks: a count made on the
+    device, so that the grid's build launches its levels without reading their sizes back."""
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    store_ray(looks[i], params, i, rays)
+
+
+@wp.kernel
 def trace_origins_kernel(
     looks: wp.array(dtype=Any), origins: wp.array(dtype=Any), params: Any, offset: int, rays: wp.array(dtype=Any)
 ):
@@ -158,6 +168,10 @@ def trace_origins_kernel(
 for _p, _t in TYPES.items():
     wp.overload(
         trace_kernel,
+        {"looks": wp.array(dtype=_t.vec3), "params": TraceParams[_p], "rays": wp.array(dtype=RayRecord[_p])},
+    )
+    wp.overload(
+        trace_count_kernel,
         {"looks": wp.array(dtype=_t.vec3), "params": TraceParams[_p], "rays": wp.array(dtype=RayRecord[_p])},
     )
     wp.overload(
@@ -263,6 +277,15 @@ class Tracer:
                     if progress((k + 1) / len(starts)) is False:
                         raise RenderCancelled("render cancelled")
         wp.synchronize_device(dev)
+        return out
+
+    def trace_counted(self, looks: wp.array, count: wp.array, out: RayBatch) -> RayBatch:
+        """Trace the first ``count[0]`` of ``looks`` (a device count, not read back) into ``out``
+        (as many rays as ``looks``), asynchronously: one launch over every look, the surplus
+        threads return at once. Nothing waits for the device."""
+        if out.n < looks.shape[0] or out.through != self.through:
+            raise ValueError(f"out holds {out.n} rays (through={out.through}); {looks.shape[0]} looks (through={self.through})")
+        wp.launch(trace_count_kernel, dim=looks.shape[0], inputs=[looks, self.params, count, out.rays], device=self.variant.device)
         return out
 
 

@@ -67,11 +67,19 @@ def main(argv=None) -> int:
     p.add_argument("--width", type=int, default=1024)
     p.add_argument("--height", type=int, default=512)
     p.add_argument("--top", type=int, default=25)
+    p.add_argument("--readback", action="store_true",
+                   help="the grid build reads each level's count back (the CPU's way; CUDA's default keeps them on the device)")
     p.add_argument("--still", action="store_true", help="the same camera every call (a grid render then reuses its grid)")
     p.add_argument("--host-buffers", type=int, default=3, help="page-locked frame buffers (0: copies to fresh numpy arrays)")
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
     install_shipped_kernels(args.device)
+    if args.readback:  # the old way side by side: every build of this process reads its counts back
+        from functools import partialmethod
+
+        from kernels.grid import AdaptiveGrid
+
+        AdaptiveGrid.build = partialmethod(AdaptiveGrid.build, readback=True)
     settings = RenderSettings(width=args.width, height=args.height, method=args.method, precision=args.precision, device=args.device)
     session, base = Session(host_buffers=args.host_buffers), preset(args.scene)
     frames = iter(range(1, 100))
@@ -100,7 +108,7 @@ def main(argv=None) -> int:
     activity = cuda_activity(session, next_scene(), settings) if wp.get_device(args.device).is_cuda else None
     report = {"device": args.device, "card": wp.get_device(args.device).name, "method": args.method,
               "precision": args.precision, "scene": args.scene, "width": args.width, "height": args.height,
-              "host_buffers": args.host_buffers, "still": args.still,
+              "host_buffers": args.host_buffers, "still": args.still, "readback": args.readback,
               "wall_ms": unprofiled_ms, "profiled_wall_ms": profiled_ms,
               "stats": {k: v for k, v in res.stats.items() if k.endswith("_ms")},
               "by_own_time": top(stats, "tottime", args.top), "by_cumulative": top(stats, "cumulative", args.top),

@@ -78,6 +78,7 @@ def mark_children_kernel(nbx: int, ncx: int, wrap: int, state: wp.array(dtype=wp
 
 @wp.kernel
 def count_kernel(n: int, need: wp.array(dtype=wp.int32), offs: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
+    """count[0] = the flagged points (the exclusive scan's last value plus the last flag)."""
     count[0] = offs[n - 1] + need[n - 1]
 
 
@@ -107,10 +108,13 @@ def compact_kernel(
 
 @wp.kernel
 def scatter_kernel(
-    level: int, todo: wp.array(dtype=wp.int32), rays: wp.array(dtype=Any), point_level: wp.array(dtype=wp.int32), points: wp.array(dtype=Any)
+    level: int, count: wp.array(dtype=wp.int32), todo: wp.array(dtype=wp.int32), rays: wp.array(dtype=Any),
+    point_level: wp.array(dtype=wp.int32), points: wp.array(dtype=Any),
 ):  # fmt: skip
-    """Store the traced batch at its lattice points."""
+    """Store the traced batch (its first ``count[0]`` rays) at its lattice points."""
     i = wp.tid()
+    if i >= count[0]:
+        return
     p = todo[i]
     point_level[p] = level
     points[p] = rays[i]
@@ -168,7 +172,11 @@ class AdaptiveGrid:
     """Device-resident adaptive grid of one camera view (layout: module docstring).
 
     ``build()`` traces one batch of rays per level (refinement, marking and compaction of the new
-    points run in kernels; one scalar count is read back per level).
+    points run in kernels). On CUDA without a progress callback nothing is read back until the
+    end: each level's size stays on the device and its trace and scatter launch over every
+    candidate point, the surplus threads returning at once, so the host queues every level's
+    launches while the device works. Otherwise (the CPU, or progress to report between levels)
+    each level's count is read back and exactly that many rays are traced.
     """
 
     def __init__(
@@ -218,7 +226,7 @@ class AdaptiveGrid:
         self._offs = wp.zeros(n, dtype=wp.int32, device=dev)
         self._todo = wp.zeros(n, dtype=wp.int32, device=dev)
         self._looks = wp.zeros(n, dtype=v.vec3, device=dev)
-        self._count = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._counts = wp.zeros(len(self.levels), dtype=wp.int32, device=dev)  # flagged points per level
         self._batch = RayBatch.allocate(n, v, through=self.through)  # every level's rays, traced into it
         self._lattice = self._lattice_params()
         self._proj = self.projection.params(v.precision)
@@ -296,15 +304,18 @@ class AdaptiveGrid:
         return int(sum(self.rays_per_level))
 
     # -- construction ---------------------------------------------------------------------------
-    def build(self, progress: Callable[[float], bool] | None = None) -> AdaptiveGrid:
-        """Trace the grid, coarsest level first. Raises RenderCancelled if ``progress`` says stop."""
+    def build(self, progress: Callable[[float], bool] | None = None, readback: bool | None = None) -> AdaptiveGrid:
+        """Trace the grid, coarsest level first. Raises RenderCancelled if ``progress`` says stop.
+        ``readback``: read each level's count back before tracing it (None: only where needed,
+        class docstring; both ways give the same grid)."""
         dev = self.variant.device
+        if readback is None:
+            readback = progress is not None or not self.variant.is_cuda
         wp.synchronize_device(dev)
         t0 = time.perf_counter()
         self.built_hash = None
         self.point_level.fill_(-1)
         self.block_state.fill_(-1)
-        self.rays_per_level = []
         n_levels = len(self.levels)
         for idx, level in enumerate(self.levels):
             ncx, ncy = self._candidates(level)
@@ -317,19 +328,26 @@ class AdaptiveGrid:
                 pbx, _ = self.level_shape(level - 1)
                 prev = self.level_state(level - 1)
                 wp.launch(mark_children_kernel, dim=prev.shape[0], inputs=[pbx, ncx, int(self.wrap), prev, need], device=dev)
-            count = self._compact(level, need, n, ncx)
-            self.rays_per_level.append(count)
-            if count > 0:
-                sub = None
-                if progress is not None:
-                    lo, hi = idx / n_levels, (idx + 1) / n_levels
-                    sub = lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f)  # noqa: E731
-                batch = self.tracer.trace(self._looks[:count], progress=sub, out=self._batch)
+            count = self._counts[idx : idx + 1]
+            self._compact(level, need, n, ncx, count)
+            if readback:
+                k = int(count.numpy()[0])  # the one readback per level
+                if k > 0:
+                    sub = None
+                    if progress is not None:
+                        lo, hi = idx / n_levels, (idx + 1) / n_levels
+                        sub = lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f)  # noqa: E731
+                    self.tracer.trace(self._looks[:k], progress=sub, out=self._batch)
+                    wp.launch(
+                        scatter_kernel, dim=k, inputs=[level, count, self._todo, self._batch.rays, self.point_level, self.points], device=dev
+                    )  # fmt: skip
+            else:
+                self.tracer.trace_counted(self._looks[:n], count, self._batch)
                 wp.launch(
-                    scatter_kernel, dim=count, inputs=[level, self._todo, batch.rays, self.point_level, self.points], device=dev
+                    scatter_kernel, dim=n, inputs=[level, count, self._todo, self._batch.rays, self.point_level, self.points], device=dev
                 )  # fmt: skip
             self.classify(level)
-        wp.synchronize_device(dev)
+        self.rays_per_level = [int(c) for c in self._counts.numpy()]  # waits for the device
         self.grid_build_ms = 1e3 * (time.perf_counter() - t0)
         self.built_hash = content_hash(grid_key(self))
         self.built_phi = float(self.resolved.scene.camera.phi)
@@ -340,16 +358,17 @@ class AdaptiveGrid:
         """The points hold this grid's scene (up to the camera's φ): a frame needs no new trace."""
         return self.built_hash is not None and self.built_hash == content_hash(grid_key(self))
 
-    def _compact(self, level: int, need: wp.array, n: int, ncx: int) -> int:
+    def _compact(self, level: int, need: wp.array, n: int, ncx: int, count: wp.array) -> None:
+        """Write the flagged points' lattice indices and looks to the front of the work buffers
+        and their number to ``count`` (on the device)."""
         dev = self.variant.device
         k = 1 << (self.max_level - level)
         offs = self._offs[:n]
         wp.utils.array_scan(need, offs, inclusive=False)
-        wp.launch(count_kernel, dim=1, inputs=[n, need, offs, self._count], device=dev)
+        wp.launch(count_kernel, dim=1, inputs=[n, need, offs, count], device=dev)
         wp.launch(
             compact_kernel, dim=n, inputs=[ncx, k, self._lattice, self._proj, need, offs, self._todo, self._looks], device=dev
         )  # fmt: skip
-        return int(self._count.numpy()[0])  # the one readback per level
 
     def classify(self, level: int) -> None:
         """Refinement decisions for the blocks of ``level`` from the traced points (device)."""

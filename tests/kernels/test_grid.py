@@ -201,6 +201,28 @@ def test_trace_into_preallocated_batch():
         tracer.trace(looks, out=RayBatch.allocate(3, tracer.variant, through=tracer.through))
 
 
+@pytest.mark.parametrize("device", available_devices())
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_build_without_readbacks_equals_build_with_them(device, precision):
+    """The build that keeps each level's size on the device (tracing and scattering over every
+    candidate point, the surplus threads returning; CUDA's default) makes the same grid, bitwise,
+    as the one that reads each count back and traces exactly that many rays (the CPU's)."""
+    tracer = _tracer(precision, device)
+    settings = RenderSettings(width=96, height=48, device=device, precision=precision)
+    grids = {}
+    for readback in (True, False):
+        grid = AdaptiveGrid(tracer, settings, 2, pixel_level(48))
+        grid.build(readback=readback)
+        grids[readback] = (grid.rays_per_level, grid.numpy())
+    assert grids[True][0] == grids[False][0] and sum(grids[True][0]) > 0
+    for name, want in grids[True][1].items():
+        if name == "block_state":
+            for level, states in want.items():
+                assert np.array_equal(grids[False][1][name][level], states), (name, level)
+        else:
+            assert np.array_equal(grids[False][1][name], want, equal_nan=True), name
+
+
 def test_level_validation():
     with pytest.raises(ValidationError, match="min_level"):
         render_grid(preset("thesis"), RenderSettings(width=W, height=H, device="cpu"), 4, 7)
