@@ -228,9 +228,9 @@ def main(argv=None) -> int:
                 if cuda:
                     print(
                         f"compiling the CUDA kernels for sm_{', sm_'.join(map(str, args.cuda_arch))} and PTX "
-                        f"{', '.join(map(str, args.ptx_arch))} with NVRTC: minutes per module and architecture on "
-                        f"{os.cpu_count()} cores (the grid frame's sm_86 CUBIN took 466 s on 2); EXTENSION_FLAGS=--no-cuda skips it, "
-                        "--cuda-bundle DIR uses CUDA code built on a GPU host (docs/BENCHMARKS.md)",
+                        f"{', '.join(map(str, args.ptx_arch))} with NVRTC (no GPU needed) on {os.cpu_count()} cores: every "
+                        "module for one architecture took 4.3 min on 2 cores; EXTENSION_FLAGS=--no-cuda skips it, "
+                        "--cuda-bundle DIR uses CUDA code built before (python -m kernels.aot build --no-cpu; docs/BENCHMARKS.md)",
                         flush=True,
                     )
                 manifest_aot = build_bundle(bundle, args.cuda_arch, args.ptx_arch, cuda)
