@@ -30,6 +30,7 @@ uses (256 on CUDA, 1 on the CPU), so later launches find it loaded.
 Build a bundle (``tools/build_extension.py`` runs this in a fresh process)::
 
     python -m kernels.aot build --out kernels/_aot [--cuda-arch 75 80 86 89 90] [--ptx-arch 90] [--no-cpu]
+    python -m kernels.aot update DIR      # a CUDA bundle: recompile only the modules changed since
 
 Per-module compile times (fresh cache, serial, then all modules in parallel)::
 
@@ -340,6 +341,37 @@ def _build(out_dir, modules, package, flags, cpu, cubin_archs, ptx_archs, max_wo
     return manifest
 
 
+def update(bundle_dir: str, max_workers: int | None = None, modules=None, package: str = PACKAGE) -> list[str]:
+    """Recompile, into an existing CUDA bundle (``build --no-cpu``), only the modules whose hash
+    changed since it was built, for the same architectures; returns their names. A kernel change
+    touches one or two modules: minutes instead of the whole build's hour on two cores."""
+    manifest = read_manifest(bundle_dir)
+    if manifest is None or manifest.get("platform") is not None:
+        raise RuntimeError(f"{bundle_dir} is not a CUDA-only bundle (python -m {PACKAGE}.aot build --no-cpu)")
+    if manifest.get("warp") != wp.__version__ or manifest.get("format") != BUNDLE_FORMAT:
+        raise RuntimeError(f"{bundle_dir} was built by Warp {manifest.get('warp')}: build it again")
+    entries = {e["module"]: e for e in manifest["modules"]}
+    modules = engine_modules() if modules is None else modules
+    name = lambda m: short_name(m, package)  # noqa: E731
+    changed = [m for m in modules if entries.get(name(m), {}).get("key") != _key(m, m.options["block_dim"], package)]
+    if changed:
+        with tempfile.TemporaryDirectory(prefix="kerr_aot_update_") as part:
+            out = os.path.join(part, "bundle")
+            new = build(out, False, manifest["cubin_archs"], manifest["ptx_archs"], max_workers, changed, package)
+            for e in new["modules"]:
+                if e["module"] in entries:
+                    shutil.rmtree(os.path.join(bundle_dir, entries[e["module"]]["key"]), ignore_errors=True)
+                shutil.copytree(os.path.join(out, e["key"]), os.path.join(bundle_dir, e["key"]))
+                entries[e["module"]] = e
+    names = {name(m) for m in modules}
+    manifest["modules"] = [entries[k] for k in sorted(entries) if k in names]
+    if package == PACKAGE:
+        manifest["source"] = source_digest()
+    with open(os.path.join(bundle_dir, MANIFEST), "w", encoding="utf-8") as f:
+        json.dump(manifest, f, indent=1)
+    return [name(m) for m in changed]
+
+
 def source_digest() -> str:
     """SHA-256 of the engine's Python sources: bundles built from the same sources may be merged
     (CPU code built here, CUDA code built on a machine with more cores)."""
@@ -414,6 +446,9 @@ def main(argv=None) -> int:
     b.add_argument("--cuda-arch", type=int, nargs="*", default=list(CUBIN_ARCHS), help="CUBIN architectures")
     b.add_argument("--ptx-arch", type=int, nargs="*", default=list(PTX_ARCHS), help="PTX architectures")
     b.add_argument("--workers", type=int, default=None)
+    u = sub.add_parser("update", help="recompile into a CUDA bundle only the modules changed since it was built")
+    u.add_argument("bundle")
+    u.add_argument("--workers", type=int, default=None)
     r = sub.add_parser("compile-report", help="each module's compile time, as JSON")
     r.add_argument("--out", required=True)
     r.add_argument("--device", default="cpu")
@@ -423,6 +458,10 @@ def main(argv=None) -> int:
         manifest = build(args.out, not args.no_cpu, args.cuda_arch, args.ptx_arch, args.workers)
         print(f"bundle {args.out}: {len(manifest['modules'])} module variants, {bundle_bytes(args.out)} bytes, "
               f"build {manifest['build_seconds']}")  # fmt: skip
+        return 0
+    if args.command == "update":
+        changed = update(args.bundle, args.workers)
+        print(f"bundle {args.bundle}: recompiled {', '.join(changed) or 'nothing (up to date)'}")
         return 0
     report = compile_report(args.device, args.workers)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)

@@ -112,6 +112,27 @@ def _fake_bundle(path, target, key, **manifest):
     return base | manifest
 
 
+def test_cuda_bundle_update_recompiles_only_changed_modules(tmp_path, cache):
+    """NVRTC needs no GPU: a CUDA bundle is built here; after an edit, ``update`` recompiles the
+    edited module alone (same architectures) and a current bundle is left as it was."""
+    from warp._src import context
+
+    if 90 not in (getattr(context.runtime, "nvrtc_supported_archs", None) or ()):
+        pytest.skip("this Warp has no NVRTC for sm_90")
+    py, module = tiny_module(tmp_path, "upd_pkg")
+    manifest = aot.build(str(tmp_path / "b"), cpu=False, cubin_archs=[90], ptx_archs=[], max_workers=1, modules=[module], package="upd_pkg")
+    old_key = manifest["modules"][0]["key"]
+    assert aot.update(str(tmp_path / "b"), 1, [module], "upd_pkg") == []
+    edited = TINY.replace("a.dtype(2.0)", "a.dtype(3.0)")
+    (tmp_path / "upd_pkg" / "tiny.py").write_text(edited)
+    importlib.reload(py)
+    assert aot.update(str(tmp_path / "b"), 1, [py.twice.module], "upd_pkg") == ["tiny"]
+    entry = aot.read_manifest(str(tmp_path / "b"))["modules"][0]
+    assert entry["key"] != old_key and entry["files"] and entry["files"][-1].endswith(".sm90.cubin")
+    assert os.path.exists(tmp_path / "b" / entry["key"] / entry["files"][-1])
+    assert not os.path.exists(tmp_path / "b" / old_key)
+
+
 def test_cuda_bundle_built_elsewhere_merges_only_from_the_same_sources(tmp_path):
     spec = importlib.util.spec_from_file_location("build_extension", os.path.join(
         os.path.dirname(__file__), "..", "..", "tools", "build_extension.py"))  # fmt: skip
