@@ -450,14 +450,14 @@ def cmd_animate(args) -> int:
                 per_frame.append({"frame": k, "wall_ms": path.report.frame_ms[-1], "frame_ms": result.stats["frame_ms"],
                                   "keys": result.stats["keys"], "alpha": result.stats["alpha"]})  # fmt: skip
 
-            path.render(keys, on_frame, aovs=aovs)
+            path.render(keys, on_frame, aovs=aovs, beauty_dtype="float16")
             r = path.report
             path_report = {"grids": keys, "grid_ms": r.grid_ms, "rays_traced": r.rays_traced, "probe_rays": r.probe_rays, "aa_rays": r.aa_rays,
                            "probes": r.probes, "mean_grid_ms": float(np.mean(r.grid_ms))}  # fmt: skip
         else:
             for k, scene in enumerate(scenes):
                 t0 = time.perf_counter()
-                result = session.render(scene, settings, aovs=aovs)
+                result = session.render(scene, settings, aovs=aovs, beauty_dtype="float16")  # as the EXR stores it
                 write(k, result)
                 st = result.stats
                 per_frame.append({

@@ -52,8 +52,10 @@ def write_exr(path: str, beauty: np.ndarray, aovs: dict[str, np.ndarray] | None 
         spec.attribute(f"kerr:{key}", text)
     if aovs:
         data = np.concatenate([np.asarray(beauty, np.float32)] + [np.asarray(a, np.float32)[..., None] for a in aovs.values()], axis=2)
+    elif beauty.dtype in (np.float16, np.float32):
+        data = beauty  # no copy: OpenImageIO writes half as it is and converts float32 (the same rounding)
     else:
-        data = np.asarray(beauty, np.float32)  # no copy: OpenImageIO converts to half as it writes
+        data = np.asarray(beauty, np.float32)
     _write(oiio, path, spec, data)
 
 

@@ -46,17 +46,21 @@ def render(
     *,
     session: Session | None = None,
     aovs: Iterable[str] | None = None,
+    beauty_dtype: str = "float32",
 ) -> RenderResult:
     """Render ``scene`` (per pixel, or with the adaptive grid when ``settings.method == "grid"``).
 
     ``session``: set-up kept between renders (kernels/session.py; None: a fresh one, kept for
     this render only). ``aovs``: the AOV images to return (None: all the method has; ``()``:
-    none, the beauty alone is copied from the device). Raises ValidationError, VariantError,
-    SkyError or RenderCancelled (``progress`` returned False).
+    none, the beauty alone is copied from the device). ``beauty_dtype`` "float16": the beauty is
+    converted on the device and handed over as float16, as an EXR stores it (half the bytes to
+    copy; the same file bytes). Raises ValidationError, VariantError, SkyError or RenderCancelled
+    (``progress`` returned False).
 
     ``settings.precision`` "auto": precision and tolerance chosen from the camera's distance and
     pixel (kernels/autoprecision.py); the choice, and a warning where an explicit precision is not
     known to be safe for the scene, are in ``metadata["precision_choice"]``."""
+    half = _half(beauty_dtype)
     settings, choice = settle(scene, settings)
     validate(scene, settings)
     if Method.parse(settings.method) == Method.GRID:
@@ -65,17 +69,23 @@ def render(
             scene, settings,
             lo if settings.min_level is None else settings.min_level,
             hi if settings.max_level is None else settings.max_level,
-            settings.deform_bound, progress, session=session, aovs=aovs,
+            settings.deform_bound, progress, session=session, aovs=aovs, half=half,
         )  # fmt: skip
     else:
-        result = render_pixels(resolve_render(scene, settings), settings, progress, session=session, aovs=aovs)
+        result = render_pixels(resolve_render(scene, settings), settings, progress, session=session, aovs=aovs, half=half)
     result.metadata["precision_choice"] = choice.as_dict()
     return result
 
 
+def _half(beauty_dtype: str) -> bool:
+    if beauty_dtype not in ("float32", "float16"):
+        raise ValueError(f"beauty_dtype must be float32 or float16, got {beauty_dtype!r}")
+    return beauty_dtype == "float16"
+
+
 def render_pixels(
     res: Resolved, settings: RenderSettings, progress: Progress = None, *, session: Session | None = None,
-    aovs: Iterable[str] | None = None, rays: tuple[wp.array, wp.array] | None = None,
+    aovs: Iterable[str] | None = None, rays: tuple[wp.array, wp.array] | None = None, half: bool = False,
 ) -> RenderResult:  # fmt: skip
     """Render a resolved scene with one geodesic per pixel (validated ``settings``).
 
@@ -104,7 +114,7 @@ def render_pixels(
     t2 = time.perf_counter()
     rgba, disk_aov = shade(textures, batch, projection, out=shaded)
     aa = supersample_edges(tracer, textures, batch, projection, rgba, settings.samples) if settings.samples > 1 else {}
-    beauty = to_host(rgba, session.host).reshape(settings.height, settings.width, 4)
+    beauty = to_host(rgba, session.host, half).reshape(settings.height, settings.width, 4)
     t3 = time.perf_counter()
     images = batch_aovs(batch, settings.height, settings.width, disk_aov, aovs)
     stats = ray_stats(batch.rays, n)
@@ -130,8 +140,10 @@ def render_grid(
     dilate_disk_edge: bool = True,
     session: Session | None = None,
     aovs: Iterable[str] | None = None,
+    half: bool = False,
 ) -> RenderResult:
-    """Render ``scene`` through an adaptive grid ([VE21]); same result fields as ``render``.
+    """Render ``scene`` through an adaptive grid ([VE21]); same result fields as ``render``
+    (``half``: a float16 beauty).
 
     ``deform_bound`` in radians (None: ``grid.default_deform_bound``); ``background`` "footprint"
     (summed-area table over the pixel footprint) or "point" (bilinear at the pixel centre, as the
@@ -163,7 +175,7 @@ def render_grid(
     frame.phi_offset = float(scene.camera.phi) - grid.built_phi
     frame.generate(progress)
     aa = supersample_grid_edges(tracer, textures, frame, settings.samples, progress) if settings.samples > 1 else {}
-    beauty = frame.beauty(session.host)
+    beauty = frame.beauty(session.host, half)
     images = frame.aovs(aovs, session.host)
     stats = {f"grid_{k}": v for k, v in ray_stats(grid.points, grid.n_points, grid.point_level).items()}
     stats.update(frame_stats(frame.aov))

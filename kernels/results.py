@@ -11,6 +11,7 @@ import warp as wp
 
 from .resolved import Resolved
 from .scene import RenderSettings, describe
+from .transfer import to_half
 from .variant import device_name
 
 AOV_NAMES = ("fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "hamiltonian", "disk.g", "disk.T")
@@ -18,16 +19,20 @@ AOV_NAMES = ("fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "steps", "ham
 
 @dataclass
 class RenderResult:
-    beauty: np.ndarray  # (H, W, 4) float32, linear scene-referred RGBA
+    beauty: np.ndarray  # (H, W, 4) linear scene-referred RGBA, float32 (float16 where asked for)
     aovs: dict[str, np.ndarray]  # name -> (H, W) float32
     metadata: dict[str, Any] = field(default_factory=dict)
     stats: dict[str, Any] = field(default_factory=dict)
 
 
-def to_host(arr, pool: HostBuffers | None = None) -> np.ndarray:
+def to_host(arr, pool: HostBuffers | None = None, half: bool = False) -> np.ndarray:
     """A host copy of a Warp array that the caller owns (on the CPU ``numpy()`` is a view of the
     device buffer, which a session reuses for its next frame). ``pool``: a CUDA array goes into
-    one of its page-locked buffers (:class:`HostBuffers`) instead of a fresh pageable array."""
+    one of its page-locked buffers (:class:`HostBuffers`) instead of a fresh pageable array.
+    ``half``: an RGBA (vec4f) array is converted to float16 on the device first (kernels/transfer.py),
+    so half the bytes cross."""
+    if half:
+        arr = to_half(arr) if pool is None else pool.half(arr)
     if arr.device.is_cpu:
         return arr.numpy().copy()
     return arr.numpy() if pool is None else pool.copy(arr)
@@ -46,7 +51,16 @@ class HostBuffers:
     def __init__(self, limit: int = 3):
         self.limit = int(limit)
         self._pools: dict[tuple, list[list]] = {}  # (dtype, shape, device) -> [[buffer, weakref]]
+        self._half: dict[tuple, wp.array] = {}  # (shape, device) -> device vec4h scratch
         self.allocated = 0
+
+    def half(self, arr) -> wp.array:
+        """``arr`` (vec4f) converted to vec4h in this pool's device scratch for its shape (valid
+        until the next call for that shape: copy it to the host before)."""
+        key = (arr.shape, str(arr.device))
+        if key not in self._half:
+            self._half[key] = wp.empty(arr.shape, dtype=wp.vec4h, device=arr.device)
+        return to_half(arr, self._half[key])
 
     def copy(self, arr) -> np.ndarray:
         """``arr`` copied into a free buffer (page-locked for a CUDA array), complete when this
@@ -55,7 +69,7 @@ class HostBuffers:
         entry = next((e for e in pool if e[1] is None or e[1]() is None), None)
         if entry is None:
             if len(pool) >= self.limit:
-                return arr.numpy()
+                return arr.numpy().copy() if arr.device.is_cpu else arr.numpy()  # a copy of its own
             entry = [wp.empty(arr.shape, dtype=arr.dtype, device="cpu", pinned=arr.device.is_cuda), None]
             pool.append(entry)
             self.allocated += 1
@@ -68,6 +82,7 @@ class HostBuffers:
 
     def clear(self) -> None:
         self._pools.clear()
+        self._half.clear()
 
 
 def render_metadata(res: Resolved, settings: RenderSettings, disk_info: dict, stats: dict, **extra) -> dict:

@@ -48,11 +48,14 @@ class Session:
             self._buffers.popitem(last=False)
         return value
 
-    def render(self, scene, settings, progress: Callable[[float], bool] | None = None, aovs: Iterable[str] | None = None):
+    def render(
+        self, scene, settings, progress: Callable[[float], bool] | None = None, aovs: Iterable[str] | None = None,
+        beauty_dtype: str = "float32",
+    ):  # fmt: skip
         """:func:`kernels.pipeline.render` with this session's set-up."""
         from .pipeline import render
 
-        return render(scene, settings, progress, session=self, aovs=aovs)
+        return render(scene, settings, progress, session=self, aovs=aovs, beauty_dtype=beauty_dtype)
 
     def clear(self) -> None:
         """Drop everything held on the device."""

@@ -593,9 +593,10 @@ class GridFrame:
         wp.synchronize_device(dev)
         self.frame_ms = 1e3 * (time.perf_counter() - t0)
 
-    def beauty(self, pool: HostBuffers | None = None) -> np.ndarray:
-        """The frame's RGBA, (H, W, 4) float32: the caller's own copy (``pool``: see ``to_host``)."""
-        return to_host(self.rgba, pool).reshape(self.grid.height, self.grid.width, 4)
+    def beauty(self, pool: HostBuffers | None = None, half: bool = False) -> np.ndarray:
+        """The frame's RGBA, (H, W, 4) float32 (``half``: float16): the caller's own copy
+        (``pool``: see ``to_host``)."""
+        return to_host(self.rgba, pool, half).reshape(self.grid.height, self.grid.width, 4)
 
     def aovs(self, names: Iterable[str] | None = None, pool: HostBuffers | None = None) -> dict[str, np.ndarray]:
         """AOV images (``names``, default all of ``GRID_AOV_NAMES``), (H, W) float32 copies."""

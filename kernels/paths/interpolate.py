@@ -312,8 +312,8 @@ class BlendFrame:
         find = lambda: class_edge_pixels(self.classes(), self.a.projection)  # noqa: E731
         return supersample_frame_edges(tracer, self.textures, self.a.projection, find, self.rgba, samples, progress)
 
-    def beauty(self, pool: HostBuffers | None = None) -> np.ndarray:
-        return to_host(self.rgba, pool).reshape(self.a.height, self.a.width, 4)
+    def beauty(self, pool: HostBuffers | None = None, half: bool = False) -> np.ndarray:
+        return to_host(self.rgba, pool, half).reshape(self.a.height, self.a.width, 4)
 
     def aovs(self, names=None, pool: HostBuffers | None = None) -> dict[str, np.ndarray]:
         shape = (self.a.height, self.a.width)

@@ -231,8 +231,12 @@ class PathRenderer:
         return keys
 
     # -- frames -------------------------------------------------------------------------------
-    def render(self, keys: list[int], on_frame: Callable[[int, RenderResult], None], aovs=None) -> None:
-        """Render every frame from the key frames' grids; ``on_frame(k, result)`` for each."""
+    def render(self, keys: list[int], on_frame: Callable[[int, RenderResult], None], aovs=None, beauty_dtype: str = "float32") -> None:
+        """Render every frame from the key frames' grids; ``on_frame(k, result)`` for each
+        (``beauty_dtype`` as for ``kernels.render``)."""
+        if beauty_dtype not in ("float32", "float16"):
+            raise ValueError(f"beauty_dtype must be float32 or float16, got {beauty_dtype!r}")
+        half = beauty_dtype == "float16"
         spans = list(zip(keys, keys[1:])) or [(keys[0], keys[0])]
         for i, j in spans:
             last = j if j == keys[-1] else j - 1
@@ -242,7 +246,7 @@ class PathRenderer:
                 res = bf.textures.resolved
                 stats = {"frame_ms": bf.frame_ms, "keys": [i, j], "alpha": _alpha(self.scenes, i, j, k), **bf.aa_stats}
                 result = RenderResult(
-                    beauty=bf.beauty(self.session.host), aovs=bf.aovs(aovs, self.session.host), stats=stats,
+                    beauty=bf.beauty(self.session.host, half), aovs=bf.aovs(aovs, self.session.host), stats=stats,
                     metadata=render_metadata(res, self.settings, bf.textures.info, stats, method="grid-path"),
                 )  # fmt: skip
                 self.report.frame_ms.append(1e3 * (time.perf_counter() - t0))

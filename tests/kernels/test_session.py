@@ -85,6 +85,38 @@ def test_host_buffers_are_reused_only_once_let_go(device):
     assert pool.allocated == 2
 
 
+@pytest.mark.parametrize("method", ["grid", "pixel"])
+def test_half_beauty_is_what_the_exr_stores(tmp_path, method):
+    """A beauty converted to float16 on the device equals numpy's rounding of the float32 beauty
+    bitwise, and an EXR written from it has the same bytes as one written from float32."""
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method=method)
+    session = Session()
+    full = session.render(_path(1), settings, aovs=())
+    half = session.render(_path(1), settings, aovs=(), beauty_dtype="float16")
+    assert half.beauty.dtype == np.float16 and half.beauty.shape == full.beauty.shape
+    assert np.array_equal(half.beauty.view(np.uint16), full.beauty.astype(np.float16).view(np.uint16))
+    from kernels.io import write_exr
+
+    write_exr(str(tmp_path / "a.exr"), full.beauty, None, {"k": 1})
+    write_exr(str(tmp_path / "b.exr"), half.beauty, None, {"k": 1})
+    assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
+    with pytest.raises(ValueError, match="beauty_dtype"):
+        session.render(_path(1), settings, beauty_dtype="float64")
+
+
+def test_half_beauty_on_cuda_rounds_as_numpy():
+    """The CUDA conversion to float16 rounds as numpy does (and so as the CPU's and OpenEXR's)."""
+    import warp as wp
+
+    if not wp.is_cuda_available():
+        pytest.skip("no CUDA device")
+    settings = RenderSettings(width=W, height=H, device="cuda:0", precision="float32", method="grid")
+    session = Session()
+    full = session.render(_path(1), settings, aovs=())
+    half = session.render(_path(1), settings, aovs=(), beauty_dtype="float16")
+    assert np.array_equal(half.beauty.view(np.uint16), full.beauty.astype(np.float16).view(np.uint16))
+
+
 def test_aovs_only_when_asked_for():
     settings = RenderSettings(width=W, height=H, device="cpu", precision="float64")
     full = render(_path(1), settings)
