@@ -437,6 +437,32 @@ def compile_report(device: str = "cpu", max_workers: int | None = None) -> dict:
     }
 
 
+def nvrtc_report(arch: int = 90, ptx: bool = False) -> dict:
+    """Each engine module compiled alone to CUDA code for ``arch`` by NVRTC (no GPU needed; it is
+    what Warp runs on the host's CPU when a GPU finds no cached binary), into a scratch cache: the
+    seconds and bytes per module. A render that finds nothing compiled loads its modules one after
+    another at their first launch, so its wait is the sum over the modules it uses."""
+    wp.init()
+    modules = engine_modules()
+    saved = wp.config.kernel_cache_dir
+    rows = []
+    try:
+        with tempfile.TemporaryDirectory(prefix="kerr_nvrtc_") as tmp:
+            wp.config.kernel_cache_dir = tmp
+            for m in modules:
+                t0 = time.perf_counter()
+                wp.compile_aot_module(m, arch=arch, use_ptx=ptx)
+                seconds = time.perf_counter() - t0
+                ident = m.get_module_identifier(m.options["block_dim"])
+                binary = os.path.join(tmp, ident, f"{ident}.sm{arch}.{'ptx' if ptx else 'cubin'}")
+                rows.append({"module": short_name(m), "instances": overload_count(m), "seconds": round(seconds, 3),
+                             "binary_bytes": os.path.getsize(binary)})  # fmt: skip
+    finally:
+        wp.config.kernel_cache_dir = saved
+    return {"compiler": "nvrtc", "arch": arch, "ptx": ptx, "warp": wp.__version__, "cpu_count": os.cpu_count(),
+            "modules": rows, "serial_seconds": round(sum(r["seconds"] for r in rows), 3)}  # fmt: skip
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog=f"python -m {PACKAGE}.aot", description="Ahead-of-time compiled kernels.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -453,6 +479,8 @@ def main(argv=None) -> int:
     r.add_argument("--out", required=True)
     r.add_argument("--device", default="cpu")
     r.add_argument("--workers", type=int, default=None)
+    r.add_argument("--nvrtc-arch", type=int, default=None,
+                   help="instead: each module's CUDA compile for this architecture by NVRTC, no GPU needed")
     args = ap.parse_args(argv)
     if args.command == "build":
         manifest = build(args.out, not args.no_cpu, args.cuda_arch, args.ptx_arch, args.workers)
@@ -463,10 +491,15 @@ def main(argv=None) -> int:
         changed = update(args.bundle, args.workers)
         print(f"bundle {args.bundle}: recompiled {', '.join(changed) or 'nothing (up to date)'}")
         return 0
-    report = compile_report(args.device, args.workers)
+    report = nvrtc_report(args.nvrtc_arch) if args.nvrtc_arch else compile_report(args.device, args.workers)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w", encoding="utf-8") as f:
         json.dump(report, f, indent=1)
+    if args.nvrtc_arch:
+        for row in report["modules"]:
+            print(f"{row['module']:18s} {row['instances']:2d} kernels {row['seconds']:7.2f} s {row['binary_bytes']:9d} B")
+        print(f"serial {report['serial_seconds']:.2f} s (NVRTC, sm_{args.nvrtc_arch}, {report['cpu_count']} cores here)")
+        return 0
     for row in report["modules"]:
         print(f"{row['module']:14s} {row['instances']:2d} kernels {row['seconds']:7.2f} s {row['binary_bytes']:9d} B")
     print(f"serial {report['serial_seconds']:.2f} s, parallel ({report['parallel_workers']} workers) "
