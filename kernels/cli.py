@@ -439,7 +439,7 @@ def cmd_animate(args) -> int:
         if interpolate:
             from .paths.schedule import PathRenderer
 
-            path = PathRenderer(scenes, settings)
+            path = PathRenderer(scenes, settings, session=session)  # its page-locked buffers cover the writers' frames
             keys = path.schedule(
                 None if args.error_bound is None else _float("error-bound", args.error_bound),
                 None if args.frames_per_grid is None else _int("frames-per-grid", args.frames_per_grid),

@@ -81,11 +81,14 @@ def _alpha(scenes: list[Scene], i: int, j: int, k: int) -> float:
 
 
 class PathRenderer:
-    """Grids and frames of one path (``scenes``: one per frame; ``settings``: method grid)."""
+    """Grids and frames of one path (``scenes``: one per frame; ``settings``: method grid;
+    ``session``: the engine session whose textures and page-locked frame buffers it uses, None:
+    its own)."""
 
     def __init__(
         self, scenes: list[Scene], settings: RenderSettings, probes: int = DEFAULT_PROBES, seed: int = 0, warp: bool = True,
         angles: int = DEFAULT_ANGLES, samples: int = DEFAULT_SAMPLES, max_segments: int = DEFAULT_MAX_SEGMENTS,
+        session: Session | None = None,
     ):  # fmt: skip
         """``warp``: frames between grids read each grid where the shadow's and the disk's edges
         lie (kernels/paths/summary.py, with ``angles``, ``samples``, ``max_segments``); False:
@@ -107,7 +110,7 @@ class PathRenderer:
                 resolve_render(sc, settings)
             except ValidationError as e:
                 raise ValidationError(f"frame {k}: {e}") from None
-        self.session = Session()
+        self.session = Session() if session is None else session  # textures, page-locked frame buffers
         self.grids: dict[int, AdaptiveGrid] = {}
         self.report = PathReport()
         self._baseline: dict[int, float] = {}
