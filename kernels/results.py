@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import weakref
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -46,11 +47,14 @@ class HostBuffers:
     tens of milliseconds. Here a buffer is allocated once per shape and reused as soon as nothing
     outside holds the array handed out for it (a weak reference tells), so a caller that keeps a
     frame (an EXR written on a background thread, a cached result) never sees it overwritten;
-    beyond ``limit`` buffers of one shape in use at once, the copy falls back to ``numpy()``."""
+    beyond ``limit`` buffers of one shape in use at once, the copy falls back to ``numpy()``.
+    Buffers of the ``shapes`` most recently used shapes are kept (a preview that is resized does
+    not pile up page-locked memory; a dropped buffer lives on while a caller holds its array)."""
 
-    def __init__(self, limit: int = 3):
+    def __init__(self, limit: int = 3, shapes: int = 4):
         self.limit = int(limit)
-        self._pools: dict[tuple, list[list]] = {}  # (dtype, shape, device) -> [[buffer, weakref]]
+        self.shapes = int(shapes)
+        self._pools: OrderedDict[tuple, list[list]] = OrderedDict()  # (dtype, shape, device) -> [[buffer, weakref]]
         self._half: dict[tuple, wp.array] = {}  # (shape, device) -> device vec4h scratch
         self.allocated = 0
 
@@ -65,7 +69,11 @@ class HostBuffers:
     def copy(self, arr) -> np.ndarray:
         """``arr`` copied into a free buffer (page-locked for a CUDA array), complete when this
         returns."""
-        pool = self._pools.setdefault((arr.dtype, arr.shape, str(arr.device)), [])
+        key = (arr.dtype, arr.shape, str(arr.device))
+        pool = self._pools.setdefault(key, [])
+        self._pools.move_to_end(key)
+        while len(self._pools) > self.shapes:
+            self._pools.popitem(last=False)
         entry = next((e for e in pool if e[1] is None or e[1]() is None), None)
         if entry is None:
             if len(pool) >= self.limit:

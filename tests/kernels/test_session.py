@@ -83,6 +83,10 @@ def test_host_buffers_are_reused_only_once_let_go(device):
     del held, again
     pool.copy(src)
     assert pool.allocated == 2
+    small = HostBuffers(limit=1, shapes=1)
+    kept = small.copy(src)
+    small.copy(wp.array(np.ones(3, dtype=np.float32), device=device))  # another shape: the first pool is dropped
+    assert len(small._pools) == 1 and kept.tolist() == [3.0] * 8  # a dropped buffer lives on while held
 
 
 @pytest.mark.parametrize("method", ["grid", "pixel"])
