@@ -20,7 +20,7 @@ from .grid import AdaptiveGrid, GridFrame, check_levels, default_levels
 from .pixel import batch_aovs, shade
 from .projection import Projection
 from .resolved import Resolved, resolve
-from .results import RenderResult, render_metadata, to_host
+from .results import RenderResult, half_beauty, render_metadata, to_host
 from .session import Session
 from .stats import frame_stats, ray_stats
 from .scene import METHODS, RenderSettings, Scene, validate
@@ -60,7 +60,7 @@ def render(
     ``settings.precision`` "auto": precision and tolerance chosen from the camera's distance and
     pixel (kernels/autoprecision.py); the choice, and a warning where an explicit precision is not
     known to be safe for the scene, are in ``metadata["precision_choice"]``."""
-    half = _half(beauty_dtype)
+    half = half_beauty(beauty_dtype)
     settings, choice = settle(scene, settings)
     validate(scene, settings)
     if Method.parse(settings.method) == Method.GRID:
@@ -75,12 +75,6 @@ def render(
         result = render_pixels(resolve_render(scene, settings), settings, progress, session=session, aovs=aovs, half=half)
     result.metadata["precision_choice"] = choice.as_dict()
     return result
-
-
-def _half(beauty_dtype: str) -> bool:
-    if beauty_dtype not in ("float32", "float16"):
-        raise ValueError(f"beauty_dtype must be float32 or float16, got {beauty_dtype!r}")
-    return beauty_dtype == "float16"
 
 
 def render_pixels(

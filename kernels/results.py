@@ -26,6 +26,16 @@ class RenderResult:
     stats: dict[str, Any] = field(default_factory=dict)
 
 
+BEAUTY_DTYPES = ("float32", "float16")
+
+
+def half_beauty(beauty_dtype: str) -> bool:
+    """Whether a ``beauty_dtype`` argument asks for a float16 beauty; ValueError if it is neither."""
+    if beauty_dtype not in BEAUTY_DTYPES:
+        raise ValueError(f"beauty_dtype must be float32 or float16, got {beauty_dtype!r}")
+    return beauty_dtype == "float16"
+
+
 def to_host(arr, pool: HostBuffers | None = None, half: bool = False) -> np.ndarray:
     """A host copy of a Warp array that the caller owns (on the CPU ``numpy()`` is a view of the
     device buffer, which a session reuses for its next frame). ``pool``: a CUDA array goes into
@@ -107,4 +117,4 @@ def render_metadata(res: Resolved, settings: RenderSettings, disk_info: dict, st
     }
 
 
-__all__ = ["AOV_NAMES", "HostBuffers", "RenderResult", "render_metadata", "to_host"]
+__all__ = ["AOV_NAMES", "BEAUTY_DTYPES", "HostBuffers", "half_beauty", "RenderResult", "render_metadata", "to_host"]

@@ -36,7 +36,7 @@ from ..io import to_preview
 from ..pipeline import resolve_render
 from ..pixel import shade
 from ..projection import Projection
-from ..results import RenderResult, render_metadata
+from ..results import RenderResult, half_beauty, render_metadata
 from ..scene import RenderSettings, Scene, ValidationError
 from ..session import Session
 from ..textures import SceneTextures
@@ -237,9 +237,7 @@ class PathRenderer:
     def render(self, keys: list[int], on_frame: Callable[[int, RenderResult], None], aovs=None, beauty_dtype: str = "float32") -> None:
         """Render every frame from the key frames' grids; ``on_frame(k, result)`` for each
         (``beauty_dtype`` as for ``kernels.render``)."""
-        if beauty_dtype not in ("float32", "float16"):
-            raise ValueError(f"beauty_dtype must be float32 or float16, got {beauty_dtype!r}")
-        half = beauty_dtype == "float16"
+        half = half_beauty(beauty_dtype)
         spans = list(zip(keys, keys[1:])) or [(keys[0], keys[0])]
         for i, j in spans:
             last = j if j == keys[-1] else j - 1

@@ -1,6 +1,7 @@
 """Compile every Warp module of an engine checkout (any commit) to sm_90 CUBIN, with NVRTC and no
 GPU, into Warp's kernel cache at $WARP_CACHE_PATH: a GPU machine given that cache (and
-``wp.config.cuda_output = "cubin"``) runs the old engine without compiling.
+``wp.config.cuda_output = "cubin"``) runs the old engine without compiling. It finds the modules
+itself, as kernels.aot.engine_modules does, because an old checkout has no kernels.aot.
 
     WARP_CACHE_PATH=.device/before/cache python tools/device/compile_commit.py .device/before [--workers 2]
 """
