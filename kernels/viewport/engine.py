@@ -65,6 +65,7 @@ def view_grids(variant, grids: list, phi: float):
     views += [views[0]] * (4 - len(views))
     out.g0, out.g1, out.g2, out.g3 = views
     out.weights = variant.vec4(*([w for _g, w in grids] + [0.0] * (4 - len(grids))))
+    out.slots = 4
     return out
 
 

@@ -74,6 +74,7 @@ def ViewGrids(t: ScalarTypes):
         g2: CornerGrid[t.name]
         g3: CornerGrid[t.name]
         weights: t.vec4
+        slots: int  # 4, read at run time: the kernel's loop over the slots is not unrolled
 
     return ViewGrids
 
@@ -249,7 +250,7 @@ def view_kernel(proj: Any, grids: Any, sky: SkyTextures, ds: DiskShading, rgba: 
     rq1 = wp.vector(zero, zero, zero, zero)
     pq1 = wp.vector(zero, zero, zero, zero)
     b1 = zero
-    for k in range(4):
+    for k in range(grids.slots):  # a run-time bound: one copy of the loop body, not four
         wk = weights[k]
         if wk > zero:
             cov_k = wp.vector(zero, zero, zero, zero)
@@ -262,14 +263,16 @@ def view_kernel(proj: Any, grids: Any, sky: SkyTextures, ds: DiskShading, rgba: 
             pq = wp.vector(zero, zero, zero, zero)
             b = zero
             back_k = wp.vec3f(0.0, 0.0, 0.0)
-            if k == 0:
-                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(grids.g0, sky, ds, xc, yc, xs, ys)
-            elif k == 1:
-                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(grids.g1, sky, ds, xc, yc, xs, ys)
+            # The slot's grid first, then one grid_sample: a call per slot had the compiler
+            # inline the whole sampling four times (NVRTC 98 s for this module).
+            g = grids.g0
+            if k == 1:
+                g = grids.g1
             elif k == 2:
-                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(grids.g2, sky, ds, xc, yc, xs, ys)
-            else:
-                cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(grids.g3, sky, ds, xc, yc, xs, ys)
+                g = grids.g2
+            elif k == 3:
+                g = grids.g3
+            cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(g, sky, ds, xc, yc, xs, ys)
             cov = cov + wk * cov_k
             if cov_k[0] > zero:
                 if n_sky == 0:
