@@ -63,6 +63,34 @@ def read_rgba(path):
         inp.close()
 
 
+def render_views(path):
+    """{view: RGBA} of a multi-part multi-view EXR as Blender writes it (one part per view)."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    out, part = {}, 0
+    while inp.seek_subimage(part, 0):
+        out[inp.spec().getattribute("view")] = np.asarray(inp.read_image(part, 0, 0, 4, "float"))
+        part += 1
+    inp.close()
+    return out
+
+
+def bake_views(path):
+    """{"left", "right": RGBA} of a stereo bake (one part, the right eye's channels ``right.*``)."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    spec = inp.spec()
+    px = np.asarray(inp.read_image(0, 0, 0, spec.nchannels, "float"))
+    inp.close()
+    ch = list(spec.channelnames)
+    pick = lambda names: np.stack([px[..., ch.index(n)] for n in names], -1)  # noqa: E731
+    return {"left": pick(["R", "G", "B", "A"]), "right": pick(["right.R", "right.G", "right.B", "right.A"])}
+
+
 class Helpers:
     """Shared helpers, handed to tests as the ``helpers`` fixture (``--import-mode=importlib``
     does not make conftest importable)."""
@@ -70,6 +98,8 @@ class Helpers:
     BAKE_W, BAKE_H = BAKE_W, BAKE_H
     tiny_cycles = staticmethod(tiny_cycles)
     read_rgba = staticmethod(read_rgba)
+    render_views = staticmethod(render_views)
+    bake_views = staticmethod(bake_views)
 
 
 @pytest.fixture

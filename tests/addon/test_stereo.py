@@ -4,24 +4,12 @@ from __future__ import annotations
 
 import bpy
 import numpy as np
-import OpenImageIO as oiio
 
 from kerr_addon import bake, stereo
 from kernels import render
 from kernels.enums import Fate
 
 W, H = 48, 24
-
-
-def _views(path):
-    """{view: RGBA} of a multi-part multi-view EXR as Blender writes it (one part per view)."""
-    inp = oiio.ImageInput.open(str(path))
-    out, part = {}, 0
-    while inp.seek_subimage(part, 0):
-        out[inp.spec().getattribute("view")] = np.asarray(inp.read_image(part, 0, 0, 4, "float"))
-        part += 1
-    inp.close()
-    return out
 
 
 def _stereo_frame(hole_scene, helpers, tmp_path):
@@ -43,9 +31,9 @@ def _stereo_frame(hole_scene, helpers, tmp_path):
     path = stereo.bake_stereo(scene)
     scene.render.filepath = str(tmp_path / "frame.exr")
     bpy.ops.render.render(write_still=True)
-    views = _views(tmp_path / "frame.exr")
+    views = helpers.render_views(tmp_path / "frame.exr")
     assert set(views) == {"left", "right"}
-    return scene, views, _views_of_bake(path)
+    return scene, views, helpers.bake_views(path)
 
 
 def test_cycles_stereo_views_show_each_eyes_bake(hole_scene, helpers, tmp_path):
@@ -77,13 +65,3 @@ def test_cycles_stereo_frame_differs_on_the_disk_and_agrees_on_the_far_sky(hole_
         for region in (disk, far):
             assert np.array_equal(views[eye][region], baked[eye][region])
     assert np.abs(views["left"][disk] - views["right"][disk]).mean() > 1e-3
-
-
-def _views_of_bake(path):
-    inp = oiio.ImageInput.open(str(path))
-    spec = inp.spec()
-    px = np.asarray(inp.read_image(0, 0, 0, spec.nchannels, "float"))
-    inp.close()
-    ch = list(spec.channelnames)
-    pick = lambda names: np.stack([px[..., ch.index(n)] for n in names], -1)  # noqa: E731
-    return {"left": pick(["R", "G", "B", "A"]), "right": pick(["right.R", "right.G", "right.B", "right.A"])}

@@ -10,32 +10,11 @@ import os
 
 import bpy
 import numpy as np
-import OpenImageIO as oiio
 import pytest
 
 from kerr_addon import bake, bridge, handlers, panels, presets, stereo
 
 W, H = 32, 16
-
-
-def _views(path):
-    inp = oiio.ImageInput.open(str(path))
-    out, part = {}, 0
-    while inp.seek_subimage(part, 0):
-        out[inp.spec().getattribute("view")] = np.asarray(inp.read_image(part, 0, 0, 4, "float"))
-        part += 1
-    inp.close()
-    return out
-
-
-def _bake_views(path):
-    inp = oiio.ImageInput.open(str(path))
-    spec = inp.spec()
-    px = np.asarray(inp.read_image(0, 0, 0, spec.nchannels, "float"))
-    inp.close()
-    ch = list(spec.channelnames)
-    pick = lambda names: np.stack([px[..., ch.index(n)] for n in names], -1)  # noqa: E731
-    return {"left": pick(["R", "G", "B", "A"]), "right": pick(["right.R", "right.G", "right.B", "right.A"])}
 
 
 def _stereo_scene(scene, helpers, tmp_path, engine="CYCLES", bake_on_render=True):
@@ -65,18 +44,18 @@ def _stereo_scene(scene, helpers, tmp_path, engine="CYCLES", bake_on_render=True
     return scene
 
 
-def _render_animation(tmp_path):
+def _render_animation(tmp_path, helpers):
     bpy.ops.render.render(animation=True)
-    return [_views(tmp_path / "out" / f"frame_{f:04d}.exr") for f in (1, 2)]
+    return [helpers.render_views(tmp_path / "out" / f"frame_{f:04d}.exr") for f in (1, 2)]
 
 
 def _stamps(scene):
     return [os.stat(stereo.stereo_path(scene, f)).st_mtime_ns for f in (1, 2)]
 
 
-def _assert_views_are_the_eyes(scene, frames):
+def _assert_views_are_the_eyes(scene, frames, helpers):
     """Each frame's views are that frame's own eyes (film transparent, nothing else in the scene)."""
-    eyes = [_bake_views(stereo.stereo_path(scene, f)) for f in (1, 2)]
+    eyes = [helpers.bake_views(stereo.stereo_path(scene, f)) for f in (1, 2)]
     assert np.abs(eyes[0]["left"] - eyes[1]["left"]).max() > 0.05  # the camera moved: other eyes
     for views, eye_pair in zip(frames, eyes):
         assert set(views) == {"left", "right"}
@@ -103,8 +82,8 @@ def test_bake_on_render_shows_each_frames_own_eyes_reuses_them_and_rebakes_on_a_
     """Cycles: a two-frame Bake on Render animation shows each frame's own eyes; a second render
     re-bakes nothing; a changed IPD re-bakes every frame's eyes."""
     scene = _stereo_scene(hole_scene, helpers, tmp_path)
-    frames = _render_animation(tmp_path)
-    _assert_views_are_the_eyes(scene, frames)
+    frames = _render_animation(tmp_path, helpers)
+    _assert_views_are_the_eyes(scene, frames, helpers)
     stamps = _stamps(scene)
     _render_handlers(scene)
     assert _stamps(scene) == stamps  # resumed: nothing re-baked
@@ -129,9 +108,9 @@ def test_bake_animation_bakes_the_eyes_once_and_a_render_bakes_nothing(hole_scen
     assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
     assert "stereo eyes: 0/0 frames baked, 2 already up to date" in capfd.readouterr().out
     assert _stamps(scene) == stamps
-    frames = _render_animation(tmp_path)
+    frames = _render_animation(tmp_path, helpers)
     assert _stamps(scene) == stamps  # the render baked nothing
-    _assert_views_are_the_eyes(scene, frames)
+    _assert_views_are_the_eyes(scene, frames, helpers)
 
 
 def test_without_bake_on_render_missing_eyes_stop_the_frame(hole_scene, helpers, tmp_path):

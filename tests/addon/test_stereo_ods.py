@@ -7,7 +7,6 @@ import math
 
 import bpy
 import numpy as np
-import OpenImageIO as oiio
 import pytest
 
 from kerr_addon import bake, bridge, presets, stereo
@@ -15,26 +14,6 @@ from kerr_addon import bake, bridge, presets, stereo
 W, H = 128, 64  # 2.8° a pixel: the shadow seen from r = 20 M is ~10 px across
 R_CAM, THETA = 20.0, 0.45 * math.pi
 YAW = math.radians(60.0)  # the camera turned left about world +Z: the hole lies 60° to its right
-
-
-def _views(path):
-    inp = oiio.ImageInput.open(str(path))
-    out, part = {}, 0
-    while inp.seek_subimage(part, 0):
-        out[inp.spec().getattribute("view")] = np.asarray(inp.read_image(part, 0, 0, 4, "float"))
-        part += 1
-    inp.close()
-    return out
-
-
-def _bake_views(path):
-    inp = oiio.ImageInput.open(str(path))
-    spec = inp.spec()
-    px = np.asarray(inp.read_image(0, 0, 0, spec.nchannels, "float"))
-    inp.close()
-    ch = list(spec.channelnames)
-    pick = lambda names: np.stack([px[..., ch.index(n)] for n in names], -1)  # noqa: E731
-    return {"left": pick(["R", "G", "B", "A"]), "right": pick(["right.R", "right.G", "right.B", "right.A"])}
 
 
 def _ods_scene(scene, helpers):
@@ -94,11 +73,11 @@ def test_cycles_ods_views_are_each_eyes_ods_image_in_the_cameras_orientation(hol
     np.testing.assert_allclose(spec.stereo.up, (-math.cos(THETA), 0.0, math.sin(THETA)), atol=1e-6)
     assert "ODS" in stereo.describe(scene)
     bake.bake_still(scene)  # the World's mono full sky (lighting; the render checks it is current)
-    baked = _bake_views(stereo.bake_stereo(scene))
+    baked = helpers.bake_views(stereo.bake_stereo(scene))
     _marker(scene, 4.0)
     scene.render.filepath = str(tmp_path / "ods.exr")
     bpy.ops.render.render(write_still=True)
-    views = _views(tmp_path / "ods.exr")
+    views = helpers.render_views(tmp_path / "ods.exr")
     assert set(views) == {"left", "right"}
     shadow = {eye: np.all(baked[eye][..., :3] == 0.0, -1) for eye in baked}  # no disk: the shadow is black
     for eye in ("left", "right"):
