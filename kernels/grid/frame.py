@@ -542,6 +542,28 @@ def frame_params(grid: AdaptiveGrid, background: str = "footprint", magnify_sky:
     return fp
 
 
+@precision_struct
+def GridView(t: ScalarTypes):
+    class GridView:
+        """One grid as frame generation reads it."""
+
+        fp: FrameParams[t.name]
+        state: wp.array(dtype=wp.int32)
+        level_offset: wp.array(dtype=wp.int32)
+        points: wp.array(dtype=RayRecord[t.name])
+
+    return GridView
+
+
+def grid_view(grid: AdaptiveGrid, phi_offset: float = 0.0, first: int = 0):
+    """The :data:`GridView` of ``grid`` turned by ``phi_offset``, its pixels counted from ``first``."""
+    v = grid.variant.struct(GridView)()
+    v.fp = frame_params(grid, phi_offset=phi_offset)
+    v.fp.first = first
+    v.state, v.level_offset, v.points = grid.block_state, grid.level_offset, grid.points
+    return v
+
+
 class GridFrame:
     """Frame generation from an :class:`AdaptiveGrid` with a scene's :class:`SceneTextures`.
 
@@ -605,4 +627,7 @@ class GridFrame:
         return {name: to_host(self.aov[GRID_AOV_NAMES.index(name)], pool).reshape(shape) for name in names}
 
 
-__all__ = ["BACKGROUND_MODES", "GRID_AOV_NAMES", "MAX_MAGNIFICATION", "FrameParams", "GridFrame", "frame_kernel", "frame_params"]
+__all__ = [
+    "BACKGROUND_MODES", "GRID_AOV_NAMES", "MAX_MAGNIFICATION", "FrameParams", "GridFrame", "GridView", "frame_kernel",
+    "frame_params", "grid_view",
+]  # fmt: skip

@@ -45,13 +45,13 @@ from ..geodesic import wrap_2pi, wrap_pi
 from ..grid.frame import (
     CPU_CHUNK,
     GRID_AOV_NAMES,
-    FrameParams,
-    frame_params,
+    GridView,
     argmax4,
     behind_color_at,
     disk_color,
     disk_samples,
     fate_coverage,
+    grid_view,
     interp_hit,
     pixel_block_at,
     pixel_cell,
@@ -64,9 +64,9 @@ from ..grid.lattice import AdaptiveGrid
 from ..results import HostBuffers, to_host
 from ..shading import DiskShading, disk_over
 from ..textures import SceneTextures, SkyTextures
-from ..tracer import RayRecord, Tracer, run_on_cores
+from ..tracer import Tracer, run_on_cores
 from ..variant import MODULE_OPTIONS, TYPES
-from .summary import GridView, Stretch, grid_view, stretch, stretched_corner
+from .summary import Stretch, stretch, stretched_corner
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 

@@ -35,11 +35,10 @@ import numpy as np
 import warp as wp
 
 from ..geodesic import DISK, HORIZON
-from ..grid.frame import FrameParams, argmax4, fate_coverage, frame_params, pixel_block_at, weighted_mean4
+from ..grid.frame import GridView, argmax4, fate_coverage, grid_view, pixel_block_at, weighted_mean4
 from ..grid.lattice import AdaptiveGrid
 from ..scene import ValidationError
-from ..tracer import RayRecord
-from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
+from ..variant import MODULE_OPTIONS, TYPES
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -48,27 +47,6 @@ DEFAULT_SAMPLES = 256  # steps per walk
 DEFAULT_MAX_SEGMENTS = 8  # segment boxes per walk; 2·max + 2 transitions are kept
 JUMP = 0.25  # relative change of the affine length between steps that starts a new disk segment
 BISECTIONS = 8  # refinement of each transition: 2⁻⁸ of a step
-
-
-@precision_struct
-def GridView(t: ScalarTypes):
-    class GridView:
-        """One grid as frame generation reads it."""
-
-        fp: FrameParams[t.name]
-        state: wp.array(dtype=wp.int32)
-        level_offset: wp.array(dtype=wp.int32)
-        points: wp.array(dtype=RayRecord[t.name])
-
-    return GridView
-
-
-def grid_view(grid: AdaptiveGrid, phi_offset: float = 0.0, first: int = 0):
-    v = grid.variant.struct(GridView)()
-    v.fp = frame_params(grid, phi_offset=phi_offset)
-    v.fp.first = first
-    v.state, v.level_offset, v.points = grid.block_state, grid.level_offset, grid.points
-    return v
 
 
 @wp.struct
@@ -372,6 +350,5 @@ def stretch(a: DiskSummary | None, b: DiskSummary | None, device) -> Stretch:
 
 
 __all__ = [
-    "DEFAULT_ANGLES", "DEFAULT_MAX_SEGMENTS", "DEFAULT_SAMPLES", "DiskSummary", "GridView", "Stretch",
-    "grid_view", "stretch", "stretched_corner", "summary_origin",
+    "DEFAULT_ANGLES", "DEFAULT_MAX_SEGMENTS", "DEFAULT_SAMPLES", "DiskSummary", "Stretch", "stretch", "stretched_corner", "summary_origin",
 ]  # fmt: skip

@@ -25,11 +25,10 @@ from typing import Callable
 import warp as wp
 
 from ..grid import AdaptiveGrid
-from ..grid.frame import frame_params
+from ..grid.frame import GridView, frame_params
 from ..pipeline import resolve_render
 from ..scene import Camera, RenderSettings, Scene
 from ..tracer import Tracer
-from .frame import CornerGrid
 
 Node = tuple[int, int]
 
@@ -49,8 +48,8 @@ class StoredGrid:
     rays: int
 
     def view(self, variant, phi_offset: float):
-        """The :data:`~kernels.viewport.frame.CornerGrid` of this grid turned by ``phi_offset``."""
-        g = variant.struct(CornerGrid)()
+        """The :data:`~kernels.grid.frame.GridView` of this grid turned by ``phi_offset``."""
+        g = variant.struct(GridView)()
         self.fp.phi_offset = variant.scalar(phi_offset)  # the drawing thread alone reads a stored grid's fp
         g.fp = self.fp
         g.state, g.level_offset, g.points = self.state, self.level_offset, self.points

@@ -33,7 +33,7 @@ import warp as wp
 from ..footprint import sample_bilinear_wrap_u, sky_footprint_color
 from ..geodesic import DISK, ESCAPED, wrap_2pi, wrap_pi
 from ..grid.frame import (
-    FrameParams,
+    GridView,
     bilinear_weights,
     fate_coverage,
     group_weights,
@@ -45,23 +45,9 @@ from ..grid.frame import (
 from ..projection import ProjectionParams, look_direction
 from ..shading import DiskShading, disk_over, disk_shade
 from ..textures import SkyTextures
-from ..tracer import RayRecord
 from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
-
-
-@precision_struct
-def CornerGrid(t: ScalarTypes):
-    class CornerGrid:
-        """One stored 360° grid as the view frame reads it."""
-
-        fp: FrameParams[t.name]
-        state: wp.array(dtype=wp.int32)
-        level_offset: wp.array(dtype=wp.int32)
-        points: wp.array(dtype=RayRecord[t.name])
-
-    return CornerGrid
 
 
 @precision_struct
@@ -69,10 +55,10 @@ def ViewGrids(t: ScalarTypes):
     class ViewGrids:
         """The (up to) four grids of a view and their bilinear weights (0: unused slot)."""
 
-        g0: CornerGrid[t.name]
-        g1: CornerGrid[t.name]
-        g2: CornerGrid[t.name]
-        g3: CornerGrid[t.name]
+        g0: GridView[t.name]
+        g1: GridView[t.name]
+        g2: GridView[t.name]
+        g3: GridView[t.name]
         weights: t.vec4
         slots: int  # 4, read at run time: the kernel's loop over the slots is not unrolled
 
@@ -360,4 +346,4 @@ for _p in TYPES:
     wp.overload(view_kernel, {"proj": ProjectionParams[_p], "grids": ViewGrids[_p]})
 
 
-__all__ = ["CornerGrid", "ViewGrids", "equirect_point", "point_block", "srgb_encode_channel", "view_kernel"]
+__all__ = ["ViewGrids", "equirect_point", "point_block", "srgb_encode_channel", "view_kernel"]
