@@ -163,19 +163,25 @@ def walk_kernel(g: Any, ox: float, oy: float, walk_radius: float, samples: int, 
 
 
 @wp.func
-def outer_matches(la: wp.array(dtype=wp.int32), lb: wp.array(dtype=wp.int32), base: int, i0: int, na: int, j0: int, nb: int):
-    """Pairs of equal-label transitions matched from the outside in: the number of pairs."""
+def outer_matches(a: Walks, b: Walks, st: Stretch, base: int, first: int, na: int, nb: int, last: int):
+    """Pairs of equal-label transitions of walks ``a`` and ``b`` (from index ``first``) matched from
+    the outside in; returns their number. ``last`` ≥ 0: also writes the pairs' radii to ``st``,
+    the outermost at ``base + last`` and inwards from there (so a first call counts, a second
+    with ``last`` = count − 1 fills the walk's slots in increasing order)."""
     i = na - 1
     j = nb - 1
     m = int(0)
-    while i >= i0 and j >= j0:
-        if la[base + i] == lb[base + j]:
+    while i >= first and j >= first:
+        if a.label[base + i] == b.label[base + j]:
+            if last >= 0:
+                st.ra[base + last - m] = a.radius[base + i]
+                st.rb[base + last - m] = b.radius[base + j]
             m += 1
             i -= 1
             j -= 1
-        elif i - i0 > j - j0:
+        elif i > j:
             i -= 1
-        elif j - j0 > i - i0:
+        elif j > i:
             j -= 1
         else:
             i -= 1
@@ -197,24 +203,8 @@ def match_kernel(a: Walks, b: Walks, st: Stretch):
             first = 1
             st.ra[base] = a.radius[base]
             st.rb[base] = b.radius[base]
-    total = first + outer_matches(a.label, b.label, base, first, na, first, nb)
-    p = total - 1
-    i = na - 1
-    j = nb - 1
-    while i >= first and j >= first:
-        if a.label[base + i] == b.label[base + j]:
-            st.ra[base + p] = a.radius[base + i]
-            st.rb[base + p] = b.radius[base + j]
-            p -= 1
-            i -= 1
-            j -= 1
-        elif i - first > j - first:
-            i -= 1
-        elif j - first > i - first:
-            j -= 1
-        else:
-            i -= 1
-            j -= 1
+    total = first + outer_matches(a, b, st, base, first, na, nb, -1)
+    outer_matches(a, b, st, base, first, na, nb, total - 1)
     st.count[k] = total
     st.end[k] = wp.max(a.end[k], b.end[k])
 
