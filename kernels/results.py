@@ -53,8 +53,8 @@ class HostBuffers:
     """Page-locked host buffers that frames leave a CUDA device through (issue 16).
 
     ``wp.array.numpy()`` copies into a fresh pageable array: the driver stages it through its own
-    pinned memory and every frame faults its pages in anew, so a 4K RGBA frame (128 MiB) takes
-    tens of milliseconds. Here a buffer is allocated once per shape and reused as soon as nothing
+    pinned memory and every frame faults its pages in anew (a 4K RGBA frame is 128 MiB; the cost
+    on a GPU: tools/bench_host_copy.py). Here a buffer is allocated once per shape and reused as soon as nothing
     outside holds the array handed out for it (a weak reference tells), so a caller that keeps a
     frame (an EXR written on a background thread, a cached result) never sees it overwritten;
     beyond ``limit`` buffers of one shape in use at once, the copy falls back to ``numpy()``.

@@ -23,13 +23,9 @@ import time
 import numpy as np
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-
-@wp.kernel
-def to_half(src: wp.array(dtype=wp.vec4f), dst: wp.array(dtype=wp.vec4h)):
-    i = wp.tid()
-    dst[i] = wp.vec4h(src[i])
+from kernels.transfer import to_half  # noqa: E402  (the conversion a render uses)
 
 
 def best_ms(fn, repeat: int, device) -> float:
@@ -58,10 +54,10 @@ def main(argv=None) -> int:
     half = wp.empty(n, dtype=wp.vec4h, device=dev)
     pinned = wp.empty(n, dtype=wp.vec4f, device="cpu", pinned=dev.is_cuda)
     pinned_h = wp.empty(n, dtype=wp.vec4h, device="cpu", pinned=dev.is_cuda)
-    wp.launch(to_half, dim=n, inputs=[src], outputs=[half], device=dev)  # compile before timing
+    to_half(src, half)  # compile before timing
 
     def copy_half():
-        wp.launch(to_half, dim=n, inputs=[src], outputs=[half], device=dev)
+        to_half(src, half)
         wp.copy(pinned_h, half)
 
     cases = {
