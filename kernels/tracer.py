@@ -136,13 +136,17 @@ def trace_kernel(looks: wp.array(dtype=Any), params: Any, offset: int, rays: wp.
 
 
 @wp.kernel
-def trace_count_kernel(looks: wp.array(dtype=Any), params: Any, count: wp.array(dtype=wp.int32), rays: wp.array(dtype=Any)):
+def trace_count_kernel(
+    looks: wp.array(dtype=Any), params: wp.array(dtype=Any), count: wp.array(dtype=wp.int32), rays: wp.array(dtype=Any)
+):  # fmt: skip
     """As :func:`trace_kernel` from offset 0 for the first ``count[0]`` looks: a count made on the
-    device, so that the grid's build launches its levels without reading their sizes back."""
+    device, so that the grid's build launches its levels without reading their sizes back. The
+    parameters are ``params[0]``, on the device too, so that a captured build (CUDA graph)
+    replays for another camera."""
     i = wp.tid()
     if i >= count[0]:
         return
-    store_ray(looks[i], params, i, rays)
+    store_ray(looks[i], params[0], i, rays)
 
 
 @wp.kernel
@@ -172,7 +176,7 @@ for _p, _t in TYPES.items():
     )
     wp.overload(
         trace_count_kernel,
-        {"looks": wp.array(dtype=_t.vec3), "params": TraceParams[_p], "rays": wp.array(dtype=RayRecord[_p])},
+        {"looks": wp.array(dtype=_t.vec3), "params": wp.array(dtype=TraceParams[_p]), "rays": wp.array(dtype=RayRecord[_p])},
     )
     wp.overload(
         trace_origins_kernel,
@@ -279,13 +283,22 @@ class Tracer:
         wp.synchronize_device(dev)
         return out
 
-    def trace_counted(self, looks: wp.array, count: wp.array, out: RayBatch) -> RayBatch:
+    def params_array(self, out: wp.array | None = None) -> wp.array:
+        """This tracer's parameters as a one-element device array (``out``, when given, is
+        overwritten: a captured build keeps reading the same one)."""
+        if out is None:
+            out = wp.empty(1, dtype=self.variant.struct(TraceParams), device=self.variant.device)
+        out.fill_(self.params)
+        return out
+
+    def trace_counted(self, looks: wp.array, count: wp.array, out: RayBatch, params: wp.array) -> RayBatch:
         """Trace the first ``count[0]`` of ``looks`` (a device count, not read back) into ``out``
         (as many rays as ``looks``), asynchronously: one launch over every look, the surplus
-        threads return at once. Nothing waits for the device."""
+        threads return at once. Nothing waits for the device. ``params``: :meth:`params_array`
+        (device parameters, not this tracer's by value, so that the launch can be captured)."""
         if out.n < looks.shape[0] or out.through != self.through:
             raise ValueError(f"out holds {out.n} rays (through={out.through}); {looks.shape[0]} looks (through={self.through})")
-        wp.launch(trace_count_kernel, dim=looks.shape[0], inputs=[looks, self.params, count, out.rays], device=self.variant.device)
+        wp.launch(trace_count_kernel, dim=looks.shape[0], inputs=[looks, params, count, out.rays], device=self.variant.device)
         return out
 
 

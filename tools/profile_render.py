@@ -69,17 +69,20 @@ def main(argv=None) -> int:
     p.add_argument("--top", type=int, default=25)
     p.add_argument("--readback", action="store_true",
                    help="the grid build reads each level's count back (the CPU's way; CUDA's default keeps them on the device)")
+    p.add_argument("--no-capture", action="store_true",
+                   help="the grid build launches its levels one by one (CUDA's default replays them from a captured graph)")
+    p.add_argument("--repeat", type=int, default=5, help="unprofiled renders timed (wall_ms: their median)")
     p.add_argument("--still", action="store_true", help="the same camera every call (a grid render then reuses its grid)")
     p.add_argument("--host-buffers", type=int, default=3, help="page-locked frame buffers (0: copies to fresh numpy arrays)")
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
     install_shipped_kernels(args.device)
-    if args.readback:  # the old way side by side: every build of this process reads its counts back
+    if args.readback or args.no_capture:  # the old ways side by side, for every build of this process
         from functools import partialmethod
 
         from kernels.grid import AdaptiveGrid
 
-        AdaptiveGrid.build = partialmethod(AdaptiveGrid.build, readback=True)
+        AdaptiveGrid.build = partialmethod(AdaptiveGrid.build, readback=True if args.readback else None, capture=not args.no_capture)
     settings = RenderSettings(width=args.width, height=args.height, method=args.method, precision=args.precision, device=args.device)
     session, base = Session(host_buffers=args.host_buffers), preset(args.scene)
     frames = iter(range(1, 100))
@@ -92,11 +95,15 @@ def main(argv=None) -> int:
         cam = base.camera
         return replace(base, camera=replace(cam, r=cam.r * (1.0 + 1e-4 * next(frames))))
 
-    session.render(next_scene(), settings, aovs=())  # warm-up: compiled kernels, textures, buffers
-    t = time.perf_counter()
-    res = session.render(next_scene(), settings, aovs=())
-    wp.synchronize()
-    unprofiled_ms = 1e3 * (time.perf_counter() - t)
+    for _ in range(2):  # warm-up: compiled kernels, textures, buffers, the grid build's graph
+        session.render(next_scene(), settings, aovs=())
+    walls = []
+    for _ in range(max(1, args.repeat)):
+        t = time.perf_counter()
+        res = session.render(next_scene(), settings, aovs=())
+        wp.synchronize()
+        walls.append(1e3 * (time.perf_counter() - t))
+    unprofiled_ms = float(sorted(walls)[len(walls) // 2])
     prof = cProfile.Profile()
     t = time.perf_counter()
     prof.enable()
@@ -109,14 +116,15 @@ def main(argv=None) -> int:
     report = {"device": args.device, "card": wp.get_device(args.device).name, "method": args.method,
               "precision": args.precision, "scene": args.scene, "width": args.width, "height": args.height,
               "host_buffers": args.host_buffers, "still": args.still, "readback": args.readback,
-              "wall_ms": unprofiled_ms, "profiled_wall_ms": profiled_ms,
+              "capture": not args.no_capture, "grid_captured": res.stats.get("grid_captured"),
+              "wall_ms": unprofiled_ms, "wall_ms_each": walls, "profiled_wall_ms": profiled_ms,
               "stats": {k: v for k, v in res.stats.items() if k.endswith("_ms")},
               "by_own_time": top(stats, "tottime", args.top), "by_cumulative": top(stats, "cumulative", args.top),
               "cuda_activity": activity}  # fmt: skip
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w", encoding="utf-8") as f:
         json.dump(report, f, indent=1)
-    print(f"wall {unprofiled_ms:.1f} ms; " + ", ".join(f"{k} {v:.1f}" for k, v in report["stats"].items()))
+    print(f"wall {unprofiled_ms:.1f} ms (median of {len(walls)}, min {min(walls):.1f}); captured {res.stats.get('grid_captured')}; " + ", ".join(f"{k} {v:.1f}" for k, v in report["stats"].items()))
     if activity:
         print(f"device activity {activity['device_ms']:.1f} ms in {activity['activities']} launches/copies (wall {activity['wall_ms']:.1f} ms)")
         for row in activity["by_name"][:12]:

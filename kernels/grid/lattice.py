@@ -33,7 +33,7 @@ import warp as wp
 
 from ..projection import Projection, ProjectionParams, look_direction
 from ..scene import RenderSettings, ValidationError
-from ..tracer import BEHIND_FIELDS, RECORD_FIELDS, RayBatch, RayRecord, Tracer
+from ..tracer import BEHIND_FIELDS, RECORD_FIELDS, RayBatch, RayRecord, TraceParams, Tracer
 from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, precision_struct
 from .levels import check_levels, default_deform_bound, nearest_disk_distance, pixel_level
 from .refine import REFINED, LevelArgs, RefineParams, classify_behind_kernel, classify_kernel, dilate_disk_edge_kernel
@@ -228,6 +228,13 @@ class AdaptiveGrid:
         self._looks = wp.zeros(n, dtype=v.vec3, device=dev)
         self._counts = wp.zeros(len(self.levels), dtype=wp.int32, device=dev)  # flagged points per level
         self._batch = RayBatch.allocate(n, v, through=self.through)  # every level's rays, traced into it
+        self._trace_dev = wp.empty(1, dtype=v.struct(TraceParams), device=dev)  # the tracer's and the refinement's
+        self._refine_dev = wp.empty(1, dtype=v.struct(RefineParams), device=dev)  # parameters (retarget)
+        self._graph = None  # the captured level loop (build(capture=True)), for the launches of _graph_key
+        self._graph_key: tuple | None = None
+        self._loaded = False  # a build without readbacks ran: its modules are loaded
+        self.capture_error: str | None = None
+        self.captured = False  # the last build replayed the graph
         self._lattice = self._lattice_params()
         self._proj = self.projection.params(v.precision)
         self.retarget(tracer, deform_bound, disk_bound, dilate_disk_edge)
@@ -257,6 +264,9 @@ class AdaptiveGrid:
         self.disk_bound = float(disk_bound)
         self.dilate_disk_edge = bool(dilate_disk_edge)
         self._refine = self._refine_params()
+        # What the level loop's kernels read lives on the device, so that a captured loop traces this scene.
+        self._refine_dev.fill_(self._refine)
+        tracer.params_array(self._trace_dev)
         return self
 
     # -- geometry -------------------------------------------------------------------------------
@@ -304,16 +314,38 @@ class AdaptiveGrid:
         return int(sum(self.rays_per_level))
 
     # -- construction ---------------------------------------------------------------------------
-    def build(self, progress: Callable[[float], bool] | None = None, readback: bool | None = None) -> AdaptiveGrid:
+    def build(
+        self, progress: Callable[[float], bool] | None = None, readback: bool | None = None, capture: bool | None = None
+    ) -> AdaptiveGrid:  # fmt: skip
         """Trace the grid, coarsest level first. Raises RenderCancelled if ``progress`` says stop.
         ``readback``: read each level's count back before tracing it (None: only where needed,
-        class docstring; both ways give the same grid)."""
+        class docstring). ``capture`` (without readbacks only; None: on CUDA): record the level
+        loop's launches once as a graph and replay it on later builds. Every way gives the same
+        grid."""
         dev = self.variant.device
         if readback is None:
             readback = progress is not None or not self.variant.is_cuda
+        if capture is None:
+            capture = self.variant.is_cuda
         wp.synchronize_device(dev)
         t0 = time.perf_counter()
         self.built_hash = None
+        self.captured = False
+        if readback:
+            self._levels(True, progress)
+        elif capture:
+            self.captured = self._replay_levels()
+        else:
+            self._levels(False, None)
+        self.rays_per_level = [int(c) for c in self._counts.numpy()]  # waits for the device
+        self.grid_build_ms = 1e3 * (time.perf_counter() - t0)
+        self.built_hash = content_hash(grid_key(self))
+        self.built_phi = float(self.resolved.scene.camera.phi)
+        return self
+
+    def _levels(self, readback: bool, progress: Callable[[float], bool] | None) -> None:
+        """Every level's marking, compaction, trace, scatter and classification (:meth:`build`)."""
+        dev = self.variant.device
         self.point_level.fill_(-1)
         self.block_state.fill_(-1)
         n_levels = len(self.levels)
@@ -338,20 +370,45 @@ class AdaptiveGrid:
                         lo, hi = idx / n_levels, (idx + 1) / n_levels
                         sub = lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f)  # noqa: E731
                     self.tracer.trace(self._looks[:k], progress=sub, out=self._batch)
-                    wp.launch(
-                        scatter_kernel, dim=k, inputs=[level, count, self._todo, self._batch.rays, self.point_level, self.points], device=dev
-                    )  # fmt: skip
+                    rays = self._batch.rays
+                    wp.launch(scatter_kernel, dim=k, inputs=[level, count, self._todo, rays, self.point_level, self.points], device=dev)
             else:
-                self.tracer.trace_counted(self._looks[:n], count, self._batch)
+                self.tracer.trace_counted(self._looks[:n], count, self._batch, self._trace_dev)
                 wp.launch(
                     scatter_kernel, dim=n, inputs=[level, count, self._todo, self._batch.rays, self.point_level, self.points], device=dev
                 )  # fmt: skip
             self.classify(level)
-        self.rays_per_level = [int(c) for c in self._counts.numpy()]  # waits for the device
-        self.grid_build_ms = 1e3 * (time.perf_counter() - t0)
-        self.built_hash = content_hash(grid_key(self))
-        self.built_phi = float(self.resolved.scene.camera.phi)
-        return self
+
+    def _replay_levels(self) -> bool:
+        """The level loop without readbacks, replayed from a captured graph (True) where one is
+        recorded for this grid's launches. The first build runs the launches directly (it loads
+        the modules, which a capture must not), the second records them. A device where capture
+        fails (no stream-ordered allocator) runs them directly from then on (``capture_error``)."""
+        # What the graph's launches hold beyond the contents of the arrays they read: the outputs'
+        # addresses too, in case a caller gave the grid new arrays (stored grids are copied in).
+        key = (self.dilate_disk_edge, self.points.ptr, self.point_level.ptr, self.block_state.ptr)
+        if self._graph is not None and self._graph_key == key:
+            wp.capture_launch(self._graph)
+            return True
+        if not self._loaded or self.capture_error is not None:
+            self._levels(False, None)
+            self._loaded = True
+            return False
+        dev = self.variant.device
+        graph = None
+        try:
+            wp.capture_begin(dev, force_module_load=False)
+            try:
+                self._levels(False, None)
+            finally:
+                graph = wp.capture_end(dev)
+        except Exception as exc:  # noqa: BLE001 - any capture failure: the direct launches give the same grid
+            self.capture_error = f"{type(exc).__name__}: {exc}"
+            self._levels(False, None)
+            return False
+        self._graph, self._graph_key = graph, key
+        wp.capture_launch(graph)
+        return True
 
     @property
     def is_current(self) -> bool:
@@ -377,9 +434,9 @@ class AdaptiveGrid:
         state = self.level_state(level)
         parent = self.level_state(level - 1) if args.has_parent else state
         n = args.nbx * args.nby
-        wp.launch(classify_kernel, dim=n, inputs=[args, self._refine, parent, self.points], outputs=[state], device=dev)
+        wp.launch(classify_kernel, dim=n, inputs=[args, self._refine_dev, parent, self.points], outputs=[state], device=dev)
         if self.through and level < self.max_level:
-            wp.launch(classify_behind_kernel, dim=n, inputs=[args, self._refine, self.points], outputs=[state], device=dev)
+            wp.launch(classify_behind_kernel, dim=n, inputs=[args, self._refine_dev, self.points], outputs=[state], device=dev)
         if self.dilate_disk_edge and level < self.max_level:
             wp.launch(dilate_disk_edge_kernel, dim=n, inputs=[args, int(self.wrap), state], device=dev)
 
@@ -390,7 +447,7 @@ class AdaptiveGrid:
         rec = self.points.numpy()
         for name, value in fields.items():
             rec[name] = np.asarray(value).reshape(rec[name].shape)
-        self.points = wp.array(rec, dtype=self.variant.struct(RayRecord), device=self.variant.device)
+        wp.copy(self.points, wp.array(rec, dtype=self.variant.struct(RayRecord), device=self.variant.device))
 
     def numpy(self) -> dict[str, np.ndarray]:
         """Host copies: point fields reshaped (gh, gw[, c]) (the behind values only ``through``)
@@ -411,6 +468,7 @@ class AdaptiveGrid:
             "rays_per_pixel": self.rays_traced / n_pix,
             "pixel_rays_ratio": n_pix / max(self.rays_traced, 1),
             "grid_build_ms": self.grid_build_ms,
+            "grid_captured": self.captured,
             "through": self.through,
         }
 

@@ -256,10 +256,13 @@ def classify_block(points: wp.array(dtype=Any), behind: int, level: LevelArgs, r
 
 @wp.kernel
 def classify_kernel(
-    level: LevelArgs, rp: Any, parent_state: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), state: wp.array(dtype=wp.int32)
+    level: LevelArgs, refine: wp.array(dtype=Any), parent_state: wp.array(dtype=wp.int32), points: wp.array(dtype=Any),
+    state: wp.array(dtype=wp.int32),
 ):  # fmt: skip
-    """State of every block of one level (``ABSENT`` where the parent is a leaf)."""
+    """State of every block of one level (``ABSENT`` where the parent is a leaf). ``refine``
+    holds the one RefineParams (on the device, so that a captured build replays for any camera)."""
     t = wp.tid()
+    rp = refine[0]
     bx = t % level.nbx
     by = t // level.nbx
     if level.has_parent != 0:
@@ -273,7 +276,7 @@ def classify_kernel(
 
 
 @wp.kernel
-def classify_behind_kernel(level: LevelArgs, rp: Any, points: wp.array(dtype=Any), state: wp.array(dtype=wp.int32)):
+def classify_behind_kernel(level: LevelArgs, refine: wp.array(dtype=Any), points: wp.array(dtype=Any), state: wp.array(dtype=wp.int32)):
     """See-through disk: refine a block of one level (after ``classify_kernel``, not on the last
     level) whose corners all see the disk if its corners' behind values call for it (module
     docstring). Elsewhere the behind values equal the front ones (or the block already refines
@@ -282,6 +285,7 @@ def classify_behind_kernel(level: LevelArgs, rp: Any, points: wp.array(dtype=Any
     s = state[t]
     if s == ABSENT or s == REFINED_DISK_EDGE:
         return
+    rp = refine[0]
     bx = t % level.nbx
     by = t // level.nbx
     c = block_corners(level, rp.gw, rp.wrap, bx, by)
@@ -314,7 +318,7 @@ def dilate_disk_edge_kernel(level: LevelArgs, wrap: int, state: wp.array(dtype=w
 
 
 for _p in TYPES:
-    _points = {"points": wp.array(dtype=RayRecord[_p]), "rp": RefineParams[_p]}
+    _points = {"points": wp.array(dtype=RayRecord[_p]), "refine": wp.array(dtype=RefineParams[_p])}
     wp.overload(classify_kernel, _points)
     wp.overload(classify_behind_kernel, _points)
 

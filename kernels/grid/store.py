@@ -62,10 +62,12 @@ def load(path: str, grid: AdaptiveGrid) -> AdaptiveGrid:
     record = grid.variant.struct(RayRecord)
     if points.dtype.itemsize != grid.points.dtype.numpy_dtype()["itemsize"] or points.shape != (grid.n_points,):
         raise GridFileError(f"{path}: its records do not match this engine's ({points.dtype}, {points.shape})")
+    if level.shape != grid.point_level.shape or state.shape != grid.block_state.shape:
+        raise GridFileError(f"{path}: its point levels {level.shape} or block states {state.shape} do not fit this grid")
     dev = grid.variant.device
-    grid.points = wp.array(points, dtype=record, device=dev)
-    grid.point_level = wp.array(level, dtype=wp.int32, device=dev)
-    grid.block_state = wp.array(state, dtype=wp.int32, device=dev)
+    wp.copy(grid.points, wp.array(points, dtype=record, device=dev))  # into the grid's own arrays: a
+    wp.copy(grid.point_level, wp.array(level, dtype=wp.int32, device=dev))  # captured build keeps them
+    wp.copy(grid.block_state, wp.array(state, dtype=wp.int32, device=dev))
     grid.rays_per_level = list(meta["rays_per_level"])
     grid.built_hash = meta["hash"]
     grid.built_phi = float(meta["phi"])

@@ -223,6 +223,48 @@ def test_build_without_readbacks_equals_build_with_them(device, precision):
             assert np.array_equal(grids[False][1][name], want, equal_nan=True), name
 
 
+def _same_grid(got, want):
+    """Same block states and point levels, and the same records at every traced point (a reused
+    grid's untraced points keep what an earlier build left there; nothing reads them)."""
+    traced = want["point_level"] >= 0
+    for name, value in want.items():
+        if name == "block_state":
+            for level, states in value.items():
+                assert np.array_equal(got[name][level], states), (name, level)
+        else:
+            assert np.array_equal(got[name][traced], value[traced], equal_nan=True), name
+
+
+@pytest.mark.parametrize("device", available_devices())
+def test_captured_build_traces_each_camera_it_is_replayed_for(device):
+    """A build replayed from a captured graph (CUDA's default; on the CPU Warp replays its own
+    recording) reads the camera and the refinement bounds from the device, so that one grid
+    retargeted along a moving camera makes, bitwise, the grid a fresh build of each camera makes.
+    The first build runs directly, the second records, the later ones replay; a change of what
+    the loop launches (the disk-edge dilation) records again."""
+    settings = RenderSettings(width=96, height=48, device=device, precision="float32")
+    scene = preset("thesis")
+    cams = [(30.0, 1.45, 0.0), (24.0, 1.35, 0.3), (18.0, 1.50, 0.6), (18.0, 1.50, 0.6)]
+    dilate = [True, True, True, False]
+    grid = None
+    captured, hits = [], []
+    for (r, th, ph), dil in zip(cams, dilate):
+        cam = replace(scene.camera, r=r, theta=th, phi=ph)
+        tracer = Tracer(resolve(replace(scene, camera=cam), resolve_variant(device, "float32"), 1e-5))
+        fresh = AdaptiveGrid(tracer, settings, 2, pixel_level(48), dilate_disk_edge=dil).build(readback=True)
+        if grid is None:
+            grid = AdaptiveGrid(tracer, settings, 2, pixel_level(48), dilate_disk_edge=dil)
+        grid.retarget(tracer, dilate_disk_edge=dil).build(readback=False, capture=True)
+        assert grid.capture_error is None
+        captured.append(grid.captured)
+        assert grid.rays_per_level == fresh.rays_per_level and sum(fresh.rays_per_level) > 0
+        _same_grid(grid.numpy(), fresh.numpy())
+        hits.append(fresh.numpy()["hit"])
+    assert captured == [False, True, True, True]
+    for a, b in zip(hits[:2], hits[1:3]):  # a replay with the recorded camera's values would differ
+        assert not np.array_equal(a, b, equal_nan=True)
+
+
 def test_level_validation():
     with pytest.raises(ValidationError, match="min_level"):
         render_grid(preset("thesis"), RenderSettings(width=W, height=H, device="cpu"), 4, 7)

@@ -99,6 +99,14 @@ def test_a_saved_grid_makes_the_same_frame(tmp_path):
     (tmp_path / "bad.npz").write_bytes(b"not a grid")
     with pytest.raises(GridFileError, match="cannot read"):
         load(str(tmp_path / "bad.npz"), again)
+    with np.load(path) as z:  # the right scene's key, but block states cut short
+        parts = {k: z[k] for k in z.files}
+    parts["block_state"] = parts["block_state"][:-1]
+    np.savez(tmp_path / "short.npz", **parts)
+    with pytest.raises(GridFileError, match="do not fit"):
+        load(str(tmp_path / "short.npz"), again)
+    frame2.generate()  # the grid loaded before is intact
+    assert np.array_equal(frame2.beauty(), frame.beauty())
 
 
 def _yaw(deg):

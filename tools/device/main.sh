@@ -10,6 +10,7 @@ s = aot.install('cuda:0', '.device/aot90'); print('shipped', len(s.shipped), 'to
 P="timeout 40 python3 tools/profile_render.py --device cuda:0 --width 4096 --height 2048"
 $P --host-buffers 0 --readback --out $OUT/profile_grid_old.json 2>&1 | tail -16
 $P --readback --out $OUT/profile_grid_pinned.json 2>&1 | tail -3
+$P --no-capture --out $OUT/profile_grid_nocapture.json 2>&1 | tail -3
 $P --out $OUT/profile_grid_new.json 2>&1 | tail -16
 $P --method pixel --precision float64 --out $OUT/profile_pixel.json 2>&1 | tail -16
 timeout 30 python3 tools/bench_host_copy.py --device cuda:0 --out $OUT/host_copy.json 2>&1 | tail -6
@@ -19,4 +20,4 @@ A="python3 -m kernels animate --device cuda:0 --precision float32 --method grid 
 timeout 100 python3 tools/replay_nav.py --device cuda:0 --width 1280 --height 720 --fps 60 --frames 600 --out $OUT/replay_nav_gpu.json 2>&1 | tail -12
 ( time timeout 80 python3 tools/render_hashes.py --device cuda:0 --out $OUT/hashes_after.json ) 2>&1 | tail -4
 ( cd /tmp/before && WARP_CACHE_PATH=$PWD/cache timeout 80 python3 tools/render_hashes.py --device cuda:0 --out $OUT/hashes_before.json ) 2>&1 | tail -3
-KERR_CPU_REFERENCE_DIR=.device/cpuref timeout 60 python3 -m pytest -q -p no:cacheprovider tests/kernels/test_device.py tests/kernels/test_session.py tests/kernels/test_grid.py -k "cpu_and_cuda or host_buffers or half_beauty_on_cuda or (readback and cuda)" 2>&1 | tail -3
+KERR_CPU_REFERENCE_DIR=.device/cpuref timeout 60 python3 -m pytest -q -p no:cacheprovider tests/kernels/test_device.py tests/kernels/test_session.py tests/kernels/test_grid.py -k "cpu_and_cuda or host_buffers or half_beauty_on_cuda or (readback and cuda) or (captured and cuda)" 2>&1 | tail -3

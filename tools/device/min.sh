@@ -8,6 +8,7 @@ from kernels import aot; import warp as wp; wp.init()
 s = aot.install('cuda:0', '.device/aot90'); print('shipped', len(s.shipped), 'to compile', s.to_compile, s.note)" 2>&1 | tail -3
 P="timeout 30 python3 tools/profile_render.py --device cuda:0 --width 4096 --height 2048"
 $P --host-buffers 0 --readback --out $OUT/profile_grid_old.json 2>&1 | tail -14
+$P --no-capture --out $OUT/profile_grid_nocapture.json 2>&1 | tail -2
 $P --out $OUT/profile_grid_new.json 2>&1 | tail -14
 $P --method pixel --precision float64 --out $OUT/profile_pixel.json 2>&1 | tail -8
 timeout 25 python3 tools/bench_host_copy.py --device cuda:0 --out $OUT/host_copy.json 2>&1 | tail -6
