@@ -115,7 +115,8 @@ def bench_pixel(device: str | None, width: int, height: int, repeat: int, scene_
         shade_s = time.perf_counter() - t0
         d = batch.numpy()
         n = width * height
-        wall, wall_cold = render_wall_ms(scene, s, repeat)
+        walls = render_wall_ms(scene, s, repeat, moving=False)
+        wall = walls["render_wall_ms"]
         results.append(
             {
                 "bench": "pixel",
@@ -128,8 +129,7 @@ def bench_pixel(device: str | None, width: int, height: int, repeat: int, scene_
                 "height": height,
                 "trace_ms": 1e3 * seconds,
                 "shade_ms": 1e3 * shade_s,
-                "render_wall_ms": wall,
-                "render_wall_no_session_ms": wall_cold,
+                **walls,
                 "rays_per_s": n / seconds,
                 "us_per_ray": 1e6 * seconds / n,
                 "mean_steps": float(d["steps"].mean()),

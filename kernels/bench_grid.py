@@ -53,24 +53,33 @@ def image_error(test: np.ndarray, reference: np.ndarray) -> dict[str, float]:
     }
 
 
-def render_wall_ms(scene: Scene, settings: RenderSettings, repeat: int) -> tuple[float, float]:
+def render_wall_ms(scene: Scene, settings: RenderSettings, repeat: int, moving: bool = True) -> dict[str, float]:
     """End-to-end ``render()`` wall time, best of ``repeat`` (ms), beauty only: with a warm engine
-    session (what a bake or an animation pays per frame after the first) and without one (every
-    call sets up anew, as a lone render does)."""
+    session and the same camera every call (a grid render reuses its grid: what a still's
+    re-render pays), with the camera moved a little every call (the grid is built again: what an
+    animation pays per frame after the first) and without a session (every call sets up anew, as
+    a lone render does). ``moving`` False leaves the moved camera out (a per-pixel render keeps
+    nothing that a camera move would invalidate)."""
     session = Session()
-    session.render(scene, settings, aovs=())  # warm-up: textures, buffers, compiled kernels
+    step = iter(range(1, 1 << 30))
 
-    def warm() -> float:
+    def moved() -> Scene:
+        cam = scene.camera
+        return replace(scene, camera=replace(cam, r=cam.r * (1.0 + 1e-6 * next(step))))
+
+    for s in (scene, moved(), moved()) if moving else (scene,):  # warm-up: textures, buffers, kernels, the grid build's graph
+        session.render(s, settings, aovs=())
+
+    def timed(s: Scene, sess: Session | None) -> float:
         t0 = time.perf_counter()
-        session.render(scene, settings, aovs=())
+        (sess.render(s, settings, aovs=()) if sess is not None else render(s, settings, aovs=()))
         return 1e3 * (time.perf_counter() - t0)
 
-    def cold() -> float:
-        t0 = time.perf_counter()
-        render(scene, settings, aovs=())
-        return 1e3 * (time.perf_counter() - t0)
-
-    return _best_ms(warm, repeat), _best_ms(cold, repeat)
+    out = {"render_wall_ms": _best_ms(lambda: timed(scene, session), repeat)}
+    if moving:
+        out["render_wall_moving_ms"] = _best_ms(lambda: timed(moved(), session), repeat)
+    out["render_wall_no_session_ms"] = _best_ms(lambda: timed(scene, None), repeat)
+    return out
 
 
 def _best_ms(fn, repeat: int) -> float:
@@ -124,7 +133,8 @@ def bench_grid(
         grid = AdaptiveGrid(Tracer(res), settings, min_level, max_level, bound)
         frame = GridFrame(grid, textures, background="footprint")
         point = GridFrame(grid, textures, background="point")
-        grid.build()  # warm-up: kernel compilation and first-touch allocation
+        for _ in range(2):  # warm-up: kernel compilation, first-touch allocation, the build's graph (CUDA)
+            grid.build()
         frame.generate()
 
         def build_ms() -> float:
@@ -137,7 +147,7 @@ def bench_grid(
 
         best_build = _best_ms(build_ms, repeat)
         best_frame = _best_ms(frame_ms, repeat)
-        best_wall, best_wall_cold = render_wall_ms(scene, settings, repeat)
+        walls = render_wall_ms(scene, settings, repeat)
         point.generate()
         n_pix = width * height
         out["scenes"][name] = {
@@ -150,15 +160,16 @@ def bench_grid(
             "fate_mismatch_fraction": float(np.mean(frame.aovs()["fate"] != ref.aovs["fate"])),
             "grid_build_ms": best_build,
             "frame_ms": best_frame,
-            "render_wall_ms": best_wall,
-            "render_wall_no_session_ms": best_wall_cold,
+            **walls,
+            "grid_captured": grid.captured,
             "pixel_trace_ms": ref.stats["trace_ms"],
             "pixel_total_ms": pixel_total_ms,
         }
         r = out["scenes"][name]
         print(
             f"grid {name} {variant.device} {precision} {width}x{height}: build {best_build:.2f} ms, frame {best_frame:.2f} ms, "
-            f"render() {best_wall:.1f} ms with a session ({best_wall_cold:.0f} without), {r['rays_ratio']:.1f}x fewer rays, "
+            f"render() {walls['render_wall_ms']:.1f} ms with a session, {walls['render_wall_moving_ms']:.1f} moving "
+            f"({walls['render_wall_no_session_ms']:.0f} without), {r['rays_ratio']:.1f}x fewer rays, "
             f"error {255 * r['error_footprint']['mean_abs']:.3f}/255",
             flush=True,
         )
