@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import inspect
 import sys
+import threading
 from dataclasses import dataclass
 from typing import Callable, NamedTuple
 
@@ -196,6 +197,21 @@ def select_variant(*names: str) -> Variant:
         except VariantError:
             continue
     raise VariantError(f"none of {', '.join(names)} is available; available: {', '.join(available_variants())}")
+
+
+_STREAM_LOCKS: dict[str, threading.Lock] = {}
+_STREAM_LOCKS_GUARD = threading.Lock()
+
+
+def device_stream_lock(device: str) -> threading.Lock:
+    """The lock of work that sets or records ``device``'s current stream. Warp's ScopedStream and
+    graph capture act on the device, not on the calling thread: while one thread records, any
+    launch, fill or allocation another thread sends to the current stream would join the graph.
+    The viewport's grid builder holds it while it builds on its stream; a grid build holds it
+    while it records its graph."""
+    key = str(device)
+    with _STREAM_LOCKS_GUARD:
+        return _STREAM_LOCKS.setdefault(key, threading.Lock())
 
 
 def device_name(variant: Variant) -> str:

@@ -34,7 +34,7 @@ import warp as wp
 from ..projection import Projection, ProjectionParams, look_direction
 from ..scene import RenderSettings, ValidationError
 from ..tracer import BEHIND_FIELDS, RECORD_FIELDS, RayBatch, RayRecord, TraceParams, Tracer
-from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, precision_struct
+from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, device_stream_lock, precision_struct
 from .levels import check_levels, default_deform_bound, nearest_disk_distance, pixel_level
 from .refine import REFINED, LevelArgs, RefineParams, classify_behind_kernel, classify_kernel, dilate_disk_edge_kernel
 
@@ -397,11 +397,12 @@ class AdaptiveGrid:
         dev = self.variant.device
         graph = None
         try:
-            wp.capture_begin(dev, force_module_load=False)
-            try:
-                self._levels(False, None)
-            finally:
-                graph = wp.capture_end(dev)
+            with device_stream_lock(dev):  # no other thread's work may join the recording
+                wp.capture_begin(dev, force_module_load=False)
+                try:
+                    self._levels(False, None)
+                finally:
+                    graph = wp.capture_end(dev)
         except Exception as exc:  # noqa: BLE001 - any capture failure: the direct launches give the same grid
             self.capture_error = f"{type(exc).__name__}: {exc}"
             self._levels(False, None)

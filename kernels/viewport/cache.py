@@ -29,6 +29,7 @@ from ..grid.frame import GridView, frame_params
 from ..pipeline import resolve_render
 from ..scene import Camera, RenderSettings, Scene
 from ..tracer import Tracer
+from ..variant import device_stream_lock
 
 Node = tuple[int, int]
 
@@ -178,7 +179,7 @@ class GridBuilder:
                 if self.gate is not None:
                     self.gate.wait()
                 if stream is not None:
-                    with wp.ScopedStream(stream):
+                    with device_stream_lock(self.device), wp.ScopedStream(stream):  # the device's current stream is set
                         grid = self._build(key)
                         wp.synchronize_stream(stream)  # published only once its arrays are complete
                 else:
@@ -233,7 +234,7 @@ class NodeGrids:
         if self._work is None:
             self._work = AdaptiveGrid(tracer, self.settings, lo, hi, self.settings.deform_bound)
         g = self._work.retarget(tracer, self.settings.deform_bound)
-        g.build()
+        g.build(capture=False)  # no graph: the drawing thread allocates on the device while this builds
         return StoredGrid(
             node, r, theta, frame_params(g), wp.clone(g.block_state), wp.clone(g.level_offset), wp.clone(g.points),
             g.grid_build_ms, g.rays_traced,

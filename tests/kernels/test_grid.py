@@ -265,6 +265,27 @@ def test_captured_build_traces_each_camera_it_is_replayed_for(device):
         assert not np.array_equal(a, b, equal_nan=True)
 
 
+def test_a_build_records_its_graph_only_while_no_other_thread_holds_the_device_stream():
+    """Graph capture acts on the device's current stream, not the thread: the recording waits
+    while another thread (the viewport's grid builder) holds the device's stream lock, so none of
+    that thread's work joins the graph."""
+    import threading
+
+    from kernels.variant import device_stream_lock
+
+    tracer = _tracer("float32", "cpu")
+    grid = AdaptiveGrid(tracer, RenderSettings(width=96, height=48, device="cpu", precision="float32"), 2, pixel_level(48))
+    grid.build(readback=False, capture=True)  # direct: the next one records
+    lock = device_stream_lock("cpu")
+    builder = threading.Thread(target=lambda: grid.build(readback=False, capture=True))
+    with lock:
+        builder.start()
+        builder.join(0.3)
+        assert builder.is_alive() and grid._graph is None  # waiting to record
+    builder.join(30.0)
+    assert not builder.is_alive() and grid.captured and grid.capture_error is None
+
+
 def test_level_validation():
     with pytest.raises(ValidationError, match="min_level"):
         render_grid(preset("thesis"), RenderSettings(width=W, height=H, device="cpu"), 4, 7)
