@@ -470,6 +470,7 @@ class AdaptiveGrid:
             "pixel_rays_ratio": n_pix / max(self.rays_traced, 1),
             "grid_build_ms": self.grid_build_ms,
             "grid_captured": self.captured,
+            "grid_capture_error": self.capture_error,
             "through": self.through,
         }
 

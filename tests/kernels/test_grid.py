@@ -265,6 +265,26 @@ def test_captured_build_traces_each_camera_it_is_replayed_for(device):
         assert not np.array_equal(a, b, equal_nan=True)
 
 
+def test_a_build_whose_capture_fails_launches_directly(monkeypatch):
+    """A device that cannot record (e.g. no stream-ordered allocator) gets the same grid from
+    direct launches, says why in the stats, and does not try to record again."""
+    tracer = _tracer("float32", "cpu")
+    settings = RenderSettings(width=96, height=48, device="cpu", precision="float32")
+    want = AdaptiveGrid(tracer, settings, 2, pixel_level(48)).build(readback=True)
+    grid = AdaptiveGrid(tracer, settings, 2, pixel_level(48)).build(readback=False, capture=True)
+    calls = []
+
+    def refuse(*args, **kwargs):
+        calls.append(args)
+        raise RuntimeError("capture not supported here")
+
+    monkeypatch.setattr(wp, "capture_begin", refuse)
+    for _ in range(2):
+        grid.build(readback=False, capture=True)
+        assert not grid.captured and grid.stats()["grid_capture_error"] == "RuntimeError: capture not supported here"
+        _same_grid(grid.numpy(), want.numpy())
+    assert len(calls) == 1
+
 def test_a_build_records_its_graph_only_while_no_other_thread_holds_the_device_stream():
     """Graph capture acts on the device's current stream, not the thread: the recording waits
     while another thread (the viewport's grid builder) holds the device's stream lock, so none of
