@@ -33,7 +33,7 @@ import warp as wp
 
 from ..projection import Projection, ProjectionParams, look_direction
 from ..scene import RenderSettings, ValidationError
-from ..tracer import BEHIND_FIELDS, RECORD_FIELDS, RayBatch, RayRecord, TraceParams, Tracer
+from ..tracer import BEHIND_FIELDS, RECORD_FIELDS, RayBatch, RayRecord, RenderCancelled, TraceParams, Tracer
 from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, device_stream_lock, precision_struct
 from .levels import check_levels, default_deform_bound, nearest_disk_distance, pixel_level
 from .refine import REFINED, LevelArgs, RefineParams, classify_behind_kernel, classify_kernel, dilate_disk_edge_kernel
@@ -168,15 +168,21 @@ def content_hash(key: dict) -> str:
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 
+def _report(progress: Callable[[float], bool] | None, fraction: float) -> None:
+    if progress is not None and progress(fraction) is False:
+        raise RenderCancelled("render cancelled")
+
+
 class AdaptiveGrid:
     """Device-resident adaptive grid of one camera view (layout: module docstring).
 
     ``build()`` traces one batch of rays per level (refinement, marking and compaction of the new
-    points run in kernels). On CUDA without a progress callback nothing is read back until the
-    end: each level's size stays on the device and its trace and scatter launch over every
-    candidate point, the surplus threads returning at once, so the host queues every level's
-    launches while the device works. Otherwise (the CPU, or progress to report between levels)
-    each level's count is read back and exactly that many rays are traced.
+    points run in kernels). On CUDA nothing is read back until the end: each level's size stays
+    on the device and its trace and scatter launch over every candidate point, the surplus
+    threads returning at once, so the host queues every level's launches while the device works
+    (and from the second build replays them as one graph); a progress callback is told the
+    start and the end of the build (a 4K build takes milliseconds there). On the CPU each level's
+    count is read back, exactly that many rays are traced, and progress is told within levels.
     """
 
     def __init__(
@@ -318,13 +324,12 @@ class AdaptiveGrid:
         self, progress: Callable[[float], bool] | None = None, readback: bool | None = None, capture: bool | None = None
     ) -> AdaptiveGrid:  # fmt: skip
         """Trace the grid, coarsest level first. Raises RenderCancelled if ``progress`` says stop.
-        ``readback``: read each level's count back before tracing it (None: only where needed,
-        class docstring). ``capture`` (without readbacks only; None: on CUDA): record the level
-        loop's launches once as a graph and replay it on later builds. Every way gives the same
-        grid."""
+        ``readback``: read each level's count back before tracing it (None: on the CPU, class
+        docstring). ``capture`` (without readbacks only; None: on CUDA): record the level loop's
+        launches once as a graph and replay it on later builds. Every way gives the same grid."""
         dev = self.variant.device
         if readback is None:
-            readback = progress is not None or not self.variant.is_cuda
+            readback = not self.variant.is_cuda
         if capture is None:
             capture = self.variant.is_cuda
         wp.synchronize_device(dev)
@@ -333,11 +338,15 @@ class AdaptiveGrid:
         self.captured = False
         if readback:
             self._levels(True, progress)
-        elif capture:
-            self.captured = self._replay_levels()
         else:
-            self._levels(False, None)
+            _report(progress, 0.0)
+            if capture:
+                self.captured = self._replay_levels()
+            else:
+                self._levels(False, None)
         self.rays_per_level = [int(c) for c in self._counts.numpy()]  # waits for the device
+        if not readback:
+            _report(progress, 1.0)
         self.grid_build_ms = 1e3 * (time.perf_counter() - t0)
         self.built_hash = content_hash(grid_key(self))
         self.built_phi = float(self.resolved.scene.camera.phi)

@@ -265,6 +265,20 @@ def test_captured_build_traces_each_camera_it_is_replayed_for(device):
         assert not np.array_equal(a, b, equal_nan=True)
 
 
+def test_a_build_without_readbacks_tells_progress_its_start_and_end():
+    """CUDA's way (no readback between levels): progress hears 0 and 1, and False at the start
+    cancels before anything is traced."""
+    from kernels.tracer import RenderCancelled
+
+    tracer = _tracer("float32", "cpu")
+    grid = AdaptiveGrid(tracer, RenderSettings(width=96, height=48, device="cpu", precision="float32"), 2, pixel_level(48))
+    heard = []
+    grid.build(lambda f: heard.append(f), readback=False, capture=False)
+    assert heard == [0.0, 1.0] and grid.is_current
+    with pytest.raises(RenderCancelled):
+        grid.build(lambda f: False, readback=False)
+    assert not grid.is_current
+
 def test_a_build_whose_capture_fails_launches_directly(monkeypatch):
     """A device that cannot record (e.g. no stream-ordered allocator) gets the same grid from
     direct launches, says why in the stats, and does not try to record again."""
