@@ -1,4 +1,5 @@
-# A lent-GPU call (tools/device/prepare.sh says what to carry); results under $OUT.
+# The shortest useful lent-GPU call (after stage.sh, with main.sh's carry); results under $OUT:
+# issue 16's profiles before/after, issue 8's fingerprints and device tests, then bench, replay.
 set -x
 source .device/warp-env.sh || exit 1
 export PYTHONUNBUFFERED=1 KERR_AOT_DIR=$PWD/.device/aot90
@@ -10,9 +11,11 @@ P="timeout 30 python3 tools/profile_render.py --device cuda:0 --width 4096 --hei
 $P --host-buffers 0 --readback --out $OUT/profile_grid_old.json 2>&1 | tail -14
 $P --no-capture --out $OUT/profile_grid_nocapture.json 2>&1 | tail -2
 $P --out $OUT/profile_grid_new.json 2>&1 | tail -14
+( time timeout 70 python3 tools/render_hashes.py --device cuda:0 --out $OUT/hashes_after.json ) 2>&1 | tail -4
+( cd /tmp/before && WARP_CACHE_PATH=$PWD/cache timeout 70 python3 tools/render_hashes.py --device cuda:0 --out $OUT/hashes_before.json ) 2>&1 | tail -3
+KERR_CPU_REFERENCE_DIR=.device/cpuref timeout 50 python3 -m pytest -q -p no:cacheprovider tests/kernels/test_device.py tests/kernels/test_grid.py -k "cpu_and_cuda or (readback and cuda) or (captured and cuda)" 2>&1 | tail -3
 $P --method pixel --precision float64 --out $OUT/profile_pixel.json 2>&1 | tail -8
-timeout 25 python3 tools/bench_host_copy.py --device cuda:0 --out $OUT/host_copy.json 2>&1 | tail -6
 A="python3 -m kernels animate --device cuda:0 --precision float32 --method grid --width 4096 --height 2048 --from 50,0.45pi,0 --to 40,0.40pi,0.5 --frames 100"
 ( time timeout 40 $A --report $OUT/animate_nowrite.json ) 2>&1 | tail -4
-timeout 80 python3 tools/replay_nav.py --device cuda:0 --width 1280 --height 720 --fps 60 --frames 600 --error-every 4 --out $OUT/replay_nav_gpu.json 2>&1 | tail -12
+timeout 60 python3 tools/replay_nav.py --device cuda:0 --width 1280 --height 720 --fps 60 --frames 600 --error-every 4 --out $OUT/replay_nav_gpu.json 2>&1 | tail -12
 ( time timeout 80 python3 -m kernels bench --device cuda:0 --repeat 1 --out $OUT/bench.json ) 2>&1 | tail -24
