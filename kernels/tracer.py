@@ -283,19 +283,11 @@ class Tracer:
         wp.synchronize_device(dev)
         return out
 
-    def params_array(self, out: wp.array | None = None) -> wp.array:
-        """This tracer's parameters as a one-element device array (``out``, when given, is
-        overwritten: a captured build keeps reading the same one)."""
-        if out is None:
-            out = wp.empty(1, dtype=self.variant.struct(TraceParams), device=self.variant.device)
-        out.fill_(self.params)
-        return out
-
     def trace_counted(self, looks: wp.array, count: wp.array, out: RayBatch, params: wp.array) -> RayBatch:
         """Trace the first ``count[0]`` of ``looks`` (a device count, not read back) into ``out``
         (as many rays as ``looks``), asynchronously: one launch over every look, the surplus
-        threads return at once. Nothing waits for the device. ``params``: :meth:`params_array`
-        (device parameters, not this tracer's by value, so that the launch can be captured)."""
+        threads return at once. Nothing waits for the device. ``params``: a one-element device array holding
+        :attr:`params` (not passed by value, so that a captured launch reads the current camera)."""
         if out.n < looks.shape[0] or out.through != self.through:
             raise ValueError(f"out holds {out.n} rays (through={out.through}); {looks.shape[0]} looks (through={self.through})")
         wp.launch(trace_count_kernel, dim=looks.shape[0], inputs=[looks, params, count, out.rays], device=self.variant.device)

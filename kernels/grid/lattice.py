@@ -181,7 +181,7 @@ class AdaptiveGrid:
     on the device and its trace and scatter launch over every candidate point, the surplus
     threads returning at once, so the host queues every level's launches while the device works
     (and from the second build replays them as one graph); a progress callback is told the
-    start and the end of the build (a 4K build takes milliseconds there). On the CPU each level's
+    start and the end of the build (issue 16 measured a 4K build at 10.9 ms on an H100). On the CPU each level's
     count is read back, exactly that many rays are traced, and progress is told within levels.
     """
 
@@ -272,7 +272,7 @@ class AdaptiveGrid:
         self._refine = self._refine_params()
         # What the level loop's kernels read lives on the device, so that a captured loop traces this scene.
         self._refine_dev.fill_(self._refine)
-        tracer.params_array(self._trace_dev)
+        self._trace_dev.fill_(tracer.params)
         return self
 
     # -- geometry -------------------------------------------------------------------------------
@@ -372,20 +372,19 @@ class AdaptiveGrid:
             count = self._counts[idx : idx + 1]
             self._compact(level, need, n, ncx, count)
             if readback:
-                k = int(count.numpy()[0])  # the one readback per level
+                k = int(count.numpy()[0])  # the one readback per level: trace exactly that many
                 if k > 0:
                     sub = None
                     if progress is not None:
                         lo, hi = idx / n_levels, (idx + 1) / n_levels
                         sub = lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f)  # noqa: E731
                     self.tracer.trace(self._looks[:k], progress=sub, out=self._batch)
-                    rays = self._batch.rays
-                    wp.launch(scatter_kernel, dim=k, inputs=[level, count, self._todo, rays, self.point_level, self.points], device=dev)
             else:
+                k = n  # every candidate; the surplus threads return
                 self.tracer.trace_counted(self._looks[:n], count, self._batch, self._trace_dev)
-                wp.launch(
-                    scatter_kernel, dim=n, inputs=[level, count, self._todo, self._batch.rays, self.point_level, self.points], device=dev
-                )  # fmt: skip
+            if k > 0:
+                rays = self._batch.rays
+                wp.launch(scatter_kernel, dim=k, inputs=[level, count, self._todo, rays, self.point_level, self.points], device=dev)
             self.classify(level)
 
     def _replay_levels(self) -> bool:
@@ -404,7 +403,6 @@ class AdaptiveGrid:
             self._loaded = True
             return False
         dev = self.variant.device
-        graph = None
         try:
             with device_stream_lock(dev):  # no other thread's work may join the recording
                 wp.capture_begin(dev, force_module_load=False)
