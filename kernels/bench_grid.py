@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from typing import Callable
 
 import numpy as np
 
@@ -70,15 +71,16 @@ def render_wall_ms(scene: Scene, settings: RenderSettings, repeat: int, moving: 
     for s in (scene, moved(), moved()) if moving else (scene,):  # warm-up: textures, buffers, kernels, the grid build's graph
         session.render(s, settings, aovs=())
 
-    def timed(s: Scene, sess: Session | None) -> float:
+    def timed(make: Callable[[], Scene], sess: Session | None) -> float:
+        s = make()
         t0 = time.perf_counter()
-        (sess.render(s, settings, aovs=()) if sess is not None else render(s, settings, aovs=()))
+        render(s, settings, aovs=(), session=sess)
         return 1e3 * (time.perf_counter() - t0)
 
-    out = {"render_wall_ms": _best_ms(lambda: timed(scene, session), repeat)}
+    out = {"render_wall_ms": _best_ms(lambda: timed(lambda: scene, session), repeat)}
     if moving:
-        out["render_wall_moving_ms"] = _best_ms(lambda: timed(moved(), session), repeat)
-    out["render_wall_no_session_ms"] = _best_ms(lambda: timed(scene, None), repeat)
+        out["render_wall_moving_ms"] = _best_ms(lambda: timed(moved, session), repeat)
+    out["render_wall_no_session_ms"] = _best_ms(lambda: timed(lambda: scene, None), repeat)
     return out
 
 

@@ -124,7 +124,8 @@ def main(argv=None) -> int:
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w", encoding="utf-8") as f:
         json.dump(report, f, indent=1)
-    print(f"wall {unprofiled_ms:.1f} ms (median of {len(walls)}, min {min(walls):.1f}); captured {res.stats.get('grid_captured')}; " + ", ".join(f"{k} {v:.1f}" for k, v in report["stats"].items()))
+    times = ", ".join(f"{k} {v:.1f}" for k, v in report["stats"].items())
+    print(f"wall {unprofiled_ms:.1f} ms (median of {len(walls)}, min {min(walls):.1f}); captured {report['grid_captured']}; {times}")
     if activity:
         print(f"device activity {activity['device_ms']:.1f} ms in {activity['activities']} launches/copies (wall {activity['wall_ms']:.1f} ms)")
         for row in activity["by_name"][:12]:

@@ -201,6 +201,12 @@ def test_trace_into_preallocated_batch():
         tracer.trace(looks, out=RayBatch.allocate(3, tracer.variant, through=tracer.through))
 
 
+def _small_grid(tracer, **options):
+    """A 96×48 grid of ``tracer``'s scene, levels 2 to the pixel's (the build tests' size)."""
+    settings = RenderSettings(width=96, height=48, device=tracer.variant.device, precision=tracer.variant.precision)
+    return AdaptiveGrid(tracer, settings, 2, pixel_level(48), **options)
+
+
 @pytest.mark.parametrize("device", available_devices())
 @pytest.mark.parametrize("precision", ["float32", "float64"])
 def test_build_without_readbacks_equals_build_with_them(device, precision):
@@ -208,10 +214,9 @@ def test_build_without_readbacks_equals_build_with_them(device, precision):
     candidate point, the surplus threads returning; CUDA's default) makes the same grid, bitwise,
     as the one that reads each count back and traces exactly that many rays (the CPU's)."""
     tracer = _tracer(precision, device)
-    settings = RenderSettings(width=96, height=48, device=device, precision=precision)
     grids = {}
     for readback in (True, False):
-        grid = AdaptiveGrid(tracer, settings, 2, pixel_level(48))
+        grid = _small_grid(tracer)
         grid.build(readback=readback)
         grids[readback] = (grid.rays_per_level, grid.numpy())
     assert grids[True][0] == grids[False][0] and sum(grids[True][0]) > 0
@@ -242,7 +247,6 @@ def test_captured_build_traces_each_camera_it_is_replayed_for(device):
     retargeted along a moving camera makes, bitwise, the grid a fresh build of each camera makes.
     The first build runs directly, the second records, the later ones replay; a change of what
     the loop launches (the disk-edge dilation) records again."""
-    settings = RenderSettings(width=96, height=48, device=device, precision="float32")
     scene = preset("thesis")
     cams = [(30.0, 1.45, 0.0), (24.0, 1.35, 0.3), (18.0, 1.50, 0.6), (18.0, 1.50, 0.6)]
     dilate = [True, True, True, False]
@@ -251,9 +255,9 @@ def test_captured_build_traces_each_camera_it_is_replayed_for(device):
     for (r, th, ph), dil in zip(cams, dilate):
         cam = replace(scene.camera, r=r, theta=th, phi=ph)
         tracer = Tracer(resolve(replace(scene, camera=cam), resolve_variant(device, "float32"), 1e-5))
-        fresh = AdaptiveGrid(tracer, settings, 2, pixel_level(48), dilate_disk_edge=dil).build(readback=True)
+        fresh = _small_grid(tracer, dilate_disk_edge=dil).build(readback=True)
         if grid is None:
-            grid = AdaptiveGrid(tracer, settings, 2, pixel_level(48), dilate_disk_edge=dil)
+            grid = _small_grid(tracer, dilate_disk_edge=dil)
         grid.retarget(tracer, dilate_disk_edge=dil).build(readback=False, capture=True)
         assert grid.capture_error is None
         captured.append(grid.captured)
@@ -271,7 +275,7 @@ def test_a_build_without_readbacks_tells_progress_its_start_and_end():
     from kernels.tracer import RenderCancelled
 
     tracer = _tracer("float32", "cpu")
-    grid = AdaptiveGrid(tracer, RenderSettings(width=96, height=48, device="cpu", precision="float32"), 2, pixel_level(48))
+    grid = _small_grid(tracer)
     heard = []
     grid.build(lambda f: heard.append(f), readback=False, capture=False)
     assert heard == [0.0, 1.0] and grid.is_current
@@ -279,13 +283,13 @@ def test_a_build_without_readbacks_tells_progress_its_start_and_end():
         grid.build(lambda f: False, readback=False)
     assert not grid.is_current
 
+
 def test_a_build_whose_capture_fails_launches_directly(monkeypatch):
     """A device that cannot record (e.g. no stream-ordered allocator) gets the same grid from
     direct launches, says why in the stats, and does not try to record again."""
     tracer = _tracer("float32", "cpu")
-    settings = RenderSettings(width=96, height=48, device="cpu", precision="float32")
-    want = AdaptiveGrid(tracer, settings, 2, pixel_level(48)).build(readback=True)
-    grid = AdaptiveGrid(tracer, settings, 2, pixel_level(48)).build(readback=False, capture=True)
+    want = _small_grid(tracer).build(readback=True)
+    grid = _small_grid(tracer).build(readback=False, capture=True)
     calls = []
 
     def refuse(*args, **kwargs):
@@ -299,6 +303,7 @@ def test_a_build_whose_capture_fails_launches_directly(monkeypatch):
         _same_grid(grid.numpy(), want.numpy())
     assert len(calls) == 1
 
+
 def test_a_build_records_its_graph_only_while_no_other_thread_holds_the_device_stream():
     """Graph capture acts on the device's current stream, not the thread: the recording waits
     while another thread (the viewport's grid builder) holds the device's stream lock, so none of
@@ -308,7 +313,7 @@ def test_a_build_records_its_graph_only_while_no_other_thread_holds_the_device_s
     from kernels.variant import device_stream_lock
 
     tracer = _tracer("float32", "cpu")
-    grid = AdaptiveGrid(tracer, RenderSettings(width=96, height=48, device="cpu", precision="float32"), 2, pixel_level(48))
+    grid = _small_grid(tracer)
     grid.build(readback=False, capture=True)  # direct: the next one records
     lock = device_stream_lock("cpu")
     builder = threading.Thread(target=lambda: grid.build(readback=False, capture=True))
