@@ -65,7 +65,7 @@ class HostBuffers:
         self.limit = int(limit)
         self.shapes = int(shapes)
         self._pools: OrderedDict[tuple, list[list]] = OrderedDict()  # (dtype, shape, device) -> [[buffer, weakref]]
-        self._half: dict[tuple, wp.array] = {}  # (shape, device) -> device vec4h scratch
+        self._half: OrderedDict[tuple, wp.array] = OrderedDict()  # (shape, device) -> device vec4h scratch
         self.allocated = 0
 
     def half(self, arr) -> wp.array:
@@ -74,6 +74,9 @@ class HostBuffers:
         key = (arr.shape, str(arr.device))
         if key not in self._half:
             self._half[key] = wp.empty(arr.shape, dtype=wp.vec4h, device=arr.device)
+        self._half.move_to_end(key)
+        while len(self._half) > self.shapes:  # as the host buffers: the most recent shapes only
+            self._half.popitem(last=False)
         return to_half(arr, self._half[key])
 
     def copy(self, arr) -> np.ndarray:

@@ -87,6 +87,9 @@ def test_host_buffers_are_reused_only_once_let_go(device):
     kept = small.copy(src)
     small.copy(wp.array(np.ones(3, dtype=np.float32), device=device))  # another shape: the first pool is dropped
     assert len(small._pools) == 1 and kept.tolist() == [3.0] * 8  # a dropped buffer lives on while held
+    for n in (4, 5, 6):  # the device scratch of half conversions is bounded the same way
+        small.half(wp.zeros(n, dtype=wp.vec4f, device=device))
+    assert len(small._half) == 1
 
 
 @pytest.mark.parametrize("method", ["grid", "pixel"])
