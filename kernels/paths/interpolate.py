@@ -107,33 +107,159 @@ def blend_value(a: Any, b: Any, alpha: Any):
     return (type(alpha)(1.0) - alpha) * a + alpha * b
 
 
+@wp.func
+def behind_blend(ds: DiskShading, sky: SkyTextures, ga: Any, gb: Any, slots: int, alpha: Any, xa: Any, ya: Any, xb: Any, yb: Any, mu: wp.float64):
+    """What lies behind the see-through disk at the pixel, blended (1 − α)·A + α·B between the
+    grids, each read at the point (x, y) where ``grid_sample`` read it, with the blended disk's μ.
+    A grid of weight 0 (A at α = 1, B at α = 0) is not read."""
+    zero = type(alpha)(0.0)
+    one = type(alpha)(1.0)
+    c_a = wp.vec3f(0.0, 0.0, 0.0)
+    c_b = wp.vec3f(0.0, 0.0, 0.0)
+    for k in range(slots):  # a run-time bound: one copy of the (large) behind colour
+        if (k == 0 and alpha < one) or (k == 1 and alpha > zero):
+            g = ga
+            x = xa
+            y = ya
+            if k == 1:
+                g = gb
+                x = xb
+                y = yb
+            level, cell, w, r0, r1, r2, r3 = pixel_block_at(g.fp, g.state, g.level_offset, g.points, x, y)
+            c_k = behind_color_at(ds, sky, g.fp, cell, w, r0, r1, r2, r3, mu)
+            if k == 0:
+                c_a = c_k
+            else:
+                c_b = c_k
+    if alpha > zero:
+        return (1.0 - float(alpha)) * c_a + float(alpha) * c_b
+    return c_a
+
+
+@wp.func
+def grid_sample(g: Any, k: int, st: Stretch, xi: Any, yj: Any, alpha: Any):
+    """Grid ``g`` (k 0: A, 1: B) for the pixel whose top-left corner is (xi, yj): where it is read
+    (``st`` at α; its own pixel at its own end), the fate coverage there, the sky's (θ∞, φ∞) at the
+    centre and corners, the disk hit, the corners' disk (r, φ), b, the affine length, steps, |H| and
+    the leaf level."""
+    zero = type(alpha)(0.0)
+    one = type(alpha)(1.0)
+    z4 = wp.vector(zero, zero, zero, zero)
+    x = xi
+    y = yj
+    if (k == 0 and alpha > zero) or (k == 1 and alpha < one):
+        x, y = stretched_corner(st, g.fp, xi, yj, float(alpha), k)
+    level, cell, w, r0, r1, r2, r3 = pixel_block_at(g.fp, g.state, g.level_offset, g.points, x, y)
+    f = wp.vec4i(r0.fate, r1.fate, r2.fate, r3.fate)
+    w_esc, w_disk, cov = fate_coverage(w, f)
+    th = zero
+    ph = zero
+    ts = z4
+    ps = z4
+    if cov[0] > zero:
+        th, ph, ts, ps = sky_samples(g.fp, cell, w_esc, f, r0.sky, r1.sky, r2.sky, r3.sky)
+    hc = z4
+    rq = z4
+    pq = z4
+    b = zero
+    length = zero
+    if cov[2] > zero:
+        hc = interp_hit(w_disk, r0.hit, r1.hit, r2.hit, r3.hit)
+        b = weighted_mean4(w_disk, r0.consts[0], r1.consts[0], r2.consts[0], r3.consts[0])
+        length = weighted_mean4(w_disk, r0.length, r1.length, r2.length, r3.length)
+        rq, pq = disk_samples(g.fp, cell, hc, f, r0.hit, r1.hit, r2.hit, r3.hit)
+    steps = float(w[0]) * float(r0.steps) + float(w[1]) * float(r1.steps) + float(w[2]) * float(r2.steps) + float(w[3]) * float(r3.steps)
+    ham = float(w[0] * r0.ham + w[1] * r1.ham + w[2] * r2.ham + w[3] * r3.ham)
+    return x, y, cov, th, ph, ts, ps, hc, rq, pq, b, length, steps, ham, level
+
+
 @wp.kernel
 def blend_kernel(
-    ga: Any, gb: Any, alpha: Any, st: Stretch, sky: SkyTextures, ds: DiskShading,
+    ga: Any, gb: Any, alpha: Any, slots: int, st: Stretch, sky: SkyTextures, ds: DiskShading,
     rgba: wp.array(dtype=wp.vec4f), aov: wp.array2d(dtype=wp.float32),
 ):  # fmt: skip
     """Pixel t of the frame at ``alpha`` between grids ``ga`` and ``gb`` (module docstring), each
-    grid read where ``st`` puts the pixel's feature in it (kernels/paths/summary.py)."""
+    grid read where ``st`` puts the pixel's feature in it (kernels/paths/summary.py).
+
+    Each grid is sampled (``grid_sample``) and, behind a see-through disk, coloured
+    (``behind_blend``) by one copy of the code in a loop with a run-time bound (``slots``: 2), the
+    grid picked first: a call per grid had the compiler inline each two or three times (NVRTC
+    sm_90: 51.7 s for this module, 35.0 s so; docs/BENCHMARKS.md). A grid of weight 0 is not read."""
     t = wp.tid() + ga.fp.first
     zero = type(alpha)(0.0)
     one = type(alpha)(1.0)
     xi = type(ga.fp.offset)(float(t % ga.fp.width))
     yj = type(ga.fp.offset)(float(t // ga.fp.width))
+    z4 = wp.vector(zero, zero, zero, zero)
     xa = xi
     ya = yj
+    cov_a = z4
+    th_a = zero
+    ph_a = zero
+    ts_a = z4
+    ps_a = z4
+    hc_a = z4
+    rq_a = z4
+    pq_a = z4
+    b_a = zero
+    l_a = zero
+    steps_a = float(0.0)
+    ham_a = float(0.0)
+    level_a = int(0)
     xb = xi
     yb = yj
-    if alpha > zero:  # the ends read their own grid at the pixel itself: α = 0, 1 are its frames
-        xa, ya = stretched_corner(st, ga.fp, xi, yj, float(alpha), 0)
-    if alpha < one:
-        xb, yb = stretched_corner(st, gb.fp, xi, yj, float(alpha), 1)
-    level_a, cell, wa, a0, a1, a2, a3 = pixel_block_at(ga.fp, ga.state, ga.level_offset, ga.points, xa, ya)
-    level_b, cell_b, wb, b0, b1, b2, b3 = pixel_block_at(gb.fp, gb.state, gb.level_offset, gb.points, xb, yb)
-    own = pixel_cell(xi, yj, cell[2], cell[3], cell[4])  # the frame's pixel: its solid angle
-    fa = wp.vec4i(a0.fate, a1.fate, a2.fate, a3.fate)
-    fb = wp.vec4i(b0.fate, b1.fate, b2.fate, b3.fate)
-    wa_esc, wa_disk, cov_a = fate_coverage(wa, fa)
-    wb_esc, wb_disk, cov_b = fate_coverage(wb, fb)
+    cov_b = z4
+    th_b = zero
+    ph_b = zero
+    ts_b = z4
+    ps_b = z4
+    hc_b = z4
+    rq_b = z4
+    pq_b = z4
+    b_b = zero
+    l_b = zero
+    steps_b = float(0.0)
+    ham_b = float(0.0)
+    level_b = int(0)
+    for k in range(slots):  # a run-time bound: one copy of the sampling, not one per grid
+        if (k == 0 and alpha < one) or (k == 1 and alpha > zero):
+            g = ga
+            if k == 1:
+                g = gb
+            x, y, cov, th, ph, ts, ps, hc, rq, pq, b, length, steps, ham, level = grid_sample(g, k, st, xi, yj, alpha)
+            if k == 0:
+                xa = x
+                ya = y
+                cov_a = cov
+                th_a = th
+                ph_a = ph
+                ts_a = ts
+                ps_a = ps
+                hc_a = hc
+                rq_a = rq
+                pq_a = pq
+                b_a = b
+                l_a = length
+                steps_a = steps
+                ham_a = ham
+                level_a = level
+            else:
+                xb = x
+                yb = y
+                cov_b = cov
+                th_b = th
+                ph_b = ph
+                ts_b = ts
+                ps_b = ps
+                hc_b = hc
+                rq_b = rq
+                pq_b = pq
+                b_b = b
+                l_b = length
+                steps_b = steps
+                ham_b = ham
+                level_b = level
+    own = pixel_cell(xi, yj, zero, zero, one)  # the frame's pixel: its solid angle (no block needed)
     cov = blend_value(cov_a, cov_b, alpha)
     dominant = argmax4(cov)
     color = wp.vec3f(0.0, 0.0, 0.0)
@@ -141,56 +267,56 @@ def blend_kernel(
     ph = zero
     mag = float(0.0)
     if cov[0] > zero:
+        ts = ts_b
+        ps = ps_b
+        th = th_b
+        ph = ph_b
         if cov_a[0] > zero:
-            th, ph, ts, ps = sky_samples(ga.fp, cell, wa_esc, fa, a0.sky, a1.sky, a2.sky, a3.sky)
+            ts = ts_a
+            ps = ps_a
+            th = th_a
+            ph = ph_a
             if cov_b[0] > zero:
-                th_b, ph_b, ts_b, ps_b = sky_samples(gb.fp, cell_b, wb_esc, fb, b0.sky, b1.sky, b2.sky, b3.sky)
-                th, ph = blend_direction(th, ph, th_b, ph_b, alpha)
+                th, ph = blend_direction(th_a, ph_a, th_b, ph_b, alpha)
                 for q in range(4):
-                    t_q, p_q = blend_direction(ts[q], ps[q], ts_b[q], ps_b[q], alpha)
+                    t_q, p_q = blend_direction(ts_a[q], ps_a[q], ts_b[q], ps_b[q], alpha)
                     ts[q] = t_q
                     ps[q] = p_q
-        else:
-            th, ph, ts, ps = sky_samples(gb.fp, cell_b, wb_esc, fb, b0.sky, b1.sky, b2.sky, b3.sky)
         c_sky, mag = sky_color(sky, ga.fp, own, th, ph, ts, ps)
         color = color + float(cov[0]) * c_sky
-    hc = wp.vector(zero, zero, zero, zero)
+    hc = z4
     g_disk = float(0.0)
     T_disk = float(0.0)
     if cov[2] > zero:
-        hc = interp_hit(wa_disk, a0.hit, a1.hit, a2.hit, a3.hit)
-        b_c = weighted_mean4(wa_disk, a0.consts[0], a1.consts[0], a2.consts[0], a3.consts[0])
-        l_c = weighted_mean4(wa_disk, a0.length, a1.length, a2.length, a3.length)
-        rq, pq = disk_samples(ga.fp, cell, hc, fa, a0.hit, a1.hit, a2.hit, a3.hit)
+        hc = hc_a
+        b_c = b_a
+        l_c = l_a
+        rq = rq_a
+        pq = pq_a
         if cov_a[2] > zero and cov_b[2] > zero:
-            hb = interp_hit(wb_disk, b0.hit, b1.hit, b2.hit, b3.hit)
-            rq_b, pq_b = disk_samples(gb.fp, cell_b, hb, fb, b0.hit, b1.hit, b2.hit, b3.hit)
-            b_c = blend_value(b_c, weighted_mean4(wb_disk, b0.consts[0], b1.consts[0], b2.consts[0], b3.consts[0]), alpha)
-            l_c = blend_value(l_c, weighted_mean4(wb_disk, b0.length, b1.length, b2.length, b3.length), alpha)
+            b_c = blend_value(b_a, b_b, alpha)
+            l_c = blend_value(l_a, l_b, alpha)
             hc = wp.vector(
-                blend_value(hc[0], hb[0], alpha), blend_angle(hc[1], hb[1], alpha),
-                blend_value(hc[2], hb[2], alpha), blend_value(hc[3], hb[3], alpha),
+                blend_value(hc_a[0], hc_b[0], alpha), blend_angle(hc_a[1], hc_b[1], alpha),
+                blend_value(hc_a[2], hc_b[2], alpha), blend_value(hc_a[3], hc_b[3], alpha),
             )  # fmt: skip
-            rq = blend_value(rq, rq_b, alpha)
+            rq = blend_value(rq_a, rq_b, alpha)
             for q in range(4):
-                pq[q] = blend_angle(pq[q], pq_b[q], alpha)
+                pq[q] = blend_angle(pq_a[q], pq_b[q], alpha)
         elif cov_b[2] > zero:
-            hc = interp_hit(wb_disk, b0.hit, b1.hit, b2.hit, b3.hit)
-            b_c = weighted_mean4(wb_disk, b0.consts[0], b1.consts[0], b2.consts[0], b3.consts[0])
-            l_c = weighted_mean4(wb_disk, b0.length, b1.length, b2.length, b3.length)
-            rq, pq = disk_samples(gb.fp, cell_b, hc, fb, b0.hit, b1.hit, b2.hit, b3.hit)
+            hc = hc_b
+            b_c = b_b
+            l_c = l_b
+            rq = rq_b
+            pq = pq_b
         c_d, g_disk, T_disk, mu = disk_color(ds, ga.fp, own, hc, rq, pq, wp.float64(b_c), wp.float64(l_c))
         if ga.fp.through != 0:
-            c_back = behind_color_at(ds, sky, ga.fp, cell, wa, a0, a1, a2, a3, mu)
-            if alpha > zero:
-                c_back = (1.0 - float(alpha)) * c_back + float(alpha) * behind_color_at(ds, sky, gb.fp, cell_b, wb, b0, b1, b2, b3, mu)
+            # What lies behind needs the blended disk's μ: a second pass over the grids, each
+            # read again where the first pass read it.
+            c_back = behind_blend(ds, sky, ga, gb, slots, alpha, xa, ya, xb, yb, mu)
             c_d = disk_over(ds, c_d, c_back)  # [Z23] §4.2.5
         color = color + float(cov[2]) * c_d
     rgba[t] = wp.vec4f(color[0], color[1], color[2], 1.0)
-    steps_a = float(wa[0]) * float(a0.steps) + float(wa[1]) * float(a1.steps) + float(wa[2]) * float(a2.steps) + float(wa[3]) * float(a3.steps)
-    steps_b = float(wb[0]) * float(b0.steps) + float(wb[1]) * float(b1.steps) + float(wb[2]) * float(b2.steps) + float(wb[3]) * float(b3.steps)
-    ham_a = float(wa[0] * a0.ham + wa[1] * a1.ham + wa[2] * a2.ham + wa[3] * a3.ham)
-    ham_b = float(wb[0] * b0.ham + wb[1] * b1.ham + wb[2] * b2.ham + wb[3] * b3.ham)
     level = level_a
     if alpha >= type(alpha)(0.5):
         level = level_b
@@ -268,7 +394,7 @@ class BlendFrame:
         def launch(first: int) -> None:
             wp.launch(
                 blend_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
-                inputs=[grid_view(self.a, phi_offset_a, first), grid_view(self.b, phi_offset_b, first), T(alpha), self.warp, sky, self.textures.disk],
+                inputs=[grid_view(self.a, phi_offset_a, first), grid_view(self.b, phi_offset_b, first), T(alpha), 2, self.warp, sky, self.textures.disk],
                 outputs=[self.rgba, self.aov], device=dev,
             )  # fmt: skip
 
