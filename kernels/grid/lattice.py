@@ -457,11 +457,19 @@ class AdaptiveGrid:
             rec[name] = np.asarray(value).reshape(rec[name].shape)
         wp.copy(self.points, wp.array(rec, dtype=self.variant.struct(RayRecord), device=self.variant.device))
 
+    def traced_records(self) -> np.ndarray:
+        """A host copy of the point records with the points this build did not trace
+        (``point_level`` < 0) zeroed: a reused grid keeps there what an earlier camera's build
+        left, which no frame reads but which would make two equal grids differ in their bytes."""
+        rec = self.points.numpy().copy()
+        rec[self.point_level.numpy() < 0] = np.zeros((), dtype=rec.dtype)
+        return rec
+
     def numpy(self) -> dict[str, np.ndarray]:
-        """Host copies: point fields reshaped (gh, gw[, c]) (the behind values only ``through``)
-        and block states per level (nby, nbx)."""
+        """Host copies: point fields reshaped (gh, gw[, c]) (the behind values only ``through``;
+        points the build did not trace are 0) and block states per level (nby, nbx)."""
         shape = (self.gh, self.gw)
-        rec = self.points.numpy()
+        rec = self.traced_records()
         names = RECORD_FIELDS[:-1] + (BEHIND_FIELDS if self.through else ())  # all but the end state
         out = {"point_level": self.point_level.numpy().reshape(shape)}
         out.update({name: np.ascontiguousarray(rec[name]).reshape(shape + rec[name].shape[1:]) for name in names})

@@ -28,7 +28,9 @@ class GridFileError(ValueError):
 
 
 def save(grid: AdaptiveGrid, path: str) -> str:
-    """Write the built grid to ``path`` (.npz, atomic); returns its content hash."""
+    """Write the built grid to ``path`` (.npz, atomic); returns its content hash. What the build
+    traced only (``AdaptiveGrid.traced_records``): equal grids give equal files, however often
+    the grid was retargeted before."""
     if grid.built_hash is None:
         raise GridFileError("the grid has not been built")
     key = grid_key(grid)
@@ -37,7 +39,7 @@ def save(grid: AdaptiveGrid, path: str) -> str:
     os.makedirs(folder, exist_ok=True)
     tmp = f"{path}.tmp{os.getpid()}.npz"
     np.savez_compressed(
-        tmp, points=grid.points.numpy(), point_level=grid.point_level.numpy(), block_state=grid.block_state.numpy(),
+        tmp, points=grid.traced_records(), point_level=grid.point_level.numpy(), block_state=grid.block_state.numpy(),
         meta=np.array(json.dumps(meta)),
     )  # fmt: skip
     os.replace(tmp, path)

@@ -127,3 +127,26 @@ def test_a_grid_of_another_camera_projection_is_refused(tmp_path, change):
     other, _ = _grid_and_frame(_orbit(0.3), replace(base, **change))
     with pytest.raises(GridFileError, match="another scene .*projection"):
         load(path, other)
+
+
+def test_a_retargeted_grid_saves_what_a_fresh_one_saves(tmp_path):
+    """A grid reused for another camera keeps, at points its new build did not trace, what the
+    earlier build left; no frame reads them, and the stored file holds zeros there, so the same
+    scene's grid is stored with the same bytes however it was made."""
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method="grid")
+    far = replace(_orbit(0.3), camera=Camera(60.0, 0.40 * math.pi, 0.3))
+    reused, _ = _grid_and_frame(far, settings)
+    reused.build()
+    fresh, _ = _grid_and_frame(_orbit(0.3), settings)
+    fresh.build()
+    reused.retarget(fresh.tracer).build()
+    untraced = reused.point_level.numpy() < 0
+    assert np.array_equal(untraced, fresh.point_level.numpy() < 0)
+    left = reused.points.numpy()[untraced]
+    assert np.any(left["steps"] != 0), "the far camera's build should have left records where this one traced none"
+    save(reused, str(tmp_path / "reused.npz"))
+    save(fresh, str(tmp_path / "fresh.npz"))
+    with np.load(tmp_path / "reused.npz") as a, np.load(tmp_path / "fresh.npz") as b:
+        for name in ("points", "point_level", "block_state"):
+            assert a[name].tobytes() == b[name].tobytes(), name
+    assert np.array_equal(reused.numpy()["sky"], fresh.numpy()["sky"])
