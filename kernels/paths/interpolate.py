@@ -65,10 +65,23 @@ from ..results import HostBuffers, to_host
 from ..shading import DiskShading, disk_over
 from ..textures import SceneTextures, SkyTextures
 from ..tracer import Tracer, run_on_cores
-from ..variant import MODULE_OPTIONS, TYPES
+from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
 from .summary import Stretch, stretch, stretched_corner
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
+
+
+@precision_struct
+def BlendGrids(t: ScalarTypes):
+    class BlendGrids:
+        """The two grids of a frame between them, and its fraction α."""
+
+        a: GridView[t.name]
+        b: GridView[t.name]
+        alpha: t.scalar
+        slots: int  # 2, read at run time: the kernels' loops over the grids are not unrolled
+
+    return BlendGrids
 
 
 @wp.func
@@ -175,16 +188,20 @@ def grid_sample(g: Any, k: int, st: Stretch, xi: Any, yj: Any, alpha: Any):
 
 @wp.kernel
 def blend_kernel(
-    ga: Any, gb: Any, alpha: Any, slots: int, st: Stretch, sky: SkyTextures, ds: DiskShading,
-    rgba: wp.array(dtype=wp.vec4f), aov: wp.array2d(dtype=wp.float32),
+    grids: Any, st: Stretch, sky: SkyTextures, ds: DiskShading, rgba: wp.array(dtype=wp.vec4f), aov: wp.array2d(dtype=wp.float32)
 ):  # fmt: skip
-    """Pixel t of the frame at ``alpha`` between grids ``ga`` and ``gb`` (module docstring), each
-    grid read where ``st`` puts the pixel's feature in it (kernels/paths/summary.py).
+    """Pixel t of the frame at ``grids.alpha`` between grids ``grids.a`` and ``grids.b`` (module
+    docstring), each grid read where ``st`` puts the pixel's feature in it (kernels/paths/summary.py).
 
     Each grid is sampled (``grid_sample``) and, behind a see-through disk, coloured
-    (``behind_blend``) by one copy of the code in a loop with a run-time bound (``slots``: 2), the
-    grid picked first: a call per grid had the compiler inline each two or three times (NVRTC
-    sm_90: 51.7 s for this module, 35.0 s so; docs/BENCHMARKS.md). A grid of weight 0 is not read."""
+    (``behind_blend``) by one copy of the code in a loop with a run-time bound (``grids.slots``:
+    2), the grid picked first: a call per grid had the compiler inline each two or three times
+    (NVRTC sm_90: 51.7 s for this module, 35.0 s so; docs/BENCHMARKS.md). A grid of weight 0 is
+    not read."""
+    ga = grids.a
+    gb = grids.b
+    alpha = grids.alpha
+    slots = grids.slots
     t = wp.tid() + ga.fp.first
     zero = type(alpha)(0.0)
     one = type(alpha)(1.0)
@@ -327,9 +344,12 @@ def blend_kernel(
 
 
 @wp.kernel
-def blend_class_kernel(ga: Any, gb: Any, alpha: Any, st: Stretch, classes: wp.array(dtype=wp.int32)):
+def blend_class_kernel(grids: Any, st: Stretch, classes: wp.array(dtype=wp.int32)):
     """classes[t] = the class bits (kernels/antialias.py) of the leaf blocks that ``blend_kernel``
     reads for pixel t: grid A's where α < 1, grid B's where α > 0, each where ``st`` puts it."""
+    ga = grids.a
+    gb = grids.b
+    alpha = grids.alpha
     t = wp.tid() + ga.fp.first
     zero = type(alpha)(0.0)
     one = type(alpha)(1.0)
@@ -354,8 +374,19 @@ def blend_class_kernel(ga: Any, gb: Any, alpha: Any, st: Stretch, classes: wp.ar
 
 
 for _p in TYPES:
-    wp.overload(blend_kernel, {"ga": GridView[_p], "gb": GridView[_p], "alpha": TYPES[_p].scalar})
-    wp.overload(blend_class_kernel, {"ga": GridView[_p], "gb": GridView[_p], "alpha": TYPES[_p].scalar})
+    wp.overload(blend_kernel, {"grids": BlendGrids[_p]})
+    wp.overload(blend_class_kernel, {"grids": BlendGrids[_p]})
+
+
+def blend_grids(a: AdaptiveGrid, b: AdaptiveGrid, alpha: float, phi_offset_a: float, phi_offset_b: float, first: int):
+    """The :data:`BlendGrids` of a frame at ``alpha`` between ``a`` and ``b``, each turned by its own
+    φ offset, from pixel ``first``."""
+    g = BlendGrids[a.variant.precision]()
+    g.a = grid_view(a, phi_offset_a, first)
+    g.b = grid_view(b, phi_offset_b, first)
+    g.alpha = a.variant.scalar(alpha)
+    g.slots = 2
+    return g
 
 
 class BlendFrame:
@@ -384,7 +415,6 @@ class BlendFrame:
             raise ValueError(f"alpha must lie in [0, 1], got {alpha}")
         g = self.a
         dev = g.variant.device
-        T = g.variant.scalar
         sky = self.textures.sky()
         n = g.width * g.height
         wp.synchronize_device(dev)
@@ -394,7 +424,7 @@ class BlendFrame:
         def launch(first: int) -> None:
             wp.launch(
                 blend_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
-                inputs=[grid_view(self.a, phi_offset_a, first), grid_view(self.b, phi_offset_b, first), T(alpha), 2, self.warp, sky, self.textures.disk],
+                inputs=[blend_grids(self.a, self.b, alpha, phi_offset_a, phi_offset_b, first), self.warp, sky, self.textures.disk],
                 outputs=[self.rgba, self.aov], device=dev,
             )  # fmt: skip
 
@@ -420,7 +450,7 @@ class BlendFrame:
         def launch(first: int) -> None:
             wp.launch(
                 blend_class_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
-                inputs=[grid_view(self.a, phi_a, first), grid_view(self.b, phi_b, first), g.variant.scalar(alpha), self.warp],
+                inputs=[blend_grids(self.a, self.b, alpha, phi_a, phi_b, first), self.warp],
                 outputs=[out], device=dev,
             )  # fmt: skip
 
@@ -447,4 +477,4 @@ class BlendFrame:
         return {name: to_host(self.aov[GRID_AOV_NAMES.index(name)], pool).reshape(shape) for name in names}
 
 
-__all__ = ["BlendFrame", "GridView", "blend_class_kernel", "blend_kernel"]
+__all__ = ["BlendFrame", "BlendGrids", "GridView", "blend_class_kernel", "blend_grids", "blend_kernel"]
