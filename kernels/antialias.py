@@ -41,7 +41,7 @@ from .grid.lattice import count_kernel
 from .pixel import shade
 from .projection import Projection, ProjectionParams, look_direction
 from .tracer import RayBatch, RayRecord, Tracer, run_on_cores
-from .variant import MODULE_OPTIONS, TYPES
+from .variant import MODULE_OPTIONS, precision_kernel
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -58,7 +58,7 @@ class ImageShape:
     wrap: int  # ≠ 0: column W is column 0 (360° image)
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name])})
 def edge_kernel(rays: wp.array(dtype=Any), shape: ImageShape, edge: wp.array(dtype=wp.int32)):
     """edge[i] = 1 where pixel i's 3×3 neighbourhood holds more than one fate (front or behind)."""
     i = wp.tid()
@@ -81,7 +81,7 @@ def edge_kernel(rays: wp.array(dtype=Any), shape: ImageShape, edge: wp.array(dty
     edge[i] = mixed
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3)})
 def subpixel_looks_kernel(proj: Any, pixels: wp.array(dtype=wp.int32), shape: ImageShape, k: int, looks: wp.array(dtype=Any)):
     """Look directions of the k×k sub-pixel lattice (cell centres) of every listed pixel;
     ray e·k² + b·k + a is sub-cell (a, b) of pixel ``pixels[e]``."""
@@ -124,7 +124,7 @@ def record_class(r: Any):
     return (1 << image_class(r.fate, r.hit)) | (1 << (8 + image_class(r.behind_fate, r.behind_hit)))
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"fp": FrameParams[t.name], "points": wp.array(dtype=RayRecord[t.name])})
 def grid_class_kernel(
     fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any),
     classes: wp.array(dtype=wp.int32),
@@ -161,12 +161,6 @@ def class_edge_kernel(classes: wp.array(dtype=wp.int32), shape: ImageShape, edge
     edge[i] = mixed
 
 
-for _p, _t in TYPES.items():
-    wp.overload(edge_kernel, {"rays": wp.array(dtype=RayRecord[_p])})
-    wp.overload(grid_class_kernel, {"fp": FrameParams[_p], "points": wp.array(dtype=RayRecord[_p])})
-    wp.overload(subpixel_looks_kernel, {"proj": ProjectionParams[_p], "looks": wp.array(dtype=_t.vec3)})
-
-
 @wp.kernel
 def compact_edges_kernel(edge: wp.array(dtype=wp.int32), offs: wp.array(dtype=wp.int32), pixels: wp.array(dtype=wp.int32)):
     """pixels[offs[i]] = i for every flagged pixel i (offs: the exclusive prefix sum of edge)."""
@@ -180,7 +174,7 @@ def edge_pixels(batch: RayBatch, projection: Projection) -> wp.array:
     docstring), found and compacted on the device; one count is read back."""
     n = projection.width * projection.height
     edge = wp.empty(n, dtype=wp.int32, device=batch.rays.device)
-    wp.launch(edge_kernel, dim=n, inputs=[batch.rays, _shape(projection)], outputs=[edge], device=edge.device)
+    wp.launch(edge_kernel[RayRecord.precision_of(batch.rays)], dim=n, inputs=[batch.rays, _shape(projection)], outputs=[edge], device=edge.device)
     return compact(edge)
 
 
@@ -196,7 +190,7 @@ def grid_edge_pixels(frame) -> wp.array:
         fp = frame.params()
         fp.first = first
         wp.launch(
-            grid_class_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
+            grid_class_kernel[g.variant.precision], dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
             inputs=[fp, g.block_state, g.level_offset, g.points], outputs=[classes], device=dev,
         )  # fmt: skip
 
@@ -281,7 +275,7 @@ def supersample_pixels(tracer: Tracer, textures, projection: Projection, idx: wp
     dev = v.device
     n = m * k * k
     looks = wp.empty(n, dtype=v.vec3, device=dev)
-    wp.launch(subpixel_looks_kernel, dim=n, inputs=[projection.params(v.precision), idx, _shape(projection), k], outputs=[looks], device=dev)
+    wp.launch(subpixel_looks_kernel[v.precision], dim=n, inputs=[projection.params(v.precision), idx, _shape(projection), k], outputs=[looks], device=dev)
     sub = tracer.trace(looks, progress)
     sub_rgba, _disk = shade(textures, sub)
     wp.launch(box_filter_kernel, dim=m, inputs=[sub_rgba, idx, k], outputs=[rgba], device=dev)

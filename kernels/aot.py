@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 
 import warp as wp
 
-from .variant import PORTABLE_CPU_FLAGS
+from .variant import PORTABLE_CPU_FLAGS, PRECISIONS, PrecisionKernel
 
 PACKAGE = __package__ or __name__.rpartition(".")[0]  # "kernels", or "<extension package>.kernels" inside Blender
 BUNDLE_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_aot")  # inside the extension
@@ -71,9 +71,12 @@ SKIPPED_SUBMODULES = ("__main__",)  # runs the command line on import
 # The engine's Warp modules
 
 
-def engine_modules() -> list:
+def engine_modules(precision: str | None = None) -> list:
     """Every Warp module of this package that holds kernels, found by importing its submodules
-    (so a new kernel module needs no list to be kept here), in name order."""
+    (so a new kernel module needs no list to be kept here), in name order: a module's
+    precision-generic kernels (variant.PrecisionKernel) are in ``<module>.float32`` and
+    ``<module>.float64``, the rest in the module's own. ``precision``: only what a render of that
+    precision launches (the precision-free modules and that precision's)."""
     pkg = importlib.import_module(PACKAGE)
     names = [PACKAGE]
     for info in __import__("pkgutil").walk_packages(pkg.__path__, PACKAGE + "."):
@@ -82,9 +85,10 @@ def engine_modules() -> list:
     modules = {}
     for name in sorted(names):
         for v in vars(importlib.import_module(name)).values():
-            if isinstance(v, wp.Kernel):
-                modules[v.module.name] = v.module
-    return [modules[name] for name in sorted(modules)]
+            for k in v.kernels() if isinstance(v, PrecisionKernel) else [v] if isinstance(v, wp.Kernel) else []:
+                modules[k.module.name] = k.module
+    others = [p for p in PRECISIONS if p != precision] if precision is not None else []
+    return [modules[name] for name in sorted(modules) if name.rpartition(".")[2] not in others]
 
 
 def short_name(module, package: str = PACKAGE) -> str:
@@ -242,11 +246,12 @@ def _load_cuda(m, device, src: str, key: str, dest: str, ident: str, manifest: d
     return None
 
 
-def load(device=None, modules=None, max_workers: int | None = None) -> float:
-    """Load (compiling what is not cached) every engine module on ``device``, in parallel;
-    returns the seconds it took. ``max_workers`` None: one thread per CPU core."""
+def load(device=None, modules=None, max_workers: int | None = None, precision: str | None = None) -> float:
+    """Load (compiling what is not cached) the engine's modules on ``device``, in parallel: all,
+    or ``modules``, or those a render of ``precision`` uses (:func:`engine_modules`); returns the
+    seconds it took. ``max_workers`` None: one thread per CPU core."""
     device = wp.get_device(device)
-    modules = engine_modules() if modules is None else modules
+    modules = engine_modules(precision) if modules is None else modules
     workers = (os.cpu_count() or 1) if max_workers is None else max_workers
     t0 = time.perf_counter()
     wp.force_load(device=device, modules=modules, max_workers=min(workers, len(modules)))

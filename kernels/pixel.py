@@ -19,7 +19,7 @@ from .projection import EQUIRECT, Projection, ProjectionParams, look_direction
 from .shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
 from .textures import SceneTextures
 from .tracer import RayBatch, RayRecord
-from .variant import MODULE_OPTIONS, TYPES
+from .variant import MODULE_OPTIONS, precision_kernel
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -95,7 +95,7 @@ class PixelImage:
     proj: ProjectionParams64
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name])})
 def shade_pixel_kernel(
     rays: wp.array(dtype=Any),
     sky_tex: wp.array2d(dtype=wp.vec3f),
@@ -180,11 +180,6 @@ def shade_pixel_kernel(
     disk_aov[i] = wp.vec2f(g, T)
 
 
-for _p in TYPES:
-    wp.overload(shade_pixel_kernel, {"rays": wp.array(dtype=RayRecord[_p])})
-
-
-
 def shade(
     textures: SceneTextures, batch: RayBatch, projection: Projection | None = None, out: tuple[wp.array, wp.array] | None = None
 ) -> tuple[wp.array, wp.array]:
@@ -202,13 +197,13 @@ def shade(
         image.width, image.height = projection.width, projection.height
         image.proj = projection.params("float64")
     wp.launch(
-        shade_pixel_kernel, dim=batch.n, inputs=[batch.rays, textures.sky_tex, textures.disk, image],
+        shade_pixel_kernel[RayRecord.precision_of(batch.rays)], dim=batch.n, inputs=[batch.rays, textures.sky_tex, textures.disk, image],
         outputs=[rgba, disk_aov], device=dev,
     )  # fmt: skip
     return rgba, disk_aov
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name])})
 def pack_aovs_kernel(
     rays: wp.array(dtype=Any), disk_aov: wp.array(dtype=wp.vec2f), channels: wp.array(dtype=wp.int32), out: wp.array2d(dtype=wp.float32)
 ):  # fmt: skip
@@ -238,10 +233,6 @@ def pack_aovs_kernel(
     out[k, i] = v
 
 
-for _p in TYPES:
-    wp.overload(pack_aovs_kernel, {"rays": wp.array(dtype=RayRecord[_p])})
-
-
 def batch_aovs(
     batch: RayBatch, height: int, width: int, disk_aov: wp.array | None = None, names: Iterable[str] | None = None
 ) -> dict[str, np.ndarray]:
@@ -257,7 +248,7 @@ def batch_aovs(
         disk_aov = wp.zeros(n, dtype=wp.vec2f, device=dev)
     channels = wp.array(np.array([AOV_NAMES.index(k) for k in names], np.int32), dtype=wp.int32, device=dev)
     out = wp.empty((len(names), n), dtype=wp.float32, device=dev)
-    wp.launch(pack_aovs_kernel, dim=(len(names), n), inputs=[batch.rays, disk_aov, channels], outputs=[out], device=dev)
+    wp.launch(pack_aovs_kernel[RayRecord.precision_of(batch.rays)], dim=(len(names), n), inputs=[batch.rays, disk_aov, channels], outputs=[out], device=dev)
     packed = out.numpy()  # a fresh array: the caller's own
     return {k: packed[j].reshape(height, width) for j, k in enumerate(names)}
 

@@ -48,7 +48,7 @@ import warp as wp
 
 from .enums import Projection as ProjectionKind
 from .enums import SensorFit, warp_constants
-from .variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, precision_struct
+from .variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, precision_kernel, precision_struct
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -138,7 +138,7 @@ def look_direction(proj: Any, x: Any, y: Any):
     return n
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3)})
 def pixel_looks_kernel(proj: Any, width: int, looks: wp.array(dtype=Any)):
     """Look direction through the centre of every pixel, row-major (j·W + i)."""
     tid = wp.tid()
@@ -148,16 +148,11 @@ def pixel_looks_kernel(proj: Any, width: int, looks: wp.array(dtype=Any)):
     looks[tid] = look_direction(proj, x, y)
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"proj": ProjectionParams[t.name], "xy": wp.array(dtype=t.vec2), "looks": wp.array(dtype=t.vec3)})
 def looks_at_kernel(proj: Any, xy: wp.array(dtype=Any), looks: wp.array(dtype=Any)):
     """Look direction at each continuous pixel position ``xy[i]``."""
     i = wp.tid()
     looks[i] = look_direction(proj, xy[i][0], xy[i][1])
-
-
-for _p, _t in TYPES.items():
-    wp.overload(pixel_looks_kernel, {"proj": ProjectionParams[_p], "looks": wp.array(dtype=_t.vec3)})
-    wp.overload(looks_at_kernel, {"proj": ProjectionParams[_p], "xy": wp.array(dtype=_t.vec2), "looks": wp.array(dtype=_t.vec3)})
 
 
 def look_matrix(yaw_deg: float = 0.0, pitch_deg: float = 0.0, roll_deg: float = 0.0) -> tuple[float, ...]:
@@ -328,7 +323,7 @@ class Projection:
         """Device array of look directions through every pixel centre, row-major."""
         n = self.width * self.height
         looks = wp.empty(n, dtype=variant.vec3, device=variant.device)
-        wp.launch(pixel_looks_kernel, dim=n, inputs=[self.params(variant.precision), self.width], outputs=[looks], device=variant.device)
+        wp.launch(pixel_looks_kernel[variant.precision], dim=n, inputs=[self.params(variant.precision), self.width], outputs=[looks], device=variant.device)
         return looks
 
     def looks_at(self, xy: np.ndarray, variant: Variant) -> np.ndarray:
@@ -336,7 +331,7 @@ class Projection:
         xy = np.ascontiguousarray(xy, dtype=np.dtype(variant.precision)).reshape(-1, 2)
         pts = wp.array(xy, dtype=variant.vec2, device=variant.device)
         looks = wp.empty(len(xy), dtype=variant.vec3, device=variant.device)
-        wp.launch(looks_at_kernel, dim=len(xy), inputs=[self.params(variant.precision), pts], outputs=[looks], device=variant.device)
+        wp.launch(looks_at_kernel[variant.precision], dim=len(xy), inputs=[self.params(variant.precision), pts], outputs=[looks], device=variant.device)
         return looks.numpy()
 
 

@@ -15,7 +15,7 @@ import warp as wp
 
 from .enums import Fate
 from .tracer import RayRecord
-from .variant import MODULE_OPTIONS, TYPES
+from .variant import MODULE_OPTIONS, precision_kernel
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -23,7 +23,7 @@ N_FATES = len(Fate)
 BINS = 1024
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name])})
 def ray_stats_kernel(
     rays: wp.array(dtype=Any), point_level: wp.array(dtype=wp.int32), masked: int,
     counts: wp.array2d(dtype=wp.int64), steps_max: wp.array(dtype=wp.int32),
@@ -53,10 +53,6 @@ def frame_stats_kernel(aov: wp.array2d(dtype=wp.float32), counts: wp.array2d(dty
     wp.atomic_max(steps, b, 1, s)
 
 
-for _p in TYPES:
-    wp.overload(ray_stats_kernel, {"rays": wp.array(dtype=RayRecord[_p])})
-
-
 def _fractions(counts: np.ndarray, n: int) -> dict[str, float]:
     n = max(n, 1)
     return {f"{f.label}_fraction": float(counts[int(f)]) / n for f in Fate}
@@ -70,7 +66,7 @@ def ray_stats(rays: wp.array, n: int, point_level: wp.array | None = None) -> di
     steps_max = wp.zeros(BINS, dtype=wp.int32, device=dev)
     masked = point_level is not None
     level = point_level if masked else wp.zeros(1, dtype=wp.int32, device=dev)
-    wp.launch(ray_stats_kernel, dim=n, inputs=[rays, level, int(masked)], outputs=[counts, steps_max], device=dev)
+    wp.launch(ray_stats_kernel[RayRecord.precision_of(rays)], dim=n, inputs=[rays, level, int(masked)], outputs=[counts, steps_max], device=dev)
     c = counts.numpy().sum(axis=0)
     total = int(c[:N_FATES].sum())
     s = _fractions(c, total)

@@ -80,7 +80,7 @@ from .scene import Camera, RenderSettings, Scene, ValidationError
 from .session import Session
 from .textures import SceneTextures
 from .tracer import RayBatch, RayRecord, Tracer
-from .variant import MODULE_OPTIONS, TYPES, Variant
+from .variant import MODULE_OPTIONS, Variant, precision_kernel
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -243,17 +243,12 @@ def ods_rays(scene: Scene, settings: RenderSettings, eye: str, stereo: Stereo, v
     return n, np.stack([r, th, ph], -1), rot
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"dirs": wp.array(dtype=t.vec3), "rot": wp.array(dtype=wp.types.matrix(shape=(3, 3), dtype=t.scalar)), "looks": wp.array(dtype=t.vec3)})
 def eye_looks_kernel(dirs: wp.array(dtype=Any), rot: wp.array(dtype=Any), looks: wp.array(dtype=Any)):
     """looks[i] = R_i·dirs[i]: each ray's direction in its own eye's ZAMO frame."""
     i = wp.tid()
     m = rot[i]
     looks[i] = rotate_look(m[0], m[1], m[2], dirs[i])
-
-
-for _p, _t in TYPES.items():
-    _mat = wp.types.matrix(shape=(3, 3), dtype=_t.scalar)
-    wp.overload(eye_looks_kernel, {"dirs": wp.array(dtype=_t.vec3), "rot": wp.array(dtype=_mat), "looks": wp.array(dtype=_t.vec3)})
 
 
 def device_rays(dirs: np.ndarray, origins: np.ndarray, rot: np.ndarray, variant: Variant) -> tuple[wp.array, wp.array]:
@@ -264,7 +259,7 @@ def device_rays(dirs: np.ndarray, origins: np.ndarray, rot: np.ndarray, variant:
     d = wp.array(np.ascontiguousarray(dirs, dt), dtype=variant.vec3, device=dev)
     m = wp.array(np.ascontiguousarray(rot, dt), dtype=mat, device=dev)
     looks = wp.empty(len(dirs), dtype=variant.vec3, device=dev)
-    wp.launch(eye_looks_kernel, dim=len(dirs), inputs=[d, m], outputs=[looks], device=dev)
+    wp.launch(eye_looks_kernel[variant.precision], dim=len(dirs), inputs=[d, m], outputs=[looks], device=dev)
     return looks, wp.array(np.ascontiguousarray(origins, dt), dtype=variant.vec3, device=dev)
 
 
@@ -335,7 +330,7 @@ def beside_shadow(rays: wp.array(dtype=Any), mx: int, px: int, my: int, py: int)
     return near
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name]), "looks": wp.array(dtype=t.vec3)})
 def warp_disparity_kernel(
     rays: wp.array(dtype=Any), looks: wp.array(dtype=Any), rig: wp.vec4, axes: wp.mat33, width: int,
     shift: wp.array(dtype=float), depth: wp.array(dtype=float),
@@ -406,7 +401,7 @@ def warp_splat(out: wp.array2d(dtype=wp.vec4f), zbuf: wp.array2d(dtype=float), r
             out[row, px] = c
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name])})
 def warp_rows_kernel(
     rgba: wp.array(dtype=wp.vec4f), rays: wp.array(dtype=Any), shift: wp.array(dtype=float), depth: wp.array(dtype=float),
     width: int, sign: float, out: wp.array2d(dtype=wp.vec4f), zbuf: wp.array2d(dtype=float),
@@ -446,11 +441,6 @@ def warp_rows_kernel(
                 pick = right
             if pick >= 0:
                 out[row, x] = out[row, pick]
-
-
-for _p, _t in TYPES.items():
-    wp.overload(warp_disparity_kernel, {"rays": wp.array(dtype=RayRecord[_p]), "looks": wp.array(dtype=_t.vec3)})
-    wp.overload(warp_rows_kernel, {"rays": wp.array(dtype=RayRecord[_p])})
 
 
 def warped_focal_px(settings: RenderSettings) -> float:
@@ -500,7 +490,7 @@ def render_warped(
     shift = wp.empty(n, dtype=float, device=v.device)
     depth = wp.empty(n, dtype=float, device=v.device)
     wp.launch(
-        warp_disparity_kernel, dim=n, inputs=[batch.rays, looks, rig, wp.mat33(*axes.ravel()), w],
+        warp_disparity_kernel[v.precision], dim=n, inputs=[batch.rays, looks, rig, wp.mat33(*axes.ravel()), w],
         outputs=[shift, depth], device=v.device,
     )  # fmt: skip
     eyes = {}
@@ -508,7 +498,7 @@ def render_warped(
         out = wp.empty((h, w), dtype=wp.vec4f, device=v.device)
         zbuf = wp.empty((h, w), dtype=float, device=v.device)
         sign = -EYE_SIGN[eye]  # the left eye's content moves by +shift
-        wp.launch(warp_rows_kernel, dim=h, inputs=[rgba, batch.rays, shift, depth, w, float(sign)], outputs=[out, zbuf], device=v.device)
+        wp.launch(warp_rows_kernel[v.precision], dim=h, inputs=[rgba, batch.rays, shift, depth, w, float(sign)], outputs=[out, zbuf], device=v.device)
         eyes[eye] = (out, sign)
     host_shift = shift.numpy().reshape(h, w)
     host_depth = depth.numpy().reshape(h, w)

@@ -19,7 +19,7 @@ import warp as wp
 
 from .geodesic import DISK, ESCAPED, end_record, hamiltonian_rel, trace_ray
 from .resolved import Resolved
-from .variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, init_warp, precision_struct
+from .variant import MODULE_OPTIONS, ScalarTypes, Variant, init_warp, precision_kernel, precision_struct
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -128,14 +128,14 @@ def store_ray(look: Any, params: Any, i: int, rays: wp.array(dtype=Any)):
         rays[i].behind_hit = hit
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"looks": wp.array(dtype=t.vec3), "params": TraceParams[t.name], "rays": wp.array(dtype=RayRecord[t.name])})
 def trace_kernel(looks: wp.array(dtype=Any), params: Any, offset: int, rays: wp.array(dtype=Any)):
     """Ray ``offset + tid`` along ``looks[i]`` (fwd, right, up) into ``rays[i]``."""
     i = wp.tid() + offset
     store_ray(looks[i], params, i, rays)
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"looks": wp.array(dtype=t.vec3), "params": wp.array(dtype=TraceParams[t.name]), "rays": wp.array(dtype=RayRecord[t.name])})
 def trace_count_kernel(
     looks: wp.array(dtype=Any), params: wp.array(dtype=Any), count: wp.array(dtype=wp.int32), rays: wp.array(dtype=Any)
 ):  # fmt: skip
@@ -149,7 +149,7 @@ def trace_count_kernel(
     store_ray(looks[i], params[0], i, rays)
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"looks": wp.array(dtype=t.vec3), "origins": wp.array(dtype=t.vec3), "params": TraceParams[t.name], "rays": wp.array(dtype=RayRecord[t.name])})
 def trace_origins_kernel(
     looks: wp.array(dtype=Any), origins: wp.array(dtype=Any), params: Any, offset: int, rays: wp.array(dtype=Any)
 ):
@@ -167,24 +167,6 @@ def trace_origins_kernel(
         p.south = 1
     p.ph_cam = o[2]
     store_ray(looks[i], p, i, rays)
-
-
-for _p, _t in TYPES.items():
-    wp.overload(
-        trace_kernel,
-        {"looks": wp.array(dtype=_t.vec3), "params": TraceParams[_p], "rays": wp.array(dtype=RayRecord[_p])},
-    )
-    wp.overload(
-        trace_count_kernel,
-        {"looks": wp.array(dtype=_t.vec3), "params": wp.array(dtype=TraceParams[_p]), "rays": wp.array(dtype=RayRecord[_p])},
-    )
-    wp.overload(
-        trace_origins_kernel,
-        {
-            "looks": wp.array(dtype=_t.vec3), "origins": wp.array(dtype=_t.vec3), "params": TraceParams[_p],
-            "rays": wp.array(dtype=RayRecord[_p]),
-        },
-    )  # fmt: skip
 
 
 @dataclass
@@ -267,9 +249,9 @@ class Tracer:
         def launch(start: int) -> None:
             count = min(chunk, n - start)
             if origins is None:
-                wp.launch(trace_kernel, dim=count, inputs=[looks, self.params, start, out.rays], device=dev)
+                wp.launch(trace_kernel[self.variant.precision], dim=count, inputs=[looks, self.params, start, out.rays], device=dev)
             else:
-                wp.launch(trace_origins_kernel, dim=count, inputs=[looks, origins, self.params, start, out.rays], device=dev)
+                wp.launch(trace_origins_kernel[self.variant.precision], dim=count, inputs=[looks, origins, self.params, start, out.rays], device=dev)
 
         if cpu and len(starts) > 1:
             run_on_cores(starts, launch, progress)
@@ -290,7 +272,7 @@ class Tracer:
         :attr:`params` (not passed by value, so that a captured launch reads the current camera)."""
         if out.n < looks.shape[0] or out.through != self.through:
             raise ValueError(f"out holds {out.n} rays (through={out.through}); {looks.shape[0]} looks (through={self.through})")
-        wp.launch(trace_count_kernel, dim=looks.shape[0], inputs=[looks, params, count, out.rays], device=self.variant.device)
+        wp.launch(trace_count_kernel[self.variant.precision], dim=looks.shape[0], inputs=[looks, params, count, out.rays], device=self.variant.device)
         return out
 
 

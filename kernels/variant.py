@@ -96,10 +96,50 @@ class PrecisionStruct:
     def items(self):
         return self._structs.items()
 
+    def precision_of(self, array: wp.array) -> str:
+        """The precision whose struct ``array`` holds (ValueError for another dtype)."""
+        for precision, struct in self._structs.items():
+            if array.dtype is struct:
+                return precision
+        raise ValueError(f"an array of {self.name} records expected, got one of {array.dtype}")
+
 
 def precision_struct(declare: Callable[[ScalarTypes], type]) -> PrecisionStruct:
     """Decorator form of :class:`PrecisionStruct`."""
     return PrecisionStruct(declare)
+
+
+class PrecisionKernel:
+    """A kernel written once for both precisions and compiled per precision, each into a Warp
+    module of its own (``<python module>.float32``, ``.float64``). Warp compiles a module's
+    kernels together, so with both overloads in one module a float32 render compiled the float64
+    code too; now a render loads, and where nothing is cached compiles, its precision's only.
+    ``overloads(types)`` gives the argument types for a :class:`ScalarTypes` (a dict, or a list of
+    dicts for several overloads); ``kernel[precision]`` is the Warp kernel to launch."""
+
+    def __init__(self, func: Callable, overloads: Callable[[ScalarTypes], dict | list[dict]]):
+        self.__name__ = self.key = func.__name__
+        self.__doc__ = func.__doc__
+        self._kernels = {}
+        for precision, types in TYPES.items():
+            module = f"{func.__module__}.{precision}"
+            wp.set_module_options(MODULE_OPTIONS, module=module)
+            kernel = wp.kernel(func, module=module)
+            specs = overloads(types)
+            for spec in [specs] if isinstance(specs, dict) else specs:
+                wp.overload(kernel, spec)
+            self._kernels[precision] = kernel
+
+    def __getitem__(self, precision: str) -> wp.Kernel:
+        return self._kernels[precision]
+
+    def kernels(self) -> list[wp.Kernel]:
+        return list(self._kernels.values())
+
+
+def precision_kernel(overloads: Callable[[ScalarTypes], dict | list[dict]]) -> Callable[[Callable], PrecisionKernel]:
+    """Decorator form of :class:`PrecisionKernel`: ``@precision_kernel(lambda t: {...})``."""
+    return lambda func: PrecisionKernel(func, overloads)
 
 
 _initialised = False

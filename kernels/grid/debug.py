@@ -9,13 +9,13 @@ import warp as wp
 
 from ..geodesic import DISK, ESCAPED, HORIZON
 from ..tracer import RayRecord
-from ..variant import MODULE_OPTIONS, TYPES
+from ..variant import MODULE_OPTIONS, precision_kernel
 from .lattice import AdaptiveGrid
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"points": wp.array(dtype=RayRecord[t.name])})
 def grid_image_kernel(
     point_level: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), r_in: float, r_out: float, img: wp.array(dtype=wp.vec3f)
 ):  # fmt: skip
@@ -37,10 +37,6 @@ def grid_image_kernel(
     img[p] = c
 
 
-for _p in TYPES:
-    wp.overload(grid_image_kernel, {"points": wp.array(dtype=RayRecord[_p])})
-
-
 def grid_image(grid: AdaptiveGrid) -> np.ndarray:
     """(gh, gw, 3) float32, one pixel per finest-lattice point (colours: ``grid_image_kernel``).
     Row 0 is y = 0."""
@@ -49,7 +45,7 @@ def grid_image(grid: AdaptiveGrid) -> np.ndarray:
     r_in, r_out = grid.resolved.r_in, grid.resolved.r_out
     if not r_out > r_in:
         r_in, r_out = 0.0, 1.0
-    wp.launch(grid_image_kernel, dim=grid.n_points, inputs=[grid.point_level, grid.points, float(r_in), float(r_out)], outputs=[img], device=dev)
+    wp.launch(grid_image_kernel[grid.variant.precision], dim=grid.n_points, inputs=[grid.point_level, grid.points, float(r_in), float(r_out)], outputs=[img], device=dev)
     return img.numpy().reshape(grid.gh, grid.gw, 3)
 
 

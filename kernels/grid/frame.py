@@ -40,7 +40,7 @@ from ..scene import ValidationError
 from ..shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
 from ..textures import SceneTextures, SkyTextures
 from ..tracer import RayRecord, run_on_cores
-from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
+from ..variant import MODULE_OPTIONS, ScalarTypes, precision_kernel, precision_struct
 from .lattice import AdaptiveGrid
 from .refine import LEAF, lattice_x
 
@@ -471,7 +471,7 @@ def write_aovs(
 # The frame
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"fp": FrameParams[t.name], "points": wp.array(dtype=RayRecord[t.name])})
 def frame_kernel(
     fp: Any,
     state: wp.array(dtype=wp.int32),
@@ -520,10 +520,6 @@ def frame_kernel(
     steps = float(w[0]) * float(r0.steps) + float(w[1]) * float(r1.steps) + float(w[2]) * float(r2.steps) + float(w[3]) * float(r3.steps)
     ham = float(w[0] * r0.ham + w[1] * r1.ham + w[2] * r2.ham + w[3] * r3.ham)
     write_aovs(aov, t, dominant, wp.vec2f(float(th), float(ph)), wp.vec4f(float(dr), float(dphi), g_disk, T_disk), steps, ham, level, mag)
-
-
-for _p in TYPES:
-    wp.overload(frame_kernel, {"fp": FrameParams[_p], "points": wp.array(dtype=RayRecord[_p])})
 
 
 def frame_params(grid: AdaptiveGrid, background: str = "footprint", magnify_sky: bool = False, phi_offset: float = 0.0):
@@ -603,7 +599,7 @@ class GridFrame:
             fp = self.params()
             fp.first = first
             wp.launch(
-                frame_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
+                frame_kernel[g.variant.precision], dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
                 inputs=[fp, g.block_state, g.level_offset, g.points, sky, self.textures.disk],
                 outputs=[self.rgba, self.aov], device=dev,
             )  # fmt: skip

@@ -34,7 +34,7 @@ import warp as wp
 from ..projection import Projection, ProjectionParams, look_direction
 from ..scene import RenderSettings, ValidationError
 from ..tracer import BEHIND_FIELDS, RECORD_FIELDS, RayBatch, RayRecord, RenderCancelled, TraceParams, Tracer
-from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, device_stream_lock, precision_struct
+from ..variant import MODULE_OPTIONS, ScalarTypes, Variant, device_stream_lock, precision_kernel, precision_struct
 from .levels import check_levels, default_deform_bound, nearest_disk_distance, pixel_level
 from .refine import REFINED, LevelArgs, RefineParams, classify_behind_kernel, classify_kernel, dilate_disk_edge_kernel
 
@@ -82,7 +82,7 @@ def count_kernel(n: int, need: wp.array(dtype=wp.int32), offs: wp.array(dtype=wp
     count[0] = offs[n - 1] + need[n - 1]
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"lattice": LatticeParams[t.name], "proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3)})
 def compact_kernel(
     ncx: int,
     k: int,
@@ -106,7 +106,7 @@ def compact_kernel(
     looks[slot] = look_direction(proj, x, y)
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name]), "points": wp.array(dtype=RayRecord[t.name])})
 def scatter_kernel(
     level: int, count: wp.array(dtype=wp.int32), todo: wp.array(dtype=wp.int32), rays: wp.array(dtype=Any),
     point_level: wp.array(dtype=wp.int32), points: wp.array(dtype=Any),
@@ -118,13 +118,6 @@ def scatter_kernel(
     p = todo[i]
     point_level[p] = level
     points[p] = rays[i]
-
-
-for _p, _t in TYPES.items():
-    wp.overload(
-        compact_kernel, {"lattice": LatticeParams[_p], "proj": ProjectionParams[_p], "looks": wp.array(dtype=_t.vec3)}
-    )
-    wp.overload(scatter_kernel, {"rays": wp.array(dtype=RayRecord[_p]), "points": wp.array(dtype=RayRecord[_p])})
 
 
 FORMAT = 2  # of grid keys and stored grids (kernels/grid/store.py); 2: the whole projection in the key
@@ -384,7 +377,7 @@ class AdaptiveGrid:
                 self.tracer.trace_counted(self._looks[:n], count, self._batch, self._trace_dev)
             if k > 0:
                 rays = self._batch.rays
-                wp.launch(scatter_kernel, dim=k, inputs=[level, count, self._todo, rays, self.point_level, self.points], device=dev)
+                wp.launch(scatter_kernel[self.variant.precision], dim=k, inputs=[level, count, self._todo, rays, self.point_level, self.points], device=dev)
             self.classify(level)
 
     def _replay_levels(self) -> bool:
@@ -432,7 +425,7 @@ class AdaptiveGrid:
         wp.utils.array_scan(need, offs, inclusive=False)
         wp.launch(count_kernel, dim=1, inputs=[n, need, offs, count], device=dev)
         wp.launch(
-            compact_kernel, dim=n, inputs=[ncx, k, self._lattice, self._proj, need, offs, self._todo, self._looks], device=dev
+            compact_kernel[self.variant.precision], dim=n, inputs=[ncx, k, self._lattice, self._proj, need, offs, self._todo, self._looks], device=dev
         )  # fmt: skip
 
     def classify(self, level: int) -> None:
@@ -442,9 +435,9 @@ class AdaptiveGrid:
         state = self.level_state(level)
         parent = self.level_state(level - 1) if args.has_parent else state
         n = args.nbx * args.nby
-        wp.launch(classify_kernel, dim=n, inputs=[args, self._refine_dev, parent, self.points], outputs=[state], device=dev)
+        wp.launch(classify_kernel[self.variant.precision], dim=n, inputs=[args, self._refine_dev, parent, self.points], outputs=[state], device=dev)
         if self.through and level < self.max_level:
-            wp.launch(classify_behind_kernel, dim=n, inputs=[args, self._refine_dev, self.points], outputs=[state], device=dev)
+            wp.launch(classify_behind_kernel[self.variant.precision], dim=n, inputs=[args, self._refine_dev, self.points], outputs=[state], device=dev)
         if self.dilate_disk_edge and level < self.max_level:
             wp.launch(dilate_disk_edge_kernel, dim=n, inputs=[args, int(self.wrap), state], device=dev)
 

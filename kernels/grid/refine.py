@@ -34,7 +34,7 @@ import warp as wp
 from ..enums import BlockState, warp_constants
 from ..geodesic import DISK, ESCAPED, wrap_pi
 from ..tracer import RayRecord
-from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
+from ..variant import MODULE_OPTIONS, ScalarTypes, precision_kernel, precision_struct
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -254,7 +254,7 @@ def classify_block(points: wp.array(dtype=Any), behind: int, level: LevelArgs, r
     return refine_state(f, h00, h10, h01, h11, error, rp)
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"points": wp.array(dtype=RayRecord[t.name]), "refine": wp.array(dtype=RefineParams[t.name])})
 def classify_kernel(
     level: LevelArgs, refine: wp.array(dtype=Any), parent_state: wp.array(dtype=wp.int32), points: wp.array(dtype=Any),
     state: wp.array(dtype=wp.int32),
@@ -275,7 +275,7 @@ def classify_kernel(
     state[t] = classify_block(points, 0, level, rp, bx, by, block_corners(level, rp.gw, rp.wrap, bx, by))
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"points": wp.array(dtype=RayRecord[t.name]), "refine": wp.array(dtype=RefineParams[t.name])})
 def classify_behind_kernel(level: LevelArgs, refine: wp.array(dtype=Any), points: wp.array(dtype=Any), state: wp.array(dtype=wp.int32)):
     """See-through disk: refine a block of one level (after ``classify_kernel``, not on the last
     level) whose corners all see the disk if its corners' behind values call for it (module
@@ -315,12 +315,6 @@ def dilate_disk_edge_kernel(level: LevelArgs, wrap: int, state: wp.array(dtype=w
                 if state[y * nbx + x] == REFINED_DISK_EDGE:
                     state[t] = REFINED  # not REFINED_DISK_EDGE: the dilation does not cascade
                     return
-
-
-for _p in TYPES:
-    _points = {"points": wp.array(dtype=RayRecord[_p]), "refine": wp.array(dtype=RefineParams[_p])}
-    wp.overload(classify_kernel, _points)
-    wp.overload(classify_behind_kernel, _points)
 
 
 __all__ = ["ABSENT", "LEAF", "REFINED", "REFINED_DISK_EDGE", "LevelArgs", "RefineParams"]

@@ -65,7 +65,7 @@ from ..results import HostBuffers, to_host
 from ..shading import DiskShading, disk_over
 from ..textures import SceneTextures, SkyTextures
 from ..tracer import Tracer, run_on_cores
-from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
+from ..variant import MODULE_OPTIONS, ScalarTypes, precision_kernel, precision_struct
 from .summary import Stretch, stretch, stretched_corner
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
@@ -186,7 +186,7 @@ def grid_sample(g: Any, k: int, st: Stretch, xi: Any, yj: Any, alpha: Any):
     return x, y, cov, th, ph, ts, ps, hc, rq, pq, b, length, steps, ham, level
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"grids": BlendGrids[t.name]})
 def blend_kernel(
     grids: Any, st: Stretch, sky: SkyTextures, ds: DiskShading, rgba: wp.array(dtype=wp.vec4f), aov: wp.array2d(dtype=wp.float32)
 ):  # fmt: skip
@@ -343,7 +343,7 @@ def blend_kernel(
     )  # fmt: skip
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"grids": BlendGrids[t.name]})
 def blend_class_kernel(grids: Any, st: Stretch, classes: wp.array(dtype=wp.int32)):
     """classes[t] = the class bits (kernels/antialias.py) of the leaf blocks that ``blend_kernel``
     reads for pixel t: grid A's where α < 1, grid B's where α > 0, each where ``st`` puts it."""
@@ -371,11 +371,6 @@ def blend_class_kernel(grids: Any, st: Stretch, classes: wp.array(dtype=wp.int32
         level_b, cell_b, wb, b0, b1, b2, b3 = pixel_block_at(gb.fp, gb.state, gb.level_offset, gb.points, xb, yb)
         c = c | record_class(b0) | record_class(b1) | record_class(b2) | record_class(b3)
     classes[t] = c
-
-
-for _p in TYPES:
-    wp.overload(blend_kernel, {"grids": BlendGrids[_p]})
-    wp.overload(blend_class_kernel, {"grids": BlendGrids[_p]})
 
 
 def blend_grids(a: AdaptiveGrid, b: AdaptiveGrid, alpha: float, phi_offset_a: float, phi_offset_b: float, first: int):
@@ -423,7 +418,7 @@ class BlendFrame:
 
         def launch(first: int) -> None:
             wp.launch(
-                blend_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
+                blend_kernel[g.variant.precision], dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
                 inputs=[blend_grids(self.a, self.b, alpha, phi_offset_a, phi_offset_b, first), self.warp, sky, self.textures.disk],
                 outputs=[self.rgba, self.aov], device=dev,
             )  # fmt: skip
@@ -449,7 +444,7 @@ class BlendFrame:
 
         def launch(first: int) -> None:
             wp.launch(
-                blend_class_kernel, dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
+                blend_class_kernel[g.variant.precision], dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
                 inputs=[blend_grids(self.a, self.b, alpha, phi_a, phi_b, first), self.warp],
                 outputs=[out], device=dev,
             )  # fmt: skip

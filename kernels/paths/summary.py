@@ -38,7 +38,7 @@ from ..geodesic import DISK, HORIZON
 from ..grid.frame import GridView, argmax4, fate_coverage, grid_view, pixel_block_at, weighted_mean4
 from ..grid.lattice import AdaptiveGrid
 from ..scene import ValidationError
-from ..variant import MODULE_OPTIONS, TYPES
+from ..variant import MODULE_OPTIONS, precision_kernel
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -117,7 +117,7 @@ def new_segment(c0: int, l0: float, c1: int, l1: float):
     return c0 == DISK and wp.abs(l1 - l0) > JUMP * wp.min(l0, l1)
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"g": GridView[t.name]})
 def walk_kernel(g: Any, ox: float, oy: float, walk_radius: float, samples: int, out: Walks):
     """Walk k of the summary (module docstring): its transitions, their labels and its end."""
     k = wp.tid()
@@ -265,10 +265,6 @@ def stretched_corner(st: Stretch, fp: Any, xi: Any, yj: Any, alpha: float, to_b:
     return type(xi)(xs - 0.5), type(xi)(ys - 0.5)
 
 
-for _p in TYPES:
-    wp.overload(walk_kernel, {"g": GridView[_p]})
-
-
 def check_summary_options(angles: int, samples: int, max_segments: int) -> None:
     for name, v in (("angles", angles), ("samples", samples), ("max segments", max_segments)):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or not 1 <= v <= 1 << 16:
@@ -306,7 +302,7 @@ class DiskSummary:
     def build(self) -> DiskSummary:
         g = self.grid
         wp.launch(
-            walk_kernel, dim=self.angles, inputs=[grid_view(g), self.origin[0], self.origin[1], self.walk_radius, self.samples],
+            walk_kernel[g.variant.precision], dim=self.angles, inputs=[grid_view(g), self.origin[0], self.origin[1], self.walk_radius, self.samples],
             outputs=[self.walks], device=g.variant.device,
         )  # fmt: skip
         return self

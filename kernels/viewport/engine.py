@@ -264,7 +264,7 @@ class ViewportEngine:
                           shift_x=view.shift_x, shift_y=view.shift_y, look=view.look).params(v.precision)  # fmt: skip
         ds = self._ds
         ds.r_cam, ds.th_cam = wp.float64(view.r), wp.float64(view.theta)  # the view's own redshift
-        wp.launch(view_kernel, dim=view.width * view.height, inputs=[proj, view_grids(v, grids, view.phi), self._sky, ds],
+        wp.launch(view_kernel[v.precision], dim=view.width * view.height, inputs=[proj, view_grids(v, grids, view.phi), self._sky, ds],
                   outputs=[rgba, display], device=v.device, stream=self.stream)  # fmt: skip
         nodes = [(g.node, w) for g, w in grids]
         self.result = UpdateResult(rgba, display, view.width, view.height, nodes, hit, n_hit, n_want, 1e3 * (time.perf_counter() - t0), found=how)

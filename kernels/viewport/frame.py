@@ -45,7 +45,7 @@ from ..grid.frame import (
 from ..projection import ProjectionParams, look_direction
 from ..shading import DiskShading, disk_over, disk_shade
 from ..textures import SkyTextures
-from ..variant import MODULE_OPTIONS, TYPES, ScalarTypes, precision_struct
+from ..variant import MODULE_OPTIONS, ScalarTypes, precision_kernel, precision_struct
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -196,7 +196,7 @@ def grid_sample(g: Any, sky: SkyTextures, ds: DiskShading, xc: Any, yc: Any, xs:
     return cov, th, ph, ts, ps, hc, rq, pq, b, back
 
 
-@wp.kernel
+@precision_kernel(lambda t: {"proj": ProjectionParams[t.name], "grids": ViewGrids[t.name]})
 def view_kernel(proj: Any, grids: Any, sky: SkyTextures, ds: DiskShading, rgba: wp.array(dtype=wp.vec4f), display: wp.array(dtype=wp.vec4f)):
     """Pixel t of the view from ``grids`` (module docstring)."""
     t = wp.tid()
@@ -340,10 +340,6 @@ def view_kernel(proj: Any, grids: Any, sky: SkyTextures, ds: DiskShading, rgba: 
         color = color + float(cov[2]) * c_d
     rgba[t] = wp.vec4f(color[0], color[1], color[2], 1.0)
     display[t] = wp.vec4f(srgb_encode_channel(color[0]), srgb_encode_channel(color[1]), srgb_encode_channel(color[2]), 1.0)
-
-
-for _p in TYPES:
-    wp.overload(view_kernel, {"proj": ProjectionParams[_p], "grids": ViewGrids[_p]})
 
 
 __all__ = ["ViewGrids", "equirect_point", "point_block", "srgb_encode_channel", "view_kernel"]

@@ -1,5 +1,6 @@
 """kernels.aot: a bundle built from one package loads in another without compiling; every
-engine kernel has both precisions' overloads before the first load (one compile per module)."""
+engine kernel has its overloads before the first load (one compile per module), each
+precision's in a module of its own (a render compiles its own precision only)."""
 
 from __future__ import annotations
 
@@ -50,13 +51,43 @@ def cache(tmp_path, monkeypatch):
     return path
 
 
-def test_engine_kernels_have_both_precisions_before_first_load():
+def test_engine_kernels_are_overloaded_at_import_one_module_per_precision():
+    """Every generic kernel has its overloads before the first load (one compile per module), and
+    a precision-generic kernel's two precisions are modules of their own, so that a render
+    compiles only its own precision's code."""
     modules = aot.engine_modules()
-    assert {aot.short_name(m) for m in modules} >= {"tracer", "pixel", "grid.frame", "grid.refine", "grid.lattice"}
+    names = {aot.short_name(m) for m in modules}
+    for base in ("tracer", "pixel", "grid.frame", "grid.refine", "grid.lattice", "paths.interpolate"):
+        assert {f"{base}.{p}" for p in PRECISIONS} <= names, base
     generic = [k for m in modules for k in m.kernels.values() if k.is_generic]
     assert generic
-    for kernel in generic:  # one overload per precision, registered at import (wp.overload loops)
-        assert len(kernel.overloads) == len(PRECISIONS), kernel.key
+    for kernel in generic:  # registered at import (variant.PrecisionKernel, wp.overload)
+        assert kernel.overloads, kernel.key
+    for p in PRECISIONS:
+        other = [q for q in PRECISIONS if q != p]
+        chosen = {aot.short_name(m) for m in aot.engine_modules(p)}
+        assert chosen == {n for n in names if n.rpartition(".")[2] not in other}
+        assert f"tracer.{p}" in chosen and "grid.lattice" in chosen
+
+
+FLOAT32_RENDER = """
+import json, kernels
+from kernels import aot
+kernels.render(kernels.preset("thesis"), kernels.RenderSettings(width=32, height=16, device="cpu", precision="float32", method="grid"))
+print(json.dumps(sorted(aot.short_name(m) for m in aot.engine_modules() if m.execs)))
+"""
+
+
+def test_a_float32_render_loads_no_float64_code():
+    import subprocess
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
+    done = subprocess.run([sys.executable, "-c", FLOAT32_RENDER], capture_output=True, text=True, env=env, cwd=root, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    loaded = json.loads(done.stdout.strip().splitlines()[-1])
+    assert {"tracer.float32", "grid.frame.float32", "grid.lattice.float32"} <= set(loaded)
+    assert [n for n in loaded if n.endswith(".float64")] == []
 
 
 def test_bundle_from_another_package_loads_cached(tmp_path, cache):

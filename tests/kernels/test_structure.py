@@ -110,12 +110,16 @@ def _module_name(path: pathlib.Path) -> str:
     return ".".join(parts)
 
 
+def _is_kernel_decorator(d: ast.expr) -> bool:
+    """``@wp.kernel``, ``@wp.kernel(...)`` or ``@precision_kernel(...)``."""
+    f = d.func if isinstance(d, ast.Call) else d
+    return (isinstance(f, ast.Attribute) and f.attr == "kernel") or (isinstance(f, ast.Name) and f.id == "precision_kernel")
+
+
 def test_no_kernel_takes_more_than_eight_parameters():
     for path in _kernel_modules():
         for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.FunctionDef) and any(
-                isinstance(d, ast.Attribute) and d.attr == "kernel" for d in node.decorator_list
-            ):
+            if isinstance(node, ast.FunctionDef) and any(_is_kernel_decorator(d) for d in node.decorator_list):
                 assert len(node.args.args) <= 8, f"{path.name}:{node.name} takes {len(node.args.args)} parameters"
 
 

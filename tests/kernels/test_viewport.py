@@ -50,7 +50,7 @@ def _launch(eng, view, grids_weights):
     proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg, look=view.look).params(v.precision)
     ds = eng._ds
     ds.r_cam, ds.th_cam = wp.float64(view.r), wp.float64(view.theta)
-    wp.launch(view_kernel, dim=view.width * view.height, inputs=[proj, view_grids(v, grids_weights, view.phi), eng._sky, ds],
+    wp.launch(view_kernel[v.precision], dim=view.width * view.height, inputs=[proj, view_grids(v, grids_weights, view.phi), eng._sky, ds],
               outputs=[rgba, display], device=v.device)  # fmt: skip
     return rgba.numpy().reshape(view.height, view.width, 4).copy()
 
@@ -102,7 +102,7 @@ def test_single_grid_on_its_own_image_matches_grid_frame(engine):
     r, th = LATTICE.node(*node)
     ds = engine._ds
     ds.r_cam, ds.th_cam = wp.float64(r), wp.float64(th)
-    wp.launch(view_kernel, dim=n, inputs=[proj, view_grids(v, [(g, 1.0)], 0.0), engine._sky, ds], outputs=[rgba, display])
+    wp.launch(view_kernel[v.precision], dim=n, inputs=[proj, view_grids(v, [(g, 1.0)], 0.0), engine._sky, ds], outputs=[rgba, display])
     ours = rgba.numpy().reshape(GRID.height, GRID.width, 4)
 
     class _Grid:  # GridFrame reads these attributes of an AdaptiveGrid
