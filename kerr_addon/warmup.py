@@ -3,11 +3,14 @@
 The engine's Warp kernels are loaded once per device and process: from the compiled kernels
 shipped in the extension (``kernels/_aot``, copied into the extension's kernel cache by
 ``kernels.aot.install``), else compiled by Warp — minutes on a GPU, tens of seconds on a CPU, once
-per kernel cache. One :class:`Warmup` per device does this on a daemon thread:
+per kernel cache. One :class:`Warmup` per device does this on a daemon thread, one precision at a
+time (each precision's kernels are modules of their own: a float32 bake waits for float32 code
+only), the precision first asked for first:
 
 * when the add-on is enabled in the UI, a one-shot timer starts it for the default device (the
-  first CUDA device, else the CPU), so the cache is warm by the time the user clicks Bake;
-* every bake waits for it (:func:`wait_ready`) before rendering; while it compiles, the bake says
+  first CUDA device, else the CPU), float32 first, so the cache is warm by the time the user
+  clicks Bake;
+* every bake waits for its precision (:func:`wait_ready`) before rendering; while it compiles, the bake says
   so (:attr:`kernels.aot.KernelStatus.message`) and Esc stops the waiting (the bake is cancelled;
   the compile goes on in the background and lands in the cache).
 
@@ -29,14 +32,20 @@ POLL_S = 0.1  # how often a waiting bake looks at its cancel flag
 ENABLE_DELAY_S = 2.0  # after enabling, let Blender finish drawing before importing Warp
 
 
-class Warmup:
-    """Install the shipped kernels and load every engine module on one device (a thread)."""
+PRECISIONS = ("float32", "float64")  # as kernels.variant.PRECISIONS (not imported here: no Warp at import)
 
-    def __init__(self, device: str):
+
+class Warmup:
+    """Install the shipped kernels and load the engine's modules on one device (a thread), the
+    modules of ``first`` precision first, then the other's."""
+
+    def __init__(self, device: str, first: str = "float32"):
         self.device = device
+        self.order = (first,) + tuple(p for p in PRECISIONS if p != first)
         self.status = None  # kernels.aot.KernelStatus, once the install step ran
         self.error: BaseException | None = None
-        self.ready = threading.Event()  # set when done (successfully or not)
+        self.ready_for = {p: threading.Event() for p in PRECISIONS}  # set when that precision is done (or failed)
+        self.ready = threading.Event()  # set when all is done (successfully or not)
         self.started = threading.Event()  # set when ``status`` is known
         self._thread = threading.Thread(target=self._run, name=f"kerr-warmup-{device}", daemon=True)
 
@@ -44,9 +53,8 @@ class Warmup:
         self._thread.start()
         return self
 
-    @property
-    def compiling(self) -> bool:
-        return self.status is not None and self.status.needs_compile and not self.ready.is_set()
+    def compiling(self, precision: str) -> bool:
+        return self.status is not None and self.status.needs_compile and not self.ready_for[precision].is_set()
 
     def _run(self) -> None:
         try:
@@ -55,11 +63,15 @@ class Warmup:
             self.started.set()
             if self.status.needs_compile:
                 print(self.status.message(), flush=True)
-            aot.load(self.device)
+            for precision in self.order:
+                aot.load(self.device, precision=precision)
+                self.ready_for[precision].set()
         except BaseException as exc:  # noqa: BLE001 - handed to the bake that waits, reported there
             self.error = exc
         finally:
             self.started.set()
+            for event in self.ready_for.values():
+                event.set()
             self.ready.set()
 
 
@@ -67,22 +79,24 @@ _lock = threading.Lock()
 _warmups: dict[str, Warmup] = {}
 
 
-def warmup(device: str) -> Warmup:
-    """The device's warm-up, started on first request (``device`` as the engine resolves it)."""
+def warmup(device: str, precision: str = "float32") -> Warmup:
+    """The device's warm-up, started on first request (``device`` as the engine resolves it) with
+    ``precision``'s modules first."""
     with _lock:
         w = _warmups.get(device)
         if w is None or (w.error is not None and w.ready.is_set()):  # a failed one is retried
-            w = _warmups[device] = Warmup(device).start()
+            w = _warmups[device] = Warmup(device, precision).start()
         return w
 
 
-def wait_ready(device: str, cancelled=lambda: False, on_compile=None) -> bool:
-    """Block until ``device``'s kernels are loaded; False if ``cancelled()`` turned true first.
-    ``on_compile(message)`` is called once if they have to be compiled. Re-raises a failure."""
-    w = warmup(device)
+def wait_ready(device: str, cancelled=lambda: False, on_compile=None, precision: str = "float32") -> bool:
+    """Block until ``device``'s kernels of ``precision`` are loaded; False if ``cancelled()`` turned
+    true first. ``on_compile(message)`` is called once if they have to be compiled. Re-raises a
+    failure."""
+    w = warmup(device, precision)
     told = False
-    while not w.ready.wait(POLL_S):
-        if not told and w.compiling:
+    while not w.ready_for[precision].wait(POLL_S):
+        if not told and w.compiling(precision):
             told = True
             if on_compile is not None:
                 on_compile(w.status.message())
@@ -98,8 +112,8 @@ def ready_for(settings, cancelled=lambda: False, on_compile=None) -> None:
     raises ``RenderCancelled`` if ``cancelled()`` turned true first. Every engine render of the
     add-on goes through here, so none launches a kernel before :func:`kernels.aot.install`."""
     k = bridge.engine()
-    device = k.resolve_variant(settings.device, settings.precision).device
-    if not wait_ready(device, cancelled, on_compile):
+    v = k.resolve_variant(settings.device, settings.precision)
+    if not wait_ready(v.device, cancelled, on_compile, v.precision):
         raise k.RenderCancelled("cancelled while the kernels compiled (they go on compiling)")
 
 

@@ -5,8 +5,9 @@
 Needs only numpy and Warp. Each case runs in its own process with a fresh, empty kernel cache
 (``KERR_WARP_CACHE`` pointed at a new temporary directory), so nothing compiled earlier counts:
 
-* ``shipped``: ``kernels.aot.prepare`` (copy the bundle's binaries into the cache, load every
-  module in parallel), then a grid render twice: the first bake and a warm one;
+* ``shipped``: ``kernels.aot.install`` (copy the bundle's binaries into the cache), the
+  render's precision's modules loaded in parallel (as the add-on's warm-up does before a bake of
+  that precision), then a grid render twice: the first bake and a warm one;
 * ``jit`` (unless ``--no-jit``): no bundle, so Warp compiles; the same renders.
 
 ``--build`` first makes the bundle (``python -m kernels.aot build``) for the device under test
@@ -37,7 +38,7 @@ t = time.perf_counter()
 status = aot.install(device, bundle)
 t_install = time.perf_counter() - t
 t = time.perf_counter()
-aot.load(device)
+aot.load(device, precision=precision)  # what a bake of this precision waits for (kerr_addon/warmup.py)
 t_load = time.perf_counter() - t
 settings = kernels.RenderSettings(width=width, height=height, method="grid", precision=precision, device=device)
 renders = []

@@ -27,12 +27,26 @@ class FakeAot:
 
     def __init__(self):
         self.release = threading.Event()
+        self.loaded = []  # the precisions loaded, in order
 
     def install(self, device, bundle_dir):
         return FakeStatus()
 
-    def load(self, device):
+    def load(self, device, precision=None):
         assert self.release.wait(30)
+        self.loaded.append(precision)
+
+
+class StagedAot(FakeAot):
+    """Each precision's modules compile until that precision is released."""
+
+    def __init__(self):
+        super().__init__()
+        self.released = {"float32": threading.Event(), "float64": threading.Event()}
+
+    def load(self, device, precision=None):
+        assert self.released[precision].wait(30)
+        self.loaded.append(precision)
 
 
 @pytest.fixture
@@ -53,6 +67,29 @@ def test_waiting_for_a_compile_says_so_and_can_be_cancelled(fake_aot):
     assert said == ["Kerr: compiling kernels for this CPU, once: 8 modules"]
     fake_aot.release.set()
     assert warmup.wait_ready("cpu") is True  # the same warm-up finished in the background
+
+
+def test_a_bake_waits_for_its_own_precision_only(monkeypatch):
+    """Each precision's kernels are modules of their own: a float64 bake is ready when the float64
+    modules are, while the float32 ones (asked for second) still compile; then they follow."""
+    fake = StagedAot()
+    monkeypatch.setattr(bridge, "engine_aot", lambda: fake)
+    monkeypatch.setattr(warmup, "_warmups", {})
+    try:
+        done = threading.Event()
+        threading.Thread(target=lambda: warmup.wait_ready("cpu", precision="float64") and done.set(), daemon=True).start()
+        time.sleep(0.3)
+        assert not done.is_set()
+        fake.released["float64"].set()
+        assert done.wait(5)
+        w = warmup.warmup("cpu")
+        assert w.compiling("float32") and not w.ready.is_set()
+        fake.released["float32"].set()
+        assert warmup.wait_ready("cpu", precision="float32") is True
+        assert fake.loaded == ["float64", "float32"]
+    finally:
+        for event in fake.released.values():
+            event.set()
 
 
 def test_bake_cancelled_while_compiling(fake_aot, hole_scene):
