@@ -348,8 +348,9 @@ def _build(out_dir, modules, package, flags, cpu, cubin_archs, ptx_archs, max_wo
 
 def update(bundle_dir: str, max_workers: int | None = None, modules=None, package: str = PACKAGE) -> list[str]:
     """Recompile, into an existing CUDA bundle (``build --no-cpu``), only the modules whose hash
-    changed since it was built, for the same architectures; returns their names. A kernel change
-    touches one or two modules: minutes instead of the whole build's hour on two cores."""
+    changed since it was built, for the same architectures, and remove the modules the engine no
+    longer has; returns the recompiled names. A kernel change touches one or two modules: minutes
+    instead of the whole build's hour on two cores."""
     manifest = read_manifest(bundle_dir)
     if manifest is None or manifest.get("platform") is not None:
         raise RuntimeError(f"{bundle_dir} is not a CUDA-only bundle (python -m {PACKAGE}.aot build --no-cpu)")
@@ -369,6 +370,8 @@ def update(bundle_dir: str, max_workers: int | None = None, modules=None, packag
                 shutil.copytree(os.path.join(out, e["key"]), os.path.join(bundle_dir, e["key"]))
                 entries[e["module"]] = e
     names = {name(m) for m in modules}
+    for k in sorted(set(entries) - names):  # a module no longer in the engine (renamed, split)
+        shutil.rmtree(os.path.join(bundle_dir, entries[k]["key"]), ignore_errors=True)
     manifest["modules"] = [entries[k] for k in sorted(entries) if k in names]
     if package == PACKAGE:
         manifest["source"] = source_digest()

@@ -162,6 +162,8 @@ def test_cuda_bundle_update_recompiles_only_changed_modules(tmp_path, cache):
     assert entry["key"] != old_key and entry["files"] and entry["files"][-1].endswith(".sm90.cubin")
     assert os.path.exists(tmp_path / "b" / entry["key"] / entry["files"][-1])
     assert not os.path.exists(tmp_path / "b" / old_key)
+    assert aot.update(str(tmp_path / "b"), 1, [], "upd_pkg") == []  # the module left the engine
+    assert aot.read_manifest(str(tmp_path / "b"))["modules"] == [] and not os.path.exists(tmp_path / "b" / entry["key"])
 
 
 def test_cuda_bundle_built_elsewhere_merges_only_from_the_same_sources(tmp_path):
