@@ -1,5 +1,6 @@
 # The shortest useful lent-GPU call (after stage.sh, with main.sh's carry); results under $OUT:
-# issue 16's profiles before/after, issue 8's fingerprints and device tests, then bench, replay.
+# issue 16's profiles before/after, issue 8's fingerprints and device tests, issue 18's first bake
+# (shipped and compiled), then bench, replay.
 set -x
 source .device/warp-env.sh || exit 1
 export PYTHONUNBUFFERED=1 KERR_AOT_DIR=$PWD/.device/aot90
@@ -14,6 +15,7 @@ $P --out $OUT/profile_grid_new.json 2>&1 | tail -14
 ( time timeout 70 python3 tools/render_hashes.py --device cuda:0 --out $OUT/hashes_after.json ) 2>&1 | tail -4
 ( cd /tmp/before && WARP_CACHE_PATH=$PWD/cache timeout 70 python3 tools/render_hashes.py --device cuda:0 --out $OUT/hashes_before.json ) 2>&1 | tail -3
 KERR_CPU_REFERENCE_DIR=.device/cpuref timeout 50 python3 -m pytest -q -p no:cacheprovider tests/kernels/test_device.py tests/kernels/test_grid.py -k "cpu_and_cuda or (readback and cuda) or (captured and cuda)" 2>&1 | tail -3
+timeout 90 python3 tools/first_bake_bench.py --device cuda:0 --bundle .device/aot90 --out $OUT/first_bake_gpu.json 2>&1 | tail -24
 $P --method pixel --precision float64 --out $OUT/profile_pixel.json 2>&1 | tail -8
 A="python3 -m kernels animate --device cuda:0 --precision float32 --method grid --width 4096 --height 2048 --from 50,0.45pi,0 --to 40,0.40pi,0.5 --frames 100"
 ( time timeout 40 $A --report $OUT/animate_nowrite.json ) 2>&1 | tail -4
