@@ -196,8 +196,8 @@ def blend_kernel(
     Each grid is sampled (``grid_sample``) and, behind a see-through disk, coloured
     (``behind_blend``) by one copy of the code in a loop with a run-time bound (``grids.slots``:
     2), the grid picked first: a call per grid had the compiler inline each two or three times
-    (NVRTC sm_90: 51.7 s for this module, 35.0 s so; docs/BENCHMARKS.md). A grid of weight 0 is
-    not read."""
+    (NVRTC sm_90, both precisions in one module: 51.7 s, 35.0 s so; docs/BENCHMARKS.md). A grid
+    of weight 0 is not read."""
     ga = grids.a
     gb = grids.b
     alpha = grids.alpha
