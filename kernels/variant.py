@@ -118,7 +118,7 @@ class PrecisionKernel:
     dicts for several overloads); ``kernel[precision]`` is the Warp kernel to launch."""
 
     def __init__(self, func: Callable, overloads: Callable[[ScalarTypes], dict | list[dict]]):
-        self.__name__ = self.key = func.__name__
+        self.__name__ = func.__name__
         self.__doc__ = func.__doc__
         self._kernels = {}
         for precision, types in TYPES.items():

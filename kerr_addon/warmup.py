@@ -32,19 +32,17 @@ POLL_S = 0.1  # how often a waiting bake looks at its cancel flag
 ENABLE_DELAY_S = 2.0  # after enabling, let Blender finish drawing before importing Warp
 
 
-PRECISIONS = ("float32", "float64")  # as kernels.variant.PRECISIONS (not imported here: no Warp at import)
-
-
 class Warmup:
     """Install the shipped kernels and load the engine's modules on one device (a thread), the
     modules of ``first`` precision first, then the other's."""
 
     def __init__(self, device: str, first: str = "float32"):
+        precisions = bridge.engine().variant.PRECISIONS
         self.device = device
-        self.order = (first,) + tuple(p for p in PRECISIONS if p != first)
+        self.order = (first,) + tuple(p for p in precisions if p != first)
         self.status = None  # kernels.aot.KernelStatus, once the install step ran
         self.error: BaseException | None = None
-        self.ready_for = {p: threading.Event() for p in PRECISIONS}  # set when that precision is done (or failed)
+        self.ready_for = {p: threading.Event() for p in precisions}  # set when that precision is done (or failed)
         self.ready = threading.Event()  # set when all is done (successfully or not)
         self.started = threading.Event()  # set when ``status`` is known
         self._thread = threading.Thread(target=self._run, name=f"kerr-warmup-{device}", daemon=True)
