@@ -196,7 +196,7 @@ def blend_kernel(
     Each grid is sampled (``grid_sample``) and, behind a see-through disk, coloured
     (``behind_blend``) by one copy of the code in a loop with a run-time bound (``grids.slots``:
     2), the grid picked first: a call per grid had the compiler inline each two or three times
-    (NVRTC sm_90, both precisions in one module: 51.7 s, 30.1 s so; docs/BENCHMARKS.md). A grid
+    (NVRTC sm_90, both precisions in one module, compiled alone: 51.7 s, 33.9 s so; docs/BENCHMARKS.md). A grid
     of weight 0 is not read."""
     ga = grids.a
     gb = grids.b
