@@ -247,11 +247,10 @@ def disk_samples(fp: Any, cell: Any, hc: Any, f: wp.vec4i, h0: Any, h1: Any, h2:
 
 
 @wp.func
-def disk_color(ds: DiskShading, fp: Any, cell: Any, hc: Any, rq: Any, pq: Any, b: wp.float64, length: wp.float64):
-    """The disk's colour, g, gT and thesis lensing factor μ at the pixel (kernels/shading.disk_shade,
-    the per-pixel renderer's model) from its hit at the centre (``hc``) and its corners' (r, φ)
-    (``disk_samples``): the footprint on the disk is the (r, φ) box for the texture filter, [Z23]
-    §4.2.4, and its area for the thesis' lensing factor μ, §4.1.5 (1 without that option)."""
+def disk_footprint(hc: Any, rq: Any, pq: Any):
+    """The disk footprint's centre (r, φ) and its half extents in r and φ from the pixel's hit at
+    the centre (``hc``) and its corners' (r, φ) (``disk_samples``): the (r, φ) box of the texture
+    filter, [Z23] §4.2.4."""
     pi = wp.float64(wp.pi)
     r_c = wp.float64(hc[0])
     ph_c = wp.float64(hc[1])
@@ -259,8 +258,6 @@ def disk_color(ds: DiskShading, fp: Any, cell: Any, hc: Any, rq: Any, pq: Any, b
     r_hi = r_c
     d_lo = wp.float64(0.0)
     d_hi = wp.float64(0.0)
-    xs = wp.vec4d(0.0, 0.0, 0.0, 0.0)
-    ys = wp.vec4d(0.0, 0.0, 0.0, 0.0)
     for q in range(4):
         r_q = wp.float64(rq[q])
         dq = wrap_2pi(wp.float64(pq[q]) - ph_c + pi) - pi
@@ -268,10 +265,28 @@ def disk_color(ds: DiskShading, fp: Any, cell: Any, hc: Any, rq: Any, pq: Any, b
         r_hi = wp.max(r_hi, r_q)
         d_lo = wp.min(d_lo, dq)
         d_hi = wp.max(d_hi, dq)
-        xs[q] = r_q * wp.cos(ph_c + dq)
-        ys[q] = r_q * wp.sin(ph_c + dq)
+    half = wp.float64(0.5)
+    return r_c, ph_c, half * (r_hi - r_lo), half * (d_hi - d_lo)
+
+
+@wp.func
+def disk_color(ds: DiskShading, fp: Any, cell: Any, hc: Any, rq: Any, pq: Any, b: wp.float64, length: wp.float64):
+    """The disk's colour, g, gT and thesis lensing factor μ at the pixel (kernels/shading.disk_shade,
+    the per-pixel renderer's model) from its hit at the centre (``hc``) and its corners' (r, φ)
+    (``disk_samples``): the footprint on the disk is the (r, φ) box for the texture filter
+    (``disk_footprint``), and its area for the thesis' lensing factor μ, [Z23] §4.1.5 (1 without
+    that option)."""
+    r_c, ph_c, half_dr, half_dphi = disk_footprint(hc, rq, pq)
     mu = wp.float64(1.0)
     if ds.lensing == L_THESIS_AREA:
+        pi = wp.float64(wp.pi)
+        xs = wp.vec4d(0.0, 0.0, 0.0, 0.0)
+        ys = wp.vec4d(0.0, 0.0, 0.0, 0.0)
+        for q in range(4):
+            r_q = wp.float64(rq[q])
+            dq = wrap_2pi(wp.float64(pq[q]) - ph_c + pi) - pi
+            xs[q] = r_q * wp.cos(ph_c + dq)
+            ys[q] = r_q * wp.sin(ph_c + dq)
         # shoelace area of the corner quad 00 → 10 → 11 → 01 on the disk plane
         area = wp.float64(0.5) * wp.abs(
             xs[0] * ys[1] - xs[1] * ys[0] + xs[1] * ys[3] - xs[3] * ys[1]
@@ -280,8 +295,7 @@ def disk_color(ds: DiskShading, fp: Any, cell: Any, hc: Any, rq: Any, pq: Any, b
         if area > wp.float64(0.0):
             omega_pix = pixel_solid_angle(cell, fp)
             mu = thesis_area_magnification(area, omega_pix, length, r_c, ds.a, b, wp.float64(hc[3]))
-    half = wp.float64(0.5)
-    c, g, T = disk_shade(ds, r_c, ph_c, wp.float64(hc[2]), b, half * (r_hi - r_lo), half * (d_hi - d_lo), mu)
+    c, g, T = disk_shade(ds, r_c, ph_c, wp.float64(hc[2]), b, half_dr, half_dphi, mu)
     return c, g, T, mu
 
 

@@ -35,6 +35,7 @@ from ..geodesic import DISK, ESCAPED, wrap_2pi, wrap_pi
 from ..grid.frame import (
     GridView,
     bilinear_weights,
+    disk_footprint,
     fate_coverage,
     group_weights,
     interp_hit,
@@ -319,22 +320,8 @@ def view_kernel(proj: Any, grids: Any, sky: SkyTextures, ds: DiskShading, rgba: 
                 rq[q] = rq_sum[q] * inv
                 pq[q] = wrap_2pi(ph_ref + dq_sum[q] * inv)
         back = back / float(w_disk)
-        pi = wp.float64(wp.pi)
-        r_c = wp.float64(hc[0])
-        ph_c = wp.float64(hc[1])
-        r_lo = r_c
-        r_hi = r_c
-        d_lo = wp.float64(0.0)
-        d_hi = wp.float64(0.0)
-        for q in range(4):
-            dq = wrap_2pi(wp.float64(pq[q]) - ph_c + pi) - pi
-            r_lo = wp.min(r_lo, wp.float64(rq[q]))
-            r_hi = wp.max(r_hi, wp.float64(rq[q]))
-            d_lo = wp.min(d_lo, dq)
-            d_hi = wp.max(d_hi, dq)
-        c_d, g_d, T_d = disk_shade(
-            ds, r_c, ph_c, wp.float64(hc[2]), wp.float64(b), wp.float64(0.5) * (r_hi - r_lo), wp.float64(0.5) * (d_hi - d_lo), wp.float64(1.0)
-        )  # fmt: skip
+        r_c, ph_c, half_dr, half_dphi = disk_footprint(hc, rq, pq)
+        c_d, g_d, T_d = disk_shade(ds, r_c, ph_c, wp.float64(hc[2]), wp.float64(b), half_dr, half_dphi, wp.float64(1.0))
         if fp.through != 0:
             c_d = disk_over(ds, c_d, back)  # [Z23] §4.2.5
         color = color + float(cov[2]) * c_d
