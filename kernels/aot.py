@@ -153,13 +153,23 @@ class KernelStatus:
     def needs_compile(self) -> bool:
         return bool(self.to_compile)
 
-    def message(self) -> str:
+    def pending(self, precision: str | None = None) -> list[str]:
+        """The modules still to compile; with ``precision``, only those a render of that precision
+        can load (the other precision's are left out, as in :func:`engine_modules`)."""
+        others = [p for p in PRECISIONS if p != precision] if precision is not None else []
+        return [m for m in self.to_compile if m.rpartition(".")[2] not in others]
+
+    def message(self, precision: str | None = None) -> str:
+        """What the user is told; with ``precision``, counting what a render of it compiles at most
+        (a render loads only the modules it launches, when it first launches them)."""
         what = "this GPU" if self.device.startswith("cuda") else "this CPU"
-        if not self.to_compile:
+        pending = self.pending(precision)
+        if not pending:
             return f"Kerr: kernels for {what} ready"
-        n = len(self.to_compile)
+        n = len(pending)
         why = f" ({self.note})" if self.note else ""
-        return f"Kerr: compiling kernels for {what}, once: {n} module{'s' * (n != 1)}{why}"
+        count = f"{n} module{'s' * (n != 1)}" if precision is None else f"up to {n} module{'s' * (n != 1)} for a {precision} render"
+        return f"Kerr: compiling kernels for {what}, once: {count}{why}"
 
 
 def read_manifest(bundle_dir: str = BUNDLE_DIR) -> dict | None:

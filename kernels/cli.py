@@ -506,6 +506,9 @@ def _settle_precision(args, scenes: list[Scene], settings: RenderSettings):
     print(choice.message)
     if choice.warning:
         print(f"warning: {choice.warning}", file=sys.stderr)
+    status = getattr(args, "kernel_status", None)
+    if status is not None and status.pending(settings.precision):
+        print(status.message(settings.precision), flush=True)
     return settings, choice
 
 
@@ -604,17 +607,20 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def install_shipped_kernels(device: str | None) -> None:
+def install_shipped_kernels(device: str | None, say: bool = True):
     """Seed Warp's kernel cache from the compiled kernels shipped with the engine (``kernels/_aot``,
     or ``$KERR_AOT_DIR``) before the first launch, so that a fresh farm worker or CI machine does
     not compile for minutes; says so (on stdout, with the other progress lines: stderr is kept
-    for errors) when something must still be compiled."""
+    for errors) when something must still be compiled, unless ``say`` is False (a command that
+    settles its precision first says it then, counting that precision's modules). Returns the
+    :class:`kernels.aot.KernelStatus`."""
     from . import aot
     from .variant import resolve_variant
 
     status = aot.install(resolve_variant(device).device, os.environ.get("KERR_AOT_DIR", aot.BUNDLE_DIR))
-    if status.needs_compile:
+    if say and status.needs_compile:
         print(status.message(), flush=True)
+    return status
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -628,7 +634,8 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, "quality", None):
             apply_quality(args, sys.argv[1:] if argv is None else argv)
         if hasattr(args, "device"):
-            install_shipped_kernels(args.device)
+            settles = args.func in (cmd_render, cmd_animate)  # _settle_precision says it
+            args.kernel_status = install_shipped_kernels(args.device, say=not settles)
         return args.func(args)
     except (CliError, ValidationError, VariantError, SkyError, OutputError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -133,6 +133,17 @@ def test_without_a_bundle_install_only_reports(tmp_path, cache):
     assert status.to_compile == [m.name] and status.note == "no compiled kernels shipped"
 
 
+def test_the_compile_message_counts_what_a_render_of_one_precision_can_load():
+    status = aot.KernelStatus("cpu", to_compile=["kernels.grid.lattice", "kernels.tracer.float32", "kernels.tracer.float64",
+                                                 "kernels.grid.frame.float64"], note="no compiled kernels shipped")  # fmt: skip
+    assert status.pending("float32") == ["kernels.grid.lattice", "kernels.tracer.float32"]
+    assert status.message() == "Kerr: compiling kernels for this CPU, once: 4 modules (no compiled kernels shipped)"
+    assert status.message("float32") == (
+        "Kerr: compiling kernels for this CPU, once: up to 2 modules for a float32 render (no compiled kernels shipped)"
+    )
+    assert aot.KernelStatus("cuda:0", to_compile=["kernels.tracer.float64"]).message("float32") == "Kerr: kernels for this GPU ready"
+
+
 def _fake_bundle(path, target, key, **manifest):
     (path / key).mkdir(parents=True)
     (path / key / f"{key}.meta").write_text("{}")

@@ -184,3 +184,18 @@ def test_stereo_writes_a_multiview_exr_and_a_top_bottom_png(tmp_path, capsys):
     png = oiio.ImageBuf(str(tmp_path / "pair.png"))
     assert (png.spec().width, png.spec().height) == (32, 32)
     assert "stereo eyes" in capsys.readouterr().out
+
+
+def test_the_compile_message_follows_the_precision_choice(tmp_path, monkeypatch, capsys):
+    """A render says what it compiles once its precision is settled, counting only that
+    precision's modules (the other's are never loaded by it)."""
+    from kernels import aot
+
+    fake = aot.KernelStatus("cpu", to_compile=["kernels.grid.lattice", "kernels.tracer.float32", "kernels.tracer.float64"])
+    monkeypatch.setattr(aot, "install", lambda *a, **k: fake)
+    out = tmp_path / "a.png"
+    assert main(["render", *SMALL, "--precision", "float64", "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    said = [i for i, line in enumerate(lines) if line.startswith("Kerr: compiling kernels")]
+    assert [lines[i] for i in said] == ["Kerr: compiling kernels for this CPU, once: up to 2 modules for a float64 render"]
+    assert "float64" in lines[said[0] - 1]  # right after the precision choice
