@@ -36,11 +36,11 @@ from typing import Any, Callable
 import warp as wp
 
 from .geodesic import DISK
-from .grid.frame import CPU_CHUNK, FrameParams, pixel_block
+from .grid.frame import FrameParams, launch_pixels, pixel_block
 from .grid.lattice import count_kernel
 from .pixel import shade
 from .projection import Projection, ProjectionParams, look_direction
-from .tracer import RayBatch, RayRecord, Tracer, run_on_cores
+from .tracer import RayBatch, RayRecord, Tracer
 from .variant import MODULE_OPTIONS, precision_kernel
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
@@ -186,18 +186,12 @@ def grid_edge_pixels(frame) -> wp.array:
     n = g.width * g.height
     classes = wp.empty(n, dtype=wp.int32, device=dev)
 
-    def launch(first: int) -> None:
+    def inputs(first: int) -> list:
         fp = frame.params()
         fp.first = first
-        wp.launch(
-            grid_class_kernel[g.variant.precision], dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
-            inputs=[fp, g.block_state, g.level_offset, g.points], outputs=[classes], device=dev,
-        )  # fmt: skip
+        return [fp, g.block_state, g.level_offset, g.points]
 
-    if g.variant.is_cuda:
-        launch(0)
-    else:
-        run_on_cores(list(range(0, n, CPU_CHUNK)), launch)
+    launch_pixels(grid_class_kernel, g.variant, n, inputs, [classes])
     return class_edge_pixels(classes, g.projection)
 
 

@@ -574,6 +574,21 @@ def grid_view(grid: AdaptiveGrid, phi_offset: float = 0.0, first: int = 0):
     return v
 
 
+def launch_pixels(kernel, variant, n: int, inputs: Callable[[int], list], outputs: list,
+                  progress: Callable[[float], bool] | None = None) -> None:  # fmt: skip
+    """``kernel`` over ``n`` pixels: one launch on CUDA; on the CPU chunks of ``CPU_CHUNK`` pixels
+    over the cores (``inputs(first)`` gives a chunk's inputs, which carry its first pixel), with
+    ``progress`` told the fraction done after each chunk (False: RenderCancelled)."""
+    def launch(first: int) -> None:
+        dim = n if variant.is_cuda else min(CPU_CHUNK, n - first)
+        wp.launch(kernel[variant.precision], dim=dim, inputs=inputs(first), outputs=outputs, device=variant.device)
+
+    if variant.is_cuda:
+        launch(0)
+    else:
+        run_on_cores(list(range(0, n, CPU_CHUNK)), launch, progress)
+
+
 class GridFrame:
     """Frame generation from an :class:`AdaptiveGrid` with a scene's :class:`SceneTextures`.
 
@@ -609,19 +624,12 @@ class GridFrame:
         t0 = time.perf_counter()
         self.aov.zero_()
 
-        def launch(first: int) -> None:
+        def inputs(first: int) -> list:
             fp = self.params()
             fp.first = first
-            wp.launch(
-                frame_kernel[g.variant.precision], dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
-                inputs=[fp, g.block_state, g.level_offset, g.points, sky, self.textures.disk],
-                outputs=[self.rgba, self.aov], device=dev,
-            )  # fmt: skip
+            return [fp, g.block_state, g.level_offset, g.points, sky, self.textures.disk]
 
-        if g.variant.is_cuda:
-            launch(0)
-        else:
-            run_on_cores(list(range(0, n, CPU_CHUNK)), launch, None if progress is None else lambda _f: progress(1.0))
+        launch_pixels(frame_kernel, g.variant, n, inputs, [self.rgba, self.aov], None if progress is None else lambda _f: progress(1.0))
         wp.synchronize_device(dev)
         self.frame_ms = 1e3 * (time.perf_counter() - t0)
 

@@ -43,7 +43,6 @@ import warp as wp
 from ..antialias import class_edge_pixels, record_class, supersample_frame_edges
 from ..geodesic import wrap_2pi, wrap_pi
 from ..grid.frame import (
-    CPU_CHUNK,
     GRID_AOV_NAMES,
     GridView,
     argmax4,
@@ -53,6 +52,7 @@ from ..grid.frame import (
     fate_coverage,
     grid_view,
     interp_hit,
+    launch_pixels,
     pixel_block_at,
     pixel_cell,
     sky_color,
@@ -64,7 +64,7 @@ from ..grid.lattice import AdaptiveGrid
 from ..results import HostBuffers, to_host
 from ..shading import DiskShading, disk_over
 from ..textures import SceneTextures, SkyTextures
-from ..tracer import Tracer, run_on_cores
+from ..tracer import Tracer
 from ..variant import MODULE_OPTIONS, ScalarTypes, precision_kernel, precision_struct
 from .summary import Stretch, stretch, stretched_corner
 
@@ -416,17 +416,10 @@ class BlendFrame:
         t0 = time.perf_counter()
         self.aov.zero_()
 
-        def launch(first: int) -> None:
-            wp.launch(
-                blend_kernel[g.variant.precision], dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
-                inputs=[blend_grids(self.a, self.b, alpha, phi_offset_a, phi_offset_b, first), self.warp, sky, self.textures.disk],
-                outputs=[self.rgba, self.aov], device=dev,
-            )  # fmt: skip
+        def inputs(first: int) -> list:
+            return [blend_grids(self.a, self.b, alpha, phi_offset_a, phi_offset_b, first), self.warp, sky, self.textures.disk]
 
-        if g.variant.is_cuda:
-            launch(0)
-        else:
-            run_on_cores(list(range(0, n, CPU_CHUNK)), launch)
+        launch_pixels(blend_kernel, g.variant, n, inputs, [self.rgba, self.aov])
         wp.synchronize_device(dev)
         self.frame_ms = 1e3 * (time.perf_counter() - t0)
         self._made = (float(alpha), float(phi_offset_a), float(phi_offset_b))
@@ -442,17 +435,10 @@ class BlendFrame:
         n = g.width * g.height
         out = wp.empty(n, dtype=wp.int32, device=dev)
 
-        def launch(first: int) -> None:
-            wp.launch(
-                blend_class_kernel[g.variant.precision], dim=n if g.variant.is_cuda else min(CPU_CHUNK, n - first),
-                inputs=[blend_grids(self.a, self.b, alpha, phi_a, phi_b, first), self.warp],
-                outputs=[out], device=dev,
-            )  # fmt: skip
+        def inputs(first: int) -> list:
+            return [blend_grids(self.a, self.b, alpha, phi_a, phi_b, first), self.warp]
 
-        if g.variant.is_cuda:
-            launch(0)
-        else:
-            run_on_cores(list(range(0, n, CPU_CHUNK)), launch)
+        launch_pixels(blend_class_kernel, g.variant, n, inputs, [out])
         return out
 
     def supersample_edges(self, tracer: Tracer, samples: int, progress=None) -> dict:
