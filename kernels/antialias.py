@@ -36,7 +36,8 @@ from typing import Any, Callable
 import warp as wp
 
 from .geodesic import DISK
-from .grid.frame import FrameParams, launch_pixels, pixel_block
+from .grid.block import pixel_block
+from .grid.frame import FrameParams, launch_pixels
 from .grid.lattice import count_kernel
 from .pixel import shade
 from .projection import Projection, ProjectionParams, look_direction

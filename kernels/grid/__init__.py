@@ -9,6 +9,7 @@ that contains it. One job a module:
 - ``levels``: which block sizes an image uses (no Warp);
 - ``refine``: the refinement rule (which blocks split);
 - ``lattice``: the lattice of points, marking and compacting each level's rays, :class:`AdaptiveGrid`;
+- ``block``: a pixel's leaf block and interpolation within it (shared by every frame kernel);
 - ``frame``: frame generation, :class:`GridFrame`;
 - ``store``: what a grid depends on (its key and hash), saving and loading;
 - ``debug``: the thesis' grid image.

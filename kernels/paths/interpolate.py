@@ -42,22 +42,17 @@ import warp as wp
 
 from ..antialias import class_edge_pixels, record_class, supersample_frame_edges
 from ..geodesic import wrap_2pi, wrap_pi
+from ..grid.block import argmax4, fate_coverage, interp_hit, pixel_block_at, pixel_cell, weighted_mean4
 from ..grid.frame import (
     GRID_AOV_NAMES,
     GridView,
-    argmax4,
     behind_color_at,
     disk_color,
     disk_samples,
-    fate_coverage,
     grid_view,
-    interp_hit,
     launch_pixels,
-    pixel_block_at,
-    pixel_cell,
     sky_color,
     sky_samples,
-    weighted_mean4,
     write_aovs,
 )
 from ..grid.lattice import AdaptiveGrid

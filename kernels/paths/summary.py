@@ -35,7 +35,8 @@ import numpy as np
 import warp as wp
 
 from ..geodesic import DISK, HORIZON
-from ..grid.frame import GridView, argmax4, fate_coverage, grid_view, pixel_block_at, weighted_mean4
+from ..grid.block import argmax4, fate_coverage, pixel_block_at, weighted_mean4
+from ..grid.frame import GridView, grid_view
 from ..grid.lattice import AdaptiveGrid
 from ..scene import ValidationError
 from ..variant import MODULE_OPTIONS, precision_kernel

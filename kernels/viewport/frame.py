@@ -32,10 +32,8 @@ import warp as wp
 
 from ..footprint import sample_bilinear_wrap_u, sky_footprint_color
 from ..geodesic import DISK, ESCAPED, wrap_2pi, wrap_pi
-from ..grid.frame import (
-    GridView,
+from ..grid.block import (
     bilinear_weights,
-    disk_footprint,
     fate_coverage,
     group_weights,
     interp_hit,
@@ -43,6 +41,7 @@ from ..grid.frame import (
     leaf_block,
     weighted_mean4,
 )
+from ..grid.frame import GridView, disk_footprint
 from ..projection import ProjectionParams, look_direction
 from ..shading import DiskShading, disk_over, disk_shade
 from ..textures import SkyTextures
