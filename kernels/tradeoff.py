@@ -48,7 +48,7 @@ import os
 import platform
 import subprocess
 import time
-from dataclasses import asdict, replace
+from dataclasses import replace
 
 import numpy as np
 import warp as wp

@@ -7,7 +7,6 @@ files, no device) become ``self.report({'ERROR'}, msg)`` and ``{'CANCELLED'}``.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import replace
 
 import bpy
