@@ -6,233 +6,29 @@ Bad input exits with status 2 and one line on stderr, never a traceback.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import re
 import sys
 import time
-
 from dataclasses import replace
 
-from .scene import (
-    DISK_MODES,
-    INTENSITY_MODELS,
-    LENSING_MODELS,
-    PRESET_NAMES,
-    PROJECTIONS,
-    REDSHIFT_MODELS,
-    SENSOR_FITS,
-    TEMPERATURE_MODELS,
-    TEXTURE_FILTERS,
-    Camera,
-    Disk,
-    RenderSettings,
-    Scene,
-    ValidationError,
-    preset,
+from .cli_args import (
+    CliError,
+    Parser,
+    add_scene_args,
+    add_settings_args,
+    build_scene,
+    build_settings,
+    float_arg,
+    int_arg,
+    parse_camera,
 )
+from .scene import Camera, RenderSettings, Scene, ValidationError, preset
 
 EXIT_USAGE = 2
 QUALITY_LEVELS = ("draft", "preview", "final", "reference")  # kernels/tradeoff.py PRESET_NAMES
 QUALITY_FLAGS = {"method": "method", "precision": "precision", "tolerance": "tolerance", "samples": "samples",
                  "min_level": "min_level", "max_level": "max_level"}  # preset knob -> render argument dest
-
-
-class CliError(Exception):
-    """A user error: printed as one line, exit status 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, status 2 (argparse prints usage + message by default)
-        raise CliError(message)
-
-
-def parse_angle(text: str) -> float:
-    """A number in radians; a ``pi`` suffix multiplies by π (``0.45pi``, ``pi``)."""
-    t = text.strip().lower()
-    try:
-        if t.endswith("pi"):
-            head = t[:-2].strip()
-            factor = {"": 1.0, "+": 1.0, "-": -1.0}.get(head)
-            return (float(head) if factor is None else factor) * math.pi
-        return float(t)
-    except ValueError:
-        raise CliError(f"not a number: {text!r}") from None
-
-
-def parse_camera(text: str) -> Camera:
-    parts = text.split(",")
-    if len(parts) != 3:
-        raise CliError(f"--camera expects R,THETA,PHI, got {text!r}")
-    return Camera(parse_angle(parts[0]), parse_angle(parts[1]), parse_angle(parts[2]))
-
-
-def parse_disk(text: str) -> tuple[float | None, float]:
-    parts = text.split(",")
-    if len(parts) != 2:
-        raise CliError(f"--disk expects RIN,ROUT (RIN may be 'isco'), got {text!r}")
-    r_in = None if parts[0].strip().lower() == "isco" else parse_angle(parts[0])
-    return r_in, parse_angle(parts[1])
-
-
-def _add_scene_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", choices=PRESET_NAMES, default="thesis", help="starting scene (default: thesis)")
-    p.add_argument("--spin", type=str, help="spin a, |a| < 1 (negative: the hole spins against the disk)")
-    p.add_argument("--camera", type=str, help="camera R,THETA,PHI in M and radians ('pi' suffix: ×π)")
-    p.add_argument("--disk", type=str, help="disk RIN,ROUT in M (RIN 'isco' for the ISCO)")
-    p.add_argument("--no-disk", action="store_true", help="render without a disk")
-    p.add_argument("--disk-mode", choices=DISK_MODES, help="disk colouring (default blackbody: observed g*T, docs/DISK.md)")
-    p.add_argument("--disk-texture", type=str,
-                   help="image mapped with u = phi/2pi, v = (r - r_in)/(r_out - r_in); multiplies a blackbody disk")
-    p.add_argument("--temperature-model", choices=TEMPERATURE_MODELS, help="page-thorne (spin, M, Mdot) or thesis Eq. 4.4")
-    p.add_argument("--redshift", choices=REDSHIFT_MODELS, help="exact g for the camera, thesis Eq. 4.5-4.8, or none")
-    p.add_argument("--intensity", choices=INTENSITY_MODELS, help="physical radiance or the thesis' log attenuation Eq. 4.10")
-    p.add_argument("--disk-exposure", type=str, help="disk exposure in stops (relative to the automatic exposure)")
-    p.add_argument("--no-auto-exposure", action="store_true", help="disk exposure relative to 1 cd/m^2 instead of the disk's peak")
-    p.add_argument("--lensing", choices=LENSING_MODELS, help="coverage (radiance conserved) or the thesis' area factor")
-    p.add_argument("--texture-filter", choices=TEXTURE_FILTERS, help="disk texture: footprint summed-area table or point")
-    p.add_argument("--disk-opacity", type=str, help="0..1; below 1 the disk is alpha-blended over what lies behind")
-    p.add_argument("--plunging", action="store_true", help="gas inside the ISCO emits (plunging flow; needs r_in < r_isco)")
-    p.add_argument("--plunging-temperature", type=str, help="proper temperature of the plunging gas in K (default: disk peak)")
-    p.add_argument("--mass", type=str, help="black-hole mass in solar masses (disk temperature)")
-    p.add_argument("--mdot", type=str, help="accretion rate in solar masses per year (disk temperature)")
-    p.add_argument("--sky", type=str, help="equirectangular sky image, or builtin:stars|grid|black")
-
-
-def _add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> None:
-    p.add_argument("--width", type=str, default=str(width))
-    p.add_argument("--height", type=str, default=str(height))
-    p.add_argument("--projection", choices=PROJECTIONS, default="equirect",
-                   help="equirect (360 degrees), pinhole (perspective) or a fisheye as Cycles' panoramic camera")
-    p.add_argument("--fov", type=str, default="60",
-                   help="field of view in degrees: pinhole across the --sensor-fit axis (default horizontal); fisheye-equidistant its fov")
-    p.add_argument("--lens", type=str, default=None, help="focal length in mm (pinhole, fisheye-equisolid); replaces --fov")
-    p.add_argument("--sensor", type=str, default=None, help="sensor WIDTH,HEIGHT in mm (default 36,24)")
-    p.add_argument("--sensor-fit", choices=SENSOR_FITS, default="horizontal",
-                   help="the axis the fov / sensor spans, as Blender's camera (auto: the larger)")
-    p.add_argument("--shift-x", type=str, default="0", help="lens shift, fraction of the fitted sensor (fisheye: of the frame)")
-    p.add_argument("--shift-y", type=str, default="0")
-    p.add_argument("--pixel-aspect", type=str, default="1", help="a pixel's width over its height")
-    p.add_argument("--margin", type=str, default="0", help="extra pixels on every side of the frame (included in --width/--height)")
-    p.add_argument("--look", type=str, default=None,
-                   help="camera rotation in its ZAMO frame: YAW,PITCH,ROLL in degrees, or 9 numbers (3x3 matrix, row-major)")
-    p.add_argument("--samples", type=str, default="16",
-                   help="anti-aliasing, both methods: up to this many rays (k x k) for pixels at a discontinuity of ray fates "
-                        "or disk images; 1: off")
-    p.add_argument("--precision", choices=("float32", "float64", "auto"), default=None,
-                   help="default float64, raised where the extremes matrix finds it moves the image by more than half a "
-                        "pixel for this camera; auto: the cheapest measured precision and tolerance that does not "
-                        "(kernels/autoprecision.py); float32/float64: kept, with a warning where unsafe")
-    p.add_argument("--device", type=str, default=None, help="cpu, cuda:N or auto (default)")
-    p.add_argument("--tolerance", type=str, default=None, help="integrator tolerance (default per precision)")
-    p.add_argument("--max-steps", type=str, default="20000")
-    p.add_argument("--method", choices=("pixel", "grid"), default="pixel",
-                   help="pixel: one geodesic per pixel; grid: adaptive grid (far fewer rays)")
-    p.add_argument("--min-level", type=str, default=None, help="grid: coarsest level (default: 64-pixel blocks)")
-    p.add_argument("--max-level", type=str, default=None, help="grid: finest level (default: one-pixel blocks)")
-    p.add_argument("--deform-bound", type=str, default=None, help="grid: sky deformation bound in radians (default: one pixel)")
-
-
-def _int(name: str, text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise CliError(f"--{name} must be an integer, got {text!r}") from None
-
-
-def _float(name: str, text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise CliError(f"--{name} must be a number, got {text!r}") from None
-
-
-def build_scene(args) -> Scene:
-    scene = preset(args.preset)
-    if args.spin is not None:
-        scene.spin = _float("spin", args.spin)
-    if args.camera is not None:
-        scene.camera = parse_camera(args.camera)
-    if args.no_disk:
-        scene.disk = None
-    elif args.disk is not None:
-        r_in, r_out = parse_disk(args.disk)
-        scene.disk = Disk(r_in=r_in, r_out=r_out) if scene.disk is None else replace(scene.disk, r_in=r_in, r_out=r_out)
-    if args.mass is not None:
-        scene.mass_msun = _float("mass", args.mass)
-    if args.mdot is not None:
-        scene.mdot_msun_per_yr = _float("mdot", args.mdot)
-    if scene.disk is not None:
-        d = scene.disk
-        if args.disk_texture is not None:
-            d.texture = args.disk_texture
-            if args.disk_mode is None and d.mode != "blackbody":
-                d.mode = "texture"
-        if args.disk_mode is not None:
-            d.mode = args.disk_mode
-        for name in ("temperature_model", "redshift", "intensity", "lensing", "texture_filter"):
-            if getattr(args, name) is not None:
-                setattr(d, name, getattr(args, name))
-        if args.disk_exposure is not None:
-            d.exposure = _float("disk-exposure", args.disk_exposure)
-        if args.no_auto_exposure:
-            d.auto_exposure = False
-        if args.disk_opacity is not None:
-            d.opacity = _float("disk-opacity", args.disk_opacity)
-        if args.plunging:
-            d.plunging = True
-        if args.plunging_temperature is not None:
-            d.plunging_temperature = _float("plunging-temperature", args.plunging_temperature)
-    if args.sky is not None:
-        scene.sky = args.sky
-    return scene
-
-
-def build_settings(args) -> RenderSettings:
-    sensor = (36.0, 24.0) if args.sensor is None else tuple(_float("sensor", t) for t in args.sensor.split(","))
-    if len(sensor) != 2:
-        raise CliError(f"--sensor expects WIDTH,HEIGHT in mm, got {args.sensor!r}")
-    return RenderSettings(
-        width=_int("width", args.width),
-        height=_int("height", args.height),
-        projection=args.projection,
-        fov_deg=_float("fov", args.fov),
-        precision=args.precision or "float64",
-        device=args.device,
-        tolerance=None if args.tolerance is None else _float("tolerance", args.tolerance),
-        max_steps=_int("max-steps", args.max_steps),
-        method=args.method,
-        min_level=None if args.min_level is None else _int("min-level", args.min_level),
-        max_level=None if args.max_level is None else _int("max-level", args.max_level),
-        deform_bound=None if args.deform_bound is None else _float("deform-bound", args.deform_bound),
-        sensor_fit=args.sensor_fit,
-        lens_mm=None if args.lens is None else _float("lens", args.lens),
-        sensor_width_mm=sensor[0],
-        sensor_height_mm=sensor[1],
-        shift_x=_float("shift-x", args.shift_x),
-        shift_y=_float("shift-y", args.shift_y),
-        pixel_aspect=_float("pixel-aspect", args.pixel_aspect),
-        margin=_int("margin", args.margin),
-        look=parse_look(args.look),
-        samples=_int("samples", args.samples),
-    )
-
-
-def parse_look(text: str | None) -> tuple[float, ...] | None:
-    """``--look``: YAW,PITCH,ROLL in degrees (projection.look_matrix) or 9 numbers (a matrix)."""
-    from .projection import check_look, look_matrix
-
-    if text is None:
-        return None
-    parts = [_float("look", t) for t in text.split(",")]
-    if len(parts) == 3:
-        return look_matrix(*parts)
-    if len(parts) != 9:
-        raise CliError(f"--look expects YAW,PITCH,ROLL or 9 numbers, got {text!r}")
-    try:
-        return check_look(parts)
-    except ValueError as e:
-        raise CliError(f"--look: {e}") from None
 
 
 class _ProgressBar:
@@ -297,8 +93,8 @@ def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: 
     from .stereo import Stereo, render_stereo
 
     rig = Stereo(
-        ipd=_float("ipd", args.ipd), convergence_mode=args.convergence_mode,
-        convergence=None if args.convergence is None else _float("convergence", args.convergence), pivot=args.pivot,
+        ipd=float_arg("ipd", args.ipd), convergence_mode=args.convergence_mode,
+        convergence=None if args.convergence is None else float_arg("convergence", args.convergence), pivot=args.pivot,
     )  # fmt: skip
     if args.stereo == "warped" and aovs:
         raise ValidationError("--stereo warped writes the beauty alone (a warp of the mono image): drop --aov, or use eyes")
@@ -399,7 +195,7 @@ def cmd_animate(args) -> int:
         cameras, spins = read_path(args.path)
         frames = len(cameras)
     else:
-        frames = _int("frames", args.frames)
+        frames = int_arg("frames", args.frames)
         if frames < 1:
             raise CliError(f"--frames must be at least 1, got {frames}")
     if args.out is not None:
@@ -441,8 +237,8 @@ def cmd_animate(args) -> int:
 
             path = PathRenderer(scenes, settings, session=session)  # its page-locked buffers cover the writers' frames
             keys = path.schedule(
-                None if args.error_bound is None else _float("error-bound", args.error_bound),
-                None if args.frames_per_grid is None else _int("frames-per-grid", args.frames_per_grid),
+                None if args.error_bound is None else float_arg("error-bound", args.error_bound),
+                None if args.frames_per_grid is None else int_arg("frames-per-grid", args.frames_per_grid),
             )
 
             def on_frame(k, result):
@@ -530,9 +326,9 @@ def apply_quality(args, argv: list[str]) -> None:
     """Set the render arguments of preset ``args.quality`` that ``argv`` does not give explicitly."""
     from .tradeoff import quality_knobs
 
-    given = _Parser(add_help=False)
-    _add_scene_args(given)
-    _add_settings_args(given, 1024, 512)
+    given = Parser(add_help=False)
+    add_scene_args(given)
+    add_settings_args(given, 1024, 512)
     for action in given._actions:
         action.default = argparse.SUPPRESS  # what parses is only what the command line gave
     explicit = vars(given.parse_known_args(argv[1:])[0])
@@ -544,11 +340,11 @@ def apply_quality(args, argv: list[str]) -> None:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="python -m kernels", description="Kerr black-hole renderer")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = Parser(prog="python -m kernels", description="Kerr black-hole renderer")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     r = sub.add_parser("render", help="render a scene to EXR/PNG")
-    _add_scene_args(r)
-    _add_settings_args(r, 1024, 512)
+    add_scene_args(r)
+    add_settings_args(r, 1024, 512)
     r.add_argument("--out", default="out/render.exr", help="output .exr or .png")
     r.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
     r.add_argument("--preview", action="store_true", help="with .exr: also write a PNG preview beside it")
@@ -568,8 +364,8 @@ def make_parser() -> argparse.ArgumentParser:
                         "quality.json); flags given explicitly override it")
     r.set_defaults(func=cmd_render)
     a = sub.add_parser("animate", help="render a camera path (one session, EXRs written in the background)")
-    _add_scene_args(a)
-    _add_settings_args(a, 1024, 512)
+    add_scene_args(a)
+    add_settings_args(a, 1024, 512)
     a.add_argument("--from", dest="start", help="first camera R,THETA,PHI (default: --camera / the preset's)")
     a.add_argument("--to", dest="end", help="last camera R,THETA,PHI (default: the first); straight in r, theta, phi")
     a.add_argument("--frames", default="2", help="number of frames, both ends included")

@@ -11,7 +11,8 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from kernels.cli import main, parse_angle
+from kernels.cli import main
+from kernels.cli_args import parse_angle
 from kernels.io import read_exr_header
 
 SMALL = ["--width", "32", "--height", "16", "--device", "cpu"]
