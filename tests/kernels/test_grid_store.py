@@ -20,10 +20,10 @@ from kernels.tracer import Tracer
 W, H = 128, 64
 
 
-def _orbit(phi, mode="blackbody"):
+def _orbit(phi, mode="blackbody", opacity=1.0):
     sc = preset("thesis")
     sc.camera = Camera(30.0, 0.46 * math.pi, phi)
-    sc.disk = replace(sc.disk, mode=mode)
+    sc.disk = replace(sc.disk, mode=mode, opacity=opacity)
     return sc
 
 
@@ -31,18 +31,19 @@ def _wrapped(a, b):
     return np.abs((a - b + math.pi) % (2.0 * math.pi) - math.pi)
 
 
-@pytest.mark.parametrize("mode", ["blackbody", "grid"])
-def test_an_orbit_needs_one_grid(mode):
+@pytest.mark.parametrize("mode, opacity", [("blackbody", 1.0), ("grid", 1.0), ("grid", 0.6)])
+def test_an_orbit_needs_one_grid(mode, opacity):
     """Frames at φ = 0.7 and 4.0 from the grid traced at φ = 0 equal fresh traces there: the same
     fates, φ∞ and the disk's φ to float64 rounding, the image to 1/255 at the few pixels where a
-    refinement threshold flipped (the φ-dependent grid pattern shows the disk's φ is turned)."""
+    refinement threshold flipped (the φ-dependent grid pattern shows the disk's φ is turned; seen
+    through a see-through disk, so is the disk image behind it)."""
     settings = RenderSettings(width=W, height=H, device="cpu", precision="float64", method="grid")
     session = Session()
-    first = session.render(_orbit(0.0, mode), settings)
+    first = session.render(_orbit(0.0, mode, opacity), settings)
     assert first.stats["grid_reused"] is False and first.stats["trace_ms"] > 0.0
     for phi in (0.7, 4.0):
-        got = session.render(_orbit(phi, mode), settings)
-        want = render(_orbit(phi, mode), settings)
+        got = session.render(_orbit(phi, mode, opacity), settings)
+        want = render(_orbit(phi, mode, opacity), settings)
         assert got.stats["grid_reused"] is True and got.stats["trace_ms"] == 0.0
         assert got.metadata["grid"]["phi_offset"] == phi
         fate = want.aovs["fate"]

@@ -278,6 +278,43 @@ def test_ods_columns_equal_single_cameras_at_each_columns_eye():
     assert not np.array_equal(ods["left"].aovs["disk.r"], ods["right"].aovs["disk.r"])
 
 
+def _rho_delta(r: float, theta: float, a: float) -> tuple[float, float]:
+    """ρ and Δ, written out independently of kernels.metric."""
+    return math.sqrt(r * r + a * a * math.cos(theta) ** 2), r * r - 2.0 * r + a * a
+
+
+@pytest.mark.parametrize("merge", [None, (60.0, 75.0)])
+@pytest.mark.parametrize("eye, sign", [("left", -1.0), ("right", 1.0)])
+def test_ods_eyes_sit_on_the_viewing_circle(eye, sign, merge):
+    """Each ODS pixel's eye is IPD/2 to the right (right eye) or left of its view direction, in the
+    plane normal to the camera's up (Cycles' spherical stereo: side = D × up), faded towards the
+    poles as cos(½π (altitude − from)/(to − from)); built here in the ZAMO frame's right-handed
+    (e_r, e_θ, e_φ) with forward = −e_r, up = −e_θ, right = +e_φ, and taken to Boyer–Lindquist
+    offsets with ρ, √Δ and ϖ (first order in IPD/r, as the engine: an exact displacement would
+    differ by O((IPD/r)²))."""
+    lo, hi = (None, None) if merge is None else (math.radians(merge[0]), math.radians(merge[1]))
+    stereo = Stereo(ipd=IPD, convergence_mode="parallel", pole_merge_from=lo, pole_merge_to=hi)
+    n, origins, _ = ods_rays(SCENE, EQUIRECT, eye, stereo, resolve_variant("cpu", "float64"))
+    c = SCENE.camera
+    view = np.stack([-n[:, 0], -n[:, 2], n[:, 1]], axis=-1)  # (forward, right, up) -> (r, θ, φ)
+    side = np.cross(view, np.array([0.0, -1.0, 0.0]))  # D × up, up = −e_θ
+    side /= np.linalg.norm(side, axis=-1, keepdims=True)
+    fade = np.ones(len(n))
+    if merge is not None:
+        altitude = np.abs(np.arcsin(np.clip(n[:, 2], -1.0, 1.0)))
+        fade = np.where(altitude > hi, 0.0, np.cos(0.5 * math.pi * np.clip((altitude - lo) / (hi - lo), 0.0, 1.0)))
+    d = sign * 0.5 * IPD * fade[:, None] * side
+    rho, delta = _rho_delta(c.r, c.theta, SCENE.spin)
+    want = np.stack([d[:, 0] * math.sqrt(delta) / rho, d[:, 1] / rho, d[:, 2] / _varpi(c.r, c.theta, SCENE.spin)], axis=-1)
+    got = origins - np.array([c.r, c.theta, c.phi])
+    scale = np.array([math.sqrt(delta) / rho, 1.0 / rho, 1.0 / _varpi(c.r, c.theta, SCENE.spin)]) * 0.5 * IPD
+    assert np.all(np.abs(got - want) <= 1e-9 * scale), np.abs(got - want).max(axis=0) / scale
+    forward = int(np.argmax(n[:, 0]))  # looking at the hole: the right eye is towards +φ
+    assert np.sign(got[forward, 2]) == sign
+    looking_right = int(np.argmax(n[:, 1]))  # looking along +e_φ: the right eye is further out
+    assert np.sign(got[looking_right, 0]) == sign
+
+
 def test_ods_pole_merge_and_ipd_zero():
     v = resolve_variant("cpu", "float64")
     merged = Stereo(ipd=IPD, convergence_mode="parallel", pole_merge_from=math.radians(60), pole_merge_to=math.radians(75))
