@@ -58,6 +58,12 @@ T_DISK = "tests/kernels/test_disk.py"
 T_COLOR = "tests/kernels/test_color.py"
 T_SHADING = "tests/kernels/test_shading.py"
 T_HASH = "tests/addon/test_content_hash.py tests/addon/test_content_hash_resolution.py"
+T_FUNCS = "tests/kernels/test_interpolation_funcs.py"
+T_SEE = "tests/kernels/test_grid.py::test_full_refinement_reproduces_see_through_per_pixel_exactly tests/kernels/test_grid.py::test_see_through_grid_matches_per_pixel"
+T_ORBIT = "tests/kernels/test_grid_store.py::test_an_orbit_needs_one_grid"
+T_PATHS = "tests/kernels/test_paths.py tests/kernels/test_paths_summary.py tests/kernels/test_paths_aa.py"
+T_STEREO = "tests/kernels/test_stereo.py"
+T_AA = "tests/kernels/test_antialias.py tests/kernels/test_antialias_grid.py"
 
 
 @dataclass
@@ -203,11 +209,66 @@ MUTATIONS = [
              "disk edge among the corners no longer dilates to the neighbours", T_PIN + " " + T_GRID_RULES),
     Mutation("R7", "kernels/grid/refine.py", "classify_block", "quarter = type(rp.sky_bound)(0.25)",
              "quarter = type(rp.sky_bound)(0.5)", "chart scale: mean θ̄ / r̄ doubled", T_PIN),
+    # --- kernels/grid/block.py, frame.py (frame generation from a grid) ----------------------
+    Mutation("F1", "kernels/grid/block.py", "interp_sky", "w[0] * wrap_pi(s0[1] - ref[1]) + w[1] * wrap_pi(s1[1] - ref[1])",
+             "w[0] * (s0[1] - ref[1]) + w[1] * (s1[1] - ref[1])", "sky φ∞ of two corners not unwrapped (seam at φ∞ = 0)",
+             T_FUNCS),
+    Mutation("F2", "kernels/grid/block.py", "bilinear_weights", "return wp.vector((one - fx) * (one - fy), fx * (one - fy), (one - fx) * fy, fx * fy)",
+             "return wp.vector((one - fx) * (one - fy), (one - fx) * fy, fx * (one - fy), fx * fy)",
+             "bilinear weights of corners 10 and 01 swapped", T_FUNCS),
+    Mutation("F3", "kernels/grid/block.py", "turned", "out.sky = wp.vector(r.sky[0], wrap_2pi(r.sky[1] + dphi))",
+             "out.sky = wp.vector(r.sky[0], wrap_2pi(r.sky[1] - dphi))", "a reused grid turns the sky the wrong way",
+             T_ORBIT),
+    Mutation("F4", "kernels/grid/block.py", "turned",
+             "out.behind_hit = wp.vector(r.behind_hit[0], wrap_2pi(r.behind_hit[1] + dphi), r.behind_hit[2], r.behind_hit[3])",
+             "out.behind_hit = r.behind_hit", "a reused grid leaves the disk image behind a see-through disk unturned",
+             T_ORBIT),
+    Mutation("F5", "kernels/grid/frame.py", "disk_footprint", "half = wp.float64(0.5)\n    return r_c", "half = wp.float64(1.0)\n    return r_c",
+             "disk texture footprint twice as wide", T_FUNCS),
+    Mutation("F6", "kernels/grid/frame.py", "behind_color_at", "f = wp.vec4i(r0.behind_fate, r1.behind_fate, r2.behind_fate, r3.behind_fate)",
+             "f = wp.vec4i(r0.behind_fate, r0.behind_fate, r2.behind_fate, r3.behind_fate)",
+             "behind a see-through disk, corner 10 takes corner 00's fate", T_SEE,
+             note="accepted: near-equivalent: only blocks whose corners see different fates behind the disk regroup, "
+             "and their values still come from their own corners; the see-through grid frame against the per-pixel "
+             "one (test_see_through_grid_matches_per_pixel's scene) is 0.529/255 mean |ΔsRGB| with and without it."),
+    # --- kernels/paths (frames between grids) -----------------------------------------------
+    Mutation("P1", "kernels/paths/interpolate.py", "blend_angle", "return wrap_2pi(a + alpha * wrap_pi(b - a))",
+             "return wrap_2pi(a + alpha * (b - a))", "angles blended the long way round across φ = 0", T_FUNCS),
+    Mutation("P2", "kernels/paths/interpolate.py", "blend_direction", "z = (one - alpha) * wp.cos(th_a) + alpha * wp.cos(th_b)",
+             "z = (one - alpha) * wp.cos(th_a) + alpha * wp.cos(th_a)", "sky directions: θ of grid B ignored", T_FUNCS),
+    Mutation("P3", "kernels/paths/summary.py", "stretched_corner", "rho_g = (1.0 - f) * read_radius(st, k0, rho, alpha, to_b) + f * read_radius(st, k1, rho, alpha, to_b)",
+             "rho_g = read_radius(st, k0, rho, alpha, to_b)", "shadow stretch: radius not interpolated between angles",
+             T_PATHS,
+             note="accepted: near-equivalent at 64 walk angles: the fly-in's middle-frame error against its exact render "
+             "(test_frames_between_grids_converge_with_the_measured_order) moves from 4.279, 2.678, 0.869, 0.168 to "
+             "4.309, 2.675, 0.880, 0.169 /255 at h = 8, 4, 2, 1; killing it would need bounds within 1% of the measured value."),
+    # --- kernels/stereo.py -------------------------------------------------------------------
+    Mutation("ST1", "kernels/stereo.py", "ods_rays", "side = -np.cross(n, up)", "side = np.cross(n, up)",
+             "ODS: the eyes swapped", T_STEREO),
+    Mutation("ST2", "kernels/stereo.py", "ods_rays", "fade = np.cos(0.5 * math.pi *", "fade = np.cos(0.25 * math.pi *",
+             "ODS pole merge fades to half the IPD, not to zero", T_STEREO),
+    Mutation("ST3", "kernels/stereo.py", "eye_view", "shift_x += fac * stereo.ipd / settings.sensor_width_mm * lens / conv",
+             "shift_x += fac * stereo.ipd / settings.sensor_width_mm * lens / conv * 0.5",
+             "off-axis convergence: half Blender's frustum shift", T_STEREO),
+    Mutation("ST4", "kernels/stereo.py", "blender_eye", "alpha = math.atan(0.5 * stereo.ipd / conv)",
+             "alpha = math.atan(stereo.ipd / conv)", "toe-in: each eye turned by the whole IPD's angle", T_STEREO),
+    # --- kernels/antialias.py ---------------------------------------------------------------
+    Mutation("A1", "kernels/antialias.py", "class_edge_kernel",
+             "if (front & (front - 1)) != 0 or (behind & (behind - 1)) != 0:", "if (front & (front - 1)) != 0:",
+             "edge AA ignores mixed images behind a see-through disk", T_AA,
+             note="accepted: near-equivalent: such a pixel's class also differs from a neighbour's, which marks it; "
+             "measured on the see-through test scene: 262 edge pixels with and without it at 32x16, 3561 → 3553 at "
+             "256x128 (mean error against a per-pixel 8x8 reference 1.4e-4 → 1.6e-4)."),
+    Mutation("A2", "kernels/antialias.py", "box_filter_kernel", "rgba[pixels[e]] = acc / float(kk)",
+             "rgba[pixels[e]] = acc / float(kk + 1)", "edge AA box filter divides by k² + 1", T_AA),
+    Mutation("A3", "kernels/antialias.py", "subpixel_looks_kernel", "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step",
+             "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k))) * step",
+             "edge AA sub-pixel samples shifted half a cell left", T_AA),
     # --- kerr_addon/bridge.py, kerr_addon/bake.py (what a bake is keyed on) -----------------
     Mutation("B1", "kerr_addon/bridge.py", "bake_input",
              '        "camera": [float(f"{scene.camera.r:.6g}"), round(scene.camera.theta, 6), round(scene.camera.phi, 6)],\n',
              "", "the camera left out of the bake's content hash (a moved camera reuses a stale frame)", T_HASH),
-    Mutation("B2", "kerr_addon/bake.py", "run_job", "if skip_if_current and baked_hash(job.path) == job.content_hash:",
+    Mutation("B2", "kerr_addon/bake.py", "run_job", "if skip_if_current and is_current(job.path, job.content_hash):",
              "if skip_if_current and os.path.exists(job.path):",
              "resume skips any existing frame whatever its hash (changed settings keep old frames)", T_HASH),
     Mutation("B3", "kerr_addon/bridge.py", "file_digest", "digest = _digests[key] = h.hexdigest()",
@@ -399,8 +460,9 @@ def markdown(report) -> str:
         "the tables by hand (reasons for survivors live in the `note` of each entry in",
         "`tools/mutate.py`). Each mutant is a small plausible bug applied to a temporary copy of the",
         "repository; its test selection ran there (see the tool's docstring). Scope: kernels/ (metric,",
-        "geodesic, disk, color, shading per-hit functions, grid refinement rule); kerr_addon/bake.py and",
-        "bridge.py are not in the list yet. Re-anchor after a refactor with `python tools/mutate.py --check`.",
+        "geodesic, disk, color, shading per-hit functions, grid refinement rule, frame interpolation,",
+        "blends between grids and the shadow stretch, stereo eyes, edge anti-aliasing) and what a bake is",
+        "keyed on (kerr_addon/bridge.py, bake.py). Re-anchor after a refactor with `python tools/mutate.py --check`.",
         "",
         f"Last run: {report['created']} on `{report['host']}`, Python {report['python']}, warp {report['warp']}.",
         "",
