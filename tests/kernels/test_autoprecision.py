@@ -98,6 +98,37 @@ def test_a_presets_or_the_defaults_unsafe_precision_is_replaced(unseen, source):
     assert (kept.precision, kept.tolerance, kept.safe) == ("float64", 1e-10, True)
 
 
+def test_a_camera_below_the_equator_reads_its_mirror_image():
+    """The metric and the disk are symmetric about the equator and the matrix measured θ ≤ π/2:
+    a camera at π − θ gets the prediction and the choice of the camera at θ."""
+    scene, settings = UNSEEN["ordinary"]
+    mirror = replace(scene, camera=Camera(scene.camera.r, math.pi - scene.camera.theta, scene.camera.phi))
+    above, below = choose(scene, replace(settings, precision="auto")), choose(mirror, replace(settings, precision="auto"))
+    assert below.predicted_rad is not None and below.safe
+    assert (below.precision, below.tolerance, below.predicted_rad) == (above.precision, above.tolerance, above.predicted_rad)
+
+
+def test_a_sequence_gets_the_choice_of_its_most_demanding_frame():
+    """A sequence keeps one precision (its session and grids are per precision): the choice its
+    most demanding frame needs, which is then safe for every frame; not vacuous, the two frames
+    alone choose differently."""
+    from kernels.autoprecision import settle_frames
+
+    near, settings = UNSEEN["near-horizon-out"]
+    ordinary = replace(UNSEEN["ordinary"][0], camera=Camera(30.0, 1.35, 0.0))
+    auto = replace(settings, precision="auto")
+    alone = [choose(sc, auto) for sc in (ordinary, near)]
+    cost = rule_table()["relative_cost"]
+    assert len({(c.precision, c.tolerance) for c in alone}) == 2, alone
+    demanding = max(alone, key=lambda c: cost[f"{c.precision}@{c.tolerance:g}"])
+    for frames in ([ordinary, near], [near, ordinary]):
+        got, c = settle_frames(frames, auto)
+        assert (c.precision, c.tolerance) == (demanding.precision, demanding.tolerance) == (got.precision, got.tolerance)
+        for sc in frames:
+            err, _why = predicted_error(c.precision, c.tolerance, sc.camera.r, sc.camera.theta)
+            assert err is not None and err <= c.bound_rad, (sc.camera, err, c)
+
+
 def test_outside_the_matrix_nothing_is_claimed():
     scene = Scene(spin=0.5, camera=Camera(5.0e4, 1.0, 0.0), disk=None)
     c = choose(scene, _pinhole(32, 16, 0.01, precision="auto"))

@@ -66,6 +66,24 @@ def test_lattice_nodes_snap_to_one_corner():
         ViewLattice(0.2, 15)  # an odd row count would put a node in the disk plane
 
 
+def test_corner_weights_reproduce_the_view_position():
+    """Bilinear weights have linear precision: Σ wₖ (ln rₖ, θₖ) over a cell's corner nodes is the
+    view's (ln r, θ), on the lattice and on the coarser fallback lattices, and the corners
+    bracket it."""
+    rng = np.random.default_rng(3)
+    for s in (1, 2, 4):
+        for r, th in zip(np.exp(rng.uniform(math.log(6.0), math.log(400.0), 40)), rng.uniform(0.15, math.pi - 0.15, 40)):
+            corners = LATTICE.corners(r, th, s)
+            nodes = np.array([LATTICE.node(*n) for n, _w in corners])
+            w = np.array([w for _n, w in corners])
+            assert np.all(w >= 0.0) and abs(w.sum() - 1.0) < 1e-12
+            got = w @ np.stack([np.log(nodes[:, 0]), nodes[:, 1]], -1)
+            # a view nearer a pole than the first row is drawn from the edge row (θ clamped)
+            lo, hi = nodes[:, 1].min(), nodes[:, 1].max()
+            assert abs(got[0] - math.log(r)) < 1e-9 and abs(got[1] - min(max(th, lo), hi)) < 1e-9, (s, r, th)
+            assert nodes[:, 0].min() <= r * (1 + 1e-12) and nodes[:, 0].max() >= r * (1 - 1e-12)
+
+
 def test_four_grid_blend_at_a_corner_is_that_grid_bitwise(engine):
     """At a node the blend is that node's grid bitwise: zero-weight grids add exactly nothing, in
     any slot (the kernel skips them), and a fate seen by one grid takes its values unchanged."""
