@@ -264,6 +264,21 @@ MUTATIONS = [
     Mutation("A3", "kernels/antialias.py", "subpixel_looks_kernel", "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step",
              "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k))) * step",
              "edge AA sub-pixel samples shifted half a cell left", T_AA),
+    # --- kernels/viewport (free movement: the lattice of grids) ------------------------------
+    Mutation("V1", "kernels/viewport/view.py", "corners", "((i + s, j), a * (1.0 - b)), ((i, j + s), (1.0 - a) * b)",
+             "((i + s, j), (1.0 - a) * b), ((i, j + s), a * (1.0 - b))", "viewport: the weights of two corner grids swapped",
+             "tests/kernels/test_viewport.py"),
+    Mutation("V2", "kernels/viewport/view.py", "cell", "y = (theta / self.h_theta - 0.5) / s", "y = (theta / self.h_theta) / s",
+             "viewport: θ cells off by half a row (nodes sit at (j + ½) h_θ)", "tests/kernels/test_viewport.py"),
+    # --- kernels/autoprecision.py (the precision a camera gets) ------------------------------
+    Mutation("AP1", "kernels/autoprecision.py", "predicted_error", "th = min(theta, math.pi - theta)", "th = theta",
+             "a camera below the equator is not read from its mirror image in the matrix", "tests/kernels/test_autoprecision.py"),
+    Mutation("AP2", "kernels/autoprecision.py", "predicted_error",
+             "tols = sorted(t for p, t in _settings_of(table) if p == precision and t >= tolerance * (1.0 - 1e-9))",
+             "tols = sorted((t for p, t in _settings_of(table) if p == precision and t >= tolerance * (1.0 - 1e-9)), reverse=True)",
+             "a tolerance is judged by the loosest measured one, not the nearest", "tests/kernels/test_autoprecision.py"),
+    Mutation("AP3", "kernels/autoprecision.py", "settle_frames", "return (c.safe, -cost.get(", "return (c.safe, cost.get(",
+             "a sequence gets its cheapest frame's choice, not its most demanding one", "tests/kernels/test_autoprecision.py"),
     # --- kerr_addon/bridge.py, kerr_addon/bake.py (what a bake is keyed on) -----------------
     Mutation("B1", "kerr_addon/bridge.py", "bake_input",
              '        "camera": [float(f"{scene.camera.r:.6g}"), round(scene.camera.theta, 6), round(scene.camera.phi, 6)],\n',
