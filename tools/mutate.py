@@ -58,6 +58,8 @@ T_DISK = "tests/kernels/test_disk.py"
 T_COLOR = "tests/kernels/test_color.py"
 T_SHADING = "tests/kernels/test_shading.py"
 T_HASH = "tests/addon/test_content_hash.py tests/addon/test_content_hash_resolution.py"
+T_SEQ = "tests/addon/test_sequence.py tests/addon/test_camera_sequence.py"
+T_SEQ_KEY = "tests/addon/test_sequence.py::test_a_grid_is_keyed_on_what_its_geodesics_depend_on"
 T_FUNCS = "tests/kernels/test_interpolation_funcs.py"
 T_SEE = "tests/kernels/test_grid.py::test_full_refinement_reproduces_see_through_per_pixel_exactly tests/kernels/test_grid.py::test_see_through_grid_matches_per_pixel"
 T_ORBIT = "tests/kernels/test_grid_store.py::test_an_orbit_needs_one_grid"
@@ -286,6 +288,13 @@ MUTATIONS = [
     Mutation("B2", "kerr_addon/bake.py", "run_job", "if skip_if_current and is_current(job.path, job.content_hash):",
              "if skip_if_current and os.path.exists(job.path):",
              "resume skips any existing frame whatever its hash (changed settings keep old frames)", T_HASH),
+    Mutation("SQ1", "kerr_addon/sequence.py", "grid_key", '"spin": sc.spin, ', "",
+             "a stored grid is keyed without the spin (another spin's grid is reused)", T_SEQ_KEY),
+    Mutation("SQ2", "kerr_addon/sequence.py", "grid_key", "bool(d.opacity < 1.0), ", "",
+             "a stored grid is keyed without the disk's transparency (an opaque grid has no behind values)", T_SEQ_KEY),
+    Mutation("SQ3", "kerr_addon/sequence.py", "_same_run", "return max(abs(p - q) for p, q in zip(la, lb)) <= LOOK_TOL",
+             "return True", "a turning camera's frames share one grid schedule (a pinhole grid is traced for one orientation)",
+             T_SEQ),
     Mutation("B3", "kerr_addon/bridge.py", "file_digest", "digest = _digests[key] = h.hexdigest()",
              "digest = _digests[key] = key[0]", "file inputs keyed on their path, not their content", T_HASH),
     Mutation("B4", "kerr_addon/bridge.py", "bake_input", '"spin": scene.spin,', '"spin": round(scene.spin, 2),',

@@ -289,6 +289,44 @@ def test_camera_mode_sequence_frames_equal_camera_stills(path_scene, helpers):
         np.testing.assert_array_equal(frames[(f, "sky")], helpers.read_rgba(still.sky.path))
 
 
+def test_a_grid_is_keyed_on_what_its_geodesics_depend_on():
+    """A stored grid is found by its key: every input of its geodesics changes it (else another
+    scene's grid would make the frame), what only frame generation reads does not (the sky and the
+    disk's colouring reuse the grid)."""
+    from dataclasses import replace
+
+    k = bridge.engine()
+    base = k.preset("thesis")
+    settings = k.RenderSettings(width=64, height=32, precision="float32", method="grid", device="cpu")
+
+    def key(scene=base, s=settings):
+        return sequence.grid_key(sequence.FrameInput(scene, s, "", {}, (0.0, 0.0, 0.0)))
+
+    def with_disk(**kw):
+        return replace(base, disk=replace(base.disk, **kw))
+
+    cam = base.camera
+    changed = {
+        "spin": replace(base, spin=base.spin + 0.01),
+        "camera r": replace(base, camera=replace(cam, r=cam.r + 1.0)),
+        "camera theta": replace(base, camera=replace(cam, theta=cam.theta + 0.01)),
+        "camera phi": replace(base, camera=replace(cam, phi=cam.phi + 0.01)),
+        "disk r_in": with_disk(r_in=8.0),
+        "disk r_out": with_disk(r_out=30.0),
+        "see-through": with_disk(opacity=0.5),
+        "plunging": with_disk(plunging=True),
+        "no disk": replace(base, disk=None),
+    }
+    keys = {name: key(sc) for name, sc in changed.items()}
+    keys["max level"] = key(s=replace(settings, max_level=settings.max_level or 5))
+    keys["precision"] = key(s=replace(settings, precision="float64"))
+    assert len(set(keys.values()) | {key()}) == len(keys) + 1, keys
+    same = [replace(base, sky="builtin:grid"), with_disk(mode="grid"), with_disk(exposure=2.0), with_disk(opacity=0.3)]
+    assert [key(sc) for sc in same[:3]] == [key()] * 3
+    assert key(same[3]) == keys["see-through"]  # how see-through does not change the rays
+    assert key(s=replace(settings, device="cuda:0")) == key()
+
+
 def test_a_camera_tracking_the_hole_is_one_run_of_grids(path_scene):
     """A Track To constraint keeps the camera aimed at the hole: its orientation in the ZAMO frame
     is the same on every frame up to float32 noise, so one schedule serves the whole path."""
