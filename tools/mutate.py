@@ -281,6 +281,15 @@ MUTATIONS = [
              "a tolerance is judged by the loosest measured one, not the nearest", "tests/kernels/test_autoprecision.py"),
     Mutation("AP3", "kernels/autoprecision.py", "settle_frames", "return (c.safe, -cost.get(", "return (c.safe, cost.get(",
              "a sequence gets its cheapest frame's choice, not its most demanding one", "tests/kernels/test_autoprecision.py"),
+    # --- kernels/textures.py (what an engine session keeps on the device) -------------------
+    Mutation("TX1", "kernels/textures.py", "source_key", 'return ("file", os.path.realpath(name), st.st_size, st.st_mtime_ns)',
+             'return ("file", os.path.realpath(name), st.st_size)',
+             "a session keeps a sky file's old texture after the file is edited (same size)", "tests/kernels/test_session.py"),
+    Mutation("TX2", "kernels/textures.py", "source_key", 'return ("array", hashlib.sha256(a.view(np.uint8)).hexdigest(), a.shape, a.dtype.str)',
+             'return ("array", a.shape, a.dtype.str)', "a session keeps an image array's texture for another array of its shape",
+             "tests/kernels/test_session.py"),
+    Mutation("TX3", "kernels/textures.py", "make_disk_shading", 'source_key(source), r_in, r_out)', "source_key(source))",
+             "a session keeps a disk texture made for other disk radii", "tests/kernels/test_session.py"),
     # --- kerr_addon/bridge.py, kerr_addon/bake.py (what a bake is keyed on) -----------------
     Mutation("B1", "kerr_addon/bridge.py", "bake_input",
              '        "camera": [float(f"{scene.camera.r:.6g}"), round(scene.camera.theta, 6), round(scene.camera.phi, 6)],\n',

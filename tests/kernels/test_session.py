@@ -162,6 +162,32 @@ def test_textures_follow_their_content(tmp_path):
     assert esc.any() and np.allclose(c.beauty[esc, :3], 2.0 * a.beauty[esc, :3], rtol=1e-6)
 
 
+def test_an_edited_sky_file_and_new_disk_radii_are_loaded_again(tmp_path):
+    """A session's textures follow what made them: a sky file rewritten in place (same size, a
+    later modification time) and a textured disk given other radii (its summed-area table is
+    built over the disk's r range) render as a fresh session does."""
+    from kernels.io import write_exr
+
+    settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method="grid")
+    path = str(tmp_path / "sky.exr")
+    write_exr(path, np.full((16, 32, 4), 0.2, np.float32), {}, {})
+    session = Session()
+    session.render(replace(preset("close"), sky=path), settings, aovs=())
+    st = os.stat(path)
+    write_exr(path, np.full((16, 32, 4), 0.6, np.float32), {}, {})
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))  # an edit a second later
+    assert os.stat(path).st_size == st.st_size
+    again = session.render(replace(preset("close"), sky=path), settings, aovs=())
+    assert np.array_equal(again.beauty, render(replace(preset("close"), sky=path), settings, aovs=()).beauty)
+
+    texture = np.random.default_rng(5).uniform(0.0, 1.0, (32, 64, 3)).astype(np.float32)
+    scene = preset("thesis")
+    scene.disk = replace(scene.disk, mode="texture", texture=texture)
+    session.render(scene, settings, aovs=())
+    moved = replace(scene, disk=replace(scene.disk, r_in=9.0, r_out=30.0))
+    assert np.array_equal(session.render(moved, settings, aovs=()).beauty, render(moved, settings, aovs=()).beauty)
+
+
 @pytest.mark.parametrize("workers", [1, 3])
 def test_exr_writer_writes_in_the_background_and_reports_failures(tmp_path, workers):
     img = np.random.default_rng(1).random((8, 16, 4)).astype(np.float32)
