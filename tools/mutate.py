@@ -290,6 +290,14 @@ MUTATIONS = [
              "tests/kernels/test_session.py"),
     Mutation("TX3", "kernels/textures.py", "make_disk_shading", 'source_key(source), r_in, r_out)', "source_key(source))",
              "a session keeps a disk texture made for other disk radii", "tests/kernels/test_session.py"),
+    # --- kernels/io.py (a written result is whole or absent) --------------------------------
+    Mutation("IO1", "kernels/io.py", "_write", "ok = out.close() and ok", "out.close()",
+             "a failure on closing the file (a full disk) goes unreported: a truncated EXR stands as the result",
+             "tests/addon/test_faults.py tests/kernels/test_session.py tests/addon/test_render_safety.py"),
+    Mutation("IO2", "kernels/io.py", "_write",
+             'tmp = f"{path}{TMP_MARK}{os.getpid()}-{threading.get_ident()}{os.path.splitext(path)[1]}"', "tmp = path",
+             "written in place: a failed write destroys the previous result",
+             "tests/addon/test_faults.py tests/kernels/test_session.py tests/addon/test_render_safety.py"),
     # --- kerr_addon/bridge.py, kerr_addon/bake.py (what a bake is keyed on) -----------------
     Mutation("B1", "kerr_addon/bridge.py", "bake_input",
              '        "camera": [float(f"{scene.camera.r:.6g}"), round(scene.camera.theta, 6), round(scene.camera.phi, 6)],\n',

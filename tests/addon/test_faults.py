@@ -23,7 +23,9 @@ def test_a_killed_writers_temporary_is_swept_and_a_live_ones_kept(hole_scene):
     assert not os.path.exists(dead) and os.path.exists(live)
 
 
-def test_a_failed_write_leaves_no_temporary(tmp_path, monkeypatch):
+def _fail_on_close(monkeypatch):
+    """Make every image write fail when its file is closed, as a full disk does when the file's
+    end is written; returns the engine's io module."""
     io = bridge.engine_io()
     oiio = io._oiio()
 
@@ -36,14 +38,31 @@ def test_a_failed_write_leaves_no_temporary(tmp_path, monkeypatch):
 
         def close(self):
             self.real.close()
-            return False  # as a full disk that fails when the file's end is written
+            return False
 
     create = oiio.ImageOutput.create
     monkeypatch.setattr(oiio.ImageOutput, "create", staticmethod(lambda p: Failing(create(p))))
+    return io
+
+
+def test_a_failed_write_leaves_no_temporary(tmp_path, monkeypatch):
+    io = _fail_on_close(monkeypatch)
     path = str(tmp_path / "x.exr")
     with pytest.raises(io.OutputError):
         io.write_exr(path, np.zeros((4, 8, 4), np.float32))
     assert os.listdir(tmp_path) == []
+
+
+def test_a_failed_write_keeps_the_previous_result(tmp_path, monkeypatch):
+    """A frame that fails to write leaves the one written before it as it was, byte for byte."""
+    io = bridge.engine_io()
+    path = str(tmp_path / "x.exr")
+    io.write_exr(path, np.full((4, 8, 4), 0.5, np.float32))
+    before = open(path, "rb").read()
+    _fail_on_close(monkeypatch)
+    with pytest.raises(io.OutputError):
+        io.write_exr(path, np.zeros((4, 8, 4), np.float32))
+    assert open(path, "rb").read() == before and os.listdir(tmp_path) == ["x.exr"]
 
 
 def test_cuda_out_of_memory_mid_sequence_goes_to_the_cpu(hole_scene, helpers, monkeypatch, capfd):
