@@ -298,6 +298,13 @@ MUTATIONS = [
              'tmp = f"{path}{TMP_MARK}{os.getpid()}-{threading.get_ident()}{os.path.splitext(path)[1]}"', "tmp = path",
              "written in place: a failed write destroys the previous result",
              "tests/addon/test_faults.py tests/kernels/test_session.py tests/addon/test_render_safety.py"),
+    # --- kerr_addon/farm (the job a farm runs) ----------------------------------------------
+    Mutation("FM1", "kerr_addon/farm/__init__.py", "chunks", "return [(a, min(a + size - 1, last)) for a in range(first, last + 1, size)]",
+             "return [(a, min(a + size - 2, last)) for a in range(first, last + 1, size)]",
+             "a frame between two chunks is in neither (never rendered)", "tests/farm/test_openjd.py::test_the_template_and_its_requirements"),
+    Mutation("FM2", "kerr_addon/farm/__init__.py", "_step", 'step["dependencies"] = [{"dependsOn": after}]', "pass",
+             "steps without their dependencies (frames run before their grids are baked)",
+             "tests/farm/test_openjd.py::test_the_template_and_its_requirements"),
     # --- kerr_addon/bridge.py, kerr_addon/bake.py (what a bake is keyed on) -----------------
     Mutation("B1", "kerr_addon/bridge.py", "bake_input",
              '        "camera": [float(f"{scene.camera.r:.6g}"), round(scene.camera.theta, 6), round(scene.camera.phi, 6)],\n',
