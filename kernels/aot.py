@@ -87,8 +87,13 @@ def engine_modules(precision: str | None = None) -> list:
         for v in vars(importlib.import_module(name)).values():
             for k in v.kernels() if isinstance(v, PrecisionKernel) else [v] if isinstance(v, wp.Kernel) else []:
                 modules[k.module.name] = k.module
-    others = [p for p in PRECISIONS if p != precision] if precision is not None else []
-    return [modules[name] for name in sorted(modules) if name.rpartition(".")[2] not in others]
+    return [modules[name] for name in sorted(modules) if loaded_by(name, precision)]
+
+
+def loaded_by(name: str, precision: str | None) -> bool:
+    """Whether a render of ``precision`` (None: of either) can load the Warp module ``name``: the
+    precision-free modules and that precision's (``<module>.float32`` / ``.float64``)."""
+    return precision is None or name.rpartition(".")[2] not in PRECISIONS or name.endswith("." + precision)
 
 
 def short_name(module, package: str = PACKAGE) -> str:
@@ -155,9 +160,8 @@ class KernelStatus:
 
     def pending(self, precision: str | None = None) -> list[str]:
         """The modules still to compile; with ``precision``, only those a render of that precision
-        can load (the other precision's are left out, as in :func:`engine_modules`)."""
-        others = [p for p in PRECISIONS if p != precision] if precision is not None else []
-        return [m for m in self.to_compile if m.rpartition(".")[2] not in others]
+        can load (:func:`loaded_by`)."""
+        return [m for m in self.to_compile if loaded_by(m, precision)]
 
     def message(self, precision: str | None = None) -> str:
         """What the user is told; with ``precision``, counting what a render of it compiles at most
