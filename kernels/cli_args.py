@@ -94,15 +94,16 @@ def add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> No
     p.add_argument("--height", type=str, default=str(height))
     p.add_argument("--projection", choices=PROJECTIONS, default="equirect",
                    help="equirect (360 degrees), pinhole (perspective) or a fisheye as Cycles' panoramic camera")
-    p.add_argument("--fov", type=str, default="60",
-                   help="field of view in degrees: pinhole across the --sensor-fit axis (default horizontal); fisheye-equidistant its fov")
+    p.add_argument("--fov", type=str, default=None,
+                   help="field of view in degrees (default 60): pinhole across the --sensor-fit axis (default horizontal); "
+                        "fisheye-equidistant its fov")
     p.add_argument("--lens", type=str, default=None, help="focal length in mm (pinhole, fisheye-equisolid); replaces --fov")
     p.add_argument("--sensor", type=str, default=None, help="sensor WIDTH,HEIGHT in mm (default 36,24)")
-    p.add_argument("--sensor-fit", choices=SENSOR_FITS, default="horizontal",
+    p.add_argument("--sensor-fit", choices=SENSOR_FITS, default=None,
                    help="the axis the fov / sensor spans, as Blender's camera (auto: the larger)")
-    p.add_argument("--shift-x", type=str, default="0", help="lens shift, fraction of the fitted sensor (fisheye: of the frame)")
-    p.add_argument("--shift-y", type=str, default="0")
-    p.add_argument("--pixel-aspect", type=str, default="1", help="a pixel's width over its height")
+    p.add_argument("--shift-x", type=str, default=None, help="lens shift, fraction of the fitted sensor (fisheye: of the frame)")
+    p.add_argument("--shift-y", type=str, default=None)
+    p.add_argument("--pixel-aspect", type=str, default=None, help="a pixel's width over its height (default 1)")
     p.add_argument("--margin", type=str, default="0", help="extra pixels on every side of the frame (included in --width/--height)")
     p.add_argument("--look", type=str, default=None,
                    help="camera rotation in its ZAMO frame: YAW,PITCH,ROLL in degrees, or 9 numbers (3x3 matrix, row-major)")
@@ -178,7 +179,28 @@ def build_scene(args) -> Scene:
     return scene
 
 
+# The camera options a projection does not read (kernels/projection.py): given on the command line,
+# they would change nothing, so they are refused rather than ignored.
+UNUSED_CAMERA_OPTIONS = {
+    "equirect": ("fov", "lens", "sensor", "sensor_fit", "shift_x", "shift_y", "pixel_aspect"),
+    "fisheye-equidistant": ("lens", "sensor", "sensor_fit"),
+}
+
+
+def check_camera_options(args) -> None:
+    """Refuse camera options that ``--projection`` ignores, and --fov given with --lens."""
+    given = [n for n in UNUSED_CAMERA_OPTIONS.get(args.projection, ()) if getattr(args, n) is not None]
+    if given:
+        flags = ", ".join("--" + n.replace("_", "-") for n in given)
+        uses = "sees all 360 degrees" if args.projection == "equirect" else "spans its --fov"
+        raise CliError(f"{flags} {'does' if len(given) == 1 else 'do'} not apply to the {args.projection} projection "
+                       f"(it {uses}); see --projection")
+    if args.fov is not None and args.lens is not None:
+        raise CliError("--lens replaces --fov: give one of them")
+
+
 def build_settings(args) -> RenderSettings:
+    check_camera_options(args)
     sensor = (36.0, 24.0) if args.sensor is None else tuple(float_arg("sensor", t) for t in args.sensor.split(","))
     if len(sensor) != 2:
         raise CliError(f"--sensor expects WIDTH,HEIGHT in mm, got {args.sensor!r}")
@@ -186,7 +208,7 @@ def build_settings(args) -> RenderSettings:
         width=int_arg("width", args.width),
         height=int_arg("height", args.height),
         projection=args.projection,
-        fov_deg=float_arg("fov", args.fov),
+        fov_deg=60.0 if args.fov is None else float_arg("fov", args.fov),
         precision=args.precision or "float64",
         device=args.device,
         tolerance=None if args.tolerance is None else float_arg("tolerance", args.tolerance),
@@ -195,13 +217,13 @@ def build_settings(args) -> RenderSettings:
         min_level=None if args.min_level is None else int_arg("min-level", args.min_level),
         max_level=None if args.max_level is None else int_arg("max-level", args.max_level),
         deform_bound=None if args.deform_bound is None else float_arg("deform-bound", args.deform_bound),
-        sensor_fit=args.sensor_fit,
+        sensor_fit=args.sensor_fit or "horizontal",
         lens_mm=None if args.lens is None else float_arg("lens", args.lens),
         sensor_width_mm=sensor[0],
         sensor_height_mm=sensor[1],
-        shift_x=float_arg("shift-x", args.shift_x),
-        shift_y=float_arg("shift-y", args.shift_y),
-        pixel_aspect=float_arg("pixel-aspect", args.pixel_aspect),
+        shift_x=0.0 if args.shift_x is None else float_arg("shift-x", args.shift_x),
+        shift_y=0.0 if args.shift_y is None else float_arg("shift-y", args.shift_y),
+        pixel_aspect=1.0 if args.pixel_aspect is None else float_arg("pixel-aspect", args.pixel_aspect),
         margin=int_arg("margin", args.margin),
         look=parse_look(args.look),
         samples=int_arg("samples", args.samples),

@@ -58,6 +58,11 @@ def test_parse_angle():
         (["--margin", "2"], "equirect"),
         (["--projection", "fisheye-equidistant", "--fov", "400"], "fisheye fov"),
         (["--projection", "pinhole", "--sensor", "36"], "WIDTH,HEIGHT"),
+        # camera options the projection would ignore are refused, not dropped
+        (["--fov", "30"], "--fov does not apply to the equirect projection"),
+        (["--shift-x", "0.1", "--pixel-aspect", "2"], "--shift-x, --pixel-aspect do not apply to the equirect"),
+        (["--projection", "fisheye-equidistant", "--lens", "20"], "--lens does not apply to the fisheye-equidistant"),
+        (["--projection", "pinhole", "--lens", "50", "--fov", "30"], "give one of them"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, message):

@@ -5,6 +5,8 @@
 source tools/device/results.sh
 source .device/warp-env.sh || exit 1
 export PYTHONUNBUFFERED=1 KERR_AOT_DIR=$PWD/.device/aot90
+# more.sh, on the same warm machine, reads these from /tmp (main.sh copies them too)
+cp -r .device/aot90 /tmp/aot90; mkdir -p /tmp/farm; cp -r .device/farm/cpu_a /tmp/farm/cpu_a
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv | tee $R/gpu.txt
 python3 -c "
 from kernels import aot; import warp as wp; wp.init()
