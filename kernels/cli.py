@@ -19,6 +19,7 @@ from .cli_args import (
     add_settings_args,
     build_scene,
     build_settings,
+    count,
     float_arg,
     int_arg,
     parse_camera,
@@ -219,6 +220,8 @@ def cmd_animate(args) -> int:
     interpolate = args.error_bound is not None or args.frames_per_grid is not None
     if interpolate and settings.method != "grid":
         raise CliError("--error-bound and --frames-per-grid interpolate grids: use --method grid")
+    if args.error_bound is not None and args.frames_per_grid is not None:
+        raise CliError("give --error-bound or --frames-per-grid, not both: one spaces the grids")
     writers = default_writers()
     # a page-locked buffer for every frame the writers may hold, and one for the frame being made
     session = Session(host_buffers=2 * writers + 1)
@@ -382,9 +385,9 @@ def make_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmark the renderer, write JSON")
     b.add_argument("--device", default=None)
     b.add_argument("--out", default="out/bench.json")
-    b.add_argument("--width", type=int, default=None, help="default 1024 on cpu, 4096 on cuda")
-    b.add_argument("--height", type=int, default=None)
-    b.add_argument("--repeat", type=int, default=3)
+    b.add_argument("--width", type=count, default=None, help="default 1024 on cpu, 4096 on cuda")
+    b.add_argument("--height", type=count, default=None)
+    b.add_argument("--repeat", type=count, default=3)
     b.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     b.add_argument("--pixel-only", action="store_true", help="skip the adaptive-grid benchmark")
     b.set_defaults(func=cmd_bench)
@@ -392,10 +395,10 @@ def make_parser() -> argparse.ArgumentParser:
     t.add_argument("--device", default=None, help="cpu, cuda:N or auto (default)")
     t.add_argument("--out", default="out/tradeoff.json")
     t.add_argument("--quality-out", default=None, help="also write the presets as quality.json here")
-    t.add_argument("--width", type=int, default=None, help="default 256 on cpu, 4096 on cuda, 64 with --quick")
-    t.add_argument("--height", type=int, default=None, help="default width / 2")
-    t.add_argument("--repeat", type=int, default=None, help="timed calls per point, best kept (default 3; --quick 1)")
-    t.add_argument("--frames", type=int, default=None, help="fly-in path frames (default 9; --quick 3)")
+    t.add_argument("--width", type=count, default=None, help="default 256 on cpu, 4096 on cuda, 64 with --quick")
+    t.add_argument("--height", type=count, default=None, help="default width / 2")
+    t.add_argument("--repeat", type=count, default=None, help="timed calls per point, best kept (default 3; --quick 1)")
+    t.add_argument("--frames", type=count, default=None, help="fly-in path frames (default 9; --quick 3)")
     t.add_argument("--scenes", default=None,
                    help="comma-separated subset of thesis,edge-on,close,fly-in (the presets need the three static scenes)")
     t.add_argument("--quick", action="store_true", help="CI size: 64x32, fewer points")

@@ -131,6 +131,18 @@ def int_arg(name: str, text: str) -> int:
         raise CliError(f"--{name} must be an integer, got {text!r}") from None
 
 
+def count(text: str) -> int:
+    """argparse type of the bench and tradeoff sizes and repeats: an integer of at least 1 (a
+    repeat of 0 would time nothing and report an infinite time)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
 def float_arg(name: str, text: str) -> float:
     try:
         return float(text)

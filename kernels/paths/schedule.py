@@ -220,7 +220,12 @@ class PathRenderer:
         return self.split(i, m, error_bound) + [m] + self.split(m, j, error_bound)
 
     def schedule(self, error_bound: float | None = None, frames_per_grid: int | None = None) -> list[int]:
+        """The key frames that get a traced grid: every ``frames_per_grid``-th (and the last), or
+        as few as keep the interpolation's added error within ``error_bound`` (default
+        DEFAULT_ERROR_BOUND); one of the two."""
         n = len(self.scenes)
+        if frames_per_grid is not None and error_bound is not None:
+            raise ValidationError("give an error bound or frames per grid, not both: one spaces the grids")
         if frames_per_grid is not None:
             if frames_per_grid < 1:
                 raise ValidationError(f"frames per grid must be at least 1, got {frames_per_grid}")

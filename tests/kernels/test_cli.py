@@ -74,6 +74,15 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, message):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("args", [["bench", "--repeat", "0"], ["bench", "--width", "-4"], ["tradeoff", "--frames", "x"]])
+def test_bench_and_tradeoff_refuse_empty_counts(tmp_path, capsys, args):
+    out = tmp_path / "b.json"
+    assert main([*args, "--device", "cpu", "--quick", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: argument --") and args[1] in err[-1], err
+    assert not out.exists()
+
+
 def test_bad_input_in_a_real_process_has_no_traceback(tmp_path):
     p = subprocess.run(
         [sys.executable, "-m", "kernels", "render", "--spin", "1.5", "--out", str(tmp_path / "x.exr")],

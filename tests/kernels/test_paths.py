@@ -67,6 +67,8 @@ def test_error_bound_schedules_more_grids_when_tighter():
             assert p["error"] - p["baseline"] <= 1.0 / 255.0
     uniform = PathRenderer(scenes, SETTINGS).schedule(frames_per_grid=4)
     assert uniform == [0, 4, 8, 12]
+    with pytest.raises(ValidationError, match="not both"):  # neither silently wins over the other
+        PathRenderer(scenes, SETTINGS).schedule(error_bound=1.0 / 255.0, frames_per_grid=4)
     frames = []
     tight.render(keys_tight, lambda k, res: frames.append(k), aovs=())
     assert frames == list(range(13))

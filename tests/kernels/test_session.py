@@ -233,6 +233,14 @@ def test_cli_animate_refuses_a_path_into_the_horizon(tmp_path, capsys):
     assert not os.listdir(tmp_path)
 
 
+def test_cli_animate_takes_one_grid_spacing(tmp_path, capsys):
+    code = main(["animate", "--device", "cpu", "--width", "64", "--height", "32", "--method", "grid", "--frames", "3",
+                 "--error-bound", "0.01", "--frames-per-grid", "2", "--out", str(tmp_path / "f_##.exr")])  # fmt: skip
+    assert code == 2
+    assert "not both" in capsys.readouterr().err
+    assert not os.listdir(tmp_path)
+
+
 def test_cancel_during_frame_generation_is_honoured():
     """A cancel asked for once tracing is done stops the CPU frame between chunks."""
     from kernels import RenderCancelled
