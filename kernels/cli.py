@@ -6,6 +6,7 @@ Bad input exits with status 2 and one line on stderr, never a traceback.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import sys
@@ -27,6 +28,7 @@ from .cli_args import (
 from .scene import Camera, RenderSettings, Scene, ValidationError, preset
 
 EXIT_USAGE = 2
+DEFAULT_IPD = "0.0136"  # M: 0.065 m when the hole is 10 m across at a = 0.999 (render --ipd's help)
 QUALITY_LEVELS = ("draft", "preview", "final", "reference")  # kernels/tradeoff.py PRESET_NAMES
 QUALITY_FLAGS = {"method": "method", "precision": "precision", "tolerance": "tolerance", "samples": "samples",
                  "min_level": "min_level", "max_level": "max_level"}  # preset knob -> render argument dest
@@ -61,6 +63,7 @@ def cmd_render(args) -> int:
     if ext not in (".exr", ".png"):
         raise CliError(f"--out must end in .exr or .png, got {out!r}")
     aovs = _parse_aovs(args.aov)
+    _check_outputs(args, ext, aovs)
     if args.stereo != "off":
         return _render_stereo(args, scene, settings, out, ext, aovs)
     t0 = time.perf_counter()
@@ -72,9 +75,9 @@ def cmd_render(args) -> int:
         chosen = {k: result.aovs[k] for k in aovs}
         write_exr(out, result.beauty, chosen, result.metadata)
         if args.preview:
-            write_png(os.path.splitext(out)[0] + ".png", result.beauty, args.exposure)
+            write_png(os.path.splitext(out)[0] + ".png", result.beauty, args.exposure or 0.0)
     else:
-        write_png(out, result.beauty, args.exposure)
+        write_png(out, result.beauty, args.exposure or 0.0)
     s = result.stats
     print(
         f"wrote {out}: {settings.width}x{settings.height} {result.metadata['variant']} "
@@ -87,6 +90,27 @@ def cmd_render(args) -> int:
     return 0
 
 
+STEREO_OPTIONS = ("ipd", "convergence", "convergence_mode", "pivot")
+
+
+def _check_outputs(args, ext: str, aovs: list[str]) -> None:
+    """Refuse ``render`` options that its outputs would not use (rather than ignore them)."""
+    if aovs and ext == ".png":
+        raise CliError("--aov needs an .exr --out: a PNG holds the beauty alone")
+    if args.preview and ext == ".png":
+        raise CliError("--preview writes a PNG beside an .exr --out; this --out is a PNG already")
+    if args.exposure is not None:
+        if not math.isfinite(args.exposure):
+            raise CliError(f"--exposure must be finite (stops), got {args.exposure}")
+        if ext == ".exr" and not args.preview and args.stereo == "off":
+            raise CliError("--exposure sets a PNG's exposure: add --preview, or write a .png")
+    if args.stereo == "off":
+        given = [n for n in STEREO_OPTIONS if getattr(args, n) is not None]
+        if given:
+            flags = ", ".join("--" + n.replace("_", "-") for n in given)
+            raise CliError(f"{flags} {'applies' if len(given) == 1 else 'apply'} to stereo renders: add --stereo eyes, ods or warped")
+
+
 def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: str, aovs: list[str]) -> int:
     """``render --stereo eyes|ods``: a multi-view EXR (views left, right; every AOV per view) and
     a top-bottom PNG beside it (left on top); a .png ``--out`` gets the top-bottom PNG alone."""
@@ -94,13 +118,15 @@ def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: 
     from .stereo import Stereo, render_stereo
 
     rig = Stereo(
-        ipd=float_arg("ipd", args.ipd), convergence_mode=args.convergence_mode,
-        convergence=None if args.convergence is None else float_arg("convergence", args.convergence), pivot=args.pivot,
+        ipd=float_arg("ipd", args.ipd or DEFAULT_IPD), convergence_mode=args.convergence_mode or "off-axis",
+        convergence=None if args.convergence is None else float_arg("convergence", args.convergence),
+        pivot=args.pivot or "center",
     )  # fmt: skip
     if args.stereo == "warped" and aovs:
         raise ValidationError("--stereo warped writes the beauty alone (a warp of the mono image): drop --aov, or use eyes")
     if args.stereo in ("ods", "warped") and settings.samples != 1:
         settings = replace(settings, samples=1)  # per-ray origins: no edge supersampling
+        print(f"note: --stereo {args.stereo} traces one ray per pixel (no edge anti-aliasing, --samples 1)", flush=True)
     t0 = time.perf_counter()
     pair = render_stereo(scene, settings, rig, args.stereo, progress=_ProgressBar(), aovs=aovs)
     total_ms = 1e3 * (time.perf_counter() - t0)
@@ -108,7 +134,7 @@ def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: 
     if ext == ".exr":
         meta = {**pair["left"].metadata, "total_ms": total_ms, "right_camera": pair["right"].metadata.get("camera")}
         write_multiview_exr(out, {eye: (r.beauty, {k: r.aovs[k] for k in aovs}) for eye, r in pair.items()}, meta)
-    write_top_bottom_png(png, pair["left"].beauty, pair["right"].beauty, args.exposure)
+    write_top_bottom_png(png, pair["left"].beauty, pair["right"].beauty, args.exposure or 0.0)
     trace = sum(r.stats["trace_ms"] for r in pair.values()) if args.stereo != "warped" else pair["left"].stats["trace_ms"]  # one trace
     print(
         f"wrote {out if ext == '.exr' else png}{' and ' + png if ext == '.exr' else ''}: stereo {args.stereo} "
@@ -351,16 +377,16 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="out/render.exr", help="output .exr or .png")
     r.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
     r.add_argument("--preview", action="store_true", help="with .exr: also write a PNG preview beside it")
-    r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
+    r.add_argument("--exposure", type=float, default=None, help="PNG exposure in stops (default 0)")
     r.add_argument("--stereo", choices=("off", "eyes", "ods", "warped"), default="off",
                    help="eyes: a camera per eye; ods: omni-directional stereo for equirect; warped: the thesis' warp of one "
                         "trace, pinhole (kernels/stereo.py, docs/STEREO.md); "
                         "writes a multi-view EXR (views left, right) and a top-bottom PNG, left on top")
-    r.add_argument("--ipd", default="0.0136", help="stereo: interocular distance in M (default: 0.065 m when the hole is 10 m across at a = 0.999)")
+    r.add_argument("--ipd", default=None, help="stereo: interocular distance in M (default: 0.065 m when the hole is 10 m across at a = 0.999)")
     r.add_argument("--convergence", default=None, help="stereo: convergence distance in M (default: the camera's r)")
-    r.add_argument("--convergence-mode", choices=("off-axis", "parallel", "toe-in"), default="off-axis",
+    r.add_argument("--convergence-mode", choices=("off-axis", "parallel", "toe-in"), default=None,
                    help="stereo: as Blender's camera stereo (ods: anything but parallel turns rays to meet at --convergence)")
-    r.add_argument("--pivot", choices=("center", "left", "right"), default="center",
+    r.add_argument("--pivot", choices=("center", "left", "right"), default=None,
                    help="stereo: the eye that stays at the camera, as Blender's stereo pivot (center: neither)")
     r.add_argument("--quality", choices=QUALITY_LEVELS, default=None,
                    help="measured preset of method, precision, tolerance, samples and grid levels (kernels/data/"

@@ -63,6 +63,11 @@ def test_parse_angle():
         (["--shift-x", "0.1", "--pixel-aspect", "2"], "--shift-x, --pixel-aspect do not apply to the equirect"),
         (["--projection", "fisheye-equidistant", "--lens", "20"], "--lens does not apply to the fisheye-equidistant"),
         (["--projection", "pinhole", "--lens", "50", "--fov", "30"], "give one of them"),
+        # options the outputs would not use
+        (["--ipd", "0.1"], "--ipd applies to stereo renders"),
+        (["--pivot", "left", "--convergence-mode", "toe-in"], "--convergence-mode, --pivot apply to stereo"),
+        (["--exposure", "1"], "--exposure sets a PNG's exposure"),
+        (["--exposure", "nan", "--preview"], "finite"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, message):
@@ -80,6 +85,14 @@ def test_bench_and_tradeoff_refuse_empty_counts(tmp_path, capsys, args):
     assert main([*args, "--device", "cpu", "--quick", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("error: argument --") and args[1] in err[-1], err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("args, message", [(["--aov", "fate"], "--aov needs an .exr"), (["--preview"], "a PNG already")])
+def test_png_output_refuses_what_it_cannot_hold(tmp_path, capsys, args, message):
+    out = tmp_path / "x.png"
+    assert main(["render", *SMALL, *args, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
     assert not out.exists()
 
 
