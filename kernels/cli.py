@@ -233,6 +233,8 @@ def cmd_animate(args) -> int:
         end = parse_camera(args.end) if args.end else start
         cameras, spins = camera_path(start, end, frames), [None] * frames
     aovs = _parse_aovs(args.aov)
+    if aovs and not args.out:
+        raise CliError("--aov names channels of the written frames: add --out")
     scenes = []
     for k, (cam, spin) in enumerate(zip(cameras, spins)):
         scene = replace(base, camera=cam) if spin is None else replace(base, camera=cam, spin=spin)

@@ -199,8 +199,12 @@ UNUSED_CAMERA_OPTIONS = {
 }
 
 
-def check_camera_options(args) -> None:
-    """Refuse camera options that ``--projection`` ignores, and --fov given with --lens."""
+GRID_OPTIONS = ("min_level", "max_level", "deform_bound")  # read by --method grid only
+
+
+def check_unused_options(args) -> None:
+    """Refuse camera options that ``--projection`` ignores, --fov given with --lens, and the grid's
+    options given to a per-pixel render."""
     given = [n for n in UNUSED_CAMERA_OPTIONS.get(args.projection, ()) if getattr(args, n) is not None]
     if given:
         flags = ", ".join("--" + n.replace("_", "-") for n in given)
@@ -209,10 +213,15 @@ def check_camera_options(args) -> None:
                        f"(it {uses}); see --projection")
     if args.fov is not None and args.lens is not None:
         raise CliError("--lens replaces --fov: give one of them")
+    explicit = getattr(args, "quality_explicit", None)  # with --quality: what the command line gave itself
+    levels = [n for n in GRID_OPTIONS if getattr(args, n) is not None and (explicit is None or n in explicit)]
+    if levels and args.method != "grid":
+        flags = ", ".join("--" + n.replace("_", "-") for n in levels)
+        raise CliError(f"{flags} {'shapes' if len(levels) == 1 else 'shape'} the adaptive grid: add --method grid")
 
 
 def build_settings(args) -> RenderSettings:
-    check_camera_options(args)
+    check_unused_options(args)
     sensor = (36.0, 24.0) if args.sensor is None else tuple(float_arg("sensor", t) for t in args.sensor.split(","))
     if len(sensor) != 2:
         raise CliError(f"--sensor expects WIDTH,HEIGHT in mm, got {args.sensor!r}")

@@ -63,6 +63,8 @@ def test_parse_angle():
         (["--shift-x", "0.1", "--pixel-aspect", "2"], "--shift-x, --pixel-aspect do not apply to the equirect"),
         (["--projection", "fisheye-equidistant", "--lens", "20"], "--lens does not apply to the fisheye-equidistant"),
         (["--projection", "pinhole", "--lens", "50", "--fov", "30"], "give one of them"),
+        (["--min-level", "2", "--deform-bound", "0.01"], "--min-level, --deform-bound shape the adaptive grid"),
+        (["--quality", "draft", "--method", "pixel", "--max-level", "4"], "--max-level shapes the adaptive grid"),
         # options the outputs would not use
         (["--ipd", "0.1"], "--ipd applies to stereo renders"),
         (["--pivot", "left", "--convergence-mode", "toe-in"], "--convergence-mode, --pivot apply to stereo"),

@@ -239,6 +239,8 @@ def test_cli_animate_takes_one_grid_spacing(tmp_path, capsys):
     assert code == 2
     assert "not both" in capsys.readouterr().err
     assert not os.listdir(tmp_path)
+    assert main(["animate", "--device", "cpu", "--width", "64", "--height", "32", "--aov", "fate"]) == 2  # no --out
+    assert "add --out" in capsys.readouterr().err
 
 
 def test_cancel_during_frame_generation_is_honoured():
