@@ -366,7 +366,16 @@ class AdaptiveGrid:
             self._compact(level, need, n, ncx, count)
             if readback:
                 k = int(count.numpy()[0])  # the one readback per level: trace exactly that many
-                if k > 0:
+                if k > 0 and self.variant.is_cuda:
+                    # the kernel of the build without readbacks, over exactly k looks: NVRTC compiles
+                    # trace_kernel and trace_count_kernel apart and rounds their arithmetic
+                    # differently (seen on an H200: same fates, other step counts), so one kernel
+                    # keeps every way of building a CUDA grid bitwise the same
+                    self.tracer.trace_counted(self._looks[:k], count, self._batch, self._trace_dev)
+                    if progress is not None:
+                        wp.synchronize_device(dev)
+                        _report(progress, (idx + 1) / n_levels)
+                elif k > 0:
                     sub = None
                     if progress is not None:
                         lo, hi = idx / n_levels, (idx + 1) / n_levels
