@@ -166,3 +166,26 @@ def test_thesis_log_attenuation():
     Ymax = 1e8
     f = color.thesis_log_attenuation(np.array([0.0, 0.5, 1.0, 1e4, 1e8]), Ymax)
     np.testing.assert_allclose(f, [0.0, 0.0, 0.0, 0.5, 1.0], atol=1e-15)
+
+
+def test_8bit_srgb_by_table_equals_the_formula():
+    """kernels.io.srgb8_float32 (the previews' and PNGs' encoding, by table) gives the bytes of
+    rint(255·srgb_encode(x)) in float64: at random values, within 3 float32 steps of every level
+    change, and at the special values (NaN and negatives 0, above 1 255). Every float32 from 0 to
+    1.001 was compared once, exhaustively (docs/BENCHMARKS.md, session 13)."""
+    from kernels.io import _srgb8_table, srgb8_float32, to_preview
+
+    rng = np.random.default_rng(3)
+    x = [rng.uniform(-0.1, 1.2, 200_000).astype(np.float32), rng.uniform(0.0, 0.01, 100_000).astype(np.float32)]
+    thresholds = _srgb8_table()[2]
+    edges = thresholds[thresholds < (1 << 31)].astype(np.int64)
+    assert edges.size == 256  # one change per level 1..255, and +inf to NaN
+    x.append((edges[:, None] + np.arange(-3, 4)[None, :]).astype(np.int32).view(np.float32).ravel())
+    x = np.concatenate(x)
+    x = x[np.isfinite(x)]
+    want = np.rint(color.srgb_encode(x) * 255.0).astype(np.uint8)
+    assert np.array_equal(srgb8_float32(x), want)
+    special = np.array([np.nan, -np.nan, np.inf, -np.inf, -0.0, 0.0, 1.0, 2.0, 1e-45, -1.0], np.float32)
+    assert srgb8_float32(special).tolist() == [0, 0, 255, 0, 0, 0, 255, 255, 0, 0]
+    img = rng.uniform(0.0, 1.0, (8, 8, 4))  # float64 images take the formula itself
+    assert np.array_equal(to_preview(img), np.rint(color.srgb_encode(img[..., :3]) * 255.0).astype(np.uint8))
