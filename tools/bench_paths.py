@@ -10,7 +10,7 @@ options against the error.
 Paths: the thesis' (r = 50, θ from 0.40π to 0.45π; here also φ from 0 to 0.5), a fly-in from
 r = 40 to r = 8 at θ = 0.45π and a climb across the disk plane from θ = 0.30π to 0.70π at r = 50;
 grid method, float32. Times include each frame's copy to the host (beauty and the fate AOV), not
-the benchmark's own error measurement. Error: mean and p99 |ΔsRGB| and PSNR of each frame against the exact grid
+the benchmark's own error measurement (made on the device: tools/preview_error.py). Error: mean and p99 |ΔsRGB| and PSNR of each frame against the exact grid
 render of that frame (kernels.bench_grid.image_error), averaged over the frames, and the fraction
 of pixels whose dominant fate differs from the exact frame's; amortized = (grid builds + summaries
 + frames) / frames.
@@ -32,11 +32,11 @@ import numpy as np  # noqa: E402
 import warp as wp  # noqa: E402
 
 from kernels import Camera, RenderSettings, preset  # noqa: E402
-from kernels.io import to_preview  # noqa: E402
 from kernels.paths.schedule import DEFAULT_ERROR_BOUND, PathRenderer  # noqa: E402
 from kernels.paths.summary import DEFAULT_ANGLES, DEFAULT_SAMPLES  # noqa: E402
 from kernels.session import Session  # noqa: E402
 from kernels.variant import device_name, resolve_variant  # noqa: E402
+from preview_error import PreviewErrors  # noqa: E402  (tools/)
 
 
 def _path(frames: int, camera) -> list:
@@ -55,26 +55,16 @@ PATHS = {
 }  # fmt: skip
 
 
-def exact_frames(session: Session, scenes, settings):
-    """Each frame's exact render, kept as its 8-bit sRGB preview and fate (8 GB, not 32, for 200
-    frames at 4096×2048)."""
-    out, ms = [], 0.0
+def exact_frames(session: Session, scenes, settings) -> tuple[PreviewErrors, float]:
+    """Each frame's exact render, kept on the device as its 8-bit sRGB preview and fate (reference
+    k is frame k; 6.7 GB for 200 frames at 4096×2048), and the mean ms a frame."""
+    refs, ms = PreviewErrors(settings.device), 0.0
     for sc in scenes:
         t0 = time.perf_counter()
         r = session.render(sc, settings, aovs=("fate",))
         ms += 1e3 * (time.perf_counter() - t0)
-        out.append((to_preview(r.beauty), r.aovs["fate"].astype(np.uint8)))
-    return out, ms / len(scenes)
-
-
-def preview_error(test: np.ndarray, reference: np.ndarray) -> dict[str, float]:
-    """kernels.bench_grid.image_error of a frame against a reference already made a preview."""
-    d = np.abs(to_preview(test).astype(np.float64) - reference.astype(np.float64)) / 255.0
-    mse = float(np.mean(d * d))
-    return {
-        "mean_abs": float(d.mean()), "p99_abs": float(np.percentile(d, 99.0)),
-        "psnr_db": float("inf") if mse == 0.0 else 10.0 * math.log10(1.0 / mse),
-    }  # fmt: skip
+        refs.add(r.beauty, r.aovs["fate"])
+    return refs, ms / len(scenes)
 
 
 def run_path(scenes, settings, exact, warp: bool, **kind) -> dict:
@@ -87,8 +77,9 @@ def run_path(scenes, settings, exact, warp: bool, **kind) -> dict:
 
     def on_frame(k, res):
         t1 = time.perf_counter()
-        errors.append(preview_error(res.beauty, exact[k][0]))
-        fate.append(float(np.mean(res.aovs["fate"] != exact[k][1])))
+        e = exact.error(k, res.beauty, res.aovs["fate"])  # on the device (tools/preview_error.py)
+        errors.append(e)
+        fate.append(e["fate_mismatch"])
         judged[0] += time.perf_counter() - t1
 
     path.render(keys, on_frame, aovs=("fate",))

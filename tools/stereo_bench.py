@@ -128,21 +128,26 @@ def timed(fn, repeat: int) -> tuple[float, object]:
     return float(np.median(times)), out
 
 
-def measure(scene, settings, ipd: float, repeat: int) -> dict:
+def measure(scene, settings, ipd: float, repeat: int, timings_only: bool = False) -> dict:
+    """Cost of mono, physical eyes and warped stereo; with the disparities and the warped pair's
+    errors unless ``timings_only`` (the host-side search of :func:`true_disparity` visits
+    3 × (2·reach + 1) offsets over the whole image: hours at 4096×2048 for an IPD of 2 M)."""
     rig = Stereo(ipd=ipd)  # off-axis, convergence at the camera's r: zero disparity at the hole
     mono_ms, mono = timed(lambda: render(scene, settings), repeat)
     eyes_ms, eyes = timed(lambda: render_stereo(scene, settings, rig, "eyes"), repeat)
     warped_ms, warped = timed(lambda: render_stereo(scene, settings, rig, "warped"), repeat)
+    fate = mono.aovs["fate"].astype(int)
+    rays = {"mono": int(fate.size), "eyes": 2 * int(fate.size), "warped": int(fate.size)}
+    ms = {"mono": mono_ms, "eyes": eyes_ms, "warped": warped_ms,
+          "warped_trace": warped["left"].stats["trace_ms"], "warped_warp": warped["left"].stats["warp_ms"]}  # fmt: skip
+    if timings_only:
+        return {"ipd_M": ipd, "rays": rays, "ms": ms}
     thesis_bg = render_warped(scene, settings, rig, background="infinity")  # the thesis' constant sky offset
     f = warped_focal_px(settings)
     reach = int(math.ceil(f * 0.5 * ipd / 5.0)) + 3  # the largest disparity: a disk point 5 M away
-    fate = mono.aovs["fate"].astype(int)
     near = near_shadow(fate, 3)
     disk, sky = fate == int(Fate.DISK), fate == int(Fate.ESCAPED)
-    out = {"ipd_M": ipd, "focal_px": f, "rays": {"mono": int(fate.size), "eyes": 2 * int(fate.size), "warped": int(fate.size)},
-           "ms": {"mono": mono_ms, "eyes": eyes_ms, "warped": warped_ms,
-                  "warped_trace": warped["left"].stats["trace_ms"], "warped_warp": warped["left"].stats["warp_ms"]},
-           "eyes": {}}
+    out = {"ipd_M": ipd, "focal_px": f, "rays": rays, "ms": ms, "eyes": {}}
     for eye in ("left", "right"):
         true = true_disparity(mono.aovs, eyes[eye].aovs, reach)
         est = warped[eye].aovs["disparity"]
@@ -179,6 +184,7 @@ def main(argv=None) -> int:
     p.add_argument("--size", default="512x256")
     p.add_argument("--fov", type=float, default=30.0)
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--timings-only", action="store_true", help="cost only, no disparity analysis (for large sizes)")
     a = p.parse_args(argv)
     w, h = (int(v) for v in a.size.split("x"))
     scene = preset("thesis")
@@ -197,13 +203,16 @@ def main(argv=None) -> int:
         "settings": {"width": w, "height": h, "projection": "pinhole", "fov_deg": a.fov, "precision": settings.precision},
         "rig": "off-axis, convergence at the camera's r (zero disparity at the hole), pivot center",
         "hole_units": HOLE_UNITS, "units_per_m": units_per_m, "ipd_units": IPD_UNITS,
-        "runs": [measure(scene, settings, human, a.repeat), measure(scene, settings, 2.0, a.repeat)],
+        "runs": [measure(scene, settings, ipd, a.repeat, a.timings_only) for ipd in (human, 2.0)],
     }
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     with open(a.out, "w") as fh:
         json.dump(result, fh, indent=1)
     print(json.dumps({k: result[k] for k in ("device", "settings")}))
     for run in result["runs"]:
+        if a.timings_only:
+            print(f"ipd {run['ipd_M']:.4g} M: ms {run['ms']}")
+            continue
         e = run["eyes"]["left"]
         print(f"ipd {run['ipd_M']:.4g} M: ms mono {run['ms']['mono']:.0f} eyes {run['ms']['eyes']:.0f} warped {run['ms']['warped']:.0f}; "
               f"inner edge disparity {e['true_disparity']['disk_inner_edge']}; warped error disk {e['warped_error']['disk']} "

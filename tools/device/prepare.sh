@@ -9,7 +9,7 @@
 #   .device/farm         a stored-grid plan, its grids and its CPU frames (farm_devices --reference)
 # Then: tools/device/stage.sh (carry .device/warp-1 .device/before .device/farm/plan tools/device),
 # within 30 s tools/device/main.sh (carry .device/warp-2 .device/warp-env.sh .device/aot90
-# .device/cpuref .device/farm/cpu_a), then tools/device/more.sh (carry .device/warp-env.sh .whl).
+# .device/cpuref .device/farm/cpu_a), then tools/device/more.sh (carry .device/warp-env.sh).
 # tools/device/min.sh is the shortest useful session (after stage.sh; about 7 minutes).
 set -euo pipefail
 root=$(git rev-parse --show-toplevel)
