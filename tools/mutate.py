@@ -298,6 +298,17 @@ MUTATIONS = [
              'tmp = f"{path}{TMP_MARK}{os.getpid()}-{threading.get_ident()}{os.path.splitext(path)[1]}"', "tmp = path",
              "written in place: a failed write destroys the previous result",
              "tests/addon/test_faults.py tests/kernels/test_session.py tests/addon/test_render_safety.py"),
+    Mutation("IO3", "kernels/io.py", "srgb8_float32", "out = base[i] + step[i] * (bits >= threshold[i])",
+             "out = base[i] + step[i] * (bits > threshold[i])",
+             "the 8-bit encoding one float32 step late at every level change", "tests/kernels/test_color.py"),
+    # --- kernels/cli_args.py, kernels/paths/schedule.py (options refused, not ignored) ---------
+    Mutation("CL1", "kernels/cli_args.py", "check_unused_options",
+             'given = [n for n in UNUSED_CAMERA_OPTIONS.get(args.projection, ()) if getattr(args, n) is not None]',
+             "given = []", "--fov and the lens options silently ignored by a projection that does not read them",
+             "tests/kernels/test_cli.py"),
+    Mutation("CL2", "kernels/paths/schedule.py", "schedule",
+             "if frames_per_grid is not None and error_bound is not None:", "if False:",
+             "an error bound silently dropped when frames per grid are given too", "tests/kernels/test_paths.py"),
     # --- kerr_addon/farm (the job a farm runs) ----------------------------------------------
     Mutation("FM1", "kerr_addon/farm/__init__.py", "chunks", "return [(a, min(a + size - 1, last)) for a in range(first, last + 1, size)]",
              "return [(a, min(a + size - 2, last)) for a in range(first, last + 1, size)]",
