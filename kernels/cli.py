@@ -250,7 +250,9 @@ def cmd_animate(args) -> int:
         raise CliError("--error-bound and --frames-per-grid interpolate grids: use --method grid")
     if args.error_bound is not None and args.frames_per_grid is not None:
         raise CliError("give --error-bound or --frames-per-grid, not both: one spaces the grids")
-    writers = default_writers()
+    if args.writers is not None and not args.out:
+        raise CliError("--writers sets the EXR writer threads: add --out")
+    writers = default_writers() if args.writers is None else args.writers
     # a page-locked buffer for every frame the writers may hold, and one for the frame being made
     session = Session(host_buffers=2 * writers + 1)
     writer = ExrWriter(depth=writers, workers=writers) if args.out else None
@@ -302,7 +304,8 @@ def cmd_animate(args) -> int:
         "width": settings.width, "height": settings.height, "method": settings.method, "precision": settings.precision,
         "frames": frames, "wrote": args.out is not None, "total_s": total_s, "fps": frames / total_s,
         "first_frame_ms": per_frame[0]["wall_ms"], "median_later_frame_ms": float(sorted(later)[len(later) // 2]),
-        "write_s_on_writer_thread": writer.seconds if writer is not None else 0.0, "per_frame": per_frame,
+        "write_s_on_writer_thread": writer.seconds if writer is not None else 0.0,
+        "writers": writers if writer is not None else 0, "per_frame": per_frame,
     }  # fmt: skip
     if path_report is not None:
         report["path"] = path_report
@@ -405,6 +408,9 @@ def make_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", default=None, help="frame pattern, e.g. out/anim/frame_####.exr (frames from 0); none: render only")
     a.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
     a.add_argument("--report", default=None, help="write timings as JSON here")
+    a.add_argument("--writers", type=count, default=None,
+                   help="EXR writer threads, each with a frame in flight and one queued (default: half the cores, at "
+                        "most 4; a many-core host writing 4K frames may want more, at 2 page-locked frames each)")
     a.add_argument("--error-bound", default=None,
                    help="grid method: interpolate frames between grids spaced so that interpolation adds at most this "
                         "mean sRGB error (0..1; 1/255 = 0.0039)")

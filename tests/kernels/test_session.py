@@ -213,13 +213,13 @@ def test_cli_animate_writes_every_frame(tmp_path, capsys):
     code = main([
         "animate", "--device", "cpu", "--precision", "float32", "--method", "grid", "--width", "64", "--height", "32",
         "--from", "50,0.45pi,0", "--to", "40,0.42pi,0.5", "--frames", "4", "--out", str(out), "--aov", "fate",
-        "--report", str(report),
+        "--report", str(report), "--writers", "3",
     ])  # fmt: skip
     assert code == 0
     files = sorted(os.listdir(tmp_path / "anim"))
     assert files == [f"frame_{k:03d}.exr" for k in range(4)]
     r = json.loads(report.read_text())
-    assert r["frames"] == 4 and r["wrote"] and len(r["per_frame"]) == 4 and r["fps"] > 0
+    assert r["frames"] == 4 and r["wrote"] and len(r["per_frame"]) == 4 and r["fps"] > 0 and r["writers"] == 3
     cams = [read_exr_header(str(tmp_path / "anim" / f))["camera"] for f in files]
     assert cams[0]["r"] == 50.0 and cams[-1]["r"] == 40.0 and cams[-1]["phi"] == 0.5
     assert cams[1]["r"] == pytest.approx(50.0 - 10.0 / 3.0)
@@ -240,6 +240,8 @@ def test_cli_animate_takes_one_grid_spacing(tmp_path, capsys):
     assert "not both" in capsys.readouterr().err
     assert not os.listdir(tmp_path)
     assert main(["animate", "--device", "cpu", "--width", "64", "--height", "32", "--aov", "fate"]) == 2  # no --out
+    assert "add --out" in capsys.readouterr().err
+    assert main(["animate", "--device", "cpu", "--width", "64", "--height", "32", "--writers", "2"]) == 2  # no --out
     assert "add --out" in capsys.readouterr().err
 
 

@@ -22,5 +22,7 @@ $P --out $R/profile_grid_new.json 2>&1 | tail -16
 $P --method pixel --precision float64 --out $R/profile_pixel.json 2>&1 | tail -16
 A="python3 -m kernels animate --device cuda:0 --precision float32 --method grid --width 4096 --height 2048 --from 50,0.45pi,0 --to 40,0.40pi,0.5 --frames 100"
 ( time timeout 50 $A --report $R/animate_nowrite.json ) 2>&1 | tail -4
+( time timeout 60 $A --out /tmp/anim4/f_###.exr --report $R/animate_write.json ) 2>&1 | tail -4
+( time timeout 60 $A --out /tmp/anim8/f_###.exr --writers 8 --report $R/animate_write8.json ) 2>&1 | tail -4
 timeout 100 python3 tools/replay_nav.py --device cuda:0 --width 1280 --height 720 --fps 60 --frames 600 --out $R/replay_nav_gpu.json 2>&1 | tail -12
 timeout 30 python3 tools/bench_host_copy.py --device cuda:0 --out $R/host_copy.json 2>&1 | tail -6
