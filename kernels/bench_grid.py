@@ -71,16 +71,21 @@ def render_wall_ms(scene: Scene, settings: RenderSettings, repeat: int, moving: 
     for s in (scene, moved(), moved()) if moving else (scene,):  # warm-up: textures, buffers, kernels, the grid build's graph
         session.render(s, settings, aovs=())
 
+    last = {}
+
     def timed(make: Callable[[], Scene], sess: Session | None) -> float:
         s = make()
         t0 = time.perf_counter()
-        render(s, settings, aovs=(), session=sess)
-        return 1e3 * (time.perf_counter() - t0)
+        res = render(s, settings, aovs=(), session=sess)
+        ms = 1e3 * (time.perf_counter() - t0)
+        last["rays"] = int(res.stats.get("rays_traced", settings.width * settings.height))
+        return ms
 
     out = {"render_wall_ms": _best_ms(lambda: timed(lambda: scene, session), repeat)}
     if moving:
         out["render_wall_moving_ms"] = _best_ms(lambda: timed(moved, session), repeat)
     out["render_wall_no_session_ms"] = _best_ms(lambda: timed(lambda: scene, None), repeat)
+    out["render_rays"] = last["rays"]  # what the timed renders traced: a grid's rays, or one a pixel
     return out
 
 
@@ -149,7 +154,9 @@ def bench_grid(
 
         best_build = _best_ms(build_ms, repeat)
         best_frame = _best_ms(frame_ms, repeat)
-        walls = render_wall_ms(scene, settings, repeat)
+        # the grid's own settings: until session 13 these walls timed per-pixel renders
+        grid_settings = replace(settings, method="grid", min_level=min_level, max_level=max_level, deform_bound=bound)
+        walls = render_wall_ms(scene, grid_settings, repeat)
         point.generate()
         n_pix = width * height
         out["scenes"][name] = {
