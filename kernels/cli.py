@@ -21,6 +21,7 @@ from .cli_args import (
     build_scene,
     build_settings,
     count,
+    flags,
     float_arg,
     int_arg,
     parse_camera,
@@ -107,8 +108,7 @@ def _check_outputs(args, ext: str, aovs: list[str]) -> None:
     if args.stereo == "off":
         given = [n for n in STEREO_OPTIONS if getattr(args, n) is not None]
         if given:
-            flags = ", ".join("--" + n.replace("_", "-") for n in given)
-            raise CliError(f"{flags} {'applies' if len(given) == 1 else 'apply'} to stereo renders: add --stereo eyes, ods or warped")
+            raise CliError(f"{flags(given)} {'applies' if len(given) == 1 else 'apply'} to stereo renders: add --stereo eyes, ods or warped")
 
 
 def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: str, aovs: list[str]) -> int:
@@ -117,10 +117,10 @@ def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: 
     from .io import write_multiview_exr, write_top_bottom_png
     from .stereo import Stereo, render_stereo
 
+    given = {n: getattr(args, n) for n in ("convergence_mode", "pivot") if getattr(args, n) is not None}  # else Stereo's
     rig = Stereo(
-        ipd=float_arg("ipd", args.ipd or DEFAULT_IPD), convergence_mode=args.convergence_mode or "off-axis",
-        convergence=None if args.convergence is None else float_arg("convergence", args.convergence),
-        pivot=args.pivot or "center",
+        ipd=float_arg("ipd", args.ipd or DEFAULT_IPD),
+        convergence=None if args.convergence is None else float_arg("convergence", args.convergence), **given,
     )  # fmt: skip
     if args.stereo == "warped" and aovs:
         raise ValidationError("--stereo warped writes the beauty alone (a warp of the mono image): drop --aov, or use eyes")

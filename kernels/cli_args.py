@@ -202,22 +202,25 @@ UNUSED_CAMERA_OPTIONS = {
 GRID_OPTIONS = ("min_level", "max_level", "deform_bound")  # read by --method grid only
 
 
+def flags(dests: list[str]) -> str:
+    """argparse destinations as the command line spells them: ``--min-level, --deform-bound``."""
+    return ", ".join("--" + n.replace("_", "-") for n in dests)
+
+
 def check_unused_options(args) -> None:
     """Refuse camera options that ``--projection`` ignores, --fov given with --lens, and the grid's
     options given to a per-pixel render."""
     given = [n for n in UNUSED_CAMERA_OPTIONS.get(args.projection, ()) if getattr(args, n) is not None]
     if given:
-        flags = ", ".join("--" + n.replace("_", "-") for n in given)
         uses = "sees all 360 degrees" if args.projection == "equirect" else "spans its --fov"
-        raise CliError(f"{flags} {'does' if len(given) == 1 else 'do'} not apply to the {args.projection} projection "
+        raise CliError(f"{flags(given)} {'does' if len(given) == 1 else 'do'} not apply to the {args.projection} projection "
                        f"(it {uses}); see --projection")
     if args.fov is not None and args.lens is not None:
         raise CliError("--lens replaces --fov: give one of them")
     explicit = getattr(args, "quality_explicit", None)  # with --quality: what the command line gave itself
     levels = [n for n in GRID_OPTIONS if getattr(args, n) is not None and (explicit is None or n in explicit)]
     if levels and args.method != "grid":
-        flags = ", ".join("--" + n.replace("_", "-") for n in levels)
-        raise CliError(f"{flags} {'shapes' if len(levels) == 1 else 'shape'} the adaptive grid: add --method grid")
+        raise CliError(f"{flags(levels)} {'shapes' if len(levels) == 1 else 'shape'} the adaptive grid: add --method grid")
 
 
 def build_settings(args) -> RenderSettings:

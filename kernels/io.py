@@ -114,11 +114,11 @@ def to_preview(beauty: np.ndarray, exposure: float = 0.0) -> np.ndarray:
         return np.nan_to_num(np.rint(srgb_encode(rgb) * 255.0)).astype(np.uint8)
 
 
-_SRGB8_SHIFT = 16  # float32 bit patterns per table bucket: 2^16, 0.8% of a value (an sRGB step: ≥ 0.9%)
+SRGB8_SHIFT = 16  # float32 bit patterns per table bucket: 2^16, 0.8% of a value (an sRGB step: ≥ 0.9%)
 
 
 @functools.lru_cache(maxsize=1)
-def _srgb8_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def srgb8_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(base, step, threshold) per bucket of 2^16 consecutive non-negative float32 bit patterns:
     the level rint(255·srgb_encode(x)) at the bucket's first value, and the bit pattern from
     which it changes by ``step`` within the bucket (2^31: none). The level is a non-decreasing
@@ -130,9 +130,9 @@ def _srgb8_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         with np.errstate(invalid="ignore"):
             return np.nan_to_num(np.rint(srgb_encode(x) * 255.0)).astype(np.int16)
 
-    n = 1 << (31 - _SRGB8_SHIFT)
-    first = np.arange(n, dtype=np.int64) << _SRGB8_SHIFT
-    last = first + (1 << _SRGB8_SHIFT) - 1
+    n = 1 << (31 - SRGB8_SHIFT)
+    first = np.arange(n, dtype=np.int64) << SRGB8_SHIFT
+    last = first + (1 << SRGB8_SHIFT) - 1
     base, end = level(first), level(last)
     step = (end - base).astype(np.int16)
     lo, hi = first.copy(), last.copy()  # level(lo) == base, level(hi) == end, where they differ
@@ -143,17 +143,17 @@ def _srgb8_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         lo = np.where(change & at, mid, lo)
         hi = np.where(change & ~at, mid, hi)
     threshold = np.where(change, hi, 1 << 31)
-    check = first[change] + (1 << _SRGB8_SHIFT) // 2  # one more value in each bucket with a step
+    check = first[change] + (1 << SRGB8_SHIFT) // 2  # one more value in each bucket with a step
     assert np.array_equal(level(check), np.where(check >= threshold[change], end[change], base[change])), "sRGB table"
     return base, step, threshold
 
 
 def srgb8_float32(x: np.ndarray) -> np.ndarray:
-    """rint(255·srgb_encode(x)) as uint8 for a float32 array, by table (:func:`_srgb8_table`):
+    """rint(255·srgb_encode(x)) as uint8 for a float32 array, by table (:func:`srgb8_table`):
     bitwise what the float64 formula gives, in two lookups a value."""
-    base, step, threshold = _srgb8_table()
+    base, step, threshold = srgb8_table()
     bits = np.ascontiguousarray(x, dtype=np.float32).view(np.int32)
-    i = np.clip(bits >> _SRGB8_SHIFT, 0, base.size - 1)  # negative values and −NaN: bucket 0 (level 0)
+    i = np.clip(bits >> SRGB8_SHIFT, 0, base.size - 1)  # negative values and −NaN: bucket 0 (level 0)
     out = base[i] + step[i] * (bits >= threshold[i])
     return out.astype(np.uint8)
 

@@ -364,26 +364,23 @@ class AdaptiveGrid:
                 wp.launch(mark_children_kernel, dim=prev.shape[0], inputs=[pbx, ncx, int(self.wrap), prev, need], device=dev)
             count = self._counts[idx : idx + 1]
             self._compact(level, need, n, ncx, count)
-            if readback:
-                k = int(count.numpy()[0])  # the one readback per level: trace exactly that many
-                if k > 0 and self.variant.is_cuda:
-                    # the kernel of the build without readbacks, over exactly k looks: NVRTC compiles
-                    # trace_kernel and trace_count_kernel apart and rounds their arithmetic
-                    # differently (seen on an H200: same fates, other step counts), so one kernel
-                    # keeps every way of building a CUDA grid bitwise the same
-                    self.tracer.trace_counted(self._looks[:k], count, self._batch, self._trace_dev)
-                    if progress is not None:
-                        wp.synchronize_device(dev)
-                        _report(progress, (idx + 1) / n_levels)
-                elif k > 0:
-                    sub = None
-                    if progress is not None:
-                        lo, hi = idx / n_levels, (idx + 1) / n_levels
-                        sub = lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f)  # noqa: E731
-                    self.tracer.trace(self._looks[:k], progress=sub, out=self._batch)
-            else:
-                k = n  # every candidate; the surplus threads return
-                self.tracer.trace_counted(self._looks[:n], count, self._batch, self._trace_dev)
+            # the one readback per level (trace exactly that many), or every candidate, the surplus threads returning
+            k = int(count.numpy()[0]) if readback else n
+            if k > 0 and readback and not self.variant.is_cuda:
+                sub = None
+                if progress is not None:
+                    lo, hi = idx / n_levels, (idx + 1) / n_levels
+                    sub = lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f)  # noqa: E731
+                self.tracer.trace(self._looks[:k], progress=sub, out=self._batch)
+            elif k > 0:
+                # one kernel for every way of building a CUDA grid: NVRTC compiles trace_kernel and
+                # trace_count_kernel apart and rounds their arithmetic differently (seen on an
+                # H200: same fates, other step counts), so a build with readbacks launches the
+                # kernel of the build without them, over exactly its k looks
+                self.tracer.trace_counted(self._looks[:k], count, self._batch, self._trace_dev)
+                if progress is not None:  # only a build with readbacks has one here
+                    wp.synchronize_device(dev)
+                    _report(progress, (idx + 1) / n_levels)
             if k > 0:
                 rays = self._batch.rays
                 wp.launch(scatter_kernel[self.variant.precision], dim=k, inputs=[level, count, self._todo, rays, self.point_level, self.points], device=dev)

@@ -173,11 +173,11 @@ def test_8bit_srgb_by_table_equals_the_formula():
     rint(255·srgb_encode(x)) in float64: at random values, within 3 float32 steps of every level
     change, and at the special values (NaN and negatives 0, above 1 255). Every float32 from 0 to
     1.001 was compared once, exhaustively (docs/BENCHMARKS.md, session 13)."""
-    from kernels.io import _srgb8_table, srgb8_float32, to_preview
+    from kernels.io import srgb8_table, srgb8_float32, to_preview
 
     rng = np.random.default_rng(3)
     x = [rng.uniform(-0.1, 1.2, 200_000).astype(np.float32), rng.uniform(0.0, 0.01, 100_000).astype(np.float32)]
-    thresholds = _srgb8_table()[2]
+    thresholds = srgb8_table()[2]
     edges = thresholds[thresholds < (1 << 31)].astype(np.int64)
     assert edges.size == 256  # one change per level 1..255, and +inf to NaN
     x.append((edges[:, None] + np.arange(-3, 4)[None, :]).astype(np.int32).view(np.float32).ravel())
