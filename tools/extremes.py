@@ -230,7 +230,9 @@ def run_cell(spin: float, r: float, theta: float, device: str, session: Session,
 
 
 def run_matrix(device: str | None, spins=SPINS, n_r: int = N_R, thetas=THETAS, sizes=None, settings=SETTINGS,
-               log=print) -> dict:  # fmt: skip
+               log=print, checkpoint=None) -> dict:  # fmt: skip
+    """The matrix; ``checkpoint(report)``, if given, is called after each spin with what is done so
+    far (``partial`` true until the last), so a run cut short keeps its finished spins."""
     variant = resolve_variant(device, "float64")
     sizes = sizes or {"sky": SKY_SIZE, "framed": FRAMED_SIZE}
     report = {
@@ -249,7 +251,10 @@ def run_matrix(device: str | None, spins=SPINS, n_r: int = N_R, thetas=THETAS, s
                 report["cells"].append(c)
                 if log:
                     log(_cell_line(c))
-    report["wall_s"] = time.perf_counter() - t0
+        report["wall_s"] = time.perf_counter() - t0
+        report["partial"] = spin != spins[-1]
+        if checkpoint:
+            checkpoint(report)
     return report
 
 
@@ -352,6 +357,17 @@ def _write(path: str, data: dict, indent: int | None = 1) -> None:
     os.replace(tmp, path)
 
 
+def _spins(text: str) -> tuple[float, ...]:
+    """``--spins``' list (an argparse type: a bad one is a usage error, exit 2)."""
+    try:
+        spins = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of numbers") from None
+    if not spins or any(not -1.0 < a < 1.0 for a in spins):
+        raise argparse.ArgumentTypeError(f"each spin must lie in (-1, 1), got {text!r}")
+    return spins
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--device", default="cpu", help="cpu, cuda:N or auto")
@@ -360,6 +376,8 @@ def main(argv=None) -> int:
     p.add_argument("--figures", default=None, help="also draw the heat maps into this folder (needs OpenImageIO)")
     p.add_argument("--plot", default=None, metavar="JSON", help="only draw the figures of an existing matrix JSON")
     p.add_argument("--quick", action="store_true", help="CI size: 2 spins, 2 radii, 2 angles, 16x8 views")
+    p.add_argument("--spins", type=_spins, default=SPINS, metavar="A,B,...",
+                   help=f"only these spins (default {','.join(f'{a:g}' for a in SPINS)}); the JSON is rewritten after each")
     p.add_argument("--check", default=None, metavar="A,R,THETA",
                    help="instead: measure every setting on one scene (spin, camera r and theta; thesis disk ISCO..20 M) "
                         "seen through --fov/--size, with the precision rule's verdicts")
@@ -387,15 +405,15 @@ def main(argv=None) -> int:
         with open(args.plot) as f:
             report = json.load(f)
     else:
+        dev = "cpu" if resolve_variant(args.device, "float64").device == "cpu" else "gpu"
+        out = args.out or os.path.join("docs", "bench", f"{time.strftime('%Y-%m-%d')}_{dev}_extremes.json")
+        save = lambda rep: _write(out, rounded(rep), indent=None)  # noqa: E731
         if args.quick:
             report = run_matrix(args.device, spins=(0.0, 0.999), n_r=2, thetas=(1e-4, 0.5 * math.pi),
-                                sizes={"sky": (16, 8), "framed": (8, 8)})  # fmt: skip
+                                sizes={"sky": (16, 8), "framed": (8, 8)}, checkpoint=save)  # fmt: skip
         else:
-            report = run_matrix(args.device)
+            report = run_matrix(args.device, spins=args.spins, checkpoint=save)
         report = rounded(report)  # the rule's table is made from what the JSON holds
-        dev = "cpu" if report["device"] == "cpu" else "gpu"
-        out = args.out or os.path.join("docs", "bench", f"{time.strftime('%Y-%m-%d')}_{dev}_extremes.json")
-        _write(out, report, indent=None)
         print(f"wrote {out} ({report['wall_s']:.0f} s)")
         if args.rule_out:
             _write(args.rule_out, rule_table(report))

@@ -6,7 +6,7 @@ reference (per pixel and grid families) joined by a line, the quality presets ri
 points are measured against the supersampled reference, camera-bake points against the camera's
 own reference (the legend says so). Errors below ``FLOOR_255`` are drawn at the floor.
 
-    .venv/bin/python tools/plot_tradeoff.py docs/bench/2026-12-16_cpu_tradeoff_256.json --out docs/figures/tradeoff
+    .venv/bin/python tools/plot_tradeoff.py docs/bench/2026-12-17_cpu_tradeoff_256.json --out docs/figures/tradeoff
 
 The extremes matrix of tools/extremes.py is drawn by :func:`draw_extremes` (``tools/extremes.py
 --plot FILE.json``): one heat map per quantity, a panel per spin (columns) and precision (rows),

@@ -112,3 +112,21 @@ def test_heat_maps_are_drawn(quick):
     for p in paths:
         spec = oiio.ImageInput.open(p).spec()
         assert spec.width > 300 and spec.height > 200
+
+
+def test_a_matrix_cut_short_keeps_its_finished_spins():
+    """After each spin the matrix so far is handed to the checkpoint, marked partial until the last:
+    a GPU call that runs out of time still leaves the spins it finished."""
+    seen = []
+    X.run_matrix("cpu", spins=(0.0, 0.5), n_r=2, thetas=(1.2,), sizes={"sky": (8, 4), "framed": (4, 4)},
+                 settings=(("float32", 1e-4),), log=None,
+                 checkpoint=lambda rep: seen.append((rep["partial"], [c["spin"] for c in rep["cells"]])))  # fmt: skip
+    assert seen == [(True, [0.0, 0.0]), (False, [0.0, 0.0, 0.5, 0.5])]
+
+
+def test_a_bad_spin_list_is_a_usage_error(capsys):
+    for bad in ("1.5", "0.5,x", ""):
+        with pytest.raises(SystemExit) as e:
+            X.main(["--spins", bad])
+        assert e.value.code == 2
+    assert "--spins" in capsys.readouterr().err

@@ -89,3 +89,25 @@ def test_a_grid_from_below_the_disk_traces_like_its_mirror():
         r = render(Scene(spin=SPIN, camera=Camera(50.0, th * math.pi, 0.0), disk=preset("thesis").disk), settings, aovs=())
         steps[th] = r.stats["grid_max_steps"]
     assert steps[0.505] <= 2 * steps[0.495], steps
+
+
+def test_rays_from_a_camera_next_to_the_axis_that_pass_it():
+    """A camera 1e-4 rad off the axis (the extremes matrix's θ = 1e-4 cells, r = 61 M): the equirect's
+    rows nearest the poles look past the axis. Against the scipy integrator, float32 is within
+    3× its measured worst (7.2e-3 rad: rays passing within sinθ 1e-6 are traced as crossing the
+    axis, geodesic.camera_ray); traced through the floored b/sin²θ terms instead they came out up to
+    2.4 rad off (a 1e-6-wide criterion on the look alone, tried and measured). float64 within 4e-6."""
+    from kernels.projection import Projection
+    from kernels.variant import resolve_variant
+
+    camera = (61.2424162039599, 1e-4, 0.0)
+    proj = Projection.of(RenderSettings(width=64, height=32, projection="equirect", device="cpu"))
+    looks = proj.pixel_looks(resolve_variant("cpu", "float64")).numpy().reshape(32, 64, 3)[[0, 1, 30, 31], ::4].reshape(-1, 3)
+    refs = [ref.trace(SPIN, camera, (-f, -u, r), r_escape=1.0e6) for f, r, u in looks]
+    assert {x["fate"] for x in refs} == {"escaped"} and max(x["dQ"] for x in refs) < 1e-9
+    want = unit(np.array([x["theta_inf"] for x in refs]), np.array([x["phi_inf"] for x in refs]))
+    for precision, bound in (("float32", 2e-2), ("float64", 4e-6)):
+        rays = engine_rays(camera, looks, precision)
+        got = unit(rays["sky"][:, 0].astype(float), rays["sky"][:, 1].astype(float))
+        err = np.arccos(np.clip((got * want).sum(1), -1.0, 1.0))
+        assert (rays["fate"] == 0).all() and err.max() < bound, (precision, err.max())
