@@ -196,7 +196,8 @@ def _cell_value(c: dict, view: str, setting: str, key: str):
 
 def heat_map(report: dict, fig: tuple, settings, out: str) -> str:
     stem, view, key, scale, title, unit, _ = fig
-    spins, thetas, n_r = report["spins"], report["thetas"], report["n_r"]
+    done = {c["spin"] for c in report["cells"]}  # a partial matrix (cut short) shows its finished spins
+    spins, thetas, n_r = [a for a in report["spins"] if a in done], report["thetas"], report["n_r"]
     cells = {}
     for c in report["cells"]:
         cells[(c["spin"], round(c["r"], 9), c["theta"])] = c
@@ -217,7 +218,8 @@ def heat_map(report: dict, fig: tuple, settings, out: str) -> str:
     buf = oiio.ImageBuf(oiio.ImageSpec(width, height, 3, oiio.FLOAT))
     iba.fill(buf, (1.0, 1.0, 1.0))
     ref = report["reference"]
-    text(buf, 10, 22, f"Extremes matrix: {title}. Colour: log10 of the value in {unit}", 16)
+    cut = f" (cut short: spins {', '.join(f'{a:g}' for a in spins)} only)" if report.get("partial") else ""
+    text(buf, 10, 22, f"Extremes matrix{cut}: {title}. Colour: log10 of the value in {unit}", 16)
     text(buf, 10, 42, f"reference: {ref['precision']} tol {ref['tolerance']:g}, per pixel, same run; views {report['sizes']['sky'][0]}x"
          f"{report['sizes']['sky'][1]} equirect, {report['sizes']['framed'][0]}x{report['sizes']['framed'][1]} pinhole spanning "
          f"+-{report['frame_m']:g} M; disk ISCO..{report['disk']['r_out']:g} M", 12)  # fmt: skip

@@ -109,9 +109,16 @@ def test_heat_maps_are_drawn(quick):
 
     paths = draw_extremes(report, str(d / "fig"))
     assert len(paths) == len(EXTREMES_FIGURES)
+    widths = set()
     for p in paths:
         spec = oiio.ImageInput.open(p).spec()
         assert spec.width > 300 and spec.height > 200
+        widths.add(spec.width)
+    # a matrix cut short (its checkpoint) draws the spins it finished, one panel fewer per spin missing
+    first = report["spins"][0]
+    partial = {**report, "partial": True, "cells": [c for c in report["cells"] if c["spin"] == first]}
+    narrow = {oiio.ImageInput.open(p).spec().width for p in draw_extremes(partial, str(d / "fig_partial"))}
+    assert len(widths) == len(narrow) == 1 and narrow.pop() < widths.pop()
 
 
 def test_a_matrix_cut_short_keeps_its_finished_spins():
