@@ -65,6 +65,8 @@ def cmd_render(args) -> int:
         raise CliError(f"--out must end in .exr or .png, got {out!r}")
     aovs = _parse_aovs(args.aov)
     _check_outputs(args, ext, aovs)
+    if args.exposure is None:  # None only so that _check_outputs can tell an --exposure given for nothing
+        args.exposure = 0.0
     if args.stereo != "off":
         return _render_stereo(args, scene, settings, out, ext, aovs)
     t0 = time.perf_counter()
@@ -76,9 +78,9 @@ def cmd_render(args) -> int:
         chosen = {k: result.aovs[k] for k in aovs}
         write_exr(out, result.beauty, chosen, result.metadata)
         if args.preview:
-            write_png(os.path.splitext(out)[0] + ".png", result.beauty, args.exposure or 0.0)
+            write_png(os.path.splitext(out)[0] + ".png", result.beauty, args.exposure)
     else:
-        write_png(out, result.beauty, args.exposure or 0.0)
+        write_png(out, result.beauty, args.exposure)
     s = result.stats
     print(
         f"wrote {out}: {settings.width}x{settings.height} {result.metadata['variant']} "
@@ -134,7 +136,7 @@ def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: 
     if ext == ".exr":
         meta = {**pair["left"].metadata, "total_ms": total_ms, "right_camera": pair["right"].metadata.get("camera")}
         write_multiview_exr(out, {eye: (r.beauty, {k: r.aovs[k] for k in aovs}) for eye, r in pair.items()}, meta)
-    write_top_bottom_png(png, pair["left"].beauty, pair["right"].beauty, args.exposure or 0.0)
+    write_top_bottom_png(png, pair["left"].beauty, pair["right"].beauty, args.exposure)
     trace = sum(r.stats["trace_ms"] for r in pair.values()) if args.stereo != "warped" else pair["left"].stats["trace_ms"]  # one trace
     print(
         f"wrote {out if ext == '.exr' else png}{' and ' + png if ext == '.exr' else ''}: stereo {args.stereo} "

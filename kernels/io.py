@@ -108,10 +108,13 @@ def to_preview(beauty: np.ndarray, exposure: float = 0.0) -> np.ndarray:
     """8-bit sRGB preview: exposure in stops, clip to [0, 1], sRGB encoding, round half to even
     (NaN: 0). A float32 image goes through :func:`srgb8_float32` (the same bytes, 10x faster)."""
     rgb = beauty[..., :3] * np.float32(2.0**exposure)
-    if rgb.dtype == np.float32:
-        return srgb8_float32(rgb)
-    with np.errstate(invalid="ignore"):  # NaN: 0, as the cast gives
-        return np.nan_to_num(np.rint(srgb_encode(rgb) * 255.0)).astype(np.uint8)
+    return srgb8_float32(rgb) if rgb.dtype == np.float32 else _srgb8_levels(rgb).astype(np.uint8)
+
+
+def _srgb8_levels(x: np.ndarray) -> np.ndarray:
+    """rint(255·srgb_encode(x)) by the formula, NaN giving 0 (as the cast does), as int16."""
+    with np.errstate(invalid="ignore"):
+        return np.nan_to_num(np.rint(srgb_encode(x) * 255.0)).astype(np.int16)
 
 
 SRGB8_SHIFT = 16  # float32 bit patterns per table bucket: 2^16, 0.8% of a value (an sRGB step: ≥ 0.9%)
@@ -126,9 +129,7 @@ def srgb8_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     by bisection over the exact float64 formula, and asserted); the bucket of +inf ends in NaNs,
     which give 0 as the formula's cast does."""
     def level(bits: np.ndarray) -> np.ndarray:
-        x = bits.astype(np.int32).view(np.float32)
-        with np.errstate(invalid="ignore"):
-            return np.nan_to_num(np.rint(srgb_encode(x) * 255.0)).astype(np.int16)
+        return _srgb8_levels(bits.astype(np.int32).view(np.float32))
 
     n = 1 << (31 - SRGB8_SHIFT)
     first = np.arange(n, dtype=np.int64) << SRGB8_SHIFT
