@@ -30,8 +30,10 @@ render: venv
 test: venv
 	$(PY) -m pytest -q
 
+# The renderer benchmark (bench/pixel.py: per pixel, then the adaptive grid) -> out/bench.json;
+# the other measurements: python -m bench.<name> (bench/__init__.py), figures in docs/BENCHMARKS.md.
 bench: venv
-	$(PY) -m kernels bench --out out/bench.json
+	$(PY) -m bench --out out/bench.json
 
 # Installable zips per platform (warp-lang wheels fetched at build time) in dist/, with the kernels
 # compiled ahead of time (CPU code for this platform, CUDA CUBIN sm_75..sm_90 + PTX: NVRTC, no GPU
@@ -51,9 +53,9 @@ clean:
 mutate: venv
 	$(PY) tools/mutate.py
 
-# Fault-and-soak suite at full size, on demand (issue 17; CI runs the small one in tests/soak):
+# Fault-and-soak suite at full size, on demand (docs/RELIABILITY.md; CI runs the small one in tests/soak):
 # 1000-frame soak, 10 SIGKILLs of a 200-frame bake, full tmpfs (needs root), two writers, CUDA
 # failure -> CPU. Writes docs/soak.json; figures in docs/RELIABILITY.md.
 .PHONY: soak
 soak: venv
-	$(PY) tools/soak.py --size full --out docs/soak.json
+	$(PY) -m bench.soak --size full --out docs/soak.json

@@ -1,4 +1,4 @@
-"""Command line: ``python -m kernels render|animate|bench ...``.
+"""Command line: ``python -m kernels render|animate ...`` (the benchmarks: ``python -m bench``).
 
 Bad input exits with status 2 and one line on stderr, never a traceback.
 """
@@ -344,20 +344,6 @@ def _settle_precision(args, scenes: list[Scene], settings: RenderSettings):
     return settings, choice
 
 
-def cmd_bench(args) -> int:
-    from .bench import run_bench
-
-    run_bench(args)
-    return 0
-
-
-def cmd_tradeoff(args) -> int:
-    from .tradeoff import run_tradeoff
-
-    run_tradeoff(args)
-    return 0
-
-
 def apply_quality(args, argv: list[str]) -> None:
     """Set the render arguments of preset ``args.quality`` that ``argv`` does not give explicitly."""
     from .tradeoff import quality_knobs
@@ -418,27 +404,6 @@ def make_parser() -> argparse.ArgumentParser:
                         "mean sRGB error (0..1; 1/255 = 0.0039)")
     a.add_argument("--frames-per-grid", default=None, help="grid method: a grid every K frames, the others interpolated")
     a.set_defaults(func=cmd_animate)
-    b = sub.add_parser("bench", help="benchmark the renderer, write JSON")
-    b.add_argument("--device", default=None)
-    b.add_argument("--out", default="out/bench.json")
-    b.add_argument("--width", type=count, default=None, help="default 1024 on cpu, 4096 on cuda")
-    b.add_argument("--height", type=count, default=None)
-    b.add_argument("--repeat", type=count, default=3)
-    b.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
-    b.add_argument("--pixel-only", action="store_true", help="skip the adaptive-grid benchmark")
-    b.set_defaults(func=cmd_bench)
-    t = sub.add_parser("tradeoff", help="measure every knob's speed/accuracy trade against one reference, write JSON")
-    t.add_argument("--device", default=None, help="cpu, cuda:N or auto (default)")
-    t.add_argument("--out", default="out/tradeoff.json")
-    t.add_argument("--quality-out", default=None, help="also write the presets as quality.json here")
-    t.add_argument("--width", type=count, default=None, help="default 256 on cpu, 4096 on cuda, 64 with --quick")
-    t.add_argument("--height", type=count, default=None, help="default width / 2")
-    t.add_argument("--repeat", type=count, default=None, help="timed calls per point, best kept (default 3; --quick 1)")
-    t.add_argument("--frames", type=count, default=None, help="fly-in path frames (default 9; --quick 3)")
-    t.add_argument("--scenes", default=None,
-                   help="comma-separated subset of thesis,edge-on,close,fly-in (the presets need the three static scenes)")
-    t.add_argument("--quick", action="store_true", help="CI size: 64x32, fewer points")
-    t.set_defaults(func=cmd_tradeoff)
     return parser
 
 

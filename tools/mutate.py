@@ -81,7 +81,8 @@ class Mutation:
 
     @property
     def module(self) -> str:
-        return Path(self.file).stem
+        path = Path(self.file)
+        return f"bench.{path.stem}" if path.parts[0] == "bench" else path.stem
 
 
 MUTATIONS = [
@@ -301,10 +302,11 @@ MUTATIONS = [
     Mutation("IO3", "kernels/io.py", "srgb8_float32", "out = base[i] + step[i] * (bits >= threshold[i])",
              "out = base[i] + step[i] * (bits > threshold[i])",
              "the 8-bit encoding one float32 step late at every level change", "tests/kernels/test_color.py"),
-    Mutation("BG1", "kernels/bench_grid.py", "bench_grid", "walls = render_wall_ms(scene, grid_settings, repeat)",
+    # --- bench/grid.py (a benchmark that timed the wrong renders) -----------------------------
+    Mutation("BG1", "bench/grid.py", "bench_grid", "walls = render_wall_ms(scene, grid_settings, repeat)",
              "walls = render_wall_ms(scene, settings, repeat)",
-             "the grid benchmark's render() walls timing per-pixel renders (the bug found in session 13)",
-             "tests/kernels/test_grid.py::test_the_grid_benchmark_times_grid_renders"),
+             "the grid benchmark's render() walls timing per-pixel renders (a bug once found in it)",
+             "tests/bench/test_grid_bench.py::test_the_grid_benchmark_times_grid_renders"),
     # --- kernels/cli_args.py, kernels/paths/schedule.py (options refused, not ignored) ---------
     Mutation("CL1", "kernels/cli_args.py", "check_unused_options",
              'given = [n for n in UNUSED_CAMERA_OPTIONS.get(args.projection, ()) if getattr(args, n) is not None]',

@@ -1,17 +1,12 @@
-"""tools/farm_sim.py's farm model against the closed forms of docs/FARM.md ("Throughput")."""
+"""bench/farm_sim.py's farm model against the closed forms of docs/FARM.md ("Throughput")."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import os
 
 import pytest
 
-TOOL = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "tools", "farm_sim.py")
-spec = importlib.util.spec_from_file_location("farm_sim", TOOL)
-farm_sim = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(farm_sim)
+from bench import farm_sim
 
 FILES = {"cpu_file_s": {"grid_setup": 0.5, "grid_load": 2.0, "grid_save": 3.0, "exr_read": 0.25, "exr_write": 1.0}}
 

@@ -178,10 +178,7 @@ def test_cuda_bundle_update_recompiles_only_changed_modules(tmp_path, cache):
 
 
 def test_cuda_bundle_built_elsewhere_merges_only_from_the_same_sources(tmp_path):
-    spec = importlib.util.spec_from_file_location("build_extension", os.path.join(
-        os.path.dirname(__file__), "..", "..", "tools", "build_extension.py"))  # fmt: skip
-    build_extension = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(build_extension)
+    from tools import build_extension
     here = _fake_bundle(tmp_path / "here", "cpu", "tiny_aaaaaaa")
     _fake_bundle(tmp_path / "gpu", "cuda", "tiny_bbbbbbb", cubin_archs=[90], ptx_archs=[90])
     merged = build_extension.merge_cuda(str(tmp_path / "here"), here, str(tmp_path / "gpu"))

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from bench import extremes as X
+from bench.errors import REFERENCE
 from kernels import Camera, Disk, RenderSettings, Scene, ValidationError, validate
 from kernels.autoprecision import PIXEL_FRACTION, RULE_PATH, choose, predicted_error, rule_table
 from kernels.cli import main
@@ -17,8 +19,6 @@ from kernels.metric import horizon_radius
 from kernels.pipeline import render
 from kernels.projection import look_matrix
 from kernels.session import Session
-from kernels.tradeoff import REFERENCE
-from tools import extremes as X
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -137,7 +137,7 @@ def test_outside_the_matrix_nothing_is_claimed():
 
 
 def test_shipped_rule_is_the_committed_matrix_summarised():
-    """kernels/data/precision.json is tools/extremes.py's table of the matrix JSON in docs/bench
+    """kernels/data/precision.json is bench/extremes.py's table of the matrix JSON in docs/bench
     (same commit and date), not hand-written."""
     table = rule_table()
     matrices = sorted((ROOT / "docs" / "bench").glob("*_cpu_extremes.json"))

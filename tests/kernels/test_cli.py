@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import subprocess
 import sys
@@ -81,15 +80,6 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, message):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("args", [["bench", "--repeat", "0"], ["bench", "--width", "-4"], ["tradeoff", "--frames", "x"]])
-def test_bench_and_tradeoff_refuse_empty_counts(tmp_path, capsys, args):
-    out = tmp_path / "b.json"
-    assert main([*args, "--device", "cpu", "--quick", "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1].startswith("error: argument --") and args[1] in err[-1], err
-    assert not out.exists()
-
-
 @pytest.mark.parametrize("args, message", [(["--aov", "fate"], "--aov needs an .exr"), (["--preview"], "a PNG already")])
 def test_png_output_refuses_what_it_cannot_hold(tmp_path, capsys, args, message):
     out = tmp_path / "x.png"
@@ -161,19 +151,6 @@ def test_pinhole_png(tmp_path):
     assert (spec.width, spec.height, spec.nchannels) == (32, 16, 3)
     # The hole sits in the middle of a pinhole view aimed at it: the centre is darker than the disk.
     assert img[7:9, 15:17].mean() < img.mean()
-
-
-def test_bench_quick_writes_json(tmp_path):
-    out = tmp_path / "b.json"
-    assert main(["bench", "--device", "cpu", "--quick", "--width", "64", "--height", "32", "--repeat", "1",
-                 "--pixel-only", "--out", str(out)]) == 0  # fmt: skip
-    report = json.loads(out.read_text())
-    assert report["device"] == "cpu"
-    rows = report["results"]
-    assert {(r["precision"], r["tolerance"]) for r in rows} >= {("float32", 1e-5), ("float64", 1e-8)}
-    for r in rows:
-        assert r["rays_per_s"] > 0 and r["mean_steps"] > 0
-        assert 0 <= r["accuracy"]["fate_mismatch_fraction"] < 0.05
 
 
 def test_camera_options_reach_the_projection(tmp_path):

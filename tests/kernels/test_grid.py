@@ -585,14 +585,3 @@ def test_magnified_sky_stays_finite_where_footprints_collapse():
     mu = res.aovs["lensing.magnification"]
     assert np.isfinite(res.beauty).all() and np.isfinite(mu).all()
     assert mu.max() <= MAX_MAGNIFICATION
-
-
-def test_the_grid_benchmark_times_grid_renders():
-    """``bench_grid``'s render() walls time renders of the grid it benchmarks (until session 13
-    they timed per-pixel renders: the settings lacked method="grid"): the timed render traced the
-    benchmarked grid's rays, not one a pixel."""
-    from kernels.bench_grid import bench_grid
-
-    report = bench_grid("cpu", 64, 32, repeat=1)
-    for name, row in report["scenes"].items():
-        assert row["render_rays"] == row["rays_grid"] != row["rays_pixel"], name

@@ -12,8 +12,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from bench.errors import image_error
 from kernels import Camera, RenderSettings, preset, render
-from kernels.bench_grid import image_error
 from kernels.cli import main
 from kernels.geodesic import HORIZON
 from kernels.grid import AdaptiveGrid, default_levels

@@ -1,8 +1,8 @@
 """The shipped quality presets (kernels/data/quality.json) hold their claimed error on a scene the
-sweep did not derive them from (issue 13: "every preset's claimed error holds when re-measured on
-a scene the sweep did not use"), and the JSON names a commit that has the presets' code.
+sweep did not derive them from (docs/TRADEOFF.md: every preset's claimed error holds when
+re-measured on a scene the sweep did not use), and the JSON names a commit that has the presets' code.
 
-The claim is re-measured by the sweep itself (kernels/tradeoff.py, ``holdout_scene``) at the
+The claim is re-measured by the sweep itself (bench/tradeoff.py, ``holdout_scene``) at the
 sweep's size: a preset's error depends on the resolution (the grid's and the edges' share of the
 pixels grows as the image shrinks: preview, 0.8/255 at 256x128, measured 1.3/255 at 128x64), so a
 claim made at 256x128 is checked at 256x128, from the committed measurement; that the sweep's
@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from kernels.tradeoff import BUDGETS_255, PRESET_NAMES, holdout_scene, load_quality, static_scenes
+from bench.tradeoff import holdout_scene, static_scenes
+from kernels.tradeoff import BUDGETS_255, PRESET_NAMES, load_quality
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -50,13 +51,19 @@ def test_shipped_presets_keep_their_order_on_the_held_out_scene():
     assert max(cost, key=cost.get) == "reference", cost
 
 
+# The sweep's command and file: bench/tradeoff.py since the measurements left kernels/ (presets
+# measured before then name the command they were made with, and its file at their commit).
+SWEEPS = {"python -m bench.tradeoff": "bench/tradeoff.py", "python -m kernels tradeoff": "kernels/tradeoff.py"}
+
+
 def test_quality_json_names_a_commit_with_the_presets_code():
-    """The shipped presets were measured at a commit that has kernels/tradeoff.py's preset
-    derivation and the hold-out check, so the figures' "commit" points at the code that made them."""
+    """The shipped presets were measured at a commit that has the sweep's preset derivation and
+    the hold-out check, so the figures' "commit" points at the code that made them."""
     q = load_quality()
-    assert q["source"].startswith("python -m kernels tradeoff") and q["commit"] != "unknown"
+    sweep = next((path for command, path in SWEEPS.items() if q["source"].startswith(command)), None)
+    assert sweep is not None and q["commit"] != "unknown", q["source"]
     try:
-        shown = subprocess.run(["git", "-C", str(ROOT), "show", f"{q['commit']}:kernels/tradeoff.py"],
+        shown = subprocess.run(["git", "-C", str(ROOT), "show", f"{q['commit']}:{sweep}"],
                                capture_output=True, text=True, timeout=30)  # fmt: skip
     except (OSError, subprocess.SubprocessError):
         pytest.skip("no git here")

@@ -1,4 +1,5 @@
-"""kernels/tradeoff.py: the sweep at CI size, the shipped presets' ordering, ``render --quality``."""
+"""The quality tiers: the sweep that picks them (bench/tradeoff.py) at CI size, the shipped presets'
+ordering (kernels/tradeoff.py), ``render --quality``."""
 
 from __future__ import annotations
 
@@ -7,8 +8,9 @@ import math
 
 import pytest
 
+from bench import tradeoff
 from kernels import cli
-from kernels.tradeoff import PRESET_NAMES, QUALITY_PATH, load_quality, pareto, quality_knobs
+from kernels.tradeoff import PRESET_NAMES, QUALITY_PATH, load_quality, quality_knobs
 
 FAMILIES = {
     "precision_tolerance", "grid_precision", "grid_deform_bound", "edge_samples", "bake_scale",
@@ -22,9 +24,9 @@ AOV_KEYS = ("fate_mismatch_fraction", "fate_mismatch_off_edge_fraction")
 def quick(tmp_path_factory):
     d = tmp_path_factory.mktemp("tradeoff")
     out, quality = d / "tradeoff.json", d / "quality.json"
-    argv = ["tradeoff", "--quick", "--device", "cpu", "--width", "32", "--height", "16", "--frames", "3",
+    argv = ["--quick", "--device", "cpu", "--width", "32", "--height", "16", "--frames", "3",
             "--out", str(out), "--quality-out", str(quality)]  # fmt: skip
-    assert cli.main(argv) == 0
+    assert tradeoff.main(argv) == 0
     return json.loads(out.read_text()), json.loads(quality.read_text())
 
 
@@ -80,7 +82,7 @@ def test_quick_sweep_remeasures_the_presets_on_the_held_out_scene(quick):
 
 def test_pareto_keeps_only_undominated_points():
     pts = [(1.0, 5.0), (2.0, 1.0), (3.0, 2.0), (0.5, 9.0), (4.0, 0.5)]
-    assert sorted(pareto(pts)) == [0, 1, 3, 4]
+    assert sorted(tradeoff.pareto(pts)) == [0, 1, 3, 4]
 
 
 @pytest.mark.parametrize("level", PRESET_NAMES)

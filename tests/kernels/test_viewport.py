@@ -208,7 +208,7 @@ def test_frames_converge_to_exact_renders_as_the_lattice_is_refined():
     """The error a view in the middle of a cell adds over a view on a node (both against the exact
     per-pixel render of the view) shrinks as the lattice is refined, at least at first order (the
     disk's and the shadow's edges cross-fade over a band proportional to the spacing). Measured
-    here 1.7 and 4.6 per halving; tools/replay_nav.py --convergence over six views 1.16 and 1.14
+    here 1.7 and 4.6 per halving; python -m bench.replay_nav --convergence over six views 1.16 and 1.14
     (docs/VIEWPORT.md)."""
     base = View(30.0, 0.42 * math.pi, 0.2, 40, 24, 50.0)
     added = []
@@ -230,18 +230,3 @@ def test_frames_converge_to_exact_renders_as_the_lattice_is_refined():
     assert added[0] > added[1] > added[2] > 0.0, added
     orders = [math.log2(a / b) for a, b in zip(added, added[1:])]
     assert min(orders) >= 1.0, (added, orders)
-
-
-def test_replay_tool_refuses_bad_arguments(tmp_path, capsys):
-    import importlib.util
-    import pathlib
-
-    path = pathlib.Path(__file__).resolve().parents[2] / "tools" / "replay_nav.py"
-    spec = importlib.util.spec_from_file_location("replay_nav", path)
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    for argv in (["--width", "0"], ["--h-r", "-1"], ["--n-theta", "7"], ["--fps", "0"]):
-        assert tool.main([*argv, "--out", str(tmp_path / "r.json")]) == 2
-        err = capsys.readouterr().err
-        assert err.startswith("replay_nav: ") and err.count("\n") == 1
-    assert not (tmp_path / "r.json").exists()

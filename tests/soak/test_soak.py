@@ -1,4 +1,4 @@
-"""Issue 17 at CI size: the fault-and-soak suite (tools/soak.py) on small bakes, one report.
+"""The fault-and-soak suite (bench/soak.py, docs/RELIABILITY.md) at CI size on small bakes, one report.
 
 About a minute on 2 cores: a 100-frame soak in one process (the reference for the rest), 3
 SIGKILLs + resume of a 40-frame bake, a full tmpfs mid-sequence, two overlapping writers, and
@@ -7,22 +7,17 @@ the CUDA failure → CPU fallback (simulated: no GPU here). ``make soak`` runs t
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import os
 
 import pytest
 
-pytest.importorskip("bpy")
+from bench import soak
 
-TOOL = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "tools", "soak.py")
+pytest.importorskip("bpy")
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    spec = importlib.util.spec_from_file_location("kerr_soak", TOOL)
-    soak = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(soak)
     work = tmp_path_factory.mktemp("soak")
     result = soak.run_suite("ci", str(work))
     (work / "report.json").write_text(json.dumps(result, indent=1))

@@ -1,9 +1,9 @@
-"""Fault-and-soak suite for sequence bakes (issue 17): soak, SIGKILL + resume, full disk, two
+"""Fault-and-soak suite for sequence bakes (docs/RELIABILITY.md): soak, SIGKILL + resume, full disk, two
 writers, CUDA failure → CPU. Every bake runs in its own child process (the pip ``bpy`` module,
 background mode), as on a farm; the parent only starts, kills and checks, and writes a JSON report.
 
-    python tools/soak.py --size full --out docs/soak.json      # make soak (on demand, minutes)
-    python tools/soak.py --size ci                             # what tests/soak runs (small)
+    python -m bench.soak --size full --out docs/soak.json      # make soak (on demand, minutes)
+    python -m bench.soak --size ci                             # what tests/soak runs (small)
 
 Every bake is the same scene: the default black hole, CPU, 64×32, spin keyed 0 → 0.99 over frames
 1 … SPAN (so every frame differs and a frame's image does not depend on which range is baked).
@@ -49,7 +49,6 @@ CUDA_OOM = "Warp CUDA error 2: out of memory (cudaMalloc of 268435456 bytes on d
 
 
 def child(args) -> int:
-    sys.path.insert(0, REPO)
     import bpy
 
     import kerr_addon
@@ -91,7 +90,7 @@ def child(args) -> int:
     except bridge.expected_errors() as exc:
         print(f"SOAK-ERROR {bridge.describe_error(exc)}", file=sys.stderr, flush=True)
         return 3
-    fell_back = [j for j in jobs if getattr(j, "fallback", None)]  # (absent before issue 17)
+    fell_back = [j for j in jobs if getattr(j, "fallback", None)]  # (absent in engines without the CUDA → CPU fallback)
     print(f"SOAK-DONE baked={sum(not j.skipped for j in jobs)} skipped={sum(j.skipped for j in jobs)} "
           f"fallbacks={len(fell_back)}", flush=True)
     return 0
@@ -110,7 +109,7 @@ def rss_mib() -> float:
 
 
 def child_cmd(folder, start, end, trace=None, device="CPU", fault=None):
-    cmd = [sys.executable, os.path.abspath(__file__), "--child", "--folder", os.path.join(folder, ""),
+    cmd = [sys.executable, "-m", "bench.soak", "--child", "--folder", os.path.join(folder, ""),
            "--start", str(start), "--end", str(end), "--device", device, "--width", str(WIDTH), "--height", str(HEIGHT)]
     return cmd + (["--trace", trace] if trace else []) + (["--fault", fault] if fault else [])
 
@@ -171,7 +170,6 @@ def read_frame(path):
     import numpy as np
     import OpenImageIO as oiio
 
-    sys.path.insert(0, REPO)
     from kernels.io import read_exr_header
 
     inp = oiio.ImageInput.open(path)
@@ -215,7 +213,7 @@ def soak(work, cfg) -> dict:
     ref = os.path.join(work, "reference")
     trace = os.path.join(work, "soak_trace.jsonl")
     t0 = time.perf_counter()
-    # stdout to /dev/null, as a farm's log often is: the issue's growth (a new malloc arena when the
+    # stdout to /dev/null, as a farm's log often is: the growth once seen here (a new malloc arena when the
     # next frame's worker thread starts before the last one has released its own) showed only when
     # printing cost nothing; with stdout on a pipe the same bake on main did not grow.
     c = run_child(child_cmd(ref, 1, cfg["soak"], trace=trace), timeout=3600, quiet=True)

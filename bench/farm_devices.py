@@ -1,4 +1,4 @@
-"""Do farm workers on different devices make the same sky frames? (issue 14, item 3)
+"""Do farm workers on different devices make the same sky frames? (docs/FARM.md, "Devices")
 
 A stored-grid plan is written (no Blender: the engine's inputs are built here, a camera path in r,
 θ and φ), its grids traced once on ``--grid-device``, and its frames then made on each of
@@ -7,8 +7,8 @@ would; the EXRs are compared per frame with the first device's (max and mean |Δ
 RGBA values, and the largest difference relative to the pixel's value). ``--retrace`` also lets
 each device trace its own grids (a worker that did not get the stored grids).
 
-    python tools/farm_devices.py --devices cpu --out docs/bench/DATE_cpu_farm_devices.json
-    python tools/farm_devices.py --devices cpu cuda:0 --out $OUT/farm_devices_h100.json   # on a GPU host
+    python -m bench.farm_devices --devices cpu --out docs/bench/DATE_cpu_farm_devices.json
+    python -m bench.farm_devices --devices cpu cuda:0 --out $OUT/farm_devices_h100.json   # on a GPU host
 
 Each device's frames are made twice (in two folders): the repeat shows whether a device is
 deterministic by itself (0 difference expected on both).
@@ -28,11 +28,9 @@ import time
 
 import numpy as np
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
-
-import kernels as k  # noqa: E402
-from kerr_addon import sequence  # noqa: E402  (bpy-free)
+import kernels as k
+from bench.common import commit
+from kerr_addon import sequence  # bpy-free
 
 
 def frame_inputs(n: int, width: int, height: int, device: str) -> dict[int, dict[str, sequence.FrameInput]]:
@@ -105,8 +103,8 @@ def main(argv=None) -> int:
     grid_device = args.grid_device or args.devices[0]
     work = args.keep or tempfile.mkdtemp(prefix="kerr_farm_devices_")
     os.makedirs(work, exist_ok=True)
-    result = {"tool": "tools/farm_devices.py", "argv": sys.argv[1:], "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
-              "host": platform.node(), "machine": platform.machine(), "cpu_count": os.cpu_count(),
+    result = {"tool": "bench/farm_devices.py", "argv": sys.argv[1:], "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+              "host": platform.node(), "machine": platform.machine(), "cpu_count": os.cpu_count(), "commit": commit(),
               "width": args.width, "height": args.height, "frames": args.frames, "frames_per_grid": args.frames_per_grid,
               "grid_device": grid_device, "devices": args.devices, "runs": {}, "compare": {}}  # fmt: skip
     try:

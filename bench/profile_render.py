@@ -2,11 +2,12 @@
 render after a warm-up, the device synchronised at the end, written as JSON (top functions by
 own time and by cumulative time).
 
-    python tools/profile_render.py --device cuda:0 --method grid --width 4096 --height 2048 --out out/profile.json
+    python -m bench.profile_render --device cuda:0 --method grid --width 4096 --height 2048 --out out/profile.json
 
 On CUDA the host blocks where it waits for the device (a copy to the host, a statistics read
 back), so that wait shows under the function that blocks; kernel times themselves are in the
-render's ``stats``. Issue 16 asks where the ~90 ms of a 4K GPU frame outside the kernels go.
+render's ``stats``. It answers where a 4K GPU frame's time outside the kernels goes
+(docs/BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -20,13 +21,12 @@ import sys
 import time
 from dataclasses import replace
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import warp as wp
 
-import warp as wp  # noqa: E402
-
-from kernels import RenderSettings, preset  # noqa: E402
-from kernels.cli import install_shipped_kernels  # noqa: E402
-from kernels.session import Session  # noqa: E402
+from bench.common import commit
+from kernels import RenderSettings, preset
+from kernels.cli import install_shipped_kernels
+from kernels.session import Session
 
 
 def top(stats: pstats.Stats, key: str, n: int) -> list[dict]:
@@ -113,7 +113,7 @@ def main(argv=None) -> int:
     profiled_ms = 1e3 * (time.perf_counter() - t)
     stats = pstats.Stats(prof)
     activity = cuda_activity(session, next_scene(), settings) if wp.get_device(args.device).is_cuda else None
-    report = {"device": args.device, "card": wp.get_device(args.device).name, "method": args.method,
+    report = {"device": args.device, "card": wp.get_device(args.device).name, "commit": commit(), "method": args.method,
               "precision": args.precision, "scene": args.scene, "width": args.width, "height": args.height,
               "host_buffers": args.host_buffers, "still": args.still, "readback": args.readback,
               "capture": not args.no_capture, "grid_captured": res.stats.get("grid_captured"),

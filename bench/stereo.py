@@ -2,7 +2,7 @@
 the disk's inner edge at the thesis scene, and the warped pair's disparity error against the
 physical pair (across the image and near the shadow edge).
 
-    python tools/stereo_bench.py --out docs/bench/<day>_cpu_stereo.json [--device cpu] [--size 512x256]
+    python -m bench.stereo --out docs/bench/<day>_cpu_stereo.json [--device cpu] [--size 512x256]
 
 The true disparity of a mono pixel is where its eye sees the same thing, found in the eye's own
 render: the same disk point (disk r, φ as a point of the plane) or the same sky direction
@@ -20,18 +20,16 @@ import json
 import math
 import os
 import platform
-import subprocess
 import sys
 import time
 from dataclasses import replace
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from kernels import RenderSettings, preset, render  # noqa: E402
-from kernels.enums import Fate  # noqa: E402
-from kernels.stereo import Stereo, render_stereo, render_warped, warped_focal_px  # noqa: E402
+from bench.common import commit
+from kernels import RenderSettings, preset, render
+from kernels.enums import Fate
+from kernels.stereo import Stereo, render_stereo, render_warped, warped_focal_px
 
 HOLE_UNITS = 10.0  # the horizon's diameter in Blender units
 IPD_UNITS = 0.065  # a human interocular distance in the same units (m)
@@ -196,8 +194,8 @@ def main(argv=None) -> int:
     for mode in ("eyes", "warped"):  # compile outside the timings
         render_stereo(scene, small, Stereo(ipd=1.0), mode)
     result = {
-        "what": "stereo cost and disparity, tools/stereo_bench.py", "created": time.strftime("%Y-%m-%d"),
-        "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip(),
+        "what": "stereo cost and disparity, bench/stereo.py", "created": time.strftime("%Y-%m-%d"),
+        "commit": commit(),
         "device": a.device, "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
         "scene": "thesis preset (a = 0.999, camera (50, 0.45 pi, 0), disk 6-40 M)",
         "settings": {"width": w, "height": h, "projection": "pinhole", "fov_deg": a.fov, "precision": settings.precision},

@@ -1,4 +1,4 @@
-"""Farm throughput of a stored-grid sequence (issue 14, item 5): measured files, simulated farm.
+"""Farm throughput of a stored-grid sequence (docs/FARM.md, "Throughput"): measured files, simulated farm.
 
 ``measure`` makes real grid and frame files at a size (default 4096x2048: a 4K sequence) with the
 engine on this machine (a camera path in r, θ, φ; grids every ``--frames-per-grid`` frames) and
@@ -10,8 +10,8 @@ times of docs/BENCHMARKS.md (H100) and the file costs measured here, and writes 
 with the grid step serial (one task) and parallel (a Grids step of N tasks), and the shared
 storage the job needs.
 
-    python tools/farm_sim.py measure --out docs/bench/DATE_cpu_farm_files_4096.json
-    python tools/farm_sim.py simulate --files docs/bench/DATE_cpu_farm_files_4096.json --out docs/bench/DATE_farm_sim_240x4096.json
+    python -m bench.farm_sim measure --out docs/bench/DATE_cpu_farm_files_4096.json
+    python -m bench.farm_sim simulate --files docs/bench/DATE_cpu_farm_files_4096.json --out docs/bench/DATE_farm_sim_240x4096.json
 """
 
 from __future__ import annotations
@@ -21,15 +21,12 @@ import heapq
 import json
 import math
 import os
-import sys
 import tempfile
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
-
-# Per-step GPU times, H100, 4096x2048 float32 grid (docs/BENCHMARKS.md, 2026-12-16 "end-to-end
-# frame time with an engine session"): trace 10.4 ms for a full grid, frame generation 3.7-3.9 ms,
+# Per-step GPU times, H100, 4096x2048 float32 grid (docs/history/BENCHMARKS-2026-12.md, 2026-12-16
+# "end-to-end frame time with an engine session"): trace 10.4 ms for a full grid, frame generation 3.7-3.9 ms,
 # session frame wall 130.4 ms without a file (so ~112 ms of host-side work beyond the two kernels,
 # not profiled), EXR writer 311 ms a frame (float32 beauty).
 GPU = {"grid_trace_s": 0.0104, "frame_gen_s": 0.0039, "frame_host_s": 0.112, "exr_write_s": 0.311}
@@ -39,16 +36,14 @@ TASK_START_S = 6.0  # a task's Blender start, file load and kernel load: ~4.4-7.
 def measure(args) -> dict:
     import numpy as np
 
-    import kernels as k
     from kernels import cli, io
     from kernels.grid import store
     from kerr_addon import sequence
 
-    sys.path.insert(0, os.path.join(REPO, "tools"))
-    from farm_devices import frame_inputs
+    from bench.farm_devices import frame_inputs
 
     cli.install_shipped_kernels(args.device)
-    out = {"tool": "tools/farm_sim.py measure", "created": time.strftime("%Y-%m-%dT%H:%M:%S"), "device": args.device,
+    out = {"tool": "bench/farm_sim.py measure", "created": time.strftime("%Y-%m-%dT%H:%M:%S"), "device": args.device,
            "width": args.width, "height": args.height, "frames": args.frames, "frames_per_grid": args.frames_per_grid}  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="kerr_farm_files_") as work:
         t0 = time.perf_counter()
@@ -176,7 +171,7 @@ def simulate(args) -> dict:
                                  "grid_step_s": sum(makespan([s], n) for s in steps[: 1 if mode == "serial" else 2])}  # fmt: skip
                 rows.append(row)
     return {
-        "tool": "tools/farm_sim.py simulate", "created": time.strftime("%Y-%m-%dT%H:%M:%S"), "frames": args.frames,
+        "tool": "bench/farm_sim.py simulate", "created": time.strftime("%Y-%m-%dT%H:%M:%S"), "frames": args.frames,
         "width": files["width"], "height": files["height"], "files": os.path.relpath(args.files, REPO),
         "gpu_step_s": GPU, "gpu_source": "docs/BENCHMARKS.md, H100 80GB HBM3, 4096x2048 float32 grid (2026-12-16)",
         "cpu_file_s": files["cpu_file_s"], "cpu_file_source": "measured on this 2-core CPU (shared machine) by farm_sim measure",

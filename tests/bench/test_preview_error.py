@@ -1,20 +1,14 @@
-"""tools/preview_error.py (the benchmarks' frame error on the device) equals kernels.bench_grid's
+"""bench/preview_error.py (the benchmarks' frame error on the device) equals bench.errors'
 image_error and kernels.io.to_preview, which it replaces at 4096×2048."""
 
 from __future__ import annotations
 
-import os
-import sys
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "tools"))
-
-from preview_error import PreviewErrors, histogram_stats  # noqa: E402
-
-from kernels.bench_grid import image_error  # noqa: E402
-from kernels.io import to_preview  # noqa: E402
+from bench.errors import image_error
+from bench.preview_error import PreviewErrors, histogram_stats
+from kernels.io import to_preview
 
 
 def _frame(rng, h=48, w=64):

@@ -1,17 +1,17 @@
 """Camera-path benchmark ([Z23] Table A.1, with the error the thesis does not report): frames per
 grid against amortized time per frame and the error against exact per-frame renders, frames
 between grids made with and without the disk summary's warp (kernels/paths/summary.py) side by
-side in one run; the error-bounded schedule on the three paths of issue 10; the summary's
+side in one run; the error-bounded schedule on three paths (thesis, fly-in, climb); the summary's
 options against the error.
 
-    python tools/bench_paths.py --device cpu --width 1024 --height 512 --frames 41 --out docs/bench/...json
-    python tools/bench_paths.py --device cuda:0 --width 4096 --height 2048 --frames 200 --out docs/bench/...json
+    python -m bench.paths --device cpu --width 1024 --height 512 --frames 41 --out docs/bench/...json
+    python -m bench.paths --device cuda:0 --width 4096 --height 2048 --frames 200 --out docs/bench/...json
 
 Paths: the thesis' (r = 50, θ from 0.40π to 0.45π; here also φ from 0 to 0.5), a fly-in from
 r = 40 to r = 8 at θ = 0.45π and a climb across the disk plane from θ = 0.30π to 0.70π at r = 50;
 grid method, float32. Times include each frame's copy to the host (beauty and the fate AOV), not
-the benchmark's own error measurement (made on the device: tools/preview_error.py). Error: mean and p99 |ΔsRGB| and PSNR of each frame against the exact grid
-render of that frame (kernels.bench_grid.image_error), averaged over the frames, and the fraction
+the benchmark's own error measurement (made on the device: bench/preview_error.py). Error: mean and p99 |ΔsRGB| and PSNR of each frame against the exact grid
+render of that frame (bench.errors.image_error), averaged over the frames, and the fraction
 of pixels whose dominant fate differs from the exact frame's; amortized = (grid builds + summaries
 + frames) / frames.
 """
@@ -22,21 +22,18 @@ import argparse
 import json
 import math
 import os
-import platform
 import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import numpy as np
 
-import numpy as np  # noqa: E402
-import warp as wp  # noqa: E402
-
-from kernels import Camera, RenderSettings, preset  # noqa: E402
-from kernels.paths.schedule import DEFAULT_ERROR_BOUND, PathRenderer  # noqa: E402
-from kernels.paths.summary import DEFAULT_ANGLES, DEFAULT_SAMPLES  # noqa: E402
-from kernels.session import Session  # noqa: E402
-from kernels.variant import device_name, resolve_variant  # noqa: E402
-from preview_error import PreviewErrors  # noqa: E402  (tools/)
+from bench.common import header
+from bench.preview_error import PreviewErrors
+from kernels import Camera, RenderSettings, preset
+from kernels.paths.schedule import DEFAULT_ERROR_BOUND, PathRenderer
+from kernels.paths.summary import DEFAULT_ANGLES, DEFAULT_SAMPLES
+from kernels.session import Session
+from kernels.variant import resolve_variant
 
 
 def _path(frames: int, camera) -> list:
@@ -77,7 +74,7 @@ def run_path(scenes, settings, exact, warp: bool, **kind) -> dict:
 
     def on_frame(k, res):
         t1 = time.perf_counter()
-        e = exact.error(k, res.beauty, res.aovs["fate"])  # on the device (tools/preview_error.py)
+        e = exact.error(k, res.beauty, res.aovs["fate"])  # on the device (bench/preview_error.py)
         errors.append(e)
         fate.append(e["fate_mismatch"])
         judged[0] += time.perf_counter() - t1
@@ -151,8 +148,7 @@ def main(argv=None) -> int:
             bounded.append(row)
             show(f"{name}, error bound", row)
     report = {
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "host": platform.node(), "device": variant.device,
-        "card": device_name(variant), "warp": wp.config.version, "width": args.width, "height": args.height,
+        **header(variant), "width": args.width, "height": args.height,
         "frames": args.frames, "path": PATHS["thesis"][0], "exact_ms_per_frame": exact_ms,
         "runs": spacing, "summary_sweep": sweep, "error_bound_paths": bounded,
     }  # fmt: skip

@@ -1,4 +1,4 @@
-"""Pareto figures of a ``python -m kernels tradeoff`` JSON: one PNG per scene, drawn with OpenImageIO.
+"""Pareto figures of a ``python -m bench.tradeoff`` JSON: one PNG per scene, drawn with OpenImageIO.
 
 Each figure: wall time of ``render()`` (ms, log) against the beauty's mean |ΔsRGB| (×255, log),
 one marker colour per knob family, the Pareto front of the settings measured against the
@@ -6,9 +6,9 @@ reference (per pixel and grid families) joined by a line, the quality presets ri
 points are measured against the supersampled reference, camera-bake points against the camera's
 own reference (the legend says so). Errors below ``FLOOR_255`` are drawn at the floor.
 
-    .venv/bin/python tools/plot_tradeoff.py docs/bench/2026-12-17_cpu_tradeoff_256.json --out docs/figures/tradeoff
+    .venv/bin/python -m bench.plot_tradeoff docs/bench/2026-12-17_cpu_tradeoff_256.json --out docs/figures/tradeoff
 
-The extremes matrix of tools/extremes.py is drawn by :func:`draw_extremes` (``tools/extremes.py
+The extremes matrix of bench/extremes.py is drawn by :func:`draw_extremes` (``bench/extremes.py
 --plot FILE.json``): one heat map per quantity, a panel per spin (columns) and precision (rows),
 each panel camera r (x) × camera θ (y), colour log10 of the value.
 """
@@ -19,14 +19,11 @@ import argparse
 import json
 import math
 import os
-import sys
 
 import OpenImageIO as oiio
 from OpenImageIO import ImageBufAlgo as iba
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-from kernels.tradeoff import PRESET_NAMES, pareto  # noqa: E402
+from bench.tradeoff import pareto
 
 W, H = 1000, 680
 LEFT, RIGHT, TOP, BOTTOM = 90, 300, 70, 70  # plot-area margins in pixels (legend on the right)
@@ -151,7 +148,7 @@ def figure(report: dict, scene: str, out: str) -> None:
     print(f"wrote {out}")
 
 
-# -- the extremes matrix (tools/extremes.py) ------------------------------------------------------------
+# -- the extremes matrix (bench/extremes.py) ------------------------------------------------------------
 # (file stem, view ("both": the larger of the two), key, scale, title, unit, settings (None: the
 # precisions' defaults)): what each heat map shows.
 LOOSE_AND_TIGHT = ("float32@0.001", "float32@1e-05", "float32@1e-06", "float64@1e-08")

@@ -1,6 +1,6 @@
-"""Camera bake against the full-sky bake at equal pixel density, on the demo shot (issue 11 item 2).
+"""Camera bake against the full-sky bake at equal pixel density, on the demo shot (figures: docs/BENCHMARKS.md).
 
-    python tools/camera_bake_bench.py --widths 240,480 --out docs/bench/DATE_cpu_camera_bake.json
+    python -m bench.camera_bake --widths 240,480 --out docs/bench/DATE_cpu_camera_bake.json
 
 For each render width, builds the demo scene (kerr_addon/demo.py, its camera and bake settings:
 grid, float64, 16 edge samples) with the pip ``bpy`` module and renders through the engine, as the
@@ -18,20 +18,13 @@ import argparse
 import json
 import math
 import os
-import subprocess
 import sys
 import tempfile
 import time
 from dataclasses import replace
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from bench.common import commit
 
-
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def timed(k_mod, inp) -> dict:
@@ -86,7 +79,7 @@ def main(argv=None) -> int:
     from kernels.variant import device_name, resolve_variant
 
     report = {
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "commit": _commit(), "card": device_name(resolve_variant("cpu", "float64")),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "commit": commit(), "card": device_name(resolve_variant("cpu", "float64")),
         "cores": os.cpu_count(), "note": "machine shared with other jobs: wall times vary, compare within a row",
         "shot": "kerr_addon/demo.py SHOT", "rows": rows,
     }  # fmt: skip

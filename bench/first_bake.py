@@ -1,6 +1,6 @@
 """First bake on an empty Warp kernel cache, with and without the shipped (AOT) kernels.
 
-    python tools/first_bake_bench.py --device cuda:0 --out out/first_bake.json [--build] [--no-jit | --no-shipped]
+    python -m bench.first_bake --device cuda:0 --out out/first_bake.json [--build] [--no-jit | --no-shipped]
 
 Needs only numpy and Warp. Each case runs in its own process with a fresh, empty kernel cache
 (``KERR_WARP_CACHE`` pointed at a new temporary directory), so nothing compiled earlier counts:
@@ -23,6 +23,8 @@ import os
 import subprocess
 import sys
 import tempfile
+
+from bench.common import commit
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -82,7 +84,7 @@ def main(argv=None) -> int:
     ap.add_argument("--height", type=int, default=32)
     ap.add_argument("--precision", default="float32")
     args = ap.parse_args(argv)
-    report = {"device": args.device, "width": args.width, "height": args.height, "precision": args.precision}
+    report = {"device": args.device, "commit": commit(), "width": args.width, "height": args.height, "precision": args.precision}
     with tempfile.TemporaryDirectory(prefix="kerr_bundle_") as tmp:
         bundle = args.bundle
         if args.build and not args.no_shipped:

@@ -1,6 +1,6 @@
-"""The extremes matrix (issue 13 item 3): numerical health at the corners of the parameter space.
+"""The extremes matrix: numerical health at the corners of the parameter space.
 
-    python tools/extremes.py --device cpu --out docs/bench/<date>_cpu_extremes.json \
+    python -m bench.extremes --device cpu --out docs/bench/<date>_cpu_extremes.json \
         --rule-out kernels/data/precision.json --figures docs/figures/extremes
 
 Cells: spin a × camera r × camera θ. a ∈ {0, ±0.5, 0.9, 0.99, 0.999, 0.9999}; r log-spaced from
@@ -15,7 +15,7 @@ to exactly π/2. Each cell is the scene a, camera (r, θ, 0), a black-body disk 
   where every pixel's ray passes the hole and lensing amplifies the integrator's error.
 
 Every view is traced with each setting of ``SETTINGS`` (precision × tolerance) and with the
-reference, float64 at tolerance 1e-12 (the same reference as ``python -m kernels tradeoff``), in
+reference, float64 at tolerance 1e-12 (the same reference as ``python -m bench.tradeoff``), in
 the same run. Per setting and view the JSON holds:
 
 - ``unresolved_fraction``: rays that ended neither escaped, in the horizon nor on the disk (fate 3);
@@ -26,7 +26,7 @@ the same run. Per setting and view the JSON holds:
   ([Car68] via [JvTFT15] Eq. A.13; the same normalisation as H: the sum of the terms' magnitudes);
 - against the reference: ``sky_angle_p99_rad`` (great circle, pixels that escaped in both),
   ``sky_px_p99`` (the same over the view's pixel angle, kernels.projection.Projection.pixel_angle:
-  the issue's measure, error against the camera's pixel), ``sky_footprint_p99`` (over the angle
+  the error against the camera's pixel), ``sky_footprint_p99`` (over the angle
   to the neighbouring pixels' reference directions: how far the image itself moves, in pixels),
   ``fate_mismatch_fraction`` and its ``_off_edge`` part, ``srgb_mean_abs`` / ``srgb_p99_abs`` of
   the beauty's 8-bit sRGB preview (0..1), and ``trace_ms``;
@@ -47,27 +47,22 @@ import argparse
 import json
 import math
 import os
-import platform
-import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import numpy as np
+import warp as wp
 
-import numpy as np  # noqa: E402
-import warp as wp  # noqa: E402
-
-from kernels.bench import _angle_between  # noqa: E402
-from kernels.bench_grid import image_error  # noqa: E402
-from kernels.metric import horizon_radius  # noqa: E402
-from kernels.pipeline import resolve_render  # noqa: E402
-from kernels.pixel import shade  # noqa: E402
-from kernels.projection import Projection  # noqa: E402
-from kernels.results import to_host  # noqa: E402
-from kernels.scene import Camera, Disk, RenderSettings, Scene, ValidationError  # noqa: E402
-from kernels.session import Session  # noqa: E402
-from kernels.tracer import Tracer  # noqa: E402
-from kernels.tradeoff import REFERENCE, commit, off_edge  # noqa: E402
-from kernels.variant import device_name, resolve_variant  # noqa: E402
+from bench.common import commit, header, write_json
+from bench.errors import REFERENCE, angle_between, image_error, off_edge
+from kernels.metric import horizon_radius
+from kernels.pipeline import resolve_render
+from kernels.pixel import shade
+from kernels.projection import Projection
+from kernels.results import to_host
+from kernels.scene import Camera, Disk, RenderSettings, Scene, ValidationError
+from kernels.session import Session
+from kernels.tracer import Tracer
+from kernels.variant import device_name, resolve_variant
 
 SPINS = (0.0, 0.5, -0.5, 0.9, 0.99, 0.999, 0.9999)
 R_MAX = 1.0e4
@@ -178,7 +173,7 @@ def footprint(sky: np.ndarray, escaped: np.ndarray, shape: tuple[int, int], wrap
                 valid[edge, :] = False
             else:
                 valid[:, edge] = False
-        d = _angle_between(th, ph, th2, ph2)
+        d = angle_between(th, ph, th2, ph2)
         fp = np.where(valid, np.maximum(fp, d), fp)
         have |= valid
     return np.where(have & (fp > 0.0), fp, np.inf).ravel()
@@ -197,7 +192,7 @@ def compare(v: dict, ref: dict) -> dict:
     sky = (f == ESCAPED) & (fr == ESCAPED)
     if sky.any():
         s, sr = v["rec"]["sky"], ref["rec"]["sky"]
-        ang = _angle_between(s[sky, 0], s[sky, 1], sr[sky, 0], sr[sky, 1])
+        ang = angle_between(s[sky, 0], s[sky, 1], sr[sky, 0], sr[sky, 1])
         fp = footprint(sr, fr == ESCAPED, (h, w), v["wraps"])[sky]
         out.update(sky_angle_p99_rad=float(np.percentile(ang, 99)), sky_angle_max_rad=float(ang.max()),
                    sky_px_p99=float(np.percentile(ang, 99)) / v["pixel_angle"], sky_pixels=int(sky.sum()))  # fmt: skip
@@ -236,8 +231,7 @@ def run_matrix(device: str | None, spins=SPINS, n_r: int = N_R, thetas=THETAS, s
     variant = resolve_variant(device, "float64")
     sizes = sizes or {"sky": SKY_SIZE, "framed": FRAMED_SIZE}
     report = {
-        "tool": "tools/extremes.py", "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "host": platform.node(),
-        "device": variant.device, "card": device_name(variant), "warp": wp.config.version, "commit": commit(),
+        "tool": "bench/extremes.py", **header(variant),
         "reference": REFERENCE, "settings": [f"{p}@{t:g}" for p, t in settings], "spins": list(spins),
         "thetas": list(thetas), "n_r": n_r, "r_max": R_MAX, "sizes": {k: list(v) for k, v in sizes.items()},
         "frame_m": FRAME_M, "disk": {"r_in": "isco", "r_out": DISK_R_OUT}, "sky": "builtin:stars", "cells": [],
@@ -330,7 +324,7 @@ def rule_table(report: dict) -> dict:
     cheapest = min(cost.values())
     r_cols = [[min(radii(a, n_r)[k] for a in report["spins"]), max(radii(a, n_r)[k] for a in report["spins"])] for k in range(n_r)]
     return {
-        "source": "tools/extremes.py --rule-out (the extremes matrix)", "created": report["created"],
+        "source": "bench/extremes.py --rule-out (the extremes matrix)", "created": report["created"],
         "device": report["device"], "card": report["card"], "commit": report["commit"], "reference": report["reference"],
         "sizes": report["sizes"], "spins": report["spins"], "thetas": thetas, "r_columns": r_cols,
         "settings": report["settings"], "relative_cost": {k: v / cheapest for k, v in cost.items()}, "worst": table,
@@ -347,14 +341,6 @@ def rounded(x, digits: int = 4):
     if isinstance(x, (list, tuple)):
         return [rounded(v, digits) for v in x]
     return x
-
-
-def _write(path: str, data: dict, indent: int | None = 1) -> None:
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=indent, default=float, separators=None if indent else (",", ":"))
-    os.replace(tmp, path)
 
 
 def _spins(text: str) -> tuple[float, ...]:
@@ -394,11 +380,11 @@ def main(argv=None) -> int:
         variant = resolve_variant(args.device, "float64")
         settings = RenderSettings(width=w, height=h, projection="pinhole", fov_deg=args.fov, device=variant.device, samples=1)
         t0 = time.perf_counter()
-        out = {"tool": "tools/extremes.py --check", "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "device": variant.device,
+        out = {"tool": "bench/extremes.py --check", "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "device": variant.device,
                "card": device_name(variant), "commit": commit(), "reference": REFERENCE,
                **check_scene(Scene(spin=a, camera=Camera(r, th, 0.0), disk=Disk(None, DISK_R_OUT)), settings)}  # fmt: skip
         out["wall_s"] = time.perf_counter() - t0
-        _write(args.out or "out/extremes_check.json", rounded(out))
+        write_json(args.out or "out/extremes_check.json", rounded(out))
         print(f"wrote {args.out or 'out/extremes_check.json'}: auto {out['auto']['precision']} {out['auto']['tolerance']:g}")
         return 0
     if args.plot:
@@ -407,7 +393,7 @@ def main(argv=None) -> int:
     else:
         dev = "cpu" if resolve_variant(args.device, "float64").device == "cpu" else "gpu"
         out = args.out or os.path.join("docs", "bench", f"{time.strftime('%Y-%m-%d')}_{dev}_extremes.json")
-        save = lambda rep: _write(out, rounded(rep), indent=None)  # noqa: E731
+        save = lambda rep: write_json(out, rounded(rep), indent=None)  # noqa: E731
         if args.quick:
             report = run_matrix(args.device, spins=(0.0, 0.999), n_r=2, thetas=(1e-4, 0.5 * math.pi),
                                 sizes={"sky": (16, 8), "framed": (8, 8)}, checkpoint=save)  # fmt: skip
@@ -416,11 +402,10 @@ def main(argv=None) -> int:
         report = rounded(report)  # the rule's table is made from what the JSON holds
         print(f"wrote {out} ({report['wall_s']:.0f} s)")
         if args.rule_out:
-            _write(args.rule_out, rule_table(report))
+            write_json(args.rule_out, rule_table(report))
             print(f"wrote {args.rule_out}")
     if args.figures or args.plot:
-        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-        from plot_tradeoff import draw_extremes  # OpenImageIO: not on the GPU machine
+        from bench.plot_tradeoff import draw_extremes  # OpenImageIO: not on the GPU machine
 
         for path in draw_extremes(report, args.figures or "docs/figures/extremes"):
             print(f"wrote {path}")

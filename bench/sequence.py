@@ -1,6 +1,6 @@
 """Bake Animation through the add-on (pip ``bpy``): every frame exact against stored grids.
 
-    python tools/bench_sequence.py --frames 24 --out docs/bench/2026-12-16_cpu_sequence.json
+    python -m bench.sequence --frames 24 --out docs/bench/2026-12-16_cpu_sequence.json
 
 One process, side by side on the same machine: a keyframed camera path (r 50 → 40 M, θ 0.40π →
 0.45π, φ 0 → 0.5, the default hole), float32, adaptive grid, CPU, baked by ``kerr.bake_animation``
@@ -9,7 +9,7 @@ frames per grid, then the stored-grid bake again with nothing left to do (a resu
 mode (1024×512) and in camera mode (960×540 render through a 24 mm lens, 16 px margin, with the
 1024×512 small sky). Wall time of the operator (planning, tracing, frame making, EXR writing);
 rays traced; the error of each stored-grid frame against the exact frame of the same run
-(kernels.bench_grid.image_error on the 8-bit sRGB previews), mean over frames and the worst frame.
+(bench.errors.image_error on the 8-bit sRGB previews), mean over frames and the worst frame.
 """
 
 from __future__ import annotations
@@ -20,17 +20,15 @@ import math
 import os
 import platform
 import shutil
-import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import bpy
+import numpy as np
 
-import bpy  # noqa: E402
-import numpy as np  # noqa: E402
-
-import kerr_addon  # noqa: E402
-from kerr_addon import bake, presets, sequence  # noqa: E402
+import kerr_addon
+from bench.common import commit
+from kerr_addon import bake, presets, sequence
 
 
 def read(path: str) -> np.ndarray:
@@ -89,7 +87,7 @@ def frames_of(scene, mode: str, frames: int) -> dict:
 
 
 def errors(test: dict, exact: dict) -> dict:
-    from kernels.bench_grid import image_error
+    from bench.errors import image_error
 
     out = {}
     for layer in sorted({layer for _f, layer in exact}):
@@ -122,7 +120,7 @@ def main() -> None:
     import warp as wp
 
     report = {
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "host": platform.node(), "cpu_count": os.cpu_count(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "host": platform.node(), "commit": commit(), "cpu_count": os.cpu_count(),
         "machine": "shared with other jobs (timings vary; compare within one run)", "device": "cpu",
         "warp": wp.config.version, "frames": args.frames, "precision": "float32", "method": "grid",
         "path": "r 50 -> 40 M, theta 0.40pi -> 0.45pi, phi 0 -> 0.5 (linear in location), Track To the hole",

@@ -1,4 +1,4 @@
-"""tools/extremes.py: the extremes matrix at CI size, its conserved-quantity and footprint helpers,
+"""bench/extremes.py: the extremes matrix at CI size, its conserved-quantity and footprint helpers,
 and its heat maps."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from tools import extremes as X
+from bench import extremes as X
 
 SPIN = 0.999
 
@@ -105,7 +105,7 @@ def test_footprint_of_an_unlensed_equirect_is_its_pixel():
 def test_heat_maps_are_drawn(quick):
     oiio = pytest.importorskip("OpenImageIO")
     report, _, d = quick
-    from tools.plot_tradeoff import EXTREMES_FIGURES, draw_extremes
+    from bench.plot_tradeoff import EXTREMES_FIGURES, draw_extremes
 
     paths = draw_extremes(report, str(d / "fig"))
     assert len(paths) == len(EXTREMES_FIGURES)

@@ -1,7 +1,7 @@
-"""Replay a recorded viewport navigation through the preview's update function (issue 15, item 4).
+"""Replay a recorded viewport navigation through the preview's update function (docs/VIEWPORT.md).
 
-    python tools/replay_nav.py --device cpu --width 160 --height 90 --out docs/bench/DATE_cpu_replay_nav.json
-    python3 tools/replay_nav.py --device cuda:0 --width 1280 --height 720 --fps 60 --out $OUT/replay_nav.json
+    python -m bench.replay_nav --device cpu --width 160 --height 90 --out docs/bench/DATE_cpu_replay_nav.json
+    python3 -m bench.replay_nav --device cuda:0 --width 1280 --height 720 --fps 60 --out $OUT/replay_nav.json
 
 The navigation (kernels/viewport/navigation.py: orbit, dolly in to r = 6, a pass across the disk
 plane, a quick reversal) is shown one view per redraw at ``--fps`` (a redraw that finishes early
@@ -25,17 +25,16 @@ import sys
 import time
 from dataclasses import replace
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from kernels import Camera, RenderSettings, preset  # noqa: E402
-from kernels.bench_grid import image_error  # noqa: E402
-from kernels.scene import ValidationError  # noqa: E402
-from kernels.session import Session  # noqa: E402
-from kernels.variant import VariantError, device_name, resolve_variant  # noqa: E402
-from kernels.viewport import ViewLattice, ViewportEngine, grid_height_for  # noqa: E402
-from kernels.viewport.navigation import views  # noqa: E402
+from bench.common import commit
+from bench.errors import image_error
+from kernels import Camera, RenderSettings, preset
+from kernels.scene import ValidationError
+from kernels.session import Session
+from kernels.variant import VariantError, device_name, resolve_variant
+from kernels.viewport import ViewLattice, ViewportEngine, grid_height_for
+from kernels.viewport.navigation import views
 
 
 REFERENCE = Session()  # the exact renders' textures and buffers, kept between frames
@@ -173,7 +172,7 @@ def main(argv=None) -> int:
         print(f"replay_nav: {e}", file=sys.stderr)
         return 2
     result.update(
-        created=time.strftime("%Y-%m-%d %H:%M:%S"), device=device_name(variant), device_arg=args.device,
+        created=time.strftime("%Y-%m-%d %H:%M:%S"), commit=commit(), device=device_name(variant), device_arg=args.device,
         view=[args.width, args.height, args.fov], frames_total=args.frames, fps=args.fps, wall_s=time.time() - t0,
         max_steps=args.max_steps, load_average=os.getloadavg(),
         python=platform.python_version(), note="thesis scene, float32; CPU timings on a shared 2-core machine" if variant.device == "cpu" else "",

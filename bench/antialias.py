@@ -1,6 +1,6 @@
-"""Edge anti-aliasing against the issue's reference: per pixel at 16×16 rays, box-filtered.
+"""Edge anti-aliasing against a supersampled reference: per pixel at 16×16 rays, box-filtered.
 
-    python tools/aa_bench.py --device cpu --out docs/bench/antialias.json
+    python -m bench.antialias --device cpu --out docs/bench/antialias.json
 
 For each method (per pixel, adaptive grid) and ``--samples`` setting, renders the shot and
 reports the mean and p99 absolute error (linear RGB, mean over channels) over the edge pixels
@@ -9,13 +9,13 @@ pixels' sub-pixel rays) and the wall time (after a warm-up render of each method
 pays for compiling kernels). The reference is the per-pixel renderer at 16× the resolution (its
 pixel centres are every pixel's 16×16 sub-pixel lattice), box-filtered.
 
-    python tools/aa_bench.py --path --device cpu --out docs/bench/paths_antialias.json
+    python -m bench.antialias --path --device cpu --out docs/bench/paths_antialias.json
 
 ``--path``: the same for a frame made between two grids (kernels/paths/) at mid-span on the thesis
 path (r = 50, θ 0.40π → 0.45π, φ 0 → 0.5 in ``--frames`` frames; frame F/2 from the key frames
 F/2 ± ``--spans``/2, the warp of the disk summary on), per span and samples 1/4/16/64: the edge
 error against that frame's own reference as above, the rays (the two grids', the edge pixels'),
-and the whole frame's mean and p99 |ΔsRGB| (kernels.bench_grid.image_error) against the exact grid
+and the whole frame's mean and p99 |ΔsRGB| (bench.errors.image_error) against the exact grid
 render of the same frame with the same samples (the still's AA), whose edge error is listed too.
 """
 
@@ -25,26 +25,17 @@ import argparse
 import json
 import math
 import os
-import subprocess
 import sys
 import time
 from dataclasses import replace
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from kernels import RenderSettings, preset, render  # noqa: E402
-from kernels.variant import device_name, resolve_variant  # noqa: E402
+from bench.common import commit
+from kernels import RenderSettings, preset, render
+from kernels.variant import device_name, resolve_variant
 
 REF = 16
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def reference(scene, settings) -> tuple[np.ndarray, np.ndarray, float]:
@@ -66,7 +57,7 @@ def edge_error(beauty: np.ndarray, ref: np.ndarray, edge: np.ndarray) -> dict:
 def path_rows(base: RenderSettings, frames: int, spans: list[int]) -> tuple[dict, list[dict]]:
     """Rows of ``--path`` (module docstring)."""
     from kernels import Camera
-    from kernels.bench_grid import image_error
+    from bench.errors import image_error
     from kernels.paths.schedule import PathRenderer
 
     scenes = []
@@ -129,7 +120,7 @@ def main(argv=None) -> int:
         info, rows = path_rows(replace(base, method="grid"), a.frames, [int(x) for x in a.spans.split(",")])
         report = {
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "card": device_name(resolve_variant(a.device, a.precision)),
-            "scene": "thesis (stars, blackbody disk), pinhole fov 30", "width": a.width, "height": a.height, "commit": _commit(),
+            "scene": "thesis (stars, blackbody disk), pinhole fov 30", "width": a.width, "height": a.height, "commit": commit(),
             "settings": f"{a.precision}, default tolerance; grid: default levels and deformation bound; disk summary warp on",
             "errors": "edge: |linear RGB| (mean of channels) against the 16x16 box-filtered per-pixel reference of the frame; "
                       "whole: |sRGB 8-bit| / 255 against the exact grid render of the frame with the same samples",
@@ -164,7 +155,7 @@ def main(argv=None) -> int:
     report = {
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "card": device_name(resolve_variant(a.device, "float64")),
         "scene": "thesis (stars, blackbody disk), pinhole fov 30", "width": w, "height": h,
-        "settings": "float64, default tolerance; grid: default levels and deformation bound", "commit": _commit(),
+        "settings": "float64, default tolerance; grid: default levels and deformation bound", "commit": commit(),
         "reference": {"rays_per_pixel": REF * REF, "rays": int(w * h * REF * REF), "seconds": ref_s,
                       "edge_pixels": int(edge.sum()), "mean_rgb": float(ref.mean())},
         "rows": rows,

@@ -7,7 +7,7 @@ ones (g = p·u_cam/p·u_em for the camera's ZAMO, Page–Thorne for a = 0.999, p
 B(gT)). Scene: camera (50, 0.45π, 0), disk 6–40, M = 3.5e9 M☉, Ṁ = 0.1 M☉/yr, a = 0.999
 (docs/DISK.md explains the differences).
 
-    .venv/bin/python tools/make_figures.py [--width 1024] [--device cpu] [--out docs/figures]
+    .venv/bin/python -m bench.disk_figures [--width 1024] [--device cpu] [--out docs/figures]
 """
 
 from __future__ import annotations
@@ -15,16 +15,13 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-from kernels import Camera, Disk, RenderSettings, Scene, render  # noqa: E402
-from kernels.geodesic import DISK  # noqa: E402
-from kernels.io import to_preview, write_png  # noqa: E402
+from kernels import Camera, Disk, RenderSettings, Scene, render
+from kernels.geodesic import DISK
+from kernels.io import to_preview, write_png
 
 EXACT_STOPS = 1.0  # PNG exposure of the physical panels (the auto exposure maps the hottest ring to 1)
 THESIS = dict(temperature_model="thesis", redshift="thesis", intensity="thesis-log", lensing="thesis-area")

@@ -1,33 +1,35 @@
-"""Benchmarks: ``python -m kernels bench`` writes JSON.
+"""The renderer benchmark, ``python -m bench`` (``make bench``): one JSON file.
 
-Per-pixel renderer on the thesis scene (1024×512 on CPU, 4096×2048 on CUDA) for a sweep of
-precisions and tolerances: rays/s, steps, and the accuracy each setting buys, measured against a
-float64 reference at a much tighter tolerance in the same run (disk radius error, celestial
-direction error, and how far the shadow/disk edges moved in pixels). The adaptive grid's
-benchmark (``kernels.bench_grid``) is added when present.
+Per-pixel renderer on the thesis scene (1024×512 on CPU, 4096×2048 on CUDA) and the same view
+without the disk, for a sweep of precisions and tolerances: rays/s, steps, ``render()`` walls and
+the accuracy each setting buys, measured against a float64 reference at a much tighter tolerance
+in the same run (disk radius error, celestial direction error, and how far the shadow/disk edges
+moved in pixels); then the adaptive grid against per pixel on four scenes (bench/grid.py) unless
+``--pixel-only``. Times are the best of ``--repeat`` warm, device-synchronised runs (compiling is
+excluded). Figures per device: docs/BENCHMARKS.md.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import platform
 import time
 
 import numpy as np
 import warp as wp
 
-from .bench_grid import render_wall_ms
-from .pixel import shade
-from .projection import pixel_looks
-from .resolved import resolve
-from .scene import RenderSettings, preset
-from .textures import SceneTextures
-from .tracer import Tracer
-from .variant import device_name, resolve_variant
+from bench.common import header, write_json
+from bench.errors import REFERENCE as _REFERENCE, angle_between
+from bench.grid import bench_grid, render_wall_ms
+from kernels.cli_args import Parser, count
+from kernels.pixel import shade
+from kernels.projection import pixel_looks
+from kernels.resolved import resolve
+from kernels.scene import RenderSettings, preset
+from kernels.textures import SceneTextures
+from kernels.tracer import Tracer
+from kernels.variant import device_name, resolve_variant
 
 SWEEP = (("float32", 1e-4), ("float32", 1e-5), ("float32", 1e-6), ("float64", 1e-6), ("float64", 1e-8), ("float64", 1e-10))
-REFERENCE = ("float64", 1e-12)
+REFERENCE = (_REFERENCE["precision"], _REFERENCE["tolerance"])  # bench/errors.py
 
 
 def _time_trace(tracer: Tracer, looks, repeat: int) -> tuple[float, object]:
@@ -39,14 +41,6 @@ def _time_trace(tracer: Tracer, looks, repeat: int) -> tuple[float, object]:
         batch = tracer.trace(looks)
         best = min(best, time.perf_counter() - t0)
     return best, batch
-
-
-def _angle_between(t1, p1, t2, p2) -> np.ndarray:
-    """Great-circle angle in float64 by the haversine form (arccos of a dot product loses half the
-    digits for small angles: in float32 it reported 2.6e-4 rad for directions equal to 3e-7)."""
-    t1, p1, t2, p2 = (np.asarray(x, np.float64) for x in (t1, p1, t2, p2))
-    h = np.sin(0.5 * (t1 - t2)) ** 2 + np.sin(t1) * np.sin(t2) * np.sin(0.5 * (p1 - p2)) ** 2
-    return 2.0 * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))
 
 
 def _edge_pixels(mask: np.ndarray) -> int:
@@ -69,7 +63,7 @@ def accuracy(d: dict, ref: dict, shape: tuple[int, int]) -> dict:
         out["disk_r_rel_max"] = float(rel.max())
     both_sky = (f == 0) & (fr == 0)
     if both_sky.any():
-        ang = _angle_between(d["sky"][both_sky, 0], d["sky"][both_sky, 1], ref["sky"][both_sky, 0], ref["sky"][both_sky, 1])
+        ang = angle_between(d["sky"][both_sky, 0], d["sky"][both_sky, 1], ref["sky"][both_sky, 0], ref["sky"][both_sky, 1])
         out["sky_angle_p99_rad"] = float(np.percentile(ang, 99))
         out["sky_angle_max_rad"] = float(ang.max())
     # Edge displacement in pixels: pixels that changed class / length of the class boundary.
@@ -147,27 +141,35 @@ def bench_pixel(device: str | None, width: int, height: int, repeat: int, scene_
 
 
 def run_bench(args) -> dict:
+    """The benchmark of ``python -m bench`` (module docstring), written to ``args.out``."""
     variant = resolve_variant(args.device, "float64")
     cuda = variant.is_cuda
     width = args.width or (256 if args.quick else (4096 if cuda else 1024))
     height = args.height or width // 2
     report = {
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "host": platform.node(),
-        "device": variant.device,
-        "card": device_name(variant),
-        "warp": wp.config.version,
+        **header(variant),
         "results": [
             *bench_pixel(variant.device, width, height, args.repeat, "thesis"),
             *bench_pixel(variant.device, width, height, args.repeat, "thesis-nodisk"),
         ],
     }
-    if not getattr(args, "pixel_only", False):
-        from .bench_grid import bench_grid
-
+    if not args.pixel_only:
         report["grid"] = bench_grid(variant.device, width, height, args.repeat)
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    with open(args.out, "w") as f:
-        json.dump(report, f, indent=2)
+    write_json(args.out, report, indent=2)
     print(f"wrote {args.out}")
     return report
+
+
+def make_parser() -> Parser:
+    p = Parser(prog="python -m bench", description="benchmark the renderer (per pixel, then the adaptive grid), write JSON")
+    p.add_argument("--device", default=None, help="cpu, cuda:N or auto (default)")
+    p.add_argument("--out", default="out/bench.json")
+    p.add_argument("--width", type=count, default=None, help="default 1024 on cpu, 4096 on cuda")
+    p.add_argument("--height", type=count, default=None, help="default width / 2")
+    p.add_argument("--repeat", type=count, default=3, help="timed runs per point, best kept")
+    p.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
+    p.add_argument("--pixel-only", action="store_true", help="skip the adaptive-grid benchmark")
+    return p
+
+
+__all__ = ["accuracy", "bench_pixel", "make_parser", "run_bench"]

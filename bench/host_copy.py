@@ -1,8 +1,8 @@
 """How fast a frame leaves the device: the ways of copying a 4K RGBA beauty to the host, side by
-side in one run (issue 16: the frame should stay on the device until it is written, then go in one
+side in one run (the frame should stay on the device until it is written, then go in one
 copy, in the output's format).
 
-    python tools/bench_host_copy.py --device cuda:0 --width 4096 --height 2048 --out out/host_copy.json
+    python -m bench.host_copy --device cuda:0 --width 4096 --height 2048 --out out/host_copy.json
 
 Cases, each warm, best of ``--repeat``:
   numpy            ``wp.array.numpy()`` as ``to_host`` does: a fresh pageable host array each frame
@@ -23,9 +23,8 @@ import time
 import numpy as np
 import warp as wp
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-from kernels.transfer import to_half  # noqa: E402  (the conversion a render uses)
+from bench.common import commit
+from kernels.transfer import to_half  # the conversion a render uses
 
 
 def best_ms(fn, repeat: int, device) -> float:
@@ -69,7 +68,7 @@ def main(argv=None) -> int:
     }
     got = {name: best_ms(fn, args.repeat, dev) for name, fn in cases.items()}
     mb = n * 16 / 2**20
-    report = {"device": args.device, "card": dev.name, "width": args.width, "height": args.height,
+    report = {"device": args.device, "card": dev.name, "commit": commit(), "width": args.width, "height": args.height,
               "beauty_mib": mb, "best_ms": got, "repeat": args.repeat,
               "gib_per_s": {k: mb / 1024 / (v / 1e3) for k, v in got.items() if k != "pinned_alloc"}}  # fmt: skip
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)

@@ -1,13 +1,14 @@
 """Adaptive grid against the per-pixel reference: rays, image error and timings ([VE21], [Z23] §8.1).
 
-``bench_grid`` renders the three scenes of the grid issue and the thesis scene with a
-see-through disk (opacity ½, [Z23] §4.2.5: the grid also stores what lies behind the disk) both
-ways at the same resolution and reports, per scene: rays traced (grid, per pixel, ratio, per
-level), the sRGB error of the grid frame against the per-pixel image (mean and 99th percentile
-of |Δ| over 8-bit sRGB values in 0..1 as written by ``kernels.io.to_preview``, and PSNR), for the
-footprint-filtered frame and for point sampling (which isolates the grid's interpolation error
-from anti-aliasing), and the grid build and frame generation times (device-synchronised, after a
-warm-up, best of ``repeat``).
+``bench_grid`` renders four scenes (:func:`bench_scenes`: thesis, near edge-on, close without a
+disk, and the thesis scene with a see-through disk, opacity ½, [Z23] §4.2.5: the grid also
+stores what lies behind the disk) both ways at the same resolution and reports, per scene: rays
+traced (grid, per pixel, ratio, per level), the sRGB error of the grid frame against the
+per-pixel image (``bench.errors.image_error``: mean and 99th percentile of |Δ| over 8-bit sRGB
+values in 0..1, and PSNR), for the footprint-filtered frame and for point sampling (which
+isolates the grid's interpolation error from anti-aliasing), and the grid build and frame
+generation times (device-synchronised, after a warm-up, best of ``repeat``). Part of
+``python -m bench`` (bench/pixel.py); figures in docs/BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -19,39 +20,25 @@ from typing import Callable
 
 import numpy as np
 
-from .grid import AdaptiveGrid, GridFrame, check_levels, default_deform_bound, default_levels
-from .io import to_preview
-from .pipeline import render
-from .resolved import resolve
-from .session import Session
-from .textures import SceneTextures
-from .tracer import Tracer
-from .scene import Camera, RenderSettings, Scene, preset
-from .variant import device_name, resolve_variant
-
+from bench.errors import image_error
+from kernels.grid import AdaptiveGrid, GridFrame, check_levels, default_deform_bound, default_levels
+from kernels.pipeline import render
+from kernels.resolved import resolve
+from kernels.scene import Camera, RenderSettings, Scene, preset
+from kernels.session import Session
+from kernels.textures import SceneTextures
+from kernels.tracer import Tracer
+from kernels.variant import device_name, resolve_variant
 
 
 def bench_scenes() -> dict[str, Scene]:
-    """The issue's scenes: thesis; near edge-on θ = 0.495π; close r = 5, a = 0.999, no disk; and
-    the thesis scene with disk opacity ½ (see-through)."""
+    """thesis; near edge-on θ = 0.495π; close r = 5, a = 0.999, no disk; and the thesis scene
+    with disk opacity ½ (see-through)."""
     thesis = preset("thesis")
     edge_on = replace(preset("thesis"), camera=Camera(50.0, 0.495 * math.pi, 0.0))
     close = replace(preset("thesis"), camera=Camera(5.0, 0.45 * math.pi, 0.0), disk=None)
     see_through = replace(thesis, disk=replace(thesis.disk, opacity=0.5))
     return {"thesis": thesis, "edge-on": edge_on, "close": close, "see-through": see_through}
-
-
-def image_error(test: np.ndarray, reference: np.ndarray) -> dict[str, float]:
-    """Mean / p99 |Δ| and PSNR (dB) between the 8-bit sRGB previews, values scaled to 0..1."""
-    a = to_preview(test).astype(np.float64) / 255.0
-    b = to_preview(reference).astype(np.float64) / 255.0
-    d = np.abs(a - b)
-    mse = float(np.mean(d * d))
-    return {
-        "mean_abs": float(d.mean()),
-        "p99_abs": float(np.percentile(d, 99.0)),
-        "psnr_db": float("inf") if mse == 0.0 else 10.0 * math.log10(1.0 / mse),
-    }
 
 
 def render_wall_ms(scene: Scene, settings: RenderSettings, repeat: int, moving: bool = True) -> dict[str, float]:
@@ -107,7 +94,7 @@ def bench_grid(
     max_level: int | None = None,
     deform_bound: float | None = None,
 ) -> dict:
-    """Benchmark grid vs per-pixel rendering of the three scenes; returns a JSON-ready dict.
+    """Benchmark grid vs per-pixel rendering of :func:`bench_scenes`; returns a JSON-ready dict.
 
     Defaults: ``grid.default_levels`` (one-pixel finest blocks, coarsest 64 pixels),
     deform_bound = ``default_deform_bound`` (one pixel's angle).
@@ -154,7 +141,7 @@ def bench_grid(
 
         best_build = _best_ms(build_ms, repeat)
         best_frame = _best_ms(frame_ms, repeat)
-        # the grid's own settings: until session 13 these walls timed per-pixel renders
+        # the grid's own settings (without method="grid" these walls once timed per-pixel renders)
         grid_settings = replace(settings, method="grid", min_level=min_level, max_level=max_level, deform_bound=bound)
         walls = render_wall_ms(scene, grid_settings, repeat)
         point.generate()
@@ -185,4 +172,4 @@ def bench_grid(
     return out
 
 
-__all__ = ["bench_grid", "bench_scenes", "image_error"]
+__all__ = ["bench_grid", "bench_scenes", "render_wall_ms"]
