@@ -2,11 +2,11 @@
 
 ``bench.errors.image_error`` makes both 8-bit sRGB previews on the host and takes |Δ| and its
 p99 in float64 there: about 1.5 s a 4096×2048 frame on the 2-core CPU (7 s before the table
-encoding of ``kernels.io.srgb8_float32``), so that Table A.1's 200 frames × 13 schedules outlast a lent-GPU call (one did, with
-nothing written). Here a reference frame is made its 8-bit preview once, on the device, and kept there (3
-bytes a pixel and 1 of fate: 6.7 GB for 200 frames at 4096×2048); a test frame is encoded the
-same way on the device and only a 256-bin histogram of |Δ| (in 1/255 steps, all channels) and a
-count of differing fates come back. From the histogram the mean, the p99 (numpy's linear
+encoding of ``kernels.io.srgb8_float32``), so that Table A.1's 200 frames × 13 schedules outlast a
+lent-GPU call (one did, with nothing written). Here a reference frame is made its 8-bit preview
+once, on the device, and kept there (3 bytes a pixel and 1 of fate: 6.7 GB for 200 frames at
+4096×2048); a test frame is encoded the same way on the device and only a 256-bin histogram of
+|Δ| (in 1/255 steps, all channels) and a count of differing fates come back. From the histogram the mean, the p99 (numpy's linear
 interpolation between order statistics) and the PSNR are those of ``image_error`` exactly: the
 encoding is ``kernels.io.to_preview``'s, looked up in the same table (``srgb8_table``) from each
 value's float32 bit pattern; checked against it in tests/bench/test_preview_error.py.

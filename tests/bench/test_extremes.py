@@ -75,8 +75,8 @@ def test_rule_table_is_the_matrix_summarised(quick):
 
 
 def test_carter_drift_against_q_from_its_definition():
-    """A state built from (b, q) with p_θ from Q = p_θ² + cos²θ (b²/sin²θ − a²) (PHYSICS.md) has no
-    drift; p_θ off by δ drifts by (2 p_θ δ + δ²)/(p_θ² + cos²θ (b²/sin²θ + a²))."""
+    """A state built from (b, q) with p_θ from Q = p_θ² + cos²θ (b²/sin²θ − a²) ([JvTFT15] Eq. A.13)
+    has no drift; p_θ off by δ drifts by (2 p_θ δ + δ²)/(p_θ² + cos²θ (b²/sin²θ + a²))."""
     a, b, q, th = 0.9, 2.5, 11.0, 1.1
     c2, s2 = math.cos(th) ** 2, math.sin(th) ** 2
     pth = math.sqrt(q - c2 * (b * b / s2 - a * a))

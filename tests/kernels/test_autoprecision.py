@@ -30,7 +30,7 @@ def _pinhole(width: int, height: int, fov: float, **kw) -> RenderSettings:
 # Scenes the matrix did not use (its spins are 0, ±0.5, 0.9, 0.99, 0.999, 0.9999; its θ 1e-4, 0.01,
 # 0.2, 0.7, 1.2, π/2; its radii r+ + 0.05 ... 1e4 in 6 log steps; its views 64x32 and 32x32):
 UNSEEN = {
-    # far and narrow, as the hidden scene (r = 1e4, 0.25°): pixels of 3.6e-5 rad
+    # far and narrow, as a far camera's narrow shot (r = 1e4, 0.25°, docs/TRADEOFF.md): pixels of 3.6e-5 rad
     "far-narrow": (Scene(spin=0.7, camera=Camera(5000.0, 1.0, 0.3), disk=Disk(None, 25.0)), _pinhole(48, 24, 0.1)),
     # just outside the horizon near the equator, a 10° view out of the hole's shadow (yaw 180°):
     # every ray escapes, after a long climb out

@@ -1,7 +1,6 @@
-"""The disk summary and shadow stretch of frames between grids (kernels/paths/summary.py; issue
-10, items 3, 4 and 9): edges found where an independent per-pixel trace puts them, a
-deterministic build, the measured order of convergence to exact frames, the disk-plane crossing
-and bad paths."""
+"""The disk summary and shadow stretch of frames between grids (kernels/paths/summary.py): edges
+found where an independent per-pixel trace puts them, a deterministic build, the measured order
+of convergence to exact frames, the disk-plane crossing and bad paths."""
 
 from __future__ import annotations
 

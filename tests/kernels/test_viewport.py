@@ -1,4 +1,4 @@
-"""Free movement in the viewport (issue 15): four-grid frames, the lattice, the builder thread."""
+"""Free movement in the viewport (docs/VIEWPORT.md): four-grid frames, the lattice, the builder thread."""
 
 from __future__ import annotations
 
