@@ -16,7 +16,14 @@ if [ "${1:-}" = prepare ]; then
   set -euo pipefail
   py=${PY:-.venv/bin/python}
   : "${WARP_FOR_DEVICE:?set WARP_FOR_DEVICE to the script that stages Warp for the GPU machine (bench/gpu/README.md)}"
-  bash "$WARP_FOR_DEVICE"
+  # The staging script writes into its checkout's .git/info/exclude, which a git worktree lacks
+  # (.git is a file there): it runs in a scratch repository and its .device/ is moved here.
+  tmp=$(mktemp -d)
+  git -C "$tmp" init -q && cp pyproject.toml "$tmp/"
+  (cd "$tmp" && bash "$WARP_FOR_DEVICE")
+  mkdir -p .device && rm -rf .device/warp-1 .device/warp-2 .device/warp-env.sh
+  mv "$tmp/.device/warp-1" "$tmp/.device/warp-2" "$tmp/.device/warp-env.sh" .device/
+  rm -rf "$tmp"
   if [ -f .device/aot90/manifest.json ]; then
     "$py" -m kernels.aot update .device/aot90  # only the modules whose source changed
   else
