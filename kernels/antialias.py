@@ -40,7 +40,7 @@ from .grid.block import pixel_block
 from .grid.frame import FrameParams, launch_pixels
 from .grid.lattice import count_kernel
 from .pixel import shade
-from .projection import Projection, ProjectionParams, look_direction
+from .projection import Projection, ProjectionParams, look_direction, pixel_doppler
 from .tracer import RayBatch, RayRecord, Tracer
 from .variant import MODULE_OPTIONS, precision_kernel
 
@@ -82,11 +82,10 @@ def edge_kernel(rays: wp.array(dtype=Any), shape: ImageShape, edge: wp.array(dty
     edge[i] = mixed
 
 
-@precision_kernel(lambda t: {"proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3)})
-def subpixel_looks_kernel(proj: Any, pixels: wp.array(dtype=wp.int32), shape: ImageShape, k: int, looks: wp.array(dtype=Any)):
-    """Look directions of the k×k sub-pixel lattice (cell centres) of every listed pixel;
-    ray e·k² + b·k + a is sub-cell (a, b) of pixel ``pixels[e]``."""
-    t = wp.tid()
+@wp.func
+def subpixel_point(proj: Any, pixels: wp.array(dtype=wp.int32), shape: ImageShape, k: int, t: int):
+    """Continuous pixel position of ray t of the k×k sub-pixel lattice (cell centres) of the
+    listed pixels: ray e·k² + b·k + a is sub-cell (a, b) of pixel ``pixels[e]``."""
     kk = k * k
     p = pixels[t // kk]
     s = t % kk
@@ -95,7 +94,23 @@ def subpixel_looks_kernel(proj: Any, pixels: wp.array(dtype=wp.int32), shape: Im
     step = one / type(proj.width)(float(k))
     x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step
     y = type(proj.width)(float(p // shape.width)) + (type(proj.width)(float(s // k)) + half) * step
+    return x, y
+
+
+@precision_kernel(lambda t: {"proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3)})
+def subpixel_looks_kernel(proj: Any, pixels: wp.array(dtype=wp.int32), shape: ImageShape, k: int, looks: wp.array(dtype=Any)):
+    """Look directions of the k×k sub-pixel lattice (``subpixel_point``) of every listed pixel."""
+    t = wp.tid()
+    x, y = subpixel_point(proj, pixels, shape, k, t)
     looks[t] = look_direction(proj, x, y)
+
+
+@precision_kernel(lambda t: {"proj": ProjectionParams[t.name]})
+def subpixel_doppler_kernel(proj: Any, pixels: wp.array(dtype=wp.int32), shape: ImageShape, k: int, doppler: wp.array(dtype=wp.float32)):
+    """A moving camera's E_c/E_F (kernels/projection.pixel_doppler) at the sub-pixel lattice's rays."""
+    t = wp.tid()
+    x, y = subpixel_point(proj, pixels, shape, k, t)
+    doppler[t] = wp.float32(pixel_doppler(proj, x, y))
 
 
 @wp.kernel
@@ -270,9 +285,14 @@ def supersample_pixels(tracer: Tracer, textures, projection: Projection, idx: wp
     dev = v.device
     n = m * k * k
     looks = wp.empty(n, dtype=v.vec3, device=dev)
-    wp.launch(subpixel_looks_kernel[v.precision], dim=n, inputs=[projection.params(v.precision), idx, _shape(projection), k], outputs=[looks], device=dev)
+    inputs = [projection.params(v.precision), idx, _shape(projection), k]
+    wp.launch(subpixel_looks_kernel[v.precision], dim=n, inputs=inputs, outputs=[looks], device=dev)
+    doppler = None
+    if projection.moving:  # the sub-pixel rays' own E_c/E_F (docs/MOTION.md)
+        doppler = wp.empty(n, dtype=wp.float32, device=dev)
+        wp.launch(subpixel_doppler_kernel[v.precision], dim=n, inputs=inputs, outputs=[doppler], device=dev)
     sub = tracer.trace(looks, progress)
-    sub_rgba, _disk = shade(textures, sub)
+    sub_rgba, _disk = shade(textures, sub, doppler=doppler)
     wp.launch(box_filter_kernel, dim=m, inputs=[sub_rgba, idx, k], outputs=[rgba], device=dev)
     return stats
 

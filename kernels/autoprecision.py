@@ -36,6 +36,7 @@ import math
 import os
 from dataclasses import asdict, dataclass, replace
 
+from .motion import check_velocity, lorentz_gamma
 from .projection import Projection
 from .scene import RenderSettings, Scene, ValidationError, validate
 
@@ -129,8 +130,16 @@ def predicted_error(precision: str, tolerance: float, r: float, theta: float, ta
     return worst, f"{key}: the image moved up to {worst:.2g} rad (p99) near r = {r:.4g}, theta = {theta:.3g} in the extremes matrix"
 
 
-def _pixel_angle(settings: RenderSettings) -> float:
-    return float(Projection.of(settings).pixel_angle)
+def _pixel_angle(settings: RenderSettings, camera=None) -> float:
+    """The camera's smallest pixel as an angle of the ZAMO frame the rays are traced in: a moving
+    camera's image magnifies the ZAMO's directions towards its motion by up to γ(1 + β), so an
+    error of the traced directions moves its image by that much more (docs/MOTION.md)."""
+    pixel = float(Projection.of(settings).pixel_angle)
+    v = None if camera is None else check_velocity(camera.velocity)
+    if v is None:
+        return pixel
+    beta = math.sqrt(sum(x * x for x in v))
+    return pixel / (lorentz_gamma(v) * (1.0 + beta))
 
 
 def stand_in(settings: RenderSettings) -> RenderSettings:
@@ -148,7 +157,7 @@ def choose(scene: Scene, settings: RenderSettings, source: str | None = None, ta
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
     r, theta = float(scene.camera.r), float(scene.camera.theta)
-    pixel = _pixel_angle(settings)
+    pixel = _pixel_angle(settings, scene.camera)
     bound = PIXEL_FRACTION * pixel
     common = {"r": r, "pixel_rad": pixel, "bound_rad": bound}
     if settings.precision != AUTO:

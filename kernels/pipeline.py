@@ -23,7 +23,7 @@ from .resolved import Resolved, resolve
 from .results import RenderResult, half_beauty, render_metadata, to_host
 from .session import Session
 from .stats import frame_stats, ray_stats
-from .scene import METHODS, RenderSettings, Scene, validate
+from .scene import METHODS, RenderSettings, Scene, ValidationError, validate
 from .textures import SceneTextures
 from .tracer import RayBatch, Tracer
 from .variant import resolve_variant
@@ -83,21 +83,24 @@ def render_pixels(
 ) -> RenderResult:  # fmt: skip
     """Render a resolved scene with one geodesic per pixel (validated ``settings``).
 
-    ``rays``: (looks, origins), a look direction and a camera (r, θ, φ) per pixel (the ODS eyes of
-    kernels/stereo.py) instead of the projection's looks from the scene's camera; no edge
-    supersampling then (``settings.samples`` must be 1)."""
+    ``rays``: (looks, origins) or (looks, origins, doppler), a look direction and a camera
+    (r, θ, φ) per pixel (the ODS eyes of kernels/stereo.py) instead of the projection's looks from
+    the scene's camera, and a moving camera's E_c/E_F per pixel (None or left out: at rest); no
+    edge supersampling then (``settings.samples`` must be 1). A moving camera's looks are boosted
+    and its pixels' redshifts get E_c/E_F (docs/MOTION.md)."""
     session = Session() if session is None else session
     t0 = time.perf_counter()
     textures = SceneTextures(res, cache=session.textures)  # loads textures first: a bad sky fails before tracing
-    projection = Projection.of(settings)
+    projection = Projection.of(settings, res.scene.camera.velocity)
     v = res.variant
     n = projection.width * projection.height
     if rays is None:
         looks, origins = session.buffer(("looks", v.device, v.precision, projection), lambda: projection.pixel_looks(v)), None
+        doppler = session.buffer(("doppler", v.device, v.precision, projection), lambda: projection.pixel_doppler(v)) if projection.moving else None
     elif settings.samples != 1:
         raise ValueError("per-ray origins have no edge supersampling: samples must be 1")
     else:
-        looks, origins = rays
+        looks, origins, doppler = (*rays, None)[:3]
     batch = session.buffer(("rays", v.device, v.precision, n, res.through), lambda: RayBatch.allocate(n, v, res.through))
     shaded = session.buffer(
         ("shade", v.device, n), lambda: (wp.empty(n, dtype=wp.vec4f, device=v.device), wp.empty(n, dtype=wp.vec2f, device=v.device))
@@ -106,7 +109,7 @@ def render_pixels(
     t1 = time.perf_counter()
     tracer.trace(looks, progress, out=batch, origins=origins)
     t2 = time.perf_counter()
-    rgba, disk_aov = shade(textures, batch, projection, out=shaded)
+    rgba, disk_aov = shade(textures, batch, projection, out=shaded, doppler=doppler)
     aa = supersample_edges(tracer, textures, batch, projection, rgba, settings.samples) if settings.samples > 1 else {}
     beauty = to_host(rgba, session.host, half).reshape(settings.height, settings.width, 4)
     t3 = time.perf_counter()
@@ -150,6 +153,8 @@ def render_grid(
     session = Session() if session is None else session
     checked = settings if settings.method in METHODS else replace(settings, method=METHODS[0])
     res = resolve_render(scene, checked)
+    if scene.camera.moving:
+        raise ValidationError("the adaptive grid has no moving camera yet: use method pixel for a camera velocity (docs/MOTION.md)")
     check_levels(settings, min_level, max_level)
     t0 = time.perf_counter()
     textures = SceneTextures(res, cache=session.textures)

@@ -1,7 +1,8 @@
 """Per-pixel shading: one traced ray per pixel, coloured with its neighbours' footprint.
 
 ``shade_pixel_kernel`` colours traced :data:`~kernels.tracer.RayRecord` s (the sky bilinear, the
-disk with kernels/shading.disk_shade); :func:`shade` launches it (kernels/pipeline.py renders).
+disk with kernels/shading.disk_shade_seen, a moving camera's sky with kernels/shading.sky_seen);
+:func:`shade` launches it (kernels/pipeline.py renders).
 """
 
 from __future__ import annotations
@@ -16,7 +17,15 @@ from .footprint import sample_bilinear_wrap_u
 from .geodesic import DISK, ESCAPED, wrap_2pi
 from .results import AOV_NAMES
 from .projection import EQUIRECT, Projection, ProjectionParams, look_direction
-from .shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
+from .shading import (
+    L_THESIS_AREA,
+    DiskShading,
+    disk_over,
+    disk_shade_seen,
+    sky_seen,
+    sky_temperature_at,
+    thesis_area_magnification,
+)
 from .textures import SceneTextures
 from .tracer import RayBatch, RayRecord
 from .variant import MODULE_OPTIONS, precision_kernel
@@ -30,6 +39,14 @@ ProjectionParams64 = ProjectionParams["float64"]
 def sky_point(sky_tex: wp.array2d(dtype=wp.vec3f), s: Any):
     """Sky radiance at celestial (θ∞, φ∞), bilinear."""
     return sample_bilinear_wrap_u(sky_tex, float(s[1]) / (2.0 * wp.pi), float(s[0]) / wp.pi)
+
+
+@wp.func
+def sky_point_seen(ds: DiskShading, sky_tex: wp.array2d(dtype=wp.vec3f), sky_temp: wp.array2d(dtype=wp.float32), s: Any, g: float):
+    """Sky radiance at celestial (θ∞, φ∞), bilinear, seen by a moving camera for which the sky's
+    photons have g = E_c/E_F (kernels/shading.sky_seen)."""
+    c = sky_point(sky_tex, s)
+    return sky_seen(ds, c, sky_temperature_at(sky_temp, float(s[0]), float(s[1])), g)
 
 
 @wp.func
@@ -99,19 +116,27 @@ class PixelImage:
 def shade_pixel_kernel(
     rays: wp.array(dtype=Any),
     sky_tex: wp.array2d(dtype=wp.vec3f),
+    sky_temp: wp.array2d(dtype=wp.float32),
     ds: DiskShading,
     image: PixelImage,
+    doppler: wp.array(dtype=wp.float32),
     rgba: wp.array(dtype=wp.vec4f),
     disk_aov: wp.array(dtype=wp.vec2f),
 ):
-    """Colour of each ray: sky (bilinear), black horizon, the disk (kernels/shading.disk_shade;
+    """Colour of each ray: sky (bilinear), black horizon, the disk (kernels/shading.disk_shade_seen;
     alpha-blended over what lies behind a see-through disk), black unresolved.
 
     ``image.width`` > 0: the rays are the pixels of a width × height image, row-major; the disk
     footprint of a pixel (texture filter, thesis area lensing) comes from its neighbours.
+    ``doppler``: E_c/E_F of each ray for a moving camera (kernels/projection.observer_doppler),
+    empty at rest; ``sky_temp`` the sky's colour temperatures then (docs/MOTION.md).
     ``disk_aov`` = (g, observed T in K) of the disk hit, 0 off the disk."""
     i = wp.tid()
     rec = rays[i]
+    moving = doppler.shape[0] > 0
+    d_obs = float(1.0)
+    if moving:
+        d_obs = doppler[i]
     width = image.width
     height = image.height
     f = rec.fate
@@ -119,7 +144,10 @@ def shade_pixel_kernel(
     g = float(0.0)
     T = float(0.0)
     if f == ESCAPED:
-        c = sky_point(sky_tex, rec.sky)
+        if moving:
+            c = sky_point_seen(ds, sky_tex, sky_temp, rec.sky, d_obs)
+        else:
+            c = sky_point(sky_tex, rec.sky)
     elif f == DISK:
         h = rec.hit
         r = wp.float64(h[0])
@@ -166,26 +194,33 @@ def shade_pixel_kernel(
                 omega = pixel_solid_angle(image.proj, wp.float64(float(x)), wp.float64(float(y)))
                 if area > zero:
                     mu = thesis_area_magnification(area, omega, wp.float64(rec.length), r, ds.a, b, wp.float64(h[3]))
-        c, g, T = disk_shade(ds, r, phi, wp.float64(h[2]), b, dr, dphi, mu)
+        c, g, T = disk_shade_seen(ds, r, phi, wp.float64(h[2]), b, dr, dphi, mu, wp.float64(d_obs))
         if ds.opacity < 1.0:
             bf = rec.behind_fate
             cb = wp.vec3f(0.0, 0.0, 0.0)
             if bf == ESCAPED:
-                cb = sky_point(sky_tex, rec.behind_sky)
+                if moving:
+                    cb = sky_point_seen(ds, sky_tex, sky_temp, rec.behind_sky, d_obs)
+                else:
+                    cb = sky_point(sky_tex, rec.behind_sky)
             elif bf == DISK:
                 hb = rec.behind_hit
-                cb, gb, Tb = disk_shade(ds, wp.float64(hb[0]), wp.float64(hb[1]), wp.float64(hb[2]), b, zero, zero, mu)
+                cb, gb, Tb = disk_shade_seen(
+                    ds, wp.float64(hb[0]), wp.float64(hb[1]), wp.float64(hb[2]), b, zero, zero, mu, wp.float64(d_obs)
+                )  # fmt: skip
             c = disk_over(ds, c, cb)  # [Z23] §4.2.5
     rgba[i] = wp.vec4f(c[0], c[1], c[2], 1.0)
     disk_aov[i] = wp.vec2f(g, T)
 
 
 def shade(
-    textures: SceneTextures, batch: RayBatch, projection: Projection | None = None, out: tuple[wp.array, wp.array] | None = None
-) -> tuple[wp.array, wp.array]:
+    textures: SceneTextures, batch: RayBatch, projection: Projection | None = None, out: tuple[wp.array, wp.array] | None = None,
+    doppler: wp.array | None = None,
+) -> tuple[wp.array, wp.array]:  # fmt: skip
     """(RGBA, (g, T)) of every ray of ``batch``, device arrays (``out``: preallocated ones of at
     least ``batch.n``); with ``projection`` the batch is that image's pixels (enables the pixel
-    footprint)."""
+    footprint). ``doppler``: E_c/E_F per ray of a moving camera (float32, at least ``batch.n``;
+    ``Projection.pixel_doppler``), None at rest."""
     dev = textures.device
     if out is None:
         out = (wp.empty(batch.n, dtype=wp.vec4f, device=dev), wp.empty(batch.n, dtype=wp.vec2f, device=dev))
@@ -196,11 +231,17 @@ def shade(
     if projection is not None and projection.width * projection.height == batch.n:
         image.width, image.height = projection.width, projection.height
         image.proj = projection.params("float64")
+    moving = doppler is not None
+    if moving and doppler.shape[0] < batch.n:
+        raise ValueError(f"{doppler.shape[0]} Doppler factors for {batch.n} rays")
+    sky_temp = textures.sky_temperature if moving else textures.no_temperature()
+    factors = doppler if moving else wp.empty(0, dtype=wp.float32, device=dev)
     wp.launch(
-        shade_pixel_kernel[RayRecord.precision_of(batch.rays)], dim=batch.n, inputs=[batch.rays, textures.sky_tex, textures.disk, image],
-        outputs=[rgba, disk_aov], device=dev,
+        shade_pixel_kernel[RayRecord.precision_of(batch.rays)], dim=batch.n,
+        inputs=[batch.rays, textures.sky_tex, sky_temp, textures.disk, image, factors], outputs=[rgba, disk_aov], device=dev,
     )  # fmt: skip
     return rgba, disk_aov
+
 
 
 @precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name])})

@@ -35,12 +35,22 @@ The camera's orientation in its ZAMO frame (``look``: a rotation R, rows in (for
 up); :func:`look_matrix` builds it from yaw, pitch, roll) turns every look direction: N ← R·N,
 the columns of R being the camera's own forward, right and up. The host :class:`Projection` owns
 the parameters; kernels get them as a :data:`ProjectionParams` struct.
+
+A moving camera (``velocity``: β relative to its ZAMO, kernels/motion.py) forms its image in its
+own rest frame: the look N_c above (orientation applied) is the camera frame's, and the ray is
+traced along the ZAMO frame's N_F = :func:`boost_look` (N_c), the relativistic aberration
+([JvTFT15] App. A.1; docs/MOTION.md): with b = βB in (forward, right, up) and the photon's
+n = −N, n_F = (n_c + (γ − 1)(n_c·B)B + γβB)/(γ(1 + β n_c·B)). A photon seen along N_c has the
+energy ratio E_c/E_F = 1/(γ(1 − b·N_c)) (:func:`observer_doppler`), the factor the shading gives
+every redshift. This module is the one place pixel looks are made: :func:`look_direction` (every
+projection, the grid's lattice, the edge supersampling) and :func:`boost_look` (the stereo ODS
+eyes, kernels/stereo.py) apply the boost; at rest (``boost`` = 0) nothing of it runs.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -48,6 +58,7 @@ import warp as wp
 
 from .enums import Projection as ProjectionKind
 from .enums import SensorFit, warp_constants
+from .motion import boost_frame, check_velocity
 from .variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, precision_kernel, precision_struct
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
@@ -76,6 +87,10 @@ def ProjectionParams(t: ScalarTypes):
         rot_f: t.vec3  # rows of R: N ← (rot_f·N, rot_r·N, rot_u·N)
         rot_r: t.vec3
         rot_u: t.vec3
+        boost: int  # ≠ 0: a moving camera, looks boosted into the ZAMO frame (module docstring)
+        beta: t.vec3  # b = βB in (forward, right, up)
+        gamma: t.scalar  # γ = 1/√(1 − β²)
+        gamma_k: t.scalar  # (γ − 1)/β² = γ²/(γ + 1)
 
     return ProjectionParams
 
@@ -129,13 +144,52 @@ def rotate_look(rot_f: Any, rot_r: Any, rot_u: Any, n: Any):
 
 
 @wp.func
-def look_direction(proj: Any, x: Any, y: Any):
-    """Unit look direction (forward, right, up) of the ZAMO frame at continuous pixel position
-    (x, y): (x, y) = (i + ½, j + ½) is the centre of pixel (i, j); (0, 0) its top-left corner."""
+def boost_look(beta: Any, gamma: Any, gamma_k: Any, n: Any):
+    """The ZAMO frame's unit look N_F of the camera frame's look ``n`` = N_c of a camera moving
+    with b = ``beta`` (γ, (γ − 1)/β²): N_F = (N_c + k(N_c·b)b − γb)/(γ(1 − N_c·b)), the
+    aberration of [JvTFT15] App. A.1 for N = −n (module docstring); renormalised."""
+    nb = wp.dot(n, beta)
+    one = type(gamma)(1.0)
+    nf = (n + (gamma_k * nb) * beta - gamma * beta) / (gamma * (one - nb))
+    return wp.normalize(nf)
+
+
+@wp.func
+def observer_doppler(beta: Any, gamma: Any, n: Any):
+    """E_c/E_F = 1/(γ(1 − b·N_c)) of a photon the camera (moving with b = ``beta``) sees along
+    its own frame's look ``n`` = N_c: the factor a moving observer gives the redshift
+    g = p·u_obs/p·u_em of everything it sees ([JvTFT15] App. A.1; > 1 towards the motion)."""
+    return type(gamma)(1.0) / (gamma * (type(gamma)(1.0) - wp.dot(n, beta)))
+
+
+@wp.func
+def camera_look(proj: Any, x: Any, y: Any):
+    """Unit look direction (forward, right, up) of the camera's own frame at continuous pixel
+    position (x, y), its orientation applied: the ZAMO frame's at rest (module docstring)."""
     n = camera_direction(proj, x, y)
     if proj.rotate != 0:
         return rotate_look(proj.rot_f, proj.rot_r, proj.rot_u, n)
     return n
+
+
+@wp.func
+def look_direction(proj: Any, x: Any, y: Any):
+    """Unit look direction (forward, right, up) of the ZAMO frame at continuous pixel position
+    (x, y): (x, y) = (i + ½, j + ½) is the centre of pixel (i, j); (0, 0) its top-left corner.
+    A moving camera's look is boosted (module docstring)."""
+    n = camera_look(proj, x, y)
+    if proj.boost != 0:
+        return boost_look(proj.beta, proj.gamma, proj.gamma_k, n)
+    return n
+
+
+@wp.func
+def pixel_doppler(proj: Any, x: Any, y: Any):
+    """E_c/E_F of what the camera sees at continuous pixel position (x, y) (:func:`observer_doppler`
+    of its own frame's look); 1 at rest."""
+    if proj.boost == 0:
+        return type(proj.gamma)(1.0)
+    return observer_doppler(proj.beta, proj.gamma, camera_look(proj, x, y))
 
 
 @precision_kernel(lambda t: {"proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3)})
@@ -153,6 +207,16 @@ def looks_at_kernel(proj: Any, xy: wp.array(dtype=Any), looks: wp.array(dtype=An
     """Look direction at each continuous pixel position ``xy[i]``."""
     i = wp.tid()
     looks[i] = look_direction(proj, xy[i][0], xy[i][1])
+
+
+@precision_kernel(lambda t: {"proj": ProjectionParams[t.name]})
+def pixel_doppler_kernel(proj: Any, width: int, doppler: wp.array(dtype=wp.float32)):
+    """E_c/E_F of every pixel centre, row-major (j·W + i)."""
+    tid = wp.tid()
+    half = type(proj.width)(0.5)
+    x = type(proj.width)(float(tid % width)) + half
+    y = type(proj.width)(float(tid // width)) + half
+    doppler[tid] = wp.float32(pixel_doppler(proj, x, y))
 
 
 def look_matrix(yaw_deg: float = 0.0, pitch_deg: float = 0.0, roll_deg: float = 0.0) -> tuple[float, ...]:
@@ -205,16 +269,29 @@ class Projection:
     pixel_aspect: float = 1.0  # a pixel's width over its height (Blender: aspect x / aspect y)
     margin: int = 0  # extra pixels on every side of the frame (not equirect)
     look: tuple[float, ...] | None = None  # 3x3 rotation, row-major (None: the identity)
+    velocity: tuple[float, float, float] | None = None  # the camera's β (e_r, e_θ, e_φ); None: at rest
 
     @classmethod
-    def of(cls, settings) -> Projection:
-        """The projection of :class:`~kernels.scene.RenderSettings` (validated)."""
+    def of(cls, settings, velocity=None) -> Projection:
+        """The projection of :class:`~kernels.scene.RenderSettings` (validated) for a camera of
+        ``velocity`` (``Camera.velocity``, checked; None or zeros: at rest, the ZAMO's own looks).
+        Every projection of a scene's camera passes the camera's velocity."""
         return cls(
             ProjectionKind.parse(settings.projection), int(settings.width), int(settings.height), float(settings.fov_deg),
             None if settings.lens_mm is None else float(settings.lens_mm), float(settings.sensor_width_mm),
             float(settings.sensor_height_mm), SensorFit.parse(settings.sensor_fit), float(settings.shift_x),
             float(settings.shift_y), float(settings.pixel_aspect), int(settings.margin), check_look(settings.look),
+            check_velocity(velocity),
         )  # fmt: skip
+
+    @property
+    def moving(self) -> bool:
+        """The camera moves relative to its ZAMO: looks are boosted (module docstring)."""
+        return check_velocity(self.velocity) is not None
+
+    def at_rest(self) -> Projection:
+        """This projection for the camera at rest (its own frame's looks, unboosted)."""
+        return replace(self, velocity=None)
 
     @property
     def wraps(self) -> bool:
@@ -317,6 +394,7 @@ class Projection:
         look = IDENTITY if self.look is None else self.look
         p.rotate = int(self.look is not None and tuple(look) != IDENTITY)
         p.rot_f, p.rot_r, p.rot_u = (t.vec3(*look[3 * k : 3 * k + 3]) for k in range(3))
+        set_boost(p, self.velocity, precision)
         return p
 
     def pixel_looks(self, variant: Variant) -> wp.array:
@@ -326,6 +404,15 @@ class Projection:
         wp.launch(pixel_looks_kernel[variant.precision], dim=n, inputs=[self.params(variant.precision), self.width], outputs=[looks], device=variant.device)
         return looks
 
+    def pixel_doppler(self, variant: Variant) -> wp.array | None:
+        """Device array (float32) of E_c/E_F through every pixel centre, row-major; None at rest."""
+        if not self.moving:
+            return None
+        n = self.width * self.height
+        doppler = wp.empty(n, dtype=wp.float32, device=variant.device)
+        wp.launch(pixel_doppler_kernel[variant.precision], dim=n, inputs=[self.params(variant.precision), self.width], outputs=[doppler], device=variant.device)
+        return doppler
+
     def looks_at(self, xy: np.ndarray, variant: Variant) -> np.ndarray:
         """Host (N, 3) look directions at continuous pixel positions ``xy`` (N, 2)."""
         xy = np.ascontiguousarray(xy, dtype=np.dtype(variant.precision)).reshape(-1, 2)
@@ -333,6 +420,18 @@ class Projection:
         looks = wp.empty(len(xy), dtype=variant.vec3, device=variant.device)
         wp.launch(looks_at_kernel[variant.precision], dim=len(xy), inputs=[self.params(variant.precision), pts], outputs=[looks], device=variant.device)
         return looks.numpy()
+
+
+def set_boost(p, velocity, precision: str) -> None:
+    """Fill the boost fields of a :data:`ProjectionParams` ``p`` of ``precision`` for a camera of
+    ``velocity`` (checked; None: at rest, ``boost`` = 0)."""
+    t = TYPES[precision]
+    bf = boost_frame(velocity)
+    if bf is None:
+        p.boost, p.beta, p.gamma, p.gamma_k = 0, t.vec3(0.0, 0.0, 0.0), t.scalar(1.0), t.scalar(0.5)
+        return
+    b, gamma, k = bf
+    p.boost, p.beta, p.gamma, p.gamma_k = 1, t.vec3(*b), t.scalar(gamma), t.scalar(k)
 
 
 def pixel_looks(variant: Variant, settings) -> wp.array:
@@ -347,10 +446,15 @@ __all__ = [
     "PINHOLE",
     "Projection",
     "ProjectionParams",
+    "boost_look",
+    "camera_look",
     "check_look",
     "fov_of_lens",
     "look_direction",
     "look_matrix",
+    "observer_doppler",
+    "pixel_doppler",
     "pixel_looks",
     "rotate_look",
+    "set_boost",
 ]

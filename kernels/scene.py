@@ -13,6 +13,7 @@ import numpy as np
 
 from .enums import DiskMode, Intensity, Lensing, Method, Projection, Redshift, SensorFit, TemperatureModel, TextureFilter
 from .metric import horizon_radius, isco_radius
+from .motion import MotionError, check_velocity
 from .projection import check_look
 from .variant import CONSTANTS
 
@@ -42,11 +43,22 @@ class ValidationError(ValueError):
 
 @dataclass
 class Camera:
-    """ZAMO camera at Boyer–Lindquist (r, θ, φ), looking at the hole (forward = −e_r)."""
+    """Camera at Boyer–Lindquist (r, θ, φ), looking at the hole (forward = −e_r).
+
+    ``velocity`` (β_r, β_θ, β_φ): its velocity relative to the ZAMO there, components along the
+    ZAMO's e_r, e_θ, e_φ in units of c, |β| < 1; None (or zeros): the ZAMO itself, at rest. A
+    moving camera sees the sky and the disk aberrated, Doppler-shifted and beamed (docs/MOTION.md).
+    """
 
     r: float = 50.0
     theta: float = 0.45 * math.pi
     phi: float = 0.0
+    velocity: tuple[float, float, float] | None = None
+
+    @property
+    def moving(self) -> bool:
+        """The camera moves relative to its ZAMO (a valid, non-zero velocity)."""
+        return check_velocity(self.velocity) is not None
 
 
 @dataclass
@@ -181,6 +193,10 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
         raise ValidationError(f"camera r = {r} is beyond the supported {MAX_CAMERA_R:g}")
     if not 0.0 <= theta <= math.pi:
         raise ValidationError(f"camera theta must lie in [0, pi], got {theta}")
+    try:
+        check_velocity(cam.velocity)
+    except MotionError as e:
+        raise ValidationError(str(e)) from None
     if scene.disk is not None:
         d = scene.disk
         r_in = isco_radius(a) if d.r_in is None else _finite("disk r_in", d.r_in)
@@ -282,7 +298,11 @@ def _validate_camera(s: RenderSettings) -> None:
 def describe(scene: Scene, settings: RenderSettings, radii: tuple[float, float] | None = None) -> dict:
     """Flat, JSON/EXR-header friendly description of the render's inputs (``radii``: the disk's,
     when resolved already)."""
-    d = {"spin": scene.spin, "camera": asdict(scene.camera)}
+    camera = asdict(scene.camera)
+    velocity = check_velocity(camera.pop("velocity"))
+    if velocity is not None:  # a camera at rest is described as before (docs/MOTION.md)
+        camera["velocity"] = list(velocity)
+    d = {"spin": scene.spin, "camera": camera}
     radii = scene.disk_radii() if radii is None else radii
     if radii is not None:
         k = scene.disk

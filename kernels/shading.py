@@ -19,6 +19,10 @@ whose per-hit work is :func:`disk_shade`:
 5. optional thesis area "magnification" ([Z23] §4.1.5) as a brightness factor (off by default:
    radiance is conserved along rays, so a resolved disk needs none).
 
+A moving camera (docs/MOTION.md) multiplies each g by E_c/E_F of the photon
+(:func:`disk_shade_seen`) and sees the sky's radiance × g⁴ with black-body texels' colours at g·T
+(:func:`sky_seen`).
+
 The summed-area table functions (``sat_*``) also serve the grid's sky footprint filter.
 Only device functions and host helpers live here (no kernels: no extra Warp module to compile).
 """
@@ -212,13 +216,34 @@ def disk_shade(
     dphi: wp.float64,
     mu: wp.float64,
 ):
+    """:func:`disk_shade_seen` by the camera at rest (E_c/E_F = 1)."""
+    return disk_shade_seen(ds, r, phi, p_r, b, dr, dphi, mu, wp.float64(1.0))
+
+
+@wp.func
+def disk_shade_seen(
+    ds: DiskShading,
+    r: wp.float64,
+    phi: wp.float64,
+    p_r: wp.float64,
+    b: wp.float64,
+    dr: wp.float64,
+    dphi: wp.float64,
+    mu: wp.float64,
+    doppler: wp.float64,
+):
     """Colour (linear RGB), redshift g and observed temperature gT (K) of a disk hit.
 
     (r, φ, p_r) of the hit and the photon's b; (dr, dφ): half-widths of the pixel's footprint on
     the disk (texture filter); μ: the thesis' area magnification (used with lensing
-    "thesis-area"). g and gT are those of the emission model, also for the artist modes; 0 where
-    nothing emits (inside the ISCO without plunging gas)."""
+    "thesis-area"); ``doppler``: E_c/E_F of the photon for a moving camera
+    (kernels/projection.observer_doppler; 1 at rest), the factor g = p·u_obs/p·u_em gains over
+    the camera's ZAMO (docs/MOTION.md; not with redshift "none"). g and gT are those of the
+    emission model, also for the artist modes; 0 where nothing emits (inside the ISCO without
+    plunging gas)."""
     g, emits = disk_redshift(ds, r, b, p_r)
+    if ds.redshift != R_NONE:
+        g = g * doppler
     T = wp.float64(0.0)
     if emits != 0:
         if r < ds.r_isco:
@@ -241,6 +266,64 @@ def disk_shade(
         if ds.lensing == L_THESIS_AREA:
             c = c * float(mu)
     return c, float(g), float(T_obs)
+
+
+# ---------------------------------------------------------------------------------------------
+# The sky seen by a moving camera
+
+
+@wp.func
+def blackbody_chroma(ds: DiskShading, T: float):
+    """Linear sRGB of luminance 1 of a black body at T (K) (the LUT's colour, clamped to its range)."""
+    n = ds.bb_rgb.shape[0]
+    x = wp.clamp((wp.log10(wp.max(T, 1.0e-30)) - ds.bb_log10T_lo) * ds.bb_inv_dlog10T, 0.0, float(n - 1))
+    k = wp.min(int(x), n - 2)
+    f = x - float(k)
+    return ds.bb_rgb[k] * (1.0 - f) + ds.bb_rgb[k + 1] * f
+
+
+@wp.func
+def sky_temperature_at(temp: wp.array2d(dtype=wp.float32), th: float, ph: float):
+    """The colour temperature (K; 0: none) of the sky's texels at (θ∞, φ∞), bilinear as the sky's
+    colour (kernels/footprint.sample_bilinear_wrap_u); 0 for a sky without one (a 1×1 map)."""
+    h = temp.shape[0]
+    w = temp.shape[1]
+    if h * w <= 1:
+        return float(0.0)
+    x = ph / (2.0 * wp.pi) * float(w) - 0.5
+    y = wp.clamp(th / wp.pi * float(h) - 0.5, 0.0, float(h - 1))
+    x0 = wp.floor(x)
+    y0 = wp.floor(y)
+    fx = x - x0
+    fy = y - y0
+    i0 = int(x0) % w
+    if i0 < 0:
+        i0 += w
+    i1 = (i0 + 1) % w
+    j0 = int(y0)
+    j1 = wp.min(j0 + 1, h - 1)
+    top = temp[j0, i0] * (1.0 - fx) + temp[j0, i1] * fx
+    bot = temp[j1, i0] * (1.0 - fx) + temp[j1, i1] * fx
+    return top * (1.0 - fy) + bot * fy
+
+
+@wp.func
+def sky_seen(ds: DiskShading, c: wp.vec3f, T: float, g: float):
+    """The sky's radiance ``c`` (the camera's ZAMO sees it, docs/MOTION.md) seen by a camera for
+    which its photons have g = E_c/E_F: the bolometric intensity I ∝ g⁴ (I_ν/ν³ invariant) as a
+    factor g⁴ on the colour; where the texel has a colour temperature T > 0 (a black body: the
+    built-in stars, a blackbody sky) its colour also moves from the black body's at T to the one
+    at g·T, c + Y(c)·(ĉ(gT) − ĉ(T)) with ĉ the colour of luminance 1 and Y(c) the texel's
+    luminance ([sRGB] Y row): exactly Y·ĉ(gT) for a black-body texel, the texel's own tint kept
+    otherwise. A texel without T (an image sky) keeps its hue: a grey spectrum's approximation."""
+    g2 = g * g
+    g4 = g2 * g2
+    if T <= 0.0:
+        return c * g4
+    y = 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
+    d = blackbody_chroma(ds, g * T) - blackbody_chroma(ds, T)
+    out = c + y * d
+    return wp.vec3f(wp.max(out[0], 0.0), wp.max(out[1], 0.0), wp.max(out[2], 0.0)) * g4
 
 
 @wp.func
@@ -268,7 +351,11 @@ __all__ = [
     "BB_T_MIN",
     "TEMPERATURE_LUT_N",
     "DiskShading",
+    "blackbody_chroma",
     "disk_over",
     "disk_shade",
+    "disk_shade_seen",
+    "sky_seen",
+    "sky_temperature_at",
     "thesis_area_magnification",
 ]

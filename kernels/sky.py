@@ -7,6 +7,7 @@ scene-referred RGB float32 arrays of shape (H, W, 3).
 from __future__ import annotations
 
 import functools
+import math
 import os
 
 import numpy as np
@@ -22,8 +23,8 @@ def load_sky(source: str | os.PathLike | np.ndarray | None, height: int = 1024) 
     """Return the sky as float32 (H, W, 3) linear RGB.
 
     ``source`` is an array, a file readable by OpenImageIO (EXR/HDR/PNG/JPEG...), the name of a
-    built-in sky (``stars``, ``grid``, ``black``, optionally prefixed ``builtin:``), or None for
-    the default star field.
+    built-in sky (``stars``, ``grid``, ``black``, ``blackbody:T[:Y]``, optionally prefixed
+    ``builtin:``), or None for the default star field.
     """
     if source is None:
         return star_field(height)
@@ -33,6 +34,8 @@ def load_sky(source: str | os.PathLike | np.ndarray | None, height: int = 1024) 
     key = name.removeprefix("builtin:")
     if key in BUILTIN_SKIES and not os.path.exists(name):
         return {"stars": star_field, "grid": coordinate_grid, "black": _black}[key](height)
+    if is_blackbody_sky(key) and not os.path.exists(name):
+        return blackbody_sky(key, height)[0]
     return _as_rgb(read_image(name), name)
 
 
@@ -132,6 +135,26 @@ def star_field(height: int = 1024, n_stars: int = 9000, seed: int = 7) -> np.nda
     Star brightness follows a power law (many faint, few bright), colours span blackbody-like
     tints; each star is a small Gaussian splat widened by 1/sinθ in φ to stay round on the sky.
     """
+    return _star_field(height, n_stars, seed)[0]
+
+
+@_cached
+def star_field_temperature(height: int = 1024, n_stars: int = 9000, seed: int = 7) -> np.ndarray:
+    """(H, W) float32 colour temperature (K) of :func:`star_field`'s texels: each star, the band
+    and the background are black bodies of the temperature nearest their tint in chromaticity
+    (:func:`tint_temperature`), and a texel's is the luminance-weighted mean of what it holds
+    (a moving camera shifts their colours to g·T, docs/MOTION.md)."""
+    return _star_field(height, n_stars, seed, temperature=True)[1]
+
+
+BAND_TINT = (1.0, 0.92, 0.8)
+BACKGROUND = (0.0006, 0.0007, 0.001)
+STAR_TINTS = ((1.0, 0.75, 0.55), (1.0, 0.9, 0.8), (1.0, 1.0, 1.0), (0.75, 0.85, 1.0))
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # [sRGB] the Y row of linear sRGB → XYZ
+
+
+def _star_field(height: int, n_stars: int, seed: int, temperature: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """(image, its colour temperature map or None) of :func:`star_field`."""
     rng = np.random.default_rng(seed)
     width = 2 * height
     theta, phi = _directions(height)
@@ -142,15 +165,16 @@ def star_field(height: int = 1024, n_stars: int = 9000, seed: int = 7) -> np.nda
     mottle = 0.6 + 0.4 * np.sin(3.0 * phi + 2.0 * np.cos(5.0 * theta)) * np.cos(7.0 * theta - phi)
     band = 0.012 * np.exp(-((lat / 0.18) ** 2)) * mottle
     img = np.empty((height, width, 3), np.float32)
-    img[...] = (band[..., None] * np.array([1.0, 0.92, 0.8]) + np.array([0.0006, 0.0007, 0.001]))
+    img[...] = (band[..., None] * np.array(BAND_TINT) + np.array(BACKGROUND))
 
     # Stars uniform on the sphere.
     cos_t = rng.uniform(-1.0, 1.0, n_stars)
     st_theta = np.arccos(cos_t)
     st_phi = rng.uniform(0.0, 2.0 * np.pi, n_stars)
     flux = 0.02 * rng.pareto(1.6, n_stars) + 0.01
-    tint = np.array([[1.0, 0.75, 0.55], [1.0, 0.9, 0.8], [1.0, 1.0, 1.0], [0.75, 0.85, 1.0]])
-    colour = tint[rng.integers(0, len(tint), n_stars)] * flux[:, None]
+    tint = np.array(STAR_TINTS)
+    kind = rng.integers(0, len(tint), n_stars)
+    colour = tint[kind] * flux[:, None]
 
     sigma_px = 0.8
     rows = st_theta / np.pi * height - 0.5
@@ -173,4 +197,79 @@ def star_field(height: int = 1024, n_stars: int = 9000, seed: int = 7) -> np.nda
     sel = valid & (w > 1e-6)
     for c in range(3):
         np.add.at(img[:, :, c], (rr_b[sel], cc_b[sel]), (w * colour[:, c, None, None])[sel])
-    return img
+    if not temperature:
+        return img, None
+    t_band, t_bg = tint_temperature(BAND_TINT), tint_temperature(BACKGROUND)
+    y_band = band * float(LUMINANCE @ BAND_TINT)
+    y_bg = float(LUMINANCE @ BACKGROUND)
+    num = y_band * t_band + y_bg * t_bg
+    den = y_band + y_bg
+    y_star = colour @ LUMINANCE
+    t_star = np.array([tint_temperature(t) for t in STAR_TINTS])[kind]
+    np.add.at(num, (rr_b[sel], cc_b[sel]), (w * (y_star * t_star)[:, None, None])[sel])
+    np.add.at(den, (rr_b[sel], cc_b[sel]), (w * y_star[:, None, None])[sel])
+    return img, (num / den).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=64)
+def tint_temperature(rgb: tuple[float, float, float]) -> float:
+    """The temperature (K) of the black body whose linear sRGB chromaticity (r, g, b)/(r + g + b)
+    is nearest that of ``rgb``, on kernels/color.blackbody_lut's nodes from 1000 K to 40000 K."""
+    log10T, chroma, _ = _blackbody_nodes()
+    t = np.asarray(rgb, np.float64) / float(np.sum(rgb))
+    return float(10.0 ** log10T[np.argmin(((chroma - t) ** 2).sum(-1))])
+
+
+@functools.lru_cache(maxsize=1)
+def _blackbody_nodes():
+    from . import color
+
+    log10T, rgb, log10Y = color.blackbody_lut(1000.0, 40000.0, 4096)
+    return log10T, rgb / rgb.sum(-1, keepdims=True), log10Y
+
+
+def blackbody_sky(spec: str, height: int = 1024) -> tuple[np.ndarray, float]:
+    """The uniform sky ``blackbody:T`` or ``blackbody:T:Y``: every direction the colour of a black
+    body at T K (linear sRGB, kernels/color.py) with luminance Y (default 1, the disk's peak at
+    automatic exposure). Returns (image, T). SkyError for a bad T or Y."""
+    parts = spec.split(":")
+    try:
+        if len(parts) not in (2, 3) or parts[0] != "blackbody":
+            raise ValueError
+        T = float(parts[1])
+        Y = float(parts[2]) if len(parts) == 3 else 1.0
+    except ValueError:
+        raise SkyError(f"a blackbody sky is blackbody:T or blackbody:T:Y (K, luminance), got {spec!r}") from None
+    if not (math.isfinite(T) and 100.0 <= T <= 1.0e6) or not (math.isfinite(Y) and Y >= 0.0):
+        raise SkyError(f"{spec!r}: T must lie in 100..1e6 K and the luminance Y be >= 0")
+    from . import color
+
+    rgb = color.blackbody_linear_srgb(T)
+    rgb = np.asarray(rgb, np.float64) / float(LUMINANCE @ rgb) * Y
+    img = np.empty((height, 2 * height, 3), np.float32)
+    img[...] = rgb.astype(np.float32)
+    return img, T
+
+
+def is_blackbody_sky(name: str) -> bool:
+    return name.removeprefix("builtin:").startswith("blackbody:")
+
+
+def load_sky_temperature(source, height: int = 1024) -> np.ndarray | None:
+    """(H, W) float32 colour temperature (K) of the texels of ``source`` as :func:`load_sky`
+    makes it, where it has one: the built-in stars (:func:`star_field_temperature`) and a
+    blackbody sky (its T); None for any other (an image sky keeps its hue, docs/MOTION.md)."""
+    if source is None:
+        return star_field_temperature(height)
+    if isinstance(source, np.ndarray):
+        return None
+    name = os.fspath(source)
+    key = name.removeprefix("builtin:")
+    if os.path.exists(name):
+        return None
+    if key == "stars":
+        return star_field_temperature(height)
+    if is_blackbody_sky(key):
+        _, T = blackbody_sky(key, height)
+        return np.full((height, 2 * height), T, np.float32)
+    return None

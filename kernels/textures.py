@@ -22,7 +22,7 @@ from .enums import DiskMode, Intensity, Lensing, Redshift, TemperatureModel, Tex
 from .footprint import disk_summed_area_table, sky_summed_area_table
 from .resolved import Resolved
 from .shading import BB_N, BB_T_MAX, BB_T_MIN, TEMPERATURE_LUT_N, DiskShading
-from .sky import BUILTIN_SKIES, load_sky
+from .sky import BUILTIN_SKIES, is_blackbody_sky, load_sky, load_sky_temperature
 
 SKY_HEIGHT = 1024  # texels of the sky over θ∞ ∈ [0, π]
 
@@ -34,6 +34,7 @@ class SkyTextures:
 
     tex: wp.array2d(dtype=wp.vec3f)
     sat: wp.array2d(dtype=wp.vec4d)
+    temp: wp.array2d(dtype=wp.float32)  # colour temperature (K) of the texels: a moving camera's (1×1 zero: none)
 
 
 def source_key(source) -> tuple:
@@ -46,7 +47,7 @@ def source_key(source) -> tuple:
         return ("array", hashlib.sha256(a.view(np.uint8)).hexdigest(), a.shape, a.dtype.str)
     name = os.fspath(source)
     key = name.removeprefix("builtin:")
-    if key in BUILTIN_SKIES and not os.path.exists(name):
+    if (key in BUILTIN_SKIES or is_blackbody_sky(key)) and not os.path.exists(name):
         return ("builtin", key)
     try:
         st = os.stat(name)
@@ -82,19 +83,33 @@ class TextureCache:
 
 
 class _Sky:
-    """A sky on one device: its texels and, on first use, its summed-area table."""
+    """A sky on one device: its texels and, on first use, its summed-area table and its colour
+    temperature map."""
 
-    def __init__(self, rgb: np.ndarray, device: str):
+    def __init__(self, rgb: np.ndarray, device: str, source=None, height: int = SKY_HEIGHT):
         self.rgb = rgb
         self.device = device
         self.tex = wp.array(rgb, dtype=wp.vec3f, device=device)
         self._sat: wp.array | None = None
+        self._source, self._height = source, int(height)
+        self._temperature: wp.array | None = None
 
     @property
     def sat(self) -> wp.array:
         if self._sat is None:
             self._sat = wp.array(sky_summed_area_table(self.rgb), dtype=wp.vec4d, device=self.device)
         return self._sat
+
+    @property
+    def temperature(self) -> wp.array:
+        """(H, W) float32 colour temperatures (K) of the texels (kernels/sky.load_sky_temperature),
+        or a 1×1 zero where the sky has none: read by a moving camera only (docs/MOTION.md)."""
+        if self._temperature is None:
+            t = load_sky_temperature(self._source, self._height)
+            if t is None or t.shape != self.rgb.shape[:2]:
+                t = np.zeros((1, 1), np.float32)
+            self._temperature = wp.array(np.ascontiguousarray(t, np.float32), dtype=wp.float32, device=self.device)
+        return self._temperature
 
 
 class SceneTextures:
@@ -111,22 +126,36 @@ class SceneTextures:
 
         def build_sky():
             # float32 as on the device; a bad sky fails here, before any tracing
-            return _Sky(np.asarray(load_sky(sky, sky_height), dtype=np.float32), self.device)
+            return _Sky(np.asarray(load_sky(sky, sky_height), dtype=np.float32), self.device, sky, sky_height)
 
         self._sky = cache.get(("sky", self.device, source_key(sky), int(sky_height)), build_sky)
         self.sky_rgb = self._sky.rgb
         self.sky_tex = self._sky.tex
         self.disk, self.info = make_disk_shading(res, self.device, cache)
+        self._no_temperature: wp.array | None = None
 
     @property
     def sky_sat(self) -> wp.array:
         return self._sky.sat
 
-    def sky(self) -> SkyTextures:
-        """The sky texture with its summed-area table, for footprint filtering."""
+    @property
+    def sky_temperature(self) -> wp.array:
+        """The sky's colour temperature map (``_Sky.temperature``), built on first use."""
+        return self._sky.temperature
+
+    def sky(self, moving: bool = False) -> SkyTextures:
+        """The sky texture with its summed-area table, for footprint filtering; ``moving``: with
+        its colour temperature map (else a 1×1 zero, nothing built)."""
         s = SkyTextures()
         s.tex, s.sat = self.sky_tex, self.sky_sat
+        s.temp = self.sky_temperature if moving else self.no_temperature()
         return s
+
+    def no_temperature(self) -> wp.array:
+        """A 1×1 zero colour temperature map on this device (a sky seen at rest)."""
+        if self._no_temperature is None:
+            self._no_temperature = wp.zeros((1, 1), dtype=wp.float32, device=self.device)
+        return self._no_temperature
 
 
 def make_disk_shading(res: Resolved, device: str, cache: TextureCache | None = None) -> tuple[DiskShading, dict]:

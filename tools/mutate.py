@@ -264,7 +264,7 @@ MUTATIONS = [
              "256x128 (mean error against a per-pixel 8x8 reference 1.4e-4 → 1.6e-4)."),
     Mutation("A2", "kernels/antialias.py", "box_filter_kernel", "rgba[pixels[e]] = acc / float(kk)",
              "rgba[pixels[e]] = acc / float(kk + 1)", "edge AA box filter divides by k² + 1", T_AA),
-    Mutation("A3", "kernels/antialias.py", "subpixel_looks_kernel", "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step",
+    Mutation("A3", "kernels/antialias.py", "subpixel_point", "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step",
              "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k))) * step",
              "edge AA sub-pixel samples shifted half a cell left", T_AA),
     # --- kernels/viewport (free movement: the lattice of grids) ------------------------------
