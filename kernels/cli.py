@@ -24,6 +24,8 @@ from .cli_args import (
     flags,
     float_arg,
     int_arg,
+    motion_of,
+    moved,
     parse_camera,
 )
 from .scene import Camera, RenderSettings, Scene, ValidationError, preset
@@ -173,9 +175,12 @@ def camera_path(start: Camera, end: Camera, frames: int) -> list[Camera]:
     return out
 
 
-def read_path(path: str) -> tuple[list[Camera], list[float | None]]:
+def read_path(path: str) -> tuple[list[Camera], list[float | None], list[tuple[str, object] | None]]:
     """A camera path file: a JSON list with one entry per frame, ``{"camera": [r, theta, phi]}``
-    (radians) and optionally ``"spin": a``. Returns the cameras and the spins (None: the scene's)."""
+    (radians) and optionally ``"spin": a`` and the camera's motion, ``"velocity": [b_r, b_theta,
+    b_phi]`` (units of c, relative to the ZAMO; docs/MOTION.md) or ``"orbit": "prograde"`` /
+    ``"retrograde"``. Returns the cameras, the spins (None: the scene's) and the motions (None:
+    the command line's, ``cli_args.motion_of``)."""
     import json
 
     try:
@@ -185,7 +190,7 @@ def read_path(path: str) -> tuple[list[Camera], list[float | None]]:
         raise CliError(f"cannot read the path {path}: {e}") from None
     if not isinstance(frames, list) or not frames:
         raise CliError(f"{path}: a path is a non-empty JSON list of frames")
-    cameras, spins = [], []
+    cameras, spins, motions = [], [], []
     for k, entry in enumerate(frames):
         cam = entry.get("camera") if isinstance(entry, dict) else None
         if not (isinstance(cam, list) and len(cam) == 3 and all(isinstance(v, (int, float)) for v in cam)):
@@ -193,9 +198,19 @@ def read_path(path: str) -> tuple[list[Camera], list[float | None]]:
         spin = entry.get("spin")
         if spin is not None and not isinstance(spin, (int, float)):
             raise CliError(f"{path}: frame {k}: spin must be a number, got {spin!r}")
+        velocity, orbit = entry.get("velocity"), entry.get("orbit")
+        if velocity is not None and orbit is not None:
+            raise CliError(f"{path}: frame {k}: give \"velocity\" or \"orbit\", not both")
+        if velocity is not None and not (
+            isinstance(velocity, list) and len(velocity) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in velocity)
+        ):  # fmt: skip
+            raise CliError(f"{path}: frame {k}: velocity must be [b_r, b_theta, b_phi] (numbers, units of c), got {velocity!r}")
+        if orbit is not None and orbit not in ("prograde", "retrograde"):
+            raise CliError(f"{path}: frame {k}: orbit must be \"prograde\" or \"retrograde\", got {orbit!r}")
         cameras.append(Camera(*map(float, cam)))
         spins.append(None if spin is None else float(spin))
-    return cameras, spins
+        motions.append(("velocity", tuple(map(float, velocity))) if velocity is not None else ("orbit", orbit) if orbit is not None else None)
+    return cameras, spins, motions
 
 
 def frame_path(pattern: str, frame: int) -> str:
@@ -216,12 +231,12 @@ def cmd_animate(args) -> int:
     from .session import Session
     from .variant import device_name, resolve_variant
 
-    base = build_scene(args)
+    base = build_scene(args, motion=False)  # each frame's camera moves on its own (below)
     settings = build_settings(args)
     if args.path is not None:
         if args.start or args.end:
             raise CliError("--path gives every frame's camera: leave out --from and --to")
-        cameras, spins = read_path(args.path)
+        cameras, spins, motions = read_path(args.path)
         frames = len(cameras)
     else:
         frames = int_arg("frames", args.frames)
@@ -233,13 +248,15 @@ def cmd_animate(args) -> int:
     if args.path is None:
         start = parse_camera(args.start) if args.start else base.camera
         end = parse_camera(args.end) if args.end else start
-        cameras, spins = camera_path(start, end, frames), [None] * frames
+        cameras, spins, motions = camera_path(start, end, frames), [None] * frames, [None] * frames
     aovs = _parse_aovs(args.aov)
+    given = motion_of(args)  # every frame's motion unless its path entry has its own
     if aovs and not args.out:
         raise CliError("--aov names channels of the written frames: add --out")
     scenes = []
-    for k, (cam, spin) in enumerate(zip(cameras, spins)):
+    for k, (cam, spin, motion) in enumerate(zip(cameras, spins, motions)):
         scene = replace(base, camera=cam) if spin is None else replace(base, camera=cam, spin=spin)
+        scene = moved(scene, given if motion is None else motion, f"frame {k}: ")
         try:
             validate(scene, settings)
         except ValidationError as e:
@@ -392,7 +409,8 @@ def make_parser() -> argparse.ArgumentParser:
     a.add_argument("--to", dest="end", help="last camera R,THETA,PHI (default: the first); straight in r, theta, phi")
     a.add_argument("--frames", default="2", help="number of frames, both ends included")
     a.add_argument("--path", default=None,
-                   help='JSON list of frames, each {"camera": [r, theta, phi], "spin": a (optional)}, instead of --from/--to')
+                   help='JSON list of frames, each {"camera": [r, theta, phi], "spin": a, "velocity": [b_r, b_theta, b_phi] or '
+                        '"orbit": "prograde"|"retrograde" (each optional)}, instead of --from/--to')
     a.add_argument("--out", default=None, help="frame pattern, e.g. out/anim/frame_####.exr (frames from 0); none: render only")
     a.add_argument("--aov", action="append", help="extra EXR channels (comma separated, or 'all')")
     a.add_argument("--report", default=None, help="write timings as JSON here")

@@ -57,6 +57,47 @@ def parse_camera(text: str) -> Camera:
     return Camera(parse_angle(parts[0]), parse_angle(parts[1]), parse_angle(parts[2]))
 
 
+def parse_velocity(text: str, flag: str = "--camera-velocity") -> tuple[float, float, float]:
+    """``BR,BTH,BPH``: a camera velocity relative to its ZAMO, in units of c (kernels/motion.py)."""
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise CliError(f"{flag} expects BR,BTH,BPH (units of c, along e_r, e_theta, e_phi), got {text!r}")
+    return tuple(float_arg(flag.lstrip("-"), t) for t in parts)
+
+
+def motion_of(args) -> tuple[str, object] | None:
+    """The command line's camera motion: ("velocity", β), ("orbit", "prograde"|"retrograde") or
+    None (at rest); CliError for both flags at once."""
+    velocity, orbit = getattr(args, "camera_velocity", None), getattr(args, "camera_orbit", None)
+    if velocity is not None and orbit is not None:
+        raise CliError("--camera-orbit sets the camera's velocity: give it or --camera-velocity, not both")
+    if velocity is not None:
+        return "velocity", parse_velocity(velocity)
+    if orbit is not None:
+        return "orbit", orbit
+    return None
+
+
+def moved(scene: Scene, motion: tuple[str, object] | None, where: str = "") -> Scene:
+    """``scene`` with its camera moving as ``motion`` says (``motion_of``; None: unchanged): a
+    velocity as given, an orbit the circular equatorial geodesic at the camera's r
+    (kernels/motion.circular_orbit_velocity; CliError where it does not exist). ``where``
+    prefixes the message (an animation's frame)."""
+    from .motion import MotionError, circular_orbit_velocity
+
+    if motion is None:
+        return scene
+    kind, value = motion
+    if kind == "velocity":
+        velocity = tuple(float(v) for v in value)
+    else:
+        try:
+            velocity = circular_orbit_velocity(scene.spin, scene.camera.r, scene.camera.theta, value)
+        except MotionError as e:
+            raise CliError(f"{where}--camera-orbit {value}: {e}") from None
+    return replace(scene, camera=replace(scene.camera, velocity=velocity))
+
+
 def parse_disk(text: str) -> tuple[float | None, float]:
     parts = text.split(",")
     if len(parts) != 2:
@@ -86,7 +127,14 @@ def add_scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plunging-temperature", type=str, help="proper temperature of the plunging gas in K (default: disk peak)")
     p.add_argument("--mass", type=str, help="black-hole mass in solar masses (disk temperature)")
     p.add_argument("--mdot", type=str, help="accretion rate in solar masses per year (disk temperature)")
-    p.add_argument("--sky", type=str, help="equirectangular sky image, or builtin:stars|grid|black")
+    p.add_argument("--sky", type=str, help="equirectangular sky image, or builtin:stars|grid|black|blackbody:T[:Y] "
+                                           "(a uniform black body of T K and luminance Y, default 1)")
+    p.add_argument("--camera-velocity", type=str, default=None,
+                   help="the camera's velocity BR,BTH,BPH relative to the ZAMO at its position, units of c along e_r, e_theta, "
+                        "e_phi (|beta| < 1): aberration, Doppler shift and beaming (docs/MOTION.md)")
+    p.add_argument("--camera-orbit", choices=("prograde", "retrograde"), default=None,
+                   help="the camera moves on the circular equatorial geodesic at its r (theta = pi/2; prograde: along +phi, "
+                        "the disk's sense), [BPT72]")
 
 
 def add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> None:
@@ -150,7 +198,9 @@ def float_arg(name: str, text: str) -> float:
         raise CliError(f"--{name} must be a number, got {text!r}") from None
 
 
-def build_scene(args) -> Scene:
+def build_scene(args, motion: bool = True) -> Scene:
+    """The command line's scene; ``motion``: its camera moving as --camera-velocity /
+    --camera-orbit say (``animate`` moves each frame's camera instead)."""
     scene = preset(args.preset)
     if args.spin is not None:
         scene.spin = float_arg("spin", args.spin)
@@ -188,7 +238,7 @@ def build_scene(args) -> Scene:
             d.plunging_temperature = float_arg("plunging-temperature", args.plunging_temperature)
     if args.sky is not None:
         scene.sky = args.sky
-    return scene
+    return moved(scene, motion_of(args)) if motion else scene
 
 
 # The camera options a projection does not read (kernels/projection.py): given on the command line,

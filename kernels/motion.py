@@ -68,6 +68,31 @@ def boost_frame(velocity) -> tuple[tuple[float, float, float], float, float] | N
     return (-b_r, b_ph, -b_th), gamma, gamma * gamma / (gamma + 1.0)
 
 
+def zamo_displacement(velocity, d: np.ndarray) -> np.ndarray:
+    """A displacement ``d`` (..., 3) in the moving camera's rest frame, components (forward,
+    right, up), as the ZAMO frame measures it: the spatial part of the boosted 4-vector (0, d),
+    d + (γ − 1)(d·B̂)B̂ (its time part γβ d·B̂ changes nothing in a stationary spacetime). A stereo
+    rig's eyes, simultaneous in the camera's frame, sit that far apart in the ZAMO's
+    (kernels/stereo.py); ``d`` itself at rest."""
+    d = np.asarray(d, np.float64)
+    bf = boost_frame(velocity)
+    if bf is None:
+        return d
+    b, gamma, k = bf
+    b = np.asarray(b)
+    return d + (k * (d @ b))[..., None] * b  # (γ − 1)/β² (d·b) b = (γ − 1)(d·B̂)B̂
+
+
+def carried_velocity(velocity, q: np.ndarray) -> tuple[float, float, float] | None:
+    """``velocity`` (β_r, β_θ, β_φ) at one point expressed in another's ZAMO basis: q (3, 3) maps
+    (forward, right, up) components between the two frames (kernels/stereo.carried_look)."""
+    v = check_velocity(velocity)
+    if v is None:
+        return None
+    f, r, u = np.asarray(q, np.float64) @ np.array([-v[0], v[2], -v[1]])
+    return float(-f), float(-u), float(r)
+
+
 def _zamo(r: float, theta: float, a: float) -> tuple[float, float, float, float, float]:
     """(α, ω, ϖ, ρ, Δ) of the ZAMO at (r, θ), from kernels/metric.py's device functions run on
     the host in float64."""
@@ -123,6 +148,6 @@ def zamo_velocity(spin: float, r: float, theta: float, r_dot: float, theta_dot: 
 
 
 __all__ = [
-    "ORBITS", "MotionError", "boost_frame", "check_velocity", "circular_orbit_velocity", "lorentz_gamma",
-    "orbit_range", "zamo_velocity",
+    "ORBITS", "MotionError", "boost_frame", "carried_velocity", "check_velocity", "circular_orbit_velocity", "lorentz_gamma",
+    "orbit_range", "zamo_displacement", "zamo_velocity",
 ]  # fmt: skip

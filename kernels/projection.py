@@ -173,14 +173,20 @@ def camera_look(proj: Any, x: Any, y: Any):
 
 
 @wp.func
+def boosted(proj: Any, n: Any):
+    """The ZAMO frame's look of the camera frame's look ``n`` (:func:`boost_look` for a moving
+    camera, ``n`` itself at rest)."""
+    if proj.boost != 0:
+        return boost_look(proj.beta, proj.gamma, proj.gamma_k, n)
+    return n
+
+
+@wp.func
 def look_direction(proj: Any, x: Any, y: Any):
     """Unit look direction (forward, right, up) of the ZAMO frame at continuous pixel position
     (x, y): (x, y) = (i + ½, j + ½) is the centre of pixel (i, j); (0, 0) its top-left corner.
     A moving camera's look is boosted (module docstring)."""
-    n = camera_look(proj, x, y)
-    if proj.boost != 0:
-        return boost_look(proj.beta, proj.gamma, proj.gamma_k, n)
-    return n
+    return boosted(proj, camera_look(proj, x, y))
 
 
 @wp.func
@@ -447,6 +453,7 @@ __all__ = [
     "Projection",
     "ProjectionParams",
     "boost_look",
+    "boosted",
     "camera_look",
     "check_look",
     "fov_of_lens",

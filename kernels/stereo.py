@@ -36,6 +36,14 @@ rays meet at D. Every ray has its own origin and ZAMO frame (``trace_origins_ker
 escape radii and the shading's camera redshift stay the mono camera's (the eyes' ZAMO redshift
 differs by O(IPD·M/r²)).
 
+A moving camera (``Camera.velocity``, docs/MOTION.md): the rig is at rest in the camera's frame.
+Its eyes' offsets are the camera frame's; the ZAMO frame measures them as the boosted
+displacement d + (γ − 1)(d·B̂)B̂ (kernels/motion.zamo_displacement; the events, simultaneous for
+the camera, differ in ZAMO time, which a stationary spacetime ignores), and each eye moves with
+the camera's velocity carried into its own ZAMO basis like its orientation. ODS forms every ray's
+direction in the camera's frame and boosts it there (``eye_looks_kernel``, the projection's
+boost); its E_c/E_F goes to the shading. Warped stereo refuses a moving camera.
+
 Warped stereo (``warped``, pinhole, parallel or off-axis): the thesis' cheap pair from one trace
 ([Z23] §7.2): every pixel of the mono image moves sideways by its disparity, Eq. 7.1
 d = (½ IPD/p)·z/(z_s + z), which is a flat off-axis rig's: with f the focal length in pixels and
@@ -69,12 +77,14 @@ from typing import Any, Iterable
 import numpy as np
 import warp as wp
 
+from .enums import Projection as ProjectionKind
 from .enums import SensorFit
 from .metric import kerr_delta, kerr_rho2, zamo_frame
 from .geodesic import ESCAPED, HORIZON
 from .pipeline import render, render_pixels, resolve_render
 from .pixel import shade
-from .projection import IDENTITY, Projection, rotate_look
+from .motion import carried_velocity, check_velocity, zamo_displacement
+from .projection import IDENTITY, Projection, ProjectionParams, boosted, observer_doppler, rotate_look
 from .results import RenderResult, render_metadata, to_host
 from .scene import Camera, RenderSettings, Scene, ValidationError
 from .session import Session
@@ -197,7 +207,8 @@ def eye_view(scene: Scene, settings: RenderSettings, eye: str, stereo: Stereo) -
         return scene, settings
     offset, turn, fac = blender_eye(stereo, eye, conv)
     look = _look(settings)
-    r, th, ph = displaced(scene.camera, scene.spin, look @ offset)
+    velocity = scene.camera.velocity
+    r, th, ph = displaced(scene.camera, scene.spin, zamo_displacement(velocity, look @ offset))
     shift_x = settings.shift_x
     if turn != 0.0:
         look = look @ _yaw(turn)
@@ -212,17 +223,20 @@ def eye_view(scene: Scene, settings: RenderSettings, eye: str, stereo: Stereo) -
         lens = sensor / (2.0 * proj.fit_tan_half)  # lens_mm, or the lens a fov-given camera has on that sensor
         shift_x += fac * stereo.ipd / settings.sensor_width_mm * lens / conv
     eye_look = carried_look(scene.camera, th, ph, look)
-    cam = Camera(float(r), float(th), float(ph))
+    q = carried_look(scene.camera, th, ph, np.eye(3))
+    cam = Camera(float(r), float(th), float(ph), velocity=carried_velocity(velocity, q))
     return replace(scene, camera=cam), replace(settings, look=tuple(float(v) for v in eye_look.ravel()), shift_x=shift_x)
 
 
 def ods_rays(scene: Scene, settings: RenderSettings, eye: str, stereo: Stereo, variant: Variant):
-    """Per-pixel (directions n in the camera's ZAMO frame, eye origins (N, 3), eye orientations
-    (N, 3, 3)) of the ODS ``eye`` (module docstring), host float64 arrays."""
+    """Per-pixel (directions n in the camera's frame, eye origins (N, 3), eye orientations
+    (N, 3, 3)) of the ODS ``eye`` (module docstring), host float64 arrays. A moving camera's n
+    are its own frame's (``device_rays`` boosts them); the eyes' offsets are measured in the
+    ZAMO frame (kernels/motion.zamo_displacement)."""
     if settings.projection != "equirect":
         raise ValidationError(f"ods needs a 360° equirect camera, got {settings.projection!r}; use eyes")
     conv = stereo.check(scene.camera)
-    n = Projection.of(settings).pixel_looks(variant).numpy().astype(np.float64)  # the camera's rotation applied
+    n = Projection.of(settings).pixel_looks(variant).numpy().astype(np.float64)  # at rest: the camera frame's, its rotation applied
     up = np.array((0.0, 0.0, 1.0) if stereo.up is None else stereo.up, np.float64)
     up /= np.linalg.norm(up)
     side = -np.cross(n, up)  # n × u as a vector: (forward, right, up) components are a left-handed basis
@@ -234,33 +248,50 @@ def ods_rays(scene: Scene, settings: RenderSettings, eye: str, stereo: Stereo, v
         altitude = np.abs(np.arcsin(np.clip(n @ up, -1.0, 1.0)))
         fade = np.cos(0.5 * math.pi * np.clip((altitude - lo) / (hi - lo), 0.0, 1.0))
         offset = np.where(altitude > hi, 0.0, offset * fade)
-    d = side * offset[:, None]  # the eye's displacement in the camera's ZAMO frame
+    d = side * offset[:, None]  # the eye's displacement in the camera's frame
     if stereo.convergence_mode != "parallel":
         turned = conv * n - d
         n = turned / np.linalg.norm(turned, axis=-1, keepdims=True)
-    r, th, ph = displaced(scene.camera, scene.spin, d)
+    r, th, ph = displaced(scene.camera, scene.spin, zamo_displacement(scene.camera.velocity, d))
     rot = carried_look(scene.camera, th, ph, np.eye(3))
     return n, np.stack([r, th, ph], -1), rot
 
 
-@precision_kernel(lambda t: {"dirs": wp.array(dtype=t.vec3), "rot": wp.array(dtype=wp.types.matrix(shape=(3, 3), dtype=t.scalar)), "looks": wp.array(dtype=t.vec3)})
-def eye_looks_kernel(dirs: wp.array(dtype=Any), rot: wp.array(dtype=Any), looks: wp.array(dtype=Any)):
-    """looks[i] = R_i·dirs[i]: each ray's direction in its own eye's ZAMO frame."""
+@precision_kernel(lambda t: {
+    "dirs": wp.array(dtype=t.vec3), "rot": wp.array(dtype=wp.types.matrix(shape=(3, 3), dtype=t.scalar)),
+    "proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3),
+})  # fmt: skip
+def eye_looks_kernel(
+    dirs: wp.array(dtype=Any), rot: wp.array(dtype=Any), proj: Any, looks: wp.array(dtype=Any), doppler: wp.array(dtype=wp.float32)
+):  # fmt: skip
+    """looks[i] = R_i·N_F(dirs[i]): each ray's direction, boosted from the camera's frame into the
+    ZAMO's for a moving camera (``proj``'s boost, kernels/projection.boosted), in its own eye's
+    ZAMO frame; ``doppler[i]`` its E_c/E_F where ``doppler`` is not empty."""
     i = wp.tid()
     m = rot[i]
-    looks[i] = rotate_look(m[0], m[1], m[2], dirs[i])
+    n = dirs[i]
+    looks[i] = rotate_look(m[0], m[1], m[2], boosted(proj, n))
+    if doppler.shape[0] > 0:
+        doppler[i] = wp.float32(observer_doppler(proj.beta, proj.gamma, n))
 
 
-def device_rays(dirs: np.ndarray, origins: np.ndarray, rot: np.ndarray, variant: Variant) -> tuple[wp.array, wp.array]:
-    """(looks, origins) on the variant's device for ``Tracer.trace(looks, origins=...)``."""
+def device_rays(
+    dirs: np.ndarray, origins: np.ndarray, rot: np.ndarray, variant: Variant, velocity=None
+) -> tuple[wp.array, wp.array, wp.array | None]:  # fmt: skip
+    """(looks, origins, E_c/E_F or None at rest) on the variant's device for
+    ``Tracer.trace(looks, origins=...)`` and the shading; ``dirs`` in the frame of a camera of
+    ``velocity`` (``Camera.velocity``: boosted here)."""
     dt = np.dtype(variant.precision)
     dev = variant.device
     mat = wp.types.matrix(shape=(3, 3), dtype=variant.scalar)
     d = wp.array(np.ascontiguousarray(dirs, dt), dtype=variant.vec3, device=dev)
     m = wp.array(np.ascontiguousarray(rot, dt), dtype=mat, device=dev)
     looks = wp.empty(len(dirs), dtype=variant.vec3, device=dev)
-    wp.launch(eye_looks_kernel[variant.precision], dim=len(dirs), inputs=[d, m], outputs=[looks], device=dev)
-    return looks, wp.array(np.ascontiguousarray(origins, dt), dtype=variant.vec3, device=dev)
+    moving = check_velocity(velocity) is not None
+    doppler = wp.empty(len(dirs) if moving else 0, dtype=wp.float32, device=dev)
+    proj = Projection(ProjectionKind.EQUIRECT, 1, 1, velocity=velocity).params(variant.precision)  # its boost alone
+    wp.launch(eye_looks_kernel[variant.precision], dim=len(dirs), inputs=[d, m, proj], outputs=[looks, doppler], device=dev)
+    return looks, wp.array(np.ascontiguousarray(origins, dt), dtype=variant.vec3, device=dev), (doppler if moving else None)
 
 
 @wp.func
@@ -467,6 +498,8 @@ def render_warped(
         raise ValidationError("warped stereo moves both eyes by IPD/2 (pivot center): use eyes for a left/right pivot")
     if settings.method != "pixel":
         raise ValidationError("warped stereo warps a per-pixel trace: use method pixel")
+    if scene.camera.moving:
+        raise ValidationError("warped stereo warps a camera at rest (its disparity is a flat rig's): use eyes or ods for a moving camera")
     conv = stereo.check(scene.camera)
     session = Session() if session is None else session
     st = replace(settings, samples=1)
@@ -538,7 +571,7 @@ def render_stereo(
             st = replace(settings, samples=1)
             res = resolve_render(scene, st)
             dirs, origins, rot = ods_rays(scene, st, eye, stereo, res.variant)
-            rays = device_rays(dirs, origins, rot, res.variant)
+            rays = device_rays(dirs, origins, rot, res.variant, scene.camera.velocity)
             out[eye] = render_pixels(res, st, progress, session=session, aovs=aovs, rays=rays)
         out[eye].metadata["stereo"] = {"mode": mode, "eye": eye, **stereo.__dict__}
     return out
