@@ -59,6 +59,7 @@ T_COLOR = "tests/kernels/test_color.py"
 T_SHADING = "tests/kernels/test_shading.py"
 T_HASH = "tests/addon/test_content_hash.py tests/addon/test_content_hash_resolution.py"
 T_SEQ = "tests/addon/test_sequence.py tests/addon/test_camera_sequence.py"
+T_MOTION = "tests/kernels/test_motion.py"
 T_SEQ_KEY = "tests/addon/test_sequence.py::test_a_grid_is_keyed_on_what_its_geodesics_depend_on"
 T_FUNCS = "tests/kernels/test_interpolation_funcs.py"
 T_SEE = "tests/kernels/test_grid.py::test_full_refinement_reproduces_see_through_per_pixel_exactly tests/kernels/test_grid.py::test_see_through_grid_matches_per_pixel"
@@ -191,6 +192,14 @@ MUTATIONS = [
     Mutation("S5", "kernels/shading.py", "blackbody_color", "if T <= wp.float64(0.0):\n        return wp.vec3f(0.0, 0.0, 0.0)\n    x = (float(wp.log10(T))",
              "if T <= wp.float64(0.0):\n        return wp.vec3f(0.0, 0.0, 0.0)\n    x = (float(wp.log10(T * wp.float64(1.02)))",
              "colour looked up at 1.02 gT", T_BB + "::test_rendered_disk_colour_is_the_blackbody_at_gT"),
+    # --- a moving camera (kernels/projection.py boost, kernels/shading.py sky) ---------------
+    Mutation("MV1", "kernels/projection.py", "boost_look", "nf = (n + (gamma_k * nb) * beta - gamma * beta)",
+             "nf = (n + (gamma_k * nb) * beta + gamma * beta)", "aberration towards the wrong side", T_MOTION),
+    Mutation("MV2", "kernels/projection.py", "observer_doppler", "(gamma * (type(gamma)(1.0) - wp.dot(n, beta)))",
+             "(gamma * (type(gamma)(1.0) + wp.dot(n, beta)))", "Doppler factor of the opposite motion", T_MOTION),
+    Mutation("MV3", "kernels/shading.py", "sky_seen", "g4 = g2 * g2", "g4 = g2 * g", "sky beaming D³ instead of D⁴", T_MOTION),
+    Mutation("MV4", "kernels/shading.py", "sky_seen", "d = blackbody_chroma(ds, g * T) - blackbody_chroma(ds, T)",
+             "d = blackbody_chroma(ds, T) - blackbody_chroma(ds, T)", "black-body sky keeps its colour", T_MOTION),
     # --- kernels/grid/refine.py (refinement rule) -------------------------------------------
     Mutation("R1", "kernels/grid/refine.py", "interpolation_error", "return wp.max(twist, d) * type(scale)(0.125)",
              "return wp.max(twist, d) * type(scale)(0.0625)", "interpolation-error estimate halved", T_PIN),
