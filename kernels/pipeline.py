@@ -23,7 +23,7 @@ from .resolved import Resolved, resolve
 from .results import RenderResult, half_beauty, render_metadata, to_host
 from .session import Session
 from .stats import frame_stats, ray_stats
-from .scene import METHODS, RenderSettings, Scene, ValidationError, validate
+from .scene import METHODS, RenderSettings, Scene, validate
 from .textures import SceneTextures
 from .tracer import RayBatch, Tracer
 from .variant import resolve_variant
@@ -153,14 +153,12 @@ def render_grid(
     session = Session() if session is None else session
     checked = settings if settings.method in METHODS else replace(settings, method=METHODS[0])
     res = resolve_render(scene, checked)
-    if scene.camera.moving:
-        raise ValidationError("the adaptive grid has no moving camera yet: use method pixel for a camera velocity (docs/MOTION.md)")
     check_levels(settings, min_level, max_level)
     t0 = time.perf_counter()
     textures = SceneTextures(res, cache=session.textures)
     tracer = Tracer(res)
     v = res.variant
-    key = ("grid", v.device, v.precision, Projection.of(settings), min_level, max_level, float(sample_offset), res.through)
+    key = ("grid", v.device, v.precision, Projection.of(settings, scene.camera.velocity), min_level, max_level, float(sample_offset), res.through)
     grid = session.buffer(
         key, lambda: AdaptiveGrid(tracer, settings, min_level, max_level, deform_bound, disk_bound, sample_offset, dilate_disk_edge)
     )  # fmt: skip

@@ -9,6 +9,11 @@ pixel footprint (its four corners mapped to the celestial sphere), using the axi
 boxes around a pole widened to the pole; the box is at least one texel wide, where the box filter
 equals bilinear filtering (kernels/footprint.py).
 
+A moving camera (docs/MOTION.md): the lattice traces its boosted looks (the grid's projection
+carries the velocity), and each pixel's colours get its own E_c/E_F (kernels/projection.pixel_doppler
+at the pixel centre): the disk's g (kernels/shading.disk_shade_seen) and the sky's g⁴ and colour
+(kernels/shading.sky_seen, after the footprint filter).
+
 A see-through disk: what lies behind it is interpolated in the same way from the behind values of
 all four corners (they are continuous across the disk's edge), grouped by behind fate (the sky
 behind with its own footprint, a second disk image point-sampled as the per-pixel renderer does),
@@ -34,10 +39,18 @@ import warp as wp
 from ..enums import TextureFilter, warp_constants
 from ..footprint import quad_solid_angle, sample_bilinear_wrap_u, sky_footprint_color, sky_unit
 from ..geodesic import DISK, ESCAPED, wrap_2pi
-from ..projection import ProjectionParams
+from ..projection import ProjectionParams, pixel_doppler
 from ..results import HostBuffers, to_host
 from ..scene import ValidationError
-from ..shading import L_THESIS_AREA, DiskShading, disk_over, disk_shade, thesis_area_magnification
+from ..shading import (
+    L_THESIS_AREA,
+    DiskShading,
+    disk_over,
+    disk_shade_seen,
+    sky_seen,
+    sky_temperature_at,
+    thesis_area_magnification,
+)
 from ..textures import SceneTextures, SkyTextures
 from ..tracer import RayRecord, run_on_cores
 from ..variant import MODULE_OPTIONS, ScalarTypes, precision_kernel, precision_struct
@@ -138,12 +151,12 @@ def disk_footprint(hc: Any, rq: Any, pq: Any):
 
 
 @wp.func
-def disk_color(ds: DiskShading, fp: Any, cell: Any, hc: Any, rq: Any, pq: Any, b: wp.float64, length: wp.float64):
+def disk_color(ds: DiskShading, fp: Any, cell: Any, hc: Any, rq: Any, pq: Any, b: wp.float64, length: wp.float64, doppler: wp.float64):
     """The disk's colour, g, gT and thesis lensing factor μ at the pixel (kernels/shading.disk_shade,
     the per-pixel renderer's model) from its hit at the centre (``hc``) and its corners' (r, φ)
     (``disk_samples``): the footprint on the disk is the (r, φ) box for the texture filter
     (``disk_footprint``), and its area for the thesis' lensing factor μ, [Z23] §4.1.5 (1 without
-    that option)."""
+    that option); ``doppler``: a moving camera's E_c/E_F at the pixel (docs/MOTION.md; 1 at rest)."""
     r_c, ph_c, half_dr, half_dphi = disk_footprint(hc, rq, pq)
     mu = wp.float64(1.0)
     if ds.lensing == L_THESIS_AREA:
@@ -163,17 +176,18 @@ def disk_color(ds: DiskShading, fp: Any, cell: Any, hc: Any, rq: Any, pq: Any, b
         if area > wp.float64(0.0):
             omega_pix = pixel_solid_angle(cell, fp)
             mu = thesis_area_magnification(area, omega_pix, length, r_c, ds.a, b, wp.float64(hc[3]))
-    c, g, T = disk_shade(ds, r_c, ph_c, wp.float64(hc[2]), b, half_dr, half_dphi, mu)
+    c, g, T = disk_shade_seen(ds, r_c, ph_c, wp.float64(hc[2]), b, half_dr, half_dphi, mu, doppler)
     return c, g, T, mu
 
 
 @wp.func
 def disk_color_at(
-    ds: DiskShading, fp: Any, cell: Any, hc: Any, f: wp.vec4i, h0: Any, h1: Any, h2: Any, h3: Any, b: wp.float64, length: wp.float64
+    ds: DiskShading, fp: Any, cell: Any, hc: Any, f: wp.vec4i, h0: Any, h1: Any, h2: Any, h3: Any, b: wp.float64, length: wp.float64,
+    doppler: wp.float64,
 ):  # fmt: skip
     """``disk_color`` of the pixel from one block's corners."""
     rq, pq = disk_samples(fp, cell, hc, f, h0, h1, h2, h3)
-    return disk_color(ds, fp, cell, hc, rq, pq, b, length)
+    return disk_color(ds, fp, cell, hc, rq, pq, b, length, doppler)
 
 
 @wp.func
@@ -197,7 +211,7 @@ def sky_samples(fp: Any, cell: Any, w_esc: Any, f: wp.vec4i, s0: Any, s1: Any, s
 
 
 @wp.func
-def sky_color(sky: SkyTextures, fp: Any, cell: Any, th: Any, ph: Any, ts: Any, ps: Any):
+def sky_color(sky: SkyTextures, fp: Any, cell: Any, th: Any, ph: Any, ts: Any, ps: Any):  # the camera's ZAMO sees it
     """The sky's colour at the pixel from the celestial directions at its centre (θ∞, φ∞) and
     corners (``sky_samples``): the footprint box of the corners, or bilinear at the centre with
     ``fp.background`` POINT; × μ with ``fp.magnify_sky``; and the lensing magnification
@@ -226,16 +240,22 @@ def sky_color(sky: SkyTextures, fp: Any, cell: Any, th: Any, ph: Any, ts: Any, p
 
 
 @wp.func
-def sky_color_at(sky: SkyTextures, fp: Any, cell: Any, w_esc: Any, f: wp.vec4i, s0: Any, s1: Any, s2: Any, s3: Any):
-    """(θ∞, φ∞) at the pixel centre, ``sky_color`` and μ of the pixel from one block's corners."""
+def sky_color_at(
+    ds: DiskShading, sky: SkyTextures, fp: Any, cell: Any, w_esc: Any, f: wp.vec4i, s0: Any, s1: Any, s2: Any, s3: Any, doppler: float
+):  # fmt: skip
+    """(θ∞, φ∞) at the pixel centre, ``sky_color`` and μ of the pixel from one block's corners; a
+    moving camera (``fp.proj.boost``) sees that colour with E_c/E_F = ``doppler``
+    (kernels/shading.sky_seen, the colour temperature at the centre)."""
     th, ph, ts, ps = sky_samples(fp, cell, w_esc, f, s0, s1, s2, s3)
     c_sky, mag = sky_color(sky, fp, cell, th, ph, ts, ps)
+    if fp.proj.boost != 0:
+        c_sky = sky_seen(ds, c_sky, sky_temperature_at(sky.temp, float(th), float(ph)), doppler)
     return th, ph, c_sky, mag
 
 
 @wp.func
 def behind_color_at(
-    ds: DiskShading, sky: SkyTextures, fp: Any, cell: Any, w: Any, r0: Any, r1: Any, r2: Any, r3: Any, mu: wp.float64
+    ds: DiskShading, sky: SkyTextures, fp: Any, cell: Any, w: Any, r0: Any, r1: Any, r2: Any, r3: Any, mu: wp.float64, doppler: float
 ):  # fmt: skip
     """What lies behind a see-through disk at the pixel, from the block corners' behind values
     (records r: fates, sky, hits, photon b) grouped by fate with the pixel's bilinear weights ``w``,
@@ -249,13 +269,13 @@ def behind_color_at(
     c_disk = w_disk[0] + w_disk[1] + w_disk[2] + w_disk[3]
     color = wp.vec3f(0.0, 0.0, 0.0)
     if c_esc > zero:
-        th, ph, c_sky, mag = sky_color_at(sky, fp, cell, w_esc, f, r0.behind_sky, r1.behind_sky, r2.behind_sky, r3.behind_sky)
+        th, ph, c_sky, mag = sky_color_at(ds, sky, fp, cell, w_esc, f, r0.behind_sky, r1.behind_sky, r2.behind_sky, r3.behind_sky, doppler)
         color = color + float(c_esc) * c_sky
     if c_disk > zero:
         hb = interp_hit(w_disk, r0.behind_hit, r1.behind_hit, r2.behind_hit, r3.behind_hit)
         bb = weighted_mean4(w_disk, r0.consts[0], r1.consts[0], r2.consts[0], r3.consts[0])
         d0 = wp.float64(0.0)
-        c_d, g_b, T_b = disk_shade(ds, wp.float64(hb[0]), wp.float64(hb[1]), wp.float64(hb[2]), wp.float64(bb), d0, d0, mu)
+        c_d, g_b, T_b = disk_shade_seen(ds, wp.float64(hb[0]), wp.float64(hb[1]), wp.float64(hb[2]), wp.float64(bb), d0, d0, mu, wp.float64(doppler))
         color = color + float(c_disk) * c_d
     return color
 
@@ -301,6 +321,8 @@ def frame_kernel(
     t = wp.tid() + fp.first
     zero = type(fp.offset)(0.0)
     level, cell, w, r0, r1, r2, r3 = pixel_block(fp, state, level_offset, points, t)
+    half = type(fp.offset)(0.5)
+    doppler = float(pixel_doppler(fp.proj, type(fp.offset)(float(t % fp.width)) + half, type(fp.offset)(float(t // fp.width)) + half))
     f = wp.vec4i(r0.fate, r1.fate, r2.fate, r3.fate)
     w_esc, w_disk, coverage = fate_coverage(w, f)
     c_esc = coverage[0]
@@ -311,7 +333,7 @@ def frame_kernel(
     ph = zero
     mag = float(0.0)
     if c_esc > zero:
-        th, ph, c_sky, mag = sky_color_at(sky, fp, cell, w_esc, f, r0.sky, r1.sky, r2.sky, r3.sky)
+        th, ph, c_sky, mag = sky_color_at(ds, sky, fp, cell, w_esc, f, r0.sky, r1.sky, r2.sky, r3.sky, doppler)
         color = color + float(c_esc) * c_sky
     dr = zero
     dphi = zero
@@ -324,10 +346,10 @@ def frame_kernel(
         b_c = weighted_mean4(w_disk, r0.consts[0], r1.consts[0], r2.consts[0], r3.consts[0])
         l_c = weighted_mean4(w_disk, r0.length, r1.length, r2.length, r3.length)
         c_d, g_disk, T_disk, mu = disk_color_at(
-            ds, fp, cell, hc, f, r0.hit, r1.hit, r2.hit, r3.hit, wp.float64(b_c), wp.float64(l_c)
+            ds, fp, cell, hc, f, r0.hit, r1.hit, r2.hit, r3.hit, wp.float64(b_c), wp.float64(l_c), wp.float64(doppler)
         )  # fmt: skip
         if fp.through != 0:
-            c_b = behind_color_at(ds, sky, fp, cell, w, r0, r1, r2, r3, mu)
+            c_b = behind_color_at(ds, sky, fp, cell, w, r0, r1, r2, r3, mu, doppler)
             c_d = disk_over(ds, c_d, c_b)  # [Z23] §4.2.5, the per-pixel renderer's blend
         color = color + float(c_disk) * c_d
     rgba[t] = wp.vec4f(color[0], color[1], color[2], 1.0)
@@ -418,7 +440,7 @@ class GridFrame:
         cores, ``progress`` asked between chunks (False: RenderCancelled, within a chunk's time)."""
         g = self.grid
         dev = g.variant.device
-        sky = self.textures.sky()
+        sky = self.textures.sky(moving=g.projection.moving)
         n = g.width * g.height
         wp.synchronize_device(dev)
         t0 = time.perf_counter()

@@ -141,7 +141,8 @@ def grid_key(grid: AdaptiveGrid) -> dict:
         "max_steps": res.max_steps,
         # The whole projection: a grid traced for another lens, sensor, shift, margin or camera
         # orientation holds other rays (format 1 recorded only kind, size and fov).
-        "projection": {f.name: _plain(getattr(p, f.name)) for f in dataclasses.fields(p)},
+        # A moving camera's velocity (docs/MOTION.md) only where it moves: a rest grid's key is as before.
+        "projection": {f.name: _plain(getattr(p, f.name)) for f in dataclasses.fields(p) if not (f.name == "velocity" and p.velocity is None)},
         "levels": [grid.min_level, grid.max_level],
         "deform_bound": grid.deform_bound,
         "disk_bound": grid.disk_bound,
@@ -192,7 +193,7 @@ class AdaptiveGrid:
         check_levels(settings, min_level, max_level)
         self.variant: Variant = tracer.variant
         self.through = bool(tracer.through)
-        self.projection = Projection.of(settings)
+        self.projection = Projection.of(settings, tracer.resolved.scene.camera.velocity)  # a moving camera's boosted looks
         self.width = self.projection.width
         self.height = self.projection.height
         self.min_level = int(min_level)

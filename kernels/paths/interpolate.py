@@ -134,7 +134,7 @@ def behind_blend(ds: DiskShading, sky: SkyTextures, ga: Any, gb: Any, slots: int
                 x = xb
                 y = yb
             level, cell, w, r0, r1, r2, r3 = pixel_block_at(g.fp, g.state, g.level_offset, g.points, x, y)
-            c_k = behind_color_at(ds, sky, g.fp, cell, w, r0, r1, r2, r3, mu)
+            c_k = behind_color_at(ds, sky, g.fp, cell, w, r0, r1, r2, r3, mu, 1.0)  # cameras at rest (PathRenderer)
             if k == 0:
                 c_a = c_k
             else:
@@ -321,7 +321,7 @@ def blend_kernel(
             l_c = l_b
             rq = rq_b
             pq = pq_b
-        c_d, g_disk, T_disk, mu = disk_color(ds, ga.fp, own, hc, rq, pq, wp.float64(b_c), wp.float64(l_c))
+        c_d, g_disk, T_disk, mu = disk_color(ds, ga.fp, own, hc, rq, pq, wp.float64(b_c), wp.float64(l_c), wp.float64(1.0))
         if ga.fp.through != 0:
             # What lies behind needs the blended disk's μ: a second pass over the grids, each
             # read again where the first pass read it.

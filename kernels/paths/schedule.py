@@ -110,6 +110,11 @@ class PathRenderer:
                 resolve_render(sc, settings)
             except ValidationError as e:
                 raise ValidationError(f"frame {k}: {e}") from None
+            if sc.camera.moving:  # the blend shades with the cameras at rest (kernels/paths/interpolate.py)
+                raise ValidationError(
+                    f"frame {k}: frames between grids are made for cameras at rest; a moving camera's frames are each "
+                    "rendered from their own grid (leave out --error-bound and --frames-per-grid; docs/MOTION.md)"
+                )  # fmt: skip
         self.session = Session() if session is None else session  # textures, page-locked frame buffers
         self.grids: dict[int, AdaptiveGrid] = {}
         self.report = PathReport()

@@ -333,10 +333,35 @@ def test_eyes_move_with_the_camera():
     assert left.camera.phi / rest.camera.phi == pytest.approx(1.25, rel=1e-9)  # γ = 1.25
 
 
-def test_grid_refuses_a_moving_camera_for_now():
-    sc = Scene(camera=Camera(30.0, 1.0, 0.0, velocity=(0.0, 0.0, 0.3)))
-    with pytest.raises(ValidationError, match="moving camera"):
-        render(sc, RenderSettings(width=32, height=16, method="grid", device="cpu"))
+@pytest.mark.parametrize("opacity", [1.0, 0.5])
+def test_a_fully_refined_grid_is_the_moving_per_pixel_image(opacity):
+    """The grid traces the moving camera's boosted looks and shades each pixel with its own
+    E_c/E_F: fully refined on pixel centres (tests/kernels/test_grid.py's exactness check) it is
+    the per-pixel image bitwise, disk g included; the moving grid has its own key."""
+    from kernels.grid import pixel_level
+    from kernels.grid.lattice import grid_key
+    from kernels.pipeline import render_grid
+
+    w, h = 64, 32
+    p = pixel_level(h)
+    sc = Scene(spin=0.9, camera=Camera(25.0, 0.45 * math.pi, 0.0, velocity=(-0.3, 0.1, 0.45)), disk=Disk(None, 20.0, opacity=opacity))
+    st = RenderSettings(width=w, height=h, device="cpu", precision="float64", samples=1)
+    ref = render(sc, st)
+    res = render_grid(sc, st, p, p, 1.0, sample_offset=0.5, background="point")
+    for name in ("fate", "sky.theta", "sky.phi", "disk.r", "disk.phi", "disk.g", "disk.T"):
+        assert np.array_equal(res.aovs[name], ref.aovs[name]), name
+    assert np.array_equal(res.beauty, ref.beauty)
+    rest = render_grid(replace(sc, camera=replace(sc.camera, velocity=None)), st, p, p, 1.0, sample_offset=0.5, background="point")
+    assert not np.array_equal(rest.beauty, res.beauty)
+    assert res.metadata["grid"]["hash"] != rest.metadata["grid"]["hash"]
+
+
+def test_frames_between_grids_refuse_a_moving_camera():
+    from kernels.paths.schedule import PathRenderer
+
+    scenes = [Scene(camera=Camera(30.0, 1.0, 0.1 * k, velocity=(0.0, 0.0, 0.3))) for k in range(3)]
+    with pytest.raises(ValidationError, match="frame 0: frames between grids are made for cameras at rest"):
+        PathRenderer(scenes, RenderSettings(width=32, height=16, method="grid", device="cpu"))
 
 
 def test_check_velocity():
