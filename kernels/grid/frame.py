@@ -440,7 +440,7 @@ class GridFrame:
         cores, ``progress`` asked between chunks (False: RenderCancelled, within a chunk's time)."""
         g = self.grid
         dev = g.variant.device
-        sky = self.textures.sky(moving=g.projection.moving)
+        sky = self.textures.sky(moving=self.params().proj.boost != 0)  # a moving camera reads the colour temperatures
         n = g.width * g.height
         wp.synchronize_device(dev)
         t0 = time.perf_counter()

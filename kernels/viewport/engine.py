@@ -36,6 +36,7 @@ import warp as wp
 from ..enums import Projection as ProjectionKind
 from ..grid import default_levels
 from ..pipeline import resolve_render
+from ..motion import check_velocity
 from ..projection import Projection
 from ..scene import Camera, RenderSettings, Scene, ValidationError
 from ..session import Session
@@ -260,11 +261,12 @@ class ViewportEngine:
             return self.result
         v = self.variant
         rgba, display, _host = self._out(view.width, view.height)
-        proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg,
-                          shift_x=view.shift_x, shift_y=view.shift_y, look=view.look).params(v.precision)  # fmt: skip
+        proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg, shift_x=view.shift_x,
+                          shift_y=view.shift_y, look=view.look, velocity=check_velocity(view.velocity)).params(v.precision)  # fmt: skip
+        sky = self._sky if proj.boost == 0 else self.textures.sky(moving=True)  # a moving eye: the sky's colour temperatures
         ds = self._ds
         ds.r_cam, ds.th_cam = wp.float64(view.r), wp.float64(view.theta)  # the view's own redshift
-        wp.launch(view_kernel[v.precision], dim=view.width * view.height, inputs=[proj, view_grids(v, grids, view.phi), self._sky, ds],
+        wp.launch(view_kernel[v.precision], dim=view.width * view.height, inputs=[proj, view_grids(v, grids, view.phi), sky, ds],
                   outputs=[rgba, display], device=v.device, stream=self.stream)  # fmt: skip
         nodes = [(g.node, w) for g, w in grids]
         self.result = UpdateResult(rgba, display, view.width, view.height, nodes, hit, n_hit, n_want, 1e3 * (time.perf_counter() - t0), found=how)

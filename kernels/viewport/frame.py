@@ -20,6 +20,12 @@ One thread per pixel of the view's pinhole frame:
    (kernels/shading.disk_shade; footprint half-widths from the corners' (r, φ)); a see-through
    disk is blended over what lies behind it, point-sampled per grid (as the per-pixel renderer).
 
+A moving eye (``View.velocity``, docs/MOTION.md): its looks are boosted into the ZAMO frame
+(kernels/projection.look_direction), so the 360° grids traced at rest are resampled through the
+boost, exact up to the grids' own interpolation (a direction's geodesic does not depend on the
+eye's velocity; the boost magnifies the ZAMO frame's directions towards the motion by up to
+γ(1 + β), and the grids' error with them); each pixel's colours get its E_c/E_F.
+
 The frame is written linear (``rgba``) and sRGB-encoded for display (``display``, [sRGB]).
 Not done here: the thesis' lensing factor (``lensing="thesis-area"``, a comparison option) is 1.
 """
@@ -42,8 +48,8 @@ from ..grid.block import (
     weighted_mean4,
 )
 from ..grid.frame import GridView, disk_footprint
-from ..projection import ProjectionParams, look_direction
-from ..shading import DiskShading, disk_over, disk_shade
+from ..projection import ProjectionParams, look_direction, pixel_doppler
+from ..shading import DiskShading, disk_over, disk_shade_seen, sky_seen, sky_temperature_at
 from ..textures import SkyTextures
 from ..variant import MODULE_OPTIONS, ScalarTypes, precision_kernel, precision_struct
 
@@ -119,9 +125,10 @@ def vec_sky(v: Any):
 
 
 @wp.func
-def behind_point_color(ds: DiskShading, sky: SkyTextures, w: Any, r0: Any, r1: Any, r2: Any, r3: Any):
+def behind_point_color(ds: DiskShading, sky: SkyTextures, w: Any, r0: Any, r1: Any, r2: Any, r3: Any, doppler: float, moving: int):
     """What lies behind a see-through disk at a point, point-sampled (sky bilinear, a second disk
-    image unfiltered; black shadow) from the block corners' behind values grouped by fate."""
+    image unfiltered; black shadow) from the block corners' behind values grouped by fate; seen by
+    a moving eye (``moving``) with E_c/E_F = ``doppler`` (docs/MOTION.md)."""
     zero = type(w[0])(0.0)
     f = wp.vec4i(r0.behind_fate, r1.behind_fate, r2.behind_fate, r3.behind_fate)
     w_esc = group_weights(w, f, ESCAPED)
@@ -131,12 +138,15 @@ def behind_point_color(ds: DiskShading, sky: SkyTextures, w: Any, r0: Any, r1: A
     color = wp.vec3f(0.0, 0.0, 0.0)
     if c_esc > zero:
         s = interp_sky(w_esc, r0.behind_sky, r1.behind_sky, r2.behind_sky, r3.behind_sky)
-        color = color + float(c_esc) * sample_bilinear_wrap_u(sky.tex, float(s[1]) / (2.0 * wp.pi), float(s[0]) / wp.pi)
+        c_s = sample_bilinear_wrap_u(sky.tex, float(s[1]) / (2.0 * wp.pi), float(s[0]) / wp.pi)
+        if moving != 0:
+            c_s = sky_seen(ds, c_s, sky_temperature_at(sky.temp, float(s[0]), float(s[1])), doppler)
+        color = color + float(c_esc) * c_s
     if c_disk > zero:
         hb = interp_hit(w_disk, r0.behind_hit, r1.behind_hit, r2.behind_hit, r3.behind_hit)
         bb = weighted_mean4(w_disk, r0.consts[0], r1.consts[0], r2.consts[0], r3.consts[0])
         d0 = wp.float64(0.0)
-        c_d, g_b, T_b = disk_shade(ds, wp.float64(hb[0]), wp.float64(hb[1]), wp.float64(hb[2]), wp.float64(bb), d0, d0, wp.float64(1.0))
+        c_d, g_b, T_b = disk_shade_seen(ds, wp.float64(hb[0]), wp.float64(hb[1]), wp.float64(hb[2]), wp.float64(bb), d0, d0, wp.float64(1.0), wp.float64(doppler))
         color = color + float(c_disk) * c_d
     return color
 
@@ -152,7 +162,7 @@ def srgb_encode_channel(c: float):
 
 
 @wp.func
-def grid_sample(g: Any, sky: SkyTextures, ds: DiskShading, xc: Any, yc: Any, xs: Any, ys: Any):
+def grid_sample(g: Any, sky: SkyTextures, ds: DiskShading, xc: Any, yc: Any, xs: Any, ys: Any, doppler: float, moving: int):
     """One grid at a view pixel: centre (xc, yc) and corners (xs, ys) in its image. Returns the
     fate coverage, the sky (θ∞, φ∞) at the centre and corners, the disk hit at the centre, the
     corners' disk (r, φ), the photon's b, and what lies behind the disk."""
@@ -192,7 +202,7 @@ def grid_sample(g: Any, sky: SkyTextures, ds: DiskShading, xc: Any, yc: Any, xs:
             rq[q] = hq[0]
             pq[q] = hq[1]
         if fp.through != 0:
-            back = behind_point_color(ds, sky, w, r0, r1, r2, r3)
+            back = behind_point_color(ds, sky, w, r0, r1, r2, r3, doppler, moving)
     return cov, th, ph, ts, ps, hc, rq, pq, b, back
 
 
@@ -208,7 +218,8 @@ def view_kernel(proj: Any, grids: Any, sky: SkyTextures, ds: DiskShading, rgba: 
     width = int(proj.width)
     x = type(fp.offset)(float(t % width))
     y = type(fp.offset)(float(t // width))
-    xc, yc = equirect_point(fp, look_direction(proj, x + half, y + half))
+    xc, yc = equirect_point(fp, look_direction(proj, x + half, y + half))  # a moving eye's look boosted: the rest grid resampled
+    doppler = float(pixel_doppler(proj, x + half, y + half))
     xs = wp.vector(zero, zero, zero, zero)
     ys = wp.vector(zero, zero, zero, zero)
     for q in range(4):
@@ -258,7 +269,7 @@ def view_kernel(proj: Any, grids: Any, sky: SkyTextures, ds: DiskShading, rgba: 
                 g = grids.g2
             elif k == 3:
                 g = grids.g3
-            cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(g, sky, ds, xc, yc, xs, ys)
+            cov_k, th, ph, ts, ps, hc, rq, pq, b, back_k = grid_sample(g, sky, ds, xc, yc, xs, ys, doppler, proj.boost)
             cov = cov + wk * cov_k
             if cov_k[0] > zero:
                 if n_sky == 0:
@@ -305,6 +316,8 @@ def view_kernel(proj: Any, grids: Any, sky: SkyTextures, ds: DiskShading, rgba: 
             sky.sat, wp.float64(ts[0]), wp.float64(ts[1]), wp.float64(ts[2]), wp.float64(ts[3]),
             wp.float64(ps[0]), wp.float64(ps[1]), wp.float64(ps[2]), wp.float64(ps[3]),
         )  # fmt: skip
+        if proj.boost != 0:
+            c_sky = sky_seen(ds, c_sky, sky_temperature_at(sky.temp, float(th), float(ph)), doppler)
         color = color + float(cov[0]) * c_sky
     if n_disk > 0:
         hc = h1
@@ -320,7 +333,7 @@ def view_kernel(proj: Any, grids: Any, sky: SkyTextures, ds: DiskShading, rgba: 
                 pq[q] = wrap_2pi(ph_ref + dq_sum[q] * inv)
         back = back / float(w_disk)
         r_c, ph_c, half_dr, half_dphi = disk_footprint(hc, rq, pq)
-        c_d, g_d, T_d = disk_shade(ds, r_c, ph_c, wp.float64(hc[2]), wp.float64(b), half_dr, half_dphi, wp.float64(1.0))
+        c_d, g_d, T_d = disk_shade_seen(ds, r_c, ph_c, wp.float64(hc[2]), wp.float64(b), half_dr, half_dphi, wp.float64(1.0), wp.float64(doppler))
         if fp.through != 0:
             c_d = disk_over(ds, c_d, back)  # [Z23] §4.2.5
         color = color + float(cov[2]) * c_d

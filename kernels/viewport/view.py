@@ -7,7 +7,9 @@ kernels/projection.py) and a pinhole frustum (size, horizontal field of view, le
 (Blender's ``RegionView3D.view_matrix`` / ``window_matrix``) and the hole's world matrix.
 
 Only r and θ change the geodesics (the metric is stationary and axisymmetric): φ is an offset of
-φ∞ and of the disk's φ, the orientation a rotation of the look directions. Grids are therefore
+φ∞ and of the disk's φ, the orientation a rotation of the look directions, and a moving eye's
+velocity (``velocity``, docs/MOTION.md) the boost of its look directions into the ZAMO frame: the
+360° grids, traced at rest, are resampled through it. Grids are therefore
 traced at the nodes of a lattice in (ln r, θ) ([Z23] §9.2.2 proposes the four grids around the
 camera): node (i, j) at ln r = i·h_r, θ = (j + ½)·h_θ with h_θ = π/n_θ, n_θ even, so that no node
 lies on the spin axis nor in the disk plane. A view in the cell (i, j) … (i + 1, j + 1) is
@@ -27,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..motion import check_velocity
 from ..projection import check_look
 from ..scene import ValidationError
 
@@ -56,6 +59,7 @@ class View:
     look: tuple[float, ...] | None = None
     shift_x: float = 0.0
     shift_y: float = 0.0
+    velocity: tuple[float, float, float] | None = None  # the eye's β relative to its ZAMO (docs/MOTION.md)
 
     def check(self) -> None:
         """ValidationError for a view the engine cannot draw (NaN, a zero-sized frame ...)."""
@@ -70,6 +74,7 @@ class View:
             raise ValidationError(f"view theta must lie in [0, pi], got {self.theta}")
         try:
             check_look(self.look)
+            check_velocity(self.velocity)
         except ValueError as e:
             raise ValidationError(f"view {e}") from None
 

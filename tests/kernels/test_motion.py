@@ -367,3 +367,40 @@ def test_frames_between_grids_refuse_a_moving_camera():
 def test_check_velocity():
     assert check_velocity(None) is None and check_velocity((0, 0, 0)) is None
     assert check_velocity([0.1, 0.2, 0.3]) == (0.1, 0.2, 0.3)
+
+
+def test_the_viewport_resamples_rest_grids_through_the_boost():
+    """A moving eye in the viewport reads the 360° grids traced at rest through its boosted looks
+    (kernels/viewport/frame.py): on a lattice node its frame matches the moving camera's exact
+    per-pixel render about as well as the rest view matches the rest render. Exact but for the
+    grids' interpolation, which the boost magnifies by up to γ(1 + β) towards the motion."""
+    from kernels import preset
+    from kernels.color import srgb_encode
+    from kernels.viewport import View, ViewLattice, ViewportEngine
+
+    grid = RenderSettings(width=256, height=128, projection="equirect", precision="float32", device="cpu")
+    lattice = ViewLattice(0.2, 16)
+    eng = ViewportEngine(preset("thesis"), grid, lattice, max_grids=4)
+    try:
+        r, th = lattice.node(19, 7)
+        w, h = 64, 36
+        errors, built = {}, []
+        for v in (None, (-0.5, 0.0, 0.0), (0.0, 0.0, 0.5)):
+            view = View(r, th, 0.3, w, h, 60.0, velocity=v)
+            eng.update(view)
+            assert eng.builder.wait_idle(300.0)
+            assert eng.update(view).hit
+            got = eng.frame_host(linear=True)[..., :3]
+            sc = replace(preset("thesis"), camera=Camera(r, th, 0.3, velocity=v))
+            ref = render(sc, RenderSettings(width=w, height=h, projection="pinhole", fov_deg=60.0, device="cpu", precision="float32", samples=16))
+            errors[v] = float(np.abs(srgb_encode(got) - srgb_encode(ref.beauty[..., :3])).mean())
+            built.append(eng.stats()["grids_built"])
+        assert built[1:] == built[:1] * 2  # the rest grids served every velocity: none traced for the moving views
+    finally:
+        eng.close()
+    rest = errors[None]
+    assert 0.0 < rest < 3.0 / 255.0
+    for v in errors:
+        if v is not None:
+            beta = math.hypot(*v)
+            assert errors[v] <= 1.2 * (1.0 + beta) / math.sqrt(1.0 - beta * beta) * rest, (v, errors)
