@@ -28,9 +28,11 @@ from . import bake, bridge, sequence, warmup
 
 
 def uses_grids(bl_scene) -> bool:
-    """Bake Animation makes this scene's frames from stored grids (module docstring)."""
+    """Bake Animation makes this scene's frames from stored grids (module docstring); a moving
+    camera's frames are baked one by one (frames between grids are made for cameras at rest,
+    kernels/paths/schedule.py)."""
     k = bl_scene.kerr
-    return k.sequence_method == "GRIDS" and k.method == "GRID"
+    return k.sequence_method == "GRIDS" and k.method == "GRID" and k.camera_motion == "REST"
 
 
 def expected_errors() -> tuple[type[BaseException], ...]:

@@ -160,7 +160,8 @@ def device_failure(exc: BaseException) -> bool:
 def on_frame(frame: int, exc: BaseException) -> BaseException:
     """The same expected error, its message naming the frame (a keyframed value can be out of range
     on one frame only)."""
-    return type(exc)(f"frame {frame}: {bridge.describe_error(exc)}")
+    message = bridge.describe_error(exc)
+    return type(exc)(message if message.startswith(f"frame {frame}: ") else f"frame {frame}: {message}")
 
 
 class _OnThread:

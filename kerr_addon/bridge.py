@@ -26,7 +26,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix, Vector
 
-from . import budget
+from . import budget, motion
 
 # Bumped when the meaning of a baked image (or of its content hash) changes for the same parameters.
 BAKE_FORMAT = 5  # 2: the physical (blackbody) disk and its options; 3: file inputs hashed by content; 4: grid bakes anti-aliased (samples); 5: frames made from stored grids anti-aliased too
@@ -50,6 +50,11 @@ def engine():
             import kernels as k  # repository root on sys.path (tests, demo)
         _engine = k
     return _engine
+
+
+def engine_motion():
+    """``kernels.motion`` of the engine package (a moving camera's velocity, docs/MOTION.md)."""
+    return importlib.import_module(engine().__name__ + ".motion")
 
 
 def engine_aot():
@@ -106,13 +111,19 @@ class PlacementError(ValueError):
     """The scene has no usable black hole / camera arrangement."""
 
 
+def hole_local(hole_matrix: Matrix, location: Vector) -> tuple[Vector, Matrix]:
+    """(a world position in the Empty's local frame, Blender units; the Empty's rotation): its scale
+    is ignored (module docstring)."""
+    loc, rot, _scale = hole_matrix.decompose()
+    rot3 = rot.to_matrix()
+    return rot3.transposed() @ (Vector(location) - loc), rot3
+
+
 def place_camera(hole_matrix: Matrix, camera_location: Vector, units_per_m: float) -> CameraPlacement:
     """Camera (r, θ, φ) and its frame from the Empty's world matrix and the camera's world position."""
     if not units_per_m > 0.0:
         raise PlacementError(f"Blender units per M must be positive, got {units_per_m}")
-    loc, rot, _scale = hole_matrix.decompose()
-    rot3 = rot.to_matrix()
-    p = rot3.transposed() @ (Vector(camera_location) - loc)  # camera in the Empty's local frame
+    p, rot3 = hole_local(hole_matrix, camera_location)  # camera in the Empty's local frame
     dist = p.length
     if dist == 0.0:
         raise PlacementError("the camera sits exactly at the black hole's centre")
@@ -344,7 +355,8 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
     hole = hole_object(bl_scene)
     hole_eval = hole.evaluated_get(depsgraph) if depsgraph is not None else hole
     cam_eval = None
-    if camera_location is None or target == "camera":
+    scene_camera = camera_location is None or target == "camera"  # not a viewport's free position (at rest)
+    if scene_camera:
         cam = camera or bl_scene.camera
         if cam is None:
             raise PlacementError("the scene has no camera")
@@ -367,9 +379,24 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
         sky = resolve_path(k.sky_image, "Sky Image")
     else:
         sky = "builtin:" + k.sky_source.lower()
+    velocity = None
+    if scene_camera:
+        frame = float(scene_eval.frame_current) + float(getattr(scene_eval, "frame_subframe", 0.0))
+        velocity = motion.camera_velocity(bl_scene, k, placement, cam, frame)
+    if velocity is not None:
+        speed = math.sqrt(sum(float(v) * float(v) for v in velocity))
+        if not speed < 1.0:
+            how = f"Camera Motion {k.camera_motion.title()!r}"
+            if k.camera_motion == "ANIMATION":
+                how += f" at Time Scale {k.camera_time_scale:g} M per frame"
+            given = ", ".join(f"{float(v):.4g}" for v in velocity)
+            raise k_mod.ValidationError(
+                f"frame {scene_eval.frame_current}: the camera's velocity ({given}) has |beta| = {speed:.4g} >= 1 ({how}): "
+                "a camera moves slower than light"
+            )  # fmt: skip
     scene = k_mod.Scene(
         spin=float(k.spin),
-        camera=k_mod.Camera(r=placement.r, theta=placement.theta, phi=placement.phi),
+        camera=k_mod.Camera(r=placement.r, theta=placement.theta, phi=placement.phi, velocity=velocity),
         disk=disk,
         sky=sky,
         mass_msun=float(k.mass_msun),
@@ -404,6 +431,8 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
     }  # The device is left out: it does not change the image beyond round-off. The camera is rounded to
     # 6 digits (r) and 1e-6 rad (1/1000 of a pixel at 4096 px), above the noise of Blender's float32
     # matrices: a camera parented to the hole and turned with it keeps its bake (only the world turns).
+    if velocity is not None and any(float(v) != 0.0 for v in velocity):  # a camera at rest hashes as before (kerr_addon/motion.py)
+        params["camera_velocity"] = [round(float(v), 6) for v in velocity]
     return BakeInput(scene, settings, placement, params)
 
 
@@ -489,7 +518,8 @@ def expected_errors() -> tuple[type[BaseException], ...]:
     ``OSError`` covers unreadable files and unwritable folders (``kernels.io.OutputError``).
     """
     k = engine()
-    return (k.ValidationError, k.VariantError, k.SkyError, PlacementError, PathError, StaleBake, budget.BudgetError, OSError)
+    return (k.ValidationError, k.VariantError, k.SkyError, PlacementError, PathError, StaleBake, budget.BudgetError, OSError,
+            motion.MotionError, engine_motion().MotionError)  # fmt: skip
 
 
 def look_directions_world(inv_view_proj: np.ndarray, width: int, height: int) -> np.ndarray:

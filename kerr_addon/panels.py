@@ -6,7 +6,7 @@ import math
 
 import bpy
 
-from . import bake, bridge, operators, presets, stereo
+from . import bake, bridge, motion, operators, presets, stereo
 
 
 def camera_lines(scene) -> list[str]:
@@ -122,6 +122,20 @@ def draw_sky(layout, scene) -> None:
         layout.prop(k, "sky_image")
 
 
+def draw_camera_motion(layout, scene) -> None:
+    k = scene.kerr
+    layout.use_property_split = True
+    layout.prop(k, "camera_motion")
+    if k.camera_motion == "ORBIT":
+        layout.prop(k, "camera_orbit")
+    elif k.camera_motion == "ANIMATION":
+        layout.prop(k, "camera_time_scale")
+    elif k.camera_motion == "MANUAL":
+        layout.prop(k, "camera_velocity")
+    if k.black_hole is not None and scene.camera is not None:
+        layout.label(text=motion.describe(scene))
+
+
 def draw_bake(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
@@ -145,6 +159,8 @@ def draw_bake(layout, scene) -> None:
         sub.active = k.method == "GRID"  # the per-pixel method bakes every frame
         sub.prop(k, "sequence_error_bound")
         sub.prop(k, "sequence_frames_per_grid")
+        if k.camera_motion != "REST":
+            layout.label(text="A moving camera bakes every frame (stored grids are for cameras at rest)", icon="INFO")
     layout.prop(k, "bake_on_render")
     layout.prop(k, "stereo")
     layout.label(text=stereo.describe(scene))
@@ -192,6 +208,7 @@ SECTIONS = (
     ("DISK", "Accretion Disk", draw_disk, set(), "BLACK_HOLE"),
     ("DISK_EMISSION", "Emission", draw_disk_emission, set(), "DISK"),
     ("SKY", "Sky", draw_sky, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
+    ("CAMERA_MOTION", "Camera Motion", draw_camera_motion, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
     ("BAKE", "Bake", draw_bake, set(), "BLACK_HOLE"),
     ("QUALITY", "Quality", draw_quality, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
     ("QUALITY_GRID", "Adaptive Grid", draw_quality_grid, {"DEFAULT_CLOSED"}, "QUALITY"),

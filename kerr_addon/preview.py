@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import importlib
 import threading
+from dataclasses import replace
 
 import bpy
 import numpy as np
@@ -53,8 +54,9 @@ def viewport():
 
 
 def parameters_key(inp: bridge.BakeInput) -> str:
-    """Hash of everything but the camera: a change means the engine's grids are for other inputs."""
-    params = {key: v for key, v in inp.params.items() if key != "camera"}
+    """Hash of everything but the camera (its position and velocity): a change means the engine's
+    grids are for other inputs."""
+    params = {key: v for key, v in inp.params.items() if key not in ("camera", "camera_velocity")}
     return bridge.BakeInput(None, None, None, params).content_hash()
 
 
@@ -169,6 +171,8 @@ def on_frame_change(scene, depsgraph=None) -> None:
         return  # a render (or a farm's -a) is running: its frames are baked, not previewed
     try:
         view = camera_view(scene, depsgraph)  # the render's resolution × percentage
+        if scene.kerr.camera_motion != "REST":  # the camera's velocity: the rest grids resampled through its boost
+            view = replace(view, velocity=bridge.bake_input(scene, depsgraph).scene.camera.velocity)
     except bridge.expected_errors() as exc:
         S.error = bridge.describe_error(exc)
         return

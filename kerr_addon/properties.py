@@ -20,7 +20,7 @@ from bpy.props import (
     StringProperty,
 )
 
-from . import presets
+from . import motion, presets
 
 STATIC = set()  # options for properties a user would not keyframe
 PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"}  # file paths accept "//" (the .blend file's folder)
@@ -525,6 +525,39 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         options=STATIC,
     )
 
+    # The camera's motion relative to its local (ZAMO) frame (kerr_addon/motion.py, docs/MOTION.md)
+    camera_motion: EnumProperty(
+        name="Camera Motion",
+        description="How the camera moves: it sees the sky and the disk aberrated (crowded towards its motion), "
+        "Doppler-shifted and beamed",
+        items=motion.MODES,
+        default="REST",
+        options=STATIC,
+    )
+    camera_orbit: EnumProperty(
+        name="Orbit", description="The sense of the circular orbit", items=motion.ORBITS, default="PROGRADE", options=STATIC
+    )
+    camera_time_scale: FloatProperty(
+        name="Time Scale",
+        description="From Animation: M of coordinate time per frame (GM/c³ of the hole's mass per frame); the camera's "
+        "speed from its keyframes is its distance per frame over this",
+        default=10.0,
+        min=0.0,
+        soft_min=0.01,
+        soft_max=1000.0,
+        precision=3,
+    )
+    camera_velocity: FloatVectorProperty(
+        name="Velocity",
+        description="Manual: the camera's velocity relative to its local (ZAMO) frame, in units of c, along e_r "
+        "(away from the hole), e_θ (towards the Empty's −Z) and e_φ (the hole's rotation direction); |β| < 1",
+        size=3,
+        default=(0.0, 0.0, 0.0),
+        soft_min=-0.99,
+        soft_max=0.99,
+        precision=4,
+        step=1,
+    )
 
 CLASSES = (KerrSceneProperties,)
 

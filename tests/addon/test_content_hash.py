@@ -72,9 +72,20 @@ def _context(scene, name, files):
         "sky_image": {"sky_source": "IMAGE", "sky_image": files["a"]},
         "bake_width": {"bake_mode": "FULL_SKY"},  # the full sky's size in Full Sky mode,
         "bake_height": {"bake_mode": "FULL_SKY"},  # sky_width/sky_height in Camera mode
+        "camera_orbit": {"camera_motion": "ORBIT"},  # camera motion (kerr_addon/motion.py): each option in its mode
+        "camera_time_scale": {"camera_motion": "ANIMATION"},
+        "camera_velocity": {"camera_motion": "MANUAL"},
     }
     for key, value in needs.get(name, {}).items():
         setattr(k, key, value)
+    if name in ("camera_motion", "camera_orbit"):  # Rest → Orbit: a camera in the equatorial plane
+        presets.place_scene_camera(scene, 50.0, 0.5 * math.pi, 0.0)
+    if name == "camera_time_scale":  # a camera keyed to move (a still one has no speed to scale)
+        cam = scene.camera
+        for f, dx in ((1, 0.0), (11, 0.5)):
+            cam.location.x += dx
+            cam.keyframe_insert("location", frame=f)
+        scene.frame_set(5)
 
 
 def test_every_image_input_changes_the_hash_one_at_a_time(hole_scene, tmp_path):
