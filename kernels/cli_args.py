@@ -131,7 +131,8 @@ def add_scene_args(p: argparse.ArgumentParser) -> None:
                                            "(a uniform black body of T K and luminance Y, default 1)")
     p.add_argument("--camera-velocity", type=str, default=None,
                    help="the camera's velocity BR,BTH,BPH relative to the ZAMO at its position, units of c along e_r, e_theta, "
-                        "e_phi (|beta| < 1): aberration, Doppler shift and beaming (docs/MOTION.md)")
+                        "e_phi (|beta| < 1): aberration, Doppler shift and beaming (docs/MOTION.md); a negative first "
+                        "component needs the = form: --camera-velocity=-0.4,0,0")
     p.add_argument("--camera-orbit", choices=("prograde", "retrograde"), default=None,
                    help="the camera moves on the circular equatorial geodesic at its r (theta = pi/2; prograde: along +phi, "
                         "the disk's sense), [BPT72]")

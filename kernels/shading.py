@@ -310,7 +310,7 @@ def sky_temperature_at(temp: wp.array2d(dtype=wp.float32), th: float, ph: float)
 @wp.func
 def sky_seen(ds: DiskShading, c: wp.vec3f, T: float, g: float):
     """The sky's radiance ``c`` (the camera's ZAMO sees it, docs/MOTION.md) seen by a camera for
-    which its photons have g = E_c/E_F: the bolometric intensity I ∝ g⁴ (I_ν/ν³ invariant) as a
+    which its photons have g = E_c/E_F: the bolometric intensity I ∝ g⁴ (I_ν/ν³ invariant, [RL79] §4.9) as a
     factor g⁴ on the colour; where the texel has a colour temperature T > 0 (a black body: the
     built-in stars, a blackbody sky) its colour also moves from the black body's at T to the one
     at g·T, c + Y(c)·(ĉ(gT) − ĉ(T)) with ĉ the colour of luminance 1 and Y(c) the texel's

@@ -11,6 +11,11 @@ falling (β_r = −0.5). An engine without ``Camera.velocity`` (a checkout from 
 rest cases alone. The cost of the boost at rest is this branch's rest time over another
 checkout's, measured side by side on one machine; its cost when moving is the moving time over the
 rest time of the same engine.
+
+``--against DIR`` (a folder holding another checkout's ``kernels``): that engine is imported in
+the same process under another package name and every rest case is rendered by the two engines
+in turn, frame by frame, so that the ratio of their times sees the same machine state (a shared
+CPU drifts by tens of percent between runs); the JSON gets each case's ratio, median and min.
 """
 
 from __future__ import annotations
@@ -59,10 +64,17 @@ def main(argv=None) -> int:
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--label", default="branch", help="names the engine in the JSON (e.g. its commit)")
     p.add_argument("--only", default=None, help="comma-separated case name prefixes")
+    p.add_argument("--against", default=None, help="a folder with another checkout's kernels: rest cases interleaved")
+    p.add_argument("--versus-rest", action="store_true", help="each moving case interleaved with the same engine's rest case")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     import kernels as k
     import warp as wp
+
+    if args.against:
+        return interleaved(k, load_as(args.against, "kernels_against"), args)
+    if args.versus_rest:
+        return interleaved(k, k, args)
 
     out = {"label": args.label, "engine": os.path.dirname(k.__file__), "device": args.device, "width": args.width,
            "height": args.height, "repeat": args.repeat, "cases": {}}  # fmt: skip
@@ -88,6 +100,58 @@ def main(argv=None) -> int:
     if args.out:
         with open(args.out, "w") as f:
             json.dump(out, f, indent=1)
+    return 0
+
+
+def load_as(folder: str, name: str):
+    """The ``kernels`` package under ``folder`` imported as package ``name`` (its imports are relative)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, os.path.join(folder, "kernels", "__init__.py"),
+                                                  submodule_search_locations=[os.path.join(folder, "kernels")])  # fmt: skip
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def interleaved(k, other, args) -> int:
+    """Every rest case by ``k`` and ``other`` in turn (module docstring); ``other`` is ``k``: each
+    moving case and the rest case of its kind in turn."""
+    import warp as wp
+
+    wp.init()
+    versus_rest = other is k
+    out = {"label": args.label, "against": "rest" if versus_rest else os.path.abspath(args.against), "device": args.device,
+           "device_name": wp.get_device(args.device).name, "width": args.width, "height": args.height,
+           "repeat": args.repeat, "cases": {}}  # fmt: skip
+    every = {n: c for n, *c in cases(k, args.width, args.height, args.device)}
+    mine = {n: c for n, c in every.items() if n.endswith("_rest") != versus_rest}
+    theirs = {n: c for n, *c in cases(other, args.width, args.height, args.device)}
+    for name, (settings, scene_at) in mine.items():
+        if args.only and not name.startswith(tuple(args.only.split(","))):
+            continue
+        o_settings, o_scene_at = theirs[name.rsplit("_", 1)[0] + "_rest" if versus_rest else name]
+        runs = [(importlib.import_module(k.__name__ + ".session").Session(), settings, scene_at),
+                (importlib.import_module(other.__name__ + ".session").Session(), o_settings, o_scene_at)]
+        for session, s, f in runs:
+            session.render(f(0), s, aovs=())  # compile, build
+        times = ([], [])
+        for i in range(1, args.repeat + 1):
+            for j, (session, s, f) in enumerate(runs if i % 2 else runs[::-1]):
+                wp.synchronize()
+                t0 = time.perf_counter()
+                session.render(f(i), s, aovs=())
+                wp.synchronize()
+                times[j].append(1e3 * (time.perf_counter() - t0))
+        ratios = [a / b for a, b in zip(*times)]
+        out["cases"][name] = {"ms": times[0], "against_ms": times[1], "ratio_median": statistics.median(ratios),
+                              "ratio_of_mins": min(times[0]) / min(times[1])}  # fmt: skip
+        print(f"{name}: {args.label} {statistics.median(times[0]):.1f} ms, against {statistics.median(times[1]):.1f} ms; "
+              f"ratio median {statistics.median(ratios):.3f}, of mins {min(times[0]) / min(times[1]):.3f}", flush=True)  # fmt: skip
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(out, fh, indent=1)
     return 0
 
 
