@@ -19,6 +19,7 @@ Engine speed and accuracy
     paths           camera paths: frames per grid, the error bound, the disk summary's warp
     stereo          stereo cost and disparity (docs/STEREO.md)
     replay_nav      the viewport's recorded navigation, redraw times and error (docs/VIEWPORT.md)
+    motion          a moving camera's cost: moving against rest, rest against another checkout (docs/MOTION.md)
 
 Through the add-on (the pip ``bpy`` module) and farms
     sequence        Bake Animation, every frame exact against stored grids

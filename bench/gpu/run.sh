@@ -123,6 +123,14 @@ print('shipped', len(s.shipped), 'to compile', s.to_compile, s.note)" ;;
     tradeoff)
       step tradeoff 540 python3 -m bench.tradeoff --device "$D" --width 2048 --out "$R/tradeoff.json" \
         --quality-out "$R/quality.json" ;;
+    motion)  # a moving camera (docs/MOTION.md): each moving case against rest at 4K; with $MOTION_AGAINST (a
+      # carried folder holding another checkout's kernels/), this engine's rest cases against that one's
+      step motion 240 python3 -m bench.motion --device "$D" --width 4096 --height 2048 --repeat 7 --versus-rest \
+        --out "$R/motion_moving.json"
+      if [ -n "${MOTION_AGAINST:-}" ]; then
+        step motion 240 python3 -m bench.motion --device "$D" --width 4096 --height 2048 --repeat 7 \
+          --against "$MOTION_AGAINST" --out "$R/motion_rest_against.json"
+      fi ;;
     extremes)  # the JSON is rewritten after each spin: a call cut short keeps the spins it finished
       step extremes 540 python3 -m bench.extremes --device "$D" --out "$R/extremes.json" --rule-out "$R/precision.json" ;;
     *)
