@@ -404,3 +404,29 @@ def test_the_viewport_resamples_rest_grids_through_the_boost():
         if v is not None:
             beta = math.hypot(*v)
             assert errors[v] <= 1.2 * (1.0 + beta) / math.sqrt(1.0 - beta * beta) * rest, (v, errors)
+
+
+def test_animate_carries_each_frames_velocity(tmp_path, capsys):
+    """``animate --path``: a frame's own velocity or orbit, else the command line's motion (an
+    orbit at that frame's r), written into each frame's EXR header; a frame faster than light is
+    refused naming it."""
+    import json
+
+    from kernels.io import read_exr_header
+
+    path = tmp_path / "path.json"
+    frames = [{"camera": [20.0, 0.5 * math.pi, 0.0]}, {"camera": [12.0, 0.5 * math.pi, 0.1], "velocity": [-0.3, 0.0, 0.2]},
+              {"camera": [9.0, 0.5 * math.pi, 0.2], "orbit": "retrograde"}]  # fmt: skip
+    path.write_text(json.dumps(frames))
+    out = tmp_path / "f_##.exr"
+    args = ["animate", "--device", "cpu", "--width", "16", "--height", "8", "--samples", "1", "--no-disk", "--spin", "0.5",
+            "--path", str(path), "--camera-orbit", "prograde", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    got = [read_exr_header(str(tmp_path / f"f_{k:02d}.exr"))["camera"].get("velocity") for k in range(3)]
+    assert got[0] == pytest.approx(list(circular_orbit_velocity(0.5, 20.0, 0.5 * math.pi, "prograde")))
+    assert got[1] == pytest.approx([-0.3, 0.0, 0.2])
+    assert got[2] == pytest.approx(list(circular_orbit_velocity(0.5, 9.0, 0.5 * math.pi, "retrograde")))
+    frames[1]["velocity"] = [0.8, 0.0, 0.7]
+    path.write_text(json.dumps(frames))
+    assert main(args) == 2
+    assert "frame 1: camera velocity [0.8, 0.0, 0.7] has |beta| = 1.06301" in capsys.readouterr().err
