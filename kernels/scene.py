@@ -57,8 +57,12 @@ class Camera:
 
     @property
     def moving(self) -> bool:
-        """The camera moves relative to its ZAMO (a valid, non-zero velocity)."""
-        return check_velocity(self.velocity) is not None
+        """The camera moves relative to its ZAMO: a non-zero velocity (an unusable one too, which
+        ``validate`` refuses)."""
+        try:
+            return check_velocity(self.velocity) is not None
+        except MotionError:
+            return True
 
 
 @dataclass
