@@ -430,3 +430,16 @@ def test_animate_carries_each_frames_velocity(tmp_path, capsys):
     path.write_text(json.dumps(frames))
     assert main(args) == 2
     assert "frame 1: camera velocity [0.8, 0.0, 0.7] has |beta| = 1.06301" in capsys.readouterr().err
+
+
+def test_an_orbiting_camera_reuses_its_grid():
+    """The velocity's ZAMO components are constant along a circular orbit: the grid of the first
+    frame serves the others, turned by Δφ (kernels/grid/store.py)."""
+    from kernels.session import Session
+
+    session = Session()
+    st = RenderSettings(width=64, height=32, device="cpu", method="grid", samples=1, precision="float32")
+    v = circular_orbit_velocity(0.9, 12.0, 0.5 * math.pi)
+    reused = [session.render(Scene(spin=0.9, camera=Camera(12.0, 0.5 * math.pi, 0.3 * k, velocity=v), disk=Disk(14.0, 30.0)), st,
+                             aovs=()).stats["grid_reused"] for k in range(3)]  # fmt: skip
+    assert reused == [False, True, True]
