@@ -2,8 +2,11 @@
 
 Public API::
 
-    from kernels import Scene, Camera, Disk, RenderSettings, render, write_exr
+    from kernels import Scene, Camera, Disk, RenderSettings, render
     result = render(Scene(), RenderSettings(width=512, height=256))
+
+``kernels.api`` is what the command line and the Blender add-on use: these names and camera
+paths, stored-grid sequences, the memory estimate, quality tiers and the device fallback.
 """
 
 import os as _os

@@ -69,7 +69,7 @@ def render_wall_ms(scene: Scene, settings: RenderSettings, repeat: int, moving: 
         return replace(scene, camera=replace(cam, r=cam.r * (1.0 + 1e-6 * next(step))))
 
     for s in (scene, moved(), moved()) if moving else (scene,):  # warm-up: textures, buffers, kernels, the grid build's graph
-        session.render(s, settings, aovs=())
+        render(s, settings, session=session, aovs=())
 
     last = {}
 

@@ -13,6 +13,8 @@ import sys
 import time
 from dataclasses import replace
 
+from . import api
+from .api import camera_path, install_shipped_kernels  # noqa: F401  (the command line's own names too)
 from .cli_args import (
     CliError,
     Parser,
@@ -30,9 +32,6 @@ from .scene import Camera, RenderSettings, Scene, ValidationError, preset
 
 EXIT_USAGE = 2
 DEFAULT_IPD = "0.0136"  # M: 0.065 m when the hole is 10 m across at a = 0.999 (render --ipd's help)
-QUALITY_LEVELS = ("draft", "preview", "final", "reference")  # kernels/tradeoff.py PRESET_NAMES
-QUALITY_FLAGS = {"method": "method", "precision": "precision", "tolerance": "tolerance", "samples": "samples",
-                 "min_level": "min_level", "max_level": "max_level"}  # preset knob -> render argument dest
 
 
 class _ProgressBar:
@@ -54,8 +53,7 @@ class _ProgressBar:
 
 
 def cmd_render(args) -> int:
-    from .io import write_exr, write_png
-    from .pipeline import render
+    from .io import write_png
 
     scene = build_scene(args)
     settings, choice = _settle_precision(args, [scene], build_settings(args))
@@ -70,13 +68,13 @@ def cmd_render(args) -> int:
     if args.stereo != "off":
         return _render_stereo(args, scene, settings, out, ext, aovs)
     t0 = time.perf_counter()
-    result = render(scene, settings, progress=_ProgressBar())
+    result = api.render(scene, settings, progress=_ProgressBar())
     total_ms = 1e3 * (time.perf_counter() - t0)
     result.metadata["total_ms"] = total_ms
     result.metadata["precision_choice"] = choice.as_dict()  # the CLI's (a preset's precision may have been replaced)
     if ext == ".exr":
         chosen = {k: result.aovs[k] for k in aovs}
-        write_exr(out, result.beauty, chosen, result.metadata)
+        api.write_exr(out, result.beauty, chosen, result.metadata)
         if args.preview:
             write_png(os.path.splitext(out)[0] + ".png", result.beauty, args.exposure)
     else:
@@ -116,11 +114,10 @@ def _check_outputs(args, ext: str, aovs: list[str]) -> None:
 def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: str, aovs: list[str]) -> int:
     """``render --stereo eyes|ods``: a multi-view EXR (views left, right; every AOV per view) and
     a top-bottom PNG beside it (left on top); a .png ``--out`` gets the top-bottom PNG alone."""
-    from .io import write_multiview_exr, write_top_bottom_png
-    from .stereo import Stereo, render_stereo
+    from .io import write_top_bottom_png
 
     given = {n: getattr(args, n) for n in ("convergence_mode", "pivot") if getattr(args, n) is not None}  # else Stereo's
-    rig = Stereo(
+    rig = api.Stereo(
         ipd=float_arg("ipd", args.ipd or DEFAULT_IPD),
         convergence=None if args.convergence is None else float_arg("convergence", args.convergence), **given,
     )  # fmt: skip
@@ -130,12 +127,12 @@ def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: 
         settings = replace(settings, samples=1)  # per-ray origins: no edge supersampling
         print(f"note: --stereo {args.stereo} traces one ray per pixel (no edge anti-aliasing, --samples 1)", flush=True)
     t0 = time.perf_counter()
-    pair = render_stereo(scene, settings, rig, args.stereo, progress=_ProgressBar(), aovs=aovs)
+    pair = api.render_stereo(scene, settings, rig, args.stereo, progress=_ProgressBar(), aovs=aovs)
     total_ms = 1e3 * (time.perf_counter() - t0)
     png = out if ext == ".png" else os.path.splitext(out)[0] + ".png"
     if ext == ".exr":
         meta = {**pair["left"].metadata, "total_ms": total_ms, "right_camera": pair["right"].metadata.get("camera")}
-        write_multiview_exr(out, {eye: (r.beauty, {k: r.aovs[k] for k in aovs}) for eye, r in pair.items()}, meta)
+        api.write_multiview_exr(out, {eye: (r.beauty, {k: r.aovs[k] for k in aovs}) for eye, r in pair.items()}, meta)
     write_top_bottom_png(png, pair["left"].beauty, pair["right"].beauty, args.exposure)
     trace = sum(r.stats["trace_ms"] for r in pair.values()) if args.stereo != "warped" else pair["left"].stats["trace_ms"]  # one trace
     print(
@@ -146,8 +143,7 @@ def _render_stereo(args, scene: Scene, settings: RenderSettings, out: str, ext: 
 
 
 def _parse_aovs(spec: list[str] | None) -> list[str]:
-    from .results import AOV_NAMES
-
+    AOV_NAMES = api.AOV_NAMES
     names: list[str] = []
     for item in spec or []:
         for name in item.split(","):
@@ -159,18 +155,6 @@ def _parse_aovs(spec: list[str] | None) -> list[str]:
                     raise CliError(f"unknown AOV {name!r}; choose from {', '.join(AOV_NAMES)} or all")
                 names.append(name)
     return list(dict.fromkeys(names))
-
-
-def camera_path(start: Camera, end: Camera, frames: int) -> list[Camera]:
-    """Frame k of N at t = k/(N − 1) on the straight line from ``start`` to ``end`` in (r, θ, φ)
-    (both ends included; one frame: ``start``)."""
-    if frames == 1:
-        return [replace(start)]
-    out = []
-    for k in range(frames):
-        t = k / (frames - 1)
-        out.append(Camera(*((1.0 - t) * a + t * b for a, b in ((start.r, end.r), (start.theta, end.theta), (start.phi, end.phi)))))
-    return out
 
 
 def read_path(path: str) -> tuple[list[Camera], list[float | None]]:
@@ -212,9 +196,7 @@ def cmd_animate(args) -> int:
     import numpy as np
 
     from .io import ExrWriter, default_writers
-    from .scene import validate
-    from .session import Session
-    from .variant import device_name, resolve_variant
+    from .variant import device_name
 
     base = build_scene(args)
     settings = build_settings(args)
@@ -241,12 +223,12 @@ def cmd_animate(args) -> int:
     for k, (cam, spin) in enumerate(zip(cameras, spins)):
         scene = replace(base, camera=cam) if spin is None else replace(base, camera=cam, spin=spin)
         try:
-            validate(scene, settings)
+            api.validate(scene, settings)
         except ValidationError as e:
             raise CliError(f"frame {k}: {e}") from None
         scenes.append(scene)
     settings, _ = _settle_precision(args, scenes, settings)
-    variant = resolve_variant(settings.device, settings.precision)
+    variant = api.resolve_variant(settings.device, settings.precision)
     interpolate = args.error_bound is not None or args.frames_per_grid is not None
     if interpolate and settings.method != "grid":
         raise CliError("--error-bound and --frames-per-grid interpolate grids: use --method grid")
@@ -256,7 +238,7 @@ def cmd_animate(args) -> int:
         raise CliError("--writers sets the EXR writer threads: add --out")
     writers = default_writers() if args.writers is None else args.writers
     # a page-locked buffer for every frame the writers may hold, and one for the frame being made
-    session = Session(host_buffers=2 * writers + 1)
+    session = api.Session(host_buffers=2 * writers + 1)
     writer = ExrWriter(depth=writers, workers=writers) if args.out else None
     per_frame = []
     path_report = None
@@ -268,9 +250,7 @@ def cmd_animate(args) -> int:
 
     try:
         if interpolate:
-            from .paths.schedule import PathRenderer
-
-            path = PathRenderer(scenes, settings, session=session)  # its page-locked buffers cover the writers' frames
+            path = api.PathRenderer(scenes, settings, session=session)  # its page-locked buffers cover the writers' frames
             keys = path.schedule(
                 None if args.error_bound is None else float_arg("error-bound", args.error_bound),
                 None if args.frames_per_grid is None else int_arg("frames-per-grid", args.frames_per_grid),
@@ -288,7 +268,7 @@ def cmd_animate(args) -> int:
         else:
             for k, scene in enumerate(scenes):
                 t0 = time.perf_counter()
-                result = session.render(scene, settings, aovs=aovs, beauty_dtype="float16")  # as the EXR stores it
+                result = api.render(scene, settings, session=session, aovs=aovs, beauty_dtype="float16")  # as the EXR stores it
                 write(k, result)
                 st = result.stats
                 per_frame.append({
@@ -327,7 +307,7 @@ def cmd_animate(args) -> int:
 def _settle_precision(args, scenes: list[Scene], settings: RenderSettings):
     """(settings, choice): the precision and tolerance for these frames (kernels/autoprecision.py),
     printed; a ``--quality`` preset's precision counts as a preset's, not as the user's."""
-    from .autoprecision import settle_frames
+    from .autoprecision import settle_frames  # several frames: not the engine API's one-scene settle
 
     source = None  # the user's: auto, or float32/float64 kept
     if getattr(args, "quality", None) and "precision" not in getattr(args, "quality_explicit", ()):
@@ -359,9 +339,8 @@ def cmd_tradeoff(args) -> int:
 
 
 def apply_quality(args, argv: list[str]) -> None:
-    """Set the render arguments of preset ``args.quality`` that ``argv`` does not give explicitly."""
-    from .tradeoff import quality_knobs
-
+    """Set the render arguments of tier ``args.quality`` (kernels/quality.py) that ``argv`` does not
+    give explicitly (a knob's argument has the knob's name)."""
     given = Parser(add_help=False)
     add_scene_args(given)
     add_settings_args(given, 1024, 512)
@@ -369,10 +348,9 @@ def apply_quality(args, argv: list[str]) -> None:
         action.default = argparse.SUPPRESS  # what parses is only what the command line gave
     explicit = vars(given.parse_known_args(argv[1:])[0])
     args.quality_explicit = set(explicit)
-    for knob, value in quality_knobs(args.quality).items():
-        dest = QUALITY_FLAGS[knob]
-        if dest not in explicit:
-            setattr(args, dest, None if value is None else str(value))
+    for knob, value in api.quality.knobs(args.quality).items():
+        if knob not in explicit:
+            setattr(args, knob, None if value is None else str(value))
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -395,7 +373,7 @@ def make_parser() -> argparse.ArgumentParser:
                    help="stereo: as Blender's camera stereo (ods: anything but parallel turns rays to meet at --convergence)")
     r.add_argument("--pivot", choices=("center", "left", "right"), default=None,
                    help="stereo: the eye that stays at the camera, as Blender's stereo pivot (center: neither)")
-    r.add_argument("--quality", choices=QUALITY_LEVELS, default=None,
+    r.add_argument("--quality", choices=api.quality.TIERS, default=None,
                    help="measured preset of method, precision, tolerance, samples and grid levels (kernels/data/"
                         "quality.json); flags given explicitly override it")
     r.set_defaults(func=cmd_render)
@@ -415,7 +393,7 @@ def make_parser() -> argparse.ArgumentParser:
                         "most 4; a many-core host writing 4K frames may want more, at 2 page-locked frames each)")
     a.add_argument("--error-bound", default=None,
                    help="grid method: interpolate frames between grids spaced so that interpolation adds at most this "
-                        "mean sRGB error (0..1; 1/255 = 0.0039)")
+                        f"mean sRGB error (0..1; default {api.DEFAULT_ERROR_BOUND:.4g}, one 8-bit level)")
     a.add_argument("--frames-per-grid", default=None, help="grid method: a grid every K frames, the others interpolated")
     a.set_defaults(func=cmd_animate)
     b = sub.add_parser("bench", help="benchmark the renderer, write JSON")
@@ -442,28 +420,7 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def install_shipped_kernels(device: str | None, say: bool = True):
-    """Seed Warp's kernel cache from the compiled kernels shipped with the engine (``kernels/_aot``,
-    or ``$KERR_AOT_DIR``) before the first launch, so that a fresh farm worker or CI machine does
-    not compile for minutes; says so (on stdout, with the other progress lines: stderr is kept
-    for errors) when something must still be compiled, unless ``say`` is False (a command that
-    settles its precision first says it then, counting that precision's modules). Returns the
-    :class:`kernels.aot.KernelStatus`."""
-    from . import aot
-    from .variant import resolve_variant
-
-    status = aot.install(resolve_variant(device).device, os.environ.get("KERR_AOT_DIR", aot.BUNDLE_DIR))
-    if say and status.needs_compile:
-        print(status.message(), flush=True)
-    return status
-
-
 def main(argv: list[str] | None = None) -> int:
-    from .io import OutputError
-    from .tracer import RenderCancelled
-    from .sky import SkyError
-    from .variant import VariantError
-
     try:
         args = make_parser().parse_args(argv)
         if getattr(args, "quality", None):
@@ -472,10 +429,10 @@ def main(argv: list[str] | None = None) -> int:
             settles = args.func in (cmd_render, cmd_animate)  # _settle_precision says it
             args.kernel_status = install_shipped_kernels(args.device, say=not settles)
         return args.func(args)
-    except (CliError, ValidationError, VariantError, SkyError, OutputError) as e:
+    except (CliError, ValidationError, api.VariantError, api.SkyError, api.OutputError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except RenderCancelled:
+    except api.RenderCancelled:
         print("cancelled", file=sys.stderr)
         return 130
     except KeyboardInterrupt:

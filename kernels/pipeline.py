@@ -14,9 +14,9 @@ from typing import Callable, Iterable
 import warp as wp
 
 from .antialias import supersample_edges, supersample_grid_edges
-from .autoprecision import settle
+from .autoprecision import PrecisionChoice, settle
 from .enums import Method
-from .grid import AdaptiveGrid, GridFrame, check_levels, default_levels
+from .grid import AdaptiveGrid, GridFrame, check_levels, grid_levels
 from .pixel import batch_aovs, shade
 from .projection import Projection
 from .resolved import Resolved, resolve
@@ -31,12 +31,23 @@ from .variant import resolve_variant
 Progress = Callable[[float], bool] | None
 
 
-def resolve_render(scene: Scene, settings: RenderSettings) -> Resolved:
-    """Validate ``scene`` and ``settings`` and resolve the scene for the settings' variant.
-    Raises ValidationError or VariantError."""
-    validate(scene, settings)
+def resolve_render(scene: Scene, settings: RenderSettings, validated: bool = False) -> Resolved:
+    """Validate ``scene`` and ``settings`` (unless ``validated`` already) and resolve the scene for
+    the settings' variant. Raises ValidationError or VariantError."""
+    if not validated:
+        validate(scene, settings)
     variant = resolve_variant(settings.device, settings.precision)
     return resolve(scene, variant, settings.resolved_tolerance(), settings.max_steps)
+
+
+def prepare(scene: Scene, settings: RenderSettings, source: str | None = None) -> tuple[RenderSettings, PrecisionChoice]:
+    """(``settings`` with the precision and tolerance chosen for ``scene``, the choice:
+    kernels/autoprecision.py), validated; what :func:`render` starts from. ``source``: whose
+    precision ``settings`` carry (autoprecision's: "preset" for a quality tier's). Raises
+    ValidationError."""
+    settings, choice = settle(scene, settings, source)
+    validate(scene, settings)  # as settled: a precision chosen for "auto" too
+    return settings, choice
 
 
 def render(
@@ -47,6 +58,7 @@ def render(
     session: Session | None = None,
     aovs: Iterable[str] | None = None,
     beauty_dtype: str = "float32",
+    choice: PrecisionChoice | None = None,
 ) -> RenderResult:
     """Render ``scene`` (per pixel, or with the adaptive grid when ``settings.method == "grid"``).
 
@@ -59,20 +71,20 @@ def render(
 
     ``settings.precision`` "auto": precision and tolerance chosen from the camera's distance and
     pixel (kernels/autoprecision.py); the choice, and a warning where an explicit precision is not
-    known to be safe for the scene, are in ``metadata["precision_choice"]``."""
+    known to be safe for the scene, are in ``metadata["precision_choice"]``. ``choice``: that
+    choice made already (``settings`` settled and validated by :func:`prepare`, as a caller that
+    checks its inputs before it starts a render has them): nothing is checked again."""
     half = half_beauty(beauty_dtype)
-    settings, choice = settle(scene, settings)
-    validate(scene, settings)
+    if choice is None:
+        settings, choice = prepare(scene, settings)
+    res = resolve_render(scene, settings, validated=True)
     if Method.parse(settings.method) == Method.GRID:
-        lo, hi = default_levels(settings)
         result = render_grid(
-            scene, settings,
-            lo if settings.min_level is None else settings.min_level,
-            hi if settings.max_level is None else settings.max_level,
-            settings.deform_bound, progress, session=session, aovs=aovs, half=half,
+            scene, settings, *grid_levels(settings), settings.deform_bound, progress, session=session, aovs=aovs, half=half,
+            resolved=res,
         )  # fmt: skip
     else:
-        result = render_pixels(resolve_render(scene, settings), settings, progress, session=session, aovs=aovs, half=half)
+        result = render_pixels(res, settings, progress, session=session, aovs=aovs, half=half)
     result.metadata["precision_choice"] = choice.as_dict()
     return result
 
@@ -135,9 +147,10 @@ def render_grid(
     session: Session | None = None,
     aovs: Iterable[str] | None = None,
     half: bool = False,
+    resolved: Resolved | None = None,
 ) -> RenderResult:
     """Render ``scene`` through an adaptive grid ([VE21]); same result fields as ``render``
-    (``half``: a float16 beauty).
+    (``half``: a float16 beauty; ``resolved``: the scene validated and resolved already).
 
     ``deform_bound`` in radians (None: ``grid.default_deform_bound``); ``background`` "footprint"
     (summed-area table over the pixel footprint) or "point" (bilinear at the pixel centre, as the
@@ -149,7 +162,7 @@ def render_grid(
     """
     session = Session() if session is None else session
     checked = settings if settings.method in METHODS else replace(settings, method=METHODS[0])
-    res = resolve_render(scene, checked)
+    res = resolve_render(scene, checked) if resolved is None else resolved
     check_levels(settings, min_level, max_level)
     t0 = time.perf_counter()
     textures = SceneTextures(res, cache=session.textures)
@@ -192,4 +205,4 @@ def render_grid(
     return RenderResult(beauty=beauty, aovs=images, metadata=metadata, stats=stats)
 
 
-__all__ = ["render", "render_grid", "render_pixels", "resolve_render"]
+__all__ = ["prepare", "render", "render_grid", "render_pixels", "resolve_render"]

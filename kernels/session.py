@@ -9,7 +9,7 @@ by Warp for the process.
 
     session = Session()
     for scene in frames:
-        result = session.render(scene, settings, aovs=())   # beauty only
+        result = render(scene, settings, session=session, aovs=())   # beauty only (kernels/pipeline.py)
 
 Results never alias a session's work buffers: every array handed out is the caller's own copy
 (from a CUDA device, in a page-locked host buffer that is reused only once the caller has let
@@ -19,7 +19,7 @@ go of the array: kernels/results.HostBuffers).
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import Callable, Iterable
+from typing import Callable
 
 from .results import HostBuffers
 from .textures import TextureCache
@@ -47,15 +47,6 @@ class Session:
         while len(self._buffers) > self.max_buffers:
             self._buffers.popitem(last=False)
         return value
-
-    def render(
-        self, scene, settings, progress: Callable[[float], bool] | None = None, aovs: Iterable[str] | None = None,
-        beauty_dtype: str = "float32",
-    ):  # fmt: skip
-        """:func:`kernels.pipeline.render` with this session's set-up."""
-        from .pipeline import render
-
-        return render(scene, settings, progress, session=self, aovs=aovs, beauty_dtype=beauty_dtype)
 
     def clear(self) -> None:
         """Drop everything held on the device."""

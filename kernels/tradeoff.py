@@ -58,9 +58,10 @@ from .bench_grid import bench_scenes, image_error
 from .enums import Method
 from .grid import default_levels
 from .grid.levels import pixel_level
-from .paths.schedule import PathRenderer
+from .paths.schedule import PathRenderer, camera_path
 from .pipeline import render
 from .projection import Projection
+from .quality import QUALITY_PATH, TIERS as PRESET_NAMES, knobs as quality_knobs, load as load_quality  # the tiers: kernels/quality.py
 from .scene import Camera, RenderSettings, Scene, ValidationError
 from .session import Session
 from .variant import device_name, resolve_variant
@@ -82,7 +83,6 @@ BAKE_FOV_DEG = 60.0
 FLY_IN = (Camera(50.0, 0.45 * math.pi, 0.0), Camera(20.0, 0.42 * math.pi, 0.3))  # first and last camera
 BUDGETS_255 = {"draft": 4.0, "preview": 1.0, "final": 0.25}  # mean |ΔsRGB| × 255 (issue 13 item 4)
 HOLDOUT = "holdout"  # a scene the presets are not derived from: their claims re-measured (holdout_scene)
-PRESET_NAMES = ("draft", "preview", "final", "reference")
 AOV_NAMES = ("fate", "sky.theta", "sky.phi", "disk.r", "disk.g")
 
 
@@ -112,13 +112,7 @@ def fly_in(frames: int) -> list[Scene]:
     """The thesis scene with the camera moving in from (50, 0.45π, 0) to (20, 0.42π, 0.3), straight
     in (r, θ, φ)."""
     base = bench_scenes()["thesis"]
-    a, b = FLY_IN
-    out = []
-    for k in range(frames):
-        t = k / max(1, frames - 1)
-        cam = Camera(*((1.0 - t) * x + t * y for x, y in ((a.r, b.r), (a.theta, b.theta), (a.phi, b.phi))))
-        out.append(replace(base, camera=cam))
-    return out
+    return [replace(base, camera=cam) for cam in camera_path(*FLY_IN, frames)]
 
 
 # -- measuring ------------------------------------------------------------------------------------
@@ -133,7 +127,7 @@ def settings_of(knobs: dict, width: int, height: int, device: str, **camera) -> 
 def timed_render(scene: Scene, settings: RenderSettings, repeat: int, session: Session | None = None):
     """(best wall ms, the best call's stats, its result) of ``render()`` after a warm-up (module docstring)."""
     warm = Session() if session is None else session
-    result = warm.render(scene, settings, aovs=AOV_NAMES)  # warm-up: compilation, textures, buffers
+    result = render(scene, settings, session=warm, aovs=AOV_NAMES)  # warm-up: compilation, textures, buffers
     grid = Method.parse(settings.method) == Method.GRID
     best, stats = math.inf, result.stats
     for _ in range(max(1, repeat)):
@@ -143,7 +137,7 @@ def timed_render(scene: Scene, settings: RenderSettings, repeat: int, session: S
             s.textures = warm.textures  # textures kept; the grid is built anew
         wp.synchronize_device(settings.device)
         t0 = time.perf_counter()
-        r = s.render(scene, settings, aovs=AOV_NAMES)
+        r = render(scene, settings, session=s, aovs=AOV_NAMES)
         ms = 1e3 * (time.perf_counter() - t0)
         if ms < best:
             best, stats, result = ms, r.stats, r
@@ -286,7 +280,7 @@ def sweep_path(width: int, height: int, device: str, frames: int, quick: bool) -
     ref_s = settings_of(REFERENCE, width, height, device)
     session = Session()
     t0 = time.perf_counter()
-    refs = [session.render(sc, ref_s, aovs=AOV_NAMES) for sc in scenes]
+    refs = [render(sc, ref_s, session=session, aovs=AOV_NAMES) for sc in scenes]
     ref_info = {"knobs": REFERENCE, "frames": frames, "wall_ms_per_frame": 1e3 * (time.perf_counter() - t0) / frames}
     settings = settings_of(GRID_BASE, width, height, device)
     _path(scenes, settings, {"frames_per_grid": frames})  # warm-up: compilation
@@ -436,22 +430,6 @@ def summarise(measured: dict[str, dict]) -> dict:
 
 
 # -- the command --------------------------------------------------------------------------------------
-QUALITY_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "quality.json")
-QUALITY_KNOBS = ("method", "precision", "tolerance", "samples", "min_level", "max_level")
-
-
-def load_quality(path: str = QUALITY_PATH) -> dict:
-    """The shipped presets (``kernels/data/quality.json``, written by ``--quality-out``)."""
-    with open(path) as f:
-        return json.load(f)
-
-
-def quality_knobs(name: str, path: str = QUALITY_PATH) -> dict:
-    """The render settings of preset ``name`` (draft, preview, final, reference); absent: default."""
-    knobs = load_quality(path)["presets"][name]["knobs"]
-    return {k: knobs.get(k) for k in QUALITY_KNOBS}
-
-
 def commit() -> str:
     try:
         here = os.path.dirname(os.path.abspath(__file__))

@@ -239,6 +239,18 @@ def select_variant(*names: str) -> Variant:
     raise VariantError(f"none of {', '.join(names)} is available; available: {', '.join(available_variants())}")
 
 
+FALLBACK_DEVICE = "cpu"  # where a render goes when the device it asks for is not there (or fails: kernels/api.py)
+
+
+def fallback_variant(device: str | None, precision: str = "float64") -> tuple[Variant, str | None]:
+    """The variant a render that asks for ``device`` runs on: that device where it is available,
+    else the CPU (:func:`select_variant`'s order); and why it is not ``device`` (None: it is)."""
+    v = select_variant(f"{device or 'auto'}_{precision}", f"{FALLBACK_DEVICE}_{precision}")
+    if device in (None, "", "auto") or v.device == ("cuda:0" if device == "cuda" else device):
+        return v, None
+    return v, f"device {device!r} is not available"
+
+
 _STREAM_LOCKS: dict[str, threading.Lock] = {}
 _STREAM_LOCKS_GUARD = threading.Lock()
 

@@ -11,13 +11,15 @@ that contains it. One job a module:
 - ``lattice``: the lattice of points, marking and compacting each level's rays, :class:`AdaptiveGrid`;
 - ``block``: a pixel's leaf block and interpolation within it (shared by every frame kernel);
 - ``frame``: frame generation, :class:`GridFrame`;
-- ``store``: what a grid depends on (its key and hash), saving and loading;
+- ``key``: what a grid depends on (its levels, bounds, key and hash);
+- ``store``: saving and loading grids, in memory or in a folder;
 - ``debug``: the thesis' grid image.
 """
 
 from .debug import grid_image
 from .frame import BACKGROUND_MODES, GRID_AOV_NAMES, MAX_MAGNIFICATION, GridFrame
-from .lattice import AdaptiveGrid, content_hash, grid_key
+from .key import GridSpec, content_hash, grid_key, grid_levels
+from .lattice import AdaptiveGrid
 from .levels import DEFAULT_BOUND_PIXELS, check_levels, default_deform_bound, default_levels, nearest_disk_distance, pixel_level
 from .refine import ABSENT, LEAF, REFINED, REFINED_DISK_EDGE
 
@@ -32,12 +34,14 @@ __all__ = [
     "REFINED_DISK_EDGE",
     "AdaptiveGrid",
     "GridFrame",
+    "GridSpec",
     "check_levels",
     "content_hash",
     "default_deform_bound",
     "default_levels",
     "grid_image",
     "grid_key",
+    "grid_levels",
     "nearest_disk_distance",
     "pixel_level",
 ]

@@ -21,10 +21,6 @@ Layout (stable API; later work interpolates two grids and summarises the disk fr
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import json
-import math
 import time
 from typing import Any, Callable
 
@@ -32,10 +28,11 @@ import numpy as np
 import warp as wp
 
 from ..projection import Projection, ProjectionParams, look_direction
-from ..scene import RenderSettings, ValidationError
+from ..scene import RenderSettings
 from ..tracer import BEHIND_FIELDS, RECORD_FIELDS, RayBatch, RayRecord, RenderCancelled, TraceParams, Tracer
 from ..variant import MODULE_OPTIONS, ScalarTypes, Variant, device_stream_lock, precision_kernel, precision_struct
-from .levels import check_levels, default_deform_bound, nearest_disk_distance, pixel_level
+from .key import content_hash, grid_bounds, grid_key
+from .levels import check_levels, pixel_level
 from .refine import REFINED, LevelArgs, RefineParams, classify_behind_kernel, classify_kernel, dilate_disk_edge_kernel
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
@@ -118,47 +115,6 @@ def scatter_kernel(
     p = todo[i]
     point_level[p] = level
     points[p] = rays[i]
-
-
-FORMAT = 2  # of grid keys and stored grids (kernels/grid/store.py); 2: the whole projection in the key
-
-
-def grid_key(grid: AdaptiveGrid) -> dict:
-    """Everything a grid's traced values depend on, JSON-friendly: not the camera's φ, the disk's
-    colouring or the sky (kernels/grid/store.py)."""
-    res = grid.resolved
-    cam = res.scene.camera
-    p = grid.projection
-    return {
-        "format": FORMAT,
-        "spin": res.spin,
-        "camera_r": float(cam.r),
-        "camera_theta": float(cam.theta),
-        "disk_radii": list(res.disk_radii) if res.disk_radii is not None else None,
-        "through": grid.through,
-        "precision": grid.variant.precision,
-        "tolerance": res.tolerance,
-        "max_steps": res.max_steps,
-        # The whole projection: a grid traced for another lens, sensor, shift, margin or camera
-        # orientation holds other rays (format 1 recorded only kind, size and fov).
-        "projection": {f.name: _plain(getattr(p, f.name)) for f in dataclasses.fields(p)},
-        "levels": [grid.min_level, grid.max_level],
-        "deform_bound": grid.deform_bound,
-        "disk_bound": grid.disk_bound,
-        "sample_offset": grid.sample_offset,
-        "dilate_disk_edge": grid.dilate_disk_edge,
-    }
-
-
-def _plain(value):
-    """A projection field as JSON: enums by label, the look matrix as a list."""
-    if hasattr(value, "label"):
-        return value.label
-    return list(value) if isinstance(value, tuple) else value
-
-
-def content_hash(key: dict) -> str:
-    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 
 def _report(progress: Callable[[float], bool] | None, fraction: float) -> None:
@@ -250,17 +206,9 @@ class AdaptiveGrid:
         docstring), and reuses every device buffer."""
         if tracer.variant != self.variant or bool(tracer.through) != self.through:
             raise ValueError(f"grid of {self.variant} (through={self.through}) cannot trace {tracer.variant} (through={tracer.through})")
-        if deform_bound is None:
-            deform_bound = default_deform_bound(self.projection)
-        if not (deform_bound >= 0.0 and math.isfinite(deform_bound)):
-            raise ValidationError(f"deform_bound must be a finite number >= 0 (radians), got {deform_bound!r}")
+        self.deform_bound, self.disk_bound = grid_bounds(tracer.resolved, self.projection, deform_bound, disk_bound)
         self.tracer = tracer
         self.resolved = tracer.resolved
-        self.deform_bound = float(deform_bound)
-        if disk_bound is None:
-            res = self.resolved
-            disk_bound = self.deform_bound * nearest_disk_distance(res.scene.camera, res.r_in, res.r_out)
-        self.disk_bound = float(disk_bound)
         self.dilate_disk_edge = bool(dilate_disk_edge)
         self._refine = self._refine_params()
         # What the level loop's kernels read lives on the device, so that a captured loop traces this scene.
@@ -489,4 +437,4 @@ class AdaptiveGrid:
         }
 
 
-__all__ = ["FORMAT", "AdaptiveGrid", "LatticeParams", "content_hash", "grid_key"]
+__all__ = ["AdaptiveGrid", "LatticeParams"]

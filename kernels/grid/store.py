@@ -1,26 +1,33 @@
-"""Stored grids: what a traced grid depends on (its key and content hash), saving and loading.
-
-A grid's traced values depend on the spin, the camera's r and θ, the disk's radii and
-transparency, the integrator (precision, tolerance, step limit) and the grid's own geometry and
-bounds — not on the camera's φ: the metric is stationary and axisymmetric, so a camera turned by
-Δφ about the spin axis sees every geodesic turned with it, and a frame is made from the same grid
-with φ∞ and the disk's φ offset by Δφ (``GridFrame.phi_offset``). Nor on the disk's colouring or
-the sky, which only frame generation reads. An orbit at fixed r and θ needs one grid.
+"""Stored grids: a grid saved and loaded, and the grid sources a camera path reads.
 
 A saved grid is an ``.npz`` (its records, point levels, block states and its key as JSON),
-written atomically; :func:`load` refuses a file whose key is not the grid the caller asks for.
+written atomically; :func:`load` refuses a file whose key is not the grid the caller asks for
+(what a grid depends on: kernels/grid/key.py).
+
+A grid source hands :class:`~kernels.paths.schedule.PathRenderer` the grid stored under a key
+instead of a new trace, and keeps each grid the renderer traces: :class:`GridMemory` holds them
+on the device, :class:`GridFolder` in a folder (``kerr_grid_<key>.npz``), where a sequence's
+steps, run by other processes, find them (kernels/paths/plan.py).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+from collections import OrderedDict
+from typing import Callable
 
 import numpy as np
 import warp as wp
 
+from ..io import process_alive
 from ..tracer import RayRecord
-from .lattice import FORMAT, AdaptiveGrid, content_hash, grid_key
+from .key import FORMAT, content_hash, grid_key
+from .lattice import AdaptiveGrid
+
+
+TMP_MARK = ".tmp"  # <grid>.npz.tmp<pid>.npz: a save in progress (swept once its writer is gone)
 
 
 class GridFileError(ValueError):
@@ -37,7 +44,7 @@ def save(grid: AdaptiveGrid, path: str) -> str:
     meta = {"key": key, "hash": grid.built_hash, "phi": grid.built_phi, "rays_per_level": grid.rays_per_level}
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}.npz"
+    tmp = f"{path}{TMP_MARK}{os.getpid()}.npz"
     np.savez_compressed(
         tmp, points=grid.traced_records(), point_level=grid.point_level.numpy(), block_state=grid.block_state.numpy(),
         meta=np.array(json.dumps(meta)),
@@ -59,8 +66,7 @@ def load(path: str, grid: AdaptiveGrid) -> AdaptiveGrid:
     if meta.get("key", {}).get("format") != FORMAT:
         raise GridFileError(f"{path}: a stored grid of format {meta.get('key', {}).get('format')}, not {FORMAT}")
     if content_hash(meta["key"]) != content_hash(want):
-        diff = sorted(k for k in want if meta["key"].get(k) != want[k])
-        raise GridFileError(f"{path} is the grid of another scene (differs in {', '.join(diff)})")
+        raise GridFileError(f"{path} is the grid of another scene (differs in {', '.join(_differences(meta['key'], want))})")
     record = grid.variant.struct(RayRecord)
     if points.dtype.itemsize != grid.points.dtype.numpy_dtype()["itemsize"] or points.shape != (grid.n_points,):
         raise GridFileError(f"{path}: its records do not match this engine's ({points.dtype}, {points.shape})")
@@ -76,4 +82,103 @@ def load(path: str, grid: AdaptiveGrid) -> AdaptiveGrid:
     return grid
 
 
-__all__ = ["GridFileError", "content_hash", "grid_key", "load", "save"]
+def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
+    """The names (``camera.r``) whose values differ between two keys."""
+    out = []
+    for name in sorted(set(a) | set(b)):
+        x, y = a.get(name), b.get(name)
+        if isinstance(x, dict) and isinstance(y, dict):
+            out += _differences(x, y, f"{prefix}{name}.")
+        elif x != y:
+            out.append(prefix + name)
+    return out
+
+
+def stored(path: str) -> bool:
+    """A readable grid file is at ``path`` (without reading its records: :func:`load` checks them)."""
+    try:
+        with np.load(path) as z:
+            return "meta" in z.files and "points" in z.files
+    except (OSError, ValueError):
+        return False
+
+
+class GridSource:
+    """Where a camera path finds grids by key (the content hash of kernels/grid/key.py's key)."""
+
+    def get(self, key: str, make: Callable[[], AdaptiveGrid]) -> AdaptiveGrid | None:
+        """The grid stored under ``key``, or None; ``make()`` allocates a grid to load it into."""
+        raise NotImplementedError
+
+    def put(self, key: str, grid: AdaptiveGrid) -> None:
+        """Keep the built ``grid`` under ``key``."""
+        raise NotImplementedError
+
+
+class GridMemory(GridSource):
+    """Built grids kept on their device, the ``max_grids`` most recently used (None: all)."""
+
+    def __init__(self, max_grids: int | None = None):
+        self.max_grids = max_grids
+        self._grids: OrderedDict[str, AdaptiveGrid] = OrderedDict()
+
+    def get(self, key: str, make: Callable[[], AdaptiveGrid] | None = None) -> AdaptiveGrid | None:
+        grid = self._grids.get(key)
+        if grid is not None:
+            self._grids.move_to_end(key)
+        return grid
+
+    def put(self, key: str, grid: AdaptiveGrid) -> None:
+        self._grids[key] = grid
+        self._grids.move_to_end(key)
+        while self.max_grids is not None and len(self._grids) > self.max_grids:
+            self._grids.popitem(last=False)
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._grids
+
+
+class GridFolder(GridSource):
+    """Grids stored in ``folder`` as ``kerr_grid_<key>.npz`` (a file that cannot be used is
+    traced again and replaced)."""
+
+    def __init__(self, folder: str):
+        self.folder = folder
+
+    @staticmethod
+    def name(key: str) -> str:
+        """A grid's file name in its folder."""
+        return f"kerr_grid_{key[:24]}.npz"
+
+    def path(self, key: str) -> str:
+        return os.path.join(self.folder, self.name(key))
+
+    def has(self, key: str) -> bool:
+        return stored(self.path(key))
+
+    def get(self, key: str, make: Callable[[], AdaptiveGrid]) -> AdaptiveGrid | None:
+        path = self.path(key)
+        if not os.path.isfile(path):
+            return None
+        try:
+            return load(path, make())
+        except GridFileError:
+            return None  # traced again and replaced (atomic write)
+
+    def put(self, key: str, grid: AdaptiveGrid) -> None:
+        save(grid, self.path(key))
+
+    def sweep(self) -> list[str]:
+        """Remove the files killed writers left half-written (``<grid>.npz.tmp<pid>.npz`` whose
+        pid is gone); returns their names."""
+        found = []
+        for name in os.listdir(self.folder) if os.path.isdir(self.folder) else ():
+            pid = name.rpartition(TMP_MARK)[2].removesuffix(".npz")
+            if ".npz" + TMP_MARK in name and pid.isdigit() and not process_alive(int(pid)):
+                with contextlib.suppress(OSError):
+                    os.remove(os.path.join(self.folder, name))
+                    found.append(name)
+        return found
+
+
+__all__ = ["GridFileError", "GridFolder", "GridMemory", "GridSource", "load", "save", "stored"]

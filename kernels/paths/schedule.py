@@ -16,8 +16,10 @@ exactly from its own camera (kernels/antialias.py), as a still's are; spans are 
 frames before that (the probes are one exact ray per pixel, not a pixel's box filter, and the
 schedule does not depend on ``samples``).
 
-Frames whose camera differs from a key frame's only in φ use that grid turned (kernels/grid/
-store.py): an orbit needs one grid whatever the bound.
+Frames whose camera differs from a key frame's only in φ use that grid turned: frames of equal
+grid keys (kernels/grid/key.py) share one grid, so an orbit needs one grid whatever the bound.
+A grid source (kernels/grid/store.py: in memory or in a folder) hands the renderer a grid stored
+under a frame's key instead of a new trace, and keeps each grid it traces.
 """
 
 from __future__ import annotations
@@ -25,26 +27,29 @@ from __future__ import annotations
 import math
 import time
 import weakref
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
 import warp as wp
 
-from ..grid import AdaptiveGrid, default_levels
+from ..grid import AdaptiveGrid
+from ..grid.key import GridSpec, content_hash, grid_key, grid_levels
+from ..grid.store import GridSource
 from ..io import to_preview
 from ..pipeline import resolve_render
 from ..pixel import shade
 from ..projection import Projection
+from ..quality import DEFAULT_ERROR_BOUND
+from ..resolved import Resolved
 from ..results import RenderResult, half_beauty, render_metadata
-from ..scene import RenderSettings, Scene, ValidationError
+from ..scene import Camera, RenderSettings, Scene, ValidationError
 from ..session import Session
 from ..textures import SceneTextures
 from ..tracer import Tracer
 from .interpolate import BlendFrame
 from .summary import DEFAULT_ANGLES, DEFAULT_MAX_SEGMENTS, DEFAULT_SAMPLES, DiskSummary, check_summary_options, stretch, summary_origin
 
-DEFAULT_ERROR_BOUND = 1.0 / 255.0  # mean |ΔsRGB| the interpolation may add
 DEFAULT_PROBES = 4096  # pixels traced exactly to judge a span
 
 
@@ -60,10 +65,16 @@ class PathReport:
     aa_rays: int = 0  # sub-pixel rays of the frames' edge pixels (settings.samples > 1)
 
 
-def _geodesic_key(scene: Scene) -> tuple:
-    """What decides the geodesics of a frame (not φ): grids of equal keys are one grid turned."""
-    d = scene.disk
-    return (scene.spin, scene.camera.r, scene.camera.theta, None if d is None else (d.r_in, d.r_out, d.opacity < 1.0))
+def camera_path(start: Camera, end: Camera, frames: int) -> list[Camera]:
+    """Frame k of N at t = k/(N − 1) on the straight line from ``start`` to ``end`` in (r, θ, φ)
+    (both ends included; one frame: ``start``)."""
+    if frames == 1:
+        return [replace(start)]
+    out = []
+    for k in range(frames):
+        t = k / (frames - 1)
+        out.append(Camera(*((1.0 - t) * a + t * b for a, b in ((start.r, end.r), (start.theta, end.theta), (start.phi, end.phi)))))
+    return out
 
 
 def _alpha(scenes: list[Scene], i: int, j: int, k: int) -> float:
@@ -80,19 +91,29 @@ def _alpha(scenes: list[Scene], i: int, j: int, k: int) -> float:
     return float(np.clip(e @ d / n2, 0.0, 1.0)) if n2 > 0.0 else (k - i) / (j - i)
 
 
+def new_grid(res: Resolved, settings: RenderSettings) -> AdaptiveGrid:
+    """An unbuilt grid of a resolved scene, laid out as a path traces it (its key:
+    kernels/grid/key.py's ``GridSpec.of``)."""
+    return AdaptiveGrid(Tracer(res), settings, *grid_levels(settings), settings.deform_bound)
+
+
 class PathRenderer:
     """Grids and frames of one path (``scenes``: one per frame; ``settings``: method grid;
     ``session``: the engine session whose textures and page-locked frame buffers it uses, None:
-    its own)."""
+    its own; ``grids``: where grids are looked up by key before one is traced, and kept once
+    traced (kernels/grid/store.py), None: nowhere; ``progress``: told within each grid's trace,
+    returning False cancels it (RenderCancelled))."""
 
     def __init__(
         self, scenes: list[Scene], settings: RenderSettings, probes: int = DEFAULT_PROBES, seed: int = 0, warp: bool = True,
         angles: int = DEFAULT_ANGLES, samples: int = DEFAULT_SAMPLES, max_segments: int = DEFAULT_MAX_SEGMENTS,
-        session: Session | None = None,
+        session: Session | None = None, grids: GridSource | None = None, progress: Callable[[float], bool] | None = None,
+        first_frame: int = 0,
     ):  # fmt: skip
         """``warp``: frames between grids read each grid where the shadow's and the disk's edges
         lie (kernels/paths/summary.py, with ``angles``, ``samples``, ``max_segments``); False:
-        each grid at the pixel itself (edges cross-fade)."""
+        each grid at the pixel itself (edges cross-fade). ``first_frame``: the number of the
+        first frame, in messages."""
         check_summary_options(angles, samples, max_segments)
         self.warp, self.summary_options = bool(warp), (int(angles), int(samples), int(max_segments))
         self._summaries: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # grid -> its summary (or None)
@@ -102,16 +123,19 @@ class PathRenderer:
             raise ValidationError("a path needs at least one frame")
         self.scenes = scenes
         self.settings = settings
-        self.levels = default_levels(settings)
-        if settings.min_level is not None or settings.max_level is not None:
-            self.levels = (settings.min_level or self.levels[0], settings.max_level or self.levels[1])
+        self.levels = grid_levels(settings)
+        self.resolved = []  # every frame's scene, validated and resolved once
         for k, sc in enumerate(scenes):
             try:
-                resolve_render(sc, settings)
+                self.resolved.append(resolve_render(sc, settings))
             except ValidationError as e:
-                raise ValidationError(f"frame {k}: {e}") from None
+                raise ValidationError(f"frame {first_frame + k}: {e}") from None
+        self.keys = [content_hash(grid_key(GridSpec.of(res, settings))) for res in self.resolved]  # frames of equal keys share a grid
+        self.source = grids
+        self.progress = progress
         self.session = Session() if session is None else session  # textures, page-locked frame buffers
         self.grids: dict[int, AdaptiveGrid] = {}
+        self.obtained: dict[str, int] = {}  # grid key -> the frame whose grid was traced (or found in ``grids``) first
         self.report = PathReport()
         self._baseline: dict[int, float] = {}
         self._out = None  # the frames' output buffers, allocated once
@@ -122,24 +146,32 @@ class PathRenderer:
 
     # -- grids ------------------------------------------------------------------------------
     def grid(self, k: int) -> AdaptiveGrid:
-        """The grid of key frame k (traced once; shared by key frames that differ only in φ)."""
+        """The grid of key frame k: one shared by the frames of its key, found in the grid source
+        or traced once (and then kept there)."""
         if k not in self.grids:
-            same = [g for x, g in self.grids.items() if _geodesic_key(self.scenes[x]) == _geodesic_key(self.scenes[k])]
+            key = self.keys[k]
+            same = [g for x, g in self.grids.items() if self.keys[x] == key]
             if same:
                 self.grids[k] = same[0]
                 return same[0]
-            res = resolve_render(self.scenes[k], self.settings)
-            lo, hi = self.levels
-            g = AdaptiveGrid(Tracer(res), self.settings, lo, hi, self.settings.deform_bound)
-            t0 = time.perf_counter()
-            g.build()
-            self.report.grid_ms.append(1e3 * (time.perf_counter() - t0))
-            self.report.rays_traced += g.rays_traced
+            g = None if self.source is None else self.source.get(key, lambda: self._new_grid(k))
+            if g is None:
+                g = self._new_grid(k)
+                t0 = time.perf_counter()
+                g.build(self.progress)
+                self.report.grid_ms.append(1e3 * (time.perf_counter() - t0))
+                self.report.rays_traced += g.rays_traced
+                if self.source is not None:
+                    self.source.put(key, g)
+            self.obtained.setdefault(key, k)
             self.grids[k] = g
         return self.grids[k]
 
+    def _new_grid(self, k: int) -> AdaptiveGrid:
+        return new_grid(self.resolved[k], self.settings)
+
     def _textures(self, k: int) -> SceneTextures:
-        return SceneTextures(resolve_render(self.scenes[k], self.settings), cache=self.session.textures)
+        return SceneTextures(self.resolved[k], cache=self.session.textures)
 
     def _probe_looks(self, variant) -> wp.array:
         """The probe pixels' look directions: the same for every frame of the path (one projection),
@@ -205,7 +237,7 @@ class PathRenderer:
 
     def split(self, i: int, j: int, error_bound: float) -> list[int]:
         """Key frames in (i, j) that keep every span's added error within ``error_bound``."""
-        if j - i < 2 or _geodesic_key(self.scenes[i]) == _geodesic_key(self.scenes[j]):
+        if j - i < 2 or self.keys[i] == self.keys[j]:
             return []
         m = (i + j) // 2
         for x in (i, j):  # the key frames' own error against the exact probes (footprint filtering, grid)
@@ -262,4 +294,4 @@ class PathRenderer:
             self._stretches.pop((i, j), None)  # grids behind the path are not needed again (a shared one stays referenced)
 
 
-__all__ = ["DEFAULT_ERROR_BOUND", "PathRenderer", "PathReport"]
+__all__ = ["DEFAULT_ERROR_BOUND", "PathRenderer", "PathReport", "camera_path", "new_grid"]

@@ -1,8 +1,8 @@
 """Grids at lattice nodes, kept on the device, and the background thread that builds them.
 
 A :class:`GridCache` holds :class:`StoredGrid` s keyed on (geodesic key, node): the geodesic key is
-everything the traced values depend on besides the camera's (r, θ) (spin, disk radii and
-transparency, precision, tolerance, grid size and levels), the node the (i, j) of
+everything the traced values depend on besides the camera's (r, θ) (the grid key without the
+camera, kernels/grid/key.py), the node the (i, j) of
 kernels/viewport/view.py's lattice. Every grid is a 360° grid traced from φ = 0 (φ and the
 orientation are free). The least recently used grids beyond ``max_grids`` are dropped, never
 those of the cell being drawn.
@@ -25,8 +25,10 @@ from typing import Callable
 import warp as wp
 
 from ..grid import AdaptiveGrid
+from ..grid.key import GridSpec, content_hash, grid_bounds, grid_key, lattice_key
 from ..grid.frame import GridView, frame_params
 from ..pipeline import resolve_render
+from ..projection import Projection
 from ..scene import Camera, RenderSettings, Scene
 from ..tracer import Tracer
 from ..variant import device_stream_lock
@@ -114,13 +116,12 @@ class GridCache:
 
 
 def geodesic_key(scene: Scene, settings: RenderSettings, levels: tuple[int, int]) -> tuple:
-    """What a node's grid depends on besides (r, θ) (module docstring)."""
-    d = scene.disk
-    return (
-        float(scene.spin), None if d is None else (d.r_in, float(d.r_out), float(d.opacity) < 1.0),
-        settings.precision, settings.resolved_tolerance(), int(settings.max_steps), settings.device,
-        int(settings.width), int(settings.height), tuple(levels), settings.deform_bound,
-    )  # fmt: skip
+    """What a node's grid depends on besides (r, θ): the grid key without the camera
+    (kernels/grid/key.py), and the device its arrays live on."""
+    res = resolve_render(scene, settings)
+    projection = Projection.of(settings)
+    spec = GridSpec(res, projection, *levels, *grid_bounds(res, projection, settings.deform_bound))
+    return content_hash(lattice_key(grid_key(spec))), settings.device
 
 
 class GridBuilder:

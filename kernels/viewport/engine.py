@@ -34,7 +34,7 @@ import numpy as np
 import warp as wp
 
 from ..enums import Projection as ProjectionKind
-from ..grid import default_levels
+from ..grid import grid_levels
 from ..pipeline import resolve_render
 from ..projection import Projection
 from ..scene import Camera, RenderSettings, Scene, ValidationError
@@ -102,9 +102,8 @@ class ViewportEngine:
         probe = self._scene_at(50.0, 0.3)  # any valid camera: checks the scene once
         res = resolve_render(probe, self.settings)
         self.variant = res.variant
-        lo, hi = default_levels(self.settings)
-        self.levels = (grid.min_level if grid.min_level is not None else lo, grid.max_level if grid.max_level is not None else hi)
-        self.geo = geodesic_key(scene, self.settings, self.levels)
+        self.levels = grid_levels(self.settings)
+        self.geo = geodesic_key(probe, self.settings, self.levels)  # the camera is not in it
         self.textures = SceneTextures(res, cache=self.session.textures)
         self._sky = self.textures.sky()  # builds the sky's summed-area table now, not on a redraw
         self._ds = self.textures.disk

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..projection import check_look
+from ..quality import DEFAULT_ERROR_BOUND  # the interpolation's added error, as the camera paths' bound
 from ..scene import ValidationError
 
 MAX_COARSE = 4  # the coarsest fallback lattice: every 4th node
@@ -39,7 +40,6 @@ SNAP = 1e-9  # cell fractions this close to 0 or 1 are snapped: a view on a node
 # linear model errs on the safe side for smaller bounds.
 MEASURED_SPACING = (0.05, math.pi / 64)
 MEASURED_ERROR = 3.35 / 255.0
-DEFAULT_ERROR_BOUND = 1.0 / 255.0  # added by the interpolation, as the camera paths' bound (kernels/paths/schedule.py)
 
 
 @dataclass(frozen=True)

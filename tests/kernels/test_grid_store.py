@@ -39,10 +39,10 @@ def test_an_orbit_needs_one_grid(mode, opacity):
     through a see-through disk, so is the disk image behind it)."""
     settings = RenderSettings(width=W, height=H, device="cpu", precision="float64", method="grid")
     session = Session()
-    first = session.render(_orbit(0.0, mode, opacity), settings)
+    first = render(_orbit(0.0, mode, opacity), settings, session=session)
     assert first.stats["grid_reused"] is False and first.stats["trace_ms"] > 0.0
     for phi in (0.7, 4.0):
-        got = session.render(_orbit(phi, mode, opacity), settings)
+        got = render(_orbit(phi, mode, opacity), settings, session=session)
         want = render(_orbit(phi, mode, opacity), settings)
         assert got.stats["grid_reused"] is True and got.stats["trace_ms"] == 0.0
         assert got.metadata["grid"]["phi_offset"] == phi
@@ -62,16 +62,16 @@ def test_an_orbit_needs_one_grid(mode, opacity):
 def test_moving_in_r_or_theta_traces_again():
     settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method="grid")
     session = Session()
-    session.render(_orbit(0.0), settings)
+    render(_orbit(0.0), settings, session=session)
     sc = _orbit(0.0)
     sc.camera.r = 31.0
-    assert session.render(sc, settings).stats["grid_reused"] is False
+    assert render(sc, settings, session=session).stats["grid_reused"] is False
     sc.camera.theta = 0.45 * math.pi
-    assert session.render(sc, settings).stats["grid_reused"] is False
+    assert render(sc, settings, session=session).stats["grid_reused"] is False
     sc.spin = 0.9
-    assert session.render(sc, settings).stats["grid_reused"] is False
+    assert render(sc, settings, session=session).stats["grid_reused"] is False
     sc.camera.phi = 1.0
-    assert session.render(sc, settings).stats["grid_reused"] is True
+    assert render(sc, settings, session=session).stats["grid_reused"] is True
 
 
 def _grid_and_frame(scene, settings):
@@ -95,7 +95,7 @@ def test_a_saved_grid_makes_the_same_frame(tmp_path):
     frame2.generate()
     assert np.array_equal(frame2.beauty(), frame.beauty())
     other, _ = _grid_and_frame(replace(_orbit(0.3), camera=Camera(31.0, 0.46 * math.pi, 0.3)), settings)
-    with pytest.raises(GridFileError, match="another scene .*camera_r"):
+    with pytest.raises(GridFileError, match=r"another scene \(differs in camera.r, disk_bound\)"):
         load(path, other)
     (tmp_path / "bad.npz").write_bytes(b"not a grid")
     with pytest.raises(GridFileError, match="cannot read"):

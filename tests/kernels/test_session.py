@@ -34,14 +34,14 @@ def test_session_frames_equal_fresh_renders(method):
     session = Session()
     kept = []
     for k in range(3):
-        got = session.render(_path(k), settings)
+        got = render(_path(k), settings, session=session)
         want = render(_path(k), settings)
         assert np.array_equal(got.beauty, want.beauty), k
         assert got.aovs.keys() == want.aovs.keys()
         for name in want.aovs:
             assert np.array_equal(got.aovs[name], want.aovs[name]), (k, name)
         kept.append(got.beauty.copy())
-        assert np.array_equal(kept[0], session.render(_path(0), settings, aovs=()).beauty) or k == 0
+        assert np.array_equal(kept[0], render(_path(0), settings, session=session, aovs=()).beauty) or k == 0
     assert session.textures.misses == 4  # sky, disk texture, temperature table, black-body table
     assert session.textures.hits >= 4 * 3
     assert session.frames >= 5
@@ -51,9 +51,9 @@ def test_results_are_the_callers_own():
     """On the CPU a device array's numpy() is a view: a session must not hand out its buffers."""
     settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method="grid")
     session = Session()
-    first = session.render(_path(0), settings)
+    first = render(_path(0), settings, session=session)
     before = first.beauty.copy(), first.aovs["fate"].copy()
-    session.render(_path(2), settings)
+    render(_path(2), settings, session=session)
     assert np.array_equal(first.beauty, before[0]) and np.array_equal(first.aovs["fate"], before[1])
 
 
@@ -98,8 +98,8 @@ def test_half_beauty_is_what_the_exr_stores(tmp_path, method):
     bitwise, and an EXR written from it has the same bytes as one written from float32."""
     settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method=method)
     session = Session()
-    full = session.render(_path(1), settings, aovs=())
-    half = session.render(_path(1), settings, aovs=(), beauty_dtype="float16")
+    full = render(_path(1), settings, session=session, aovs=())
+    half = render(_path(1), settings, session=session, aovs=(), beauty_dtype="float16")
     assert half.beauty.dtype == np.float16 and half.beauty.shape == full.beauty.shape
     assert np.array_equal(half.beauty.view(np.uint16), full.beauty.astype(np.float16).view(np.uint16))
     from kernels.io import write_exr
@@ -108,7 +108,7 @@ def test_half_beauty_is_what_the_exr_stores(tmp_path, method):
     write_exr(str(tmp_path / "b.exr"), half.beauty, None, {"k": 1})
     assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
     with pytest.raises(ValueError, match="beauty_dtype"):
-        session.render(_path(1), settings, beauty_dtype="float64")
+        render(_path(1), settings, session=session, beauty_dtype="float64")
 
 
 def test_half_beauty_on_cuda_rounds_as_numpy():
@@ -119,8 +119,8 @@ def test_half_beauty_on_cuda_rounds_as_numpy():
         pytest.skip("no CUDA device")
     settings = RenderSettings(width=W, height=H, device="cuda:0", precision="float32", method="grid")
     session = Session()
-    full = session.render(_path(1), settings, aovs=())
-    half = session.render(_path(1), settings, aovs=(), beauty_dtype="float16")
+    full = render(_path(1), settings, session=session, aovs=())
+    half = render(_path(1), settings, session=session, aovs=(), beauty_dtype="float16")
     assert np.array_equal(half.beauty.view(np.uint16), full.beauty.astype(np.float16).view(np.uint16))
 
 
@@ -152,11 +152,11 @@ def test_textures_follow_their_content(tmp_path):
     settings = RenderSettings(width=W, height=H, device="cpu", precision="float32", method="grid")
     session = Session()
     sky = np.full((16, 32, 3), 0.2, np.float32)
-    a = session.render(replace(preset("close"), sky=sky), settings, aovs=())
+    a = render(replace(preset("close"), sky=sky), settings, session=session, aovs=())
     misses = session.textures.misses
-    b = session.render(replace(preset("close"), sky=sky.copy()), settings, aovs=())
+    b = render(replace(preset("close"), sky=sky.copy()), settings, session=session, aovs=())
     assert session.textures.misses == misses and np.array_equal(a.beauty, b.beauty)
-    c = session.render(replace(preset("close"), sky=sky * 2.0), settings, aovs=())
+    c = render(replace(preset("close"), sky=sky * 2.0), settings, session=session, aovs=())
     assert session.textures.misses == misses + 1
     esc = c.beauty[..., 0] > 0
     assert esc.any() and np.allclose(c.beauty[esc, :3], 2.0 * a.beauty[esc, :3], rtol=1e-6)
@@ -172,20 +172,20 @@ def test_an_edited_sky_file_and_new_disk_radii_are_loaded_again(tmp_path):
     path = str(tmp_path / "sky.exr")
     write_exr(path, np.full((16, 32, 4), 0.2, np.float32), {}, {})
     session = Session()
-    session.render(replace(preset("close"), sky=path), settings, aovs=())
+    render(replace(preset("close"), sky=path), settings, session=session, aovs=())
     st = os.stat(path)
     write_exr(path, np.full((16, 32, 4), 0.6, np.float32), {}, {})
     os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))  # an edit a second later
     assert os.stat(path).st_size == st.st_size
-    again = session.render(replace(preset("close"), sky=path), settings, aovs=())
+    again = render(replace(preset("close"), sky=path), settings, session=session, aovs=())
     assert np.array_equal(again.beauty, render(replace(preset("close"), sky=path), settings, aovs=()).beauty)
 
     texture = np.random.default_rng(5).uniform(0.0, 1.0, (32, 64, 3)).astype(np.float32)
     scene = preset("thesis")
     scene.disk = replace(scene.disk, mode="texture", texture=texture)
-    session.render(scene, settings, aovs=())
+    render(scene, settings, session=session, aovs=())
     moved = replace(scene, disk=replace(scene.disk, r_in=9.0, r_out=30.0))
-    assert np.array_equal(session.render(moved, settings, aovs=()).beauty, render(moved, settings, aovs=()).beauty)
+    assert np.array_equal(render(moved, settings, session=session, aovs=()).beauty, render(moved, settings, aovs=()).beauty)
 
 
 @pytest.mark.parametrize("workers", [1, 3])

@@ -124,14 +124,15 @@ def test_no_kernel_takes_more_than_eight_parameters():
 
 
 def test_no_import_circle_in_kernels():
-    """Module-level imports between engine modules form a DAG (imports inside functions are
-    lazy and excluded; a package's ``__init__`` is an edge to each module it re-exports)."""
+    """Imports between engine modules form a DAG, those inside functions (lazy ones) included: a
+    lazy import only hides a circle (a package's ``__init__`` is an edge to each module it
+    re-exports)."""
     graph: dict[str, set[str]] = {}
     for path in _kernel_modules():
         name = _module_name(path)
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]
         deps = set()
-        for node in ast.parse(path.read_text()).body:  # top level only
+        for node in ast.walk(ast.parse(path.read_text())):  # lazy imports too
             if isinstance(node, ast.ImportFrom) and node.level > 0:
                 base = package.split(".")
                 base = base[: len(base) - node.level + 1]

@@ -1,0 +1,99 @@
+"""kernels/grid/key.py: the one statement of what a grid depends on, and the one reading of its levels."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from kernels import Camera, RenderSettings, preset, render
+from kernels.grid import AdaptiveGrid, GridSpec, content_hash, default_levels, grid_key, grid_levels
+from kernels.paths.schedule import PathRenderer
+from kernels.pipeline import resolve_render
+from kernels.tracer import Tracer
+
+SETTINGS = RenderSettings(width=64, height=32, device="cpu", precision="float32", method="grid")
+
+
+def test_level_zero_is_a_level():
+    """``min_level = 0`` is the one-block lattice, not "unset": only None takes the default."""
+    lo, hi = default_levels(SETTINGS)
+    assert lo > 0  # else the case below would not tell 0 from the default
+    assert grid_levels(replace(SETTINGS, min_level=0)) == (0, hi)
+    assert grid_levels(replace(SETTINGS, max_level=lo)) == (lo, lo)
+    assert grid_levels(SETTINGS) == (lo, hi)
+
+
+def test_a_path_with_min_level_0_makes_the_still_of_min_level_0():
+    """A path's key frame is the still of its camera, bitwise, at the levels the settings give: with
+    ``min_level = 0`` its grid starts from the level-0 lattice, as the still's does (the default
+    coarsest level would give another image)."""
+    scene = preset("thesis")
+    scene.camera = Camera(50.0, 0.45 * math.pi, 0.3)
+    s0 = replace(SETTINGS, min_level=0)
+    still = render(scene, s0, aovs=())
+    assert not np.array_equal(still.beauty, render(scene, SETTINGS, aovs=()).beauty)  # level 0 changes this image
+    path = PathRenderer([scene, replace(scene, camera=Camera(48.0, 0.45 * math.pi, 0.3))], s0)
+    frames = {}
+    path.render(path.schedule(frames_per_grid=1), lambda k, res: frames.setdefault(k, res), aovs=())
+    assert path.grid(0).min_level == 0 and path.grid(0).levels[0] == 0
+    assert np.array_equal(frames[0].beauty, still.beauty)
+
+
+def _key(scene, settings=SETTINGS):
+    return content_hash(grid_key(GridSpec.of(resolve_render(scene, settings), settings)))
+
+
+def test_the_key_changes_with_every_input_of_the_rays_and_no_other():
+    """Each input of the traced rays alone changes the key; the camera's φ, the device, the sky
+    and the disk's colouring (plunging gas included: the tracer never reads it) do not."""
+    base = preset("thesis")
+    cam, disk = base.camera, base.disk
+    changed = {
+        "spin": replace(base, spin=0.9),
+        "camera r": replace(base, camera=replace(cam, r=cam.r + 1.0)),
+        "camera theta": replace(base, camera=replace(cam, theta=cam.theta + 0.01)),
+        "disk r_in": replace(base, disk=replace(disk, r_in=8.0)),
+        "disk r_out": replace(base, disk=replace(disk, r_out=30.0)),
+        "see-through": replace(base, disk=replace(disk, opacity=0.5)),
+        "no disk": replace(base, disk=None),
+    }
+    keys = {name: _key(sc) for name, sc in changed.items()}
+    lo, hi = default_levels(SETTINGS)
+    for name, s in {
+        "precision": replace(SETTINGS, precision="float64"), "tolerance": replace(SETTINGS, tolerance=1e-4),
+        "max steps": replace(SETTINGS, max_steps=5000), "min level": replace(SETTINGS, min_level=lo - 1),
+        "max level": replace(SETTINGS, max_level=hi - 1), "deform bound": replace(SETTINGS, deform_bound=0.1),
+        "projection": replace(SETTINGS, projection="pinhole", width=48), "look": replace(SETTINGS, projection="pinhole", width=48,
+        look=(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)),
+    }.items():  # fmt: skip
+        keys[name] = _key(base, s)
+    assert len(set(keys.values()) | {_key(base)}) == len(keys) + 1, keys
+    same = [
+        replace(base, camera=replace(cam, phi=1.0)), replace(base, sky="builtin:grid"),
+        replace(base, disk=replace(disk, mode="grid")), replace(base, disk=replace(disk, exposure=2.0)),
+        replace(base, disk=replace(disk, plunging=True)),
+    ]
+    assert [_key(sc) for sc in same] == [_key(base)] * len(same)
+    assert _key(base, replace(SETTINGS, samples=4)) == _key(base)  # edge samples are traced per frame, not in the grid
+    assert _key(base, replace(SETTINGS, device=None)) == _key(base)
+    assert _key(replace(base, disk=replace(disk, opacity=0.3))) == keys["see-through"]  # how see-through: not the rays
+
+
+def test_the_key_of_the_settings_is_the_built_grids():
+    """:meth:`GridSpec.of` (what a plan files a grid under before it is traced) and the built
+    grid (what a session compares, what a stored grid is checked against) give one key."""
+    scene = preset("thesis")
+    s = replace(SETTINGS, min_level=2, deform_bound=0.05)
+    res = resolve_render(scene, s)
+    lo, hi = grid_levels(s)
+    grid = AdaptiveGrid(Tracer(res), s, lo, hi, s.deform_bound).build()
+    assert grid_key(grid) == grid_key(GridSpec.of(res, s))
+    assert grid.built_hash == content_hash(grid_key(grid)) and grid.is_current
+
+
+def test_a_bad_deform_bound_is_refused_before_a_trace():
+    with pytest.raises(ValueError, match="deform_bound must be a finite number"):
+        GridSpec.of(resolve_render(preset("thesis"), SETTINGS), replace(SETTINGS, deform_bound=float("nan")))
