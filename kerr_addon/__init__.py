@@ -1,9 +1,10 @@
 """Blender side of the Kerr black-hole renderer: properties, operators, panels, handlers, preview.
 
-The engine (``kernels``) is imported lazily by :mod:`.bridge` on the first bake, so registering
-the add-on stays fast and does not load Warp; in the UI, :mod:`.warmup` then loads (or compiles)
-the kernels on a background thread a moment after the add-on is enabled. The Blender modules are
-imported by :func:`register`, so that :mod:`.sequence` (the farm's steps) imports without ``bpy``.
+The engine (``kernels.api``) is imported in one place, :mod:`.engine`, lazily on the first bake,
+so registering the add-on stays fast and does not load Warp; in the UI, :mod:`.warmup` then loads
+(or compiles) the kernels on a background thread a moment after the add-on is enabled. The
+Blender modules are imported by :func:`register`, so that the farm's steps (``python -m
+kerr_addon``) import without ``bpy``.
 """
 
 from __future__ import annotations

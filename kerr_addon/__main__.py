@@ -4,17 +4,16 @@
     python -m kerr_addon grids  /shots/kerr_bake/kerr_sequence.json 0 3
     python -m kerr_addon frames /shots/kerr_bake 1 24
 
-Run from the extension's folder (or a checkout), so that ``kernels`` is importable; the plan
-itself is written by Blender (``bpy.ops.kerr.sequence_plan()``). docs/ADDON.md, "Sequences on
-stored grids".
+Run from the extension's folder (or a checkout), so that the engine is importable; the plan
+itself is written by Blender (``bpy.ops.kerr.sequence_plan()``), the steps are the engine's
+(kernels/paths/plan.py). docs/ADDON.md, "Sequences on stored grids".
 """
 
 from __future__ import annotations
 
-import importlib
 import json
 
-from . import sequence
+from .engine import api
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,21 +31,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device", default="plan", help="cpu, cuda:N or auto (default: the plan's)")
     args = ap.parse_args(argv)
     device = None if args.device == "auto" else args.device
-    k = sequence.engine()
+    k = api()
     try:
-        plan = sequence.load_plan(args.plan)
+        plan = k.load_plan(args.plan)
         if args.step == "info":
             print(json.dumps({"plan": plan.path, "grids": len(plan.grids), "frame_start": plan.frames.start,
                               "frame_end": plan.frames.stop - 1, "layers": plan.layers}))  # fmt: skip
             return 0
         device = plan.input(plan.frames.start, plan.layers[0]).settings.device if device == "plan" else device
-        importlib.import_module(k.__name__ + ".cli").install_shipped_kernels(device)  # before the first launch
-        p = sequence.Progress(on_step=lambda: print(f"Kerr: {args.step}: {p.line()}", flush=True))
+        k.install_shipped_kernels(device)  # before the first launch
+        p = k.Progress(on_step=lambda: print(f"Kerr: {args.step}: {p.line()}", flush=True))
         if args.step == "grids":
-            sequence.bake_grids(plan, args.first or 0, args.last, device, p)
+            k.bake_grids(plan, args.first or 0, args.last, device, p)
         else:
-            sequence.bake_frames(plan, args.first, args.last, device, p)
-    except (sequence.SequenceError, k.ValidationError, k.VariantError, k.SkyError, OSError) as exc:
+            k.bake_frames(plan, args.first, args.last, device, p)
+    except k.EXPECTED_ERRORS + (OSError,) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"Kerr: {args.step}: {p.line()}, {p.rays} rays", flush=True)

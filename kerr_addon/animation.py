@@ -1,13 +1,13 @@
-"""Bake Animation on stored grids: the Blender side of :mod:`.sequence` (issue 10, item 7).
+"""Bake Animation on stored grids: Blender's frames as the inputs of the engine's sequence steps.
 
 :func:`evaluate` reads every frame of the range through the depsgraph (``frame_set``, so
 keyframes, constraints and drivers of the camera, the hole's Empty and ``Scene.kerr`` are
-evaluated as a render would) into the engine's inputs, one per layer (:func:`layer_targets`).
-:class:`SequenceJob` then runs the three steps of :mod:`.sequence` — plan, grids, frames — on a
-worker thread (no ``bpy`` there), and :func:`apply_plan` points the world at the frames and
-keys its rotation per frame. :func:`frame_from_plan` is Bake on Render's way to a frame that a
-plan covers: made from the stored grids around it, so a farm that splits the frame range renders
-the frames Bake Animation would have made, bit for bit.
+evaluated as a render would) into the engine's frame inputs, one per layer (:func:`layer_targets`).
+:class:`SequenceJob` then runs the engine's three steps (kernels/paths/plan.py: plan, grids,
+frames, in the bake folder) on a worker thread, and :func:`apply_plan` points the world at the
+frames and keys its rotation per frame. :func:`frame_from_plan` is Bake on Render's way to a
+frame that a plan covers: made from the stored grids around it, so a farm that splits the frame
+range renders the frames Bake Animation would have made, bit for bit.
 
 Bake Animation uses stored grids when Sequence is "Stored Grids" and the method is the adaptive
 grid (the per-pixel method has no grids: its frames are baked one by one, as are all frames with
@@ -18,23 +18,17 @@ from __future__ import annotations
 
 import os
 import sys
-import threading
-import time
 from dataclasses import dataclass, field, replace
 
-import bpy
-
-from . import bake, bridge, sequence, warmup
+from . import bake, bridge, warmup, world
+from .engine import api
+from .jobs import MAPPING_KEY, PARAMS_KEY, Job, on_frame, run_sync
 
 
 def uses_grids(bl_scene) -> bool:
     """Bake Animation makes this scene's frames from stored grids (module docstring)."""
     k = bl_scene.kerr
     return k.sequence_method == "GRIDS" and k.method == "GRID"
-
-
-def expected_errors() -> tuple[type[BaseException], ...]:
-    return bridge.expected_errors() + (sequence.SequenceError,)
 
 
 def layer_targets(bl_scene, depsgraph=None) -> dict[str, str]:
@@ -45,26 +39,27 @@ def layer_targets(bl_scene, depsgraph=None) -> dict[str, str]:
     return {"camera": "camera", "sky": "sky"}
 
 
-def frame_inputs(bl_scene, frame: int, depsgraph, checked: set | None = None) -> dict[str, sequence.FrameInput]:
+def frame_inputs(bl_scene, frame: int, depsgraph, checked: set | None = None) -> dict:
     """The engine's inputs of ``frame`` (``depsgraph`` evaluated at it), per layer; an expected
     error names the frame. ``checked``: settings whose memory need was checked already."""
     out = {}
     try:
         for layer, target in layer_targets(bl_scene, depsgraph).items():
             inp = bridge.bake_input(bl_scene, depsgraph, target=target)
-            bridge.validate(inp)
+            bridge.check(inp)
             key = repr(inp.settings)
             if checked is None or key not in checked:
                 bridge.check_memory(inp)
                 if checked is not None:
                     checked.add(key)
-            out[layer] = sequence.FrameInput(inp.scene, inp.settings, inp.content_hash(), inp.params, inp.placement.mapping_euler())
+            header = {PARAMS_KEY: inp.params, MAPPING_KEY: list(inp.placement.mapping_euler())}
+            out[layer] = api().FrameInput(inp.scene, inp.settings, inp.content_hash(), header)
     except bridge.expected_errors() as exc:
-        raise bake.on_frame(frame, exc) from exc
+        raise on_frame(frame, exc) from exc
     return out
 
 
-def evaluate(bl_scene, frame_start: int, frame_end: int) -> dict[int, dict[str, sequence.FrameInput]]:
+def evaluate(bl_scene, frame_start: int, frame_end: int) -> dict[int, dict]:
     """Every frame's inputs, evaluated through the depsgraph (main thread); the current frame is
     put back afterwards."""
     if frame_end < frame_start:
@@ -94,62 +89,82 @@ def schedule_options(bl_scene) -> tuple[float | None, int | None]:
 
 
 def bake_device(bl_scene) -> str | None:
-    """The scene's device for grids and frames made here (CUDA where asked for and present)."""
+    """The scene's device for grids and frames made here (CUDA where asked for and present, else
+    the CPU, said on stderr)."""
     device = bridge.DEVICES[bl_scene.kerr.device]
-    if device is not None and device.startswith("cuda") and device not in bake._devices():
-        print(f"Kerr: CUDA device {device!r} is not available: baking the sequence on the CPU", file=sys.stderr, flush=True)
-        return bake.FALLBACK_DEVICE
+    variant, why = api().fallback_variant(device, "float32")
+    if why is not None:
+        print(f"Kerr: {why}: baking the sequence on the CPU", file=sys.stderr, flush=True)
+        return variant.device
     return device
 
 
-@dataclass
-class SequenceJob(bake._OnThread):
-    """Plan, grids and frames of one sequence, on a worker thread (no ``bpy``)."""
+@dataclass(kw_only=True)
+class SequenceJob(Job):
+    """Plan, grids and frames of one sequence, on a worker thread (no ``bpy``); a CUDA failure
+    runs the rest on the CPU (the finished grids and frames are kept)."""
 
     folder: str
     frames: dict
     error_bound: float | None
     frames_per_grid: int | None
     device: str | None
-    progress: sequence.Progress = field(default_factory=sequence.Progress)
-    plan: sequence.Plan | None = None
-    error: BaseException | None = None
-    done: bool = False
-    compile_message: str | None = None
-    _thread: threading.Thread | None = None
+    steps: object = field(default_factory=lambda: api().Progress())  # the engine's counts of grids and frames, its cancel
+    plan: object = None  # kernels.api.Plan, once written
 
     @property
-    def fraction(self) -> float:
-        p = self.progress
-        total = p.grids_total + p.frames_total
-        return 0.0 if total == 0 else (p.grids_done + p.frames_done) / total
+    def label(self) -> str:
+        return f"frames {min(self.frames)}–{max(self.frames)}"
 
-    @property
-    def cancelled(self) -> bool:
-        return self.progress.cancelled
+    def settings(self):
+        return replace(next(iter(self.frames[min(self.frames)].values())).settings, device=self.device)
+
+    def use_device(self, device: str) -> None:
+        self.device = device
+
+    def name(self) -> str:
+        return self.label
 
     def cancel(self) -> None:
-        self.progress.cancel()
+        super().cancel()
+        self.steps.cancel()  # at the next grid or frame (or inside a grid's trace); finished ones are kept
 
-    def _compiling(self, message: str) -> None:
-        self.compile_message = message
+    def poll(self) -> None:
+        p = self.steps
+        total = p.grids_total + p.frames_total
+        self.fraction = 0.0 if total == 0 else (p.grids_done + p.frames_done) / total
 
-    def run(self) -> None:
-        session = bake.new_session()
+    def work(self) -> None:
+        k = api()
+        session = k.Session()
         try:
-            first = next(iter(self.frames[min(self.frames)].values())).settings
-            warmup.ready_for(replace(first, device=self.device), lambda: self.cancelled, self._compiling)
-            p = self.progress
-            self.plan = sequence.write_plan(self.folder, self.frames, self.error_bound, self.frames_per_grid, p, session)
+            self.wait_for_kernels(self.settings())
+            p = self.steps
+            frames = {f: {layer: replace(inp, settings=replace(inp.settings, device=self.device)) for layer, inp in v.items()}
+                      for f, v in self.frames.items()}  # the schedule too runs where the job does (in no hash)  # fmt: skip
+            self.plan = k.write_plan(self.folder, frames, self.error_bound, self.frames_per_grid, p, session)
             p.frames_total = len(self.plan.frames) * len(self.plan.layers)
-            sequence.bake_grids(self.plan, device=self.device, progress=p)
-            sequence.bake_frames(self.plan, device=self.device, progress=p, session=session)
+            k.bake_grids(self.plan, device=self.device, progress=p)
+            k.bake_frames(self.plan, device=self.device, progress=p, session=session)
             p.phase = "done"
-        except BaseException as exc:  # noqa: BLE001 - handed to the main thread, re-raised or reported there
-            self.error = exc
         finally:
             session.clear()
-            self.done = True
+
+    def line(self) -> str:
+        return self.steps.line()
+
+    def begin_line(self) -> str:
+        return f"planning grids (error bound {self.error_bound}, frames per grid {self.frames_per_grid}) in {self.folder}"
+
+    def progress_line(self, elapsed: float) -> str:
+        return f"{self.steps.phase}: {self.steps.line()}"
+
+    def end_line(self) -> str:
+        state = "cancelled, finished grids and frames are kept" if self.cancelled else "done" if self.error is None else "failed"
+        return f"{state}: {self.steps.line()}, {self.steps.rays} rays"
+
+    def finish(self, bl_scene) -> None:
+        apply_plan(bl_scene, self.plan)
 
 
 def prepare(bl_scene, frame_start: int, frame_end: int) -> SequenceJob:
@@ -165,64 +180,49 @@ def prepare(bl_scene, frame_start: int, frame_end: int) -> SequenceJob:
     frames = evaluate(bl_scene, frame_start, frame_end)
     bake.check_writable(folder)
     bake.sweep_temporaries(folder)
-    sequence.sweep(folder)  # the grids and the plan of a killed bake
+    api().sweep(folder)  # the grids and the plan of a killed bake
     bound, per_grid = schedule_options(bl_scene)
-    return SequenceJob(folder, frames, bound, per_grid, bake_device(bl_scene))
+    return SequenceJob(folder=folder, frames=frames, error_bound=bound, frames_per_grid=per_grid, device=bake_device(bl_scene))
 
 
-def plan(bl_scene, frame_start: int, frame_end: int, progress: sequence.Progress | None = None) -> sequence.Plan:
+def plan(bl_scene, frame_start: int, frame_end: int, progress=None):
     """A farm job's first step: every frame evaluated, the engine's grid schedule written to
-    <bake folder>/kerr_sequence.json (:func:`.sequence.write_plan`). Main thread."""
+    <bake folder>/kerr_sequence.json (``kernels.api.write_plan``). Main thread."""
     job = prepare(bl_scene, frame_start, frame_end)
-    return sequence.write_plan(job.folder, job.frames, job.error_bound, job.frames_per_grid, progress)
+    return api().write_plan(job.folder, job.frames, job.error_bound, job.frames_per_grid, progress)
 
 
-def apply_plan(bl_scene, plan: sequence.Plan, frames=None) -> None:
+def apply_plan(bl_scene, plan, frames=None) -> None:
     """Show the plan's frames in the world (camera mode: camera rays see the camera layer) and key
     the world's rotation for ``frames`` (None: all of the plan's)."""
     camera = plan.input(plan.frames.start, "camera").settings if "camera" in plan.layers else None
-    bake.apply_sequence(bl_scene, plan.frames.start, plan.frames.stop - 1, camera)
+    world.apply_sequence(bl_scene, plan.folder, plan.frames.start, plan.frames.stop - 1, camera)
     for f in plan.frames if frames is None else frames:
-        bake.key_mapping(bl_scene, plan.data["frames"][str(f)]["sky"]["mapping"], f)
+        world.key_mapping(bl_scene, plan.header(f, "sky")[MAPPING_KEY], f)
 
 
 def bake_animation(bl_scene, frame_start: int, frame_end: int) -> SequenceJob:
     """Bake the range on stored grids and show it (synchronous; background mode prints progress
     lines and Ctrl-C cancels, keeping every finished grid and frame for the next run)."""
-    job = prepare(bl_scene, frame_start, frame_end)
-    label = f"frames {frame_start}–{frame_end}"
-    if not bpy.app.background:
-        job.run()
-    else:
-        print(f"Kerr: {label}: planning grids (error bound {job.error_bound}, frames per grid {job.frames_per_grid}) "
-              f"in {job.folder}", flush=True)  # fmt: skip
-        last = time.perf_counter()
-        with bake.sigint_cancels(job):
-            job.start()
-            while not job.done:
-                job.join(0.1)
-                if time.perf_counter() - last >= bake.PROGRESS_S and not job.done:
-                    last = time.perf_counter()
-                    print(f"Kerr: {label}: {job.progress.phase}: {job.progress.line()}", flush=True)
-            job.join()
-        state = "cancelled, finished grids and frames are kept" if job.cancelled else "done" if job.error is None else "failed"
-        print(f"Kerr: {label}: {state}: {job.progress.line()}, {job.progress.rays} rays", flush=True)
+    job = run_sync(prepare(bl_scene, frame_start, frame_end), f"frames {frame_start}–{frame_end}")
     job.raise_error()
-    apply_plan(bl_scene, job.plan)
+    job.finish(bl_scene)
     return job
 
 
-def frame_from_plan(bl_scene, frame: int, depsgraph=None, session=None) -> sequence.Progress | None:
+def frame_from_plan(bl_scene, frame: int, depsgraph=None, session=None):
     """Bake on Render: make ``frame`` from the stored grids of the bake folder's plan, where the
-    plan covers the frame with the scene as it is now (else None: the frame is baked exactly)."""
+    plan covers the frame with the scene as it is now (else None: the frame is baked exactly).
+    Returns the engine's progress (counts)."""
     if not uses_grids(bl_scene):
         return None
-    path = sequence.plan_path(bake.bake_folder(bl_scene))
+    k = api()
+    path = k.plan_path(bake.bake_folder(bl_scene))
     if not os.path.isfile(path):
         return None
     try:
-        plan = sequence.load_plan(path)
-    except sequence.SequenceError as exc:
+        plan = k.load_plan(path)
+    except k.SequenceError as exc:
         print(f"Kerr: frame {frame}: {exc}; baking the frame exactly", file=sys.stderr, flush=True)
         return None
     if not plan.covers(frame):
@@ -231,7 +231,8 @@ def frame_from_plan(bl_scene, frame: int, depsgraph=None, session=None) -> seque
     if set(now) != set(plan.layers) or any(now[layer].content_hash != plan.frame_hash(frame, layer) for layer in now):
         print(f"Kerr: frame {frame}: the scene differs from the plan {path}; baking the frame exactly", file=sys.stderr, flush=True)
         return None
-    warmup.ready_for(replace(now[plan.layers[0]].settings, device=bake_device(bl_scene)))
-    progress = sequence.bake_frames(plan, frame, frame, device=bake_device(bl_scene), session=session)
+    device = bake_device(bl_scene)
+    warmup.ready_for(replace(now[plan.layers[0]].settings, device=device))
+    progress = k.bake_frames(plan, frame, frame, device=device, session=session)
     apply_plan(bl_scene, plan, frames=[frame])
     return progress

@@ -16,70 +16,19 @@ forward × right = −up, so R is a proper rotation).
 from __future__ import annotations
 
 import hashlib
-import importlib
 import json
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import bpy
 import numpy as np
 from mathutils import Matrix, Vector
 
-from . import budget
+from .engine import api
 
 # Bumped when the meaning of a baked image (or of its content hash) changes for the same parameters.
 BAKE_FORMAT = 5  # 2: the physical (blackbody) disk and its options; 3: file inputs hashed by content; 4: grid bakes anti-aliased (samples); 5: frames made from stored grids anti-aliased too
-
-_engine = None
-
-
-def engine():
-    """The ``kernels`` package, imported once with Warp's kernel cache set.
-
-    Inside the installed extension the engine is the sibling package of ``kerr_addon`` (the
-    extension root is installed under a package name it does not choose); in tests and scripts
-    with the pip ``bpy`` module, the repository root is on ``sys.path``.
-    """
-    global _engine
-    if _engine is None:
-        set_cache_env()
-        try:
-            from .. import kernels as k  # installed extension: <ext pkg>.kernels
-        except ImportError:
-            import kernels as k  # repository root on sys.path (tests, demo)
-        _engine = k
-    return _engine
-
-
-def engine_aot():
-    """``kernels.aot``: the compiled kernels shipped in the extension (see :mod:`.warmup`)."""
-    return importlib.import_module(engine().__name__ + ".aot")
-
-
-def set_cache_env() -> None:
-    """Point Warp's kernel cache at the extension's user directory, unless the environment
-    already chose one (``KERR_WARP_CACHE``: farms share one; docs/farm.md). Main thread."""
-    cache = warp_cache_dir()
-    if cache and "KERR_WARP_CACHE" not in os.environ:
-        os.environ["KERR_WARP_CACHE"] = cache  # read by kernels/__init__.py at import
-
-
-def extension_package() -> str | None:
-    """``__package__`` of the extension root, or None when not running as an extension."""
-    parent = __package__.rpartition(".")[0]  # "<ext pkg>.kerr_addon" -> "<ext pkg>"
-    return parent or None
-
-
-def warp_cache_dir() -> str | None:
-    pkg = extension_package()
-    if pkg is None:
-        return None
-    try:
-        return bpy.utils.extension_path_user(pkg, path="warp_cache", create=True)
-    except ValueError:  # loaded as a legacy add-on, not as an extension: Warp's default cache
-        return None
-
 
 # ---------------------------------------------------------------------------------------------
 # Camera geometry
@@ -136,10 +85,16 @@ class BakeInput:
     settings: object  # kernels.RenderSettings
     placement: CameraPlacement
     params: dict  # JSON-friendly description of everything that determines the image
+    checked: tuple | None = None  # (settings, precision choice) as check() validated and settled them: what the bake renders
 
     def content_hash(self) -> str:
         blob = json.dumps(self.params, sort_keys=True, default=str).encode()
         return hashlib.sha256(blob).hexdigest()
+
+    def on_device(self, device: str) -> BakeInput:
+        """The same bake on ``device`` (the device is in no content hash)."""
+        checked = None if self.checked is None else (replace(self.checked[0], device=device), self.checked[1])
+        return replace(self, settings=replace(self.settings, device=device), checked=checked)
 
 
 DEVICES = {"AUTO": None, "CPU": "cpu", "CUDA": "cuda:0"}
@@ -210,9 +165,9 @@ DISK_ENUMS = {
 }
 
 
-def engine_disk(k, k_mod=None):
-    """``kernels.Disk`` from ``Scene.kerr`` (``k``), or None without a disk."""
-    k_mod = k_mod or engine()
+def engine_disk(k):
+    """The engine's ``Disk`` from ``Scene.kerr`` (``k``), or None without a disk."""
+    k_mod = api()
     if not k.disk_enabled:
         return None
     enums = {field: table[getattr(k, prop)] for field, (prop, table) in DISK_ENUMS.items()}
@@ -338,7 +293,7 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
     a frame's bake is deterministic in background renders. ``camera_location`` overrides the
     viewer position (the viewport preview).
     """
-    k_mod = engine()
+    k_mod = api()
     scene_eval = bl_scene.evaluated_get(depsgraph) if depsgraph is not None else bl_scene
     k = scene_eval.kerr
     hole = hole_object(bl_scene)
@@ -360,7 +315,7 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
         if view is None:
             raise PlacementError(f"camera {cam_eval.name!r} needs a full-sky bake (orthographic or equirectangular)")
 
-    disk = engine_disk(k, k_mod)
+    disk = engine_disk(k)
     if k.sky_source == "IMAGE":
         if not k.sky_image:
             raise k_mod.SkyError("sky source 'Image' needs a sky image")
@@ -391,7 +346,7 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
         # A Quality tier's precision is a default, not the artist's explicit choice: where the
         # extremes matrix finds it unsafe for this camera it is raised (kernels/autoprecision.py),
         # as the CLI does for --quality, instead of baking with a warning.
-        settings, _ = importlib.import_module(k_mod.__name__ + ".autoprecision").settle(scene, settings, source="preset")
+        settings, _ = k_mod.settle(scene, settings, source="preset")
     params = {
         "format": BAKE_FORMAT,
         "spin": scene.spin,
@@ -407,53 +362,35 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
     return BakeInput(scene, settings, placement, params)
 
 
-def validate(inp: BakeInput) -> None:
-    """Raise the engine's ValidationError for unusable inputs, before any tracing starts
-    (``kernels.validate``, plus the adaptive grid's level check, which the engine does later)."""
-    k = engine()
-    k.validate(inp.scene, inp.settings)
-    s = inp.settings
-    if s.method == "grid" and (s.min_level is not None or s.max_level is not None):
-        grid = importlib.import_module(k.__name__ + ".grid")
-        lo, hi = grid.default_levels(s)
-        grid.check_levels(s, lo if s.min_level is None else s.min_level, hi if s.max_level is None else s.max_level)
+def check(inp: BakeInput) -> None:
+    """Check, once, what a bake renders, before any tracing starts: the engine's validation with
+    the precision settled for the camera (kernels/autoprecision.py) and the adaptive grid's
+    levels; kept in ``inp.checked`` for the render. Raises the engine's ValidationError."""
+    k = api()
+    settings, choice = k.prepare(inp.scene, inp.settings)
+    if settings.method == "grid":
+        k.check_levels(settings, *k.grid_levels(settings))
+    inp.checked = (settings, choice)
 
 
 def check_memory(inp: BakeInput) -> None:
-    """Raise budget.BudgetError if the bake would not fit in its device's free memory (before the
-    engine allocates: a bake too large for the machine fails at once, with the size that fits)."""
-    s = inp.settings
-    device = engine().resolve_variant(s.device, s.precision).device
-    disk = inp.scene.disk
-    through = disk is not None and float(disk.opacity) < 1.0
-    textures = [p for p in (inp.scene.sky, disk.texture if disk is not None else None)
-                if isinstance(p, str) and os.path.isfile(p)]  # fmt: skip
-    budget.check(s.width, s.height, s.method, s.precision, device, through, textures)
+    """Raise the engine's BudgetError if the bake would not fit in its device's free memory
+    (before the engine allocates: a bake too large for the machine fails at once, with the
+    size that fits)."""
+    api().check_memory(inp.scene, inp.settings)
 
 
-@dataclass
-class HoleRadii:
-    """Characteristic radii of the hole, in units of M (the engine's closed forms)."""
-
-    r_plus: float  # outer horizon
-    isco_pro: float
-    isco_retro: float
-    photon_pro: float  # circular photon orbits
-    photon_retro: float
-
-
-def hole_radii(spin: float) -> HoleRadii | None:
-    """The radii for ``spin``, or None outside |a| < 1 (the bake refuses such a spin)."""
-    if not abs(spin) < 1.0:
-        return None
-    k = engine()
-    return HoleRadii(
-        r_plus=k.horizon_radius(spin),
-        isco_pro=k.isco_radius(spin, prograde=True),
-        isco_retro=k.isco_radius(spin, prograde=False),
-        photon_pro=k.photon_orbit_radius(spin, prograde=True),
-        photon_retro=k.photon_orbit_radius(spin, prograde=False),
-    )
+def set_quality_knobs(k, knobs: dict) -> None:
+    """``Scene.kerr`` (``k``) from a quality tier's knobs (kernels/quality.py): the inverse of
+    :func:`bake_input`'s settings; a knob the tier leaves at None turns its Auto on."""
+    k.method = knobs["method"].upper()
+    k.precision = knobs["precision"].upper()
+    k.samples = int(knobs["samples"])
+    for knob, auto, prop in (("tolerance", "tolerance_auto", "tolerance"), ("min_level", "grid_min_level_auto", "grid_min_level"),
+                             ("max_level", "grid_max_level_auto", "grid_max_level"), ("deform_bound", "deform_bound_auto", "deform_bound")):  # fmt: skip
+        setattr(k, auto, knobs[knob] is None)
+        if knobs[knob] is not None:
+            setattr(k, prop, knobs[knob])
 
 
 def evaluated_depsgraph(context=None):
@@ -473,37 +410,11 @@ def describe_error(exc: BaseException) -> str:
     return msg
 
 
-def engine_io():
-    """``kernels.io`` (EXR writing and header reading)."""
-    return importlib.import_module(engine().__name__ + ".io")
-
-
-def engine_color():
-    """``kernels.color`` (the sRGB encoding of previews)."""
-    return importlib.import_module(engine().__name__ + ".color")
-
-
 def expected_errors() -> tuple[type[BaseException], ...]:
-    """Exceptions an operator turns into a report (everything else is a bug and propagates).
-
-    ``OSError`` covers unreadable files and unwritable folders (``kernels.io.OutputError``).
-    """
-    k = engine()
-    return (k.ValidationError, k.VariantError, k.SkyError, PlacementError, PathError, StaleBake, budget.BudgetError, OSError)
-
-
-def look_directions_world(inv_view_proj: np.ndarray, width: int, height: int) -> np.ndarray:
-    """World-space unit view directions through the pixel centres of a (height, width) image.
-
-    ``inv_view_proj`` is the inverse of the viewport's projection × view matrix; row 0 = top.
-    """
-    x = (np.arange(width) + 0.5) / width * 2.0 - 1.0
-    y = 1.0 - (np.arange(height) + 0.5) / height * 2.0
-    xx, yy = np.meshgrid(x, y)
-    near = np.stack([xx, yy, -np.ones_like(xx), np.ones_like(xx)], axis=-1) @ inv_view_proj.T
-    far = np.stack([xx, yy, np.ones_like(xx), np.ones_like(xx)], axis=-1) @ inv_view_proj.T
-    d = far[..., :3] / far[..., 3:] - near[..., :3] / near[..., 3:]
-    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+    """Exceptions an operator turns into a report (everything else is a bug and propagates):
+    the engine's (bad input, no device, too large, an unusable sequence plan) and the add-on's.
+    ``OSError`` covers unreadable files and unwritable folders (``kernels.io.OutputError``)."""
+    return api().EXPECTED_ERRORS + (PlacementError, PathError, StaleBake, OSError)
 
 
 def sample_bake(bake: np.ndarray, rotation: np.ndarray, dirs_world: np.ndarray) -> np.ndarray:

@@ -35,6 +35,8 @@ import bpy
 from bpy.app.handlers import persistent
 
 from . import animation, bake, bridge, stereo
+from . import world as world_nodes
+from .engine import api
 
 FAILED_EXIT_CODE = 1
 CLI_RENDER_ARGS = ("-a", "--render-anim", "-f", "--render-frame")
@@ -122,7 +124,7 @@ def sky_for_render(scene, depsgraph=None) -> bake.BakeJob | None:
     frame = scene.frame_current
     if not k.bake_on_render:
         world = scene.world
-        if world is None or world.node_tree is None or bake.NODE_ENV not in world.node_tree.nodes:
+        if world is None or world.node_tree is None or world_nodes.NODE_ENV not in world.node_tree.nodes:
             return None  # this world does not show the Kerr sky: nothing of ours to check
         status = bake.bake_status(scene, frame, depsgraph)
         if not status.current:
@@ -140,7 +142,7 @@ def sky_for_render(scene, depsgraph=None) -> bake.BakeJob | None:
     job = bake.bake_frame_of_sequence(scene, frame, depsgraph, session=R.session if R.active else None)
     job.session = None
     camera = job.camera.inp.settings if isinstance(job, bake.CameraBake) else None
-    bake.apply_sequence(scene, scene.frame_start, scene.frame_end, camera)  # the current Bake Folder
+    world_nodes.apply_sequence(scene, bake.bake_folder(scene), scene.frame_start, scene.frame_end, camera)  # the current Bake Folder
     _reload_world_images(scene)
     state = "reused" if job.skipped else "baked"
     print(f"Kerr: frame {frame}: sky {state} ({job.path})", file=sys.stderr)
@@ -150,7 +152,7 @@ def sky_for_render(scene, depsgraph=None) -> bake.BakeJob | None:
 def _reload_world_images(scene) -> None:
     """A frame baked now replaces any cached (missing or stale) image of the world's Kerr nodes."""
     nodes = scene.world.node_tree.nodes
-    for name in (bake.NODE_ENV, bake.NODE_CAMERA_IMAGE):
+    for name in (world_nodes.NODE_ENV, world_nodes.NODE_CAMERA_IMAGE):
         if name in nodes and nodes[name].image is not None:
             nodes[name].image.reload()
 
@@ -164,9 +166,9 @@ def on_frame_change_post(scene, depsgraph=None) -> None:
     try:
         sky_for_render(scene, depsgraph)
         stereo.for_render(scene, depsgraph, session=R.session)  # per-eye backgrounds (kerr_addon/stereo.py)
-    except animation.expected_errors() as exc:
+    except bridge.expected_errors() as exc:
         fail_render(scene, bridge.describe_error(exc))
-    except bridge.engine().RenderCancelled:
+    except api().RenderCancelled:
         fail_render(scene, f"frame {scene.frame_current}: sky bake cancelled")
 
 

@@ -1,7 +1,9 @@
 """Operators (all found by F3 search): add a black hole, bake the sky, bake an animation, presets.
 
-Operators are thin: the work is in :mod:`.bake`; expected failures (bad parameters, missing
-files, no device) become ``self.report({'ERROR'}, msg)`` and ``{'CANCELLED'}``.
+Operators are thin: they read the scene into jobs (kerr_addon/bake.py, animation.py, stereo.py)
+and drive them (:class:`_JobOperator`: modal from the UI, synchronous in background mode);
+expected failures (bad parameters, missing files, no device) become
+``self.report({'ERROR'}, msg)`` and ``{'CANCELLED'}``.
 """
 
 from __future__ import annotations
@@ -12,7 +14,8 @@ from dataclasses import replace
 import bpy
 from bpy.props import EnumProperty, IntProperty
 
-from . import animation, bake, bridge, presets, sequence, stereo, warmup
+from . import animation, bake, bridge, jobs, presets, stereo, warmup, world
+from .engine import api
 
 TIMER_S = 0.1
 PROGRESS_STEPS = 1000
@@ -23,16 +26,14 @@ def _report_error(op, exc: BaseException) -> set[str]:
     return {"CANCELLED"}
 
 
-def _report_precision(op, job) -> bool:
-    """Say which precision and tolerance the engine used (kernels/autoprecision.py): INFO, or a
-    WARNING when the extremes matrix does not know them to be safe for this camera. True if warned."""
-    c = job.precision_choice
-    if not c:
-        return False
-    warn = not c.get("safe", True)
-    op.report({"WARNING"} if warn else {"INFO"},
-              f"Kerr: precision {c['precision']}, tolerance {c['tolerance']:g} ({c['source']}: {c['reason']})")  # fmt: skip
-    return warn
+def _report_precision(op, job) -> None:
+    """Say which precision and tolerance the engine used (kernels/autoprecision.py), where the job
+    rendered with a choice: INFO, or a WARNING when the extremes matrix does not know them to be
+    safe for this camera (a sequence: its first frame's, or the first one not known to be safe)."""
+    c = getattr(job, "precision_choice", None)
+    if c:
+        op.report({"INFO"} if c.get("safe", True) else {"WARNING"},
+                  f"Kerr: precision {c['precision']}, tolerance {c['tolerance']:g} ({c['source']}: {c['reason']})")  # fmt: skip
 
 
 class KERR_OT_add_black_hole(bpy.types.Operator):
@@ -65,7 +66,7 @@ class KERR_OT_add_black_hole(bpy.types.Operator):
             scene.collection.objects.link(cam)
             scene.camera = cam
             presets.place_scene_camera(scene, 50.0, 0.45 * math.pi, 0.0)
-        bake.world_nodes(scene)
+        world.world_nodes(scene)
         context.view_layer.update()
         return {"FINISHED"}
 
@@ -87,27 +88,122 @@ class KERR_OT_apply_preset(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class _ModalBakeMixin:
-    """Shared end of the modal bakes: stop the worker thread, the timer and the progress bar."""
+class _JobOperator:
+    """An operator that runs bake jobs (kerr_addon/jobs.py): modal from the UI (a timer polls the
+    job, the progress bar and the status text follow it, Esc cancels it), synchronous in
+    background mode and from scripts; one way to end, whatever the job (:meth:`_ended`)."""
+
+    _job = None
+    _timer = None
+    _told = False  # the status text is ours (cleared by _finish)
+    _said_compile = False  # the compile message has been shown
+
+    def _jobs(self, context) -> list:
+        """The jobs to run, in order (main thread: raises the expected errors)."""
+        raise NotImplementedError
+
+    def _next(self, context):
+        """The job after ``self._job`` (main thread), or None."""
+        return None
+
+    kept = "the previous sky is kept"  # after a cancel
+
+    def _label(self, context) -> str:
+        """What the reports and background mode's progress lines name."""
+        return f"frame {context.scene.frame_current}"
+
+    def execute(self, context):
+        try:
+            job = self._jobs(context)
+            while job is not None:
+                result = self._ended(context, job.sync(self._label(context)))
+                if result != {"FINISHED"}:
+                    return result
+                job = self._next(context)
+        except bridge.expected_errors() as exc:
+            return _report_error(self, exc)
+        return {"FINISHED"}
+
+    def invoke(self, context, _event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            job = self._jobs(context)
+        except bridge.expected_errors() as exc:
+            return _report_error(self, exc)
+        self._start(context, job)
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(TIMER_S, window=context.window)
+        wm.progress_begin(0, PROGRESS_STEPS)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def _start(self, context, job) -> None:
+        self._job = job
+        job.start()
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC" and event.value == "PRESS":
+            job.cancel()  # finished frames and grids are kept
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        job.poll()
+        self._tell_compile(context, job)
+        context.window_manager.progress_update(int(job.fraction * PROGRESS_STEPS))
+        if context.workspace is not None and not job.done:
+            context.workspace.status_text_set(f"Kerr: {job.line()} (Esc cancels)")
+            self._told = True  # the status text is cleared by _finish
+        if not job.done:
+            return {"PASS_THROUGH"}
+        self._job = None
+        try:
+            result = self._ended(context, job)
+            nxt = self._next(context) if result == {"FINISHED"} else None
+        except bridge.expected_errors() as exc:
+            self._finish(context)
+            return _report_error(self, exc)
+        if nxt is None:
+            self._finish(context)
+            return result
+        self._start(context, nxt)
+        return {"PASS_THROUGH"}
+
+    def _ended(self, context, job) -> set[str]:
+        """The one way a job ends: shown in Blender and reported, cancelled, or its error
+        reported (a bug is re-raised: Blender shows the traceback)."""
+        k = api()
+        if job.error is None:
+            job.finish(context.scene)
+            self.report({"INFO"}, f"Kerr: {self._label(context)}: {job.line()}")
+            _report_precision(self, job)
+            return {"FINISHED"}
+        if isinstance(job.error, k.RenderCancelled):
+            self.report({"WARNING"}, f"Kerr: {self._label(context)}: cancelled ({job.line()}); {self.kept}")
+            return {"CANCELLED"}
+        if isinstance(job.error, bridge.expected_errors()):
+            return _report_error(self, job.error)
+        raise job.error
 
     def cancel(self, context):  # Blender closes the window or file mid-bake
-        for job in (self._job, getattr(self, "_sequence", None), getattr(self, "_stereo", None)):
-            if job is not None:
-                job.cancel()
-                job.join()
+        if self._job is not None:
+            self._job.cancel()
+            self._job.join()
+            if hasattr(self._job, "current") and self._job.current is not None:
+                self._job.current.join()
+            self._job = None
         self._finish(context)
-
-    _told = False  # the compile message has been shown
 
     def _tell_compile(self, context, job) -> None:
         """Say once, in the report and the status bar, that the bake waits for a compile."""
-        if job is None or job.compile_message is None or self._told:
+        if job.compile_message is None or self._said_compile:
             return
-        self._told = True
+        self._said_compile = True
         text = f"{job.compile_message} (Esc cancels the wait)"
         self.report({"INFO"}, text)
         if context.workspace is not None:
             context.workspace.status_text_set(text)
+            self._told = True
 
     def _finish(self, context):
         if self._told and context.workspace is not None:
@@ -119,76 +215,27 @@ class _ModalBakeMixin:
         wm.progress_end()
 
 
-class KERR_OT_bake_sky(_ModalBakeMixin, bpy.types.Operator):
+class KERR_OT_bake_sky(_JobOperator, bpy.types.Operator):
     """Bake the lensed sky seen from the scene camera for the current frame into the world (Esc cancels)"""
 
     bl_idname = "kerr.bake_sky"
     bl_label = "Bake Sky"
     bl_options = {"REGISTER"}
 
-    _job = None
-    _timer = None
-
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
-    def execute(self, context):
-        try:
-            job = bake.bake_still(context.scene, bridge.evaluated_depsgraph(context))
-        except bridge.expected_errors() as exc:
-            return _report_error(self, exc)
-        except bridge.engine().RenderCancelled:
-            self.report({"WARNING"}, "Kerr: bake cancelled, previous sky kept")
-            return {"CANCELLED"}
-        self._report_done(job)
-        return {"FINISHED"}
+    def _jobs(self, context):
+        return bake.prepare_still(context.scene, bridge.evaluated_depsgraph(context))
 
-    def invoke(self, context, _event):
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        scene = context.scene
-        try:
-            self._job = bake.prepare_still(scene, bridge.evaluated_depsgraph(context))
-        except bridge.expected_errors() as exc:
-            return _report_error(self, exc)
-        wm = context.window_manager
-        self._job.start()
-        self._timer = wm.event_timer_add(TIMER_S, window=context.window)
-        wm.progress_begin(0, PROGRESS_STEPS)
-        wm.modal_handler_add(self)
-        self.report({"INFO"}, "Kerr: baking sky (Esc to cancel)")
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        job = self._job
-        if event.type == "ESC" and event.value == "PRESS":
-            job.cancel()
-        if event.type != "TIMER" and not job.done:
-            return {"PASS_THROUGH"}
-        self._tell_compile(context, job)
-        context.window_manager.progress_update(int(job.fraction * PROGRESS_STEPS))
-        if not job.done:
-            return {"PASS_THROUGH"}
-        self._finish(context)
-        if job.error is None:
-            bake.apply_bake(context.scene, job)
-            self._report_done(job)
-            return {"FINISHED"}
-        if isinstance(job.error, bridge.engine().RenderCancelled):
-            self.report({"WARNING"}, "Kerr: bake cancelled, previous sky kept")
-            return {"CANCELLED"}
+    def _ended(self, context, job):
         if isinstance(job.error, bridge.expected_errors()):
-            return _report_error(self, bake.on_frame(context.scene.frame_current, job.error))
-        raise job.error  # a bug: let Blender show the traceback
-
-    def _report_done(self, job):
-        s = job.inp.settings
-        self.report({"INFO"}, f"Kerr: baked {s.width}x{s.height} sky to {job.path}")
-        _report_precision(self, job)
+            job.error = jobs.on_frame(context.scene.frame_current, job.error)
+        return super()._ended(context, job)
 
 
-class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
+class KERR_OT_bake_animation(_JobOperator, bpy.types.Operator):
     """Bake the sky of every frame in the range to an EXR image sequence in the bake folder (with Stored Grids,
     from grids traced at a few frames); grids and frames already baked with the same parameters are kept, so an
     interrupted bake resumes (Esc cancels)"""
@@ -200,215 +247,41 @@ class KERR_OT_bake_animation(_ModalBakeMixin, bpy.types.Operator):
     frame_start: IntProperty(name="Start", description="First frame to bake (-1: the scene's start)", default=-1)
     frame_end: IntProperty(name="End", description="Last frame to bake (-1: the scene's end)", default=-1)
 
-    _timer = None
-    _frames = ()
-    _job = None
-    _session = None  # one engine session for the frames of this bake (issue 17)
+    kept = "rerun to resume (finished grids and frames are kept)"
+    _stereo_next = False  # the eyes' pass is still to come (after the mono frames)
 
     def _range(self, scene) -> tuple[int, int]:
         fs = scene.frame_start if self.frame_start < 0 else self.frame_start
         fe = scene.frame_end if self.frame_end < 0 else self.frame_end
         return fs, fe
 
-    _sequence = None  # Stored Grids: the animation.SequenceJob in flight
+    def _label(self, context) -> str:
+        fs, fe = self._range(context.scene)
+        return f"frames {fs}–{fe}"
 
-    def execute(self, context):
+    def _jobs(self, context):
+        """The mono frames: on stored grids (every frame evaluated now), else frame by frame."""
         scene = context.scene
         fs, fe = self._range(scene)
+        self._stereo_next = True
         if animation.uses_grids(scene):
-            try:
-                job = animation.bake_animation(scene, fs, fe)
-            except animation.expected_errors() as exc:
-                return _report_error(self, exc)
-            except bridge.engine().RenderCancelled:
-                self.report({"WARNING"}, f"Kerr: frames {fs}–{fe}: cancelled; rerun to resume")
-                return {"CANCELLED"}
-            self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {job.progress.line()}")
-            return self._execute_stereo(scene, fs, fe)
-        try:
-            jobs = bake.bake_sequence(scene, fs, fe)
-        except bridge.expected_errors() as exc:
-            return _report_error(self, exc)
-        skipped = sum(j.skipped for j in jobs)
-        self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {len(jobs) - skipped} baked, {skipped} already up to date")
-        return self._execute_stereo(scene, fs, fe)
-
-    def _execute_stereo(self, scene, fs, fe):
-        """The eyes of every frame where the scene renders stereo (kerr_addon/stereo.py)."""
-        try:
-            job = stereo.bake_stereo_sequence(scene, fs, fe)
-        except animation.expected_errors() as exc:
-            return _report_error(self, exc)
-        except bridge.engine().RenderCancelled:
-            self.report({"WARNING"}, f"Kerr: frames {fs}–{fe}: stereo eyes cancelled; rerun to resume")
-            return {"CANCELLED"}
-        if job is not None:
-            self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {job.line()}")
-        return {"FINISHED"}
-
-    def invoke(self, context, _event):
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        fs, fe = self._range(context.scene)
+            return animation.prepare(scene, fs, fe)
         if fe < fs:
-            self.report({"ERROR"}, f"Kerr: empty frame range {fs}..{fe}")
-            return {"CANCELLED"}
-        self._frames = list(range(fs, fe + 1))
-        self._range_fs_fe = (fs, fe)
-        self._original_frame = context.scene.frame_current
-        self._index = 0
-        self._baked = self._skipped = 0
-        self._camera_settings = None
-        if animation.uses_grids(context.scene):
-            try:
-                self._sequence = animation.prepare(context.scene, fs, fe)  # every frame evaluated here
-            except animation.expected_errors() as exc:
-                return _report_error(self, exc)
-            self._sequence.start()
-        else:
-            self._session = bake.new_session()
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(TIMER_S, window=context.window)
-        wm.progress_begin(0, PROGRESS_STEPS)
-        wm.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
+            raise bridge.PlacementError(f"empty frame range {fs}..{fe}")
+        return bake.ExactSequence(scene=scene, frame_start=fs, frame_end=fe)
 
-    _stereo = None  # the stereo.SequenceEyes in flight, after the mono frames
-
-    def modal(self, context, event):
-        if self._stereo is not None:
-            return self._modal_stereo(context, event)
-        if self._sequence is not None:
-            return self._modal_sequence(context, event)
-        scene = context.scene
-        if event.type == "ESC" and event.value == "PRESS":
-            if self._job is not None:
-                self._job.cancel()
-            self._frames = self._frames[: self._index + 1]  # stop after the frame in flight
-        if event.type != "TIMER":
-            return {"PASS_THROUGH"}
-        n = len(self._frames)
-        job = self._job
-        if job is not None:
-            self._tell_compile(context, job)
-            if not job.done:
-                context.window_manager.progress_update(int((self._index + job.fraction) / max(n, 1) * PROGRESS_STEPS))
-                return {"PASS_THROUGH"}
-            self._job = None
-            if job.error is not None:
-                self._finish(context)
-                if isinstance(job.error, bridge.engine().RenderCancelled):
-                    self.report({"WARNING"}, f"Kerr: cancelled at frame {self._frames[self._index]}; rerun to resume")
-                    return {"CANCELLED"}
-                if isinstance(job.error, bridge.expected_errors()):
-                    return _report_error(self, bake.on_frame(self._frames[self._index], job.error))
-                raise job.error
-            bake.key_rotation(scene, job, self._frames[self._index])
-            if not getattr(self, "_precision_warned", False) and not (job.precision_choice or {}).get("safe", True):
-                self._precision_warned = _report_precision(self, job)  # once per sequence
-            self._baked += 1
-            self._index += 1
-        if self._index >= n:
-            self._finish(context)
-            bake.apply_sequence(scene, *self._range_fs_fe, self._camera_settings)
-            self.report({"INFO"}, f"Kerr: {self._baked} frames baked, {self._skipped} already up to date")
-            return self._start_stereo(context)
-        frame = self._frames[self._index]
-        scene.frame_set(frame)
-        try:
-            job = bake.prepare_sequence_frame(scene, frame, bridge.evaluated_depsgraph(context))
-        except bridge.expected_errors() as exc:
-            self._finish(context)
-            return _report_error(self, exc)
-        if isinstance(job, bake.CameraBake):
-            self._camera_settings = job.camera.inp.settings
-        if bake.frame_is_current(job):
-            bake.key_rotation(scene, job, frame)
-            self._skipped += 1
-            self._index += 1
-        else:
-            job.session = self._session
-            self._job = job
-            job.start()
-        return {"PASS_THROUGH"}
-
-    def _modal_sequence(self, context, event):
-        """Stored Grids: the worker thread plans, bakes grids and makes frames; this shows its progress."""
-        job = self._sequence
-        if event.type == "ESC" and event.value == "PRESS":
-            job.cancel()  # at the next grid or frame (or inside a grid's trace); finished ones are kept
-        if event.type != "TIMER":
-            return {"PASS_THROUGH"}
-        context.window_manager.progress_update(int(job.fraction * PROGRESS_STEPS))
-        if context.workspace is not None:
-            context.workspace.status_text_set(f"Kerr: {job.progress.phase}: {job.progress.line()} (Esc cancels)")
-        if not job.done:
-            return {"PASS_THROUGH"}
-        self._sequence = None
-        self._told = True  # the status text is cleared by _finish
-        self._finish(context)
-        fs, fe = self._range_fs_fe
-        if job.error is None:
-            animation.apply_plan(context.scene, job.plan)
-            self.report({"INFO"}, f"Kerr: frames {fs}–{fe}: {job.progress.line()}")
-            return self._start_stereo(context)
-        if isinstance(job.error, bridge.engine().RenderCancelled):
-            self.report({"WARNING"}, f"Kerr: frames {fs}–{fe}: cancelled ({job.progress.line()}); rerun to resume")
-            return {"CANCELLED"}
-        if isinstance(job.error, animation.expected_errors()):
-            return _report_error(self, job.error)
-        raise job.error
-
-    def _start_stereo(self, context):
-        """After the mono frames: the eyes of every frame on a worker thread, where the scene
-        renders stereo (kerr_addon/stereo.py); FINISHED where there is nothing to bake."""
-        try:
-            job = stereo.prepare_sequence(context.scene, *self._range_fs_fe)
-        except animation.expected_errors() as exc:
-            return _report_error(self, exc)
-        if job is None:
-            return {"FINISHED"}
-        if not job.pending:
+    def _next(self, context):
+        """After the mono frames: the eyes of every frame, where the scene renders stereo
+        (kerr_addon/stereo.py); a job with nothing to bake is finished at once."""
+        if not self._stereo_next:
+            return None
+        self._stereo_next = False
+        job = stereo.prepare_sequence(context.scene, *self._range(context.scene))
+        if job is not None and not job.pending:
             stereo.finish_sequence(context.scene, job)
             self.report({"INFO"}, f"Kerr: {job.line()}")
-            return {"FINISHED"}
-        self._stereo = job
-        job.start()
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(TIMER_S, window=context.window)
-        wm.progress_begin(0, PROGRESS_STEPS)
-        return {"PASS_THROUGH"}
-
-    def _modal_stereo(self, context, event):
-        """The eyes' pass: progress in the bar and the status text; Esc cancels (inside the trace; finished frames are kept)."""
-        job = self._stereo
-        if event.type == "ESC" and event.value == "PRESS":
-            job.cancel()
-        if event.type != "TIMER":
-            return {"PASS_THROUGH"}
-        context.window_manager.progress_update(int(job.fraction * PROGRESS_STEPS))
-        if context.workspace is not None:
-            context.workspace.status_text_set(f"Kerr: {job.line()} (Esc cancels)")
-        if not job.done:
-            return {"PASS_THROUGH"}
-        self._stereo = None
-        self._told = True  # the status text is cleared by _finish
-        self._finish(context)
-        if isinstance(job.error, bridge.engine().RenderCancelled):
-            self.report({"WARNING"}, f"Kerr: {job.line()}: cancelled; rerun to resume")
-            return {"CANCELLED"}
-        if isinstance(job.error, animation.expected_errors()):
-            return _report_error(self, job.error)
-        stereo.finish_sequence(context.scene, job)  # a bug re-raises here
-        self.report({"INFO"}, f"Kerr: {job.line()}")
-        return {"FINISHED"}
-
-    def _finish(self, context):
-        super()._finish(context)
-        if self._session is not None:
-            self._session.clear()  # the device memory goes with the bake
-            self._session = None
-        context.scene.frame_set(self._original_frame)
+            return None
+        return job
 
 
 class _SequenceStep:
@@ -424,8 +297,8 @@ class _SequenceStep:
         return fs, fe
 
     @staticmethod
-    def _progress(what: str) -> sequence.Progress:
-        p = sequence.Progress()
+    def _progress(what: str):
+        p = api().Progress()
         if bpy.app.background:
             p.on_step = lambda: print(f"Kerr: {what}: {p.line()}", flush=True)
         return p
@@ -436,7 +309,7 @@ class _SequenceStep:
             settings = bridge.bake_input(scene, bridge.evaluated_depsgraph(context)).settings
             warmup.ready_for(replace(settings, device=animation.bake_device(scene)))  # the kernels, before a launch
             text = self.step(scene)
-        except animation.expected_errors() as exc:
+        except bridge.expected_errors() as exc:
             return _report_error(self, exc)
         self.report({"INFO"}, f"Kerr: {text}")
         return {"FINISHED"}
@@ -467,9 +340,9 @@ class KERR_OT_sequence_bake_grids(_SequenceStep, bpy.types.Operator):
     last: IntProperty(name="Last", description="Last grid (-1: the plan's last)", default=-1)
 
     def step(self, scene) -> str:
-        path = sequence.plan_path(bake.bake_folder(scene))
-        p = sequence.bake_grids(path, self.first, None if self.last < 0 else self.last, animation.bake_device(scene),
-                                self._progress("grids"))  # fmt: skip
+        path = api().plan_path(bake.bake_folder(scene))
+        p = api().bake_grids(path, self.first, None if self.last < 0 else self.last, animation.bake_device(scene),
+                             self._progress("grids"))  # fmt: skip
         return f"{p.line()}, {p.rays} rays"
 
 
@@ -484,10 +357,10 @@ class KERR_OT_sequence_bake_frames(_SequenceStep, bpy.types.Operator):
     frame_end: IntProperty(name="End", description="Last frame (-1: the plan's end)", default=-1)
 
     def step(self, scene) -> str:
-        plan = sequence.load_plan(sequence.plan_path(bake.bake_folder(scene)))
+        plan = api().load_plan(api().plan_path(bake.bake_folder(scene)))
         fs = plan.frames.start if self.frame_start < 0 else self.frame_start
         fe = plan.frames.stop - 1 if self.frame_end < 0 else self.frame_end
-        p = sequence.bake_frames(plan, fs, fe, animation.bake_device(scene), self._progress("frames"))
+        p = api().bake_frames(plan, fs, fe, animation.bake_device(scene), self._progress("frames"))
         animation.apply_plan(scene, plan)
         return f"frames {fs}–{fe}: {p.line()}"
 

@@ -7,6 +7,7 @@ import math
 import bpy
 
 from . import bake, bridge, operators, presets, stereo
+from .engine import api
 
 
 def camera_lines(scene) -> list[str]:
@@ -18,13 +19,13 @@ def camera_lines(scene) -> list[str]:
         return [f"Camera: {bridge.describe_error(exc)}"]
     p = inp.placement
     lines = [f"Camera: r = {p.r:.4g} M, θ = {math.degrees(p.theta):.2f}°, φ = {math.degrees(p.phi):.2f}°"]
-    radii = bridge.hole_radii(float(k.spin))
+    radii = api().hole_radii(float(k.spin))
     if radii is None:
         lines.append(f"Spin a = {k.spin:g} is outside |a| < 1: the bake refuses it")
         return lines
-    lines.append(f"Horizon r₊ = {radii.r_plus:.4g} M")
-    lines.append(f"ISCO r = {radii.isco_pro:.4g} M (prograde), {radii.isco_retro:.4g} M (retrograde)")
-    lines.append(f"Photon orbits r = {radii.photon_pro:.4g} M (prograde), {radii.photon_retro:.4g} M (retrograde)")
+    lines.append(f"Horizon r₊ = {radii['r_plus']:.4g} M")
+    lines.append(f"ISCO r = {radii['isco_pro']:.4g} M (prograde), {radii['isco_retro']:.4g} M (retrograde)")
+    lines.append(f"Photon orbits r = {radii['photon_pro']:.4g} M (prograde), {radii['photon_retro']:.4g} M (retrograde)")
     return lines
 
 

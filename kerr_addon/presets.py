@@ -7,6 +7,7 @@ import math
 from mathutils import Matrix, Vector
 
 from . import bridge
+from .engine import api
 
 PRESETS = (
     ("thesis", "Thesis", "M87-like hole of [Z23] Fig. 4.1: a = 0.999, disk 6–40 M, camera at r = 50 M, θ = 0.45π"),
@@ -46,8 +47,7 @@ def place_scene_camera(bl_scene, r: float, theta: float, phi: float) -> None:
 
 def apply_preset(bl_scene, name: str) -> None:
     """Set ``Scene.kerr`` from the engine preset ``name`` and move the scene camera there."""
-    k_mod = bridge.engine()
-    p = k_mod.preset(name)
+    p = api().preset(name)
     k = bl_scene.kerr
     k.spin = p.spin
     k.mass_msun = p.mass_msun
@@ -56,54 +56,26 @@ def apply_preset(bl_scene, name: str) -> None:
     place_scene_camera(bl_scene, p.camera.r, p.camera.theta, p.camera.phi)
 
 
-# -- quality tiers: knobs measured by ``python -m kernels tradeoff`` (kernels/data/quality.json) --
-QUALITY_LEVELS = (
-    ("CUSTOM", "Custom", "The knobs under Advanced, as set"),
-    ("DRAFT", "Draft", "Cheapest measured setting within 4/255 mean sRGB error of the reference"),
-    ("PREVIEW", "Preview", "Cheapest measured setting within 1/255 mean sRGB error of the reference"),
-    ("FINAL", "Final", "Cheapest measured setting within 0.25/255 and no ray fate changed off the edges"),
-    ("REFERENCE", "Reference", "The sweep's reference: float64, tolerance 1e-12, one geodesic per pixel"),
-)
-QUALITY_FILE = ("data", "quality.json")  # inside the engine package
-_quality: dict | None = None
+# -- quality tiers: names, knobs and measurements in the engine (kernels/quality.py) ----------------
+CUSTOM = ("CUSTOM", "Custom", "The knobs under Advanced, as set")
+_quality_items: list[tuple[str, str, str]] = []  # kept: Blender needs the strings of dynamic enum items to live on
 
 
-def quality_table() -> dict:
-    """The shipped quality presets (read once): ``{"presets": {name: {"knobs", "summary"}}, ...}``."""
-    global _quality
-    if _quality is None:
-        import json
-        import os
-
-        path = os.path.join(os.path.dirname(bridge.engine().__file__), *QUALITY_FILE)
-        with open(path) as f:
-            _quality = json.load(f)
-    return _quality
+def quality_items(_self=None, _context=None) -> list[tuple[str, str, str]]:
+    """Scene.kerr.quality's items: Custom, then the engine's tiers (cheapest first); imports the
+    engine (the Quality panel's first draw does)."""
+    if not _quality_items:
+        q = api().quality
+        _quality_items[:] = [CUSTOM] + [(name.upper(), name.title(), q.DESCRIPTIONS[name]) for name in q.TIERS]
+    return _quality_items
 
 
 def apply_quality(k, level: str) -> None:
-    """Set the raw knobs of ``Scene.kerr`` (``k``) from the quality preset ``level`` (CUSTOM: none)."""
-    if level == "CUSTOM":
-        return
-    knobs = quality_table()["presets"][level.lower()]["knobs"]
-    k.method = knobs["method"].upper()
-    k.precision = knobs["precision"].upper()
-    k.tolerance_auto = knobs.get("tolerance") is None
-    if knobs.get("tolerance") is not None:
-        k.tolerance = float(knobs["tolerance"])
-    k.samples = int(knobs.get("samples", 1))
-    for name, auto in (("min_level", "grid_min_level_auto"), ("max_level", "grid_max_level_auto")):
-        setattr(k, auto, knobs.get(name) is None)
-        if knobs.get(name) is not None:
-            setattr(k, "grid_" + name, int(knobs[name]))
-    k.deform_bound_auto = True  # presets keep the default bound (one pixel): the sweep found no gain beyond it
+    """Set the raw knobs of ``Scene.kerr`` (``k``) from the quality tier ``level`` (CUSTOM: none)."""
+    if level != "CUSTOM":
+        bridge.set_quality_knobs(k, api().quality.knobs(level.lower()))
 
 
 def quality_summary(level: str) -> str | None:
-    """One line for the panel: the preset's measured cost and error, and where it was measured."""
-    if level == "CUSTOM":
-        return None
-    q = quality_table()
-    s = q["presets"][level.lower()]["summary"]
-    return (f"{s['wall_ms_mean']:.0f} ms at {q['width']}x{q['height']} on {q['device']}, "
-            f"error {255 * s['supersampled_mean_abs_worst']:.2f}/255 mean")  # fmt: skip
+    """One line for the panel: the tier's measured cost and error, and where it was measured."""
+    return None if level == "CUSTOM" else api().quality.summary(level.lower())

@@ -20,7 +20,6 @@ Nothing draws in background mode (no GPU); the logic (:func:`view_of`, :func:`en
 
 from __future__ import annotations
 
-import importlib
 import threading
 
 import bpy
@@ -28,6 +27,7 @@ import numpy as np
 from bpy.app.handlers import persistent
 
 from . import bridge, handlers, warmup
+from .engine import api
 
 POLL_S = 0.05  # redraw period while grids are being built
 CAMERA_IMAGE = "KERR_CAMERA_PREVIEW"
@@ -47,11 +47,6 @@ class _State:
 S = _State()
 
 
-def viewport():
-    """``kernels.viewport`` (the engine's free-view preview)."""
-    return importlib.import_module(bridge.engine().__name__ + ".viewport")
-
-
 def parameters_key(inp: bridge.BakeInput) -> str:
     """Hash of everything but the camera: a change means the engine's grids are for other inputs."""
     params = {key: v for key, v in inp.params.items() if key != "camera"}
@@ -61,15 +56,14 @@ def parameters_key(inp: bridge.BakeInput) -> str:
 def preview_input(scene, position) -> bridge.BakeInput:
     """Engine inputs of the scene seen from ``position`` (validated; raises the expected errors)."""
     inp = bridge.bake_input(scene, camera_location=position)
-    bridge.validate(inp)
+    bridge.check(inp)
     return inp
 
 
 def grid_settings(inp: bridge.BakeInput, height: int):
     """The 360° grids' settings: the scene's device and tolerance, single precision, ``height`` rows."""
-    k = bridge.engine()
     s = inp.settings
-    return k.RenderSettings(width=2 * height, height=height, projection="equirect", precision="float32", device=s.device,
+    return api().RenderSettings(width=2 * height, height=height, projection="equirect", precision="float32", device=s.device,
                             max_steps=s.max_steps, method="grid")  # fmt: skip
 
 
@@ -77,7 +71,7 @@ def view_of(scene, view_matrix, window_matrix, width: int, height: int):
     """The engine view of a 3D view (its matrices, the region's size) in ``scene``'s hole frame."""
     k = scene.kerr
     hole = bridge.hole_object(scene)
-    return viewport().view_from_matrices(
+    return api().view_from_matrices(
         np.array(view_matrix), np.array(window_matrix), np.array(hole.matrix_world), float(k.units_per_m), int(width), int(height)
     )  # fmt: skip
 
@@ -86,7 +80,7 @@ def engine_for(scene, view, wait: bool = False):
     """The engine of ``scene``'s parameters (all but the camera) for views like ``view``; made on a
     worker thread (None until it is ready, unless ``wait``). A parameter change drops the old one."""
     inp = preview_input(scene, _position(scene))
-    vp = viewport()
+    vp = api()
     key = (parameters_key(inp), vp.grid_height_for(view))
     if S.key != key:
         _drop_engine(wait=False)  # the drawing thread waits neither for a build nor for a start
@@ -109,7 +103,7 @@ def engine_for(scene, view, wait: bool = False):
     if wait and S.starting is not None:
         S.starting.join()
     if S.start_error:
-        raise bridge.engine().ValidationError(S.start_error)
+        raise api().ValidationError(S.start_error)
     return S.engine
 
 

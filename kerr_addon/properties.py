@@ -21,6 +21,7 @@ from bpy.props import (
 )
 
 from . import presets
+from .engine import api
 
 STATIC = set()  # options for properties a user would not keyframe
 PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"}  # file paths accept "//" (the .blend file's folder)
@@ -115,6 +116,16 @@ def _apply_quality(self, _context) -> None:
     in the annotation: Blender evaluates the (postponed) annotation in a namespace of its own, and
     a lambda made there cannot see this module's names when it is called."""
     presets.apply_quality(self, self.quality)
+
+
+def _error_bound_get(self) -> float:
+    """Sequence Error Bound: as set, else the engine's default (kernels/quality.py)."""
+    value = self.get("sequence_error_bound")
+    return api().DEFAULT_ERROR_BOUND if value is None else float(value)
+
+
+def _error_bound_set(self, value: float) -> None:
+    self["sequence_error_bound"] = float(value)  # where Blender stores the property itself: older files keep theirs
 
 
 class KerrSceneProperties(bpy.types.PropertyGroup):
@@ -366,8 +377,10 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
     sequence_error_bound: FloatProperty(
         name="Error Bound",
         description="Stored grids: the mean sRGB error (0 to 1; 1/255 is one 8-bit level) that interpolating between grids "
-        "may add to a frame, judged by the engine on a few thousand exactly traced pixels; smaller traces more grids",
-        default=1.0 / 255.0,
+        "may add to a frame, judged by the engine on a few thousand exactly traced pixels; smaller traces more grids. "
+        "Until set: the engine's default",
+        get=_error_bound_get,
+        set=_error_bound_set,
         soft_min=1e-4,
         soft_max=0.05,
         precision=5,
@@ -395,8 +408,8 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
     quality: EnumProperty(
         name="Quality",
         description="A measured tier of the knobs under Advanced (kernels/data/quality.json); Custom keeps them as set",
-        items=presets.QUALITY_LEVELS,
-        default="CUSTOM",
+        items=presets.quality_items,
+        default=0,  # Custom (a dynamic enum's default is its index)
         options=STATIC,
         update=_apply_quality,
     )

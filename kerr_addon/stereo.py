@@ -28,19 +28,17 @@ refused with a message.
 
 from __future__ import annotations
 
-import math
-import os
-from dataclasses import replace
-
 import hashlib
 import json
+import math
+import os
 import sys
-import threading
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
-from . import bake, bridge
-from .bake import HASH_KEY, bake_folder, baked_hash, check_writable
+from . import bridge
+from .bake import bake_folder, baked_hash, check_writable
+from .engine import api
+from .jobs import Job, on_frame, run_sync
 
 STEREO_NAME = "kerr_stereo.exr"
 STEREO_SEQUENCE = "kerr_stereo_{frame:04d}.exr"
@@ -65,20 +63,16 @@ def rig(bl_scene, camera=None):
     """(kernels.stereo.Stereo, mode) of the scene camera's stereo data; distances from Blender
     units to M through ``Scene.kerr.units_per_m``. Mode "ods" for an equirectangular camera with
     spherical stereo, else "eyes"."""
-    k_mod = bridge.engine()
-    from kernels.stereo import Stereo  # the engine package, as bridge.engine() imported it
-
     cam = camera or bl_scene.camera
     st = cam.data.stereo
     upm = float(bl_scene.kerr.units_per_m)
     pole = st.use_pole_merge
     ods = cam.data.type == "PANO" and getattr(cam.data, "panorama_type", "") == "EQUIRECTANGULAR" and st.use_spherical_stereo
-    del k_mod
     mode = CONVERGENCE[st.convergence_mode]
     if cam.data.type == "PANO" and mode == "off-axis" and not ods:
         mode = "parallel"  # Blender shifts no panoramic camera (BKE_camera_multiview_shift_x)
     # ODS: Cycles converges at D unless parallel (convergence_distance FLT_MAX only for PARALLEL)
-    return Stereo(
+    return api().Stereo(
         ipd=float(st.interocular_distance) / upm, convergence_mode=mode,
         pivot="center" if ods else PIVOT[st.pivot],  # no pivot for spherical stereo (RE_engine_get_camera_model_matrix)
         convergence=float(st.convergence_distance) / upm,
@@ -158,7 +152,7 @@ def eyes_frame(bl_scene, depsgraph=None, frame: int | None = None) -> EyesFrame:
     """The eyes' engine input, rig, file and parameter hash of ``frame`` (None: the still)."""
     stereo, mode = rig(bl_scene)
     inp = stereo_input(bl_scene, depsgraph, mode)
-    bridge.validate(inp)
+    bridge.check(inp)
     if mode == "ods":
         stereo = replace(stereo, up=world_up(inp))
     return EyesFrame(inp, stereo, mode, stereo_path(bl_scene, frame), stereo_hash(inp, stereo, mode))
@@ -166,15 +160,13 @@ def eyes_frame(bl_scene, depsgraph=None, frame: int | None = None) -> EyesFrame:
 
 def render_eyes(spec: EyesFrame, session=None, progress=None) -> None:
     """Render both eyes of ``spec`` into its multi-view EXR (views left, right; written atomically)."""
-    from kernels.io import write_multiview_exr
-    from kernels.stereo import render_stereo
-
+    k = api()
     inp = spec.inp
     settings = inp.settings if spec.mode == "eyes" else replace(inp.settings, samples=1, method="pixel")
-    pair = render_stereo(inp.scene, settings, spec.stereo, spec.mode, progress, aovs=(), session=session)
+    pair = k.render_stereo(inp.scene, settings, spec.stereo, spec.mode, progress, aovs=(), session=session)
     check_writable(os.path.dirname(spec.path))
-    meta = {HASH_KEY: spec.digest, "content_hash": inp.content_hash(), "stereo": {"mode": spec.mode, **spec.stereo.__dict__}}
-    write_multiview_exr(spec.path, {eye: (r.beauty, {}) for eye, r in pair.items()}, meta)
+    meta = {k.HASH_KEY: spec.digest, "content_hash": inp.content_hash(), "stereo": {"mode": spec.mode, **spec.stereo.__dict__}}
+    k.write_multiview_exr(spec.path, {eye: (r.beauty, {}) for eye, r in pair.items()}, meta)
 
 
 def stereo_path(bl_scene, frame: int | None = None) -> str:
@@ -201,55 +193,64 @@ def bake_stereo(bl_scene, depsgraph=None, frame: int | None = None, session=None
     return spec.path
 
 
-@dataclass
-class SequenceEyes(bake._OnThread):
+@dataclass(kw_only=True)
+class SequenceEyes(Job):
     """The eyes of a frame range: ``pending`` frames rendered on a worker thread (no ``bpy``), the
-    others kept (their files hold the same parameter hash). Progress: ``fraction``, ``line()``."""
+    others kept (their files hold the same parameter hash); resumable, so a CUDA failure goes on
+    on the CPU with the frames left."""
 
     frames: dict  # frame -> EyesFrame, every frame of the range
     pending: list  # the frames to render
     frames_done: int = 0
-    fraction: float = 0.0
-    error: BaseException | None = None
-    done: bool = False
-    compile_message: str | None = None
-    _cancel: threading.Event = field(default_factory=threading.Event)
-    _thread: threading.Thread | None = None
 
-    @property
-    def cancelled(self) -> bool:
-        return self._cancel.is_set()
+    def settings(self):
+        return self.frames[self.pending[0]].inp.settings if self.pending else next(iter(self.frames.values())).inp.settings
 
-    def cancel(self) -> None:
-        self._cancel.set()
+    def use_device(self, device: str) -> None:
+        for spec in self.frames.values():
+            spec.inp = spec.inp.on_device(device)
+
+    def name(self) -> str:
+        return "stereo eyes"
 
     def line(self) -> str:
         kept = len(self.frames) - len(self.pending)
         return f"stereo eyes: {self.frames_done}/{len(self.pending)} frames baked, {kept} already up to date"
 
-    def run(self) -> None:
-        session = bake.new_session()
+    def work(self) -> None:
+        session = api().Session()
         n = max(len(self.pending), 1)
         try:
-            for frame in self.pending:
+            for frame in self.pending[self.frames_done :]:
 
                 def progress(f, base=self.frames_done):
                     self.fraction = max(self.fraction, (base + 0.999 * float(f)) / n)
-                    return not self._cancel.is_set()
+                    return not self.cancelled
 
-                if self.cancelled:
-                    raise bridge.engine().RenderCancelled("stereo eyes cancelled")
+                self.check()
                 try:
                     render_eyes(self.frames[frame], session, progress)
                 except bridge.expected_errors() as exc:
-                    raise bake.on_frame(frame, exc) from exc
+                    raise on_frame(frame, exc) from exc
                 self.frames_done += 1
                 self.fraction = self.frames_done / n
-        except BaseException as exc:  # noqa: BLE001 - handed to the main thread, re-raised or reported there
-            self.error = exc
         finally:
             session.clear()
-            self.done = True
+
+    def begin_line(self) -> str:
+        return f"baking stereo eyes of {len(self.pending)} frames ({len(self.frames) - len(self.pending)} up to date)"
+
+    def progress_line(self, elapsed: float) -> str:
+        return f"{self.line()} ({100 * self.fraction:.0f}%)"
+
+    def changed(self) -> int:
+        return self.frames_done
+
+    def end_line(self) -> str:
+        return f"{'cancelled, finished frames are kept: ' if self.cancelled else ''}{self.line()}"
+
+    def finish(self, bl_scene) -> None:
+        finish_sequence(bl_scene, self)
 
 
 def prepare_sequence(bl_scene, frame_start: int, frame_end: int) -> SequenceEyes | None:
@@ -265,13 +266,13 @@ def prepare_sequence(bl_scene, frame_start: int, frame_end: int) -> SequenceEyes
             try:
                 frames[frame] = eyes_frame(bl_scene, bridge.evaluated_depsgraph(), frame)
             except bridge.expected_errors() as exc:
-                raise bake.on_frame(frame, exc) from exc
+                raise on_frame(frame, exc) from exc
     finally:
         bl_scene.frame_set(current)
     pending = [f for f, spec in frames.items() if not spec.current]
     if pending:
         check_writable(bake_folder(bl_scene))
-    return SequenceEyes(frames, pending)
+    return SequenceEyes(frames=frames, pending=pending)
 
 
 def finish_sequence(bl_scene, job: SequenceEyes) -> None:
@@ -286,27 +287,10 @@ def bake_stereo_sequence(bl_scene, frame_start: int, frame_end: int, session=Non
     """Bake Animation's stereo pass, synchronous: both eyes of every frame (resumable: frames
     baked with the same parameters are kept); background mode prints a line per frame and Ctrl-C
     cancels, keeping the finished frames. None where stereo is not active."""
-    import bpy
-
     job = prepare_sequence(bl_scene, frame_start, frame_end)
     if job is None:
         return None
-    label = f"frames {frame_start}–{frame_end}"
-    if not bpy.app.background:
-        job.run()
-    else:
-        kept = len(job.frames) - len(job.pending)
-        print(f"Kerr: {label}: baking stereo eyes of {len(job.pending)} frames ({kept} up to date)", flush=True)
-        last, seen = time.perf_counter(), 0
-        with bake.sigint_cancels(job):
-            job.start()
-            while not job.done:
-                job.join(0.1)
-                if job.frames_done != seen or time.perf_counter() - last >= bake.PROGRESS_S:
-                    seen, last = job.frames_done, time.perf_counter()
-                    print(f"Kerr: {label}: {job.line()} ({100 * job.fraction:.0f}%)", flush=True)
-            job.join()
-        print(f"Kerr: {label}: {'cancelled, finished frames are kept: ' if job.cancelled else ''}{job.line()}", flush=True)
+    run_sync(job, f"frames {frame_start}–{frame_end}")
     finish_sequence(bl_scene, job)
     return job
 

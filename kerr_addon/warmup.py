@@ -26,7 +26,7 @@ import threading
 
 import bpy
 
-from . import bridge
+from .engine import api, set_cache_env
 
 POLL_S = 0.1  # how often a waiting bake looks at its cancel flag
 ENABLE_DELAY_S = 2.0  # after enabling, let Blender finish drawing before importing Warp
@@ -37,7 +37,7 @@ class Warmup:
     modules of ``first`` precision first, then the other's."""
 
     def __init__(self, device: str, first: str = "float32"):
-        precisions = bridge.engine().variant.PRECISIONS
+        precisions = api().PRECISIONS
         self.device = device
         self.order = (first,) + tuple(p for p in precisions if p != first)
         self.status = None  # kernels.aot.KernelStatus, once the install step ran
@@ -56,7 +56,7 @@ class Warmup:
 
     def _run(self) -> None:
         try:
-            aot = bridge.engine_aot()
+            aot = api().aot
             self.status = aot.install(self.device, os.environ.get("KERR_AOT_DIR", aot.BUNDLE_DIR))
             self.started.set()
             if self.status.needs_compile:
@@ -109,20 +109,19 @@ def ready_for(settings, cancelled=lambda: False, on_compile=None) -> None:
     """Wait for the kernels of the device ``settings`` (a ``kernels.RenderSettings``) renders on;
     raises ``RenderCancelled`` if ``cancelled()`` turned true first. Every engine render of the
     add-on goes through here, so none launches a kernel before :func:`kernels.aot.install`."""
-    k = bridge.engine()
+    k = api()
     v = k.resolve_variant(settings.device, settings.precision)
     if not wait_ready(v.device, cancelled, on_compile, v.precision):
         raise k.RenderCancelled("cancelled while the kernels compiled (they go on compiling)")
 
 
 def default_device() -> str:
-    k = bridge.engine()
-    return k.resolve_variant(None, "float32").device
+    return api().resolve_variant(None, "float32").device
 
 
 def _start_default() -> None:
     """Timer callback (main thread): the extension's cache path, then the thread."""
-    bridge.set_cache_env()
+    set_cache_env()
     threading.Thread(target=lambda: warmup(default_device()), name="kerr-warmup-start", daemon=True).start()
     return None  # one shot
 

@@ -30,7 +30,8 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 import kerr_addon  # noqa: E402
-from kerr_addon import bake, presets, sequence  # noqa: E402
+from kernels.paths import plan as sequence  # noqa: E402
+from kerr_addon import bake, presets  # noqa: E402
 
 
 def read(path: str) -> np.ndarray:

@@ -35,7 +35,7 @@ def _commit() -> str:
 
 
 def timed(k_mod, inp) -> dict:
-    session = k_mod.session.Session()
+    session = k_mod.Session()
     t0 = time.perf_counter()
     r = k_mod.render(inp.scene, inp.settings, session=session, aovs=())
     wall = time.perf_counter() - t0
@@ -58,7 +58,9 @@ def main(argv=None) -> int:
     import kerr_addon
     from kerr_addon import bridge, demo
 
-    k_mod = bridge.engine()
+    from kerr_addon.engine import api
+
+    k_mod = api()
     rows = []
     for n, width in enumerate(int(w) for w in a.widths.split(",")):
         with tempfile.TemporaryDirectory() as tmp:

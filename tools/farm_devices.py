@@ -32,7 +32,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 import kernels as k  # noqa: E402
-from kerr_addon import sequence  # noqa: E402  (bpy-free)
+from kernels.paths import plan as sequence  # noqa: E402
 
 
 def frame_inputs(n: int, width: int, height: int, device: str) -> dict[int, dict[str, sequence.FrameInput]]:
@@ -44,7 +44,7 @@ def frame_inputs(n: int, width: int, height: int, device: str) -> dict[int, dict
         scene = k.Scene(spin=0.999, camera=cam, disk=k.Disk(r_in=6.0, r_out=40.0))
         settings = k.RenderSettings(width=width, height=height, precision="float32", method="grid", device=device)
         digest = f"farm-devices {width}x{height} frame {i} {cam}"
-        frames[i + 1] = {"sky": sequence.FrameInput(scene, settings, digest, {"frame": i + 1}, (0.0, 0.0, 0.0))}
+        frames[i + 1] = {"sky": sequence.FrameInput(scene, settings, digest, {"frame": i + 1})}
     return frames
 
 

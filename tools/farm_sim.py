@@ -42,7 +42,9 @@ def measure(args) -> dict:
     import kernels as k
     from kernels import cli, io
     from kernels.grid import store
-    from kerr_addon import sequence
+    from kernels.paths import plan as sequence
+    from kernels.paths.schedule import new_grid
+    from kernels.pipeline import resolve_render
 
     sys.path.insert(0, os.path.join(REPO, "tools"))
     from farm_devices import frame_inputs
@@ -69,7 +71,7 @@ def measure(args) -> dict:
         news, loads, saves = [], [], []
         for _ in range(args.repeat):
             s = time.perf_counter()
-            empty = sequence._new_grid(inp)  # what the frames step sets up before it loads a grid
+            empty = new_grid(resolve_render(inp.scene, inp.settings), inp.settings)  # what the frames step sets up before it loads a grid
             news.append(time.perf_counter() - s)
             s = time.perf_counter()
             grid = store.load(grid_files[0], empty)

@@ -59,7 +59,7 @@ T_COLOR = "tests/kernels/test_color.py"
 T_SHADING = "tests/kernels/test_shading.py"
 T_HASH = "tests/addon/test_content_hash.py tests/addon/test_content_hash_resolution.py"
 T_SEQ = "tests/addon/test_sequence.py tests/addon/test_camera_sequence.py"
-T_SEQ_KEY = "tests/addon/test_sequence.py::test_a_grid_is_keyed_on_what_its_geodesics_depend_on"
+T_SEQ_KEY = "tests/kernels/test_grid_key.py tests/kernels/test_plan.py::test_a_stored_grid_of_other_inputs_is_traced_again"
 T_FUNCS = "tests/kernels/test_interpolation_funcs.py"
 T_SEE = "tests/kernels/test_grid.py::test_full_refinement_reproduces_see_through_per_pixel_exactly tests/kernels/test_grid.py::test_see_through_grid_matches_per_pixel"
 T_ORBIT = "tests/kernels/test_grid_store.py::test_an_orbit_needs_one_grid"
@@ -324,14 +324,14 @@ MUTATIONS = [
     Mutation("B1", "kerr_addon/bridge.py", "bake_input",
              '        "camera": [float(f"{scene.camera.r:.6g}"), round(scene.camera.theta, 6), round(scene.camera.phi, 6)],\n',
              "", "the camera left out of the bake's content hash (a moved camera reuses a stale frame)", T_HASH),
-    Mutation("B2", "kerr_addon/bake.py", "run_job", "if skip_if_current and is_current(job.path, job.content_hash):",
-             "if skip_if_current and os.path.exists(job.path):",
+    Mutation("B2", "kerr_addon/bake.py", "run_frame", "if is_current(one.path, one.content_hash):",
+             "if os.path.exists(one.path):",
              "resume skips any existing frame whatever its hash (changed settings keep old frames)", T_HASH),
-    Mutation("SQ1", "kerr_addon/sequence.py", "grid_key", '"spin": sc.spin, ', "",
+    Mutation("SQ1", "kernels/grid/key.py", "grid_key", '        "spin": res.spin,\n', "",
              "a stored grid is keyed without the spin (another spin's grid is reused)", T_SEQ_KEY),
-    Mutation("SQ2", "kerr_addon/sequence.py", "grid_key", "bool(d.opacity < 1.0), ", "",
+    Mutation("SQ2", "kernels/grid/key.py", "grid_key", '        "through": bool(grid.through),\n', "",
              "a stored grid is keyed without the disk's transparency (an opaque grid has no behind values)", T_SEQ_KEY),
-    Mutation("SQ3", "kerr_addon/sequence.py", "_same_run", "return max(abs(p - q) for p, q in zip(la, lb)) <= LOOK_TOL",
+    Mutation("SQ3", "kernels/paths/plan.py", "same_run", "return max(abs(p - q) for p, q in zip(la, lb)) <= LOOK_TOL",
              "return True", "a turning camera's frames share one grid schedule (a pinhole grid is traced for one orientation)",
              T_SEQ),
     Mutation("B3", "kerr_addon/bridge.py", "file_digest", "digest = _digests[key] = h.hexdigest()",

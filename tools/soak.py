@@ -67,7 +67,9 @@ def child(args) -> int:
         k.spin = spin
         scene.keyframe_insert("kerr.spin", frame=frame)
     if args.fault == "cuda-oom-first":
-        engine = bridge.engine()
+        from kerr_addon.engine import api
+
+        engine = api()
         real, calls = engine.render, []
 
         def render(scene_, settings, *a, **kw):

@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
         print("error: exporting reads the .blend and needs the bpy module (pip install bpy, or run inside Blender: "
               "blender -b FILE --python-expr \"import bpy; bpy.ops.kerr.export_farm_job(directory='DIR')\")", file=sys.stderr)  # fmt: skip
         return 2
-    from .. import animation, register
+    from .. import bridge, register
     from .scene import job_from_scene
 
     register()
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
             raise FarmError(f"no scene {args.scene!r} in {args.blend}")
         job = job_from_scene(scene, bpy.data.filepath, args.shared_dir, **options)
         files = write_bundle(args.directory, job, args.shared_dir or os.path.dirname(bpy.data.filepath))
-    except (FarmError, OSError) + animation.expected_errors() as exc:
+    except (FarmError, OSError) + bridge.expected_errors() as exc:
         print(f"error: {str(exc).strip().splitlines()[0]}", file=sys.stderr)
         return 2
     for path in files:

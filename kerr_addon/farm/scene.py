@@ -9,7 +9,8 @@ import os
 import bpy
 from bpy.props import EnumProperty, IntProperty, StringProperty
 
-from .. import animation, bake, bridge, sequence
+from .. import animation, bake, bridge
+from ..engine import api
 from . import DEVICES, GRID_DEVICES, FarmError, FarmJob, write_bundle
 
 
@@ -116,7 +117,7 @@ class KERR_OT_export_farm_job(bpy.types.Operator):
             shared = bpy.path.abspath(self.shared_dir) if self.shared_dir else None
             job = job_from_scene(context.scene, bpy.data.filepath, shared, **options)
             files = write_bundle(bpy.path.abspath(self.directory), job, shared or os.path.dirname(bpy.data.filepath))
-        except (FarmError, OSError) + animation.expected_errors() as exc:
+        except (FarmError, OSError) + bridge.expected_errors() as exc:
             self.report({"ERROR"}, f"Kerr: {bridge.describe_error(exc)}")
             return {"CANCELLED"}
         self.report({"INFO"}, f"Kerr: farm job for frames {job.frame_start}–{job.frame_end} written to {os.path.dirname(files[0])}")
@@ -134,7 +135,7 @@ class KERR_OT_farm_device(bpy.types.Operator):
 
     def execute(self, context):
         if self.device == "CUDA":
-            found = bake._devices()
+            found = api().available_devices()
             if not any(d.startswith("cuda") for d in found):
                 self.report({"ERROR"}, f"Kerr: this farm task needs a CUDA device and this worker has {', '.join(found)}: "
                             "run it on a GPU host, or export the job with Grid Device CPU")  # fmt: skip
@@ -158,8 +159,8 @@ class KERR_OT_farm_grids(bpy.types.Operator):
             self.report({"ERROR"}, f"Kerr: task {self.task} of {self.tasks}: the index must be below the count")
             return {"CANCELLED"}
         try:
-            n = len(sequence.load_plan(sequence.plan_path(bake.bake_folder(context.scene))).grids)
-        except animation.expected_errors() as exc:
+            n = len(api().load_plan(api().plan_path(bake.bake_folder(context.scene))).grids)
+        except bridge.expected_errors() as exc:
             self.report({"ERROR"}, f"Kerr: {bridge.describe_error(exc)}")
             return {"CANCELLED"}
         first, last = self.task * n // self.tasks, (self.task + 1) * n // self.tasks - 1

@@ -11,14 +11,14 @@ import time
 
 import bpy
 
-from kerr_addon import bake
+from kerr_addon import bake, jobs
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def test_background_bake_prints_progress_lines(hole_scene, monkeypatch, capfd):
     assert bpy.app.background
-    monkeypatch.setattr(bake, "PROGRESS_S", 0.0)  # a line per poll, however short the bake
+    monkeypatch.setattr(jobs, "PROGRESS_S", 0.0)  # a line per poll, however short the bake
     capfd.readouterr()
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
     out = capfd.readouterr().out

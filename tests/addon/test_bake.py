@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import math
 import os
+import time
 
 import bpy
 import numpy as np
 import pytest
 from mathutils import Matrix, Vector
 
-from kerr_addon import bake, bridge, handlers, presets
+from kerr_addon import bake, bridge, handlers, presets, world
+from kerr_addon.engine import api
 
 
 def test_add_black_hole_builds_the_world_node_tree(hole_scene):
@@ -18,7 +20,7 @@ def test_add_black_hole_builds_the_world_node_tree(hole_scene):
     hole = scene.kerr.black_hole
     assert hole is not None and hole.type == "EMPTY" and scene.camera is not None
     tree = scene.world.node_tree
-    env, mapping = tree.nodes[bake.NODE_ENV], tree.nodes[bake.NODE_MAPPING]
+    env, mapping = tree.nodes[world.NODE_ENV], tree.nodes[world.NODE_MAPPING]
     assert env.bl_idname == "ShaderNodeTexEnvironment" and env.image is not None
     assert mapping.vector_type == "VECTOR"
 
@@ -32,14 +34,14 @@ def test_add_black_hole_builds_the_world_node_tree(hole_scene):
     assert background.bl_idname == "ShaderNodeBackground"
     output = background.outputs["Background"].links[0].to_node
     assert output.bl_idname == "ShaderNodeOutputWorld" and output.is_active_output
-    bake.world_nodes(scene)  # idempotent: no duplicate nodes
+    world.world_nodes(scene)  # idempotent: no duplicate nodes
     assert len([n for n in tree.nodes if n.bl_idname == "ShaderNodeTexEnvironment"]) == 1
 
 
 def test_bake_operator_yields_an_image_of_the_requested_size(hole_scene, helpers):
     h = helpers
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
-    img = hole_scene.world.node_tree.nodes[bake.NODE_ENV].image
+    img = hole_scene.world.node_tree.nodes[world.NODE_ENV].image
     assert tuple(img.size) == (h.BAKE_W, h.BAKE_H) and img.source == "FILE"
     path = bpy.path.abspath(img.filepath)
     assert h.read_rgba(path).shape == (h.BAKE_H, h.BAKE_W, 4)
@@ -54,8 +56,8 @@ def test_cancelled_bake_keeps_the_previous_texture(hole_scene, helpers):
     hole_scene.kerr.spin = 0.5
     job = bake.prepare(hole_scene, first.path)
     job.cancel()  # the progress callback now answers False: the engine raises RenderCancelled
-    with pytest.raises(bridge.engine().RenderCancelled):
-        bake.run_job(job)
+    with pytest.raises(api().RenderCancelled):
+        bake.run_frame(job, 1)
     assert os.stat(first.path).st_mtime_ns == before[1]
     np.testing.assert_array_equal(h.read_rgba(first.path), before[0])
 
@@ -67,8 +69,8 @@ def test_modal_job_runs_in_a_thread_and_reports_progress(hole_scene, helpers):
     job.start()
     job.join()
     assert job.done and job.error is None and job.fraction == 1.0
-    bake.apply_still(hole_scene, job)
-    assert tuple(hole_scene.world.node_tree.nodes[bake.NODE_ENV].image.size) == (h.BAKE_W, h.BAKE_H)
+    world.apply_still(hole_scene, job)
+    assert tuple(hole_scene.world.node_tree.nodes[world.NODE_ENV].image.size) == (h.BAKE_W, h.BAKE_H)
 
 
 @pytest.mark.parametrize(
@@ -86,7 +88,7 @@ def test_invalid_parameters_are_reported_not_raised(hole_scene, helpers, setup, 
     h = helpers
     scene = hole_scene
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
-    img = scene.world.node_tree.nodes[bake.NODE_ENV].image
+    img = scene.world.node_tree.nodes[world.NODE_ENV].image
     previous = h.read_rgba(bpy.path.abspath(img.filepath))
     if message == "inside the disk":  # camera on the equator at r = 25 M, inside the 6..40 M disk
         presets.place_scene_camera(scene, 5.0 / 0.2 * 1.0, 0.5 * math.pi, 0.0)
@@ -176,7 +178,7 @@ def test_keyframed_spin_gives_different_bakes_on_different_frames(hole_scene, he
     hashes = {bake.baked_hash(p) for p in paths}
     assert len(hashes) == 3
     assert np.abs(images[0] - images[2]).max() > 0.1
-    env = scene.world.node_tree.nodes[bake.NODE_ENV]
+    env = scene.world.node_tree.nodes[world.NODE_ENV]
     assert env.image.source == "SEQUENCE" and env.image_user.frame_duration == 3
     # interrupted bake: delete one frame; the rerun re-bakes only that one
     mtimes = [os.stat(p).st_mtime_ns for p in paths]
@@ -209,3 +211,33 @@ def test_background_render_of_three_frames_bakes_and_resumes(hole_scene, helpers
     for a, b in zip(first, again):  # each frame rendered with its own (current) sky both times
         np.testing.assert_array_equal(a, b)
     assert not handlers.R.active
+
+
+def test_bake_animation_on_timer_ticks_makes_the_synchronous_frames(hole_scene, helpers):
+    """What the modal Bake Animation does on each timer tick (kerr_addon/operators.py): its job
+    evaluates the next frame on the main thread and bakes it on a worker thread; the frames, the
+    world's keyed rotation and the current frame afterwards are those of the synchronous bake."""
+    scene = hole_scene
+    scene.frame_start, scene.frame_end, scene.frame_current = 1, 2, 2
+    for frame, spin in ((1, 0.5), (2, 0.9)):
+        scene.kerr.spin = spin
+        scene.keyframe_insert("kerr.spin", frame=frame)
+    job = bake.ExactSequence(scene=scene, frame_start=1, frame_end=2)
+    job.start()
+    while not job.done:
+        job.poll()
+        time.sleep(0.02)
+    job.raise_error()
+    job.finish(scene)
+    assert scene.frame_current == 2 and job.baked == 2 and job.fraction == 1.0
+    paths = [bake.sequence_path(scene, f) for f in (1, 2)]
+    ticked = [helpers.read_rgba(p) for p in paths]
+    for f in (1, 2):
+        scene.frame_set(f)
+        assert bake.bake_status(scene, f).current, f
+    for p in paths:
+        os.remove(p)
+    bake.bake_sequence(scene, 1, 2)
+    for p, want in zip(paths, ticked):
+        np.testing.assert_array_equal(helpers.read_rgba(p), want)
+

@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 from mathutils import Euler, Vector
 
-from kerr_addon import bake, bridge
+from kernels.projection import Projection
+from kerr_addon import bake, bridge, world
+from kerr_addon.engine import api
 
 CAM_W, CAM_H = 48, 24  # the render (and camera bake) size of these tests
 SKY_W, SKY_H = 64, 32
@@ -59,9 +61,8 @@ def test_camera_bake_traces_the_blender_cameras_rays(camera_scene, fit, shift, a
     s = inp.settings
     w, h, m = CAM_W // 2, CAM_H // 2, 2
     assert (s.width, s.height, s.margin, s.projection) == (w + 2 * m, h + 2 * m, m, "pinhole")
-    k = bridge.engine()
     x, y = np.meshgrid(np.arange(w) + 0.5 + m, np.arange(h) + 0.5 + m)
-    looks = k.Projection.of(s).looks_at(np.stack([x.ravel(), y.ravel()], -1), k.resolve_variant("cpu", "float64"))
+    looks = Projection.of(s).looks_at(np.stack([x.ravel(), y.ravel()], -1), api().resolve_variant("cpu", "float64"))
     world = looks @ np.array(inp.placement.frame_world).T
     np.testing.assert_allclose(world.reshape(h, w, 3), blender_pixel_rays(cam, scene, w, h), atol=2e-6)  # float32 matrices
 
@@ -70,18 +71,18 @@ def test_camera_mode_bakes_both_images_and_builds_the_mixed_world(camera_scene, 
     scene = camera_scene
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
     tree = scene.world.node_tree
-    env, cam_img = tree.nodes[bake.NODE_ENV].image, tree.nodes[bake.NODE_CAMERA_IMAGE].image
+    env, cam_img = tree.nodes[world.NODE_ENV].image, tree.nodes[world.NODE_CAMERA_IMAGE].image
     assert tuple(env.size) == (SKY_W, SKY_H) and tuple(cam_img.size) == (CAM_W + 4, CAM_H + 4)
-    mix = tree.nodes[bake.NODE_MIX]
+    mix = tree.nodes[world.NODE_MIX]
     assert mix.inputs[0].links[0].from_socket.name == "Is Camera Ray"
-    assert tree.nodes[bake.NODE_CAMERA_MAPPING].inputs["Vector"].links[0].from_socket.name == "Window"
+    assert tree.nodes[world.NODE_CAMERA_MAPPING].inputs["Vector"].links[0].from_socket.name == "Window"
     folder = bake.bake_folder(scene)
     for name in (bake.CAMERA_NAME, bake.STILL_NAME):
         assert bake.baked_hash(os.path.join(folder, name)) is not None
     scene.kerr.bake_mode = "FULL_SKY"  # the old mode stays: back to one image, no camera nodes
     scene.kerr.bake_width, scene.kerr.bake_height = helpers.BAKE_W, helpers.BAKE_H
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
-    assert all(name not in tree.nodes for name in bake.CAMERA_NODES)
+    assert all(name not in tree.nodes for name in world.CAMERA_NODES)
 
 
 def test_equirectangular_camera_gets_a_full_sky_bake(camera_scene):

@@ -10,7 +10,7 @@ import math
 import bpy
 import numpy as np
 
-from kerr_addon import bake, bridge, presets
+from kerr_addon import bake, bridge, presets, world
 
 CAM_W, CAM_H, MARGIN = 40, 20, 2
 SKY_W, SKY_H = 32, 16
@@ -37,7 +37,7 @@ def test_a_camera_mode_sequence_bakes_the_camera_view_and_the_small_sky(hole_sce
         assert job.camera.path == bake.sequence_path(scene, frame, "camera")
         assert helpers.read_rgba(job.camera.path).shape == (CAM_H + 2 * MARGIN, CAM_W + 2 * MARGIN, 4)
         assert helpers.read_rgba(job.sky.path).shape == (SKY_H, SKY_W, 4)
-    assert bake.world_shows_sequence(scene) and bake.world_shows_camera(scene)
+    assert world.world_shows_sequence(scene) and world.world_shows_camera(scene)
     for frame in (1, 2):
         scene.frame_set(frame)
         status = bake.bake_status(scene, frame)

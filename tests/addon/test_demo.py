@@ -12,6 +12,7 @@ bpy = pytest.importorskip("bpy")
 
 import kerr_addon  # noqa: E402
 from kerr_addon import bridge, demo  # noqa: E402
+from kerr_addon.engine import api  # noqa: E402
 
 WIDTH = 128  # the demo's 16:9 frame at 128×72
 
@@ -31,7 +32,7 @@ def shot(tmp_path_factory):
         rgb = np.asarray(inp.read_image(0, 0, 0, 3, "float"))
     finally:
         inp.close()
-    k_mod = bridge.engine()
+    k_mod = api()
     cam = bridge.bake_input(scene, target="camera")
     r = k_mod.render(cam.scene, replace(cam.settings, method="pixel", samples=1), aovs=("fate", "disk.g"))
     m = cam.settings.margin

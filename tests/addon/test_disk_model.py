@@ -6,7 +6,9 @@ import bpy
 import numpy as np
 import pytest
 
-from kerr_addon import bake, bridge, panels, properties
+import kernels.scene
+from kerr_addon import bake, bridge, panels, properties, world
+from kerr_addon.engine import api
 
 NEW_PROPS = (
     "disk_opacity", "temperature_model", "redshift_model", "intensity_model", "disk_exposure", "disk_auto_exposure",
@@ -28,13 +30,13 @@ def test_new_properties_have_descriptions_units_and_animation(addon):
     assert props["disk_plunging_temperature"].unit == "TEMPERATURE"
     assert props["deform_bound"].subtype == "ANGLE"
     assert props["disk_exposure"].soft_min >= -10.0 and props["disk_exposure"].soft_max <= 10.0
-    limit = bridge.engine().scene.MAX_EXPOSURE_STOPS  # beyond it the bake refuses the value (issue 9: no clamping)
+    limit = kernels.scene.MAX_EXPOSURE_STOPS  # beyond it the bake refuses the value (issue 9: no clamping)
     assert props["disk_exposure"].soft_max <= limit < props["disk_exposure"].hard_max
 
 
 def test_every_engine_disk_option_has_an_enum_item(addon):
     """The enum tables in bridge cover exactly the engine's choices and the properties' items."""
-    sc = bridge.engine().scene
+    sc = kernels.scene
     engine_choices = {
         "mode": sc.DISK_MODES, "temperature_model": sc.TEMPERATURE_MODELS, "redshift": sc.REDSHIFT_MODELS,
         "intensity": sc.INTENSITY_MODELS, "lensing": sc.LENSING_MODELS, "texture_filter": sc.TEXTURE_FILTERS,
@@ -50,7 +52,7 @@ def test_new_black_holes_and_presets_use_the_blackbody_disk(hole_scene):
     k = scene.kerr
     assert k.disk_model == "BLACKBODY"
     inp = bridge.bake_input(scene)
-    default = bridge.engine().Disk()
+    default = api().Disk()
     assert inp.scene.disk.mode == "blackbody"
     for field in ("temperature_model", "redshift", "intensity", "exposure", "auto_exposure", "lensing",
                   "texture_filter", "opacity", "plunging", "plunging_temperature"):  # fmt: skip
@@ -59,7 +61,7 @@ def test_new_black_holes_and_presets_use_the_blackbody_disk(hole_scene):
     for name in ("thesis", "schwarzschild", "edge-on"):
         k.disk_model, k.disk_exposure, k.disk_opacity, k.redshift_model = "GRID", 3.0, 0.5, "NONE"
         assert bpy.ops.kerr.apply_preset(preset=name) == {"FINISHED"}
-        assert k.disk_model == "BLACKBODY" == bridge.engine().preset(name).disk.mode.upper()
+        assert k.disk_model == "BLACKBODY" == api().preset(name).disk.mode.upper()
         assert (k.disk_exposure, k.disk_opacity, k.redshift_model) == (0.0, 1.0, "EXACT")
 
 
@@ -149,7 +151,7 @@ def _bake_then_break(scene, helpers, breaks, message):
     escapes into Blender) and the previous bake stays, file and world image."""
     h = helpers
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
-    img = scene.world.node_tree.nodes[bake.NODE_ENV].image
+    img = scene.world.node_tree.nodes[world.NODE_ENV].image
     path = bpy.path.abspath(img.filepath)
     previous, previous_hash = h.read_rgba(path), bake.baked_hash(path)
     breaks(scene.kerr)
@@ -158,8 +160,8 @@ def _bake_then_break(scene, helpers, breaks, message):
     with pytest.raises(RuntimeError, match=f"Kerr: frame 1: {message}"):
         bpy.ops.kerr.bake_sky()
     np.testing.assert_array_equal(h.read_rgba(path), previous)
-    assert bake.baked_hash(path) == previous_hash and img.name == bake.IMAGE_STILL
-    assert scene.world.node_tree.nodes[bake.NODE_ENV].image == img
+    assert bake.baked_hash(path) == previous_hash and img.name == world.IMAGE_STILL
+    assert scene.world.node_tree.nodes[world.NODE_ENV].image == img
     return path, previous_hash
 
 
@@ -183,7 +185,7 @@ def test_see_through_disk_with_the_grid(hole_scene, helpers):
     opaque = helpers.read_rgba(bake.bake_still(scene).path)
     k.disk_opacity = 0.5
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
-    see_through = helpers.read_rgba(bpy.path.abspath(scene.world.node_tree.nodes[bake.NODE_ENV].image.filepath))
+    see_through = helpers.read_rgba(bpy.path.abspath(scene.world.node_tree.nodes[world.NODE_ENV].image.filepath))
     assert np.abs(see_through - opaque)[..., :3].max() > 0.05
 
 

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 import bpy
-from kerr_addon import bake, bridge
+import kernels.io
+from kerr_addon import bake
+from kerr_addon.engine import api
 
 
 def test_a_killed_writers_temporary_is_swept_and_a_live_ones_kept(hole_scene):
@@ -26,7 +28,7 @@ def test_a_killed_writers_temporary_is_swept_and_a_live_ones_kept(hole_scene):
 def _fail_on_close(monkeypatch):
     """Make every image write fail when its file is closed, as a full disk does when the file's
     end is written; returns the engine's io module."""
-    io = bridge.engine_io()
+    io = kernels.io
     oiio = io._oiio()
 
     class Failing:
@@ -55,7 +57,7 @@ def test_a_failed_write_leaves_no_temporary(tmp_path, monkeypatch):
 
 def test_a_failed_write_keeps_the_previous_result(tmp_path, monkeypatch):
     """A frame that fails to write leaves the one written before it as it was, byte for byte."""
-    io = bridge.engine_io()
+    io = kernels.io
     path = str(tmp_path / "x.exr")
     io.write_exr(path, np.full((4, 8, 4), 0.5, np.float32))
     before = open(path, "rb").read()
@@ -76,7 +78,7 @@ def test_cuda_out_of_memory_mid_sequence_goes_to_the_cpu(hole_scene, helpers, mo
     cpu = [helpers.read_rgba(p) for p in paths]
     for p in paths:
         os.remove(p)
-    k = bridge.engine()
+    k = api()
     real, devices = k.render, []
 
     def render(scene_, settings, *a, **kw):
@@ -97,7 +99,7 @@ def test_cuda_out_of_memory_mid_sequence_goes_to_the_cpu(hole_scene, helpers, mo
 
 
 def test_a_scene_error_is_not_retried_on_the_cpu(hole_scene, monkeypatch):
-    k = bridge.engine()
+    k = api()
     calls = []
 
     def render(*a, **kw):

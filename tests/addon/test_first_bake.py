@@ -10,7 +10,8 @@ import bpy
 import pytest
 
 import kerr_addon
-from kerr_addon import bridge, warmup
+from kerr_addon import warmup
+from kerr_addon.engine import api
 
 
 class FakeStatus:
@@ -52,7 +53,7 @@ class StagedAot(FakeAot):
 @pytest.fixture
 def fake_aot(monkeypatch):
     fake = FakeAot()
-    monkeypatch.setattr(bridge, "engine_aot", lambda: fake)
+    monkeypatch.setattr(api(), "aot", fake)
     monkeypatch.setattr(warmup, "_warmups", {})
     yield fake
     fake.release.set()
@@ -73,7 +74,7 @@ def test_a_bake_waits_for_its_own_precision_only(monkeypatch):
     """Each precision's kernels are modules of their own: a float64 bake is ready when the float64
     modules are, while the float32 ones (asked for second) still compile; then they follow."""
     fake = StagedAot()
-    monkeypatch.setattr(bridge, "engine_aot", lambda: fake)
+    monkeypatch.setattr(api(), "aot", fake)
     monkeypatch.setattr(warmup, "_warmups", {})
     try:
         done = threading.Event()
@@ -98,7 +99,7 @@ def test_bake_cancelled_while_compiling(fake_aot, hole_scene):
     job = bake.prepare(hole_scene, str(hole_scene.kerr.bake_folder) + "sky.exr")
     threading.Timer(0.3, job.cancel).start()
     job.run()
-    assert isinstance(job.error, bridge.engine().RenderCancelled)
+    assert isinstance(job.error, api().RenderCancelled)
     assert job.compile_message.startswith("Kerr: compiling kernels")
 
 

@@ -9,14 +9,17 @@ import bpy
 import numpy as np
 import pytest
 
-from kerr_addon import bake, bridge, budget
+import kernels.memory as budget
+import kernels.tracer
+from kerr_addon import bake
+from kerr_addon.engine import api
 
 
 @pytest.fixture
 def no_trace(monkeypatch):
     """Fails the test if the engine is asked to render (the check must come first)."""
     calls = []
-    monkeypatch.setattr(bridge.engine(), "render", lambda *a, **kw: calls.append(a) or pytest.fail("traced"))
+    monkeypatch.setattr(api(), "render", lambda *a, **kw: calls.append(a) or pytest.fail("traced"))
     return calls
 
 
@@ -84,9 +87,7 @@ def test_estimate_follows_the_engine_record_size():
     float32 roughly halves the bake."""
     import warp as wp
 
-    from kerr_addon import bridge
-
-    rec = bridge.engine().tracer.RayRecord["float64"]
+    rec = kernels.tracer.RayRecord["float64"]
     assert budget.record_bytes("float64") == wp.zeros(10, dtype=rec, device="cpu").capacity // 10
     dev64, host64 = budget.bytes_per_pixel("pixel", "float64", through=False)
     dev32, host32 = budget.bytes_per_pixel("pixel", "float32", through=False)

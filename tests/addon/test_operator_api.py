@@ -11,7 +11,8 @@ import bpy
 import numpy as np
 import pytest
 
-from kerr_addon import bake, bridge
+from kerr_addon import bake, bridge, world
+from kerr_addon.engine import api
 
 
 @pytest.mark.parametrize("method", ["GRID", "PIXEL"])
@@ -20,9 +21,9 @@ def test_bake_sky_operator_writes_what_render_returns(hole_scene, helpers, metho
     k.method = method
     k.disk_opacity = 0.7 if method == "GRID" else 1.0  # the see-through path through the operator too
     inp = bridge.bake_input(hole_scene)
-    want = bridge.engine().render(inp.scene, inp.settings).beauty
+    want = api().render(inp.scene, inp.settings).beauty
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
-    path = bpy.path.abspath(hole_scene.world.node_tree.nodes[bake.NODE_ENV].image.filepath)
+    path = bpy.path.abspath(hole_scene.world.node_tree.nodes[world.NODE_ENV].image.filepath)
     got = helpers.read_rgba(path)
     assert got.shape == want.shape == (helpers.BAKE_H, helpers.BAKE_W, 4)
     assert np.isfinite(want).all() and want[..., :3].max() > 0.0

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from kerr_addon import bridge, handlers, preview
+from kerr_addon.engine import api
 
 
 def _wait_grids():
@@ -102,7 +103,7 @@ def test_preview_errors_are_kept_for_display(hole_scene):
     scene.kerr.disk_inner_isco = False
     scene.kerr.disk_r_in = 100.0  # r_in > r_out
     assert preview.update(scene, view) is None and "r_in" in preview.S.error
-    with pytest.raises(bridge.engine().ValidationError):
+    with pytest.raises(api().ValidationError):
         preview.preview_input(scene, scene.camera.matrix_world.translation)
     scene.kerr.disk_r_in = 6.0
     inside = view.__class__(**{**view.__dict__, "r": 1.0})  # inside the horizon

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from kerr_addon import bridge, presets
+from kerr_addon.engine import api
 
 
 def test_choosing_a_tier_sets_its_knobs_and_changes_the_bake(hole_scene):
@@ -10,7 +11,7 @@ def test_choosing_a_tier_sets_its_knobs_and_changes_the_bake(hole_scene):
     hashes = set()
     for level in ("DRAFT", "PREVIEW", "FINAL", "REFERENCE"):
         k.quality = level
-        knobs = presets.quality_table()["presets"][level.lower()]["knobs"]
+        knobs = api().quality.knobs(level.lower())
         assert k.method == knobs["method"].upper() and k.precision == knobs["precision"].upper(), level
         assert k.samples == int(knobs.get("samples", 1))
         assert k.grid_max_level_auto == (knobs.get("max_level") is None)
@@ -30,7 +31,7 @@ def test_a_tier_unsafe_for_the_camera_is_raised_not_warned(hole_scene):
 
     k = hole_scene.kerr
     k.quality = "FINAL"
-    knobs = presets.quality_table()["presets"]["final"]["knobs"]
+    knobs = api().quality.knobs("final")
     tier = (knobs["precision"], knobs["tolerance"])
     got = {}
     for size in ((64, 32), (4096, 2048)):

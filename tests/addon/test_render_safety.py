@@ -13,7 +13,7 @@ import bpy
 import numpy as np
 import pytest
 
-from kerr_addon import bake, bridge, handlers, presets
+from kerr_addon import bake, bridge, handlers, presets, world
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -102,7 +102,7 @@ def test_bake_on_render_follows_a_changed_bake_folder_and_disk_model(hole_scene,
     k.disk_color = (0.0, 0.2, 1.0)  # blue rings instead of a white disk
     bpy.ops.render.render(animation=True)
     second = [helpers.read_rgba(_frame_file(out, f)) for f in (1, 2)]
-    env = scene.world.node_tree.nodes[bake.NODE_ENV]
+    env = scene.world.node_tree.nodes[world.NODE_ENV]
     assert os.path.dirname(bpy.path.abspath(env.image.filepath)) == str(tmp_path / "other_bake")
     for f, a, b in zip((1, 2), first, second):
         assert os.path.isfile(bake.sequence_path(scene, f))

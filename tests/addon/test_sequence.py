@@ -12,7 +12,11 @@ import bpy
 import numpy as np
 import pytest
 
-from kerr_addon import animation, bake, bridge, handlers, presets, sequence
+import kernels.grid
+import kernels.grid.store
+
+from kerr_addon import animation, bake, bridge, handlers, jobs, presets, world
+from kerr_addon.engine import api
 
 FRAMES = (1, 5)
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -44,7 +48,7 @@ def path_scene(hole_scene):
 def traces(monkeypatch):
     """Counts the engine's traces of grids and the schedule's probes (every ray batch but the edge
     pixels' sub-pixel rays, kernels/antialias.py, which every frame made from grids traces anew)."""
-    tracer = bridge.engine().Tracer
+    tracer = api().Tracer
     calls = []
     trace = tracer.trace
 
@@ -58,7 +62,7 @@ def traces(monkeypatch):
 
 
 def _plan(scene):
-    return sequence.load_plan(bake.bake_folder(scene))
+    return api().load_plan(bake.bake_folder(scene))
 
 
 def test_frames_are_the_scenes_the_depsgraph_evaluates(path_scene):
@@ -95,7 +99,7 @@ def test_the_schedule_is_the_engines(path_scene):
     plan = _plan(scene)
     layer = plan.layers[0]
     inputs = [plan.input(f, layer) for f in plan.frames]
-    renderer = bridge.engine().paths.schedule.PathRenderer([x.scene for x in inputs], inputs[0].settings)
+    renderer = api().PathRenderer([x.scene for x in inputs], inputs[0].settings)
     expected = [plan.frames.start + x for x in renderer.schedule(scene.kerr.sequence_error_bound)]
     assert plan.data["runs"][0]["keys"] == expected
     scene.kerr.sequence_frames_per_grid = 2  # the thesis' uniform spacing: grids on frames 1, 3, 5
@@ -107,7 +111,7 @@ def test_the_schedule_is_the_engines(path_scene):
 
 
 def test_background_progress_counts_grids_and_frames(path_scene, monkeypatch, capfd):
-    monkeypatch.setattr(bake, "PROGRESS_S", 0.0)  # a line per poll, however short the bake
+    monkeypatch.setattr(jobs, "PROGRESS_S", 0.0)  # a line per poll, however short the bake
     path_scene.kerr.sequence_frames_per_grid = 2
     capfd.readouterr()
     assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
@@ -123,29 +127,29 @@ def test_an_interrupted_bake_resumes_without_re_tracing(path_scene, traces):
     stop_after = {"grids": 2}
 
     def interrupt():  # the user presses Esc after the second grid
-        if job.progress.phase == "grids" and job.progress.grids_done == stop_after["grids"]:
+        if job.steps.phase == "grids" and job.steps.grids_done == stop_after["grids"]:
             job.cancel()
 
-    job.progress.on_step = interrupt
+    job.steps.on_step = interrupt
     job.run()
-    assert isinstance(job.error, bridge.engine().RenderCancelled)
+    assert isinstance(job.error, api().RenderCancelled)
     first = len(traces)
-    assert first > 0 and job.progress.grids_built == 2
+    assert first > 0 and job.steps.grids_built == 2
     traces.clear()
 
     job = animation.prepare(scene, *FRAMES)  # resumed: one grid left, then the frames
     stop_after["frames"] = 3
-    job.progress.on_step = lambda: job.progress.frames_done == 3 and job.cancel()
+    job.steps.on_step = lambda: job.steps.frames_done == 3 and job.cancel()
     job.run()
-    assert isinstance(job.error, bridge.engine().RenderCancelled)
-    assert job.progress.grids_built == 1 and job.progress.frames_made == 3
+    assert isinstance(job.error, api().RenderCancelled)
+    assert job.steps.grids_built == 1 and job.steps.frames_made == 3
     traces_of_one_grid = len(traces)
     traces.clear()
 
     job = animation.prepare(scene, *FRAMES)  # resumed again: only the two frames left, nothing traced
     job.run()
     job.raise_error()
-    assert (job.progress.grids_built, job.progress.frames_made, len(traces)) == (0, 2, 0)
+    assert (job.steps.grids_built, job.steps.frames_made, len(traces)) == (0, 2, 0)
     assert traces_of_one_grid * 3 >= first  # the first run traced two grids, the second one
 
     assert bpy.ops.kerr.bake_animation() == {"FINISHED"}  # all done: nothing made, nothing traced
@@ -156,7 +160,8 @@ KILLED_CHILD = """
 import sys, math, time
 sys.path.insert(0, {repo!r})
 import bpy, kerr_addon
-from kerr_addon import presets, sequence
+from kerr_addon import presets
+from kernels.paths.plan import Progress
 bpy.ops.wm.read_factory_settings(use_empty=True)
 kerr_addon.register()
 scene = bpy.context.scene
@@ -171,13 +176,13 @@ for f, r, th, ph in ((1, 50.0, 0.40, 0.0), (5, 40.0, 0.45, 0.4)):
     scene.camera.keyframe_insert("rotation_euler", frame=f)
 fc = scene.driver_add("kerr.spin")
 fc.driver.type, fc.driver.expression = "SCRIPTED", "0.9 + 0.01 * frame"
-step = sequence.Progress.step
+step = Progress.step
 def stall(self):  # the process is killed here, with two frames written
     step(self)
     if self.phase == "frames" and self.frames_done == 2:
         print("STALLED", flush=True)
         time.sleep(600)
-sequence.Progress.step = stall
+Progress.step = stall
 bpy.ops.kerr.bake_animation()
 """
 
@@ -200,11 +205,11 @@ def test_a_killed_bake_resumes_without_re_tracing(path_scene, tmp_path, traces):
     finally:
         proc.kill()
         proc.wait(60)
-    assert len(os.listdir(os.path.join(folder, sequence.GRID_FOLDER))) == 3
+    assert len(os.listdir(os.path.join(folder, api().GRID_FOLDER))) == 3
     job = animation.prepare(scene, *FRAMES)
     job.run()
     job.raise_error()
-    assert (job.progress.grids_built, job.progress.frames_made, len(traces)) == (0, 3, 0)
+    assert (job.steps.grids_built, job.steps.frames_made, len(traces)) == (0, 3, 0)
     assert not [n for n in os.listdir(folder) if ".tmp" in n]
 
 
@@ -254,7 +259,7 @@ def test_the_farm_steps_make_the_same_frames(path_scene, helpers, tmp_path):
     assert "grids 1/1 (1 built)" in run.stdout
     assert bpy.ops.kerr.sequence_bake_grids(first=1) == {"FINISHED"}
     assert bpy.ops.kerr.sequence_bake_frames(frame_start=1, frame_end=2) == {"FINISHED"}
-    progress = sequence.bake_frames(plan.path, 3, 5)
+    progress = api().bake_frames(plan.path, 3, 5)
     assert (progress.grids_built, progress.frames_made) == (0, 3)  # the grids were all stored
     farm = {key: helpers.read_rgba(p) for key, p in _read_frames(scene).items()}
     for key in once:
@@ -277,7 +282,7 @@ def test_camera_mode_sequence_frames_equal_camera_stills(path_scene, helpers):
     assert _plan(scene).layers == ["camera", "sky"]
     frames = {key: helpers.read_rgba(p) for key, p in _read_frames(scene, ("camera", "sky")).items()}
     assert frames[(1, "camera")].shape == (24, 44, 4) and frames[(1, "sky")].shape == (16, 32, 4)
-    assert bake.world_shows_camera(scene) and bake.world_shows_sequence(scene)
+    assert world.world_shows_camera(scene) and world.world_shows_sequence(scene)
     for f in range(FRAMES[0], FRAMES[1] + 1):
         scene.frame_set(f)
         assert bake.bake_status(scene, f).current, f
@@ -289,42 +294,24 @@ def test_camera_mode_sequence_frames_equal_camera_stills(path_scene, helpers):
         np.testing.assert_array_equal(frames[(f, "sky")], helpers.read_rgba(still.sky.path))
 
 
-def test_a_grid_is_keyed_on_what_its_geodesics_depend_on():
-    """A stored grid is found by its key: every input of its geodesics changes it (else another
-    scene's grid would make the frame), what only frame generation reads does not (the sky and the
-    disk's colouring reuse the grid)."""
-    from dataclasses import replace
-
-    k = bridge.engine()
-    base = k.preset("thesis")
-    settings = k.RenderSettings(width=64, height=32, precision="float32", method="grid", device="cpu")
-
-    def key(scene=base, s=settings):
-        return sequence.grid_key(sequence.FrameInput(scene, s, "", {}, (0.0, 0.0, 0.0)))
-
-    def with_disk(**kw):
-        return replace(base, disk=replace(base.disk, **kw))
-
-    cam = base.camera
-    changed = {
-        "spin": replace(base, spin=base.spin + 0.01),
-        "camera r": replace(base, camera=replace(cam, r=cam.r + 1.0)),
-        "camera theta": replace(base, camera=replace(cam, theta=cam.theta + 0.01)),
-        "camera phi": replace(base, camera=replace(cam, phi=cam.phi + 0.01)),
-        "disk r_in": with_disk(r_in=8.0),
-        "disk r_out": with_disk(r_out=30.0),
-        "see-through": with_disk(opacity=0.5),
-        "plunging": with_disk(plunging=True),
-        "no disk": replace(base, disk=None),
-    }
-    keys = {name: key(sc) for name, sc in changed.items()}
-    keys["max level"] = key(s=replace(settings, max_level=settings.max_level or 5))
-    keys["precision"] = key(s=replace(settings, precision="float64"))
-    assert len(set(keys.values()) | {key()}) == len(keys) + 1, keys
-    same = [replace(base, sky="builtin:grid"), with_disk(mode="grid"), with_disk(exposure=2.0), with_disk(opacity=0.3)]
-    assert [key(sc) for sc in same[:3]] == [key()] * 3
-    assert key(same[3]) == keys["see-through"]  # how see-through does not change the rays
-    assert key(s=replace(settings, device="cuda:0")) == key()
+def test_the_plan_files_each_grid_under_the_engines_key(path_scene):
+    """The add-on adds no key of its own: each planned grid is filed under the engine's grid key
+    of its frame (kernels/grid/key.py: what every input of the rays changes, tests/kernels/
+    test_grid_key.py), and a disk that only colours differently (plunging gas: the tracer never
+    reads it) plans the same grids."""
+    scene = path_scene
+    scene.kerr.sequence_frames_per_grid = 2
+    plan = animation.plan(scene, *FRAMES)
+    k = api()
+    for g in plan.grids:
+        inp = plan.input(g["frame"], g["layer"])
+        spec = kernels.grid.GridSpec.of(k.resolve_render(inp.scene, inp.settings), inp.settings)
+        assert g["key"] == kernels.grid.content_hash(kernels.grid.grid_key(spec))
+        assert g["file"] == os.path.join(k.GRID_FOLDER, kernels.grid.store.GridFolder.name(g["key"]))
+    scene.kerr.disk_plunging = True
+    again = animation.plan(scene, *FRAMES)
+    assert again.data["id"] != plan.data["id"]  # another bake (the frames' colours change) ...
+    assert [g["key"] for g in again.grids] == [g["key"] for g in plan.grids]  # ... on the same grids
 
 
 def test_a_camera_tracking_the_hole_is_one_run_of_grids(path_scene):
@@ -339,7 +326,7 @@ def test_a_camera_tracking_the_hole_is_one_run_of_grids(path_scene):
     scene.kerr.sequence_frames_per_grid = 4  # grids on frames 1 and 5
     frames = animation.evaluate(scene, *FRAMES)
     looks = np.array([frames[f]["camera"].settings.look for f in range(FRAMES[0], FRAMES[1] + 1)])
-    np.testing.assert_allclose(looks, np.tile(np.eye(3).ravel(), (5, 1)), atol=sequence.LOOK_TOL)  # aimed at the hole
+    np.testing.assert_allclose(looks, np.tile(np.eye(3).ravel(), (5, 1)), atol=api().LOOK_TOL)  # aimed at the hole
     plan = animation.plan(scene, *FRAMES)
     runs = [(r["layer"], r["first"], r["last"], r["keys"]) for r in plan.data["runs"]]
     assert runs == [("camera", 1, 5, [1, 5]), ("sky", 1, 5, [1, 5])]

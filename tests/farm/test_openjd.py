@@ -16,6 +16,7 @@ import pytest
 from openjd.model import DocumentType, decode_job_template, document_string_to_object
 
 from kerr_addon import farm
+from kerr_addon.engine import api
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 FRAMES = range(1, 7)
@@ -113,7 +114,7 @@ def test_a_cuda_task_on_a_worker_without_cuda_fails_and_grid_tasks_split_the_pla
     scene, shared = shot
     from kerr_addon import bake
 
-    if any(d.startswith("cuda") for d in bake._devices()):
+    if any(d.startswith("cuda") for d in api().available_devices()):
         pytest.skip("this machine has CUDA: the refusal needs a worker without it")
     with pytest.raises(RuntimeError, match="this farm task needs a CUDA device and this worker has cpu"):
         bpy.ops.kerr.farm_device(device="CUDA")
