@@ -21,7 +21,7 @@ from .autoprecision import settle
 from .grid import check_levels, grid_levels
 from .io import OutputError, process_alive, read_exr_header, stale_temporaries, write_exr, write_multiview_exr
 from .memory import BudgetError, bytes_per_pixel, check_memory, record_bytes
-from .metric import horizon_radius, isco_radius, photon_orbit_radius
+from .metric import isco_radius, photon_orbit_radius
 from .paths.plan import (
     GRID_FOLDER, HASH_KEY, LOOK_TOL, PLAN_NAME, SEQUENCE_KEY, FrameInput, Plan, Progress, SequenceError, bake_frames,
     bake_grids, check_path, frame_file, frame_is_done, load_plan, plan_path, sweep, write_plan,
@@ -31,7 +31,8 @@ from .pipeline import prepare, render, resolve_render
 from .quality import DEFAULT_ERROR_BOUND
 from .resolved import Resolved, resolve
 from .results import AOV_NAMES, RenderResult
-from .scene import PRESET_NAMES, Camera, Disk, RenderSettings, Scene, ValidationError, preset, validate
+from .scene import PRESET_NAMES, Camera, Disk, RenderSettings, Scene, ValidationError, check_spin, preset, validate
+from .scene import hole_radii as scene_hole_radii
 from .session import Session
 from .sky import SkyError
 from .stereo import Stereo, render_stereo
@@ -53,13 +54,17 @@ def device_failure(exc: BaseException) -> bool:
 
 
 def hole_radii(spin: float) -> dict[str, float] | None:
-    """The hole's characteristic radii (units of M): horizon, prograde and retrograde ISCO and
-    circular photon orbits; None outside |a| < 1, where no render runs."""
-    if not abs(spin) < 1.0:
+    """The hole's characteristic radii (units of M), for a panel: the horizon and the ISCO along
+    +φ (as a render resolves them: kernels/scene.py), the ISCO against it and the circular photon
+    orbits; None where the spin is no spin a render takes."""
+    try:
+        a = check_spin(spin)
+    except ValidationError:
         return None
+    r_plus, r_isco = scene_hole_radii(a)
     return {
-        "r_plus": horizon_radius(spin), "isco_pro": isco_radius(spin, prograde=True), "isco_retro": isco_radius(spin, prograde=False),
-        "photon_pro": photon_orbit_radius(spin, prograde=True), "photon_retro": photon_orbit_radius(spin, prograde=False),
+        "r_plus": r_plus, "isco_pro": r_isco, "isco_retro": isco_radius(a, prograde=False),
+        "photon_pro": photon_orbit_radius(a, prograde=True), "photon_retro": photon_orbit_radius(a, prograde=False),
     }  # fmt: skip
 
 

@@ -14,7 +14,7 @@ from typing import Callable, Iterable
 import warp as wp
 
 from .antialias import supersample_edges, supersample_grid_edges
-from .autoprecision import PrecisionChoice, settle
+from .autoprecision import AUTO, PrecisionChoice, settle
 from .enums import Method
 from .grid import AdaptiveGrid, GridFrame, check_levels, grid_levels
 from .pixel import batch_aovs, shade
@@ -45,9 +45,11 @@ def prepare(scene: Scene, settings: RenderSettings, source: str | None = None) -
     kernels/autoprecision.py), validated; what :func:`render` starts from. ``source``: whose
     precision ``settings`` carry (autoprecision's: "preset" for a quality tier's). Raises
     ValidationError."""
-    settings, choice = settle(scene, settings, source)
-    validate(scene, settings)  # as settled: a precision chosen for "auto" too
-    return settings, choice
+    settled, choice = settle(scene, settings, source)  # validates what it was given
+    given = None if settings.precision == AUTO else (settings.precision, settings.resolved_tolerance())
+    if (settled.precision, settled.tolerance) != given:
+        validate(scene, settled)  # another precision or tolerance than the one validated: checked once more
+    return settled, choice
 
 
 def render(

@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .disk import emitter_angmom, emitter_energy
-from .metric import horizon_radius, isco_radius, photon_orbit_radius
-from .scene import Scene
+from .metric import photon_orbit_radius
+from .scene import Scene, hole_radii
 from .variant import Variant
 
 R_ESCAPE_MIN = 1000.0  # rays beyond max(R_ESCAPE_MIN, 10 r_cam) have escaped (weak-field tail added)
@@ -67,8 +67,7 @@ def resolve(scene: Scene, variant: Variant, tolerance: float | None = None, max_
     """Resolve ``scene`` (validated) for ``variant``; ``tolerance`` None: the precision's default."""
     a = float(scene.spin)
     r_cam = float(scene.camera.r)
-    r_plus = horizon_radius(a)
-    r_isco = float(isco_radius(a))
+    r_plus, r_isco = hole_radii(a)
     r_ph = photon_orbit_radius(abs(a), prograde=True)  # innermost photon orbit, co-rotating
     return Resolved(
         scene=scene,

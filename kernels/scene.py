@@ -103,7 +103,7 @@ class Scene:
             return None
         if self.disk.r_in is not None:
             return float(self.disk.r_in), float(self.disk.r_out)
-        return float(isco_radius(self.spin)) if r_isco is None else float(r_isco), float(self.disk.r_out)
+        return hole_radii(self.spin)[1] if r_isco is None else float(r_isco), float(self.disk.r_out)
 
 
 @dataclass
@@ -165,12 +165,26 @@ def _finite(name: str, value) -> float:
     return v
 
 
-def validate(scene: Scene, settings: RenderSettings) -> None:
-    """Raise ValidationError with a one-line message if the scene or settings are unusable."""
-    a = _finite("spin", scene.spin)
+def check_spin(spin) -> float:
+    """The spin as a number, |a| < 1 (else ValidationError)."""
+    a = _finite("spin", spin)
     if not abs(a) < 1.0:
         raise ValidationError(f"spin must satisfy |a| < 1 (a = ±1 has no horizon regularity), got {a}")
-    r_plus = horizon_radius(a)
+    return a
+
+
+def hole_radii(spin: float) -> tuple[float, float]:
+    """(r₊, r_isco): the outer horizon and the ISCO along +φ (the disk's sense) of spin |a| < 1, from
+    kernels/metric.py's closed forms; what :func:`validate` checks against and what
+    kernels/resolved.py resolves: one derivation for both."""
+    a = float(spin)
+    return horizon_radius(a), float(isco_radius(a))
+
+
+def validate(scene: Scene, settings: RenderSettings) -> None:
+    """Raise ValidationError with a one-line message if the scene or settings are unusable."""
+    a = check_spin(scene.spin)
+    r_plus, r_isco = hole_radii(a)
     cam = scene.camera
     r = _finite("camera r", cam.r)
     theta = _finite("camera theta", cam.theta)
@@ -183,7 +197,7 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
         raise ValidationError(f"camera theta must lie in [0, pi], got {theta}")
     if scene.disk is not None:
         d = scene.disk
-        r_in = isco_radius(a) if d.r_in is None else _finite("disk r_in", d.r_in)
+        r_in = r_isco if d.r_in is None else _finite("disk r_in", d.r_in)
         r_out = _finite("disk r_out", d.r_out)
         if r_in <= r_plus:
             raise ValidationError(f"disk r_in = {r_in} is at or inside the horizon r+ = {r_plus:.6g}")

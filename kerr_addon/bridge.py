@@ -342,11 +342,13 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
         deform_bound=None if k.deform_bound_auto else float(k.deform_bound),
         samples=int(k.samples),
     )
+    checked = None
     if k.quality != "CUSTOM":
         # A Quality tier's precision is a default, not the artist's explicit choice: where the
         # extremes matrix finds it unsafe for this camera it is raised (kernels/autoprecision.py),
         # as the CLI does for --quality, instead of baking with a warning.
-        settings, _ = k_mod.settle(scene, settings, source="preset")
+        settings, choice = k_mod.prepare(scene, settings, source="preset")
+        checked = (settings, choice)
     params = {
         "format": BAKE_FORMAT,
         "spin": scene.spin,
@@ -359,7 +361,7 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
     }  # The device is left out: it does not change the image beyond round-off. The camera is rounded to
     # 6 digits (r) and 1e-6 rad (1/1000 of a pixel at 4096 px), above the noise of Blender's float32
     # matrices: a camera parented to the hole and turned with it keeps its bake (only the world turns).
-    return BakeInput(scene, settings, placement, params)
+    return BakeInput(scene, settings, placement, params, checked)
 
 
 def check(inp: BakeInput) -> None:
@@ -367,7 +369,7 @@ def check(inp: BakeInput) -> None:
     the precision settled for the camera (kernels/autoprecision.py) and the adaptive grid's
     levels; kept in ``inp.checked`` for the render. Raises the engine's ValidationError."""
     k = api()
-    settings, choice = k.prepare(inp.scene, inp.settings)
+    settings, choice = k.prepare(inp.scene, inp.settings) if inp.checked is None else inp.checked  # a tier's: prepared already
     if settings.method == "grid":
         k.check_levels(settings, *k.grid_levels(settings))
     inp.checked = (settings, choice)

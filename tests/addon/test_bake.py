@@ -241,3 +241,16 @@ def test_bake_animation_on_timer_ticks_makes_the_synchronous_frames(hole_scene, 
     for p, want in zip(paths, ticked):
         np.testing.assert_array_equal(helpers.read_rgba(p), want)
 
+
+
+def test_a_bake_checks_its_inputs_once(hole_scene, monkeypatch):
+    """The spin (and every other input) is checked once per bake: on the main thread, where an
+    error is reported before anything starts; the engine renders what was checked, with the
+    precision chosen there (kernels.api.prepare, render(choice=...))."""
+    import kernels.scene
+
+    calls = []
+    check = kernels.scene.check_spin
+    monkeypatch.setattr(kernels.scene, "check_spin", lambda a: calls.append(a) or check(a))
+    assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
+    assert calls == [hole_scene.kerr.spin]

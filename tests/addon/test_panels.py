@@ -8,8 +8,8 @@ import math
 import bpy
 import pytest
 
+from kernels import metric
 from kerr_addon import panels, presets
-from kerr_addon.engine import api
 
 
 class RecordingLayout:
@@ -46,7 +46,7 @@ def test_panel_shows_camera_position_radii_and_bake_state(hole_scene):
     bpy.context.view_layer.update()
     text = "\n".join(_labels(scene))
     assert "Camera: r = 32 M, θ = 70.00°, φ = -30.00°" in text
-    k = api()
+    k = metric  # the closed forms themselves
     a = scene.kerr.spin
     assert f"Horizon r₊ = {k.horizon_radius(a):.4g} M" in text
     assert f"ISCO r = {k.isco_radius(a):.4g} M (prograde), {k.isco_radius(a, prograde=False):.4g} M (retrograde)" in text

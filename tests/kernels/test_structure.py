@@ -175,3 +175,34 @@ def test_every_engine_module_compiles_forward_code_only():
     assert [m.name for m in modules if m.options.get("enable_backward", True)] == []
     # one CPU target on every machine: the hashes (and the shipped kernels' names) do not vary
     assert [m.name for m in modules if m.options.get("cpu_compiler_flags") != PORTABLE_CPU_FLAGS] == []
+
+
+def _imports_of(path: pathlib.Path):
+    """(line, what) of every import and ``importlib.import_module`` call in a module."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            yield from ((node.lineno, a.name) for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            yield node.lineno, "." * node.level + (node.module or "")
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "import_module":
+            yield node.lineno, "importlib.import_module(...)"
+
+
+def test_the_addon_imports_the_engine_in_one_place():
+    """kerr_addon/engine.py alone imports the engine (kernels.api: relative inside the installed
+    extension, absolute on a checkout); every other add-on module goes through it, and nothing
+    imports modules by name."""
+    addon = KERNELS.parent / "kerr_addon"
+    found = []
+    for path in sorted(addon.rglob("*.py")):
+        for line, what in _imports_of(path):
+            if what.lstrip(".").split(".")[0] == "kernels" or what.startswith("importlib"):
+                found.append((path.relative_to(KERNELS.parent).as_posix(), what))
+    assert found == [("kerr_addon/engine.py", "..kernels"), ("kerr_addon/engine.py", "kernels")], found
+
+
+def test_no_module_is_over_700_lines():
+    root = KERNELS.parent
+    long = {p.relative_to(root).as_posix(): n for d in ("kernels", "kerr_addon") for p in (root / d).rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 700}  # fmt: skip
+    assert long == {}, long
