@@ -70,7 +70,7 @@ class Job:
         raise NotImplementedError
 
     def line(self) -> str:
-        """What the job has done, one line (progress bar tooltips, background mode)."""
+        """What the job has done, one line (the status bar, the operator's report)."""
         return f"{100 * self.fraction:.0f}%"
 
     def finish(self, bl_scene) -> None:
@@ -133,6 +133,7 @@ class Job:
         """Bake on the CPU instead (the device is in no content hash: the same key, the same frame
         within the CPU/CUDA agreement of docs/RELIABILITY.md); says so on stderr."""
         self.use_device(api().FALLBACK_DEVICE)
+        self.fraction = 0.0  # the work starts again (what is done is kept)
         self.fallback = f"{reason}: baking on the CPU"
         print(f"Kerr: {self.name()}: {self.fallback}", file=sys.stderr, flush=True)
 
