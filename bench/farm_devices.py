@@ -30,7 +30,7 @@ import numpy as np
 
 import kernels as k
 from bench.common import commit
-from kerr_addon import sequence  # bpy-free
+from kernels.paths import plan as sequence
 
 
 def frame_inputs(n: int, width: int, height: int, device: str) -> dict[int, dict[str, sequence.FrameInput]]:
@@ -42,7 +42,7 @@ def frame_inputs(n: int, width: int, height: int, device: str) -> dict[int, dict
         scene = k.Scene(spin=0.999, camera=cam, disk=k.Disk(r_in=6.0, r_out=40.0))
         settings = k.RenderSettings(width=width, height=height, precision="float32", method="grid", device=device)
         digest = f"farm-devices {width}x{height} frame {i} {cam}"
-        frames[i + 1] = {"sky": sequence.FrameInput(scene, settings, digest, {"frame": i + 1}, (0.0, 0.0, 0.0))}
+        frames[i + 1] = {"sky": sequence.FrameInput(scene, settings, digest, {"frame": i + 1})}
     return frames
 
 

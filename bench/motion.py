@@ -72,10 +72,16 @@ def load_as(folder: str, name: str):
     return mod
 
 
+def _render(session, scene, settings):
+    """``render()`` of the engine ``session`` belongs to (this checkout's or the one compared against)."""
+    pipeline = importlib.import_module(type(session).__module__.rsplit(".", 1)[0] + ".pipeline")
+    return pipeline.render(scene, settings, session=session, aovs=())
+
+
 def _frame_ms(wp, session, settings, scene) -> float:
     wp.synchronize()
     t0 = time.perf_counter()
-    session.render(scene, settings, aovs=())
+    _render(session, scene, settings)
     wp.synchronize()
     return 1e3 * (time.perf_counter() - t0)
 
@@ -90,7 +96,7 @@ def plain(k, args) -> dict:
             continue
         session = importlib.import_module(k.__name__ + ".session").Session()
         t0 = time.perf_counter()
-        session.render(scene_at(0), settings, aovs=())
+        _render(session, scene_at(0), settings)
         first = time.perf_counter() - t0
         times = [_frame_ms(wp, session, settings, scene_at(i)) for i in range(1, args.repeat + 1)]
         out[name] = {"median_ms": statistics.median(times), "min_ms": min(times), "ms": times, "first_s": first}
@@ -114,7 +120,7 @@ def interleaved(k, other, args) -> dict:
         runs = [(importlib.import_module(k.__name__ + ".session").Session(), *mine[name]),
                 (importlib.import_module(other.__name__ + ".session").Session(), *ref)]  # fmt: skip
         for session, s, f in runs:
-            session.render(f(0), s, aovs=())  # compiles, builds
+            _render(session, f(0), s)  # compiles, builds
         times = ([], [])
         for i in range(1, args.repeat + 1):
             order = (0, 1) if i % 2 else (1, 0)

@@ -29,7 +29,7 @@ import numpy as np
 
 from bench.common import header
 from bench.preview_error import PreviewErrors
-from kernels import Camera, RenderSettings, preset
+from kernels import Camera, RenderSettings, preset, render
 from kernels.paths.schedule import DEFAULT_ERROR_BOUND, PathRenderer
 from kernels.paths.summary import DEFAULT_ANGLES, DEFAULT_SAMPLES
 from kernels.session import Session
@@ -58,7 +58,7 @@ def exact_frames(session: Session, scenes, settings) -> tuple[PreviewErrors, flo
     refs, ms = PreviewErrors(settings.device), 0.0
     for sc in scenes:
         t0 = time.perf_counter()
-        r = session.render(sc, settings, aovs=("fate",))
+        r = render(sc, settings, session=session, aovs=("fate",))
         ms += 1e3 * (time.perf_counter() - t0)
         refs.add(r.beauty, r.aovs["fate"])
     return refs, ms / len(scenes)
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
     settings = RenderSettings(width=args.width, height=args.height, device=variant.device, precision="float32", method="grid")
     session = Session()
     scenes = _path(args.frames, PATHS["thesis"][1])
-    session.render(scenes[0], settings, aovs=())  # warm-up (compile, textures)
+    render(scenes[0], settings, session=session, aovs=())  # warm-up (compile, textures)
     exact, exact_ms = exact_frames(session, scenes, settings)
     print(f"exact per-frame grid renders: {exact_ms:.1f} ms a frame", flush=True)
     parts = set(args.parts.split(","))

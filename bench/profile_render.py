@@ -24,7 +24,7 @@ from dataclasses import replace
 import warp as wp
 
 from bench.common import commit
-from kernels import RenderSettings, preset
+from kernels import RenderSettings, preset, render
 from kernels.cli import install_shipped_kernels
 from kernels.session import Session
 
@@ -45,7 +45,7 @@ def cuda_activity(session: Session, scene, settings) -> dict:
     how many there are (a launch-bound build shows many short ones)."""
     wp.timing_begin(cuda_filter=wp.TIMING_ALL)
     t = time.perf_counter()
-    session.render(scene, settings, aovs=())
+    render(scene, settings, session=session, aovs=())
     wp.synchronize()
     wall_ms = 1e3 * (time.perf_counter() - t)
     rows: dict[str, dict] = {}
@@ -96,18 +96,18 @@ def main(argv=None) -> int:
         return replace(base, camera=replace(cam, r=cam.r * (1.0 + 1e-4 * next(frames))))
 
     for _ in range(2):  # warm-up: compiled kernels, textures, buffers, the grid build's graph
-        session.render(next_scene(), settings, aovs=())
+        render(next_scene(), settings, session=session, aovs=())
     walls = []
     for _ in range(max(1, args.repeat)):
         t = time.perf_counter()
-        res = session.render(next_scene(), settings, aovs=())
+        res = render(next_scene(), settings, session=session, aovs=())
         wp.synchronize()
         walls.append(1e3 * (time.perf_counter() - t))
     unprofiled_ms = float(sorted(walls)[len(walls) // 2])
     prof = cProfile.Profile()
     t = time.perf_counter()
     prof.enable()
-    session.render(next_scene(), settings, aovs=())
+    render(next_scene(), settings, session=session, aovs=())
     wp.synchronize()
     prof.disable()
     profiled_ms = 1e3 * (time.perf_counter() - t)

@@ -28,7 +28,8 @@ import numpy as np
 
 import kerr_addon
 from bench.common import commit
-from kerr_addon import bake, presets, sequence
+from kernels.paths import plan as sequence
+from kerr_addon import bake, presets
 
 
 def read(path: str) -> np.ndarray:

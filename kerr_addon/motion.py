@@ -28,6 +28,8 @@ import math
 
 from mathutils import Euler, Matrix, Quaternion, Vector
 
+from .engine import api
+
 MODES = (
     ("REST", "Rest", "The camera is at rest in its local frame (the ZAMO, which frame dragging carries around a spinning hole)"),
     ("ORBIT", "Orbit", "The camera moves on the circular equatorial orbit at its distance (it must lie in the "
@@ -170,7 +172,7 @@ def animated_velocity(bl_scene, camera, frame: float, spin: float, placement) ->
     e_ph = Vector((-sp, cp, 0.0))
     if st * r < 1e-12:
         raise MotionError("From Animation: the camera sits on the hole's spin axis, where φ has no rate; use Manual")
-    m = bridge.engine_motion()
+    m = api().motion
     try:
         return m.zamo_velocity(spin, r, th, e_r.dot(p_dot), e_th.dot(p_dot) / r, e_ph.dot(p_dot) / (r * st))
     except m.MotionError as e:
@@ -188,7 +190,7 @@ def camera_velocity(bl_scene, k, placement, camera, frame: float) -> tuple[float
         return None
     if mode == "MANUAL":
         return _vector(k)
-    m = bridge.engine_motion()
+    m = api().motion
     if mode == "ORBIT":
         theta = placement.theta
         if abs(theta - 0.5 * math.pi) <= ORBIT_THETA_TOLERANCE:

@@ -16,7 +16,8 @@ import bpy
 import numpy as np
 import pytest
 
-from kerr_addon import animation, bake, bridge, motion
+from kerr_addon import animation, bake, bridge, motion, world
+from kerr_addon.engine import api
 
 
 def _key_linear(obj, path, frames_values):
@@ -55,7 +56,7 @@ def test_manual_faster_than_light_is_refused_naming_the_frame(hole_scene):
     k.camera_motion = "MANUAL"
     k.camera_velocity = (0.8, 0.0, 0.7)
     hole_scene.frame_set(7)
-    with pytest.raises(bridge.engine().ValidationError, match=r"frame 7: .*\|beta\| = 1\.063"):
+    with pytest.raises(api().ValidationError, match=r"frame 7: .*\|beta\| = 1\.063"):
         bridge.bake_input(hole_scene)
     with pytest.raises(RuntimeError, match=r"frame 7: the camera's velocity"):
         bpy.ops.kerr.bake_sky()  # the operator reports it (an error report raises in a script)
@@ -94,7 +95,7 @@ def test_from_animation_a_radial_fall(hole_scene):
     r, r_dot = 30.0, -1.0 / 20.0
     assert v == pytest.approx((r_dot / (1.0 - 2.0 / r), 0.0, 0.0), rel=2e-5, abs=1e-9)  # Blender's float32 keys
     k.camera_time_scale = 0.9  # 1/0.9 M per M: faster than light
-    with pytest.raises(bridge.engine().ValidationError, match=r"frame 11: .*\|beta\| = .*Time Scale 0\.9 M per frame"):
+    with pytest.raises(api().ValidationError, match=r"frame 11: .*\|beta\| = .*Time Scale 0\.9 M per frame"):
         bridge.bake_input(hole_scene)
 
 
@@ -157,13 +158,13 @@ def test_a_moving_camera_bakes_what_the_engine_renders(hole_scene, helpers):
     k = hole_scene.kerr
     k.camera_motion, k.camera_velocity = "MANUAL", (-0.3, 0.0, 0.4)
     inp = bridge.bake_input(hole_scene)
-    want = bridge.engine().render(inp.scene, inp.settings).beauty
+    want = api().render(inp.scene, inp.settings).beauty
     assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
-    path = bpy.path.abspath(hole_scene.world.node_tree.nodes[bake.NODE_ENV].image.filepath)
+    path = bpy.path.abspath(hole_scene.world.node_tree.nodes[world.NODE_ENV].image.filepath)
     got = helpers.read_rgba(path)
     np.testing.assert_array_equal(got, want.astype(np.float16).astype(np.float32))
     assert bake.baked_hash(path) == inp.content_hash()
-    rest = bridge.engine().render(replace(inp.scene, camera=replace(inp.scene.camera, velocity=None)), inp.settings).beauty
+    rest = api().render(replace(inp.scene, camera=replace(inp.scene.camera, velocity=None)), inp.settings).beauty
     assert not np.array_equal(rest, want)
     k.sequence_method, k.method = "GRIDS", "GRID"
     assert not animation.uses_grids(hole_scene)

@@ -440,6 +440,6 @@ def test_an_orbiting_camera_reuses_its_grid():
     session = Session()
     st = RenderSettings(width=64, height=32, device="cpu", method="grid", samples=1, precision="float32")
     v = circular_orbit_velocity(0.9, 12.0, 0.5 * math.pi)
-    reused = [session.render(Scene(spin=0.9, camera=Camera(12.0, 0.5 * math.pi, 0.3 * k, velocity=v), disk=Disk(14.0, 30.0)), st,
-                             aovs=()).stats["grid_reused"] for k in range(3)]  # fmt: skip
+    reused = [render(Scene(spin=0.9, camera=Camera(12.0, 0.5 * math.pi, 0.3 * k, velocity=v), disk=Disk(14.0, 30.0)), st,
+                             session=session, aovs=()).stats["grid_reused"] for k in range(3)]  # fmt: skip
     assert reused == [False, True, True]

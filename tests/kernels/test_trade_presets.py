@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from bench.tradeoff import holdout_scene, static_scenes
-from kernels.tradeoff import BUDGETS_255, PRESET_NAMES, load_quality
+from kernels.quality import BUDGETS_255, TIERS as PRESET_NAMES, load as load_quality
 
 ROOT = Path(__file__).resolve().parents[2]
 

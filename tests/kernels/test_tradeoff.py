@@ -1,5 +1,5 @@
 """The quality tiers: the sweep that picks them (bench/tradeoff.py) at CI size, the shipped presets'
-ordering (kernels/tradeoff.py), ``render --quality``."""
+ordering (kernels/quality.py), ``render --quality``."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 from bench import tradeoff
 from kernels import cli
-from kernels.tradeoff import PRESET_NAMES, QUALITY_PATH, load_quality, quality_knobs
+from kernels.quality import QUALITY_PATH, TIERS as PRESET_NAMES, knobs as quality_knobs, load as load_quality
 
 FAMILIES = {
     "precision_tolerance", "grid_precision", "grid_deform_bound", "edge_samples", "bake_scale",

@@ -1,4 +1,4 @@
-"""Memory estimate of a bake, checked before the engine allocates anything.
+"""Memory estimate of a render, checked before the engine allocates anything.
 
 The engine allocates per-ray records on its device (``kernels.tracer.RayBatch``; for the adaptive
 grid one record per lattice point, about one per pixel, plus its work buffers), shades into RGBA,
@@ -8,7 +8,8 @@ the peak, not an exact account, so the check keeps a margin (:data:`USABLE_FRACT
 
 On the CPU the device memory is the host memory: both counts are held against the available RAM.
 On a CUDA device the device part is held against the GPU's free memory, the host part against RAM.
-A bake that does not fit is refused with the largest size of the same aspect ratio that does.
+A render that does not fit is refused with the largest size of the same aspect ratio that does
+(:func:`check_memory`: the Blender add-on asks before every bake, on the main thread).
 """
 
 from __future__ import annotations
@@ -16,19 +17,21 @@ from __future__ import annotations
 import math
 import os
 
+from .scene import RenderSettings, Scene
+from .tracer import RayRecord
+from .variant import resolve_variant
+
 USABLE_FRACTION = 0.8  # of the free memory; the rest is left to Blender, the OS and the estimate's error
 
 
 class BudgetError(ValueError):
-    """The bake would not fit in the free memory of its device."""
+    """The render would not fit in the free memory of its device."""
 
 
 def record_bytes(precision: str) -> int:
     """Bytes of the engine's per-ray record (``kernels.tracer.RayRecord``: fate, steps, sky, hit,
     consts, length, ham, final state and the behind-the-disk fields, aligned) in ``precision``."""
-    from . import bridge
-
-    return int(bridge.engine().tracer.RayRecord[precision].numpy_dtype()["itemsize"])
+    return int(RayRecord[precision].numpy_dtype()["itemsize"])
 
 
 def bytes_per_pixel(method: str, precision: str, through: bool) -> tuple[int, int]:
@@ -134,3 +137,17 @@ def check(width: int, height: int, method: str, precision: str, device: str, thr
         raise BudgetError(
             f"a {width}x{height} bake needs about {_gib(need)} ({method}, {precision}) but {what}; {fits}"
         )
+
+
+def check_memory(scene: Scene, settings: RenderSettings, ram: int | None = None, gpu: int | None = None) -> None:
+    """Raise BudgetError if rendering ``scene`` with ``settings`` (validated) would not fit in its
+    device's free memory, with the size that fits: before the engine allocates, so that a render
+    too large for the machine fails at once."""
+    device = resolve_variant(settings.device, settings.precision).device
+    disk = scene.disk
+    through = disk is not None and float(disk.opacity) < 1.0
+    textures = [p for p in (scene.sky, disk.texture if disk is not None else None) if isinstance(p, str) and os.path.isfile(p)]
+    check(settings.width, settings.height, settings.method, settings.precision, device, through, textures, ram, gpu)
+
+
+__all__ = ["BudgetError", "USABLE_FRACTION", "bytes_per_pixel", "check", "check_memory", "record_bytes", "texture_bytes"]
