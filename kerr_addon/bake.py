@@ -130,7 +130,7 @@ def new_session():
 def prepare(bl_scene, path: str, depsgraph=None, target: str = "sky") -> BakeJob:
     """Read the scene (main thread) into a job baking to ``path``; raises expected errors early:
     bad values, a bake too large for the device's free memory, an unwritable bake folder.
-    ``target``: bridge.bake_input's ("sequence" for a frame of a sequence)."""
+    ``target``: bridge.bake_input's ("full": the full sky at Bake Width × Height)."""
     return _checked([_job(bl_scene, depsgraph, target, path)], os.path.dirname(path))[0]
 
 
@@ -152,7 +152,8 @@ def _checked(jobs: list[BakeJob], folder: str) -> list[BakeJob]:
 
 def prepare_still(bl_scene, depsgraph=None) -> BakeJob | CameraBake:
     """The current frame's still bake: a :class:`CameraBake` in camera mode (where the camera
-    allows: bridge.bake_targets), else the full sky to <bake folder>/kerr_sky.exr."""
+    allows: bridge.bake_targets), else the full sky at Bake Width × Height to
+    <bake folder>/kerr_sky.exr (the size rule of a sequence's frames: :func:`_prepare_bake`)."""
     folder = bake_folder(bl_scene)
     return _prepare_bake(bl_scene, bl_scene.frame_current, depsgraph, os.path.join(folder, CAMERA_NAME),
                          os.path.join(folder, STILL_NAME))  # fmt: skip
@@ -162,14 +163,16 @@ def prepare_sequence_frame(bl_scene, frame: int, depsgraph=None) -> BakeJob | Ca
     """One frame of a sequence baked exactly: in camera mode (where the camera allows) its camera
     bake kerr_camera_####.exr and its small full sky kerr_sky_####.exr, else the full sky at
     Bake Width × Height to kerr_sky_####.exr."""
-    return _prepare_bake(bl_scene, frame, depsgraph, sequence_path(bl_scene, frame, "camera"), sequence_path(bl_scene, frame),
-                         full_sky="sequence")  # fmt: skip
+    return _prepare_bake(bl_scene, frame, depsgraph, sequence_path(bl_scene, frame, "camera"), sequence_path(bl_scene, frame))
 
 
-def _prepare_bake(bl_scene, frame, depsgraph, camera_path: str, sky_path: str, full_sky: str = "sky") -> BakeJob | CameraBake:
+def _prepare_bake(bl_scene, frame, depsgraph, camera_path: str, sky_path: str) -> BakeJob | CameraBake:
+    """The bakes of a frame, by one rule for stills and sequences (bridge.bake_input's targets):
+    a camera bake and the small full sky (Sky Width × Height), or, where the full sky is the
+    only image (Full Sky mode, or a camera that needs it), the full sky at Bake Width × Height."""
     try:
         if bridge.bake_targets(bl_scene, depsgraph) == ("sky",):
-            return _checked([_job(bl_scene, depsgraph, full_sky, sky_path)], os.path.dirname(sky_path))[0]
+            return _checked([_job(bl_scene, depsgraph, "full", sky_path)], os.path.dirname(sky_path))[0]
         cam, sky = _checked([_job(bl_scene, depsgraph, t, p) for t, p in (("camera", camera_path), ("sky", sky_path))],
                             os.path.dirname(sky_path))  # fmt: skip
     except bridge.expected_errors() as exc:
@@ -370,22 +373,29 @@ def _json(value):
     return json.loads(json.dumps(value, sort_keys=True, default=str))  # as stored in the EXR header
 
 
-def bake_status(bl_scene, frame: int, depsgraph=None) -> BakeStatus:
+def bake_status(bl_scene, frame: int, depsgraph=None, eyes: bool = True) -> BakeStatus:
     """Compare the bake the world shows at ``frame`` with the scene at that frame (``depsgraph``:
     evaluated for that frame; None: the scene as it is): content hash and world rotation; in
-    camera mode also the camera bake camera rays see."""
+    camera mode also the camera bake camera rays see; with ``eyes`` and the scene's stereo on, the
+    stereo eyes too (a stereo render of mono bakes is not up to date)."""
     camera = world.world_shows_camera(bl_scene)
-    sky_target = "sky" if camera or not world.world_shows_sequence(bl_scene) else "sequence"
+    sky_target = "sky" if camera else "full"  # the small sky beside a camera bake, else the full sky
     status = _image_status(bl_scene, frame, depsgraph, world.NODE_ENV, sky_target)
     if status.current and camera:
         cam = _image_status(bl_scene, frame, depsgraph, world.NODE_CAMERA_IMAGE, "camera")
         if not cam.current:
             return cam
+    if status.current and eyes:
+        from . import stereo  # (stereo.py builds on this module)
+
+        seen = stereo.eyes_status(bl_scene, frame, depsgraph)
+        if seen is not None:
+            return BakeStatus(seen[0], seen[1], status.path)
     return status
 
 
 def _image_status(bl_scene, frame: int, depsgraph, node: str, target: str) -> BakeStatus:
-    what_image = "camera view" if target == "camera" else "sky"
+    what_image = "camera view" if target == "camera" else "sky"  # a camera bake is no sky (messages, the panel)
     path = world.world_bake_path(bl_scene, frame, node)
     if path is None:
         return BakeStatus(False, "not baked yet: Bake Sky, Bake Animation, or turn on Bake on Render")

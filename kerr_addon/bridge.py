@@ -290,12 +290,11 @@ def bake_targets(bl_scene, depsgraph=None) -> tuple[str, ...]:
 def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, target: str = "sky") -> BakeInput:
     """Translate ``bl_scene`` (with its ``Scene.kerr`` properties) into engine inputs.
 
-    ``target`` "sky": the equirectangular full sky of a still (Bake Width × Height in Full Sky mode,
-    Sky Width × Height in Camera mode, where the camera's own bake serves camera rays);
-    "sequence": the full sky of a frame of a sequence where it is the only image (Bake Width ×
-    Height in either mode: Full Sky mode, or a camera that needs the full sky); a camera-mode
-    sequence bakes "camera" and "sky" per frame, as stills do; "camera": the scene camera's own
-    view (camera_projection).
+    ``target`` (one size rule for stills and sequences): "full" (or "sequence"): the
+    equirectangular full sky where it is the only image, at Bake Width × Height (Full Sky mode,
+    or a camera that needs the full sky: bake_targets); "sky": the small full sky beside a camera
+    bake (Sky Width × Height in Camera mode; Bake Width × Height in Full Sky mode); "camera": the
+    scene camera's own view (camera_projection), which camera mode bakes with "sky".
     With a ``depsgraph``, the evaluated (animated) values of that depsgraph are used: this is how
     a frame's bake is deterministic in background renders. ``camera_location`` overrides the
     viewer position (the viewport preview).

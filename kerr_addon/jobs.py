@@ -268,6 +268,11 @@ class BakeJob(Job):
     def settings(self):
         return self.inp.settings
 
+    @property
+    def what(self) -> str:
+        """What the image is, in messages: "sky" (an equirectangular full sky) or "camera view"."""
+        return "sky" if self.inp.settings.projection == "equirect" else "camera view"
+
     def use_device(self, device: str) -> None:
         if self.session is not None:
             self.session.clear()  # let go of what the failed device holds
@@ -313,12 +318,12 @@ class BakeJob(Job):
             rate = self.rays / self.seconds if self.seconds > 0 else float("nan")
             return f"100% in {self.seconds:.1f} s, {self.rays} rays ({rate:.3g} rays/s)"
         if isinstance(self.error, api().RenderCancelled):
-            return "cancelled, the previous sky is kept"
+            return f"cancelled, the previous {self.what} is kept"
         return None
 
     def line(self) -> str:
         s = self.inp.settings
-        return f"baked {s.width}x{s.height} sky to {self.path}"
+        return f"baked {s.width}x{s.height} {self.what} to {self.path}"
 
     def finish(self, bl_scene) -> None:
         """A still: the world shows it."""
@@ -347,6 +352,8 @@ class CameraBake(Job):
 
     def settings(self):
         return self.camera.inp.settings
+
+    what = "camera view and sky"
 
     def use_device(self, device: str) -> None:
         for job in self.jobs:

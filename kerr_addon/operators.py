@@ -106,7 +106,7 @@ class _JobOperator:
         """The job after ``self._job`` (main thread), or None."""
         return None
 
-    kept = "the previous sky is kept"  # after a cancel
+    kept = "the previous bake is kept"  # after a cancel
 
     def _label(self, context) -> str:
         """What the reports and background mode's progress lines name."""
@@ -216,18 +216,33 @@ class _JobOperator:
 
 
 class KERR_OT_bake_sky(_JobOperator, bpy.types.Operator):
-    """Bake the lensed sky seen from the scene camera for the current frame into the world (Esc cancels)"""
+    """Bake the lensed sky seen from the scene camera for the current frame into the world, and both stereo eyes
+    where the scene renders stereo (Esc cancels)"""
 
     bl_idname = "kerr.bake_sky"
     bl_label = "Bake Sky"
     bl_options = {"REGISTER"}
+
+    _stereo_next = False  # the eyes' pass is still to come (after the mono bake)
 
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
     def _jobs(self, context):
+        self._stereo_next = True
         return bake.prepare_still(context.scene, bridge.evaluated_depsgraph(context))
+
+    def _next(self, context):
+        """After the mono bake: both eyes of the current frame, where the scene renders stereo
+        (kerr_addon/stereo.py), so that the still is stereo; eyes up to date are kept."""
+        if not self._stereo_next:
+            return None
+        self._stereo_next = False
+        try:
+            return stereo.prepare_still(context.scene, bridge.evaluated_depsgraph(context))
+        except bridge.expected_errors() as exc:
+            raise jobs.on_frame(context.scene.frame_current, exc) from exc
 
     def _ended(self, context, job):
         if isinstance(job.error, bridge.expected_errors()):
@@ -241,7 +256,7 @@ class KERR_OT_bake_animation(_JobOperator, bpy.types.Operator):
     interrupted bake resumes (Esc cancels)"""
 
     bl_idname = "kerr.bake_animation"
-    bl_label = "Bake Sky Animation"
+    bl_label = "Bake Animation"  # the button's text: F3 finds the same name
     bl_options = {"REGISTER"}
 
     frame_start: IntProperty(name="Start", description="First frame to bake (-1: the scene's start)", default=-1)
@@ -282,6 +297,18 @@ class KERR_OT_bake_animation(_JobOperator, bpy.types.Operator):
             self.report({"INFO"}, f"Kerr: {job.line()}")
             return None
         return job
+
+
+def _traced(p) -> str:
+    return f"{p.grids_built} grid{'s' if p.grids_built != 1 else ''} traced ({p.rays} rays)"
+
+
+def grids_line(p) -> str:
+    """What a grids step did (its counts, ``kernels.api.Progress``): grids traced now and grids
+    found stored (by the plan's span tests, or an earlier task), so that a farm's log does not
+    read "0 built, 0 rays" after planning traced them."""
+    stored = p.grids_done - p.grids_built
+    return f"grids {p.grids_done}/{p.grids_total}: {_traced(p)} now, {stored} found stored (traced earlier, e.g. by planning)"
 
 
 class _SequenceStep:
@@ -326,8 +353,10 @@ class KERR_OT_sequence_plan(_SequenceStep, bpy.types.Operator):
     frame_end: IntProperty(name="End", description="Last frame (-1: the scene's end)", default=-1)
 
     def step(self, scene) -> str:
-        plan = animation.plan(scene, *self._range(scene), self._progress("plan"))
-        return f"frames {plan.frames.start}–{plan.frames.stop - 1}: {len(plan.grids)} grids planned in {plan.path}"
+        p = self._progress("plan")
+        plan = animation.plan(scene, *self._range(scene), p)
+        return (f"frames {plan.frames.start}–{plan.frames.stop - 1}: {len(plan.grids)} grids planned in {plan.path}; "
+                f"{_traced(p)} while planning (its span tests)")  # fmt: skip
 
 
 class KERR_OT_sequence_bake_grids(_SequenceStep, bpy.types.Operator):
@@ -343,7 +372,7 @@ class KERR_OT_sequence_bake_grids(_SequenceStep, bpy.types.Operator):
         path = api().plan_path(bake.bake_folder(scene))
         p = api().bake_grids(path, self.first, None if self.last < 0 else self.last, animation.bake_device(scene),
                              self._progress("grids"))  # fmt: skip
-        return f"{p.line()}, {p.rays} rays"
+        return grids_line(p)
 
 
 class KERR_OT_sequence_bake_frames(_SequenceStep, bpy.types.Operator):

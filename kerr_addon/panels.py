@@ -6,7 +6,7 @@ import math
 
 import bpy
 
-from . import bake, bridge, motion, operators, presets, stereo
+from . import bake, bridge, handlers, motion, operators, presets, stereo
 from .engine import api
 
 
@@ -37,6 +37,11 @@ def status_of(scene) -> bake.BakeStatus | None:
 
 
 def draw_status(layout, scene) -> None:
+    failure = handlers.last_failure()
+    if failure is not None:
+        row = layout.row()
+        row.alert = True
+        row.label(text=f"Last render stopped: {failure}", icon="CANCEL")
     status = status_of(scene)
     if status is None:
         return
@@ -48,6 +53,22 @@ def draw_status(layout, scene) -> None:
     else:
         row.alert = True
         row.label(text="Bake: " + status.message, icon="ERROR")
+
+
+def bake_sizes(scene) -> str:
+    """One line: what a bake of this scene writes and at what size (one rule for Bake Sky, Bake
+    Animation and Bake on Render: bridge.bake_input's targets)."""
+    k = scene.kerr
+    if bridge.bake_targets(scene) == ("sky",):
+        why = ""
+        if k.bake_mode == "CAMERA":
+            cam = scene.camera
+            why = " (no scene camera)" if cam is None else f" (camera {cam.name!r} needs the full sky)"
+        return f"Bakes the full sky at {k.bake_width}x{k.bake_height}{why}"
+    r = scene.render
+    pct = r.resolution_percentage / 100.0
+    w, h, m = max(1, int(r.resolution_x * pct)), max(1, int(r.resolution_y * pct)), int(k.camera_margin)
+    return f"Bakes the camera view at {w + 2 * m}x{h + 2 * m} ({w}x{h} + {m} px margin) and the full sky at {k.sky_width}x{k.sky_height}"
 
 
 def draw_black_hole(layout, scene) -> None:
@@ -142,18 +163,19 @@ def draw_bake(layout, scene) -> None:
     layout.use_property_split = True
     layout.prop(k, "bake_mode")
     col = layout.column(align=True)
-    if k.bake_mode == "CAMERA":  # the camera image follows the render's resolution and the camera
+    if bridge.bake_targets(scene) == ("camera", "sky"):  # the camera image follows the render's resolution and the camera
         col.prop(k, "sky_width", text="Full Sky X")
         col.prop(k, "sky_height", text="Y")
         layout.prop(k, "camera_margin")
-    else:
+    else:  # the full sky is the only image: Full Sky mode, or a camera that needs it (stills and sequences alike)
         col.prop(k, "bake_width", text="Resolution X")
         col.prop(k, "bake_height", text="Y")
+    layout.label(text=bake_sizes(scene), icon="IMAGE_DATA")
     layout.prop(k, "bake_folder")
     row = layout.row(align=True)
     row.scale_y = 1.4
     row.operator(operators.KERR_OT_bake_sky.bl_idname, icon="RENDER_STILL")
-    row.operator(operators.KERR_OT_bake_animation.bl_idname, text="Bake Animation", icon="RENDER_ANIMATION")
+    row.operator(operators.KERR_OT_bake_animation.bl_idname, icon="RENDER_ANIMATION")  # its label: F3 finds the same name
     layout.prop(k, "sequence_method")
     if k.sequence_method == "GRIDS":
         sub = layout.column(align=True)

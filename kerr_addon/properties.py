@@ -24,7 +24,9 @@ from . import motion, presets
 from .engine import api
 
 STATIC = set()  # options for properties a user would not keyframe
-PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"}  # file paths accept "//" (the .blend file's folder)
+# File paths accept "//" (the .blend file's folder); Blender before 4.5 has no such option (its
+# path properties take "//" without being told).
+PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (4, 5, 0) else set()
 
 
 def _poll_empty(_self, obj) -> bool:

@@ -253,6 +253,67 @@ class SequenceEyes(Job):
         finish_sequence(bl_scene, self)
 
 
+@dataclass(kw_only=True)
+class StillEyes(Job):
+    """Bake Sky's stereo pass: both eyes of the current frame into kerr_stereo.exr, on a worker
+    thread (no ``bpy``)."""
+
+    spec: EyesFrame
+    frame: int
+    kept: bool = False  # the file holds these eyes already: nothing baked
+
+    def settings(self):
+        return self.spec.inp.settings
+
+    def use_device(self, device: str) -> None:
+        self.spec.inp = self.spec.inp.on_device(device)
+
+    def name(self) -> str:
+        return "stereo eyes"
+
+    def line(self) -> str:
+        return f"stereo eyes {'up to date in' if self.kept else 'baked to'} {self.spec.path}"
+
+    def work(self) -> None:
+        session = api().Session()
+        try:
+            self.wait_for_kernels(self.spec.inp.settings)
+            render_eyes(self.spec, session, self.progress)
+        except bridge.expected_errors() as exc:
+            raise on_frame(self.frame, exc) from exc
+        finally:
+            session.clear()
+        self.fraction = 1.0
+
+    def begin_line(self) -> str:
+        s = self.spec.inp.settings
+        return f"baking both stereo eyes ({self.spec.mode}, {s.width}x{s.height} each) to {self.spec.path}"
+
+    def end_line(self) -> str:
+        return "cancelled, the previous eyes are kept" if self.cancelled else self.line()
+
+    def finish(self, bl_scene) -> None:
+        apply_compositor(bl_scene, self.spec.path)
+
+
+def prepare_still(bl_scene, depsgraph=None) -> StillEyes | None:
+    """Bake Sky's stereo pass, main thread: the current frame's eyes (None where the scene's stereo
+    is not active, or where kerr_stereo.exr holds them already: then shown at once); raises the
+    expected errors naming the frame."""
+    if not active(bl_scene) or bl_scene.kerr.black_hole is None:
+        return None
+    frame = bl_scene.frame_current
+    try:
+        spec = eyes_frame(bl_scene, depsgraph)
+    except bridge.expected_errors() as exc:
+        raise on_frame(frame, exc) from exc
+    check_writable(os.path.dirname(spec.path))
+    job = StillEyes(spec=spec, frame=frame)
+    if spec.current:
+        job.done = job.kept = True
+    return job
+
+
 def prepare_sequence(bl_scene, frame_start: int, frame_end: int) -> SequenceEyes | None:
     """Bake Animation's stereo pass, main thread: every frame's eyes evaluated (None where the
     scene's stereo is not active); raises the expected errors naming the frame."""
@@ -295,24 +356,47 @@ def bake_stereo_sequence(bl_scene, frame_start: int, frame_end: int, session=Non
     return job
 
 
-def for_render(bl_scene, depsgraph=None, session=None) -> str | None:
-    """Before a frame renders (handlers.on_frame_change_post): with stereo active, bake the frame's
-    eyes (Bake on Render) or check that they are current, and show them through the compositor.
-    Raises bridge.StaleBake where the frame's eyes are missing or stale without Bake on Render."""
+def for_render(bl_scene, depsgraph=None, session=None, during_render: bool = True) -> str | None:
+    """Before a frame renders (kerr_addon/handlers.py): with stereo active, bake the frame's eyes
+    (Bake on Render) or check that they are current, and show them through the compositor
+    (``during_render``: inside the render job, where only the image's file may change; False: at
+    render_init, where the compositor group is built). Raises bridge.StaleBake where the frame's
+    eyes are missing or stale without Bake on Render."""
     if not active(bl_scene) or bl_scene.kerr.black_hole is None:
         return None
     frame = bl_scene.frame_current
     if bl_scene.kerr.bake_on_render:
         path = bake_stereo(bl_scene, depsgraph, frame, session=session, apply=False)
-        apply_compositor(bl_scene, path, during_render=True)
+        apply_compositor(bl_scene, path, during_render=during_render)
         print(f"Kerr: frame {frame}: stereo eyes ({path})", file=sys.stderr)
         return path
+    path = current_eyes(bl_scene, frame, depsgraph)
+    if path is None:
+        raise bridge.StaleBake(f"frame {frame}: the stereo eyes are not baked for this frame (Bake Sky or Bake Animation "
+                               "bakes them with Stereo on); bake, or turn on Bake on Render")  # fmt: skip
+    apply_compositor(bl_scene, path, during_render=during_render)
+    return path
+
+
+def current_eyes(bl_scene, frame: int, depsgraph=None) -> str | None:
+    """The eyes' bake that holds ``frame``'s eyes (the frame's of a sequence, else the still's), or
+    None. Raises the expected errors of the eyes' inputs."""
     digest = eyes_frame(bl_scene, depsgraph, frame).digest
-    for path in (stereo_path(bl_scene, frame), stereo_path(bl_scene)):
-        if baked_hash(path) == digest:
-            apply_compositor(bl_scene, path, during_render=True)
-            return path
-    raise bridge.StaleBake(f"frame {frame}: the stereo eyes are not baked for this frame; bake, or turn on Bake on Render")
+    return next((p for p in (stereo_path(bl_scene, frame), stereo_path(bl_scene)) if baked_hash(p) == digest), None)
+
+
+def eyes_status(bl_scene, frame: int, depsgraph=None):
+    """(current, message) of the stereo eyes at ``frame`` for the panel and the bake status; None
+    where the scene's stereo is not active."""
+    if not active(bl_scene) or bl_scene.kerr.black_hole is None:
+        return None
+    try:
+        path = current_eyes(bl_scene, frame, depsgraph)
+    except bridge.expected_errors() as exc:
+        return False, f"frame {frame}: stereo eyes: {bridge.describe_error(exc)}"
+    if path is None:
+        return False, f"frame {frame}: the stereo eyes are not baked (Bake Sky bakes them with Stereo on)"
+    return True, f"frame {frame}: up to date (stereo eyes too)"
 
 
 def prepare_render(bl_scene) -> None:
@@ -349,8 +433,12 @@ def describe(bl_scene) -> str:
 
 
 def apply_compositor(bl_scene, path: str, during_render: bool = False) -> None:
-    """Film transparent; the compositor's group lays the render over the per-view image of
-    ``path`` (the Image node reads the view being composited). Before a frame renders only the
+    """Film transparent; the compositor lays the render over the per-view image of ``path``: two
+    Image nodes, the file's left and right views, into a Switch View node, which passes the view
+    being composited (an Image node set to "All" views gave the left eye to both views in
+    Blender 5.0). Blender 5: the scene's compositor is a node group of ours; before 5.0 the
+    scene's own compositor tree is used where it holds nothing but the default nodes or ours
+    (else PlacementError: the user's compositor is not replaced). Before a frame renders only the
     image's file changes (the node tree is built once: it is not rebuilt during a render job)."""
     import bpy
 
@@ -360,6 +448,8 @@ def apply_compositor(bl_scene, path: str, during_render: bool = False) -> None:
             img.filepath = path
         img.reload()
         return
+    groups = hasattr(bl_scene, "compositing_node_group")  # Blender 5.0+
+    tree = bpy.data.node_groups.get(GROUP_NAME) if groups else _scene_tree(bl_scene)
     bl_scene.render.film_transparent = True
     if img is None:
         img = bpy.data.images.load(path, check_existing=False)  # as a file: linear EXR colour, its views
@@ -368,37 +458,75 @@ def apply_compositor(bl_scene, path: str, during_render: bool = False) -> None:
         img.filepath = path
     img.reload()
     img.use_multiview = True
-    tree = bpy.data.node_groups.get(GROUP_NAME)
-    if tree is None or not _is_ours(tree, bl_scene, img):
+    output = "NodeGroupOutput" if groups else "CompositorNodeComposite"
+    if tree is None or not _is_ours(tree, bl_scene, img, output):
         if tree is None:
             tree = bpy.data.node_groups.new(GROUP_NAME, "CompositorNodeTree")
             tree.interface.new_socket("Image", in_out="OUTPUT", socket_type="NodeSocketColor")
-        tree.nodes.clear()
-        layers = tree.nodes.new("CompositorNodeRLayers")
-        layers.scene = bl_scene
-        background = tree.nodes.new("CompositorNodeImage")
-        background.image = img
-        over = tree.nodes.new("CompositorNodeAlphaOver")
-        out = tree.nodes.new("NodeGroupOutput")
-        tree.links.new(background.outputs[0], over.inputs["Background"])  # "Combined": Blender reads the file as multilayer
-        tree.links.new(layers.outputs["Image"], over.inputs["Foreground"])
-        tree.links.new(over.outputs["Image"], out.inputs[0])
-    if bl_scene.compositing_node_group != tree:
+        _build(tree, bl_scene, img, output)
+    if groups and bl_scene.compositing_node_group != tree:
         bl_scene.compositing_node_group = tree  # Blender 5: the scene's compositor is a node group
     bl_scene.render.use_compositing = True
 
 
-def _is_ours(tree, bl_scene, img) -> bool:
-    """The group is the one :func:`apply_compositor` builds, for this scene and image."""
+NODE_PREFIX = "Kerr Stereo"  # the names of the compositor nodes apply_compositor builds
+
+
+def _scene_tree(bl_scene):
+    """Blender < 5.0: the scene's compositor tree, if it holds only its default nodes (Render
+    Layers into Composite) or ours; else PlacementError."""
+    bl_scene.use_nodes = True
+    tree = bl_scene.node_tree
     kinds = sorted(n.bl_idname for n in tree.nodes)
-    if kinds != sorted(("CompositorNodeRLayers", "CompositorNodeImage", "CompositorNodeAlphaOver", "NodeGroupOutput")):
+    default = kinds in ([], ["CompositorNodeComposite", "CompositorNodeRLayers"])
+    if not default and not all(n.name.startswith(NODE_PREFIX) for n in tree.nodes):
+        raise bridge.PlacementError(
+            "stereo backgrounds are laid under the render by the compositor, and this scene's compositor has nodes of "
+            "its own (Blender before 5.0 has one compositor tree per scene): remove them, or set Stereo to Mono"
+        )  # fmt: skip
+    return tree
+
+
+def _build(tree, bl_scene, img, output: str) -> None:
+    tree.nodes.clear()
+
+    def node(kind, name):
+        n = tree.nodes.new(kind)
+        n.name = n.label = f"{NODE_PREFIX} {name}"
+        return n
+
+    layers = node("CompositorNodeRLayers", "Render")
+    layers.scene = bl_scene
+    switch = node("CompositorNodeSwitchView", "Views")
+    for view in ("left", "right"):
+        background = node("CompositorNodeImage", view)
+        background.image = img
+        background.view = view
+        tree.links.new(background.outputs["Combined"], switch.inputs[view])  # Blender reads the file as multilayer
+    over = node("CompositorNodeAlphaOver", "Over")
+    out = node(output, "Output")
+    background_in = over.inputs.get("Background") or over.inputs[1]  # Blender < 5.0: Fac, Image (under), Image (over)
+    foreground_in = over.inputs.get("Foreground") or over.inputs[2]
+    tree.links.new(switch.outputs[0], background_in)
+    tree.links.new(layers.outputs["Image"], foreground_in)
+    tree.links.new(over.outputs["Image"], out.inputs[0])
+
+
+def _is_ours(tree, bl_scene, img, output: str) -> bool:
+    """The tree is the one :func:`_build` makes, for this scene and image."""
+    kinds = sorted(n.bl_idname for n in tree.nodes)
+    want = sorted(("CompositorNodeRLayers", "CompositorNodeImage", "CompositorNodeImage", "CompositorNodeSwitchView",
+                   "CompositorNodeAlphaOver", output))  # fmt: skip
+    if kinds != want:
         return False
-    nodes = {n.bl_idname: n for n in tree.nodes}
-    return nodes["CompositorNodeImage"].image == img and nodes["CompositorNodeRLayers"].scene == bl_scene and len(tree.links) == 3
+    images = [n for n in tree.nodes if n.bl_idname == "CompositorNodeImage"]
+    layers = next(n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers")
+    return all(n.image == img for n in images) and sorted(n.view for n in images) == ["left", "right"] and \
+        layers.scene == bl_scene and len(tree.links) == 5
 
 
 __all__ = [
-    "EyesFrame", "SequenceEyes", "eyes_frame", "finish_sequence", "ods_view", "prepare_sequence", "render_eyes", "world_up",
+    "EyesFrame", "SequenceEyes", "StillEyes", "current_eyes", "eyes_frame", "eyes_status", "prepare_still", "finish_sequence", "ods_view", "prepare_sequence", "render_eyes", "world_up",
     "active", "apply_compositor", "prepare_render", "bake_stereo", "bake_stereo_sequence", "describe", "for_render", "rig", "stereo_hash",
     "stereo_input", "stereo_path", "uses_stereo",
 ]  # fmt: skip

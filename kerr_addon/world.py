@@ -179,16 +179,19 @@ def _camera_window(bl_scene, s) -> None:
     cam_mapping.inputs["Location"].default_value = (m / s.width, m / s.height, 0.0)
 
 
-def apply_sequence(bl_scene, folder: str, frame_start: int, frame_end: int, camera_settings=None) -> None:
+def apply_sequence(bl_scene, folder: str, frame_start: int, frame_end: int, camera_settings=None,
+                   baked: int | None = None) -> None:  # fmt: skip
     """Point the world at the image sequence kerr_sky_####.exr in ``folder``, numbered by scene
     frame; with ``camera_settings`` (a camera bake's RenderSettings) camera rays see
-    kerr_camera_####.exr."""
+    kerr_camera_####.exr. ``baked``: a frame whose files exist (loaded to name the sequence;
+    None: ``frame_start``'s)."""
     env, _mapping = world_nodes(bl_scene, camera=camera_settings is not None)
     frame_file = api().frame_file
-    _show_sequence(env, IMAGE_SEQUENCE, os.path.join(folder, frame_file("sky", frame_start)), frame_start, frame_end)
+    shown = frame_start if baked is None else baked
+    _show_sequence(env, IMAGE_SEQUENCE, os.path.join(folder, frame_file("sky", shown)), frame_start, frame_end)
     if camera_settings is not None:
         image = bl_scene.world.node_tree.nodes[NODE_CAMERA_IMAGE]
-        _show_sequence(image, IMAGE_CAMERA_SEQUENCE, os.path.join(folder, frame_file("camera", frame_start)), frame_start, frame_end)
+        _show_sequence(image, IMAGE_CAMERA_SEQUENCE, os.path.join(folder, frame_file("camera", shown)), frame_start, frame_end)
         _camera_window(bl_scene, camera_settings)
 
 

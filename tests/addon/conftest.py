@@ -64,14 +64,19 @@ def read_rgba(path):
 
 
 def render_views(path):
-    """{view: RGBA} of a multi-part multi-view EXR as Blender writes it (one part per view)."""
+    """{view: RGBA} of a multi-view EXR as Blender writes it: one part per view (Blender 5), or one
+    part whose second view's channels are ``right.*`` (Blender 4.2, as the add-on's bakes)."""
     import numpy as np
     import OpenImageIO as oiio
 
     inp = oiio.ImageInput.open(str(path))
     out, part = {}, 0
     while inp.seek_subimage(part, 0):
-        out[inp.spec().getattribute("view")] = np.asarray(inp.read_image(part, 0, 0, 4, "float"))
+        view = inp.spec().getattribute("view")
+        if view is None:  # one part holding every view
+            inp.close()
+            return bake_views(path)
+        out[view] = np.asarray(inp.read_image(part, 0, 0, 4, "float"))
         part += 1
     inp.close()
     return out
@@ -91,6 +96,35 @@ def bake_views(path):
     return {"left": pick(["R", "G", "B", "A"]), "right": pick(["right.R", "right.G", "right.B", "right.A"])}
 
 
+class RecordingLayout:
+    """Stands in for ``bpy.types.UILayout`` headless: records label texts, the properties drawn
+    (``props``: property names) and the operator buttons (``ops``), accepts the rest."""
+
+    def __init__(self, labels=None, props=None, ops=None):
+        self.labels = [] if labels is None else labels
+        self.props = [] if props is None else props
+        self.ops = [] if ops is None else ops  # (operator idname, its text= or None)
+        self.alert = self.active = self.use_property_split = self.use_property_decorate = False
+        self.scale_y = 1.0
+
+    def label(self, text="", **_kw):
+        self.labels.append(text)
+
+    def _child(self, *_a, **_kw):
+        return RecordingLayout(self.labels, self.props, self.ops)
+
+    column = row = box = _child
+
+    def prop(self, _data, name, **_kw):
+        self.props.append(name)
+
+    def operator(self, idname, **kw):
+        self.ops.append((idname, kw.get("text")))
+
+    def operator_menu_enum(self, *_a, **_kw):
+        return None
+
+
 class Helpers:
     """Shared helpers, handed to tests as the ``helpers`` fixture (``--import-mode=importlib``
     does not make conftest importable)."""
@@ -100,6 +134,7 @@ class Helpers:
     read_rgba = staticmethod(read_rgba)
     render_views = staticmethod(render_views)
     bake_views = staticmethod(bake_views)
+    RecordingLayout = RecordingLayout
 
 
 @pytest.fixture
