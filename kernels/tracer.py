@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 import os
+import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -242,16 +244,24 @@ class Tracer:
             )
         dev = self.variant.device
         cpu = not self.variant.is_cuda
-        if chunk is None:
-            chunk = 32768 if cpu else (n if progress is None else max(1 << 20, n // 16))
-        starts = list(range(0, n, chunk))
 
-        def launch(start: int) -> None:
-            count = min(chunk, n - start)
+        def launch_range(start: int, count: int) -> None:
             if origins is None:
                 wp.launch(trace_kernel[self.variant.precision], dim=count, inputs=[looks, self.params, start, out.rays], device=dev)
             else:
                 wp.launch(trace_origins_kernel[self.variant.precision], dim=count, inputs=[looks, origins, self.params, start, out.rays], device=dev)
+
+        if cpu and chunk is None:  # chunks timed to CPU_CHUNK_S: a cancel acts within about that, whatever a ray costs
+            if n > 0:
+                run_timed_chunks(n, launch_range, progress)
+            wp.synchronize_device(dev)
+            return out
+        if chunk is None:
+            chunk = n if progress is None else max(1 << 20, n // 16)
+        starts = list(range(0, n, chunk))
+
+        def launch(start: int) -> None:
+            launch_range(start, min(chunk, n - start))
 
         if cpu and len(starts) > 1:
             run_on_cores(starts, launch, progress)
@@ -290,6 +300,70 @@ def run_on_cores(starts: list[int], launch: Callable[[int], None], progress: Cal
                 raise RenderCancelled("render cancelled")
 
 
+CPU_CHUNK_S = 0.15  # seconds a CPU chunk of rays is sized to take (one chunk per core is in flight when a cancel comes)
+CPU_FIRST_CHUNK = 512  # rays of each core's first chunk, before any rate is known
+CPU_CHUNK_RANGE = (64, 1 << 17)  # rays a timed chunk may hold
+
+
+def run_timed_chunks(n: int, launch: Callable[[int, int], None], progress: Callable[[float], bool] | None = None,
+                     target_s: float = CPU_CHUNK_S, stats: dict | None = None) -> None:  # fmt: skip
+    """``launch(start, count)`` over [0, n), one thread per core, in chunks sized from the rays per
+    second each core has measured so far so that a chunk takes about ``target_s`` (the first
+    ``CPU_FIRST_CHUNK`` rays; float64 at tolerance 1e-12 traces ~2000 rays/s a core, float32 on the
+    grid 50× more, so no fixed chunk serves both). ``progress`` is told the fraction done (from
+    this thread, every ~50 ms and at the end); False cancels: the chunks in flight finish (about
+    ``target_s``) and RenderCancelled is raised. ``stats`` (optional) gets the chunks' sizes and
+    seconds. The rays do not depend on the chunking (each ray is traced on its own)."""
+    lock = threading.Lock()
+    state = {"next": 0, "done": 0, "rate": None, "stop": False, "error": None}
+    lo, hi = CPU_CHUNK_RANGE
+
+    def take() -> tuple[int, int] | None:
+        with lock:
+            if state["stop"] or state["next"] >= n:
+                return None
+            rate = state["rate"]
+            size = CPU_FIRST_CHUNK if rate is None else int(min(hi, max(lo, rate * target_s)))
+            start = state["next"]
+            count = min(size, n - start)
+            state["next"] += count
+            return start, count
+
+    def work() -> None:
+        try:
+            while (job := take()) is not None:
+                t0 = time.perf_counter()
+                launch(*job)
+                dt = time.perf_counter() - t0
+                with lock:
+                    state["done"] += job[1]
+                    rate = job[1] / max(dt, 1e-6)  # one core's rays per second, this chunk
+                    state["rate"] = rate if state["rate"] is None else 0.5 * (state["rate"] + rate)
+                    if stats is not None:
+                        stats.setdefault("chunks", []).append((job[1], dt))
+        except BaseException as exc:  # noqa: BLE001 - re-raised on the calling thread
+            with lock:
+                state["error"], state["stop"] = exc, True
+
+    threads = [threading.Thread(target=work, name="kerr-trace", daemon=True) for _ in range(max(1, min(cpu_count(), -(-n // lo))))]
+    for t in threads:
+        t.start()
+    cancelled = False
+    while any(t.is_alive() for t in threads):
+        next(t for t in threads if t.is_alive()).join(0.05)
+        if progress is not None and not cancelled and progress(min(state["done"], n - 1) / n) is False:
+            with lock:
+                state["stop"] = cancelled = True
+    for t in threads:
+        t.join()
+    if state["error"] is not None:
+        raise state["error"]
+    if cancelled:
+        raise RenderCancelled("render cancelled")
+    if progress is not None and progress(1.0) is False:
+        raise RenderCancelled("render cancelled")
+
+
 def cpu_count() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -297,4 +371,5 @@ def cpu_count() -> int:
         return os.cpu_count() or 1
 
 
-__all__ = ["RayBatch", "RayRecord", "RenderCancelled", "TraceParams", "Tracer", "trace_kernel", "trace_origins_kernel"]
+__all__ = ["CPU_CHUNK_S", "RayBatch", "RayRecord", "RenderCancelled", "TraceParams", "Tracer", "run_timed_chunks", "trace_kernel",
+           "trace_origins_kernel"]  # fmt: skip
