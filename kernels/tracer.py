@@ -135,14 +135,15 @@ def trace_kernel(looks: wp.array(dtype=Any), params: Any, offset: int, rays: wp.
     store_ray(looks[i], params, i, rays)
 
 
-@precision_kernel(lambda t: {"looks": wp.array(dtype=t.vec3), "params": wp.array(dtype=TraceParams[t.name]), "rays": wp.array(dtype=RayRecord[t.name])})
+@precision_kernel(lambda t: {"looks": wp.array(dtype=t.vec3), "params": wp.array(dtype=TraceParams[t.name]), "rays": wp.array(dtype=RayRecord[t.name])}, grid_stride=True)
 def trace_count_kernel(
     looks: wp.array(dtype=Any), params: wp.array(dtype=Any), count: wp.array(dtype=wp.int32), rays: wp.array(dtype=Any)
 ):  # fmt: skip
     """As :func:`trace_kernel` from offset 0 for the first ``count[0]`` looks: a count made on the
     device, so that the grid's build launches its levels without reading their sizes back. The
     parameters are ``params[0]``, on the device too, so that a captured build (CUDA graph)
-    replays for another camera."""
+    replays for another camera. Compiled with a grid-stride loop: a launch over many candidates
+    may cap its blocks (:meth:`Tracer.trace_counted`)."""
     i = wp.tid()
     if i >= count[0]:
         return
@@ -243,15 +244,15 @@ class Tracer:
         dev = self.variant.device
         cpu = not self.variant.is_cuda
         if chunk is None:
-            chunk = 32768 if cpu else (n if progress is None else max(1 << 20, n // 16))
+            chunk = cpu_chunk(n) if cpu else (n if progress is None else max(1 << 20, n // 16))
         starts = list(range(0, n, chunk))
 
         def launch(start: int) -> None:
             count = min(chunk, n - start)
             if origins is None:
-                wp.launch(trace_kernel[self.variant.precision], dim=count, inputs=[looks, self.params, start, out.rays], device=dev)
+                trace_kernel.launch(self.variant, count, [looks, self.params, start, out.rays])
             else:
-                wp.launch(trace_origins_kernel[self.variant.precision], dim=count, inputs=[looks, origins, self.params, start, out.rays], device=dev)
+                trace_origins_kernel.launch(self.variant, count, [looks, origins, self.params, start, out.rays])
 
         if cpu and len(starts) > 1:
             run_on_cores(starts, launch, progress)
@@ -265,14 +266,17 @@ class Tracer:
         wp.synchronize_device(dev)
         return out
 
-    def trace_counted(self, looks: wp.array, count: wp.array, out: RayBatch, params: wp.array) -> RayBatch:
+    def trace_counted(self, looks: wp.array, count: wp.array, out: RayBatch, params: wp.array, max_blocks: int = 0) -> RayBatch:
         """Trace the first ``count[0]`` of ``looks`` (a device count, not read back) into ``out``
         (as many rays as ``looks``), asynchronously: one launch over every look, the surplus
         threads return at once. Nothing waits for the device. ``params``: a one-element device array holding
-        :attr:`params` (not passed by value, so that a captured launch reads the current camera)."""
+        :attr:`params` (not passed by value, so that a captured launch reads the current camera).
+        ``max_blocks`` > 0 (CUDA): the launch's blocks capped, each thread looping over looks
+        (:meth:`~kernels.variant.PrecisionKernel.launch`), so that a launch over many candidates
+        of which few are counted does not schedule a block for each 256 of them."""
         if out.n < looks.shape[0] or out.through != self.through:
             raise ValueError(f"out holds {out.n} rays (through={out.through}); {looks.shape[0]} looks (through={self.through})")
-        wp.launch(trace_count_kernel[self.variant.precision], dim=looks.shape[0], inputs=[looks, params, count, out.rays], device=self.variant.device)
+        trace_count_kernel.launch(self.variant, looks.shape[0], [looks, params, count, out.rays], max_blocks=max_blocks)
         return out
 
 
@@ -288,6 +292,18 @@ def run_on_cores(starts: list[int], launch: Callable[[int], None], progress: Cal
                 for g in futures:
                     g.cancel()
                 raise RenderCancelled("render cancelled")
+
+
+CPU_CHUNK_MAX = 32768  # rays per CPU launch at most (progress is told after each)
+CPU_CHUNKS_PER_CORE = 4  # so that a core whose rays are slow does not hold up the others
+
+
+def cpu_chunk(n: int) -> int:
+    """Rays per CPU launch for a batch of ``n``: every core gets work however small the batch
+    (a grid level of 2 k rays was one launch on one core), a few chunks a core to even out rays
+    of unequal length, at most ``CPU_CHUNK_MAX``."""
+    per = -(-max(1, n) // (cpu_count() * CPU_CHUNKS_PER_CORE))
+    return max(256, min(CPU_CHUNK_MAX, per))
 
 
 def cpu_count() -> int:

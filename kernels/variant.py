@@ -12,6 +12,7 @@ is available.
 from __future__ import annotations
 
 import inspect
+import os
 import sys
 import threading
 from dataclasses import dataclass
@@ -109,37 +110,148 @@ def precision_struct(declare: Callable[[ScalarTypes], type]) -> PrecisionStruct:
     return PrecisionStruct(declare)
 
 
+@dataclass(frozen=True)
+class KernelOptions:
+    """How a CUDA kernel is compiled and launched (ignored on the CPU, where a launch runs one
+    thread after the other on the calling core): ``max_registers`` caps the registers a thread
+    may use (CUDA ``__maxnreg__``; None: the compiler's choice), ``block_dim`` the threads per
+    block (None: Warp's 256). Fewer registers let more warps share an SM (65536 registers: 242 a
+    thread hold 8 warps, 128 hold 16) at the price of spills to local memory; smaller blocks
+    spread a launch of few threads over more SMs. Neither changes what a kernel computes."""
+
+    max_registers: int | None = None
+    block_dim: int | None = None
+
+    def __post_init__(self):
+        for name in ("max_registers", "block_dim"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 1024):
+                raise ValueError(f"kernel option {name} must be an integer in 1..1024 or None, got {v!r}")
+
+    def label(self) -> str:
+        parts = [f"regs={self.max_registers}" if self.max_registers else "", f"block={self.block_dim}" if self.block_dim else ""]
+        return ",".join(p for p in parts if p) or "default"
+
+
+KERNEL_OPTIONS_ENV = "KERR_KERNEL_OPTIONS"
+_KERNEL_OPTIONS: dict[str, KernelOptions] = {}
+_KERNEL_OPTIONS_LOCK = threading.Lock()
+
+
+def parse_kernel_options(spec: str) -> dict[str, KernelOptions]:
+    """``"trace_kernel=regs:128,block:128;trace_count_kernel=block:64"`` → options by kernel name
+    (the Python function's name). Raises ValueError on anything else."""
+    out: dict[str, KernelOptions] = {}
+    for item in filter(None, (part.strip() for part in spec.split(";"))):
+        name, sep, opts = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"{KERNEL_OPTIONS_ENV}: {item!r} is not <kernel>=regs:N,block:N")
+        values: dict[str, int | None] = {}
+        for opt in filter(None, (o.strip() for o in opts.split(","))):
+            key, sep, value = opt.partition(":")
+            field = {"regs": "max_registers", "block": "block_dim"}.get(key.strip())
+            if not sep or field is None or not value.strip().isdigit():
+                raise ValueError(f"{KERNEL_OPTIONS_ENV}: {opt!r} in {item!r} is not regs:N or block:N")
+            values[field] = int(value) or None  # 0: the default
+        out[name.strip()] = KernelOptions(**values)
+    return out
+
+
+def kernel_options(name: str) -> KernelOptions:
+    """The options of kernel ``name`` (:func:`set_kernel_options`, else ``$KERR_KERNEL_OPTIONS``)."""
+    return _KERNEL_OPTIONS.get(name, _DEFAULT_OPTIONS)
+
+
+def set_kernel_options(name: str, options: KernelOptions | None = None, **fields) -> KernelOptions:
+    """Set (``options`` or its fields as keywords) or, with neither, reset kernel ``name``'s
+    options for the process; returns the previous ones. Kernels launched through
+    :meth:`PrecisionKernel.launch` (or looked up by ``kernel[precision]``) use them from the next
+    launch on; a CUDA graph recorded before keeps the kernels it recorded."""
+    with _KERNEL_OPTIONS_LOCK:
+        old = kernel_options(name)
+        new = options if options is not None else (KernelOptions(**fields) if fields else None)
+        if new is None or new == _DEFAULT_OPTIONS:
+            _KERNEL_OPTIONS.pop(name, None)
+        else:
+            _KERNEL_OPTIONS[name] = new
+        return old
+
+
+_DEFAULT_OPTIONS = KernelOptions()
+_KERNEL_OPTIONS.update(parse_kernel_options(os.environ.get(KERNEL_OPTIONS_ENV, "")))
+
+
 class PrecisionKernel:
     """A kernel written once for both precisions and compiled per precision, each into a Warp
     module of its own (``<python module>.float32``, ``.float64``). Warp compiles a module's
     kernels together, so with both overloads in one module a float32 render compiled the float64
     code too; now a render loads, and where nothing is cached compiles, its precision's only.
     ``overloads(types)`` gives the argument types for a :class:`ScalarTypes` (a dict, or a list of
-    dicts for several overloads); ``kernel[precision]`` is the Warp kernel to launch."""
+    dicts for several overloads); ``kernel[precision]`` is the Warp kernel to launch.
 
-    def __init__(self, func: Callable, overloads: Callable[[ScalarTypes], dict | list[dict]]):
+    A register cap (:class:`KernelOptions`, :func:`set_kernel_options`) compiles the same source
+    into a module of its own, ``<python module>.<precision>.r<N>``, built on first use;
+    :meth:`launch` also applies the block size. The default options use the modules above."""
+
+    def __init__(self, func: Callable, overloads: Callable[[ScalarTypes], dict | list[dict]], grid_stride: bool | None = None):
         self.__name__ = func.__name__
         self.__doc__ = func.__doc__
+        self._func = func
+        self._overloads = overloads
+        self._grid_stride = grid_stride
         self._kernels = {}
-        for precision, types in TYPES.items():
-            module = f"{func.__module__}.{precision}"
-            wp.set_module_options(MODULE_OPTIONS, module=module)
-            kernel = wp.kernel(func, module=module)
-            specs = overloads(types)
-            for spec in [specs] if isinstance(specs, dict) else specs:
-                wp.overload(kernel, spec)
-            self._kernels[precision] = kernel
+        self._capped: dict[tuple[str, int], wp.Kernel] = {}
+        self._lock = threading.Lock()
+        for precision in TYPES:
+            self._kernels[precision] = self._build(precision, None)
+
+    def _build(self, precision: str, max_registers: int | None) -> wp.Kernel:
+        module = f"{self._func.__module__}.{precision}" + (f".r{max_registers}" if max_registers else "")
+        wp.set_module_options(MODULE_OPTIONS, module=module)
+        kernel = wp.kernel(self._func, module=module, cuda_max_registers=max_registers, grid_stride=self._grid_stride)
+        specs = self._overloads(TYPES[precision])
+        for spec in [specs] if isinstance(specs, dict) else specs:
+            wp.overload(kernel, spec)
+        return kernel
+
+    def kernel(self, precision: str, options: KernelOptions | None = None) -> wp.Kernel:
+        """The Warp kernel of ``precision`` compiled for ``options`` (None: this kernel's current
+        options, :func:`kernel_options`)."""
+        regs = (kernel_options(self.__name__) if options is None else options).max_registers
+        if not regs:
+            return self._kernels[precision]
+        with self._lock:
+            k = self._capped.get((precision, regs))
+            if k is None:
+                k = self._capped[(precision, regs)] = self._build(precision, regs)
+            return k
 
     def __getitem__(self, precision: str) -> wp.Kernel:
-        return self._kernels[precision]
+        return self.kernel(precision)
+
+    def launch(self, variant: Variant, dim, inputs, outputs=(), max_blocks: int = 0, stream=None) -> None:
+        """``wp.launch`` of this kernel for ``variant`` with its :class:`KernelOptions` (on CUDA:
+        the register cap's build and the block size; on the CPU the default build).
+        ``max_blocks`` > 0 (CUDA): at most that many blocks, each thread looping over the launch
+        (Warp's grid-stride loop, for a kernel declared ``grid_stride=True``: what it computes
+        does not change)."""
+        opts = kernel_options(self.__name__)
+        if variant.is_cuda:
+            wp.launch(
+                self.kernel(variant.precision, opts), dim=dim, inputs=inputs, outputs=list(outputs), device=variant.device,
+                block_dim=opts.block_dim or 256, max_blocks=max_blocks, stream=stream,
+            )  # fmt: skip
+        else:
+            wp.launch(self._kernels[variant.precision], dim=dim, inputs=inputs, outputs=list(outputs), device=variant.device, stream=stream)
 
     def kernels(self) -> list[wp.Kernel]:
         return list(self._kernels.values())
 
 
-def precision_kernel(overloads: Callable[[ScalarTypes], dict | list[dict]]) -> Callable[[Callable], PrecisionKernel]:
-    """Decorator form of :class:`PrecisionKernel`: ``@precision_kernel(lambda t: {...})``."""
-    return lambda func: PrecisionKernel(func, overloads)
+def precision_kernel(overloads: Callable[[ScalarTypes], dict | list[dict]], grid_stride: bool | None = None) -> Callable[[Callable], PrecisionKernel]:
+    """Decorator form of :class:`PrecisionKernel`: ``@precision_kernel(lambda t: {...})``;
+    ``grid_stride=True``: compiled with Warp's grid-stride loop (launches may cap their blocks)."""
+    return lambda func: PrecisionKernel(func, overloads, grid_stride)
 
 
 _initialised = False
