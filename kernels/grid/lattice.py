@@ -25,7 +25,9 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import time
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
@@ -120,6 +122,77 @@ def scatter_kernel(
     points[p] = rays[i]
 
 
+@wp.kernel
+def dense_kernel(gw: int, spacing: int, pre: wp.array(dtype=wp.int32)):
+    """Flag every lattice point on the lattice of ``spacing`` (a level's candidate points)."""
+    p = wp.tid()
+    if (p % gw) % spacing == 0 and (p // gw) % spacing == 0:
+        pre[p] = 1
+
+
+@wp.kernel
+def predict_kernel(level: LevelArgs, gw: int, wrap: int, dilate: int, state: wp.array(dtype=wp.int32), pre: wp.array(dtype=wp.int32)):
+    """Flag the five child points (on the finest lattice) of every block of one level that lies
+    within ``dilate`` blocks of a block an earlier build refined (``state``: that build's states
+    of the level)."""
+    t = wp.tid()
+    nbx = level.nbx
+    bx = t % nbx
+    by = t // nbx
+    near = int(0)
+    for dy in range(-dilate, dilate + 1):
+        for dx in range(-dilate, dilate + 1):
+            x = bx + dx
+            y = by + dy
+            if wrap != 0:
+                x = (x + nbx) % nbx
+            if x >= 0 and x < nbx and y >= 0 and y < level.nby:
+                if state[y * nbx + x] >= REFINED:
+                    near = 1
+    if near == 0:
+        return
+    k = level.k
+    h = k // 2
+    x0 = bx * k
+    y0 = by * k
+    mark_point(pre, gw, wrap, x0 + h, y0)
+    mark_point(pre, gw, wrap, x0, y0 + h)
+    mark_point(pre, gw, wrap, x0 + h, y0 + h)
+    mark_point(pre, gw, wrap, x0 + k, y0 + h)
+    mark_point(pre, gw, wrap, x0 + h, y0 + k)
+
+
+@precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name]), "points": wp.array(dtype=RayRecord[t.name])})
+def prefetch_scatter_kernel(
+    count: wp.array(dtype=wp.int32), todo: wp.array(dtype=wp.int32), rays: wp.array(dtype=Any), have: wp.array(dtype=wp.int32),
+    points: wp.array(dtype=Any),
+):  # fmt: skip
+    """Store the prefetched rays (the first ``count[0]``) at their lattice points, flagged in ``have``."""
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    p = todo[i]
+    have[p] = 1
+    points[p] = rays[i]
+
+
+@wp.kernel
+def take_prefetched_kernel(
+    ncx: int, k: int, gw: int, level: int, have: wp.array(dtype=wp.int32), need: wp.array(dtype=wp.int32),
+    point_level: wp.array(dtype=wp.int32), hits: wp.array(dtype=wp.int32),
+):  # fmt: skip
+    """A flagged candidate of this level whose point was prefetched is the level's without a
+    trace: its level recorded, its flag cleared (the rest are traced), counted in ``hits[0]``."""
+    c = wp.tid()
+    if need[c] == 0:
+        return
+    p = (c // ncx) * k * gw + (c % ncx) * k
+    if have[p] != 0:
+        point_level[p] = level
+        need[c] = 0
+        wp.atomic_add(hits, 0, 1)
+
+
 FORMAT = 2  # of grid keys and stored grids (kernels/grid/store.py); 2: the whole projection in the key
 
 
@@ -159,6 +232,59 @@ def _plain(value):
 
 def content_hash(key: dict) -> str:
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class BuildOptions:
+    """Which rays a build traces up front, in one launch before its level loop; none changes the
+    grid (the same rays at the same points, bitwise: one trace kernel, one look function), only
+    how many launches it waits on and how many rays it traces for nothing.
+
+    A level's trace waits for its slowest ray (those that wind round the hole take hundreds of
+    steps), and on a GPU a few thousand rays cost what a hundred thousand do, so a build of L
+    levels costs about L slow rays. Traced up front: ``dense`` levels after the coarsest, every
+    point of their lattices (their classification then traces nothing; the coarsest level's
+    points are always traced up front when anything is); ``predict`` ≥ 0: the child points of
+    every block within ``predict`` blocks of one the grid's previous build refined (a moving
+    camera's next grid is nearly its last one: its levels then find their points traced). A
+    level's flagged points not traced up front are traced by the level as before.
+    ``max_blocks`` > 0 (CUDA): the level loop's trace launches capped at that many blocks
+    (:meth:`~kernels.tracer.Tracer.trace_counted`); −1: four per SM. All 0/−1/0: the level loop alone."""
+
+    dense: int = 0
+    predict: int = -1
+    max_blocks: int = 0
+
+    @property
+    def prefetches(self) -> bool:
+        return self.dense > 0 or self.predict >= 0
+
+    @classmethod
+    def parse(cls, spec: str) -> BuildOptions:
+        """``"dense=2,predict=1,max_blocks=-1"`` (any subset; the rest 0/−1/0)."""
+        values = {}
+        for item in filter(None, (x.strip() for x in spec.split(","))):
+            key, sep, value = item.partition("=")
+            if not sep or key.strip() not in ("dense", "predict", "max_blocks"):
+                raise ValueError(f"{BUILD_OPTIONS_ENV}: {item!r} is not dense=N, predict=N or max_blocks=N")
+            values[key.strip()] = int(value)
+        return cls(**values)
+
+
+BUILD_OPTIONS_ENV = "KERR_GRID_BUILD"
+# A build without readbacks (CUDA's) traces the two levels after the coarsest with it and what the
+# previous build refined, dilated by a block; the CPU reads each level's size back and traces
+# exactly the rays it flags (there every ray costs its own time).
+CUDA_BUILD_OPTIONS = BuildOptions(dense=2, predict=1, max_blocks=-1)
+CPU_BUILD_OPTIONS = BuildOptions()
+
+
+def default_build_options(variant: Variant) -> BuildOptions:
+    """``$KERR_GRID_BUILD`` if set, else the device's default (above)."""
+    spec = os.environ.get(BUILD_OPTIONS_ENV)
+    if spec is not None:
+        return BuildOptions.parse(spec)
+    return CUDA_BUILD_OPTIONS if variant.is_cuda else CPU_BUILD_OPTIONS
 
 
 def _report(progress: Callable[[float], bool] | None, fraction: float) -> None:
@@ -227,6 +353,16 @@ class AdaptiveGrid:
         self._looks = wp.zeros(n, dtype=v.vec3, device=dev)
         self._counts = wp.zeros(len(self.levels), dtype=wp.int32, device=dev)  # flagged points per level
         self._batch = RayBatch.allocate(n, v, through=self.through)  # every level's rays, traced into it
+        # Rays traced up front (BuildOptions): the lattice points flagged, those traced, the
+        # previous build's block states (the prediction), per level the flagged points found traced.
+        self.build_options = default_build_options(v)
+        self._pre = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._have = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._prev_state = wp.full(int(offsets[-1]), -1, dtype=wp.int32, device=dev)
+        self._hits = wp.zeros(len(self.levels), dtype=wp.int32, device=dev)
+        self._pre_count = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.rays_prefetched = 0  # traced up front by the last build
+        self.rays_launched = 0  # traced by the last build in all: up front and by its levels
         self._trace_dev = wp.empty(1, dtype=v.struct(TraceParams), device=dev)  # the tracer's and the refinement's
         self._refine_dev = wp.empty(1, dtype=v.struct(RefineParams), device=dev)  # parameters (retarget)
         self._graph = None  # the captured level loop (build(capture=True)), for the launches of _graph_key
@@ -337,7 +473,10 @@ class AdaptiveGrid:
                 self.captured = self._replay_levels()
             else:
                 self._levels(False, None)
-        self.rays_per_level = [int(c) for c in self._counts.numpy()]  # waits for the device
+        traced = self._counts.numpy()  # waits for the device
+        self.rays_per_level = [int(c) for c in traced + self._hits.numpy()]
+        self.rays_prefetched = int(self._pre_count.numpy()[0]) if self._prefetching else 0
+        self.rays_launched = int(traced.sum()) + self.rays_prefetched
         if not readback:
             _report(progress, 1.0)
         self.grid_build_ms = 1e3 * (time.perf_counter() - t0)
@@ -345,11 +484,54 @@ class AdaptiveGrid:
         self.built_phi = float(self.resolved.scene.camera.phi)
         return self
 
+    @property
+    def _prefetching(self) -> bool:
+        return self.build_options.prefetches
+
+    def _max_blocks(self) -> int:
+        mb = self.build_options.max_blocks
+        if mb < 0:
+            dev = wp.get_device(self.variant.device)
+            return 4 * int(getattr(dev, "sm_count", 0) or 0) if dev.is_cuda else 0
+        return mb
+
+    def _prefetch(self, readback: bool) -> None:
+        """Trace up front, in one launch, the points that :class:`BuildOptions` names, into
+        ``points`` (flagged in ``_have``; their levels are recorded when a level flags them)."""
+        dev = self.variant.device
+        opts = self.build_options
+        pre = self._pre
+        pre.zero_()
+        dense = min(max(0, opts.dense), self.max_level - self.min_level)
+        wp.launch(dense_kernel, dim=self.n_points, inputs=[self.gw, 1 << (self.max_level - self.min_level - dense), pre], device=dev)
+        if opts.predict >= 0:
+            for level in self.levels[:-1]:
+                bx, by = self.level_shape(level)
+                o = self.level_offsets[level - self.min_level]
+                args = [self.level_args(level), self.gw, int(self.wrap), int(opts.predict), self._prev_state[o : o + bx * by], pre]
+                wp.launch(predict_kernel, dim=bx * by, inputs=args, device=dev)
+        count = self._pre_count
+        # the finest level's candidates are the lattice's points, candidate c = point c
+        self._compact(self.max_level, pre, self.n_points, self.gw, count)
+        k = int(count.numpy()[0]) if readback else self.n_points
+        if k > 0 and readback and not self.variant.is_cuda:
+            self.tracer.trace(self._looks[:k], out=self._batch)
+        elif k > 0:
+            self.tracer.trace_counted(self._looks[:k], count, self._batch, self._trace_dev, self._max_blocks())
+        if k > 0:
+            prefetch_scatter_kernel.launch(self.variant, k, [count, self._todo, self._batch.rays, self._have, self.points])
+
     def _levels(self, readback: bool, progress: Callable[[float], bool] | None) -> None:
-        """Every level's marking, compaction, trace, scatter and classification (:meth:`build`)."""
+        """Every level's marking, compaction, trace, scatter and classification (:meth:`build`),
+        after the rays traced up front (:class:`BuildOptions`)."""
         dev = self.variant.device
         self.point_level.fill_(-1)
         self.block_state.fill_(-1)
+        prefetching = self._prefetching
+        self._have.zero_()
+        self._hits.zero_()
+        if prefetching:
+            self._prefetch(readback)
         n_levels = len(self.levels)
         for idx, level in enumerate(self.levels):
             ncx, ncy = self._candidates(level)
@@ -362,6 +544,12 @@ class AdaptiveGrid:
                 pbx, _ = self.level_shape(level - 1)
                 prev = self.level_state(level - 1)
                 wp.launch(mark_children_kernel, dim=prev.shape[0], inputs=[pbx, ncx, int(self.wrap), prev, need], device=dev)
+            if prefetching:
+                k_level = 1 << (self.max_level - level)
+                wp.launch(
+                    take_prefetched_kernel, dim=n, inputs=[ncx, k_level, self.gw, level, self._have, need, self.point_level, self._hits[idx : idx + 1]],
+                    device=dev,
+                )  # fmt: skip
             count = self._counts[idx : idx + 1]
             self._compact(level, need, n, ncx, count)
             # the one readback per level (trace exactly that many), or every candidate, the surplus threads returning
@@ -377,14 +565,16 @@ class AdaptiveGrid:
                 # trace_count_kernel apart and rounds their arithmetic differently (seen on an
                 # H200: same fates, other step counts), so a build with readbacks launches the
                 # kernel of the build without them, over exactly its k looks
-                self.tracer.trace_counted(self._looks[:k], count, self._batch, self._trace_dev)
+                self.tracer.trace_counted(self._looks[:k], count, self._batch, self._trace_dev, self._max_blocks())
                 if progress is not None:  # only a build with readbacks has one here
                     wp.synchronize_device(dev)
                     _report(progress, (idx + 1) / n_levels)
             if k > 0:
                 rays = self._batch.rays
-                wp.launch(scatter_kernel[self.variant.precision], dim=k, inputs=[level, count, self._todo, rays, self.point_level, self.points], device=dev)
+                scatter_kernel.launch(self.variant, k, [level, count, self._todo, rays, self.point_level, self.points])
             self.classify(level)
+        if self.build_options.predict >= 0:
+            wp.copy(self._prev_state, self.block_state)  # the next build's prediction
 
     def _replay_levels(self) -> bool:
         """The level loop without readbacks, replayed from a captured graph (True) where one is
@@ -393,7 +583,7 @@ class AdaptiveGrid:
         fails (no stream-ordered allocator) runs them directly from then on (``capture_error``)."""
         # What the graph's launches hold beyond the contents of the arrays they read: the outputs'
         # addresses too, in case a caller gave the grid new arrays (stored grids are copied in).
-        key = (self.dilate_disk_edge, self.points.ptr, self.point_level.ptr, self.block_state.ptr)
+        key = (self.dilate_disk_edge, self.build_options, self._max_blocks(), self.points.ptr, self.point_level.ptr, self.block_state.ptr)
         if self._graph is not None and self._graph_key == key:
             wp.capture_launch(self._graph)
             return True
@@ -430,9 +620,7 @@ class AdaptiveGrid:
         offs = self._offs[:n]
         wp.utils.array_scan(need, offs, inclusive=False)
         wp.launch(count_kernel, dim=1, inputs=[n, need, offs, count], device=dev)
-        wp.launch(
-            compact_kernel[self.variant.precision], dim=n, inputs=[ncx, k, self._lattice, self._proj, need, offs, self._todo, self._looks], device=dev
-        )  # fmt: skip
+        compact_kernel.launch(self.variant, n, [ncx, k, self._lattice, self._proj, need, offs, self._todo, self._looks])
 
     def classify(self, level: int) -> None:
         """Refinement decisions for the blocks of ``level`` from the traced points (device)."""
@@ -483,6 +671,9 @@ class AdaptiveGrid:
             "rays_per_pixel": self.rays_traced / n_pix,
             "pixel_rays_ratio": n_pix / max(self.rays_traced, 1),
             "grid_build_ms": self.grid_build_ms,
+            "grid_rays_launched": self.rays_launched,
+            "grid_rays_prefetched": self.rays_prefetched,
+            "grid_build_options": dataclasses.asdict(self.build_options),
             "grid_captured": self.captured,
             "grid_capture_error": self.capture_error,
             "through": self.through,

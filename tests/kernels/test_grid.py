@@ -269,6 +269,52 @@ def test_captured_build_traces_each_camera_it_is_replayed_for(device):
         assert not np.array_equal(a, b, equal_nan=True)
 
 
+@pytest.mark.parametrize("device", available_devices())
+@pytest.mark.parametrize("projection", ["equirect", "pinhole"])
+def test_rays_traced_up_front_make_the_same_grid(device, projection):
+    """A build that traces rays up front (BuildOptions: the lattices of the levels after the
+    coarsest, the points a previous build refined, dilated) makes, bitwise, the grid of the level
+    loop alone, with and without readbacks, for a camera that moves between builds; every point
+    it flags is traced once (by the prefetch or by its level), and a build of an unmoved camera
+    predicted from its own last build finds every point traced up front."""
+    from kernels.grid.lattice import BuildOptions
+
+    scene = preset("thesis")
+    cams = [(50.0, 1.41, 0.0), (47.0, 1.38, 0.1), (47.0, 1.38, 0.1)]
+    options = [BuildOptions(dense=2), BuildOptions(dense=9), BuildOptions(predict=0), BuildOptions(dense=1, predict=1, max_blocks=4)]
+    settings = RenderSettings(width=96, height=48, device=device, precision="float32", projection=projection)
+    grids = {}
+    for i, (r, th, ph) in enumerate(cams):
+        tracer = Tracer(resolve(replace(scene, camera=replace(scene.camera, r=r, theta=th, phi=ph)), resolve_variant(device, "float32"), 1e-5))
+        fresh = AdaptiveGrid(tracer, settings, 2, pixel_level(48))
+        fresh.build_options = BuildOptions()
+        fresh.build(readback=True)
+        want = fresh.numpy()
+        for opts in options:
+            for readback in (True, False):
+                grid = grids.get((opts, readback))
+                if grid is None:
+                    grid = grids[(opts, readback)] = AdaptiveGrid(tracer, settings, 2, pixel_level(48))
+                    grid.build_options = opts
+                grid.retarget(tracer).build(readback=readback, capture=False)
+                assert grid.rays_per_level == fresh.rays_per_level, (opts, readback)
+                _same_grid(grid.numpy(), want)
+                assert grid.rays_prefetched > 0 and grid.rays_launched >= sum(fresh.rays_per_level)
+                if i == 2 and opts.predict >= 0:  # the camera of the last build: nothing left to trace
+                    assert grid.rays_launched == grid.rays_prefetched, (opts, readback)
+                if opts.dense >= grid.max_level - grid.min_level:  # every lattice point up front
+                    assert grid.rays_launched == grid.rays_prefetched == grid.n_points
+
+
+def test_build_options_parse():
+    from kernels.grid.lattice import BuildOptions
+
+    assert BuildOptions.parse("dense=2, predict=1,max_blocks=-1") == BuildOptions(2, 1, -1)
+    assert BuildOptions.parse("") == BuildOptions() and not BuildOptions().prefetches
+    with pytest.raises(ValueError, match="dense"):
+        BuildOptions.parse("levels=3")
+
+
 def test_a_build_without_readbacks_tells_progress_its_start_and_end():
     """CUDA's way (no readback between levels): progress hears 0 and 1, and False at the start
     cancels before anything is traced."""
@@ -434,6 +480,20 @@ def test_summed_area_table_box_mean_wraps_phi():
         wgt = np.broadcast_to(d_omega[rows, None], (len(rows), len(cols)))
         want = (tex[np.ix_(rows, cols)] * wgt[..., None]).sum(axis=(0, 1)) / wgt.sum()
         np.testing.assert_allclose(got, want, rtol=1e-5)
+
+
+def test_summed_area_table_is_the_running_sums_of_the_weighted_texels():
+    """The in-place table (kernels/footprint.py) holds, bitwise, the running sums down the rows and
+    then along them of (L·w, w) formed in float64: the sums every frame's footprint reads."""
+    from kernels.footprint import weighted_summed_area_table
+
+    rng = np.random.default_rng(5)
+    tex = rng.random((24, 40, 3)).astype(np.float32)
+    w = rng.random(24) + 0.5
+    texel = np.concatenate([tex.astype(np.float64) * w[:, None, None], np.broadcast_to(w[:, None, None], (24, 40, 1))], axis=-1)
+    want = np.zeros((25, 41, 4))
+    want[1:, 1:] = texel.cumsum(axis=0).cumsum(axis=1)
+    assert np.array_equal(weighted_summed_area_table(tex, w), want)
 
 
 # ---------------------------------------------------------------------------------------------
