@@ -20,6 +20,16 @@ can cross a pixel between its block's corners: without these, 9 of the 286 edge 
 tools/aa_bench.py's shot were missed); its sub-pixel rays are traced exactly and their box filter
 replaces the frame's colour, as above.
 
+*Adaptive* supersampling of a grid frame (``mode`` "adaptive", :func:`aa_mode`; k ≥ 3): an edge
+pixel is first traced with 2k of its k×k rays, k²/2 from k = 4 on (``first_cells``: rook
+patterns, each one ray in every row and column of the sub-pixel lattice), and with the others only where those
+disagree: they see more than one image (class), or another image than the pixel's own class (a
+pixel whose corners differ always), or colours more than ``CONTRAST`` apart in a channel. A
+pixel traced in full gets exactly the k×k rays and the box filter of the full mode (bitwise);
+the others the mean of their first rays. One rook pattern (k rays first) missed thin features
+that the k×k lattice sees. A per-pixel first pass knows no corners: there (and for frames that
+give no classes) every edge pixel is traced in full, as in mode "full".
+
 A frame made between two grids (kernels/paths/interpolate.py) reads each grid's leaf block where
 the disk summary's warp puts the pixel's feature in that grid; its class is the union of both
 blocks' classes as the frame reads them (one block only at α = 0 or 1, the pixel itself: a key
@@ -30,8 +40,9 @@ too, and its sub-pixel rays are traced from the frame's own camera.
 from __future__ import annotations
 
 import math
+import os
 import time
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import warp as wp
 
@@ -45,6 +56,62 @@ from .tracer import RayBatch, RayRecord, Tracer
 from .variant import MODULE_OPTIONS, precision_kernel
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
+
+
+AA_MODES = ("full", "adaptive")
+AA_MODE_ENV = "KERR_AA_MODE"
+# The CPU traces every ray in its own time: adaptive there. A GPU traces a launch's rays at
+# once and waits for its slowest: the second launch of the adaptive mode may cost more than the
+# rays it saves (bench/perf_sweep.py measures both), so CUDA keeps the one launch of "full".
+DEFAULT_AA_MODE = {"cpu": "adaptive", "cuda": "full"}
+CONTRAST = 0.25  # linear RGB: first-pass colours further apart in a channel trace the pixel in full
+FIRST_ROOKS = 2  # rook patterns in the first pass at least (k rays each; one missed thin features)
+CLASS_TEST = True  # first-pass rays of another class than the pixel's own trace it in full
+_mode_override: str | None = None
+
+
+def aa_mode(variant) -> str:
+    """The supersampling mode for ``variant``'s device: :func:`set_aa_mode`'s, else
+    ``$KERR_AA_MODE``, else ``DEFAULT_AA_MODE``."""
+    mode = _mode_override or os.environ.get(AA_MODE_ENV) or DEFAULT_AA_MODE["cuda" if variant.is_cuda else "cpu"]
+    if mode not in AA_MODES:
+        raise ValueError(f"{AA_MODE_ENV} must be one of {', '.join(AA_MODES)}, got {mode!r}")
+    return mode
+
+
+def set_aa_mode(mode: str | None) -> str | None:
+    """Set the process's supersampling mode for every device (None: the defaults); returns the
+    previous setting."""
+    global _mode_override
+    if mode is not None and mode not in AA_MODES:
+        raise ValueError(f"anti-aliasing mode must be one of {', '.join(AA_MODES)}, got {mode!r}")
+    old, _mode_override = _mode_override, mode
+    return old
+
+
+def first_cells(k: int) -> list[int]:
+    """The sub-cells (s = b·k + a) of the adaptive mode's first pass: max(``FIRST_ROOKS``, k/2)
+    rook patterns, each one cell in every row and column (shifted copies of ``rook_columns``), in
+    cell order (k = 4: 8 of 16; 8: 32 of 64)."""
+    cols = rook_columns(k)
+    rooks = min(k, max(FIRST_ROOKS, k // 2))
+    cells = {b * k + (cols[b] + shift) % k for b in range(k) for shift in range(rooks)}
+    return sorted(cells)
+
+
+def rook_columns(k: int) -> list[int]:
+    """Column of the first-pass sub-cell in each row of the k×k lattice: one ray in every row and
+    column (4: the rotated grid 1, 3, 0, 2); k ≥ 5: b·m mod k, m coprime to k near 0.38 k."""
+    if k <= 2:
+        return list(range(k))
+    if k == 3:
+        return [0, 2, 1]
+    if k == 4:
+        return [1, 3, 0, 2]
+    m = max(2, round(0.38 * k))
+    while math.gcd(m, k) != 1:
+        m += 1
+    return [(b * m) % k for b in range(k)]
 
 
 def rays_per_side(samples: int) -> int:
@@ -96,6 +163,88 @@ def subpixel_looks_kernel(proj: Any, pixels: wp.array(dtype=wp.int32), shape: Im
     x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step
     y = type(proj.width)(float(p // shape.width)) + (type(proj.width)(float(s // k)) + half) * step
     looks[t] = look_direction(proj, x, y)
+
+
+@precision_kernel(lambda t: {"proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3)})
+def cell_looks_kernel(
+    proj: Any, pixels: wp.array(dtype=wp.int32), shape: ImageShape, k: int, cells: wp.array(dtype=wp.int32), looks: wp.array(dtype=Any)
+):  # fmt: skip
+    """As :func:`subpixel_looks_kernel` for the sub-cells ``cells`` (s = b·k + a) of every listed
+    pixel only: ray e·len(cells) + j is sub-cell cells[j] of pixel ``pixels[e]``, the same look."""
+    t = wp.tid()
+    nc = cells.shape[0]
+    p = pixels[t // nc]
+    s = cells[t % nc]
+    one = type(proj.width)(1.0)
+    half = type(proj.width)(0.5)
+    step = one / type(proj.width)(float(k))
+    x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step
+    y = type(proj.width)(float(p // shape.width)) + (type(proj.width)(float(s // k)) + half) * step
+    looks[t] = look_direction(proj, x, y)
+
+
+@precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name])})
+def ray_class_kernel(rays: wp.array(dtype=Any), classes: wp.array(dtype=wp.int32)):
+    """classes[i] = the class bits (``record_class``) of ray i (a per-pixel first pass)."""
+    i = wp.tid()
+    classes[i] = record_class(rays[i])
+
+
+@precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name])})
+def disagree_kernel(
+    rays: wp.array(dtype=Any), rgba: wp.array(dtype=wp.vec4f), pixels: wp.array(dtype=wp.int32), classes: wp.array(dtype=wp.int32),
+    k: int, contrast: float, refine: wp.array(dtype=wp.int32),
+):  # fmt: skip
+    """refine[e] = 1 where the k first-pass rays of edge pixel e (rays e·k … e·k + k − 1; k: the
+    first pass's rays a pixel) see
+    more than one class, or a class the pixel's own (``classes[pixels[e]]``; an empty array: not
+    known) does not hold alone, or colours more than ``contrast`` apart in a channel (module
+    docstring)."""
+    e = wp.tid()
+    c0 = record_class(rays[e * k])
+    lo = wp.vec3f(1.0e30, 1.0e30, 1.0e30)
+    hi = wp.vec3f(-1.0e30, -1.0e30, -1.0e30)
+    mixed = int(0)
+    for j in range(k):
+        if record_class(rays[e * k + j]) != c0:
+            mixed = 1
+        c = rgba[e * k + j]
+        lo = wp.min(lo, wp.vec3f(c[0], c[1], c[2]))
+        hi = wp.max(hi, wp.vec3f(c[0], c[1], c[2]))
+    if classes.shape[0] > 0:
+        if c0 != classes[pixels[e]]:
+            mixed = 1
+    d = hi - lo
+    if wp.max(d[0], wp.max(d[1], d[2])) > contrast:
+        mixed = 1
+    refine[e] = mixed
+
+
+@wp.kernel
+def adaptive_filter_kernel(
+    first: wp.array(dtype=wp.vec4f), rest: wp.array(dtype=wp.vec4f), refine: wp.array(dtype=wp.int32), offs: wp.array(dtype=wp.int32),
+    pixels: wp.array(dtype=wp.int32), cell_slot: wp.array(dtype=wp.int32), nf: int, rgba: wp.array(dtype=wp.vec4f),
+):  # fmt: skip
+    """rgba[pixels[e]] = the box filter of pixel e's k×k colours where it was traced in full (cell
+    s's colour is the first pass's ray cell_slot[s] ≥ 0 of the pixel's ``nf``, else the second
+    pass's ray −1 − cell_slot[s] of its slot offs[e]; summed in cell order, as
+    ``box_filter_kernel``), else the mean of its ``nf`` first-pass colours."""
+    e = wp.tid()
+    kk = cell_slot.shape[0]
+    acc = wp.vec4f(0.0, 0.0, 0.0, 0.0)
+    if refine[e] != 0:
+        base = offs[e] * (kk - nf)
+        for s in range(kk):
+            j = cell_slot[s]
+            if j >= 0:
+                acc += first[e * nf + j]
+            else:
+                acc += rest[base - 1 - j]
+        rgba[pixels[e]] = acc / float(kk)
+    else:
+        for j in range(nf):
+            acc += first[e * nf + j]
+        rgba[pixels[e]] = acc / float(nf)
 
 
 @wp.kernel
@@ -179,9 +328,18 @@ def edge_pixels(batch: RayBatch, projection: Projection) -> wp.array:
     return compact(edge)
 
 
-def grid_edge_pixels(frame) -> wp.array:
+class EdgePixels(NamedTuple):
+    """A frame's edge pixels (int32 indices, row-major, ascending) and every pixel's class bits
+    (``record_class`` unions), on the device: what the adaptive mode tests first rays against."""
+
+    pixels: wp.array
+    classes: wp.array
+
+
+def grid_edge_pixels(frame, with_classes: bool = False):
     """Indices (int32, row-major, ascending) of the edge pixels of a grid frame (``GridFrame``,
-    module docstring), classified and compacted on the device; one count is read back."""
+    module docstring), classified and compacted on the device; one count is read back.
+    ``with_classes``: an :class:`EdgePixels`."""
     g = frame.grid
     dev = g.variant.device
     n = g.width * g.height
@@ -193,16 +351,17 @@ def grid_edge_pixels(frame) -> wp.array:
         return [fp, g.block_state, g.level_offset, g.points]
 
     launch_pixels(grid_class_kernel, g.variant, n, inputs, [classes])
-    return class_edge_pixels(classes, g.projection)
+    found = class_edge_pixels(classes, g.projection)
+    return found if with_classes else found.pixels
 
 
-def class_edge_pixels(classes: wp.array, projection: Projection) -> wp.array:
-    """Indices (int32, row-major, ascending) of the edge pixels of a frame given each pixel's class
-    bits (``record_class`` unions; module docstring), flagged and compacted on the device."""
+def class_edge_pixels(classes: wp.array, projection: Projection) -> EdgePixels:
+    """The edge pixels of a frame given each pixel's class bits (``record_class`` unions; module
+    docstring), flagged and compacted on the device, with those classes (:class:`EdgePixels`)."""
     n = projection.width * projection.height
     edge = wp.empty(n, dtype=wp.int32, device=classes.device)
     wp.launch(class_edge_kernel, dim=n, inputs=[classes, _shape(projection)], outputs=[edge], device=classes.device)
-    return compact(edge)
+    return EdgePixels(compact(edge), classes)
 
 
 def compact(edge: wp.array) -> wp.array:
@@ -240,32 +399,44 @@ def supersample_grid_edges(tracer: Tracer, textures, frame, samples: int, progre
     """Re-render the edge pixels of a generated grid frame (``GridFrame``; its ``rgba`` replaced in
     place) with k×k exactly traced rays each (module docstring). Returns the stats of
     :func:`supersample_edges` and the time taken."""
-    return supersample_frame_edges(tracer, textures, frame.grid.projection, lambda: grid_edge_pixels(frame), frame.rgba, samples, progress)
+    return supersample_frame_edges(tracer, textures, frame.grid.projection, lambda: grid_edge_pixels(frame, True), frame.rgba, samples, progress)
 
 
 def supersample_frame_edges(
     tracer: Tracer, textures, projection: Projection, find_edges: Callable[[], wp.array], rgba: wp.array, samples: int, progress=None
 ) -> dict:  # fmt: skip
     """Re-render the edge pixels that ``find_edges()`` returns (called only when ``samples`` allows
-    k ≥ 2; device indices, as :func:`grid_edge_pixels`) of a frame made from grids (``rgba`` on the
-    device, replaced in place) with k×k rays traced exactly from ``tracer``'s camera. Returns the
-    stats of :func:`supersample_edges` and the time taken (``aa_ms``)."""
+    k ≥ 2; device indices, as :func:`grid_edge_pixels`, or an :class:`EdgePixels`, whose classes
+    the adaptive mode tests first rays against) of a frame made from grids (``rgba`` on the device,
+    replaced in place) with k×k rays traced exactly from ``tracer``'s camera. Returns the stats
+    of :func:`supersample_edges` and the time taken (``aa_ms``)."""
     t0 = time.perf_counter()
     k = rays_per_side(samples)
-    idx = find_edges() if k > 1 else None
-    stats = supersample_pixels(tracer, textures, projection, idx, k, rgba, progress)
+    found = find_edges() if k > 1 else None
+    idx, classes = found if isinstance(found, tuple) else (found, None)
+    stats = supersample_pixels(tracer, textures, projection, idx, k, rgba, progress, classes)
     wp.synchronize_device(rgba.device)
     stats["aa_ms"] = 1e3 * (time.perf_counter() - t0)
     return stats
 
 
-def supersample_pixels(tracer: Tracer, textures, projection: Projection, idx: wp.array | None, k: int, rgba: wp.array, progress=None) -> dict:
+def supersample_pixels(
+    tracer: Tracer, textures, projection: Projection, idx: wp.array | None, k: int, rgba: wp.array, progress=None,
+    classes: wp.array | None = None, mode: str | None = None,
+) -> dict:  # fmt: skip
     """rgba[idx[e]] = the box filter of k×k rays over pixel idx[e] (sub-pixel lattice, shaded
-    as unrelated rays); None or no pixels: nothing."""
+    as unrelated rays); None or no pixels: nothing. ``mode`` (None: :func:`aa_mode`) "adaptive"
+    (k ≥ 3, with ``classes``, every pixel's class bits: a grid frame's): a few rays first, the
+    rest only where they disagree (module docstring); without ``classes`` (a per-pixel first
+    pass, whose pixels know no corners) every edge pixel is traced in full."""
     m = 0 if idx is None else idx.shape[0]
     stats = {"aa_edge_pixels": int(m), "aa_rays_per_side": int(k), "aa_rays": int(m) * k * k}
     if m == 0 or k < 2:
         return stats
+    mode = aa_mode(tracer.variant) if mode is None else mode
+    if mode == "adaptive" and k >= 3 and classes is not None:
+        return _supersample_adaptive(tracer, textures, projection, idx, k, rgba, progress, classes, stats)
+    stats["aa_mode"] = "full"
     v = tracer.variant
     dev = v.device
     n = m * k * k
@@ -277,7 +448,61 @@ def supersample_pixels(tracer: Tracer, textures, projection: Projection, idx: wp
     return stats
 
 
+def _supersample_adaptive(tracer: Tracer, textures, projection: Projection, idx: wp.array, k: int, rgba: wp.array, progress, classes, stats) -> dict:
+    """The adaptive mode of :func:`supersample_pixels` (module docstring)."""
+    v = tracer.variant
+    dev = v.device
+    m = idx.shape[0]
+    kk = k * k
+    firsts = first_cells(k)
+    rests = [s for s in range(kk) if s not in set(firsts)]
+    nf, nr = len(firsts), len(rests)
+    slot = [0] * kk
+    for j, c in enumerate(firsts):
+        slot[c] = j
+    for j, c in enumerate(rests):
+        slot[c] = -1 - j
+    shape = _shape(projection)
+    proj = projection.params(v.precision)
+    looks = wp.empty(m * nf, dtype=v.vec3, device=dev)
+    cell_looks_kernel.launch(v, m * nf, [proj, idx, shape, k, wp.array(firsts, dtype=wp.int32, device=dev)], [looks])
+    first = tracer.trace(looks, None if progress is None else (lambda f: progress(0.5 * f)))
+    first_rgba, _disk = shade(textures, first)
+    no_classes = wp.empty(0, dtype=wp.int32, device=dev)
+    refine = wp.empty(m, dtype=wp.int32, device=dev)
+    test_classes = classes if CLASS_TEST else no_classes
+    disagree_kernel.launch(v, m, [first.rays, first_rgba, idx, test_classes, nf, float(CONTRAST)], [refine])
+    offs = wp.empty(m, dtype=wp.int32, device=dev)
+    wp.utils.array_scan(refine, offs, inclusive=False)
+    count = wp.zeros(1, dtype=wp.int32, device=dev)
+    wp.launch(count_kernel, dim=1, inputs=[m, refine, offs, count], device=dev)
+    r = int(count.numpy()[0])
+    rest_rgba = wp.empty(max(1, r * nr), dtype=wp.vec4f, device=dev)
+    if r:
+        full = wp.empty(r, dtype=wp.int32, device=dev)
+        wp.launch(compact_refined_kernel, dim=m, inputs=[refine, offs, idx], outputs=[full], device=dev)
+        looks = wp.empty(r * nr, dtype=v.vec3, device=dev)
+        cell_looks_kernel.launch(v, r * nr, [proj, full, shape, k, wp.array(rests, dtype=wp.int32, device=dev)], [looks])
+        rest = tracer.trace(looks, None if progress is None else (lambda f: progress(0.5 + 0.5 * f)))
+        rest_rgba, _disk = shade(textures, rest)
+    wp.launch(
+        adaptive_filter_kernel, dim=m, inputs=[first_rgba, rest_rgba, refine, offs, idx, wp.array(slot, dtype=wp.int32, device=dev), nf],
+        outputs=[rgba], device=dev,
+    )  # fmt: skip
+    stats.update(aa_rays=int(m * nf + r * nr), aa_refined_pixels=r, aa_mode="adaptive")
+    return stats
+
+
+@wp.kernel
+def compact_refined_kernel(refine: wp.array(dtype=wp.int32), offs: wp.array(dtype=wp.int32), idx: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.int32)):
+    """out[offs[e]] = idx[e] for every edge pixel e traced in full."""
+    e = wp.tid()
+    if refine[e] != 0:
+        out[offs[e]] = idx[e]
+
+
 __all__ = [
+    "AA_MODES", "EdgePixels", "aa_mode", "first_cells", "set_aa_mode", "rook_columns",
     "class_edge_pixels", "edge_pixels", "grid_edge_pixels", "rays_per_side", "record_class", "supersample_edges",
     "supersample_frame_edges", "supersample_grid_edges",
 ]  # fmt: skip
