@@ -27,11 +27,12 @@ def weighted_summed_area_table(rgb: np.ndarray, row_weight: np.ndarray) -> np.nd
     (solid angle for the sky, disk area for the disk).
     """
     h, w = rgb.shape[:2]
-    texel = np.empty((h, w, 4), np.float64)
-    texel[..., :3] = rgb[..., :3].astype(np.float64) * row_weight[:, None, None]
-    texel[..., 3] = row_weight[:, None]
     sat = np.zeros((h + 1, w + 1, 4), np.float64)
-    sat[1:, 1:] = texel.cumsum(axis=0).cumsum(axis=1)
+    body = sat[1:, 1:]  # built in place: the texels, then their running sums down and across
+    np.multiply(rgb[..., :3], row_weight[:, None, None], out=body[..., :3], dtype=np.float64, casting="unsafe")
+    body[..., 3] = row_weight[:, None]
+    np.cumsum(body, axis=0, out=body)
+    np.cumsum(body, axis=1, out=body)
     return sat
 
 
