@@ -123,27 +123,21 @@ def rkck_step(y: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any):
         y + h * (frac(h, -11, 54) * k1 + frac(h, 5, 2) * k2 - frac(h, 70, 27) * k3 + frac(h, 35, 27) * k4),
         a, b, q, sin2_floor,
     )  # fmt: skip
-    k6 = geodesic_rhs(
-        y
-        + h
-        * (
-            frac(h, 1631, 55296) * k1
-            + frac(h, 175, 512) * k2
-            + frac(h, 575, 13824) * k3
-            + frac(h, 44275, 110592) * k4
-            + frac(h, 253, 4096) * k5
-        ),
-        a, b, q, sin2_floor,
-    )  # fmt: skip
-    y5 = y + h * (frac(h, 37, 378) * k1 + frac(h, 250, 621) * k3 + frac(h, 125, 594) * k4 + frac(h, 512, 1771) * k6)
-    # y₅ − y₄: differences of the 5th- and 4th-order weights, reduced exactly.
-    err = h * (
-        frac(h, -277, 64512) * k1
-        + frac(h, 6925, 370944) * k3
-        + frac(h, -6925, 202752) * k4
-        + frac(h, -277, 14336) * k5
-        + frac(h, 277, 7084) * k6
+    # The 5th- and 4th-order sums of k1 … k5 are formed before k6's evaluation (the same sums, in
+    # the same order), so that k1, k3, k4 and k5 need not be kept through it (registers on a GPU).
+    s6 = (
+        frac(h, 1631, 55296) * k1
+        + frac(h, 175, 512) * k2
+        + frac(h, 575, 13824) * k3
+        + frac(h, 44275, 110592) * k4
+        + frac(h, 253, 4096) * k5
     )
+    p5 = frac(h, 37, 378) * k1 + frac(h, 250, 621) * k3 + frac(h, 125, 594) * k4
+    # y₅ − y₄: differences of the 5th- and 4th-order weights, reduced exactly.
+    pe = frac(h, -277, 64512) * k1 + frac(h, 6925, 370944) * k3 + frac(h, -6925, 202752) * k4 + frac(h, -277, 14336) * k5
+    k6 = geodesic_rhs(y + h * s6, a, b, q, sin2_floor)
+    y5 = y + h * (p5 + frac(h, 512, 1771) * k6)
+    err = h * (pe + frac(h, 277, 7084) * k6)
     return y5, err
 
 
@@ -278,9 +272,16 @@ def escape_direction(y: Any, a: Any, b: Any):
 @wp.func
 def land_on_equator(y0: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any, tol: Any):
     """Newton iterations on the Cash–Karp step length h* ∈ (0, h] with θ(y0, h*) = π/2."""
+    y1, e1 = rkck_step(y0, h, a, b, q, sin2_floor)
+    return land_on_equator_from(y0, y1, h, a, b, q, sin2_floor, tol)
+
+
+@wp.func
+def land_on_equator_from(y0: Any, y1: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any, tol: Any):
+    """:func:`land_on_equator` for a step from ``y0`` of length h whose end ``y1`` is known (the
+    tracer's own step: not computed again)."""
     half_pi = type(h)(0.5) * type(h)(wp.pi)
     d0 = y0[1] - half_pi
-    y1, e1 = rkck_step(y0, h, a, b, q, sin2_floor)
     d1 = y1[1] - half_pi
     hs = h * d0 / (d0 - d1)
     ys = y1
@@ -297,7 +298,8 @@ def land_on_equator(y0: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any, to
 @wp.func
 def trace_ray(look: Any, p: Any):
     """Trace one ray with the parameters ``p`` (a ``TraceParams`` struct, kernels/tracer.py);
-    returns (fate, steps, y_end, b, q, σ at end, hit y, behind fate, behind y).
+    returns (fate, steps, y_end, b, q, σ at end, hit y, behind fate, behind y); hit y is the state
+    at the (first) disk hit, y_end for a ray that met no disk.
 
     Opaque (``p.through`` = 0): the ray stops at the first disk hit; the behind values repeat
     (fate, y_end). Through (``p.through`` ≠ 0): fate, y_end, σ and hit y are those of the first
@@ -314,8 +316,7 @@ def trace_ray(look: Any, p: Any):
     r_cam = p.r_cam
     pr, pth, b, q, dphi = camera_ray(look, r_cam, p.th_cam, a, sin2_floor)
     y = wp.vector(r_cam, p.th_cam, p.ph_cam + dphi, pr, pth)
-    y_hit = y
-    y_first = y
+    y_first = y  # the first disk hit of a see-through disk (its hit y too)
     sigma_first = zero
     first = int(0)
     fate = UNRESOLVED
@@ -343,7 +344,7 @@ def trace_ray(look: Any, p: Any):
             if first != 0 and wp.abs(d0) <= tol:
                 crossed = False  # the step leaving the recorded hit, which sits on the equator
             if crossed:
-                ys, hs = land_on_equator(y, h, a, b, q, sin2_floor, tol)
+                ys, hs = land_on_equator_from(y, y_new, h, a, b, q, sin2_floor, tol)
                 if ys[0] >= r_in and ys[0] <= r_out:
                     sigma = sigma + hs
                     y = ys
@@ -352,7 +353,6 @@ def trace_ray(look: Any, p: Any):
                         break
                     # First hit of a see-through disk: record it, continue from the equator.
                     first = 1
-                    y_hit = ys
                     y_first = ys
                     sigma_first = sigma
                     fate = UNRESOLVED
@@ -372,10 +372,8 @@ def trace_ray(look: Any, p: Any):
             grow = wp.min(type(a)(SAFETY) * wp.pow(ratio, type(a)(-0.2)), grow)
         h = h * grow
     if first == 0:
-        if fate == DISK:
-            y_hit = y
-        return fate, steps, y, b, q, sigma, y_hit, fate, y
-    return DISK, steps, y_first, b, q, sigma_first, y_hit, fate, y
+        return fate, steps, y, b, q, sigma, y, fate, y
+    return DISK, steps, y_first, b, q, sigma_first, y_first, fate, y
 
 
 @wp.func
