@@ -64,7 +64,7 @@ AA_MODE_ENV = "KERR_AA_MODE"
 # once and waits for its slowest: the second launch of the adaptive mode may cost more than the
 # rays it saves (bench/perf_sweep.py measures both), so CUDA keeps the one launch of "full".
 DEFAULT_AA_MODE = {"cpu": "adaptive", "cuda": "full"}
-CONTRAST = 0.25  # linear RGB: first-pass colours further apart in a channel trace the pixel in full
+CONTRAST = 0.01  # linear RGB: first-pass colours further apart in a channel trace the pixel in full
 FIRST_ROOKS = 2  # rook patterns in the first pass at least (k rays each; one missed thin features)
 CLASS_TEST = True  # first-pass rays of another class than the pixel's own trace it in full
 _mode_override: str | None = None
