@@ -36,7 +36,7 @@ import warp as wp
 from ..projection import Projection, ProjectionParams, look_direction
 from ..scene import RenderSettings, ValidationError
 from ..tracer import BEHIND_FIELDS, RECORD_FIELDS, RayBatch, RayRecord, RenderCancelled, TraceParams, Tracer
-from ..variant import MODULE_OPTIONS, ScalarTypes, Variant, device_stream_lock, precision_kernel, precision_struct
+from ..variant import MODULE_OPTIONS, ScalarTypes, Variant, device_stream_lock, kernel_options, precision_kernel, precision_struct
 from .levels import check_levels, default_deform_bound, nearest_disk_distance, pixel_level
 from .refine import REFINED, LevelArgs, RefineParams, classify_behind_kernel, classify_kernel, dilate_disk_edge_kernel
 
@@ -249,7 +249,7 @@ class BuildOptions:
     camera's next grid is nearly its last one: its levels then find their points traced). A
     level's flagged points not traced up front are traced by the level as before.
     ``max_blocks`` > 0 (CUDA): the level loop's trace launches capped at that many blocks
-    (:meth:`~kernels.tracer.Tracer.trace_counted`); −1: four per SM. All 0/−1/0: the level loop alone."""
+    (:meth:`~kernels.tracer.Tracer.trace_counted`); −1: what the SMs hold. All 0/−1/0: the level loop alone."""
 
     dense: int = 0
     predict: int = -1
@@ -273,8 +273,8 @@ class BuildOptions:
 
 BUILD_OPTIONS_ENV = "KERR_GRID_BUILD"
 # A build without readbacks (CUDA's) traces the two levels after the coarsest with it and what the
-# previous build refined, dilated by a block; the CPU reads each level's size back and traces
-# exactly the rays it flags (there every ray costs its own time).
+# previous build refined, dilated by a block, and caps its trace launches' blocks; the CPU reads
+# each level's size back and traces exactly the rays it flags (there every ray costs its own time).
 CUDA_BUILD_OPTIONS = BuildOptions(dense=2, predict=1, max_blocks=-1)
 CPU_BUILD_OPTIONS = BuildOptions()
 
@@ -351,7 +351,6 @@ class AdaptiveGrid:
         self._offs = wp.zeros(n, dtype=wp.int32, device=dev)
         self._todo = wp.zeros(n, dtype=wp.int32, device=dev)
         self._looks = wp.zeros(n, dtype=v.vec3, device=dev)
-        self._counts = wp.zeros(len(self.levels), dtype=wp.int32, device=dev)  # flagged points per level
         self._batch = RayBatch.allocate(n, v, through=self.through)  # every level's rays, traced into it
         # Rays traced up front (BuildOptions): the lattice points flagged, those traced, the
         # previous build's block states (the prediction), per level the flagged points found traced.
@@ -359,8 +358,13 @@ class AdaptiveGrid:
         self._pre = wp.zeros(n, dtype=wp.int32, device=dev)
         self._have = wp.zeros(n, dtype=wp.int32, device=dev)
         self._prev_state = wp.full(int(offsets[-1]), -1, dtype=wp.int32, device=dev)
-        self._hits = wp.zeros(len(self.levels), dtype=wp.int32, device=dev)
-        self._pre_count = wp.zeros(1, dtype=wp.int32, device=dev)
+        # per level the rays traced and the flagged points found traced up front, and the rays
+        # traced up front: one array, read back once at the end of a build
+        n_levels = len(self.levels)
+        self._tallies = wp.zeros(2 * n_levels + 1, dtype=wp.int32, device=dev)
+        self._counts = self._tallies[:n_levels]
+        self._hits = self._tallies[n_levels : 2 * n_levels]
+        self._pre_count = self._tallies[2 * n_levels :]
         self.rays_prefetched = 0  # traced up front by the last build
         self.rays_launched = 0  # traced by the last build in all: up front and by its levels
         self._trace_dev = wp.empty(1, dtype=v.struct(TraceParams), device=dev)  # the tracer's and the refinement's
@@ -473,9 +477,11 @@ class AdaptiveGrid:
                 self.captured = self._replay_levels()
             else:
                 self._levels(False, None)
-        traced = self._counts.numpy()  # waits for the device
-        self.rays_per_level = [int(c) for c in traced + self._hits.numpy()]
-        self.rays_prefetched = int(self._pre_count.numpy()[0]) if self._prefetching else 0
+        tallies = self._tallies.numpy()  # waits for the device
+        n_levels = len(self.levels)
+        traced, hits = tallies[:n_levels], tallies[n_levels : 2 * n_levels]
+        self.rays_per_level = [int(c) for c in traced + hits]
+        self.rays_prefetched = int(tallies[-1]) if self._prefetching else 0
         self.rays_launched = int(traced.sum()) + self.rays_prefetched
         if not readback:
             _report(progress, 1.0)
@@ -489,10 +495,15 @@ class AdaptiveGrid:
         return self.build_options.prefetches
 
     def _max_blocks(self) -> int:
+        """The trace launches' block cap: ``BuildOptions.max_blocks``, or for −1 as many blocks as
+        the device's SMs hold threads at most (2048 each), at the trace kernel's block size."""
         mb = self.build_options.max_blocks
         if mb < 0:
             dev = wp.get_device(self.variant.device)
-            return 4 * int(getattr(dev, "sm_count", 0) or 0) if dev.is_cuda else 0
+            if not dev.is_cuda:
+                return 0
+            block = kernel_options("trace_count_kernel").block_dim or 256
+            return int(getattr(dev, "sm_count", 0) or 0) * max(1, 2048 // block)
         return mb
 
     def _prefetch(self, readback: bool) -> None:
@@ -528,9 +539,9 @@ class AdaptiveGrid:
         self.point_level.fill_(-1)
         self.block_state.fill_(-1)
         prefetching = self._prefetching
-        self._have.zero_()
         self._hits.zero_()
         if prefetching:
+            self._have.zero_()
             self._prefetch(readback)
         n_levels = len(self.levels)
         for idx, level in enumerate(self.levels):
