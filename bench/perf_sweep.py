@@ -9,8 +9,10 @@ times (median and min) with the render's own breakdown, the device time per kern
 render (Warp's activity timing), and a SHA-256 of the last beauty: variants that only change how
 rays are scheduled or compiled must give the baseline's bytes (``same_as_baseline``).
 
-Sections (``--sections``, in this order; the JSON is rewritten after every variant, so a call
-cut short keeps what it finished):
+On CUDA every module the sweep launches is compiled first, in parallel (``preload``: a fresh
+machine has nothing cached; ``--no-preload`` compiles each at its first launch). Sections
+(``--sections``, in this order; the JSON is rewritten after every variant, so a call cut short
+keeps what it finished):
 
 - ``grid``: a moving camera, every frame a new grid, float32, 16 edge samples (the animation
   path 50, 0.45π, 0 → 30, 0.40π, 1 in 100 frames, ``--frames`` of them after 3 warm-up frames):
@@ -131,6 +133,43 @@ class Options:
             set_kernel_options(name, opts)
 
 
+def preload(device: str, workers: int | None = None) -> dict:
+    """Compile (or load) up front, in parallel, every module the sweep launches: the engine's at
+    Warp's block size, and each variant's register-capped builds and block sizes of its kernels
+    (one thread a module; a fresh GPU machine has nothing cached). Returns the seconds and count."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from kernels import aot
+    from kernels.grid import frame as grid_frame
+    from kernels import tracer as tracer_mod
+    from kernels.variant import KernelOptions
+
+    dev = wp.get_device(device)
+    kernels = {"trace_kernel": tracer_mod.trace_kernel, "trace_count_kernel": tracer_mod.trace_count_kernel, "frame_kernel": grid_frame.frame_kernel}
+    wanted: dict = {}  # module -> block sizes
+    specs = [v[3] for v in GRID_VARIANTS] + [v[1] for v in PIXEL_VARIANTS + PIXEL32_VARIANTS + FRAME_VARIANTS]
+    for spec in specs:
+        for name, opts in parse_kernel_options(spec).items():
+            pk = kernels.get(name)
+            if pk is None:
+                continue
+            for prec in ("float32", "float64"):
+                m = pk.kernel(prec, KernelOptions(opts.max_registers)).module
+                wanted.setdefault(m, set()).add(opts.block_dim or 256)
+    for m in aot.engine_modules():
+        wanted.setdefault(m, set()).add(m.options["block_dim"])
+
+    def load(item):
+        m, blocks = item
+        for b in sorted(blocks):
+            m.load(dev, b)
+
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+        list(pool.map(load, sorted(wanted.items(), key=lambda kv: kv[0].name)))
+    return {"seconds": time.perf_counter() - t0, "modules": len(wanted), "loads": sum(len(b) for b in wanted.values())}
+
+
 def kernel_times(session: Session, scene, settings) -> dict:
     """Device ms and launches per kernel name of one render (Warp's activity timing)."""
     wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
@@ -223,6 +262,7 @@ def main(argv=None) -> int:
     p.add_argument("--frames", type=int, default=12, help="timed frames a grid variant (3 warm-up frames first)")
     p.add_argument("--sections", default="grid,pixel64,pixel32,frame")
     p.add_argument("--quick", action="store_true", help="128x64, 2 frames: a check of the script on the CPU")
+    p.add_argument("--no-preload", action="store_true", help="compile each module at its first launch instead of all up front")
     p.add_argument("--out", default=os.path.join(os.environ.get("OUT", "."), "perf_sweep.json"))
     a = p.parse_args(argv)
     if a.quick:
@@ -242,6 +282,10 @@ def main(argv=None) -> int:
     scene0 = preset("thesis")
     sections = a.sections.split(",")
     t_all = time.perf_counter()
+    if variant.is_cuda and not a.no_preload:
+        report["preload"] = preload(variant.device)
+        print(f"preloaded {report['preload']}", flush=True)
+        save()
     warm, timed = path_cameras(3), path_cameras(a.frames, start=3)
     if "grid" in sections:
         s = RenderSettings(width=a.width, height=a.height, device=variant.device, precision="float32", method="grid", samples=16)
