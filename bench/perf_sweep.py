@@ -69,6 +69,7 @@ GRID_VARIANTS = [
     ("default_trace_block64", None, "full", "trace_count_kernel=block:64;trace_kernel=block:64"),
     ("default_trace_regs128", None, "full", "trace_count_kernel=regs:128;trace_kernel=regs:128"),
     ("default_trace_regs96_block128", None, "full", "trace_count_kernel=regs:96,block:128;trace_kernel=regs:96,block:128"),
+    ("default_half_beauty", None, "full", ""),  # the beauty handed over as float16 (half the bytes to copy)
 ]
 # (name, trace_kernel options); registers 65536 an SM: 242 a thread hold 8 warps, 168 12 (blocks of
 # 128), 128 16, 96 20 (blocks of 128)
@@ -137,8 +138,6 @@ def preload(device: str, workers: int | None = None) -> dict:
     """Compile (or load) up front, in parallel, every module the sweep launches: the engine's at
     Warp's block size, and each variant's register-capped builds and block sizes of its kernels
     (one thread a module; a fresh GPU machine has nothing cached). Returns the seconds and count."""
-    from concurrent.futures import ThreadPoolExecutor
-
     from kernels import aot
     from kernels.grid import frame as grid_frame
     from kernels import tracer as tracer_mod
@@ -159,15 +158,14 @@ def preload(device: str, workers: int | None = None) -> dict:
     for m in aot.engine_modules():
         wanted.setdefault(m, set()).add(m.options["block_dim"])
 
-    def load(item):
-        m, blocks = item
-        for b in sorted(blocks):
-            m.load(dev, b)
-
+    by_block: dict = {}
+    for m, blocks in wanted.items():
+        for b in blocks:
+            by_block.setdefault(b, []).append(m)
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-        list(pool.map(load, sorted(wanted.items(), key=lambda kv: kv[0].name)))
-    return {"seconds": time.perf_counter() - t0, "modules": len(wanted), "loads": sum(len(b) for b in wanted.values())}
+    for b, mods in sorted(by_block.items()):  # Warp's parallel loader, one block size at a time
+        wp.force_load(device=dev, modules=mods, block_dim=b, max_workers=workers or os.cpu_count() or 1)
+    return {"seconds": time.perf_counter() - t0, "modules": len(wanted), "loads": sum(len(m) for m in by_block.values())}
 
 
 def kernel_times(session: Session, scene, settings) -> dict:
@@ -188,7 +186,7 @@ def grid_of(session: Session) -> AdaptiveGrid | None:
     return next((b for b in session._buffers.values() if isinstance(b, AdaptiveGrid)), None)
 
 
-def run_frames(scene0, settings, cams_warm, cams_timed, timing: bool, moving: bool) -> dict:
+def run_frames(scene0, settings, cams_warm, cams_timed, timing: bool, moving: bool, beauty_dtype: str = "float32") -> dict:
     """Warm-up renders, then timed ones, in one fresh session; the breakdown of every timed frame;
     ``timing``: the device time per kernel of one more render (``moving``: of a camera moved a
     little, so that a grid render builds its grid; else of the last camera again)."""
@@ -196,19 +194,19 @@ def run_frames(scene0, settings, cams_warm, cams_timed, timing: bool, moving: bo
     try:
         t0 = time.perf_counter()
         for cam in cams_warm:
-            session.render(replace(scene0, camera=cam), settings, aovs=())
+            session.render(replace(scene0, camera=cam), settings, aovs=(), beauty_dtype=beauty_dtype)
         warm_s = time.perf_counter() - t0
         walls, rows, last = [], [], None
         for cam in cams_timed:
             t = time.perf_counter()
-            last = session.render(replace(scene0, camera=cam), settings, aovs=())
+            last = session.render(replace(scene0, camera=cam), settings, aovs=(), beauty_dtype=beauty_dtype)
             walls.append(1e3 * (time.perf_counter() - t))
             s = last.stats
             rows.append({k: s.get(k) for k in ("trace_ms", "frame_ms", "aa_ms", "grid_rays_launched", "grid_rays_prefetched",
                                                "rays_traced", "aa_rays", "aa_edge_pixels", "aa_refined_pixels", "grid_captured", "grid_reused")})  # fmt: skip
         out = {
             "warmup_s": warm_s, "wall_ms": walls, "wall_ms_median": statistics.median(walls), "wall_ms_min": min(walls), "frames": rows,
-            "beauty_sha256": hashlib.sha256(np.ascontiguousarray(last.beauty).tobytes()).hexdigest(),
+            "beauty_sha256": hashlib.sha256(np.ascontiguousarray(last.beauty, dtype=np.float32).tobytes()).hexdigest(),
         }  # fmt: skip
         for key in ("trace_ms", "frame_ms", "aa_ms", "grid_rays_launched", "aa_rays"):
             vals = [r[key] for r in rows if r.get(key) is not None]
@@ -236,14 +234,15 @@ def section(report: dict, name: str, variants, settings, scene0, cams_warm, cams
         t0 = time.perf_counter()
         try:
             with Options(build, aa, kern):
-                row = run_frames(scene0, settings, cams_warm, cams_timed, timing=True, moving=moving)
+                half = "float16" if vname.endswith("_half_beauty") else "float32"
+                row = run_frames(scene0, settings, cams_warm, cams_timed, timing=True, moving=moving, beauty_dtype=half)
         except Exception as exc:  # noqa: BLE001 - one variant's failure must not lose the others
             row = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()[-2000:]}
         row.update(build=build, aa=aa, kernel_options=kern, seconds=time.perf_counter() - t0)
         if base is None and "error" not in row:
             base = row
         if base is not None and "error" not in row:
-            same_aa = (row.get("aa") or "") == (base.get("aa") or "")
+            same_aa = (row.get("aa") or "") == (base.get("aa") or "") and not vname.endswith("_half_beauty")
             row["same_as_baseline"] = row["beauty_sha256"] == base["beauty_sha256"] if same_aa else None
             row["grid_same_as_baseline"] = row.get("grid_state_sha256") == base.get("grid_state_sha256") if "grid_state_sha256" in row else None
             row["speedup_vs_baseline"] = base["wall_ms_median"] / row["wall_ms_median"]
