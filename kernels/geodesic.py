@@ -273,18 +273,18 @@ def escape_direction(y: Any, a: Any, b: Any):
 def land_on_equator(y0: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any, tol: Any):
     """Newton iterations on the Cash–Karp step length h* ∈ (0, h] with θ(y0, h*) = π/2."""
     y1, e1 = rkck_step(y0, h, a, b, q, sin2_floor)
-    return land_on_equator_from(y0, y1, h, a, b, q, sin2_floor, tol)
+    return land_on_equator_from(y0, y1[1], h, a, b, q, sin2_floor, tol)
 
 
 @wp.func
-def land_on_equator_from(y0: Any, y1: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any, tol: Any):
-    """:func:`land_on_equator` for a step from ``y0`` of length h whose end ``y1`` is known (the
-    tracer's own step: not computed again)."""
+def land_on_equator_from(y0: Any, th1: Any, h: Any, a: Any, b: Any, q: Any, sin2_floor: Any, tol: Any):
+    """:func:`land_on_equator` for a step from ``y0`` of length h whose end's θ, ``th1``, is known
+    (the tracer's own step: not computed again)."""
     half_pi = type(h)(0.5) * type(h)(wp.pi)
     d0 = y0[1] - half_pi
-    d1 = y1[1] - half_pi
+    d1 = th1 - half_pi
     hs = h * d0 / (d0 - d1)
-    ys = y1
+    ys = y0  # HIT_NEWTON_ITERS ≥ 1: always the last iterate
     for it in range(HIT_NEWTON_ITERS):
         ys, es = rkck_step(y0, hs, a, b, q, sin2_floor)
         dth = ys[1] - half_pi
@@ -344,7 +344,7 @@ def trace_ray(look: Any, p: Any):
             if first != 0 and wp.abs(d0) <= tol:
                 crossed = False  # the step leaving the recorded hit, which sits on the equator
             if crossed:
-                ys, hs = land_on_equator_from(y, y_new, h, a, b, q, sin2_floor, tol)
+                ys, hs = land_on_equator_from(y, y_new[1], h, a, b, q, sin2_floor, tol)
                 if ys[0] >= r_in and ys[0] <= r_out:
                     sigma = sigma + hs
                     y = ys
