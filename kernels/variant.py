@@ -134,7 +134,11 @@ class KernelOptions:
 
 
 KERNEL_OPTIONS_ENV = "KERR_KERNEL_OPTIONS"
-_KERNEL_OPTIONS: dict[str, KernelOptions] = {}
+# The engine's own choices by kernel name (none yet: bench/perf_sweep.py measures the candidates on
+# a GPU). A register cap or block size here is a module build that shipped kernels (kernels/aot.py,
+# which compiles the defaults) do not hold: a first render would compile it.
+DEFAULT_KERNEL_OPTIONS: dict[str, KernelOptions] = {}
+_KERNEL_OPTIONS: dict[str, KernelOptions] = {}  # set_kernel_options and $KERR_KERNEL_OPTIONS
 _KERNEL_OPTIONS_LOCK = threading.Lock()
 
 
@@ -158,19 +162,20 @@ def parse_kernel_options(spec: str) -> dict[str, KernelOptions]:
 
 
 def kernel_options(name: str) -> KernelOptions:
-    """The options of kernel ``name`` (:func:`set_kernel_options`, else ``$KERR_KERNEL_OPTIONS``)."""
-    return _KERNEL_OPTIONS.get(name, _DEFAULT_OPTIONS)
+    """The options of kernel ``name``: :func:`set_kernel_options`'s or ``$KERR_KERNEL_OPTIONS``'s,
+    else ``DEFAULT_KERNEL_OPTIONS``'."""
+    return _KERNEL_OPTIONS.get(name) or DEFAULT_KERNEL_OPTIONS.get(name, _DEFAULT_OPTIONS)
 
 
 def set_kernel_options(name: str, options: KernelOptions | None = None, **fields) -> KernelOptions:
     """Set (``options`` or its fields as keywords) or, with neither, reset kernel ``name``'s
-    options for the process; returns the previous ones. Kernels launched through
+    options for the process (to ``DEFAULT_KERNEL_OPTIONS``'); returns the previous ones. Kernels launched through
     :meth:`PrecisionKernel.launch` (or looked up by ``kernel[precision]``) use them from the next
     launch on; a CUDA graph recorded before keeps the kernels it recorded."""
     with _KERNEL_OPTIONS_LOCK:
         old = kernel_options(name)
         new = options if options is not None else (KernelOptions(**fields) if fields else None)
-        if new is None or new == _DEFAULT_OPTIONS:
+        if new is None:
             _KERNEL_OPTIONS.pop(name, None)
         else:
             _KERNEL_OPTIONS[name] = new
