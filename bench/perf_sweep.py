@@ -202,7 +202,7 @@ def run_frames(scene0, settings, cams_warm, cams_timed, timing: bool, moving: bo
             last = session.render(replace(scene0, camera=cam), settings, aovs=(), beauty_dtype=beauty_dtype)
             walls.append(1e3 * (time.perf_counter() - t))
             s = last.stats
-            rows.append({k: s.get(k) for k in ("trace_ms", "frame_ms", "aa_ms", "grid_rays_launched", "grid_rays_prefetched",
+            rows.append({k: s.get(k) for k in ("trace_ms", "frame_ms", "aa_ms", "grid_rays_launched", "grid_rays_prefetched", "grid_rays_traced_by_level",
                                                "rays_traced", "aa_rays", "aa_edge_pixels", "aa_refined_pixels", "grid_captured", "grid_reused")})  # fmt: skip
         out = {
             "warmup_s": warm_s, "wall_ms": walls, "wall_ms_median": statistics.median(walls), "wall_ms_min": min(walls), "frames": rows,

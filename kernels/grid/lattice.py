@@ -367,6 +367,7 @@ class AdaptiveGrid:
         self._pre_count = self._tallies[2 * n_levels :]
         self.rays_prefetched = 0  # traced up front by the last build
         self.rays_launched = 0  # traced by the last build in all: up front and by its levels
+        self.rays_traced_by_level: list[int] = []  # by each level's own trace (the prefetch's misses)
         self._trace_dev = wp.empty(1, dtype=v.struct(TraceParams), device=dev)  # the tracer's and the refinement's
         self._refine_dev = wp.empty(1, dtype=v.struct(RefineParams), device=dev)  # parameters (retarget)
         self._graph = None  # the captured level loop (build(capture=True)), for the launches of _graph_key
@@ -483,6 +484,7 @@ class AdaptiveGrid:
         self.rays_per_level = [int(c) for c in traced + hits]
         self.rays_prefetched = int(tallies[-1]) if self._prefetching else 0
         self.rays_launched = int(traced.sum()) + self.rays_prefetched
+        self.rays_traced_by_level = [int(c) for c in traced]  # all of them, or what the prefetch missed
         if not readback:
             _report(progress, 1.0)
         self.grid_build_ms = 1e3 * (time.perf_counter() - t0)
@@ -684,6 +686,7 @@ class AdaptiveGrid:
             "grid_build_ms": self.grid_build_ms,
             "grid_rays_launched": self.rays_launched,
             "grid_rays_prefetched": self.rays_prefetched,
+            "grid_rays_traced_by_level": self.rays_traced_by_level,
             "grid_build_options": dataclasses.asdict(self.build_options),
             "grid_captured": self.captured,
             "grid_capture_error": self.capture_error,
