@@ -60,10 +60,11 @@ GRID_VARIANTS = [
     ("capped_blocks", "dense=0,predict=-1,max_blocks=-1", "full", ""),
     ("dense2", "dense=2,predict=-1,max_blocks=-1", "full", ""),
     ("dense3", "dense=3,predict=-1,max_blocks=-1", "full", ""),
-    ("default", None, "full", ""),  # kernels/grid/lattice.CUDA_BUILD_OPTIONS: dense=2, predict=1
+    ("default", None, "full", ""),  # kernels/grid/lattice.CUDA_BUILD_OPTIONS: dense=2, predict=2
     ("predict0", "dense=2,predict=0,max_blocks=-1", "full", ""),
-    ("predict2", "dense=2,predict=2,max_blocks=-1", "full", ""),
-    ("dense3_predict1", "dense=3,predict=1,max_blocks=-1", "full", ""),
+    ("predict1", "dense=2,predict=1,max_blocks=-1", "full", ""),
+    ("predict3", "dense=2,predict=3,max_blocks=-1", "full", ""),
+    ("dense3_predict2", "dense=3,predict=2,max_blocks=-1", "full", ""),
     ("default_aa_adaptive", None, "adaptive", ""),
     ("default_trace_block128", None, "full", "trace_count_kernel=block:128;trace_kernel=block:128"),
     ("default_trace_block64", None, "full", "trace_count_kernel=block:64;trace_kernel=block:64"),

@@ -273,9 +273,12 @@ class BuildOptions:
 
 BUILD_OPTIONS_ENV = "KERR_GRID_BUILD"
 # A build without readbacks (CUDA's) traces the two levels after the coarsest with it and what the
-# previous build refined, dilated by a block, and caps its trace launches' blocks; the CPU reads
+# previous build refined, dilated by two blocks, and caps its trace launches' blocks; the CPU reads
 # each level's size back and traces exactly the rays it flags (there every ray costs its own time).
-CUDA_BUILD_OPTIONS = BuildOptions(dense=2, predict=1, max_blocks=-1)
+# Measured on the CPU along the animation path (2048x1024, 50 -> 30 M in 100 frames), rays each
+# level still traced itself: dilation 0: 130-2400 at three levels; 1: 600-800 at the finest; 2:
+# 0-61 at the finest, for 2.2x the lattice's rays traced up front.
+CUDA_BUILD_OPTIONS = BuildOptions(dense=2, predict=2, max_blocks=-1)
 CPU_BUILD_OPTIONS = BuildOptions()
 
 
