@@ -167,6 +167,20 @@ def write_png(path: str, beauty: np.ndarray, exposure: float = 0.0) -> None:
     _write(oiio, path, spec, img)
 
 
+def write_data_exr(path: str, data: np.ndarray, metadata: dict | None = None) -> None:
+    """Write an (H, W, 4) array as 32-bit float RGBA, exactly (ray data, not radiance: no half),
+    with ``kerr:*`` header attributes; atomically, as :func:`write_exr`."""
+    oiio = _oiio()
+    data = np.ascontiguousarray(np.asarray(data, np.float32))
+    h, w, c = data.shape
+    spec = oiio.ImageSpec(w, h, c, "float")
+    spec.attribute("compression", "zip")
+    spec.attribute("DateTime", EXR_DATETIME)
+    for key, value in (metadata or {}).items():
+        spec.attribute(f"kerr:{key}", value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str))
+    _write(oiio, path, spec, data)
+
+
 TMP_MARK = ".tmp"  # <file>.tmp<pid>-<thread><ext>: a file being written (never read as a result)
 
 

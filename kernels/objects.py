@@ -22,12 +22,13 @@ Outcomes per ray (:data:`ObjectRecord`):
 - ``HIT``: a triangle is hit; ``origin`` is a point on the chord just before it and
   ``direction`` the chord's direction, so a straight ray from there (Cycles' camera ray) meets
   the same triangle; ``obj`` the object's index.
-- ``EXIT``: the ray reached a point, moving outwards, beyond which the rest of its bending,
-  2M(1 − cos χ)/(r sin χ) for a ray at angle χ from the radial direction (the weak-field tail of
-  kernels/geodesic.escape_direction), is below ``bend_tol`` (a tenth of a pixel): what lies
-  farther out is met by the straight ray from ``origin`` along ``direction`` (the ray's
-  tangent there). With every ray the sphere r = 2M / bend_tol would do; this per-ray bound
-  stops most rays much sooner.
+- ``EXIT``: the ray crossed, moving outwards, the sphere r = R_exit beyond which the rest of
+  every ray's bending is below a tenth of a pixel p: a ray at angle χ from the radial direction
+  still turns by 2M(1 − cos χ)/(r sin χ) (the weak-field tail of
+  kernels/geodesic.escape_direction), at most 2M/r for outgoing rays, so R_exit = 2M/(0.1 p)
+  (:func:`exit_sphere_radius`; 3.3e4 M for a 60° pinhole 1920 pixels wide). What lies farther
+  out is met by the straight ray from ``origin`` along ``direction`` (the ray's tangent there);
+  every triangle within R_exit is tested along the geodesic, so ``HIT`` is complete there.
 - ``NONE``: the ray ended on the disk, in the horizon or unresolved first, or it moves outwards
   beyond every triangle (``r_reach``: farther than the mesh's largest r and than the photon
   orbits, where no outgoing ray turns back).
@@ -65,6 +66,7 @@ from .geodesic import (
 )
 from .projection import Projection
 from .resolved import Resolved
+from .scene import ValidationError
 from .tracer import TraceParams, Tracer, run_on_cores
 from .variant import MODULE_OPTIONS, ScalarTypes, Variant, precision_kernel, precision_struct
 
@@ -80,7 +82,7 @@ MAX_ATLAS_WIDTH = 4096  # texels per row of the sub-sample atlas
 MAX_CODE = 1 << 24  # float32 holds integers exactly below 2^24: the atlas index limit of the maps' codes
 
 
-class ObjectsError(ValueError):
+class ObjectsError(ValidationError):
     """The scene's objects cannot be traced (an object inside the horizon, too many sub-samples)."""
 
 
@@ -93,7 +95,7 @@ def ObjectParams(t: ScalarTypes):
         center: wp.vec3f  # bounding sphere of the triangles
         radius: wp.float32
         r_reach: t.scalar  # outgoing rays beyond it meet no triangle
-        bend_tol: t.scalar  # EXIT: the remaining bending below it (rad)
+        r_exit: t.scalar  # EXIT: beyond it the remaining bending of every ray is below a tenth of a pixel
         chord_tol: t.scalar  # sagitta bound per unit of path length (rad)
         max_sub: int  # sub-chords per step at most
 
@@ -152,18 +154,6 @@ def hermite(p0: Any, v0: Any, p1: Any, v1: Any, h: Any, u: Any):
     u2 = u * u
     u3 = u2 * u
     return (two * u3 - three * u2 + one) * p0 + (u3 - two * u2 + u) * h * v0 + (three * u2 - two * u3) * p1 + (u3 - u2) * h * v1
-
-
-@wp.func
-def remaining_bending(p: Any, v: Any):
-    """2M(1 − cos χ)/(r sin χ): the bending still to come of a ray at p moving along v, χ its
-    angle from the radial direction (weak field; kernels/geodesic.escape_direction)."""
-    r = wp.length(p)
-    c = wp.dot(p, v) / (r * wp.length(v))
-    s = wp.sqrt(wp.max(type(r)(1.0) - c * c, type(r)(0.0)))
-    if s < type(r)(1.0e-12):
-        return type(r)(0.0)
-    return type(r)(2.0) * (type(r)(1.0) - c) / (r * s)
 
 
 @wp.func
@@ -288,7 +278,7 @@ def trace_to_objects(look: Any, p: Any, o: Any):
         if dy1[0] > zero and y[0] > o.r_reach:
             fate = ESCAPED  # outwards beyond every triangle: nothing more to meet
             break
-        if dy1[0] > zero and remaining_bending(p1, v1) < o.bend_tol:
+        if dy1[0] > zero and y[0] > o.r_exit:
             kind = EXIT
             fate = ESCAPED
             origin = b32
@@ -383,11 +373,11 @@ def to_target(f: MapFrame, kind: int, origin: wp.vec3f, direction: wp.vec3f):
 @precision_kernel(lambda t: {"recs": wp.array(dtype=ObjectRecord[t.name])})
 def pack_pixels_kernel(
     recs: wp.array(dtype=Any), f: MapFrame, atlas_start: wp.array(dtype=wp.int32), origin_map: wp.array(dtype=wp.vec4f),
-    direction_map: wp.array(dtype=wp.vec4f),
+    direction_map: wp.array(dtype=wp.vec4f), info_map: wp.array(dtype=wp.vec4f),
 ):  # fmt: skip
-    """The pixel maps (docs/OBJECTS.md "Maps"): origin and direction in the target frame; the
-    origin's w the pixel's code (kind 0, 1, 2, or −(1 + first atlas texel) for an edge pixel),
-    the direction's w the object's index + 1 (0: none)."""
+    """The pixel maps (docs/OBJECTS.md "Maps"): origin and direction in the target frame (alpha
+    1: a renderer may premultiply colour by alpha); the info map's R the pixel's code (kind 0,
+    1, 2, or −(1 + first atlas texel) for an edge pixel), G the object's index + 1 (0: none)."""
     i = wp.tid()
     r = recs[i]
     po, do = to_target(f, r.kind, r.origin, r.direction)
@@ -395,18 +385,26 @@ def pack_pixels_kernel(
     s = atlas_start[i]
     if s >= 0:
         code = -float(s + 1)
-    origin_map[i] = wp.vec4f(po[0], po[1], po[2], code)
-    direction_map[i] = wp.vec4f(do[0], do[1], do[2], float(r.obj + 1))
+    origin_map[i] = wp.vec4f(po[0], po[1], po[2], 1.0)
+    direction_map[i] = wp.vec4f(do[0], do[1], do[2], 1.0)
+    info_map[i] = wp.vec4f(code, float(r.obj + 1), 0.0, 1.0)
 
 
 @precision_kernel(lambda t: {"recs": wp.array(dtype=ObjectRecord[t.name])})
 def pack_atlas_kernel(recs: wp.array(dtype=Any), f: MapFrame, origin_atlas: wp.array(dtype=wp.vec4f), direction_atlas: wp.array(dtype=wp.vec4f)):
-    """The sub-sample atlas: texel j = sub-sample j (its kind in the origin's w)."""
+    """The sub-sample atlas: texel j = sub-sample j (alpha 1)."""
     j = wp.tid()
     r = recs[j]
     po, do = to_target(f, r.kind, r.origin, r.direction)
-    origin_atlas[j] = wp.vec4f(po[0], po[1], po[2], float(r.kind))
-    direction_atlas[j] = wp.vec4f(do[0], do[1], do[2], float(r.obj + 1))
+    origin_atlas[j] = wp.vec4f(po[0], po[1], po[2], 1.0)
+    direction_atlas[j] = wp.vec4f(do[0], do[1], do[2], 1.0)
+
+
+@wp.func
+def is_open(kind: int, fate: int):
+    """The ray is not stopped by the disk or the horizon before any object (it hits one, or
+    leaves): where an object may show."""
+    return kind != NONE or fate == ESCAPED
 
 
 @precision_kernel(lambda t: {"recs": wp.array(dtype=ObjectRecord[t.name]), "sub": wp.array(dtype=ObjectRecord[t.name])})
@@ -415,22 +413,21 @@ def coverage_kernel(
     coverage: wp.array(dtype=wp.float32), obj_cover: wp.array(dtype=wp.float32),
 ):  # fmt: skip
     """coverage[i] = the fraction of pixel i's rays (its k×k sub-samples on an edge, else its one
-    ray) of kind HIT or EXIT: where objects may show; obj_cover[i] the fraction of kind HIT."""
+    ray) not stopped by the disk or the horizon first (:func:`is_open`); obj_cover[i] the
+    fraction that hit a triangle (kind HIT)."""
     i = wp.tid()
     s = atlas_start[i]
     if s < 0:
-        kd = recs[i].kind
-        coverage[i] = wp.where(kd != NONE, 1.0, 0.0)
-        obj_cover[i] = wp.where(kd == HIT, 1.0, 0.0)
+        coverage[i] = wp.where(is_open(recs[i].kind, recs[i].fate), 1.0, 0.0)
+        obj_cover[i] = wp.where(recs[i].kind == HIT, 1.0, 0.0)
         return
     kk = k * k
     c = float(0.0)
     h = float(0.0)
     for e in range(kk):
-        kd = sub[s + e].kind
-        if kd != NONE:
+        if is_open(sub[s + e].kind, sub[s + e].fate):
             c += 1.0
-        if kd == HIT:
+        if sub[s + e].kind == HIT:
             h += 1.0
     coverage[i] = c / float(kk)
     obj_cover[i] = h / float(kk)
@@ -522,15 +519,17 @@ def object_pass_bytes(width: int, height: int, samples: int, precision: str, n_v
 class ObjectMaps:
     """The object pass of one frame (host arrays, row 0 = top; docs/OBJECTS.md "Maps").
 
-    ``origin`` / ``direction`` (H, W, 4) float32 in the target frame; ``origin[..., 3]`` the
-    code (0 none, 1 hit, 2 exit, −(1 + j) an edge pixel whose k×k sub-samples start at atlas
-    texel j), ``direction[..., 3]`` the object index + 1. ``atlas_origin`` / ``atlas_direction``
-    (AH, AW, 4): sub-sample j at (j // AW, j % AW), its kind in ``atlas_origin[..., 3]``.
-    ``coverage`` (H, W): the fraction of a pixel's rays that may show an object (kind HIT or
-    EXIT); ``hit`` (H, W): the fraction of kind HIT (the engine's own object mask)."""
+    ``origin`` / ``direction`` (H, W, 4) float32 in the target frame (alpha 1); ``info[..., 0]``
+    the code (0 none, 1 hit, 2 exit, −(1 + j) an edge pixel whose k×k sub-samples start at atlas
+    texel j), ``info[..., 1]`` the object index + 1. ``atlas_origin`` / ``atlas_direction``
+    (AH, AW, 4): sub-sample j at (j // AW, j % AW).
+    ``coverage`` (H, W): the fraction of a pixel's rays not stopped by the disk or the horizon
+    before any object (where an object may show); ``hit`` (H, W): the fraction of kind HIT (the
+    engine's own object mask)."""
 
     origin: np.ndarray
     direction: np.ndarray
+    info: np.ndarray
     atlas_origin: np.ndarray
     atlas_direction: np.ndarray
     coverage: np.ndarray
@@ -543,7 +542,38 @@ class ObjectMaps:
     @property
     def obj(self) -> np.ndarray:
         """(H, W) object index of each pixel's centre ray, −1 where none."""
-        return self.direction[..., 3].astype(np.int32) - 1
+        return self.info[..., 1].astype(np.int32) - 1
+
+
+MAP_NAMES = ("origin", "direction", "info", "atlas_origin", "atlas_direction", "mask")
+
+
+def map_images(maps: ObjectMaps) -> dict[str, np.ndarray]:
+    """The images a renderer reads (docs/OBJECTS.md "Maps"; kerr_addon/osl/kerr_lensed_camera.osl):
+    the pixel maps, the info map with one row of metadata below the frame (its first texel: atlas
+    width, atlas height, k), the atlas, and the mask (R: the fraction of the pixel's rays not
+    stopped by the disk or the horizon before any object, G: the fraction that hit one). Every
+    alpha is 1 (renderers premultiply by it)."""
+    h, w = maps.coverage.shape
+    ah, aw = maps.atlas_origin.shape[:2]
+    meta = np.zeros((1, w, 4), np.float32)
+    meta[..., 3] = 1.0
+    meta[0, 0, :3] = (aw, ah, maps.k)
+    mask = np.zeros((h, w, 4), np.float32)
+    mask[..., 0], mask[..., 1], mask[..., 3] = maps.coverage, maps.hit, 1.0
+    return {
+        "origin": maps.origin, "direction": maps.direction, "info": np.concatenate([maps.info, meta]),
+        "atlas_origin": maps.atlas_origin, "atlas_direction": maps.atlas_direction, "mask": mask,
+    }  # fmt: skip
+
+
+def write_maps(maps: ObjectMaps, paths: dict[str, str], metadata: dict | None = None) -> None:
+    """Write :func:`map_images` to ``paths`` (name → file) as float32 EXRs (atomically, each)."""
+    from .io import write_data_exr
+
+    for name, image in map_images(maps).items():
+        if name in paths:
+            write_data_exr(paths[name], image, metadata)
 
 
 def identity_frame() -> MapFrame:
@@ -597,7 +627,7 @@ class ObjectPass:
         o.radius = wp.float32(radius * (1.0 + 1.0e-6) + 1.0e-6)  # float32 rounding of the vertices
         o.r_reach = T(max(r_max * (1.0 + 1.0e-6), self.resolved.r_photon_retrograde))
         tol = PIXEL_FRACTION * self.projection.pixel_angle
-        o.bend_tol, o.chord_tol = T(tol), T(tol)
+        o.r_exit, o.chord_tol = T(exit_sphere_radius(self.projection.pixel_angle)), T(tol)
         o.max_sub = MAX_SUBCHORDS
         return o
 
@@ -650,7 +680,8 @@ class ObjectPass:
         f = identity_frame() if frame is None else frame
         origin_map = wp.empty(n, dtype=wp.vec4f, device=dev)
         direction_map = wp.empty(n, dtype=wp.vec4f, device=dev)
-        wp.launch(pack_pixels_kernel[v.precision], dim=n, inputs=[recs, f, atlas_start], outputs=[origin_map, direction_map], device=dev)
+        info_map = wp.empty(n, dtype=wp.vec4f, device=dev)
+        wp.launch(pack_pixels_kernel[v.precision], dim=n, inputs=[recs, f, atlas_start], outputs=[origin_map, direction_map, info_map], device=dev)
         coverage = wp.empty(n, dtype=wp.float32, device=dev)
         hit = wp.empty(n, dtype=wp.float32, device=dev)
         wp.launch(coverage_kernel[v.precision], dim=n, inputs=[recs, sub, atlas_start, k], outputs=[coverage, hit], device=dev)
@@ -671,7 +702,7 @@ class ObjectPass:
             "trace_ms": 1e3 * (t1 - t0), "edges_ms": 1e3 * (t2 - t1),
         }  # fmt: skip
         maps = ObjectMaps(
-            origin=origin_map.numpy().reshape(h, w, 4), direction=direction_map.numpy().reshape(h, w, 4),
+            origin=origin_map.numpy().reshape(h, w, 4), direction=direction_map.numpy().reshape(h, w, 4), info=info_map.numpy().reshape(h, w, 4),
             atlas_origin=atlas_o.numpy().reshape(ah, aw, 4), atlas_direction=atlas_d.numpy().reshape(ah, aw, 4),
             coverage=coverage.numpy().reshape(h, w), hit=hit.numpy().reshape(h, w), k=k, stats=stats,
             centre_kind=rec_np["kind"].reshape(h, w).astype(np.int32),
@@ -701,5 +732,5 @@ def exit_sphere_radius(pixel_angle: float) -> float:
 
 __all__ = [
     "EXIT", "HIT", "KIND_NAMES", "NONE", "ObjectMaps", "ObjectPass", "ObjectRecord", "ObjectsError", "SceneMesh",
-    "exit_sphere_radius", "map_frame", "object_pass_bytes", "trace_objects",
+    "MAP_NAMES", "exit_sphere_radius", "map_frame", "map_images", "object_pass_bytes", "trace_objects", "write_maps",
 ]  # fmt: skip

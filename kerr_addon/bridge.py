@@ -271,6 +271,15 @@ def set_disk_properties(k, disk) -> None:
 
 
 SENSOR_FITS = {"AUTO": "auto", "HORIZONTAL": "horizontal", "VERTICAL": "vertical"}
+LENS_TYPE_KEY = "kerr_lens_type"  # a camera's own lens type while a render lenses objects through it (kerr_addon/objects.py)
+
+
+def lens_type(data) -> str:
+    """The camera data's lens type: while a render shows lensed objects the camera is Cycles'
+    custom camera (kerr_addon/objects.py) and the lens it had is kept in ``kerr_lens_type``."""
+    if data.type == "CUSTOM" and LENS_TYPE_KEY in data:
+        return str(data[LENS_TYPE_KEY])
+    return data.type
 FISHEYES = {"FISHEYE_EQUIDISTANT": "fisheye-equidistant", "FISHEYE_EQUISOLID": "fisheye-equisolid"}
 
 
@@ -283,9 +292,9 @@ def camera_projection(cam_eval, render, placement: CameraPlacement, margin: int)
     (orthographic, equirectangular and other panoramas): those bake the full sky."""
     data = cam_eval.data
     kind = None
-    if data.type == "PERSP":
+    if lens_type(data) == "PERSP":
         kind = "pinhole"
-    elif data.type == "PANO":
+    elif lens_type(data) == "PANO":
         kind = FISHEYES.get(getattr(data, "panorama_type", None))
     if kind is None:
         return None
@@ -321,7 +330,7 @@ def bake_targets(bl_scene, depsgraph=None) -> tuple[str, ...]:
     if cam_eval.type != "CAMERA":
         return ("sky",)
     data = cam_eval.data
-    supported = data.type == "PERSP" or (data.type == "PANO" and getattr(data, "panorama_type", None) in FISHEYES)
+    supported = lens_type(data) == "PERSP" or (lens_type(data) == "PANO" and getattr(data, "panorama_type", None) in FISHEYES)
     return ("camera", "sky") if supported else ("sky",)
 
 

@@ -34,7 +34,7 @@ import sys
 import bpy
 from bpy.app.handlers import persistent
 
-from . import animation, bake, bridge, stereo
+from . import animation, bake, bridge, objects, stereo
 
 FAILED_EXIT_CODE = 1
 CLI_RENDER_ARGS = ("-a", "--render-anim", "-f", "--render-frame")
@@ -86,6 +86,10 @@ def on_render_init(scene, *_args) -> None:
     R.active, R.frame, R.failed, R.user_filepath = True, None, None, None
     _drop_session()
     stereo.prepare_render(scene)  # the per-eye compositor set up before the job (kerr_addon/stereo.py)
+    try:
+        objects.prepare_render(scene)  # lensed objects: the lens and the compositor (kerr_addon/objects.py)
+    except animation.expected_errors() as exc:
+        fail_render(scene, bridge.describe_error(exc))
 
 
 def _drop_session() -> None:
@@ -106,6 +110,7 @@ def on_render_done(scene, *_args) -> None:
         scene.render.filepath = R.user_filepath
     R.active, R.frame, R.failed, R.user_filepath = False, None, None, None
     _drop_session()
+    objects.restore(scene)
     if failed is not None and command_line_render():
         print(f"Kerr: render failed: {failed}", file=sys.stderr, flush=True)
         sys.stdout.flush()
@@ -164,6 +169,7 @@ def on_frame_change_post(scene, depsgraph=None) -> None:
     try:
         sky_for_render(scene, depsgraph)
         stereo.for_render(scene, depsgraph, session=R.session)  # per-eye backgrounds (kerr_addon/stereo.py)
+        objects.for_render(scene, depsgraph)  # the frame's object pass (kerr_addon/objects.py)
     except animation.expected_errors() as exc:
         fail_render(scene, bridge.describe_error(exc))
     except bridge.engine().RenderCancelled:
@@ -183,9 +189,11 @@ def register() -> None:
     for handlers, fn in HANDLERS:
         if fn not in handlers:
             handlers.append(fn)
+    objects.register()
 
 
 def unregister() -> None:
+    objects.unregister()
     for handlers, fn in HANDLERS:
         while fn in handlers:
             handlers.remove(fn)

@@ -6,7 +6,7 @@ import math
 
 import bpy
 
-from . import bake, bridge, operators, presets, stereo
+from . import bake, bridge, objects, operators, presets, stereo
 
 
 def camera_lines(scene) -> list[str]:
@@ -155,6 +155,14 @@ def draw_bake(layout, scene) -> None:
     sub.prop(k, "preview_width")
 
 
+def draw_objects(layout, scene) -> None:
+    """Scene objects lensed by the hole (kerr_addon/objects.py)."""
+    layout.use_property_split = True
+    layout.prop(scene.kerr, "objects_enabled")
+    for i, line in enumerate(objects.describe(scene)):
+        layout.label(text=line, icon="INFO" if i == 0 else "BLANK1")
+
+
 def draw_quality(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
@@ -193,6 +201,7 @@ SECTIONS = (
     ("DISK_EMISSION", "Emission", draw_disk_emission, set(), "DISK"),
     ("SKY", "Sky", draw_sky, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
     ("BAKE", "Bake", draw_bake, set(), "BLACK_HOLE"),
+    ("OBJECTS", "Objects", draw_objects, set(), "BLACK_HOLE"),
     ("QUALITY", "Quality", draw_quality, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
     ("QUALITY_GRID", "Adaptive Grid", draw_quality_grid, {"DEFAULT_CLOSED"}, "QUALITY"),
 )

@@ -508,6 +508,14 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         default=False,
         options=STATIC,
     )
+    objects_enabled: BoolProperty(
+        name="Lens Objects",
+        description="Scene objects are lensed by the hole when Cycles renders (a custom camera starts each camera ray "
+        "where the engine's geodesic meets them; Blender 4.5+, CPU or OptiX); elsewhere the shadow and the disk hide "
+        "the objects behind them. Camera bake mode only",
+        default=True,
+        options=STATIC,
+    )
     preview_enabled: BoolProperty(
         name="Viewport Preview",
         description="Draw the lensed sky seen from the current 3D view, at low resolution, over the viewport",

@@ -196,17 +196,26 @@ def test_southern_camera_sees_the_mirror_image():
 
 
 def test_exit_rays_carry_on_straight_beyond_the_bending_bound():
-    """A far wall (beyond where the rest of the bending is under a tenth of a pixel) is met by
-    EXIT rays; their tangent at the exit point is within the bending bound of the ray's sky."""
+    """A far wall (beyond the sphere where the rest of every ray's bending is under a tenth of a
+    pixel) is met by EXIT rays; each one's straight direction is its sky direction (the tracer's,
+    with its own weak-field tail) to within the bending left beyond its exit point, 2M/r."""
+    from kernels.tracer import Tracer
+
     pts = np.array([[-5000.0, -9000.0, -9000.0], [-5000.0, 9000.0, -9000.0], [-5000.0, 9000.0, 9000.0], [-5000.0, -9000.0, 9000.0]])
     scene = Scene(spin=0.5, camera=Camera(30.0, 0.45 * math.pi, 0.0), disk=None)
     settings = RenderSettings(width=31, height=31, projection="pinhole", fov_deg=60.0, precision=PRECISION, device="cpu", samples=1)
     maps = trace_objects(scene, settings, SceneMesh.build(pts, [[0, 1, 2], [0, 2, 3]]))
     ex = maps.centre_kind == EXIT
     assert ex.sum() > 100
-    r_exit = np.linalg.norm(maps.origin[ex][:, :3], axis=1)
-    assert (r_exit < 5000.0).all() and (r_exit <= exit_sphere_radius(Projection.of(settings).pixel_angle)).all()
-    assert np.allclose(np.linalg.norm(maps.direction[ex][:, :3], axis=1), 1.0, atol=1e-6)
+    r_exit = np.linalg.norm(maps.origin[ex][:, :3].astype(np.float64), axis=1)
+    bound = exit_sphere_radius(Projection.of(settings).pixel_angle)
+    assert (r_exit >= bound).all() and (r_exit <= 1.5 * bound).all()  # the step that crossed it (h ≤ r/2)
+    res = resolve_render(scene, settings)
+    sky = Tracer(res).trace(Projection.of(settings).pixel_looks(res.variant)).numpy()["sky"].reshape(31, 31, 2)[ex]
+    want = np.stack([np.sin(sky[:, 0]) * np.cos(sky[:, 1]), np.sin(sky[:, 0]) * np.sin(sky[:, 1]), np.cos(sky[:, 0])], -1)
+    got = maps.direction[ex][:, :3].astype(np.float64)
+    angle = np.arccos(np.clip((got * want).sum(1) / np.linalg.norm(got, axis=1), -1.0, 1.0))
+    assert (angle <= 2.0 / r_exit + 1e-6).all(), (angle.max(), (2.0 / r_exit).min())  # float32 directions
 
 
 def test_bad_meshes_are_refused():
