@@ -92,8 +92,8 @@ def ObjectParams(t: ScalarTypes):
         """The mesh and the object pass's bounds (module docstring)."""
 
         mesh: wp.uint64  # wp.Mesh id, hole frame, units of M
-        center: wp.vec3f  # bounding sphere of the triangles
-        radius: wp.float32
+        spheres: wp.array(dtype=wp.vec4f)  # bounding spheres (centre, radius) of the objects (or of all)
+        n_spheres: int
         r_reach: t.scalar  # outgoing rays beyond it meet no triangle
         r_exit: t.scalar  # EXIT: beyond it the remaining bending of every ray is below a tenth of a pixel
         chord_tol: t.scalar  # sagitta bound per unit of path length (rad)
@@ -236,7 +236,13 @@ def trace_to_objects(look: Any, p: Any, o: Any):
         sag = hs * wp.length(v0 - v1) / type(a)(8.0)
         a32 = wp.vec3f(float(p0[0]), float(p0[1]), float(p0[2]))
         b32 = wp.vec3f(float(p1[0]), float(p1[1]), float(p1[2]))
-        if segment_near_sphere(a32, b32, o.center, o.radius + wp.float32(float(sag))):
+        near = bool(False)
+        for si in range(o.n_spheres):
+            sp = o.spheres[si]
+            if segment_near_sphere(a32, b32, wp.vec3f(sp[0], sp[1], sp[2]), sp[3] + wp.float32(float(sag))):
+                near = True
+                break
+        if near:
             bound = o.chord_tol * wp.max(sigma, hs)
             n = int(1)
             if sag > bound:
@@ -377,7 +383,8 @@ def pack_pixels_kernel(
 ):  # fmt: skip
     """The pixel maps (docs/OBJECTS.md "Maps"): origin and direction in the target frame (alpha
     1: a renderer may premultiply colour by alpha); the info map's R the pixel's code (kind 0,
-    1, 2, or −(1 + first atlas texel) for an edge pixel), G the object's index + 1 (0: none)."""
+    1, 2, or −(1 + first atlas texel) for an edge pixel), G the object's index + 1 (0: none), B
+    the kind of the pixel's centre ray."""
     i = wp.tid()
     r = recs[i]
     po, do = to_target(f, r.kind, r.origin, r.direction)
@@ -387,7 +394,7 @@ def pack_pixels_kernel(
         code = -float(s + 1)
     origin_map[i] = wp.vec4f(po[0], po[1], po[2], 1.0)
     direction_map[i] = wp.vec4f(do[0], do[1], do[2], 1.0)
-    info_map[i] = wp.vec4f(code, float(r.obj + 1), 0.0, 1.0)
+    info_map[i] = wp.vec4f(code, float(r.obj + 1), float(r.kind), 1.0)
 
 
 @precision_kernel(lambda t: {"recs": wp.array(dtype=ObjectRecord[t.name])})
@@ -431,6 +438,20 @@ def coverage_kernel(
             h += 1.0
     coverage[i] = c / float(kk)
     obj_cover[i] = h / float(kk)
+
+
+@precision_kernel(lambda t: {"recs": wp.array(dtype=ObjectRecord[t.name])})
+def stats_kernel(recs: wp.array(dtype=Any), counts: wp.array(dtype=wp.int64), worst: wp.array(dtype=wp.float32)):
+    """counts += (HIT rays, EXIT rays, steps, chords); worst = max sagitta ratio."""
+    i = wp.tid()
+    r = recs[i]
+    if r.kind == HIT:
+        wp.atomic_add(counts, 0, wp.int64(1))
+    if r.kind == EXIT:
+        wp.atomic_add(counts, 1, wp.int64(1))
+    wp.atomic_add(counts, 2, wp.int64(r.steps))
+    wp.atomic_add(counts, 3, wp.int64(r.chords))
+    wp.atomic_max(worst, 0, r.sagitta)
 
 
 @wp.kernel
@@ -482,11 +503,19 @@ class SceneMesh:
         r = np.linalg.norm(self.points.astype(np.float64), axis=1)
         return float(r.min()), float(r.max())
 
-    def bounding_sphere(self) -> tuple[np.ndarray, float]:
-        """Centre (of the bounding box) and radius holding every vertex."""
+    def object_spheres(self, max_spheres: int = 64) -> np.ndarray:
+        """(n, 4) float32 bounding spheres (centre, radius) holding each object's triangles, widened
+        by float32 rounding; one sphere round everything beyond ``max_spheres`` objects."""
         p = self.points.astype(np.float64)
-        c = 0.5 * (p.min(axis=0) + p.max(axis=0))
-        return c, float(np.linalg.norm(p - c, axis=1).max())
+        ids = np.unique(self.face_object)
+        groups = [self.faces[self.face_object == i].reshape(-1) for i in ids] if len(ids) <= max_spheres else [self.faces.reshape(-1)]
+        out = []
+        for g in groups:
+            q = p[np.unique(g)]
+            c = 0.5 * (q.min(axis=0) + q.max(axis=0))
+            r = float(np.linalg.norm(q - c, axis=1).max())
+            out.append((*c, r * (1.0 + 1.0e-6) + 1.0e-6 * (np.abs(c).max() + 1.0)))
+        return np.asarray(out, np.float32)
 
     def objects_inside(self, r: float) -> list[str]:
         """Names of the objects with a vertex inside radius ``r`` (the horizon)."""
@@ -620,11 +649,11 @@ class ObjectPass:
         v = self.variant
         T = v.scalar
         o = v.struct(ObjectParams)()
-        c, radius = self.mesh.bounding_sphere()
         _r_min, r_max = self.mesh.radii()
+        self.spheres = wp.array(self.mesh.object_spheres(), dtype=wp.vec4f, device=self.variant.device)
         o.mesh = self.mesh.mesh.id
-        o.center = wp.vec3f(*(float(x) for x in c))
-        o.radius = wp.float32(radius * (1.0 + 1.0e-6) + 1.0e-6)  # float32 rounding of the vertices
+        o.spheres = self.spheres
+        o.n_spheres = int(self.spheres.shape[0])
         o.r_reach = T(max(r_max * (1.0 + 1.0e-6), self.resolved.r_photon_retrograde))
         tol = PIXEL_FRACTION * self.projection.pixel_angle
         o.r_exit, o.chord_tol = T(exit_sphere_radius(self.projection.pixel_angle)), T(tol)
@@ -692,23 +721,24 @@ class ObjectPass:
         atlas_d = wp.zeros(aw * ah, dtype=wp.vec4f, device=dev)
         if n_sub:
             wp.launch(pack_atlas_kernel[v.precision], dim=n_sub, inputs=[sub, f], outputs=[atlas_o, atlas_d], device=dev)
-        rec_np = recs.numpy()
+        counts = wp.zeros(4, dtype=wp.int64, device=dev)
+        worst = wp.zeros(1, dtype=wp.float32, device=dev)
+        wp.launch(stats_kernel[v.precision], dim=n, inputs=[recs], outputs=[counts, worst], device=dev)
+        c = counts.numpy()
         h, w = proj.height, proj.width
         stats = {
-            "pixels": n, "edge_pixels": m, "rays_per_side": k, "sub_rays": n_sub,
-            "hit_pixels": int((rec_np["kind"] == HIT).sum()), "exit_pixels": int((rec_np["kind"] == EXIT).sum()),
-            "mean_steps": float(rec_np["steps"].mean()) if n else 0.0, "mean_chords": float(rec_np["chords"].mean()) if n else 0.0,
-            "max_sagitta_ratio": float(rec_np["sagitta"].max()) if n else 0.0,
+            "pixels": n, "edge_pixels": m, "rays_per_side": k, "sub_rays": n_sub, "hit_pixels": int(c[0]), "exit_pixels": int(c[1]),
+            "mean_steps": float(c[2]) / max(n, 1), "mean_chords": float(c[3]) / max(n, 1), "max_sagitta_ratio": float(worst.numpy()[0]),
             "trace_ms": 1e3 * (t1 - t0), "edges_ms": 1e3 * (t2 - t1),
         }  # fmt: skip
+        info = info_map.numpy().reshape(h, w, 4)
         maps = ObjectMaps(
-            origin=origin_map.numpy().reshape(h, w, 4), direction=direction_map.numpy().reshape(h, w, 4), info=info_map.numpy().reshape(h, w, 4),
+            origin=origin_map.numpy().reshape(h, w, 4), direction=direction_map.numpy().reshape(h, w, 4), info=info,
             atlas_origin=atlas_o.numpy().reshape(ah, aw, 4), atlas_direction=atlas_d.numpy().reshape(ah, aw, 4),
             coverage=coverage.numpy().reshape(h, w), hit=hit.numpy().reshape(h, w), k=k, stats=stats,
-            centre_kind=rec_np["kind"].reshape(h, w).astype(np.int32),
+            centre_kind=info[..., 2].astype(np.int32),
         )  # fmt: skip
         stats["total_ms"] = 1e3 * (time.perf_counter() - t0)
-        self.records = recs
         return maps
 
 

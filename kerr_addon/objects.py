@@ -56,6 +56,7 @@ MAP_FILES = {
 MESH_TYPES = {"MESH", "CURVE", "SURFACE", "META", "FONT"}  # the depsgraph triangulates these (to_mesh)
 NOT_LENSED_TYPES = {"VOLUME", "POINTCLOUD", "CURVES", "GPENCIL", "GREASEPENCIL"}
 CLIP_START = 1.0e-6  # Cycles adds clip_start along the custom camera's direction
+SHADER_PARAMS = ("origin_map", "direction_map", "info_map", "atlas_origin_map", "atlas_direction_map", "width", "height")
 SHADER_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "osl", "kerr_lensed_camera.osl")
 
 
@@ -308,6 +309,7 @@ def render_size(bl_scene) -> tuple[int, int]:
 
 def set_lens(bl_scene) -> None:
     """The scene camera's lens becomes the lensed custom camera (its own kept in its data)."""
+    ensure_oslquery()  # the type change below runs Cycles' camera update too
     data = bl_scene.camera.data
     if data.type != "CUSTOM":
         data[LENS_KEY] = data.type
@@ -321,10 +323,21 @@ def set_lens(bl_scene) -> None:
     data.custom_shader = text
     data.clip_start = CLIP_START
     data.clip_end = max(float(data.get(CLIP_KEY, (0.0, 1.0e5))[1]), 1.0e8)
-    ensure_oslquery()
     cam = bl_scene.camera
     with bpy.context.temp_override(scene=bl_scene, object=cam, active_object=cam):
         bpy.ops.object.camera_custom_update()
+    # Where Cycles registered the shader's parameters (Blender's own build; the pip module does not),
+    # an update keeps the values they had: set them to this scene's, as written in the source.
+    params = getattr(data, "cycles_custom", None)
+    if params is not None:
+        values = {f"{name}_map": path for name, path in map_paths(bl_scene).items() if f"{name}_map" in SHADER_PARAMS}
+        values.update(width=w, height=h)
+        for key, value in values.items():
+            if key in params.keys() or hasattr(params, key):
+                try:
+                    setattr(params, key, value)
+                except (AttributeError, TypeError):
+                    params[key] = value
 
 
 def restore_lens(data) -> None:

@@ -54,7 +54,7 @@ def pinhole_alpha(width: int, fov_deg: float) -> np.ndarray:
 def schwarzschild_hits(alpha: np.ndarray, r0: float, centre_x: float, radius: float, dphi: float = 2.0e-4) -> np.ndarray:
     """Whether the ray leaving a static camera at r0 (on +x) at angle ``alpha`` from the direction
     to the hole passes through the ball of ``radius`` about (centre_x, 0, 0), by RK4 in φ on the
-    orbit equation u'' = 3u² − u (M = 1) [Cha83], all angles at once. The ball's centre lies on the
+    orbit equation u'' = 3u² − u (M = 1) [Dar59], all angles at once. The ball's centre lies on the
     axis, so it meets every orbital plane in a disc about (centre_x, 0)."""
     b = r0 * np.maximum(np.sin(alpha), 1e-9) / math.sqrt(1.0 - 2.0 / r0)  # impact parameter of the static observer's ray
     u = np.full(alpha.shape, 1.0 / r0)
@@ -100,7 +100,7 @@ def test_sphere_behind_the_hole_is_a_ring_at_the_orbit_equations_radius():
     assert not wrong.any(), f"{wrong.sum()} pixels disagree with the orbit equation farther than a pixel from an edge"
     # The ring's radius: mean angle of its pixels, within a pixel of the reference's.
     assert abs(alpha[engine].mean() - alpha[ref_hit].mean()) < pixel
-    # The shadow (Synge: sin α = 3√3 √(1 − 2/r0) / r0) holds no object pixel.
+    # The shadow ([Syn66]: sin α = 3√3 √(1 − 2/r0) / r0) holds no object pixel.
     alpha_shadow = math.asin(3.0 * math.sqrt(3.0) * math.sqrt(1.0 - 2.0 / r0) / r0)
     assert (alpha < alpha_shadow).sum() > 20
     assert not (engine & (alpha < alpha_shadow)).any()
