@@ -77,6 +77,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     wp.init()
+    load_before = os.getloadavg() if hasattr(os, "getloadavg") else None
     mesh = scene_mesh(args.device)
     scene = Scene(spin=0.9, camera=Camera(50.0, 0.48 * math.pi, 0.0), disk=Disk(r_in=None, r_out=20.0))
     rows = []
@@ -106,7 +107,8 @@ def main(argv=None) -> int:
         "benchmark": "object pass, kernels/objects.py", "created": time.strftime("%Y-%m-%d %H:%M:%S"),
         "device": args.device, "device_name": device_name(res.variant), "host": platform.node(),
         "cpu_count": os.cpu_count(), "warp": wp.config.version, "width": args.width, "height": args.height,
-        "samples": args.samples, "triangles": mesh.n_triangles, "pixel_angle": proj.pixel_angle,
+        "samples": args.samples, "triangles": mesh.n_triangles, "load_average_before": load_before,
+        "load_average_after": os.getloadavg() if hasattr(os, "getloadavg") else None, "pixel_angle": proj.pixel_angle,
         "exit_sphere_radius": exit_sphere_radius(proj.pixel_angle), "repeat": args.repeat, "rows": rows,
         "note": "frame = the pass's run(): pixel rays, edge sub-samples, maps packed and copied to the host",
     }  # fmt: skip

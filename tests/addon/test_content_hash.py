@@ -19,8 +19,9 @@ from kerr_addon import bake, bridge, presets, properties
 # How Bake Animation makes a sequence (stored grids, their error bound or spacing) is not in a frame's
 # hash either: a frame made from grids carries its plan entry in the header (kerr:sequence) instead.
 # stereo: whether eyes are baked too; the World's mono bake does not depend on it (the eyes have their own hash).
+# objects_enabled: whether scene objects are lensed at render time (docs/OBJECTS.md); the sky's bake does not depend on it.
 NOT_HASHED = {"black_hole", "device", "bake_folder", "bake_on_render", "preview_enabled", "preview_width", "quality",
-              "sequence_method", "sequence_error_bound", "sequence_frames_per_grid", "stereo"}  # fmt: skip
+              "sequence_method", "sequence_error_bound", "sequence_frames_per_grid", "stereo", "objects_enabled"}  # fmt: skip
 
 
 def _write_image(path, value, size=(8, 4)):
