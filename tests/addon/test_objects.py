@@ -149,3 +149,42 @@ def test_eevee_hides_the_unlensed_ball_behind_the_shadow(ring_scene, helpers, tm
     assert g[inside].max() < 1e-3
     assert (g > 0.9).sum() > 10
     assert scene.camera.data.type == "PERSP" and not scene.render.film_transparent
+
+
+def test_stereo_views_each_show_the_lensed_ball(ring_scene, helpers, tmp_path):
+    """Stereo (docs/OBJECTS.md): the per-eye backgrounds of kerr_addon/stereo.py and one object
+    pass from the mono camera, moved to each eye by Cycles; both views show the ring."""
+    scene = ring_scene
+    scene.render.use_multiview, scene.render.views_format = True, "STEREO_3D"
+    scene.camera.data.stereo.convergence_mode = "PARALLEL"
+    scene.camera.data.stereo.interocular_distance = 0.2
+    scene.render.image_settings.views_format = "MULTIVIEW"
+    scene.render.filepath = str(tmp_path / "stereo.exr")
+    bpy.ops.render.render(write_still=True)
+    views = helpers.render_views(tmp_path / "stereo.exr")
+    assert set(views) == {"left", "right"}
+    mask = helpers.read_rgba(objects.map_paths(scene)["mask"])[..., 1]
+    for eye, img in views.items():
+        g = img[..., 1] / GREEN
+        assert (g > 0.5).sum() > 0.8 * (mask > 0.5).sum(), eye
+        assert g[shadow_mask(scene)].max() < 1e-3, eye
+    assert scene.camera.data.type == "PERSP"
+
+
+def test_the_panel_says_what_is_lensed_and_what_is_not(ring_scene):
+    scene = ring_scene
+    lines = objects.describe(scene)
+    assert lines[0] == "Objects: 1 lensed by the hole (Cycles custom camera)"
+    bpy.ops.object.volume_add(location=(0.0, 30.0, 0.0))
+    bpy.context.object.name = "Fog"
+    assert objects.not_lensed(scene) == ["Fog"]
+    assert any("Not lensed (no triangles): Fog" in line for line in objects.describe(scene))
+    scene.cycles.device = "GPU"
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    if prefs.compute_device_type != "OPTIX":
+        assert objects.mode(scene) == "masked" and "not lensed" in objects.describe(scene)[0]
+    scene.cycles.device = "CPU"
+    scene.kerr.bake_mode = "FULL_SKY"
+    assert objects.mode(scene) is None and "Camera bake mode only" in objects.describe(scene)[0]
+    scene.kerr.objects_enabled = False
+    assert objects.describe(scene) == ["Objects: not lensed (off)"]
