@@ -14,9 +14,9 @@ from typing import Callable, Iterable
 import warp as wp
 
 from .antialias import supersample_edges, supersample_grid_edges
-from .autoprecision import settle
+from .autoprecision import AUTO, PrecisionChoice, settle
 from .enums import Method
-from .grid import AdaptiveGrid, GridFrame, check_levels, default_levels
+from .grid import AdaptiveGrid, GridFrame, check_levels, grid_levels
 from .pixel import batch_aovs, shade
 from .projection import Projection
 from .resolved import Resolved, resolve
@@ -31,12 +31,25 @@ from .variant import resolve_variant
 Progress = Callable[[float], bool] | None
 
 
-def resolve_render(scene: Scene, settings: RenderSettings) -> Resolved:
-    """Validate ``scene`` and ``settings`` and resolve the scene for the settings' variant.
-    Raises ValidationError or VariantError."""
-    validate(scene, settings)
+def resolve_render(scene: Scene, settings: RenderSettings, validated: bool = False) -> Resolved:
+    """Validate ``scene`` and ``settings`` (unless ``validated`` already) and resolve the scene for
+    the settings' variant. Raises ValidationError or VariantError."""
+    if not validated:
+        validate(scene, settings)
     variant = resolve_variant(settings.device, settings.precision)
     return resolve(scene, variant, settings.resolved_tolerance(), settings.max_steps)
+
+
+def prepare(scene: Scene, settings: RenderSettings, source: str | None = None) -> tuple[RenderSettings, PrecisionChoice]:
+    """(``settings`` with the precision and tolerance chosen for ``scene``, the choice:
+    kernels/autoprecision.py), validated; what :func:`render` starts from. ``source``: whose
+    precision ``settings`` carry (autoprecision's: "preset" for a quality tier's). Raises
+    ValidationError."""
+    settled, choice = settle(scene, settings, source)  # validates what it was given
+    given = None if settings.precision == AUTO else (settings.precision, settings.resolved_tolerance())
+    if (settled.precision, settled.tolerance) != given:
+        validate(scene, settled)  # another precision or tolerance than the one validated: checked once more
+    return settled, choice
 
 
 def render(
@@ -47,6 +60,7 @@ def render(
     session: Session | None = None,
     aovs: Iterable[str] | None = None,
     beauty_dtype: str = "float32",
+    choice: PrecisionChoice | None = None,
 ) -> RenderResult:
     """Render ``scene`` (per pixel, or with the adaptive grid when ``settings.method == "grid"``).
 
@@ -59,20 +73,20 @@ def render(
 
     ``settings.precision`` "auto": precision and tolerance chosen from the camera's distance and
     pixel (kernels/autoprecision.py); the choice, and a warning where an explicit precision is not
-    known to be safe for the scene, are in ``metadata["precision_choice"]``."""
+    known to be safe for the scene, are in ``metadata["precision_choice"]``. ``choice``: that
+    choice made already (``settings`` settled and validated by :func:`prepare`, as a caller that
+    checks its inputs before it starts a render has them): nothing is checked again."""
     half = half_beauty(beauty_dtype)
-    settings, choice = settle(scene, settings)
-    validate(scene, settings)
+    if choice is None:
+        settings, choice = prepare(scene, settings)
+    res = resolve_render(scene, settings, validated=True)
     if Method.parse(settings.method) == Method.GRID:
-        lo, hi = default_levels(settings)
         result = render_grid(
-            scene, settings,
-            lo if settings.min_level is None else settings.min_level,
-            hi if settings.max_level is None else settings.max_level,
-            settings.deform_bound, progress, session=session, aovs=aovs, half=half,
+            scene, settings, *grid_levels(settings), settings.deform_bound, progress, session=session, aovs=aovs, half=half,
+            resolved=res,
         )  # fmt: skip
     else:
-        result = render_pixels(resolve_render(scene, settings), settings, progress, session=session, aovs=aovs, half=half)
+        result = render_pixels(res, settings, progress, session=session, aovs=aovs, half=half)
     result.metadata["precision_choice"] = choice.as_dict()
     return result
 
@@ -83,21 +97,24 @@ def render_pixels(
 ) -> RenderResult:  # fmt: skip
     """Render a resolved scene with one geodesic per pixel (validated ``settings``).
 
-    ``rays``: (looks, origins), a look direction and a camera (r, θ, φ) per pixel (the ODS eyes of
-    kernels/stereo.py) instead of the projection's looks from the scene's camera; no edge
-    supersampling then (``settings.samples`` must be 1)."""
+    ``rays``: (looks, origins) or (looks, origins, doppler), a look direction and a camera
+    (r, θ, φ) per pixel (the ODS eyes of kernels/stereo.py) instead of the projection's looks from
+    the scene's camera, and a moving camera's E_c/E_F per pixel (None or left out: at rest); no
+    edge supersampling then (``settings.samples`` must be 1). A moving camera's looks are boosted
+    and its pixels' redshifts get E_c/E_F (docs/MOTION.md)."""
     session = Session() if session is None else session
     t0 = time.perf_counter()
     textures = SceneTextures(res, cache=session.textures)  # loads textures first: a bad sky fails before tracing
-    projection = Projection.of(settings)
+    projection = Projection.of(settings, res.scene.camera.velocity)
     v = res.variant
     n = projection.width * projection.height
     if rays is None:
         looks, origins = session.buffer(("looks", v.device, v.precision, projection), lambda: projection.pixel_looks(v)), None
+        doppler = session.buffer(("doppler", v.device, v.precision, projection), lambda: projection.pixel_doppler(v)) if projection.moving else None
     elif settings.samples != 1:
         raise ValueError("per-ray origins have no edge supersampling: samples must be 1")
     else:
-        looks, origins = rays
+        looks, origins, doppler = (*rays, None)[:3]
     batch = session.buffer(("rays", v.device, v.precision, n, res.through), lambda: RayBatch.allocate(n, v, res.through))
     shaded = session.buffer(
         ("shade", v.device, n), lambda: (wp.empty(n, dtype=wp.vec4f, device=v.device), wp.empty(n, dtype=wp.vec2f, device=v.device))
@@ -106,7 +123,7 @@ def render_pixels(
     t1 = time.perf_counter()
     tracer.trace(looks, progress, out=batch, origins=origins)
     t2 = time.perf_counter()
-    rgba, disk_aov = shade(textures, batch, projection, out=shaded)
+    rgba, disk_aov = shade(textures, batch, projection, out=shaded, doppler=doppler)
     aa = supersample_edges(tracer, textures, batch, projection, rgba, settings.samples) if settings.samples > 1 else {}
     beauty = to_host(rgba, session.host, half).reshape(settings.height, settings.width, 4)
     t3 = time.perf_counter()
@@ -135,9 +152,10 @@ def render_grid(
     session: Session | None = None,
     aovs: Iterable[str] | None = None,
     half: bool = False,
+    resolved: Resolved | None = None,
 ) -> RenderResult:
     """Render ``scene`` through an adaptive grid ([VE21]); same result fields as ``render``
-    (``half``: a float16 beauty).
+    (``half``: a float16 beauty; ``resolved``: the scene validated and resolved already).
 
     ``deform_bound`` in radians (None: ``grid.default_deform_bound``); ``background`` "footprint"
     (summed-area table over the pixel footprint) or "point" (bilinear at the pixel centre, as the
@@ -149,13 +167,13 @@ def render_grid(
     """
     session = Session() if session is None else session
     checked = settings if settings.method in METHODS else replace(settings, method=METHODS[0])
-    res = resolve_render(scene, checked)
+    res = resolve_render(scene, checked) if resolved is None else resolved
     check_levels(settings, min_level, max_level)
     t0 = time.perf_counter()
     textures = SceneTextures(res, cache=session.textures)
     tracer = Tracer(res)
     v = res.variant
-    key = ("grid", v.device, v.precision, Projection.of(settings), min_level, max_level, float(sample_offset), res.through)
+    key = ("grid", v.device, v.precision, Projection.of(settings, scene.camera.velocity), min_level, max_level, float(sample_offset), res.through)
     grid = session.buffer(
         key, lambda: AdaptiveGrid(tracer, settings, min_level, max_level, deform_bound, disk_bound, sample_offset, dilate_disk_edge)
     )  # fmt: skip
@@ -192,4 +210,4 @@ def render_grid(
     return RenderResult(beauty=beauty, aovs=images, metadata=metadata, stats=stats)
 
 
-__all__ = ["render", "render_grid", "render_pixels", "resolve_render"]
+__all__ = ["prepare", "render", "render_grid", "render_pixels", "resolve_render"]

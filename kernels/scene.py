@@ -13,6 +13,7 @@ import numpy as np
 
 from .enums import DiskMode, Intensity, Lensing, Method, Projection, Redshift, SensorFit, TemperatureModel, TextureFilter
 from .metric import horizon_radius, isco_radius
+from .motion import MotionError, check_velocity
 from .projection import check_look
 from .variant import CONSTANTS
 
@@ -42,11 +43,26 @@ class ValidationError(ValueError):
 
 @dataclass
 class Camera:
-    """ZAMO camera at Boyer–Lindquist (r, θ, φ), looking at the hole (forward = −e_r)."""
+    """Camera at Boyer–Lindquist (r, θ, φ), looking at the hole (forward = −e_r).
+
+    ``velocity`` (β_r, β_θ, β_φ): its velocity relative to the ZAMO there, components along the
+    ZAMO's e_r, e_θ, e_φ in units of c, |β| < 1; None (or zeros): the ZAMO itself, at rest. A
+    moving camera sees the sky and the disk aberrated, Doppler-shifted and beamed (docs/MOTION.md).
+    """
 
     r: float = 50.0
     theta: float = 0.45 * math.pi
     phi: float = 0.0
+    velocity: tuple[float, float, float] | None = None
+
+    @property
+    def moving(self) -> bool:
+        """The camera moves relative to its ZAMO: a non-zero velocity (an unusable one too, which
+        ``validate`` refuses)."""
+        try:
+            return check_velocity(self.velocity) is not None
+        except MotionError:
+            return True
 
 
 @dataclass
@@ -103,7 +119,7 @@ class Scene:
             return None
         if self.disk.r_in is not None:
             return float(self.disk.r_in), float(self.disk.r_out)
-        return float(isco_radius(self.spin)) if r_isco is None else float(r_isco), float(self.disk.r_out)
+        return hole_radii(self.spin)[1] if r_isco is None else float(r_isco), float(self.disk.r_out)
 
 
 @dataclass
@@ -165,12 +181,26 @@ def _finite(name: str, value) -> float:
     return v
 
 
-def validate(scene: Scene, settings: RenderSettings) -> None:
-    """Raise ValidationError with a one-line message if the scene or settings are unusable."""
-    a = _finite("spin", scene.spin)
+def check_spin(spin) -> float:
+    """The spin as a number, |a| < 1 (else ValidationError)."""
+    a = _finite("spin", spin)
     if not abs(a) < 1.0:
         raise ValidationError(f"spin must satisfy |a| < 1 (a = ±1 has no horizon regularity), got {a}")
-    r_plus = horizon_radius(a)
+    return a
+
+
+def hole_radii(spin: float) -> tuple[float, float]:
+    """(r₊, r_isco): the outer horizon and the ISCO along +φ (the disk's sense) of spin |a| < 1, from
+    kernels/metric.py's closed forms; what :func:`validate` checks against and what
+    kernels/resolved.py resolves: one derivation for both."""
+    a = float(spin)
+    return horizon_radius(a), float(isco_radius(a))
+
+
+def validate(scene: Scene, settings: RenderSettings) -> None:
+    """Raise ValidationError with a one-line message if the scene or settings are unusable."""
+    a = check_spin(scene.spin)
+    r_plus, r_isco = hole_radii(a)
     cam = scene.camera
     r = _finite("camera r", cam.r)
     theta = _finite("camera theta", cam.theta)
@@ -181,9 +211,13 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
         raise ValidationError(f"camera r = {r} is beyond the supported {MAX_CAMERA_R:g}")
     if not 0.0 <= theta <= math.pi:
         raise ValidationError(f"camera theta must lie in [0, pi], got {theta}")
+    try:
+        check_velocity(cam.velocity)
+    except MotionError as e:
+        raise ValidationError(str(e)) from None
     if scene.disk is not None:
         d = scene.disk
-        r_in = isco_radius(a) if d.r_in is None else _finite("disk r_in", d.r_in)
+        r_in = r_isco if d.r_in is None else _finite("disk r_in", d.r_in)
         r_out = _finite("disk r_out", d.r_out)
         if r_in <= r_plus:
             raise ValidationError(f"disk r_in = {r_in} is at or inside the horizon r+ = {r_plus:.6g}")
@@ -282,7 +316,11 @@ def _validate_camera(s: RenderSettings) -> None:
 def describe(scene: Scene, settings: RenderSettings, radii: tuple[float, float] | None = None) -> dict:
     """Flat, JSON/EXR-header friendly description of the render's inputs (``radii``: the disk's,
     when resolved already)."""
-    d = {"spin": scene.spin, "camera": asdict(scene.camera)}
+    camera = asdict(scene.camera)
+    velocity = check_velocity(camera.pop("velocity"))
+    if velocity is not None:  # a camera at rest is described as before (docs/MOTION.md)
+        camera["velocity"] = list(velocity)
+    d = {"spin": scene.spin, "camera": camera}
     radii = scene.disk_radii() if radii is None else radii
     if radii is not None:
         k = scene.disk

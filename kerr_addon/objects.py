@@ -1,6 +1,6 @@
 """Scene objects lensed by the hole: depsgraph meshes out, Cycles' custom camera in, compositing.
 
-The engine's object pass (kernels/objects.py, docs/OBJECTS.md) integrates every camera ray of
+The engine's object pass (kernels/objects/, docs/OBJECTS.md) integrates every camera ray of
 the frame and hands each pixel a straight ray to start from: a point just before the first
 triangle its geodesic meets, or where its remaining bending falls under a tenth of a pixel, or
 none (the ray ends on the disk or in the horizon first). While a frame renders with Cycles
@@ -29,7 +29,6 @@ stops the render with its name; the pass's memory is checked before it runs.
 
 from __future__ import annotations
 
-import math
 import os
 import string
 import sys
@@ -39,7 +38,9 @@ import numpy as np
 from bpy.app.handlers import persistent
 from mathutils import Matrix, Vector
 
-from . import bake, bridge, budget
+from . import bake, bridge
+from . import world as world_nodes
+from .engine import api
 
 LENS_KEY = bridge.LENS_TYPE_KEY  # the camera data's lens type while its type is CUSTOM
 CLIP_KEY = "kerr_lens_clip"
@@ -224,16 +225,6 @@ def far_ray(cam_eval, bounds) -> tuple[np.ndarray, np.ndarray]:
     return np.array(origin, float), np.array(to_cam @ u, float)
 
 
-def check_memory(need: int, device: str) -> None:
-    """Raise budget.BudgetError if the object pass would not fit in its device's free memory."""
-    free = budget.device_free(device) if device.startswith("cuda") else budget.available_ram()
-    if free is not None and need > budget.USABLE_FRACTION * free:
-        raise budget.BudgetError(
-            f"the object pass needs about {need / 2**30:.1f} GiB but {device} has {free / 2**30:.1f} GiB free: "
-            "lower the resolution or the samples, or hide objects"
-        )
-
-
 def map_paths(bl_scene) -> dict[str, str]:
     folder = bake.bake_folder(bl_scene)
     return {name: os.path.join(folder, file) for name, file in MAP_FILES.items()}
@@ -242,11 +233,9 @@ def map_paths(bl_scene) -> dict[str, str]:
 def object_pass(bl_scene, depsgraph=None, frame: int | None = None) -> dict:
     """Run the engine's object pass for the scene camera at this frame and write the maps
     (:data:`MAP_FILES` in the bake folder). Returns the pass's stats, with "objects" (names) and
-    "path" (the maps). Raises the expected errors (bridge.expected_errors(), ObjectsError)."""
-    k_mod = bridge.engine()
-    from importlib import import_module
-
-    objects = import_module(k_mod.__name__ + ".objects")
+    "path" (the maps). Raises the expected errors (bridge.expected_errors(): ObjectsError for an
+    object inside the horizon, BudgetError where the pass does not fit)."""
+    k_mod = api()
     inp = bridge.bake_input(bl_scene, depsgraph, target="camera")
     s = inp.settings
     m = s.margin
@@ -259,18 +248,17 @@ def object_pass(bl_scene, depsgraph=None, frame: int | None = None) -> dict:
     dg = depsgraph if depsgraph is not None else bpy.context.evaluated_depsgraph_get()
     got = gather(dg, bl_scene, hole_eval, upm)
     if got is None:
-        raise objects.ObjectsError("no mesh objects to lens")
+        raise k_mod.ObjectsError("no mesh objects to lens")
     pts, faces, fobj, names, bounds = got
     device = k_mod.resolve_variant(settings.device, settings.precision).device
-    need = objects.object_pass_bytes(settings.width, settings.height, settings.samples, settings.precision, len(pts), len(faces))
-    check_memory(need, device)
-    mesh = objects.SceneMesh.build(pts, faces, fobj, names, device=device)
+    k_mod.check_objects_memory(settings.width, settings.height, settings.samples, settings.precision, device, len(pts), len(faces))
+    mesh = k_mod.SceneMesh.build(pts, faces, fobj, names, device=device)
     fo, fd = far_ray(cam_eval, bounds)
-    frame_map = objects.map_frame(camera_space(cam_eval, hole_eval, upm), fo, fd)
-    maps = objects.trace_objects(inp.scene, settings, mesh, frame_map)
+    frame_map = k_mod.map_frame(camera_space(cam_eval, hole_eval, upm), fo, fd)
+    maps = k_mod.trace_objects(inp.scene, settings, mesh, frame_map)
     paths = map_paths(bl_scene)
     bake.check_writable(os.path.dirname(paths["origin"]))
-    objects.write_maps(maps, paths, {"frame": bl_scene.frame_current if frame is None else frame, "objects": list(names)})
+    k_mod.write_maps(maps, paths, {"frame": bl_scene.frame_current if frame is None else frame, "objects": list(names)})
     return {**maps.stats, "objects": list(names), "triangles": int(len(faces)), "path": paths["origin"], "maps": maps, "margin": m}
 
 
@@ -453,25 +441,19 @@ def prepare_render(bl_scene) -> str | None:
 
 def _placeholders(paths: dict[str, str]) -> None:
     """Tiny valid map files, so that images load before the first frame's pass writes them."""
-    from importlib import import_module
-
-    io = import_module(bridge.engine().__name__ + ".io")
     for name, path in paths.items():
         if not os.path.isfile(path):
             os.makedirs(os.path.dirname(path), exist_ok=True)
-            io.write_data_exr(path, np.zeros((2, 2, 4), np.float32))
+            api().write_data_exr(path, np.zeros((2, 2, 4), np.float32))
 
 
 def crop_background(bl_scene, frame: int, margin: int, size: tuple[int, int]) -> str:
     """The frame's camera bake inside its margin, written where the compositor reads it (the
     render's own size: the compositor resamples images of another size). Raises StaleBake when
     the frame has no camera bake."""
-    from importlib import import_module
-
-    path = bake.world_bake_path(bl_scene, frame, bake.NODE_CAMERA_IMAGE)
+    path = world_nodes.world_bake_path(bl_scene, frame, world_nodes.NODE_CAMERA_IMAGE)
     if path is None or not os.path.isfile(path):
         raise bridge.StaleBake(f"frame {frame}: no camera bake to lay the lensed objects over")
-    io = import_module(bridge.engine().__name__ + ".io")
     import OpenImageIO as oiio
 
     inp = oiio.ImageInput.open(path)
@@ -486,7 +468,7 @@ def crop_background(bl_scene, frame: int, margin: int, size: tuple[int, int]) ->
     if crop.shape[:2] != (h, w):
         raise bridge.StaleBake(f"frame {frame}: the camera bake {path} is {rgba.shape[1]}x{rgba.shape[0]}, not the render's {w}x{h} plus its margin")
     out = map_paths(bl_scene)["background"]
-    io.write_data_exr(out, crop)
+    api().write_data_exr(out, crop)
     return out
 
 

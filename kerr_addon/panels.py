@@ -6,7 +6,8 @@ import math
 
 import bpy
 
-from . import bake, bridge, objects, operators, presets, stereo
+from . import bake, bridge, motion, objects, operators, presets, stereo
+from .engine import api
 
 
 def camera_lines(scene) -> list[str]:
@@ -18,13 +19,13 @@ def camera_lines(scene) -> list[str]:
         return [f"Camera: {bridge.describe_error(exc)}"]
     p = inp.placement
     lines = [f"Camera: r = {p.r:.4g} M, θ = {math.degrees(p.theta):.2f}°, φ = {math.degrees(p.phi):.2f}°"]
-    radii = bridge.hole_radii(float(k.spin))
+    radii = api().hole_radii(float(k.spin))
     if radii is None:
         lines.append(f"Spin a = {k.spin:g} is outside |a| < 1: the bake refuses it")
         return lines
-    lines.append(f"Horizon r₊ = {radii.r_plus:.4g} M")
-    lines.append(f"ISCO r = {radii.isco_pro:.4g} M (prograde), {radii.isco_retro:.4g} M (retrograde)")
-    lines.append(f"Photon orbits r = {radii.photon_pro:.4g} M (prograde), {radii.photon_retro:.4g} M (retrograde)")
+    lines.append(f"Horizon r₊ = {radii['r_plus']:.4g} M")
+    lines.append(f"ISCO r = {radii['isco_pro']:.4g} M (prograde), {radii['isco_retro']:.4g} M (retrograde)")
+    lines.append(f"Photon orbits r = {radii['photon_pro']:.4g} M (prograde), {radii['photon_retro']:.4g} M (retrograde)")
     return lines
 
 
@@ -122,6 +123,20 @@ def draw_sky(layout, scene) -> None:
         layout.prop(k, "sky_image")
 
 
+def draw_camera_motion(layout, scene) -> None:
+    k = scene.kerr
+    layout.use_property_split = True
+    layout.prop(k, "camera_motion")
+    if k.camera_motion == "ORBIT":
+        layout.prop(k, "camera_orbit")
+    elif k.camera_motion == "ANIMATION":
+        layout.prop(k, "camera_time_scale")
+    elif k.camera_motion == "MANUAL":
+        layout.prop(k, "camera_velocity")
+    if k.black_hole is not None and scene.camera is not None:
+        layout.label(text=motion.describe(scene))
+
+
 def draw_bake(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
@@ -145,6 +160,8 @@ def draw_bake(layout, scene) -> None:
         sub.active = k.method == "GRID"  # the per-pixel method bakes every frame
         sub.prop(k, "sequence_error_bound")
         sub.prop(k, "sequence_frames_per_grid")
+        if k.camera_motion != "REST":
+            layout.label(text="A moving camera bakes every frame (stored grids are for cameras at rest)", icon="INFO")
     layout.prop(k, "bake_on_render")
     layout.prop(k, "stereo")
     layout.label(text=stereo.describe(scene))
@@ -200,6 +217,7 @@ SECTIONS = (
     ("DISK", "Accretion Disk", draw_disk, set(), "BLACK_HOLE"),
     ("DISK_EMISSION", "Emission", draw_disk_emission, set(), "DISK"),
     ("SKY", "Sky", draw_sky, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
+    ("CAMERA_MOTION", "Camera Motion", draw_camera_motion, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
     ("BAKE", "Bake", draw_bake, set(), "BLACK_HOLE"),
     ("OBJECTS", "Objects", draw_objects, set(), "BLACK_HOLE"),
     ("QUALITY", "Quality", draw_quality, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),

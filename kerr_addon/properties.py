@@ -20,7 +20,8 @@ from bpy.props import (
     StringProperty,
 )
 
-from . import presets
+from . import motion, presets
+from .engine import api
 
 STATIC = set()  # options for properties a user would not keyframe
 PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"}  # file paths accept "//" (the .blend file's folder)
@@ -115,6 +116,16 @@ def _apply_quality(self, _context) -> None:
     in the annotation: Blender evaluates the (postponed) annotation in a namespace of its own, and
     a lambda made there cannot see this module's names when it is called."""
     presets.apply_quality(self, self.quality)
+
+
+def _error_bound_get(self) -> float:
+    """Sequence Error Bound: as set, else the engine's default (kernels/quality.py)."""
+    value = self.get("sequence_error_bound")
+    return api().DEFAULT_ERROR_BOUND if value is None else float(value)
+
+
+def _error_bound_set(self, value: float) -> None:
+    self["sequence_error_bound"] = float(value)  # where Blender stores the property itself: older files keep theirs
 
 
 class KerrSceneProperties(bpy.types.PropertyGroup):
@@ -366,8 +377,10 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
     sequence_error_bound: FloatProperty(
         name="Error Bound",
         description="Stored grids: the mean sRGB error (0 to 1; 1/255 is one 8-bit level) that interpolating between grids "
-        "may add to a frame, judged by the engine on a few thousand exactly traced pixels; smaller traces more grids",
-        default=1.0 / 255.0,
+        "may add to a frame, judged by the engine on a few thousand exactly traced pixels; smaller traces more grids. "
+        "Until set: the engine's default",
+        get=_error_bound_get,
+        set=_error_bound_set,
         soft_min=1e-4,
         soft_max=0.05,
         precision=5,
@@ -395,8 +408,8 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
     quality: EnumProperty(
         name="Quality",
         description="A measured tier of the knobs under Advanced (kernels/data/quality.json); Custom keeps them as set",
-        items=presets.QUALITY_LEVELS,
-        default="CUSTOM",
+        items=presets.quality_items,
+        default=0,  # Custom (a dynamic enum's default is its index)
         options=STATIC,
         update=_apply_quality,
     )
@@ -533,6 +546,39 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         options=STATIC,
     )
 
+    # The camera's motion relative to its local (ZAMO) frame (kerr_addon/motion.py, docs/MOTION.md)
+    camera_motion: EnumProperty(
+        name="Camera Motion",
+        description="How the camera moves: it sees the sky and the disk aberrated (crowded towards its motion), "
+        "Doppler-shifted and beamed",
+        items=motion.MODES,
+        default="REST",
+        options=STATIC,
+    )
+    camera_orbit: EnumProperty(
+        name="Orbit", description="The sense of the circular orbit", items=motion.ORBITS, default="PROGRADE", options=STATIC
+    )
+    camera_time_scale: FloatProperty(
+        name="Time Scale",
+        description="From Animation: M of coordinate time per frame (GM/c³ of the hole's mass per frame); the camera's "
+        "speed from its keyframes is its distance per frame over this",
+        default=10.0,
+        min=0.0,
+        soft_min=0.01,
+        soft_max=1000.0,
+        precision=3,
+    )
+    camera_velocity: FloatVectorProperty(
+        name="Velocity",
+        description="Manual: the camera's velocity relative to its local (ZAMO) frame, in units of c, along e_r "
+        "(away from the hole), e_θ (towards the Empty's −Z) and e_φ (the hole's rotation direction); |β| < 1",
+        size=3,
+        default=(0.0, 0.0, 0.0),
+        soft_min=-0.99,
+        soft_max=0.99,
+        precision=4,
+        step=1,
+    )
 
 CLASSES = (KerrSceneProperties,)
 

@@ -59,7 +59,8 @@ T_COLOR = "tests/kernels/test_color.py"
 T_SHADING = "tests/kernels/test_shading.py"
 T_HASH = "tests/addon/test_content_hash.py tests/addon/test_content_hash_resolution.py"
 T_SEQ = "tests/addon/test_sequence.py tests/addon/test_camera_sequence.py"
-T_SEQ_KEY = "tests/addon/test_sequence.py::test_a_grid_is_keyed_on_what_its_geodesics_depend_on"
+T_MOTION = "tests/kernels/test_motion.py"
+T_SEQ_KEY = "tests/kernels/test_grid_key.py tests/kernels/test_plan.py::test_a_stored_grid_of_other_inputs_is_traced_again"
 T_FUNCS = "tests/kernels/test_interpolation_funcs.py"
 T_SEE = "tests/kernels/test_grid.py::test_full_refinement_reproduces_see_through_per_pixel_exactly tests/kernels/test_grid.py::test_see_through_grid_matches_per_pixel"
 T_ORBIT = "tests/kernels/test_grid_store.py::test_an_orbit_needs_one_grid"
@@ -81,7 +82,8 @@ class Mutation:
 
     @property
     def module(self) -> str:
-        return Path(self.file).stem
+        path = Path(self.file)
+        return f"bench.{path.stem}" if path.parts[0] == "bench" else path.stem
 
 
 MUTATIONS = [
@@ -190,6 +192,14 @@ MUTATIONS = [
     Mutation("S5", "kernels/shading.py", "blackbody_color", "if T <= wp.float64(0.0):\n        return wp.vec3f(0.0, 0.0, 0.0)\n    x = (float(wp.log10(T))",
              "if T <= wp.float64(0.0):\n        return wp.vec3f(0.0, 0.0, 0.0)\n    x = (float(wp.log10(T * wp.float64(1.02)))",
              "colour looked up at 1.02 gT", T_BB + "::test_rendered_disk_colour_is_the_blackbody_at_gT"),
+    # --- a moving camera (kernels/projection.py boost, kernels/shading.py sky) ---------------
+    Mutation("MV1", "kernels/projection.py", "boost_look", "nf = (n + (gamma_k * nb) * beta - gamma * beta)",
+             "nf = (n + (gamma_k * nb) * beta + gamma * beta)", "aberration towards the wrong side", T_MOTION),
+    Mutation("MV2", "kernels/projection.py", "observer_doppler", "(gamma * (type(gamma)(1.0) - wp.dot(n, beta)))",
+             "(gamma * (type(gamma)(1.0) + wp.dot(n, beta)))", "Doppler factor of the opposite motion", T_MOTION),
+    Mutation("MV3", "kernels/shading.py", "sky_seen", "g4 = g2 * g2", "g4 = g2 * g", "sky beaming D³ instead of D⁴", T_MOTION),
+    Mutation("MV4", "kernels/shading.py", "sky_seen", "d = blackbody_chroma(ds, g * T) - blackbody_chroma(ds, T)",
+             "d = blackbody_chroma(ds, T) - blackbody_chroma(ds, T)", "black-body sky keeps its colour", T_MOTION),
     # --- kernels/grid/refine.py (refinement rule) -------------------------------------------
     Mutation("R1", "kernels/grid/refine.py", "interpolation_error", "return wp.max(twist, d) * type(scale)(0.125)",
              "return wp.max(twist, d) * type(scale)(0.0625)", "interpolation-error estimate halved", T_PIN),
@@ -263,7 +273,7 @@ MUTATIONS = [
              "256x128 (mean error against a per-pixel 8x8 reference 1.4e-4 → 1.6e-4)."),
     Mutation("A2", "kernels/antialias.py", "box_filter_kernel", "rgba[pixels[e]] = acc / float(kk)",
              "rgba[pixels[e]] = acc / float(kk + 1)", "edge AA box filter divides by k² + 1", T_AA),
-    Mutation("A3", "kernels/antialias.py", "subpixel_looks_kernel", "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step",
+    Mutation("A3", "kernels/antialias.py", "subpixel_point", "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step",
              "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k))) * step",
              "edge AA sub-pixel samples shifted half a cell left", T_AA),
     # --- kernels/viewport (free movement: the lattice of grids) ------------------------------
@@ -301,10 +311,11 @@ MUTATIONS = [
     Mutation("IO3", "kernels/io.py", "srgb8_float32", "out = base[i] + step[i] * (bits >= threshold[i])",
              "out = base[i] + step[i] * (bits > threshold[i])",
              "the 8-bit encoding one float32 step late at every level change", "tests/kernels/test_color.py"),
-    Mutation("BG1", "kernels/bench_grid.py", "bench_grid", "walls = render_wall_ms(scene, grid_settings, repeat)",
+    # --- bench/grid.py (a benchmark that timed the wrong renders) -----------------------------
+    Mutation("BG1", "bench/grid.py", "bench_grid", "walls = render_wall_ms(scene, grid_settings, repeat)",
              "walls = render_wall_ms(scene, settings, repeat)",
-             "the grid benchmark's render() walls timing per-pixel renders (the bug found in session 13)",
-             "tests/kernels/test_grid.py::test_the_grid_benchmark_times_grid_renders"),
+             "the grid benchmark's render() walls timing per-pixel renders (a bug once found in it)",
+             "tests/bench/test_grid_bench.py::test_the_grid_benchmark_times_grid_renders"),
     # --- kernels/cli_args.py, kernels/paths/schedule.py (options refused, not ignored) ---------
     Mutation("CL1", "kernels/cli_args.py", "check_unused_options",
              'given = [n for n in UNUSED_CAMERA_OPTIONS.get(args.projection, ()) if getattr(args, n) is not None]',
@@ -324,14 +335,14 @@ MUTATIONS = [
     Mutation("B1", "kerr_addon/bridge.py", "bake_input",
              '        "camera": [float(f"{scene.camera.r:.6g}"), round(scene.camera.theta, 6), round(scene.camera.phi, 6)],\n',
              "", "the camera left out of the bake's content hash (a moved camera reuses a stale frame)", T_HASH),
-    Mutation("B2", "kerr_addon/bake.py", "run_job", "if skip_if_current and is_current(job.path, job.content_hash):",
-             "if skip_if_current and os.path.exists(job.path):",
+    Mutation("B2", "kerr_addon/bake.py", "run_frame", "if is_current(one.path, one.content_hash):",
+             "if os.path.exists(one.path):",
              "resume skips any existing frame whatever its hash (changed settings keep old frames)", T_HASH),
-    Mutation("SQ1", "kerr_addon/sequence.py", "grid_key", '"spin": sc.spin, ', "",
+    Mutation("SQ1", "kernels/grid/key.py", "grid_key", '        "spin": res.spin,\n', "",
              "a stored grid is keyed without the spin (another spin's grid is reused)", T_SEQ_KEY),
-    Mutation("SQ2", "kerr_addon/sequence.py", "grid_key", "bool(d.opacity < 1.0), ", "",
+    Mutation("SQ2", "kernels/grid/key.py", "grid_key", '        "through": bool(grid.through),\n', "",
              "a stored grid is keyed without the disk's transparency (an opaque grid has no behind values)", T_SEQ_KEY),
-    Mutation("SQ3", "kerr_addon/sequence.py", "_same_run", "return max(abs(p - q) for p, q in zip(la, lb)) <= LOOK_TOL",
+    Mutation("SQ3", "kernels/paths/plan.py", "same_run", "return max(abs(p - q) for p, q in zip(la, lb)) <= LOOK_TOL",
              "return True", "a turning camera's frames share one grid schedule (a pinhole grid is traced for one orientation)",
              T_SEQ),
     Mutation("B3", "kerr_addon/bridge.py", "file_digest", "digest = _digests[key] = h.hexdigest()",
@@ -525,7 +536,8 @@ def markdown(report) -> str:
         "repository; its test selection ran there (see the tool's docstring). Scope: kernels/ (metric,",
         "geodesic, disk, color, shading per-hit functions, grid refinement rule, frame interpolation,",
         "blends between grids and the shadow stretch, stereo eyes, edge anti-aliasing) and what a bake is",
-        "keyed on (kerr_addon/bridge.py, bake.py). Re-anchor after a refactor with `python tools/mutate.py --check`.",
+        "keyed on (kerr_addon/bridge.py, bake.py), and a benchmark that once timed the wrong renders (bench/grid.py).",
+        "Re-anchor after a refactor with `python tools/mutate.py --check`.",
         "",
         f"Last run: {report['created']} on `{report['host']}`, Python {report['python']}, warp {report['warp']}.",
         "",

@@ -34,8 +34,9 @@ import numpy as np
 import warp as wp
 
 from ..enums import Projection as ProjectionKind
-from ..grid import default_levels
+from ..grid import grid_levels
 from ..pipeline import resolve_render
+from ..motion import check_velocity
 from ..projection import Projection
 from ..scene import Camera, RenderSettings, Scene, ValidationError
 from ..session import Session
@@ -102,9 +103,8 @@ class ViewportEngine:
         probe = self._scene_at(50.0, 0.3)  # any valid camera: checks the scene once
         res = resolve_render(probe, self.settings)
         self.variant = res.variant
-        lo, hi = default_levels(self.settings)
-        self.levels = (grid.min_level if grid.min_level is not None else lo, grid.max_level if grid.max_level is not None else hi)
-        self.geo = geodesic_key(scene, self.settings, self.levels)
+        self.levels = grid_levels(self.settings)
+        self.geo = geodesic_key(probe, self.settings, self.levels)  # the camera is not in it
         self.textures = SceneTextures(res, cache=self.session.textures)
         self._sky = self.textures.sky()  # builds the sky's summed-area table now, not on a redraw
         self._ds = self.textures.disk
@@ -260,11 +260,12 @@ class ViewportEngine:
             return self.result
         v = self.variant
         rgba, display, _host = self._out(view.width, view.height)
-        proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg,
-                          shift_x=view.shift_x, shift_y=view.shift_y, look=view.look).params(v.precision)  # fmt: skip
+        proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg, shift_x=view.shift_x,
+                          shift_y=view.shift_y, look=view.look, velocity=check_velocity(view.velocity)).params(v.precision)  # fmt: skip
+        sky = self._sky if proj.boost == 0 else self.textures.sky(moving=True)  # a moving eye: the sky's colour temperatures
         ds = self._ds
         ds.r_cam, ds.th_cam = wp.float64(view.r), wp.float64(view.theta)  # the view's own redshift
-        wp.launch(view_kernel[v.precision], dim=view.width * view.height, inputs=[proj, view_grids(v, grids, view.phi), self._sky, ds],
+        wp.launch(view_kernel[v.precision], dim=view.width * view.height, inputs=[proj, view_grids(v, grids, view.phi), sky, ds],
                   outputs=[rgba, display], device=v.device, stream=self.stream)  # fmt: skip
         nodes = [(g.node, w) for g, w in grids]
         self.result = UpdateResult(rgba, display, view.width, view.height, nodes, hit, n_hit, n_want, 1e3 * (time.perf_counter() - t0), found=how)

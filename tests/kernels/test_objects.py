@@ -1,4 +1,4 @@
-"""The object pass (kernels/objects.py) against references written here or in tests/reference_kerr.py.
+"""The object pass (kernels/objects/) against references written here or in tests/reference_kerr.py.
 
 - a = 0, a sphere straight behind the hole: which pixels see it (the Einstein ring and its
   higher orders) from the Schwarzschild orbit equation u'' = 3u² − u, integrated in this file

@@ -1,7 +1,6 @@
-"""The disk summary and shadow stretch of frames between grids (kernels/paths/summary.py; issue
-10, items 3, 4 and 9): edges found where an independent per-pixel trace puts them, a
-deterministic build, the measured order of convergence to exact frames, the disk-plane crossing
-and bad paths."""
+"""The disk summary and shadow stretch of frames between grids (kernels/paths/summary.py): edges
+found where an independent per-pixel trace puts them, a deterministic build, the measured order
+of convergence to exact frames, the disk-plane crossing and bad paths."""
 
 from __future__ import annotations
 
@@ -12,8 +11,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from bench.errors import image_error
 from kernels import Camera, RenderSettings, preset, render
-from kernels.bench_grid import image_error
 from kernels.cli import main
 from kernels.geodesic import HORIZON
 from kernels.grid import AdaptiveGrid, default_levels
