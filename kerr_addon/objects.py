@@ -29,16 +29,19 @@ stops the render with its name; the pass's memory is checked before it runs.
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import string
 import sys
+import tempfile
 
 import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 from mathutils import Matrix, Vector
 
-from . import bake, bridge
+from . import bridge
 from . import world as world_nodes
 from .engine import api
 
@@ -225,14 +228,29 @@ def far_ray(cam_eval, bounds) -> tuple[np.ndarray, np.ndarray]:
     return np.array(origin, float), np.array(to_cam @ u, float)
 
 
-def map_paths(bl_scene) -> dict[str, str]:
-    folder = bake.bake_folder(bl_scene)
+_maps_folder: str | None = None
+
+
+def maps_folder() -> str:
+    """This Blender process's own folder of maps (a temporary folder, removed at exit): the lens
+    reads fixed paths, and render-farm workers sharing a bake folder must not overwrite each
+    other's frames."""
+    global _maps_folder
+    if _maps_folder is None or not os.path.isdir(_maps_folder):
+        _maps_folder = tempfile.mkdtemp(prefix="kerr_objects_")
+        atexit.register(shutil.rmtree, _maps_folder, True)
+    return _maps_folder
+
+
+def map_paths(_bl_scene=None) -> dict[str, str]:
+    """The files the lens and the compositor read (:data:`MAP_FILES` in :func:`maps_folder`)."""
+    folder = maps_folder()
     return {name: os.path.join(folder, file) for name, file in MAP_FILES.items()}
 
 
 def object_pass(bl_scene, depsgraph=None, frame: int | None = None) -> dict:
     """Run the engine's object pass for the scene camera at this frame and write the maps
-    (:data:`MAP_FILES` in the bake folder). Returns the pass's stats, with "objects" (names) and
+    (:func:`map_paths`). Returns the pass's stats, with "objects" (names) and
     "path" (the maps). Raises the expected errors (bridge.expected_errors(): ObjectsError for an
     object inside the horizon, BudgetError where the pass does not fit)."""
     k_mod = api()
@@ -257,7 +275,6 @@ def object_pass(bl_scene, depsgraph=None, frame: int | None = None) -> dict:
     frame_map = k_mod.map_frame(camera_space(cam_eval, hole_eval, upm), fo, fd)
     maps = k_mod.trace_objects(inp.scene, settings, mesh, frame_map)
     paths = map_paths(bl_scene)
-    bake.check_writable(os.path.dirname(paths["origin"]))
     k_mod.write_maps(maps, paths, {"frame": bl_scene.frame_current if frame is None else frame, "objects": list(names)})
     return {**maps.stats, "objects": list(names), "triangles": int(len(faces)), "path": paths["origin"], "maps": maps, "margin": m}
 
