@@ -34,7 +34,7 @@ import sys
 import bpy
 from bpy.app.handlers import persistent
 
-from . import animation, bake, bridge, stereo
+from . import animation, bake, bridge, objects, stereo
 from . import world as world_nodes
 from .engine import api
 
@@ -88,6 +88,10 @@ def on_render_init(scene, *_args) -> None:
     R.active, R.frame, R.failed, R.user_filepath = True, None, None, None
     _drop_session()
     stereo.prepare_render(scene)  # the per-eye compositor set up before the job (kerr_addon/stereo.py)
+    try:
+        objects.prepare_render(scene)  # lensed objects: the lens and the compositor (kerr_addon/objects.py)
+    except bridge.expected_errors() as exc:
+        fail_render(scene, bridge.describe_error(exc))
 
 
 def _drop_session() -> None:
@@ -108,6 +112,7 @@ def on_render_done(scene, *_args) -> None:
         scene.render.filepath = R.user_filepath
     R.active, R.frame, R.failed, R.user_filepath = False, None, None, None
     _drop_session()
+    objects.restore(scene)
     if failed is not None and command_line_render():
         print(f"Kerr: render failed: {failed}", file=sys.stderr, flush=True)
         sys.stdout.flush()
@@ -166,6 +171,7 @@ def on_frame_change_post(scene, depsgraph=None) -> None:
     try:
         sky_for_render(scene, depsgraph)
         stereo.for_render(scene, depsgraph, session=R.session)  # per-eye backgrounds (kerr_addon/stereo.py)
+        objects.for_render(scene, depsgraph)  # the frame's object pass (kerr_addon/objects.py)
     except bridge.expected_errors() as exc:
         fail_render(scene, bridge.describe_error(exc))
     except api().RenderCancelled:
@@ -185,9 +191,11 @@ def register() -> None:
     for handlers, fn in HANDLERS:
         if fn not in handlers:
             handlers.append(fn)
+    objects.register()
 
 
 def unregister() -> None:
+    objects.unregister()
     for handlers, fn in HANDLERS:
         while fn in handlers:
             handlers.remove(fn)
