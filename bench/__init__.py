@@ -20,10 +20,12 @@ Engine speed and accuracy
     stereo          stereo cost and disparity (docs/STEREO.md)
     replay_nav      the viewport's recorded navigation, redraw times and error (docs/VIEWPORT.md)
     motion          a moving camera's cost: moving against rest, rest against another checkout (docs/MOTION.md)
+    objects         the object pass of a 1920×1080 frame of a 100 k-triangle scene (docs/OBJECTS.md)
 
 Through the add-on (the pip ``bpy`` module) and farms
     sequence        Bake Animation, every frame exact against stored grids
     camera_bake     camera bake against the full sky at equal pixel density
+    objects_cycles  the lensed Cycles render against an ordinary one of the same objects
     farm_devices    the same stored-grid frames made on several devices (docs/FARM.md)
     farm_sim        a farm's throughput: measured files, simulated workers (docs/FARM.md)
     soak            the fault-and-soak suite (``make soak``; docs/RELIABILITY.md)
@@ -31,6 +33,7 @@ Through the add-on (the pip ``bpy`` module) and farms
 Figures from JSON (OpenImageIO)
     plot_tradeoff   the trade-off's Pareto figures and the extremes heat maps
     disk_figures    the thesis' disk figure scenes (docs/DISK.md)
+    objects_figures the before/after figures of docs/OBJECTS.md (pip bpy, Cycles)
 
 Shared: common.py (JSON header, commit, atomic writes, exit 2 on bad input), errors.py (the
 reference and the error measures), preview_error.py (the same errors on the device, for 4K runs).

@@ -10,6 +10,8 @@ there is) and :func:`device_failure` (a failure another device may not have: the
 fallback). Quality tiers: ``quality`` (kernels/quality.py). Stereo (:class:`Stereo`,
 :func:`render_stereo`), the viewport (:class:`ViewportEngine`), files (:func:`write_exr`,
 :func:`read_exr_header`) and the compiled kernels (``aot``, :func:`install_shipped_kernels`).
+Scene objects met along the geodesics (kernels/objects/): :class:`SceneMesh`,
+:func:`trace_objects`, :func:`write_maps`.
 """
 
 from __future__ import annotations
@@ -19,10 +21,11 @@ import os
 from . import aot, motion, quality
 from .autoprecision import settle
 from .grid import check_levels, grid_levels
-from .io import OutputError, process_alive, read_exr_header, stale_temporaries, write_exr, write_multiview_exr
+from .io import OutputError, process_alive, read_exr_header, stale_temporaries, write_data_exr, write_exr, write_multiview_exr
 from .memory import BudgetError, bytes_per_pixel, check_memory, record_bytes
 from .metric import isco_radius, photon_orbit_radius
 from .motion import MotionError
+from .objects import ObjectsError, SceneMesh, check_objects_memory, map_frame, trace_objects, write_maps
 from .paths.plan import (
     GRID_FOLDER, HASH_KEY, LOOK_TOL, PLAN_NAME, SEQUENCE_KEY, FrameInput, Plan, Progress, SequenceError, bake_frames,
     bake_grids, check_path, frame_file, frame_is_done, load_plan, plan_path, sweep, write_plan,
@@ -92,4 +95,5 @@ __all__ = [
     "hole_radii", "install_shipped_kernels", "load_plan", "motion", "plan_path", "prepare", "preset", "process_alive", "quality", "read_exr_header",
     "record_bytes", "render", "render_stereo", "resolve", "resolve_render", "settle", "stale_temporaries", "sweep",
     "validate", "view_from_matrices", "write_exr", "write_multiview_exr", "write_plan",
+    "ObjectsError", "SceneMesh", "check_objects_memory", "map_frame", "trace_objects", "write_data_exr", "write_maps",
 ]  # fmt: skip

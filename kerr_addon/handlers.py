@@ -53,7 +53,7 @@ import threading
 import bpy
 from bpy.app.handlers import persistent
 
-from . import animation, bake, bridge, stereo
+from . import animation, bake, bridge, objects, stereo
 from . import world as world_nodes
 from .engine import api
 
@@ -149,9 +149,14 @@ def on_render_init(scene, *_args) -> None:
     if command_line_render():  # -a, -f: an animation, each frame checked by the frame handlers
         with contextlib.suppress(*bridge.expected_errors()):  # the first frame's own check reports it
             stereo.prepare_render(scene)  # the per-eye compositor set up before the job (kerr_addon/stereo.py)
+        try:
+            objects.prepare_render(scene)  # lensed objects: the lens and the compositor (kerr_addon/objects.py)
+        except bridge.expected_errors() as exc:
+            fail_render(scene, bridge.describe_error(exc))
         return
     try:
         check_frame(scene, _viewport_depsgraph(scene), at_init=True)
+        objects.prepare_render(scene)  # lensed objects: the lens and the compositor (kerr_addon/objects.py)
     except bridge.expected_errors() as exc:
         fail_render(scene, _on_frame(scene, exc), at_init=True)
     except api().RenderCancelled:
@@ -197,6 +202,7 @@ def on_render_done(scene, *_args) -> None:
     R.last_failure = failed
     _remove_blocker()
     _drop_session()
+    objects.restore(scene)
     if failed is None:
         return
     if command_line_render():
@@ -229,6 +235,7 @@ def check_frame(scene, depsgraph=None, session=None, at_init: bool = False) -> N
         stereo.for_render(scene, depsgraph, session=R.session, during_render=False)
     else:
         stereo.for_render(scene, depsgraph, session=session)  # per-eye backgrounds (kerr_addon/stereo.py)
+        objects.for_render(scene, depsgraph)  # the frame's object pass (kerr_addon/objects.py)
 
 
 def sky_for_render(scene, depsgraph=None, quiet: bool = False) -> bake.BakeJob | None:
@@ -310,9 +317,11 @@ def register() -> None:
     for handlers, fn in HANDLERS:
         if fn not in handlers:
             handlers.append(fn)
+    objects.register()
 
 
 def unregister() -> None:
+    objects.unregister()
     for handlers, fn in HANDLERS:
         while fn in handlers:
             handlers.remove(fn)
