@@ -134,7 +134,11 @@ def _pixel_angle(settings: RenderSettings, camera=None) -> float:
     """The camera's smallest pixel as an angle of the ZAMO frame the rays are traced in: a moving
     camera's image magnifies the ZAMO's directions towards its motion by up to γ(1 + β), so an
     error of the traced directions moves its image by that much more (docs/MOTION.md)."""
-    pixel = float(Projection.of(settings).pixel_angle)
+    proj = Projection.of(settings)
+    if settings.projection == "orthographic":  # a length on the view plane: the angle it spans from the hole at the camera's r
+        pixel = float(proj.plane_pixel) / max(float(camera.r) if camera is not None else 1.0, 1.0)
+    else:
+        pixel = float(proj.pixel_angle)
     v = None if camera is None else check_velocity(camera.velocity)
     if v is None:
         return pixel

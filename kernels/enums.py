@@ -50,6 +50,7 @@ class Projection(Option):
     PINHOLE = 1  # perspective: fov or lens over sensor, sensor fit, shift, pixel aspect
     FISHEYE_EQUIDISTANT = 2  # Cycles' panoramic camera: θ proportional to the radius (fov)
     FISHEYE_EQUISOLID = 3  # Cycles' panoramic camera: r = 2 f sin(θ/2) (lens over sensor)
+    ORTHOGRAPHIC = 4  # parallel rays from a plane of origins (Blender's orthographic camera): per pixel
 
 
 class SensorFit(Option):

@@ -18,12 +18,12 @@ from .autoprecision import AUTO, PrecisionChoice, settle
 from .enums import Method
 from .grid import AdaptiveGrid, GridFrame, check_levels, grid_levels
 from .pixel import batch_aovs, shade
-from .projection import Projection
+from .projection import Projection, device_rays
 from .resolved import Resolved, resolve
 from .results import RenderResult, half_beauty, render_metadata, to_host
 from .session import Session
 from .stats import frame_stats, ray_stats
-from .scene import METHODS, RenderSettings, Scene, validate
+from .scene import METHODS, RenderSettings, Scene, ValidationError, validate
 from .textures import SceneTextures
 from .tracer import RayBatch, Tracer
 from .variant import resolve_variant
@@ -80,7 +80,10 @@ def render(
     if choice is None:
         settings, choice = prepare(scene, settings)
     res = resolve_render(scene, settings, validated=True)
-    if Method.parse(settings.method) == Method.GRID:
+    if settings.projection == "orthographic":  # parallel rays, each from its own origin (kernels/projection.py)
+        rays = orthographic_rays(res, settings)
+        result = render_pixels(res, settings, progress, session=session, aovs=aovs, half=half, rays=rays)
+    elif Method.parse(settings.method) == Method.GRID:
         result = render_grid(
             scene, settings, *grid_levels(settings), settings.deform_bound, progress, session=session, aovs=aovs, half=half,
             resolved=res,
@@ -89,6 +92,25 @@ def render(
         result = render_pixels(res, settings, progress, session=session, aovs=aovs, half=half)
     result.metadata["precision_choice"] = choice.as_dict()
     return result
+
+
+def orthographic_rays(res: Resolved, settings: RenderSettings):
+    """The device rays (looks, origins, E_c/E_F) of an orthographic camera (Projection.orthographic_rays),
+    every origin checked to lie between the resolved stop and escape radii (a ray that starts
+    inside r_stop is taken as captured, one beyond r_escape as escaped): ValidationError otherwise."""
+    cam = res.scene.camera
+    proj = Projection.of(settings, cam.velocity)
+    dirs, origins, rot = proj.orthographic_rays(cam)
+    lo, hi = float(origins[:, 0].min()), float(origins[:, 0].max())
+    if lo <= res.r_stop:
+        raise ValidationError(
+            f"the orthographic view plane ({settings.ortho_scale:g} M across) passes within r = {lo:.4g} M of the hole, inside "
+            f"r = {res.r_stop:.4g} M where rays count as captured: make the Orthographic Scale smaller or move the camera back"
+        )  # fmt: skip
+    if hi >= res.r_escape:
+        raise ValidationError(f"the orthographic view plane ({settings.ortho_scale:g} M across) reaches r = {hi:.4g} M, beyond "
+                              f"r = {res.r_escape:.4g} M where rays count as escaped: make the Orthographic Scale smaller")  # fmt: skip
+    return device_rays(dirs, origins, rot, res.variant, cam.velocity)
 
 
 def render_pixels(
@@ -210,4 +232,4 @@ def render_grid(
     return RenderResult(beauty=beauty, aovs=images, metadata=metadata, stats=stats)
 
 
-__all__ = ["prepare", "render", "render_grid", "render_pixels", "resolve_render"]
+__all__ = ["orthographic_rays", "prepare", "render", "render_grid", "render_pixels", "resolve_render"]

@@ -31,6 +31,18 @@ cosθ·forward + sinθ (d/|d|)·(right, up). Cycles traces no ray beyond the fis
 |d| > 2f sin(fov/4)); there the formulas are continued (θ grows on; the equisolid argument is
 clamped at 1) so every pixel has a finite direction.
 
+Orthographic (``orthographic``), as Blender's orthographic camera: every ray looks along forward,
+from its own origin on the view plane through the camera; the pixel's plane offset along the
+camera's right and up is the pinhole's p_x, p_y with the plane's half extent ``ortho_scale``/2 (M,
+across the fitted axis) in the tangent's place (Blender's shift is a fraction of the Orthographic
+Scale). The plane and the parallel lines are those of Blender's space, the Boyer–Lindquist
+coordinates read as spherical ones (the add-on's placement of every object, kerr_addon/bridge.py):
+:meth:`Projection.orthographic_rays` gives each ray its origin (r, θ, φ) and its direction in the
+origin's ZAMO frame, traced per pixel (``render_pixels(rays=...)``, as kernels/stereo.py's ODS
+eyes; the shading's camera redshift stays the camera's: a plane from r to r + Δr shifts g by
+O(M Δr/r²), 0.6 % from 50 to 70 M). No adaptive grid and no edge supersampling: each ray has its
+own origin.
+
 The camera's orientation in its ZAMO frame (``look``: a rotation R, rows in (forward, right,
 up); :func:`look_matrix` builds it from yaw, pitch, roll) turns every look direction: N ← R·N,
 the columns of R being the camera's own forward, right and up. The host :class:`Projection` owns
@@ -58,12 +70,12 @@ import warp as wp
 
 from .enums import Projection as ProjectionKind
 from .enums import SensorFit, warp_constants
-from .motion import boost_frame, check_velocity
+from .motion import boost_frame, check_velocity, zamo_displacement
 from .variant import MODULE_OPTIONS, TYPES, ScalarTypes, Variant, precision_kernel, precision_struct
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
-EQUIRECT, PINHOLE, FISHEYE_EQUIDISTANT, FISHEYE_EQUISOLID = warp_constants(ProjectionKind)
+EQUIRECT, PINHOLE, FISHEYE_EQUIDISTANT, FISHEYE_EQUISOLID, ORTHOGRAPHIC = warp_constants(ProjectionKind)
 
 IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 ORTHONORMAL_TOLERANCE = 1.0e-6  # |RᵀR − I| and |det R − 1| a look matrix may have (float32 input)
@@ -118,6 +130,8 @@ def camera_direction(proj: Any, x: Any, y: Any):
     half = type(x)(0.5)
     width = proj.width
     height = proj.height
+    if proj.kind == ORTHOGRAPHIC:
+        return wp.vector(one, type(x)(0.0), type(x)(0.0))  # every ray along forward, from its own origin
     if proj.kind == EQUIRECT:
         psi = two * type(x)(wp.pi) * (x / width - half)
         vartheta = type(x)(wp.pi) * (y / height)
@@ -276,6 +290,7 @@ class Projection:
     margin: int = 0  # extra pixels on every side of the frame (not equirect)
     look: tuple[float, ...] | None = None  # 3x3 rotation, row-major (None: the identity)
     velocity: tuple[float, float, float] | None = None  # the camera's β (e_r, e_θ, e_φ); None: at rest
+    ortho_scale: float | None = None  # orthographic: the view plane's extent across the fitted axis (M)
 
     @classmethod
     def of(cls, settings, velocity=None) -> Projection:
@@ -287,7 +302,7 @@ class Projection:
             None if settings.lens_mm is None else float(settings.lens_mm), float(settings.sensor_width_mm),
             float(settings.sensor_height_mm), SensorFit.parse(settings.sensor_fit), float(settings.shift_x),
             float(settings.shift_y), float(settings.pixel_aspect), int(settings.margin), check_look(settings.look),
-            check_velocity(velocity),
+            check_velocity(velocity), None if getattr(settings, "ortho_scale", None) is None else float(settings.ortho_scale),
         )  # fmt: skip
 
     @property
@@ -325,7 +340,10 @@ class Projection:
 
     @property
     def fit_tan_half(self) -> float:
-        """Pinhole: tangent of half the field of view across the fitted axis."""
+        """Pinhole: tangent of half the field of view across the fitted axis; orthographic: half
+        the view plane's extent there (M), which plays the tangent's part in every formula."""
+        if self.kind == ProjectionKind.ORTHOGRAPHIC:
+            return 0.5 * float(self.ortho_scale)
         if self.lens_mm is not None:
             sensor = self.sensor_width_mm if self.sensor_fit != SensorFit.VERTICAL else self.sensor_height_mm
             return 0.5 * sensor / self.lens_mm
@@ -359,7 +377,7 @@ class Projection:
 
     def plane_shift(self) -> tuple[float, float]:
         """The lens shift in the plane's units (module docstring)."""
-        if self.kind == ProjectionKind.PINHOLE:
+        if self.kind in (ProjectionKind.PINHOLE, ProjectionKind.ORTHOGRAPHIC):
             s = 2.0 * self.fit_tan_half
             return self.shift_x * s, self.shift_y * s
         if self.kind == ProjectionKind.EQUIRECT:
@@ -373,12 +391,60 @@ class Projection:
         its tangent extent 2t/W_f (× c vertically) for a pinhole, the fisheye's θ per pixel."""
         if self.kind == ProjectionKind.EQUIRECT:
             return math.pi / self.height
+        if self.kind == ProjectionKind.ORTHOGRAPHIC:
+            raise ValueError("an orthographic pixel is a length, not an angle: Projection.plane_pixel (M)")
         w, h = self.frame_size
         if self.kind == ProjectionKind.PINHOLE:
             a = 2.0 * self.tan_half_fov / w
             return a if self.ycor >= 1.0 else a * self.ycor
         ex, ey = self.fisheye_extent()
         return min(ex / w, ey / h)
+
+    @property
+    def plane_pixel(self) -> float:
+        """Orthographic: the smaller side of a pixel on the view plane (M)."""
+        w, _h = self.frame_size
+        a = 2.0 * self.tan_half_fov / w
+        return a if self.ycor >= 1.0 else a * self.ycor
+
+    def plane_points(self) -> np.ndarray:
+        """Orthographic: (H·W, 2) offsets (right, up) in M on the view plane of every pixel centre,
+        row-major: Blender's orthographic view plane (``BKE_camera_params_compute_viewplane``: the
+        Orthographic Scale spans the fitted axis, the shift is a fraction of it), the pinhole's
+        p_x, p_y of the module docstring with the plane's half extent for the tangent."""
+        w, h = self.frame_size
+        t = self.tan_half_fov
+        sx, sy = self.plane_shift()
+        x = np.arange(self.width, dtype=np.float64) + 0.5 - self.margin
+        y = np.arange(self.height, dtype=np.float64) + 0.5 - self.margin
+        px = (2.0 * x / w - 1.0) * t + sx
+        py = (1.0 - 2.0 * y / h) * t * (h * self.ycor) / w + sy
+        gx, gy = np.meshgrid(px, py)
+        return np.stack([gx.ravel(), gy.ravel()], -1)
+
+    def orthographic_rays(self, camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Orthographic: per pixel (the camera frame's look, its origin (r, θ, φ), the rotation
+        into the origin's ZAMO frame), host float64, for :func:`device_rays`. Each ray starts on
+        the view plane through the camera, at its plane offset along the camera's right and up,
+        and runs along the camera's forward, parallel: a plane and parallel lines of Blender's
+        space, whose coordinates are the Boyer–Lindquist ones read as spherical (kerr_addon/bridge.py
+        places every object so), the direction carried to each origin through that flat frame
+        (:func:`carried_look`). A moving camera's plane is its rest frame's: the ZAMO measures the
+        offsets as kernels/motion.zamo_displacement says, and each origin moves with the camera's
+        velocity carried likewise (the boost of :func:`device_rays`)."""
+        look = np.asarray(IDENTITY if self.look is None else self.look, np.float64).reshape(3, 3)
+        plane = self.plane_points()
+        d = plane[:, :1] * look[:, 1] + plane[:, 1:] * look[:, 2]  # camera right, up in the ZAMO's (forward, right, up)
+        d = zamo_displacement(self.velocity, d)
+        st, ct, sp, cp = math.sin(camera.theta), math.cos(camera.theta), math.sin(camera.phi), math.cos(camera.phi)
+        at = float(camera.r) * np.array([st * cp, st * sp, ct])
+        pos = at + d @ frame_axes(camera.theta, camera.phi).T
+        r = np.linalg.norm(pos, axis=-1)
+        theta = np.arccos(np.clip(pos[:, 2] / r, -1.0, 1.0))
+        phi = np.arctan2(pos[:, 1], pos[:, 0])
+        rot = carried_look(camera, theta, phi, np.eye(3))
+        dirs = np.broadcast_to(look[:, 0], plane.shape[:1] + (3,))
+        return np.ascontiguousarray(dirs), np.stack([r, theta, phi], -1), rot
 
     def params(self, precision: str):
         """The :data:`ProjectionParams` of this projection in ``precision``."""
@@ -389,7 +455,7 @@ class Projection:
         p.width, p.height, p.tan_half_fov = T(self.width), T(self.height), T(self.tan_half_fov)
         w, h = self.frame_size
         p.margin, p.frame_w = T(self.margin), T(w)
-        if self.kind == ProjectionKind.PINHOLE:
+        if self.kind in (ProjectionKind.PINHOLE, ProjectionKind.ORTHOGRAPHIC):
             p.frame_h = T(h * self.ycor)
             p.extent_x = p.extent_y = T(0.0)
         else:
@@ -428,6 +494,65 @@ class Projection:
         return looks.numpy()
 
 
+def frame_axes(theta, phi) -> np.ndarray:
+    """(..., 3, 3): columns the ZAMO axes (forward, right, up) = (−e_r, e_φ, −e_θ) as flat
+    Cartesian vectors at (θ, φ) (the Boyer–Lindquist coordinates read as spherical ones: the
+    local Cartesian frame of kernels/stereo.py and of Blender's scene, kerr_addon/bridge.py)."""
+    st, ct, sp, cp = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
+    z = np.zeros_like(st)
+    fwd = -np.stack([st * cp, st * sp, ct], -1)
+    right = np.stack([-sp, cp, z], -1)
+    up = -np.stack([ct * cp, ct * sp, -st], -1)
+    return np.stack([fwd, right, up], -1)
+
+
+
+def carried_look(camera, theta, phi, look: np.ndarray) -> np.ndarray:
+    """The orientation(s) (..., 3, 3) at (θ, φ) that point where ``look`` (3, 3) points at the
+    camera: Q·R with Q = F_eyeᵀ F_cam (frame_axes)."""
+    q = np.swapaxes(frame_axes(theta, phi), -1, -2) @ frame_axes(camera.theta, camera.phi)
+    return q @ look
+
+
+
+@precision_kernel(lambda t: {
+    "dirs": wp.array(dtype=t.vec3), "rot": wp.array(dtype=wp.types.matrix(shape=(3, 3), dtype=t.scalar)),
+    "proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3),
+})  # fmt: skip
+def eye_looks_kernel(
+    dirs: wp.array(dtype=Any), rot: wp.array(dtype=Any), proj: Any, looks: wp.array(dtype=Any), doppler: wp.array(dtype=wp.float32)
+):  # fmt: skip
+    """looks[i] = R_i·N_F(dirs[i]): each ray's direction, boosted from the camera's frame into the
+    ZAMO's for a moving camera (``proj``'s boost, kernels/projection.boosted), in its own eye's
+    ZAMO frame; ``doppler[i]`` its E_c/E_F where ``doppler`` is not empty."""
+    i = wp.tid()
+    m = rot[i]
+    n = dirs[i]
+    looks[i] = rotate_look(m[0], m[1], m[2], boosted(proj, n))
+    if doppler.shape[0] > 0:
+        doppler[i] = wp.float32(observer_doppler(proj.beta, proj.gamma, n))
+
+
+def device_rays(
+    dirs: np.ndarray, origins: np.ndarray, rot: np.ndarray, variant: Variant, velocity=None
+) -> tuple[wp.array, wp.array, wp.array | None]:  # fmt: skip
+    """(looks, origins, E_c/E_F or None at rest) on the variant's device for
+    ``Tracer.trace(looks, origins=...)`` and the shading; ``dirs`` in the frame of a camera of
+    ``velocity`` (``Camera.velocity``: boosted here)."""
+    dt = np.dtype(variant.precision)
+    dev = variant.device
+    mat = wp.types.matrix(shape=(3, 3), dtype=variant.scalar)
+    d = wp.array(np.ascontiguousarray(dirs, dt), dtype=variant.vec3, device=dev)
+    m = wp.array(np.ascontiguousarray(rot, dt), dtype=mat, device=dev)
+    looks = wp.empty(len(dirs), dtype=variant.vec3, device=dev)
+    moving = check_velocity(velocity) is not None
+    doppler = wp.empty(len(dirs) if moving else 0, dtype=wp.float32, device=dev)
+    proj = Projection(ProjectionKind.EQUIRECT, 1, 1, velocity=velocity).params(variant.precision)  # its boost alone
+    wp.launch(eye_looks_kernel[variant.precision], dim=len(dirs), inputs=[d, m, proj], outputs=[looks, doppler], device=dev)
+    return looks, wp.array(np.ascontiguousarray(origins, dt), dtype=variant.vec3, device=dev), (doppler if moving else None)
+
+
+
 def set_boost(p, velocity, precision: str) -> None:
     """Fill the boost fields of a :data:`ProjectionParams` ``p`` of ``precision`` for a camera of
     ``velocity`` (checked; None: at rest, ``boost`` = 0)."""
@@ -447,6 +572,11 @@ def pixel_looks(variant: Variant, settings) -> wp.array:
 
 __all__ = [
     "EQUIRECT",
+    "ORTHOGRAPHIC",
+    "carried_look",
+    "device_rays",
+    "eye_looks_kernel",
+    "frame_axes",
     "FISHEYE_EQUIDISTANT",
     "FISHEYE_EQUISOLID",
     "PINHOLE",

@@ -147,6 +147,7 @@ class RenderSettings:
     margin: int = 0  # extra pixels on every side of the frame (motion blur, overscan); in width/height
     look: tuple[float, ...] | None = None  # camera rotation in its ZAMO frame, 3x3 row-major (projection.look_matrix)
     samples: int = 1  # per pixel: the cap on rays per edge pixel (kernels/antialias.py); 1 = one ray per pixel
+    ortho_scale: float | None = None  # orthographic: the view plane's extent across the fitted axis, in M (Blender's Orthographic Scale)
 
     def resolved_tolerance(self) -> float:
         return DEFAULT_TOLERANCE[self.precision] if self.tolerance is None else float(self.tolerance)
@@ -270,6 +271,19 @@ def validate(scene: Scene, settings: RenderSettings) -> None:
         fov = _finite("fov", s.fov_deg)
         if not 0.0 < fov <= 360.0:
             raise ValidationError(f"fisheye fov must lie in (0, 360] degrees, got {fov}")
+    if s.projection == "orthographic":
+        if s.ortho_scale is None or not _finite("ortho_scale", s.ortho_scale) > 0.0:
+            raise ValidationError(f"an orthographic camera needs ortho_scale > 0 (the view's width in M), got {s.ortho_scale!r}")
+        if s.method != "pixel":
+            raise ValidationError("an orthographic camera traces one geodesic per pixel (each ray has its own origin on the "
+                                  "view plane): use method pixel")  # fmt: skip
+        if s.samples != 1:
+            raise ValidationError("an orthographic camera has no edge anti-aliasing (each ray has its own origin): use samples 1")
+        if scene.disk is not None and scene.disk.lensing == "thesis-area":
+            raise ValidationError("thesis-area lensing divides by a pixel's solid angle, which is zero for parallel rays: use "
+                                  "lensing coverage with an orthographic camera")  # fmt: skip
+    elif s.ortho_scale is not None:
+        raise ValidationError(f"ortho_scale is the orthographic projection's, not {s.projection!r}'s")
     _validate_camera(s)
     if s.method not in METHODS:
         raise ValidationError(f"method must be one of {', '.join(METHODS)}, got {s.method!r}")

@@ -84,7 +84,7 @@ from .geodesic import ESCAPED, HORIZON
 from .pipeline import render, render_pixels, resolve_render
 from .pixel import shade
 from .motion import carried_velocity, check_velocity, zamo_displacement
-from .projection import IDENTITY, Projection, ProjectionParams, boosted, observer_doppler, rotate_look
+from .projection import IDENTITY, Projection, carried_look, device_rays, eye_looks_kernel, frame_axes  # noqa: F401 (re-exported)
 from .results import RenderResult, render_metadata, to_host
 from .scene import Camera, RenderSettings, Scene, ValidationError
 from .session import Session
@@ -134,17 +134,6 @@ class Stereo:
         return d
 
 
-def frame_axes(theta, phi) -> np.ndarray:
-    """(..., 3, 3): columns the ZAMO axes (forward, right, up) = (−e_r, e_φ, −e_θ) as flat
-    Cartesian vectors at (θ, φ) (the local Cartesian frame of the module docstring)."""
-    st, ct, sp, cp = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
-    z = np.zeros_like(st)
-    fwd = -np.stack([st * cp, st * sp, ct], -1)
-    right = np.stack([-sp, cp, z], -1)
-    up = -np.stack([ct * cp, ct * sp, -st], -1)
-    return np.stack([fwd, right, up], -1)
-
-
 def displaced(camera: Camera, a: float, d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Boyer–Lindquist (r, θ, φ) of the points at proper displacement(s) ``d`` (..., 3) in
     (forward, right, up) of the ZAMO frame at ``camera`` (module docstring, first order)."""
@@ -162,13 +151,6 @@ def displaced(camera: Camera, a: float, d) -> tuple[np.ndarray, np.ndarray, np.n
     dth = -d[..., 2] / rho
     dph = d[..., 1] / max(varpi, MIN_VARPI)
     return camera.r + dr, camera.theta + dth, camera.phi + dph
-
-
-def carried_look(camera: Camera, theta, phi, look: np.ndarray) -> np.ndarray:
-    """The orientation(s) (..., 3, 3) at (θ, φ) that point where ``look`` (3, 3) points at the
-    camera: Q·R with Q = F_eyeᵀ F_cam (frame_axes)."""
-    q = np.swapaxes(frame_axes(theta, phi), -1, -2) @ frame_axes(camera.theta, camera.phi)
-    return q @ look
 
 
 def _look(settings: RenderSettings) -> np.ndarray:
@@ -255,43 +237,6 @@ def ods_rays(scene: Scene, settings: RenderSettings, eye: str, stereo: Stereo, v
     r, th, ph = displaced(scene.camera, scene.spin, zamo_displacement(scene.camera.velocity, d))
     rot = carried_look(scene.camera, th, ph, np.eye(3))
     return n, np.stack([r, th, ph], -1), rot
-
-
-@precision_kernel(lambda t: {
-    "dirs": wp.array(dtype=t.vec3), "rot": wp.array(dtype=wp.types.matrix(shape=(3, 3), dtype=t.scalar)),
-    "proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3),
-})  # fmt: skip
-def eye_looks_kernel(
-    dirs: wp.array(dtype=Any), rot: wp.array(dtype=Any), proj: Any, looks: wp.array(dtype=Any), doppler: wp.array(dtype=wp.float32)
-):  # fmt: skip
-    """looks[i] = R_i·N_F(dirs[i]): each ray's direction, boosted from the camera's frame into the
-    ZAMO's for a moving camera (``proj``'s boost, kernels/projection.boosted), in its own eye's
-    ZAMO frame; ``doppler[i]`` its E_c/E_F where ``doppler`` is not empty."""
-    i = wp.tid()
-    m = rot[i]
-    n = dirs[i]
-    looks[i] = rotate_look(m[0], m[1], m[2], boosted(proj, n))
-    if doppler.shape[0] > 0:
-        doppler[i] = wp.float32(observer_doppler(proj.beta, proj.gamma, n))
-
-
-def device_rays(
-    dirs: np.ndarray, origins: np.ndarray, rot: np.ndarray, variant: Variant, velocity=None
-) -> tuple[wp.array, wp.array, wp.array | None]:  # fmt: skip
-    """(looks, origins, E_c/E_F or None at rest) on the variant's device for
-    ``Tracer.trace(looks, origins=...)`` and the shading; ``dirs`` in the frame of a camera of
-    ``velocity`` (``Camera.velocity``: boosted here)."""
-    dt = np.dtype(variant.precision)
-    dev = variant.device
-    mat = wp.types.matrix(shape=(3, 3), dtype=variant.scalar)
-    d = wp.array(np.ascontiguousarray(dirs, dt), dtype=variant.vec3, device=dev)
-    m = wp.array(np.ascontiguousarray(rot, dt), dtype=mat, device=dev)
-    looks = wp.empty(len(dirs), dtype=variant.vec3, device=dev)
-    moving = check_velocity(velocity) is not None
-    doppler = wp.empty(len(dirs) if moving else 0, dtype=wp.float32, device=dev)
-    proj = Projection(ProjectionKind.EQUIRECT, 1, 1, velocity=velocity).params(variant.precision)  # its boost alone
-    wp.launch(eye_looks_kernel[variant.precision], dim=len(dirs), inputs=[d, m, proj], outputs=[looks, doppler], device=dev)
-    return looks, wp.array(np.ascontiguousarray(origins, dt), dtype=variant.vec3, device=dev), (doppler if moving else None)
 
 
 @wp.func

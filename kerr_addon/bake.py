@@ -379,6 +379,9 @@ def bake_status(bl_scene, frame: int, depsgraph=None, eyes: bool = True) -> Bake
     camera mode also the camera bake camera rays see; with ``eyes`` and the scene's stereo on, the
     stereo eyes too (a stereo render of mono bakes is not up to date)."""
     camera = world.world_shows_camera(bl_scene)
+    if not camera and bridge.orthographic_camera(bl_scene, depsgraph):
+        return BakeStatus(False, f"frame {frame}: camera {bl_scene.camera.name!r} is orthographic: its parallel rays would all see "
+                                 "one direction of a full-sky bake (one flat colour); set Bake Mode to Camera and bake")  # fmt: skip
     sky_target = "sky" if camera else "full"  # the small sky beside a camera bake, else the full sky
     status = _image_status(bl_scene, frame, depsgraph, world.NODE_ENV, sky_target)
     if status.current and camera:

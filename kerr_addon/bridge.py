@@ -245,17 +245,21 @@ def lens_type(data) -> str:
 FISHEYES = {"FISHEYE_EQUIDISTANT": "fisheye-equidistant", "FISHEYE_EQUISOLID": "fisheye-equisolid"}
 
 
-def camera_projection(cam_eval, render, placement: CameraPlacement, margin: int) -> dict | None:
+def camera_projection(cam_eval, render, placement: CameraPlacement, margin: int, units_per_m: float = 1.0) -> dict | None:
     """The engine's projection settings of a Blender camera object (evaluated) for a camera bake
     (kernels/projection.py follows Blender's view plane and Cycles' fisheyes): the render's
     resolution × percentage plus ``margin`` pixels a side, pixel aspect, lens, sensor and fit,
     shift, and the camera's rotation in its ZAMO frame (columns: the camera's −Z, +X, +Y in the
-    frame (forward, right, up)). None where a camera bake cannot stand in for the full sky
-    (orthographic, equirectangular and other panoramas): those bake the full sky."""
+    frame (forward, right, up)); an orthographic camera's Orthographic Scale in M (its rays are
+    parallel, each from its own origin on the view plane: kernels/projection.py). None where a
+    camera bake cannot stand in for the full sky (equirectangular and the other panoramas but the
+    fisheyes): those bake the full sky."""
     data = cam_eval.data
     kind = None
     if lens_type(data) == "PERSP":
         kind = "pinhole"
+    elif lens_type(data) == "ORTHO":
+        kind = "orthographic"
     elif lens_type(data) == "PANO":
         kind = FISHEYES.get(getattr(data, "panorama_type", None))
     if kind is None:
@@ -273,7 +277,9 @@ def camera_projection(cam_eval, render, placement: CameraPlacement, margin: int)
         "pixel_aspect": float(render.pixel_aspect_x) / float(render.pixel_aspect_y),
         "look": tuple(round(float(look[i][j]), 9) for i in range(3) for j in range(3)),
     }  # fmt: skip
-    if kind == "fisheye-equidistant":
+    if kind == "orthographic":
+        out["ortho_scale"] = float(data.ortho_scale) / float(units_per_m)
+    elif kind == "fisheye-equidistant":
         out["fov_deg"] = math.degrees(float(data.fisheye_fov))
     else:
         out["lens_mm"] = float(data.fisheye_lens if kind == "fisheye-equisolid" else data.lens)
@@ -292,8 +298,19 @@ def bake_targets(bl_scene, depsgraph=None) -> tuple[str, ...]:
     if cam_eval.type != "CAMERA":
         return ("sky",)
     data = cam_eval.data
-    supported = lens_type(data) == "PERSP" or (lens_type(data) == "PANO" and getattr(data, "panorama_type", None) in FISHEYES)
+    lens = lens_type(data)
+    supported = lens in ("PERSP", "ORTHO") or (lens == "PANO" and getattr(data, "panorama_type", None) in FISHEYES)
     return ("camera", "sky") if supported else ("sky",)
+
+
+def orthographic_camera(bl_scene, depsgraph=None) -> bool:
+    """The scene camera is orthographic: its rays are parallel, so it needs a camera bake (a
+    full-sky bake would show every camera ray one direction: one flat colour)."""
+    cam = bl_scene.camera
+    if cam is None:
+        return False
+    cam_eval = cam.evaluated_get(depsgraph) if depsgraph is not None else cam
+    return cam_eval.type == "CAMERA" and lens_type(cam_eval.data) == "ORTHO"
 
 
 def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, target: str = "sky") -> BakeInput:
@@ -327,9 +344,9 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
     if k.bake_mode == "CAMERA" and target == "sky":
         view.update(width=int(k.sky_width), height=int(k.sky_height))
     if target == "camera":
-        view = camera_projection(cam_eval, scene_eval.render, placement, int(k.camera_margin))
+        view = camera_projection(cam_eval, scene_eval.render, placement, int(k.camera_margin), float(k.units_per_m))
         if view is None:
-            raise PlacementError(f"camera {cam_eval.name!r} needs a full-sky bake (orthographic or equirectangular)")
+            raise PlacementError(f"camera {cam_eval.name!r} needs a full-sky bake (equirectangular or another panorama)")
 
     disk = engine_disk(k)
     if k.sky_source == "IMAGE":
@@ -373,6 +390,8 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
         deform_bound=None if k.deform_bound_auto else float(k.deform_bound),
         samples=int(k.samples),
     )
+    if view["projection"] == "orthographic":  # parallel rays, each its own origin: per pixel, no edge supersampling
+        settings = replace(settings, method="pixel", samples=1, min_level=None, max_level=None, deform_bound=None)
     checked = None
     if k.quality != "CUSTOM":
         # A Quality tier's precision is a default, not the artist's explicit choice: where the
@@ -388,13 +407,20 @@ def bake_input(bl_scene, depsgraph=None, camera=None, camera_location=None, targ
         "sky": file_digest(sky) if k.sky_source == "IMAGE" else sky,
         "mass_msun": scene.mass_msun,
         "mdot_msun_per_yr": scene.mdot_msun_per_yr,
-        "settings": {name: getattr(settings, name) for name in settings.__dataclass_fields__ if name != "device"},
+        "settings": settings_params(settings),
     }  # The device is left out: it does not change the image beyond round-off. The camera is rounded to
     # 6 digits (r) and 1e-6 rad (1/1000 of a pixel at 4096 px), above the noise of Blender's float32
     # matrices: a camera parented to the hole and turned with it keeps its bake (only the world turns).
     if velocity is not None and any(float(v) != 0.0 for v in velocity):  # a camera at rest hashes as before (kerr_addon/motion.py)
         params["camera_velocity"] = [round(float(v), 6) for v in velocity]
     return BakeInput(scene, settings, placement, params, checked)
+
+
+def settings_params(settings) -> dict:
+    """The content-hash entry of RenderSettings: every field but the device, and ``ortho_scale``
+    only where it is set (an orthographic camera), so that every other bake keeps the hash it had."""
+    return {name: getattr(settings, name) for name in settings.__dataclass_fields__
+            if name != "device" and not (name == "ortho_scale" and getattr(settings, name) is None)}  # fmt: skip
 
 
 def check(inp: BakeInput) -> None:

@@ -22,8 +22,9 @@ parallel: Cycles' ``spherical_stereo_transform``; Blender applies no pivot to sp
 Bake Animation bakes every frame's eyes after the mono frames (:func:`prepare_sequence`, a
 :class:`SequenceEyes` job on a worker thread; resumable, progress in the modal operator and on
 stdout in background mode), so that ``blender -b -a`` renders the stereo frames without baking.
-Orthographic cameras, and equirectangular ones with partial latitude/longitude ranges, are
-refused with a message.
+Orthographic cameras bake eyes as they bake their view (parallel rays, per pixel: the eyes of a
+parallel or toe-in rig; off-axis shifts a perspective lens and is refused); equirectangular ones
+with partial latitude/longitude ranges are refused with a message.
 """
 
 from __future__ import annotations
@@ -84,7 +85,7 @@ def rig(bl_scene, camera=None):
 def stereo_input(bl_scene, depsgraph=None, mode: str = "eyes"):
     """The engine input of the camera's own view at the render's resolution: no margin, the
     compositor lays it pixel for pixel under the render. "eyes": the camera bake's view
-    (bridge.camera_projection; an orthographic camera raises PlacementError); "ods": the
+    (bridge.camera_projection); "ods": the
     equirectangular 360° view in the camera's orientation (:func:`ods_view`)."""
     if mode == "ods":
         return ods_view(bl_scene, depsgraph)
@@ -121,7 +122,7 @@ def ods_view(bl_scene, depsgraph=None):
     pct = r.resolution_percentage / 100.0
     w, h = max(1, int(r.resolution_x * pct)), max(1, int(r.resolution_y * pct))
     settings = replace(inp.settings, projection="equirect", width=w, height=h, look=_camera_axes(cam_eval, inp.placement))
-    params = {**inp.params, "settings": {n: getattr(settings, n) for n in settings.__dataclass_fields__ if n != "device"}}
+    params = {**inp.params, "settings": bridge.settings_params(settings)}
     return replace(inp, settings=settings, params=params)
 
 

@@ -84,6 +84,9 @@ class GridSpec:
         return self.resolved.through
 
 
+UNKEYED_WHEN_NONE = ("ortho_scale",)  # projection fields added since FORMAT 3: absent from the keys where unset (no grid re-traced)
+
+
 def grid_key(grid) -> dict:
     """Everything the traced values of ``grid`` (an AdaptiveGrid or a :class:`GridSpec`) depend
     on, JSON-friendly (module docstring)."""
@@ -99,7 +102,8 @@ def grid_key(grid) -> dict:
         "max_steps": res.max_steps,
         # The whole projection: a grid traced for another lens, sensor, shift, margin or camera
         # orientation holds other rays.
-        "projection": {f.name: _plain(getattr(grid.projection, f.name)) for f in dataclasses.fields(grid.projection)},
+        "projection": {f.name: _plain(getattr(grid.projection, f.name)) for f in dataclasses.fields(grid.projection)
+                       if not (f.name in UNKEYED_WHEN_NONE and getattr(grid.projection, f.name) is None)},
         "levels": [grid.min_level, grid.max_level],
         "deform_bound": grid.deform_bound,
         "disk_bound": grid.disk_bound,

@@ -274,3 +274,62 @@ def test_a_camera_that_needs_the_full_sky_bakes_it_at_one_size_for_stills_and_se
     w, h = int(r.resolution_x * r.resolution_percentage / 100), int(r.resolution_y * r.resolution_percentage / 100)
     m = k.camera_margin
     assert f"Bakes the camera view at {w + 2 * m}x{h + 2 * m} ({w}x{h} + {m} px margin) and the full sky at 32x16" in layout.labels
+
+
+# ---------------------------------------------------------------------------------------------
+# Orthographic cameras: parallel rays from the view plane (kernels/projection.py)
+
+
+def _ortho_scene(scene, helpers, tmp_path):
+    k = scene.kerr
+    k.bake_mode = "CAMERA"
+    k.sky_width, k.sky_height = 32, 16
+    k.sky_source = "GRID"
+    cam = scene.camera.data
+    cam.type = "ORTHO"
+    cam.ortho_scale = 30.0 * k.units_per_m  # 30 M across: the shadow, the disk and the sky around them
+    out = _still_setup(scene, helpers, tmp_path)
+    scene.render.resolution_x, scene.render.resolution_y = 48, 24
+    bpy.context.view_layer.update()
+    return out
+
+
+def test_an_orthographic_camera_renders_its_parallel_rays(hole_scene, helpers, tmp_path):
+    """Not one flat colour (the full sky's one direction): the camera bake of parallel rays, shown
+    to camera rays; the hole's shadow in the middle of the frame."""
+    from kerr_addon import bridge, panels
+
+    scene = hole_scene
+    out = _ortho_scene(scene, helpers, tmp_path)
+    assert bridge.bake_targets(scene) == ("camera", "sky")
+    inp = bridge.bake_input(scene, target="camera")
+    assert inp.settings.projection == "orthographic" and inp.settings.ortho_scale == pytest.approx(30.0)
+    assert (inp.settings.method, inp.settings.samples) == ("pixel", 1)
+    layout = helpers.RecordingLayout()
+    panels.draw_bake(layout, scene)
+    assert any(t.startswith("Bakes the camera view at 80x56 (48x24 + 16 px margin)") for t in layout.labels), layout.labels
+    assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
+    bpy.ops.render.render(write_still=True)
+    img = helpers.read_rgba(out)[..., :3]
+    assert img.std() > 0.02, img.std()  # the old bake: std 0.0014 (one direction of the sky)
+    from kerr_addon.engine import api
+
+    fate = api().render(inp.scene, inp.settings, aovs=("fate",)).aovs["fate"][16:-16, 16:-16]
+    shadow = fate == 1
+    assert 0.02 < shadow.mean() < 0.5, shadow.mean()  # the shadow, a few M across in a 30 M frame
+    inner = shadow & np.roll(shadow, 1, 0) & np.roll(shadow, -1, 0) & np.roll(shadow, 1, 1) & np.roll(shadow, -1, 1)
+    assert img[inner].max() < 0.02  # dark where the parallel rays fall in
+    cam_bake = helpers.read_rgba(os.path.join(bake.bake_folder(scene), bake.CAMERA_NAME))[16:-16, 16:-16, :3]
+    assert np.abs(img - cam_bake).mean() < 0.05 * cam_bake.mean() + 1e-3  # the frame is the camera bake inside its margin
+
+
+def test_an_orthographic_camera_with_a_full_sky_bake_is_refused(hole_scene, helpers, tmp_path):
+    scene = hole_scene
+    out = _ortho_scene(scene, helpers, tmp_path)
+    scene.kerr.bake_mode = "FULL_SKY"
+    assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
+    status = bake.bake_status(scene, 1)
+    assert not status.current and "orthographic" in status.message
+    with pytest.raises(RuntimeError, match=r"Kerr: frame 1: camera 'Camera' is orthographic: .*set Bake Mode to Camera"):
+        bpy.ops.render.render(write_still=True)
+    assert not out.exists()
