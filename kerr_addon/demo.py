@@ -46,11 +46,37 @@ SHOT = {
 }
 
 
+def apply_shot(scene, shot: dict | None = None) -> None:
+    """The shot (``SHOT``, updated by ``shot``) on a scene whose black hole is set: the hole, its
+    physical disk (the engine's thesis preset's options, the shot's radii, rates and exposure),
+    the camera-mode bake on the adaptive grid with edge anti-aliasing, Bake on Render (so that the
+    first F12 bakes what it renders), and the scene camera (created if there is none) placed and
+    framed. What *Add Black Hole* sets up (kerr_addon/operators.py)."""
+    from . import bridge
+    from .engine import api
+
+    shot = {**SHOT, **(shot or {})}
+    k = scene.kerr
+    bridge.set_disk_properties(k, api().preset("thesis").disk)  # the physical disk and its options
+    k.spin = shot["spin"]
+    k.disk_inner_isco, k.disk_r_out = True, shot["r_out"]
+    k.mass_msun, k.mdot_msun_per_yr = shot["mass_msun"], shot["mdot_msun_per_yr"]
+    k.disk_exposure, k.disk_auto_exposure = shot["exposure"], True
+    k.bake_mode = "CAMERA"  # what the camera sees at its pixel density (+ the small full sky)
+    k.method, k.samples = "GRID", shot["edge_samples"]
+    k.bake_on_render = True  # F12 and `blender -b file.blend -a` bake (or reuse) each frame's sky
+    if scene.camera is None:
+        cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+        scene.collection.objects.link(cam)
+        scene.camera = cam
+    place_camera(scene, shot)
+
+
 def build_scene(out: str, width: int = 960, device: str = "AUTO", shot: dict | None = None, bake: bool = True):
     """Factory-empty file with the shot's black hole, camera and render settings, camera-mode
     bakes made (unless not ``bake``); saved to out/demo.blend. Returns (scene, path of the .blend,
     bake seconds)."""
-    from . import presets, register
+    from . import register
 
     shot = {**SHOT, **(shot or {})}
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -60,19 +86,11 @@ def build_scene(out: str, width: int = 960, device: str = "AUTO", shot: dict | N
     os.makedirs(out, exist_ok=True)
     blend = os.path.abspath(os.path.join(out, "demo.blend"))
     bpy.ops.wm.save_as_mainfile(filepath=blend)  # first, so '//kerr_bake/' lies next to it
-    bpy.ops.kerr.add_black_hole()
-    bpy.ops.kerr.apply_preset(preset="thesis")  # the physical disk and its options; the shot's values below
+    bpy.ops.kerr.add_black_hole()  # the shot (apply_shot), as a user's first Add Black Hole
+    apply_shot(scene, shot)  # the shot's changes (--shot)
     k = scene.kerr
     assert k.disk_model == "BLACKBODY", k.disk_model
-    k.spin = shot["spin"]
-    k.disk_inner_isco, k.disk_r_out = True, shot["r_out"]
-    k.mass_msun, k.mdot_msun_per_yr = shot["mass_msun"], shot["mdot_msun_per_yr"]
-    k.disk_exposure, k.disk_auto_exposure = shot["exposure"], True
-    k.bake_mode = "CAMERA"  # what the camera sees at its pixel density (+ the small full sky)
-    k.method, k.samples = "GRID", shot["edge_samples"]
     k.device = device
-    k.bake_on_render = True  # `blender -b demo.blend -a` re-bakes (or reuses) every frame's sky
-    place_camera(scene, shot)
     set_render(scene, width)
     if not bake:
         return scene, blend, 0.0
@@ -97,10 +115,11 @@ def place_camera(scene, shot: dict) -> None:
     pos = presets.camera_location(hole.matrix_world, k.units_per_m, shot["r"], theta, 0.0)
     target = hole.matrix_world.translation
     cam.matrix_world = Matrix.Translation(pos) @ presets.look_rotation(pos, target, Vector((0.0, 0.0, 1.0))).to_4x4()
+    cam.data.type = "PERSP"
     cam.data.lens = shot["lens_mm"]
     cam.data.sensor_fit = "HORIZONTAL"
-    cam.data.shift_x = shot["shift_x"]
-    cam.data.clip_end = 10.0 * shot["r"] * k.units_per_m
+    cam.data.shift_x, cam.data.shift_y = shot["shift_x"], 0.0
+    cam.data.clip_end = max(cam.data.clip_end, 10.0 * shot["r"] * k.units_per_m)
 
 
 def set_render(scene, width: int) -> None:

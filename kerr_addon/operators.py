@@ -12,7 +12,7 @@ import math
 from dataclasses import replace
 
 import bpy
-from bpy.props import EnumProperty, IntProperty
+from bpy.props import BoolProperty, EnumProperty, IntProperty
 
 from . import animation, bake, bridge, jobs, presets, stereo, warmup, world
 from .engine import api
@@ -37,17 +37,28 @@ def _report_precision(op, job) -> None:
 
 
 class KERR_OT_add_black_hole(bpy.types.Operator):
-    """Add a black hole (an Empty; its local +Z is the spin axis) and the world nodes showing its baked sky"""
+    """Add a black hole (an Empty; its local +Z is the spin axis) and the world nodes showing its baked sky; with
+    Demo Shot, the README's demo shot: its hole, disk and exposure, the scene camera framing it, Bake on Render on"""
 
     bl_idname = "kerr.add_black_hole"
     bl_label = "Add Black Hole"
     bl_options = {"REGISTER", "UNDO"}
+
+    demo_shot: BoolProperty(
+        name="Demo Shot",
+        description="Set up the README demo's shot (kerr_addon/demo.py): spin 0.95 seen from r = 60 M, 6° above a "
+        "physical disk out to 14 M, a 55 mm lens, exposure +0.5, 16 edge samples, and Bake on Render so that F12 "
+        "renders it at once; moves the scene camera (created if there is none). Off: only the hole and the world",
+        default=True,
+    )
 
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
     def execute(self, context):
+        from . import demo
+
         scene = context.scene
         k = scene.kerr
         cursor = getattr(scene, "cursor", None)
@@ -59,7 +70,10 @@ class KERR_OT_add_black_hole(bpy.types.Operator):
         (context.collection or scene.collection).objects.link(hole)
         k.black_hole = hole
         k.bake_mode = "CAMERA"  # new holes bake what the camera sees
-        if scene.camera is None:
+        context.view_layer.update()  # the hole's matrix, for the camera placed from it
+        if self.demo_shot:
+            demo.apply_shot(scene)
+        elif scene.camera is None:
             cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
             cam.data.lens = 20.0
             cam.data.clip_end = 1000.0

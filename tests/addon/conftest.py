@@ -29,7 +29,7 @@ def addon(fresh):
 def hole_scene(addon, tmp_path):
     """A black hole with a camera at the thesis position, small CPU bakes into ``tmp_path``."""
     scene = addon
-    assert bpy.ops.kerr.add_black_hole() == {"FINISHED"}
+    assert bpy.ops.kerr.add_black_hole(demo_shot=False) == {"FINISHED"}  # the thesis camera (20 mm), Bake on Render off
     k = scene.kerr
     k.bake_width, k.bake_height = BAKE_W, BAKE_H
     k.bake_mode = "FULL_SKY"  # the full-sky tests; camera-mode tests switch to CAMERA
