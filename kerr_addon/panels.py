@@ -36,6 +36,37 @@ def status_of(scene) -> bake.BakeStatus | None:
     return bake.bake_status(scene, scene.frame_current)
 
 
+EEVEE_ENGINES = ("BLENDER_EEVEE", "BLENDER_EEVEE_NEXT")
+SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast", "software")
+
+
+def software_gl() -> bool | None:
+    """Blender draws with a software OpenGL (no GPU); None where it cannot be asked (background mode)."""
+    try:
+        import gpu
+
+        name = gpu.platform.renderer_get().lower()
+    except (ImportError, SystemError, RuntimeError, AttributeError):
+        return None
+    return any(word in name for word in SOFTWARE_GL)
+
+
+def engine_advice(scene) -> tuple[str, bool] | None:
+    """(a line about the render engine, whether it is a warning) for the Bake panel: EEVEE draws
+    the Kerr sky as Cycles does, but without a GPU its shader compile, render samples and world
+    probe cost most of its frame (docs/ADDON.md, "Render engines")."""
+    if scene.render.engine not in EEVEE_ENGINES:
+        return None
+    soft = software_gl()
+    samples = getattr(scene.eevee, "taa_render_samples", 0)
+    probe = getattr(scene.world, "probe_resolution", None) if scene.world is not None else None
+    where = "here it draws on software OpenGL (no GPU)" if soft else "without a GPU it draws on software OpenGL"
+    line = (f"EEVEE: the Kerr sky is a baked, anti-aliased background that Cycles draws the same; {where}: "
+            f"{samples} render samples{f' and a {probe} px world probe' if probe else ''} took 22 s a frame at 480x270 "
+            "on a 2-core CPU (1 sample: 8 s), Cycles 2.6 s (docs/ADDON.md, Render engines)")  # fmt: skip
+    return line, bool(soft)
+
+
 def draw_status(layout, scene) -> None:
     failure = handlers.last_failure()
     if failure is not None:
@@ -185,6 +216,11 @@ def draw_bake(layout, scene) -> None:
         if k.camera_motion != "REST":
             layout.label(text="A moving camera bakes every frame (stored grids are for cameras at rest)", icon="INFO")
     layout.prop(k, "bake_on_render")
+    advice = engine_advice(scene)
+    if advice is not None:
+        row = layout.row()
+        row.alert = advice[1]
+        row.label(text=advice[0], icon="ERROR" if advice[1] else "INFO")
     layout.prop(k, "stereo")
     layout.label(text=stereo.describe(scene))
     draw_status(layout, scene)

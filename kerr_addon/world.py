@@ -151,10 +151,29 @@ def _load_image(name: str, path: str, source: str):
     return img
 
 
+SAMPLING_KEY = "kerr_world_sampling"  # the world's Cycles importance map was sized once by the add-on
+
+
+def size_importance_map(bl_scene, image) -> None:
+    """Cycles' world importance map at the resolution of the sky that lights the scene (once per
+    world, where it was still Automatic): Automatic took 10.2 s a frame at 480x270 on a 2-core CPU
+    against 2.6 s for a map of the 1024-pixel sky's width, which holds everything that sky has
+    (docs/ADDON.md, "Render engines"). A world whose sampling was set by hand is left alone."""
+    world = bl_scene.world
+    cycles = getattr(world, "cycles", None) if world is not None else None
+    if cycles is None or image is None or world.get(SAMPLING_KEY) or cycles.sampling_method != "AUTOMATIC":
+        return
+    width = int(image.size[0]) if image.size[0] else 1024
+    cycles.sampling_method = "MANUAL"
+    cycles.sample_map_resolution = max(256, min(4096, width))
+    world[SAMPLING_KEY] = True
+
+
 def apply_still(bl_scene, job) -> None:
     """Show a single-frame bake (a jobs.BakeJob) in the world, with the rotation of the frame it was baked for."""
     env, mapping = world_nodes(bl_scene)
     env.image = _load_image(IMAGE_STILL, job.path, "FILE")
+    size_importance_map(bl_scene, env.image)
     _clear_rotation_animation(bl_scene, mapping)
     _rotation_socket(mapping).default_value = job.inp.placement.mapping_euler()
 
@@ -163,6 +182,7 @@ def apply_camera_still(bl_scene, pair) -> None:
     """Camera mode (a jobs.CameraBake): show the camera bake to camera rays and the small full sky to all others."""
     env, mapping = world_nodes(bl_scene, camera=True)
     env.image = _load_image(IMAGE_STILL, pair.sky.path, "FILE")
+    size_importance_map(bl_scene, env.image)
     _clear_rotation_animation(bl_scene, mapping)
     _rotation_socket(mapping).default_value = pair.sky.inp.placement.mapping_euler()
     tree = bl_scene.world.node_tree
@@ -189,6 +209,7 @@ def apply_sequence(bl_scene, folder: str, frame_start: int, frame_end: int, came
     frame_file = api().frame_file
     shown = frame_start if baked is None else baked
     _show_sequence(env, IMAGE_SEQUENCE, os.path.join(folder, frame_file("sky", shown)), frame_start, frame_end)
+    size_importance_map(bl_scene, env.image)
     if camera_settings is not None:
         image = bl_scene.world.node_tree.nodes[NODE_CAMERA_IMAGE]
         _show_sequence(image, IMAGE_CAMERA_SEQUENCE, os.path.join(folder, frame_file("camera", shown)), frame_start, frame_end)

@@ -101,3 +101,28 @@ def test_add_black_hole_then_f12_renders_the_readmes_demo(addon, tmp_path):
     assert diff.mean() < 0.015, diff.mean()
     dark_f, dark_d = box(frame).max(-1) < 0.02, box(figure).max(-1) < 0.02  # the shadow (and the black sky between stars)
     assert np.mean(dark_f != dark_d) < 0.02
+
+
+def test_the_kerr_world_sizes_cycles_importance_map_and_the_panel_advises_on_eevee(hole_scene, helpers):
+    """Profiled (bench/render_engines.py, docs/ADDON.md "Render engines"): Cycles' Automatic world
+    importance map cost 10 s of a 480x270 frame against 2.6 s at the sky's width; EEVEE without a
+    GPU spends its frame on render samples and the world probe. The first bake sizes the map, once
+    (a hand-set one is kept); the Bake panel says what EEVEE costs there."""
+    from kerr_addon import panels, world
+
+    scene = hole_scene
+    w = scene.world.cycles
+    assert w.sampling_method == "AUTOMATIC"
+    assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
+    assert (w.sampling_method, w.sample_map_resolution) == ("MANUAL", scene.kerr.bake_width if scene.kerr.bake_width >= 256 else 256)
+    w.sampling_method = "AUTOMATIC"  # the artist's choice after the add-on's: kept
+    assert bpy.ops.kerr.bake_sky() == {"FINISHED"}
+    assert w.sampling_method == "AUTOMATIC" and scene.world.get(world.SAMPLING_KEY)
+    scene.render.engine = "CYCLES"
+    layout = helpers.RecordingLayout()
+    panels.draw_bake(layout, scene)
+    assert not any(t.startswith("EEVEE") for t in layout.labels)
+    scene.render.engine = panels.EEVEE_ENGINES[0] if bpy.app.version >= (4, 3, 0) else panels.EEVEE_ENGINES[1]
+    layout = helpers.RecordingLayout()
+    panels.draw_bake(layout, scene)
+    assert any(t.startswith("EEVEE: the Kerr sky is a baked, anti-aliased background") for t in layout.labels), layout.labels
