@@ -328,3 +328,6 @@ def unregister() -> None:
     R.active, R.frame, R.failed, R.failed_at_init, R.user_filepath = False, None, None, False, None
     _remove_blocker()
     _drop_session()
+    from .jobs import drop_still_textures
+
+    drop_still_textures()

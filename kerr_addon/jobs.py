@@ -33,6 +33,30 @@ PARAMS_KEY = "bake_params"  # EXR header keys (kerr:*) beside the engine's conte
 MAPPING_KEY = "blender_mapping_euler"  # (says what changed when a bake is stale) and the world rotation it needs
 
 
+STILL_TEXTURES = 2  # skies (texels and summed-area table) kept between still bakes
+_still_textures = None
+
+
+def still_session():
+    """A fresh engine session for a still bake that shares one texture cache with the other
+    stills (the sky's texels and summed-area table, ~100 MB for the built-in stars, built once:
+    it took ~0.5 s that a cancel could not interrupt; camera mode's two bakes see the same sky)."""
+    global _still_textures
+    session = api().Session()
+    if _still_textures is None:
+        _still_textures = type(session.textures)(STILL_TEXTURES)
+    session.textures = _still_textures
+    return session
+
+
+def drop_still_textures() -> None:
+    """Let go of the still bakes' shared textures (the add-on unregistered, another file loaded)."""
+    global _still_textures
+    if _still_textures is not None:
+        _still_textures.clear()
+    _still_textures = None
+
+
 def on_cuda(settings) -> bool:
     """The settings ask for CUDA (explicitly, or AUTO, which takes CUDA where there is one)."""
     return settings.device is None or str(settings.device).startswith("cuda")
@@ -287,7 +311,8 @@ class BakeJob(Job):
         settings, choice = self.inp.checked
         self.wait_for_kernels(settings)
         t0 = time.perf_counter()
-        result = k.render(self.inp.scene, settings, progress=self.progress, session=self.session, aovs=(), choice=choice)
+        session = self.session if self.session is not None else still_session()
+        result = k.render(self.inp.scene, settings, progress=self.progress, session=session, aovs=(), choice=choice)
         self.seconds = time.perf_counter() - t0
         self.rays = int(result.stats.get("rays_traced", settings.width * settings.height))
         self.precision_choice = result.metadata.get("precision_choice")
@@ -426,5 +451,5 @@ class CameraBake(Job):
         world.apply_camera_still(bl_scene, self)
 
 
-__all__ = ["MAPPING_KEY", "PARAMS_KEY", "PROGRESS_S", "BakeJob", "CameraBake", "Job", "on_cuda", "on_frame", "run_sync",
-           "sigint_cancels"]  # fmt: skip
+__all__ = ["MAPPING_KEY", "PARAMS_KEY", "PROGRESS_S", "BakeJob", "CameraBake", "Job", "drop_still_textures", "on_cuda", "on_frame",
+           "run_sync", "sigint_cancels", "still_session"]  # fmt: skip
