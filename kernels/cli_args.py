@@ -147,6 +147,8 @@ def add_settings_args(p: argparse.ArgumentParser, width: int, height: int) -> No
                    help="field of view in degrees (default 60): pinhole across the --sensor-fit axis (default horizontal); "
                         "fisheye-equidistant its fov")
     p.add_argument("--lens", type=str, default=None, help="focal length in mm (pinhole, fisheye-equisolid); replaces --fov")
+    p.add_argument("--ortho-scale", type=str, default=None,
+                   help="orthographic: the view plane's extent across the --sensor-fit axis, in M (per pixel, --samples 1)")
     p.add_argument("--sensor", type=str, default=None, help="sensor WIDTH,HEIGHT in mm (default 36,24)")
     p.add_argument("--sensor-fit", choices=SENSOR_FITS, default=None,
                    help="the axis the fov / sensor spans, as Blender's camera (auto: the larger)")
@@ -245,8 +247,11 @@ def build_scene(args, motion: bool = True) -> Scene:
 # The camera options a projection does not read (kernels/projection.py): given on the command line,
 # they would change nothing, so they are refused rather than ignored.
 UNUSED_CAMERA_OPTIONS = {
-    "equirect": ("fov", "lens", "sensor", "sensor_fit", "shift_x", "shift_y", "pixel_aspect"),
-    "fisheye-equidistant": ("lens", "sensor", "sensor_fit"),
+    "equirect": ("fov", "lens", "sensor", "sensor_fit", "shift_x", "shift_y", "pixel_aspect", "ortho_scale"),
+    "pinhole": ("ortho_scale",),
+    "fisheye-equidistant": ("lens", "sensor", "sensor_fit", "ortho_scale"),
+    "fisheye-equisolid": ("ortho_scale",),
+    "orthographic": ("fov", "lens", "sensor"),
 }
 
 
@@ -263,7 +268,8 @@ def check_unused_options(args) -> None:
     options given to a per-pixel render."""
     given = [n for n in UNUSED_CAMERA_OPTIONS.get(args.projection, ()) if getattr(args, n) is not None]
     if given:
-        uses = "sees all 360 degrees" if args.projection == "equirect" else "spans its --fov"
+        uses = {"equirect": "sees all 360 degrees", "orthographic": "spans its --ortho-scale"}.get(
+            args.projection, "spans its --fov" if "ortho_scale" not in given else "is no orthographic one")
         raise CliError(f"{flags(given)} {'does' if len(given) == 1 else 'do'} not apply to the {args.projection} projection "
                        f"(it {uses}); see --projection")
     if args.fov is not None and args.lens is not None:
@@ -298,6 +304,7 @@ def build_settings(args) -> RenderSettings:
         sensor_height_mm=sensor[1],
         shift_x=0.0 if args.shift_x is None else float_arg("shift-x", args.shift_x),
         shift_y=0.0 if args.shift_y is None else float_arg("shift-y", args.shift_y),
+        ortho_scale=None if args.ortho_scale is None else float_arg("ortho-scale", args.ortho_scale),
         pixel_aspect=1.0 if args.pixel_aspect is None else float_arg("pixel-aspect", args.pixel_aspect),
         margin=int_arg("margin", args.margin),
         look=parse_look(args.look),

@@ -140,3 +140,19 @@ def test_an_orthographic_plane_through_the_hole_is_refused():
             render(scene, replace(s, **{"look": None, "ortho_scale": 4.0, **bad}))
     with pytest.raises(ValidationError, match="ortho_scale is the orthographic"):
         render(scene, RenderSettings(width=8, height=4, ortho_scale=3.0, device="cpu"))
+
+
+def test_the_command_line_renders_and_refuses_orthographic_views(tmp_path, capsys):
+    from kernels.cli import main
+
+    small = ["--width", "16", "--height", "8", "--device", "cpu", "--precision", "float32"]
+    out = tmp_path / "o.exr"
+    assert main(["render", *small, "--projection", "orthographic", "--ortho-scale", "30", "--samples", "1", "--out", str(out)]) == 0
+    assert out.is_file()
+    for args, message in ((["--projection", "orthographic", "--samples", "1"], "needs ortho_scale > 0"),
+                          (["--projection", "orthographic", "--ortho-scale", "30"], "no edge anti-aliasing"),
+                          (["--projection", "orthographic", "--ortho-scale", "30", "--samples", "1", "--fov", "40"], "--fov does not apply"),
+                          (["--projection", "pinhole", "--ortho-scale", "30"], "--ortho-scale does not apply")):  # fmt: skip
+        capsys.readouterr()
+        assert main(["render", *small, *args, "--out", str(tmp_path / "bad.exr")]) == 2, args
+        assert message in capsys.readouterr().err, args
