@@ -82,6 +82,9 @@ class KERR_OT_add_black_hole(bpy.types.Operator):
             presets.place_scene_camera(scene, 50.0, 0.45 * math.pi, 0.0)
         world.world_nodes(scene)
         context.view_layer.update()
+        if k.bake_folder.startswith("//") and not bpy.data.filepath:
+            self.report({"WARNING"}, f"Kerr: save the file before the first render or bake: the bakes go to "
+                                     f"'{k.bake_folder}' next to it (or choose an absolute Bake Folder)")  # fmt: skip
         return {"FINISHED"}
 
 

@@ -33,9 +33,10 @@ def _check_shot(scene):
     assert k.bake_on_render  # F12 bakes what it renders
 
 
-def test_add_black_hole_sets_up_the_demo_shot_in_an_empty_scene(addon):
+def test_add_black_hole_sets_up_the_demo_shot_in_an_empty_scene(addon, capfd):
     assert bpy.ops.kerr.add_black_hole() == {"FINISHED"}
     _check_shot(addon)
+    assert "Kerr: save the file before the first render or bake" in capfd.readouterr().out  # the '//kerr_bake/' folder
 
 
 def test_add_black_hole_frames_the_startup_files_camera(fresh):
