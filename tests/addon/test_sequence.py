@@ -165,7 +165,7 @@ from kernels.paths.plan import Progress
 bpy.ops.wm.read_factory_settings(use_empty=True)
 kerr_addon.register()
 scene = bpy.context.scene
-bpy.ops.kerr.add_black_hole()
+bpy.ops.kerr.add_black_hole(demo_shot=False)  # as the parent's hole_scene
 k = scene.kerr
 k.bake_width, k.bake_height, k.bake_mode, k.device, k.bake_folder = 64, 32, "FULL_SKY", "CPU", {folder!r}
 k.sequence_method, k.precision, k.sequence_frames_per_grid = "GRIDS", "FLOAT32", 2
