@@ -126,7 +126,7 @@ def test_bake_on_render_sequence_follows_a_moving_object(ring_scene, helpers, tm
     # Only the object moved: a second render reuses both frames' sky bakes.
     bpy.ops.render.render(animation=True)
     err = capfd.readouterr().err
-    assert "frame 1: sky reused" in err and "frame 2: sky reused" in err
+    assert "frame 1: camera view and sky reused" in err and "frame 2: camera view and sky reused" in err  # camera mode
 
 
 def test_eevee_hides_the_unlensed_ball_behind_the_shadow(ring_scene, helpers, tmp_path):
