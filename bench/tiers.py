@@ -42,7 +42,7 @@ from dataclasses import replace
 import numpy as np
 import warp as wp
 
-from bench.common import header, run_cli, write_json
+from bench.common import commit, header, run_cli, write_json
 from bench.errors import image_error, off_edge
 from kernels.cli_args import Parser
 from kernels.pipeline import render
@@ -66,6 +66,7 @@ CANDIDATES = (
 )  # fmt: skip
 CAMERA_MARGIN = 16  # the add-on's default margin (Scene.kerr.camera_margin)
 CANCEL_AFTER_S = (1.0, 3.0)
+HOLDOUT = "holdout"  # a shot the tiers are not derived from (bench/tradeoff.py's held-out scene, a full sky)
 WARM_SIDE = 64
 
 
@@ -87,7 +88,11 @@ def shot(kind: str, width: int, height: int) -> tuple[Scene, dict]:
         return demo_scene(), geo
     if kind == "sky":
         return preset("thesis"), {"projection": "equirect", "width": width, "height": height}
-    raise ValidationError(f"unknown shot {kind!r}: camera or sky")
+    if kind == HOLDOUT:
+        from bench.tradeoff import holdout_scene
+
+        return holdout_scene(), {"projection": "equirect", "width": width, "height": height}
+    raise ValidationError(f"unknown shot {kind!r}: camera, sky or {HOLDOUT}")
 
 
 def parse_sizes(text: str) -> list[tuple[str, int, int]]:
@@ -162,7 +167,7 @@ def measure(sizes, device: str, candidates, report: dict, out: str | None, with_
     for kind, w, h in sizes:
         scene, geo = shot(kind, w, h)
         block = {"shot": kind, "render_size": [w, h], "width": geo["width"], "height": geo["height"],
-                 "projection": geo["projection"], "scene": "demo" if kind == "camera" else "thesis", "rows": []}  # fmt: skip
+                 "projection": geo["projection"], "scene": {"camera": "demo", "sky": "thesis"}.get(kind, kind), "rows": []}  # fmt: skip
         report["shots"].append(block)
         ref_s, ref = timed(scene, settings_of(REFERENCE, geo, device))
         block["reference"] = {"knobs": REFERENCE, "wall_ms": 1e3 * ref_s}
@@ -192,13 +197,15 @@ def derive(shots: list[dict]) -> dict[str, dict]:
     """The ladder (module docstring) from measured shots: {tier: {"knobs", "budget_255"}}."""
     by: dict[str, dict] = {}
     for block in shots:
+        if block["shot"] == HOLDOUT:
+            continue
         for row in block["rows"]:
             c = by.setdefault(_key(row["knobs"]), {"knobs": row["knobs"], "cost": {}, "err": {}, "fate": {}})
             c["cost"][block["shot"]] = row["wall_ms"]
             c["err"][block["shot"]] = row["error"]["srgb_mean_abs"]
             c["fate"][block["shot"]] = row["error"]["fate_mismatch_off_edge"]
-    names = [b["shot"] for b in shots]
-    cands = [c for c in by.values() if set(c["cost"]) == set(names)]
+    names = [b["shot"] for b in shots if b["shot"] != HOLDOUT]
+    cands = [c for c in by.values() if set(names) <= set(c["cost"])]
     tiers, below = {}, None
     for name in TIERS[:-1]:
         budget = BUDGETS_255[name] / 255.0
@@ -251,31 +258,71 @@ def monotone(entry: dict) -> bool:
 
 
 def quality_file(report: dict, tiers: dict, base: dict | None = None) -> dict:
-    """kernels/data/quality.json: the tiers' knobs and ``measured`` (this device's blocks added to
-    ``base``'s, a block of the same device kind and shot replaced)."""
+    """kernels/data/quality.json: the tiers' knobs, ``measured`` (this run's blocks added to
+    ``base``'s, a block of the same device kind and shot replaced), and per tier its ``summary``
+    (mean time and worst errors over the shots of the device the tiers were derived on) and its
+    ``holdout`` (the held-out shot, where measured: does the tier's claim hold there?)."""
     mine = [tier_block(report, b, tiers) for b in report["shots"]]
     kind = "cuda" if str(report["device"]).startswith("cuda") else "cpu"
     kept = [m for m in (base or {}).get("measured", [])
-            if not (str(m["device"]).startswith(kind) and m["shot"] in {b["shot"] for b in mine})]  # fmt: skip
-    return {
+            if not (str(m["device"]).split(":")[0] == kind and m["shot"] in {b["shot"] for b in mine})]  # fmt: skip
+    measured = kept + mine
+    derived_on = (base or {}).get("derived_on") or {"device": report["device"], "card": report["card"],
+                                                    "shots": [b["shot"] for b in mine if b["shot"] != HOLDOUT]}  # fmt: skip
+    presets = {}
+    for name, t in tiers.items():
+        on = [m["tiers"][name] for m in measured if m["device"] == derived_on["device"] and m["shot"] in derived_on["shots"]
+              and m["tiers"].get(name)]  # fmt: skip
+        held = next((m["tiers"][name] for m in measured if m["device"] == derived_on["device"] and m["shot"] == HOLDOUT
+                     and m["tiers"].get(name)), None)  # fmt: skip
+        p = {"knobs": t["knobs"], "budget_255": t["budget_255"]}
+        if on:
+            p["summary"] = {"wall_ms_mean": float(np.mean([x["wall_ms"] for x in on])),
+                            "supersampled_mean_abs_worst": max(x["srgb_mean_abs"] for x in on),
+                            "fate_mismatch_off_edge_worst": max(x["fate_mismatch_off_edge"] for x in on),
+                            "shots": len(on)}  # fmt: skip
+        if held is not None:
+            ok = name == "reference" or (255 * held["srgb_mean_abs"] <= t["budget_255"]
+                                         and (name != "final" or held["fate_mismatch_off_edge"] == 0.0))  # fmt: skip
+            p["holdout"] = {"wall_ms": held["wall_ms"], "srgb_mean_abs": held["srgb_mean_abs"],
+                            "supersampled_mean_abs": held["srgb_mean_abs"], "fate_mismatch_off_edge": held["fate_mismatch_off_edge"],
+                            "holds": bool(ok)}  # fmt: skip
+        presets[name] = p
+    out = {
         "source": "python -m bench.tiers (bench/tiers.py), through python -m bench.tradeoff --sizes",
-        "created": report["created"], "commit": report["commit"], "budgets_255": BUDGETS_255,
-        "reference": REFERENCE, "derived_on": (base or {}).get("derived_on") or [{"device": report["device"], "card": report["card"],
-                                                                                "shots": [b["shot"] for b in mine]}],
-        "presets": {n: {"knobs": t["knobs"], "budget_255": t["budget_255"]} for n, t in tiers.items()},
-        "measured": kept + mine,
-    }  # fmt: skip
+        "created": report["created"], "commit": commit(), "budgets_255": BUDGETS_255, "reference": REFERENCE,
+        "derived_on": derived_on, "presets": presets, "measured": measured,
+    }  # fmt: skip  (commit: the code that wrote this file; each measured block names the one that measured it)
+    if any(m["shot"] == HOLDOUT for m in measured):
+        from bench.tradeoff import holdout_scene
+
+        h = holdout_scene()
+        out["holdout_scene"] = {"spin": h.spin, "camera": [h.camera.r, h.camera.theta, h.camera.phi], "disk": ["isco", h.disk.r_out]}
+    return out
 
 
 def run(args) -> dict:
+    if args.from_report:  # the tiers and quality.json again from a report written before (no rendering)
+        with open(args.from_report) as f:
+            report = json.load(f)
+        base = load(args.quality_in) if args.measure_only else None
+        tiers = {n: {"knobs": base["presets"][n]["knobs"], "budget_255": base["presets"][n]["budget_255"]} for n in TIERS} \
+            if args.measure_only else derive(report["shots"])  # fmt: skip
+        return _write(args, report, tiers, base)
     variant = resolve_variant(args.device, "float64")
     sizes = parse_sizes(args.sizes)
     report = {**header(variant), "sizes": args.sizes, "reference": REFERENCE, "candidates": list(CANDIDATES), "shots": []}
     base = load(args.quality_in) if args.measure_only else None
     cands = [base["presets"][n]["knobs"] for n in TIERS[:-1]] if args.measure_only else list(CANDIDATES)
+    if args.measure_only and base.get("derived_on") is None:
+        raise ValidationError(f"{args.quality_in} holds no tiers derived by bench/tiers.py (no 'derived_on'): derive them first")
     measure(sizes, variant.device, cands, report, args.out, not args.no_cancel)
     tiers = {n: {"knobs": base["presets"][n]["knobs"], "budget_255": base["presets"][n]["budget_255"]} for n in TIERS} if args.measure_only \
         else derive(report["shots"])  # fmt: skip
+    return _write(args, report, tiers, base)
+
+
+def _write(args, report: dict, tiers: dict, base: dict | None) -> dict:
     report["tiers"] = tiers
     q = quality_file(report, tiers, base)
     report["monotone"] = {f"{m['shot']}@{m['device']}": monotone(m) for m in q["measured"] if m["device"] == report["device"]}
@@ -292,6 +339,7 @@ def add_arguments(p: Parser) -> None:
     p.add_argument("--measure-only", action="store_true", help="measure the tiers of --quality-in, do not derive them")
     p.add_argument("--quality-in", default=QUALITY_PATH)
     p.add_argument("--no-cancel", action="store_true", help="skip the cancel-latency renders")
+    p.add_argument("--from-report", default=None, help="derive and write from this report (--out of an earlier run): no rendering")
 
 
 def make_parser() -> Parser:
