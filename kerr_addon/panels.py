@@ -242,9 +242,9 @@ def draw_quality(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
     layout.prop(k, "quality")
-    line = presets.quality_summary(k.quality)
-    if line:
-        layout.label(text=line, icon="INFO")
+    box = layout.box().column(align=True)
+    for line in presets.quality_lines(scene):  # each tier: what it sets, its time and error measured nearest this bake
+        box.label(text=line)
     layout.label(text="Advanced")
     layout.prop(k, "method")
     layout.prop(k, "samples")  # edge anti-aliasing, both methods

@@ -59,23 +59,91 @@ def apply_preset(bl_scene, name: str) -> None:
 # -- quality tiers: names, knobs and measurements in the engine (kernels/quality.py) ----------------
 CUSTOM = ("CUSTOM", "Custom", "The knobs under Advanced, as set")
 _quality_items: list[tuple[str, str, str]] = []  # kept: Blender needs the strings of dynamic enum items to live on
+_applying = False  # a tier's knobs are being set: their update callbacks do not call it Custom
 
 
 def quality_items(_self=None, _context=None) -> list[tuple[str, str, str]]:
-    """Scene.kerr.quality's items: Custom, then the engine's tiers (cheapest first); imports the
-    engine (the Quality panel's first draw does)."""
+    """Scene.kerr.quality's items: Custom, then the engine's tiers (cheapest first), each one's
+    tooltip saying what it sets; imports the engine (the Quality panel's first draw does)."""
     if not _quality_items:
         q = api().quality
-        _quality_items[:] = [CUSTOM] + [(name.upper(), name.title(), q.DESCRIPTIONS[name]) for name in q.TIERS]
+        _quality_items[:] = [CUSTOM] + [(name.upper(), name.title(), f"{q.DESCRIPTIONS[name]}: {q.describe(name)}") for name in q.TIERS]
     return _quality_items
 
 
 def apply_quality(k, level: str) -> None:
     """Set the raw knobs of ``Scene.kerr`` (``k``) from the quality tier ``level`` (CUSTOM: none)."""
-    if level != "CUSTOM":
+    global _applying
+    if level == "CUSTOM":
+        return
+    _applying = True
+    try:
         bridge.set_quality_knobs(k, api().quality.knobs(level.lower()))
+    finally:
+        _applying = False
+
+
+def knobs_of(k) -> dict:
+    """The knobs ``Scene.kerr`` sets (the inverse of bridge.set_quality_knobs; Auto: None)."""
+    return {
+        "method": k.method.lower(), "precision": k.precision.lower(), "samples": int(k.samples),
+        "tolerance": None if k.tolerance_auto else float(k.tolerance),
+        "min_level": None if k.grid_min_level_auto else int(k.grid_min_level),
+        "max_level": None if k.grid_max_level_auto else int(k.grid_max_level),
+        "deform_bound": None if k.deform_bound_auto else float(k.deform_bound),
+    }  # fmt: skip
+
+
+def _same(a, b) -> bool:
+    if a is None or b is None or isinstance(a, str) or isinstance(b, str):
+        return a == b
+    return math.isclose(float(a), float(b), rel_tol=1e-6)  # Blender keeps floats in single precision
+
+
+def knob_edited(k) -> None:
+    """An Advanced knob changed (its update callback): a tier whose knobs are no longer all set
+    reads Custom (the label never names knobs it does not set)."""
+    if _applying or k.quality == "CUSTOM":
+        return
+    tier = api().quality.knobs(k.quality.lower())
+    now = knobs_of(k)
+    if any(not _same(now[name], tier[name]) for name in tier):
+        k.quality = "CUSTOM"  # its update applies nothing
 
 
 def quality_summary(level: str) -> str | None:
-    """One line for the panel: the tier's measured cost and error, and where it was measured."""
+    """One line for the panel: the tier's measured cost and error (the shipped file's summary)."""
     return None if level == "CUSTOM" else api().quality.summary(level.lower())
+
+
+def quality_lines(bl_scene) -> list[str]:
+    """The Quality panel's lines: for each tier what it sets and, for each image the next bake
+    writes, its time and error measured nearest that size on this device (kernels/quality.py);
+    where the tier's precision is raised for this camera (kernels/autoprecision.py), what is used."""
+    q = api().quality
+    k = bl_scene.kerr
+    device = api().fallback_variant(bridge.DEVICES[k.device], "float32")[0].device
+    images = []
+    try:
+        for target in ("camera", "sky") if bridge.bake_targets(bl_scene) == ("camera", "sky") else ("full",):
+            inp = bridge.bake_input(bl_scene, target=target)
+            s = inp.settings
+            images.append(("Camera view" if target == "camera" else "Full sky", s.width, s.height, s.projection, inp))
+    except bridge.expected_errors() as exc:
+        return [f"Quality: {bridge.describe_error(exc)}"]
+    lines = []
+    for name in q.TIERS:
+        mark = "▸ " if k.quality == name.upper() else ""
+        lines.append(f"{mark}{name.title()}: {q.describe(name)}")
+        for what, w, h, proj, _inp in images[:1]:
+            lines.append(f"    {what} {w}x{h}: {q.summary(name, w, h, device, proj)}")
+    if k.quality != "CUSTOM":
+        tier = q.knobs(k.quality.lower())
+        for what, w, h, proj, inp in images:
+            used = inp.checked[0] if inp.checked is not None else inp.settings
+            if used.precision != tier["precision"] or not _same(used.resolved_tolerance(), tier["tolerance"] or used.resolved_tolerance()):
+                choice = (inp.checked[1].as_dict() if inp.checked is not None else {}) or {}
+                lines.append(f"{what}: this camera is traced at {used.precision}, tolerance {used.resolved_tolerance():g} "
+                             f"({choice.get('reason', 'kernels/autoprecision.py')})")  # fmt: skip
+    lines.append(f"Measured on {device} where it says so (bench/tiers.py; kernels/data/quality.json)")
+    return lines

@@ -85,7 +85,8 @@ SKY_SOURCES = (
 
 BAKE_MODES = (
     ("CAMERA", "Camera", "Trace what the scene camera sees at its resolution and projection; a small full-sky bake "
-     "serves everything else (reflections, lighting). A panoramic equirectangular or orthographic camera bakes the full sky"),
+     "serves everything else (reflections, lighting). An equirectangular panorama bakes the full sky at Width x Height; "
+     "an orthographic camera bakes its parallel rays per pixel"),
     ("FULL_SKY", "Full Sky", "Trace the whole sky as one equirectangular image at the Width x Height below"),
 )
 METHODS = (
@@ -118,6 +119,12 @@ def _apply_quality(self, _context) -> None:
     in the annotation: Blender evaluates the (postponed) annotation in a namespace of its own, and
     a lambda made there cannot see this module's names when it is called."""
     presets.apply_quality(self, self.quality)
+
+
+def _knob_edited(self, _context) -> None:
+    """A knob under Advanced changed: the Quality tier's label becomes Custom unless the knobs
+    are still the tier's (kerr_addon/presets.py)."""
+    presets.knob_edited(self)
 
 
 def _error_bound_get(self) -> float:
@@ -406,6 +413,7 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         max=1024,
         soft_max=256,
         options=STATIC,
+        update=_knob_edited,
     )
     quality: EnumProperty(
         name="Quality",
@@ -416,11 +424,13 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         update=_apply_quality,
     )
     method: EnumProperty(
-        name="Method", description="How rays are distributed over the image", items=METHODS, default="GRID", options=STATIC
+        name="Method", description="How rays are distributed over the image", items=METHODS, default="GRID", options=STATIC,
+        update=_knob_edited,
     )
     precision: EnumProperty(
         name="Precision", description="Floating-point precision of the geodesic integration", items=PRECISIONS,
         default="FLOAT64", options=STATIC,
+        update=_knob_edited,
     )  # fmt: skip
     device: EnumProperty(
         name="Device", description="Where the geodesics are traced", items=DEVICES, default="AUTO", options=STATIC
@@ -430,6 +440,7 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         description="Use the engine's default integration tolerance for the chosen precision",
         default=True,
         options=STATIC,
+        update=_knob_edited,
     )
     tolerance: FloatProperty(
         name="Tolerance",
@@ -439,12 +450,14 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         soft_max=1e-2,
         precision=10,
         options=STATIC,
+        update=_knob_edited,
     )
     grid_min_level_auto: BoolProperty(
         name="Automatic Coarsest Level",
         description="Let the adaptive grid choose its coarsest level (blocks of at most 64 pixels and 5.6°)",
         default=True,
         options=STATIC,
+        update=_knob_edited,
     )
     grid_min_level: IntProperty(
         name="Coarsest Level",
@@ -455,12 +468,14 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         max=16,
         soft_max=12,
         options=STATIC,
+        update=_knob_edited,
     )
     grid_max_level_auto: BoolProperty(
         name="Automatic Finest Level",
         description="Let the adaptive grid refine down to one-pixel blocks",
         default=True,
         options=STATIC,
+        update=_knob_edited,
     )
     grid_max_level: IntProperty(
         name="Finest Level",
@@ -471,12 +486,14 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         max=16,
         soft_max=14,
         options=STATIC,
+        update=_knob_edited,
     )
     deform_bound_auto: BoolProperty(
         name="Automatic Deformation Bound",
         description="Refine the grid wherever interpolation would misplace the sky by more than one pixel",
         default=True,
         options=STATIC,
+        update=_knob_edited,
     )
     deform_bound: FloatProperty(
         name="Deformation Bound",
@@ -489,6 +506,7 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         unit="ROTATION",
         precision=4,
         options=STATIC,
+        update=_knob_edited,
     )
     max_steps: IntProperty(
         name="Max Steps",

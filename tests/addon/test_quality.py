@@ -1,8 +1,18 @@
-"""The Quality tiers set the knobs the measured presets name (kernels/data/quality.json)."""
+"""The Quality tiers mean what they say (kernels/quality.py, kernels/data/quality.json from
+bench/tiers.py): each sets the knobs it names, monotone in measured time and error at the sizes
+users render, its label turns Custom once a knob is edited, the panel shows what each tier sets and
+its time and error measured nearest this bake on this device, and Esc stops a bake within a second
+at every tier."""
 
 from __future__ import annotations
 
-from kerr_addon import bridge, presets
+import threading
+import time
+
+import bpy
+import pytest
+
+from kerr_addon import bake, bridge, panels, presets
 from kerr_addon.engine import api
 
 
@@ -15,6 +25,7 @@ def test_choosing_a_tier_sets_its_knobs_and_changes_the_bake(hole_scene):
         assert k.method == knobs["method"].upper() and k.precision == knobs["precision"].upper(), level
         assert k.samples == int(knobs.get("samples", 1))
         assert k.grid_max_level_auto == (knobs.get("max_level") is None)
+        assert k.quality == level  # setting the tier's own knobs keeps its label
         hashes.add(bridge.bake_input(hole_scene).content_hash())
         assert presets.quality_summary(level)
     assert len(hashes) == 4  # four different bakes
@@ -22,23 +33,99 @@ def test_choosing_a_tier_sets_its_knobs_and_changes_the_bake(hole_scene):
     assert k.method == "PIXEL"  # Custom keeps the knobs as they are
 
 
-def test_a_tier_unsafe_for_the_camera_is_raised_not_warned(hole_scene):
-    """A tier's precision is a default: where the extremes matrix finds it moves the image by more
-    than half a pixel for this camera (kernels/autoprecision.py), the bake uses the rule's choice,
-    as ``--quality`` does in the CLI, instead of baking with a warning; where it is safe it is kept.
-    Final (float32 at 1e-3) is safe for a 64-pixel sky but not for a 4096-pixel one."""
-    from kernels import autoprecision
+@pytest.mark.parametrize("edit", [("samples", 7), ("precision", "FLOAT64"), ("tolerance_auto", False), ("grid_max_level_auto", False),
+                                  ("method", "PIXEL")])  # fmt: skip
+def test_editing_a_knob_makes_the_label_custom(hole_scene, edit):
+    k = hole_scene.kerr
+    k.quality = "DRAFT"
+    name, value = edit
+    if name == "precision" and k.precision == "FLOAT64":
+        value = "FLOAT32"
+    if name == "method" and k.method == "PIXEL":
+        value = "GRID"
+    if isinstance(value, bool):
+        value = not getattr(k, name)  # a change, whatever the tier set
+    setattr(k, name, value)
+    assert k.quality == "CUSTOM", edit
+    knobs = api().quality.knobs("draft")
+    assert (k.method.lower(), k.precision.lower()) != (knobs["method"], knobs["precision"]) or name not in ("method", "precision")
+    k.quality = "DRAFT"
+    k.samples = int(knobs["samples"])  # set to what the tier sets: still the tier
+    assert k.quality == "DRAFT"
 
+
+def test_shipped_tiers_are_monotone_at_the_sizes_users_render():
+    """draft < preview < final < reference in measured time, the reverse in error, on every shot
+    measured on the CPU: a 1920x1080 camera bake (with its margin) and a 4096x2048 sky."""
+    q = api().quality.load()
+    blocks = [b for b in q["measured"] if b["device"] == "cpu"]
+    assert {(b["shot"], b["width"], b["height"]) for b in blocks} >= {("camera", 1952, 1112), ("sky", 4096, 2048)}
+    tiers = api().quality.TIERS
+    for b in blocks:
+        t = [b["tiers"][n] for n in tiers]
+        assert all(x["wall_ms"] < y["wall_ms"] for x, y in zip(t, t[1:])), (b["shot"], [x["wall_ms"] for x in t])
+        assert all(x["srgb_mean_abs"] > y["srgb_mean_abs"] for x, y in zip(t, t[1:])), (b["shot"], [x["srgb_mean_abs"] for x in t])
+        for name in tiers[:-1]:
+            assert 255 * b["tiers"][name]["srgb_mean_abs"] <= q["presets"][name]["budget_255"], (b["shot"], name)
+
+
+def test_panel_shows_what_each_tier_sets_and_its_measured_cost_and_error(hole_scene, helpers):
+    scene = hole_scene
+    k = scene.kerr
+    k.bake_mode = "CAMERA"
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 1920, 1080, 100
+    k.quality = "FINAL"
+    layout = helpers.RecordingLayout()
+    panels.draw_quality(layout, scene)
+    text = "\n".join(layout.labels)
+    q = api().quality
+    for name in q.TIERS:
+        assert f"{name.title()}: {q.describe(name)}" in text, name
+    assert "▸ Final: " in text
+    assert "Camera view 1952x1112: " in text and "for 1952x1112 camera view on cpu" in text, text
+    assert "s for " in text and "/255 mean" in text and "error 0 (it is the reference)" in text
+
+
+def test_final_reports_the_tolerance_it_traces_with(hole_scene, monkeypatch):
+    """A tier whose precision the extremes matrix finds unsafe for the camera is raised
+    (kernels/autoprecision.py, as ``--quality`` does) and the panel says so, with the reason,
+    instead of showing the tier's knobs as if they were used: here a Final of float32 at 1e-3
+    (the tier before bench/tiers.py), safe for a 64-pixel sky, not for a 4096-pixel one."""
+    q = api().quality
+    real = q.knobs
+    monkeypatch.setattr(q, "knobs", lambda name, path=q.QUALITY_PATH: {**real(name, path), "precision": "float32", "tolerance": 1e-3}
+                        if name == "final" else real(name, path))  # fmt: skip
     k = hole_scene.kerr
     k.quality = "FINAL"
-    knobs = api().quality.knobs("final")
-    tier = (knobs["precision"], knobs["tolerance"])
-    got = {}
-    for size in ((64, 32), (4096, 2048)):
+    assert k.quality == "FINAL" and k.tolerance_auto is False
+    for size, raised in (((64, 32), False), ((4096, 2048), True)):
         k.bake_width, k.bake_height = size
         inp = bridge.bake_input(hole_scene)
-        as_tier = autoprecision.choose(inp.scene, inp.settings.__class__(**{**inp.settings.__dict__, "precision": tier[0], "tolerance": tier[1]}))
-        assert autoprecision.choose(inp.scene, inp.settings).safe, size  # what the bake traces with is safe
-        got[size] = ((inp.settings.precision, inp.settings.tolerance), as_tier.safe)
-    assert got[(64, 32)] == (tier, True)  # kept where safe
-    assert got[(4096, 2048)][1] is False and got[(4096, 2048)][0] != tier  # raised where not
+        used = inp.checked[0]
+        assert ((used.precision, used.resolved_tolerance()) != ("float32", pytest.approx(1e-3, rel=1e-6))) is raised, size
+        lines = presets.quality_lines(hole_scene)
+        assert any("this camera is traced at" in line for line in lines) is raised, (size, lines)
+
+
+@pytest.mark.parametrize("level", ["DRAFT", "PREVIEW", "FINAL", "REFERENCE"])
+def test_esc_stops_a_1920x1080_bake_within_a_second_at_every_tier(hole_scene, level):
+    """The modal operator's Esc cancels the job; the engine stops within a chunk's time (its CPU
+    chunks are timed: kernels/tracer.py), whatever the tier: Reference needed 11.6 s before."""
+    scene = hole_scene
+    k = scene.kerr
+    k.bake_mode = "CAMERA"
+    k.quality = level
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 1920, 1080, 100
+    job = bake.prepare_still(scene, bridge.evaluated_depsgraph())
+    job.start()
+    for after in (2.0,):
+        t0 = time.perf_counter()
+        while not job.done and (job.camera.fraction < 0.01 or time.perf_counter() - t0 < after):
+            time.sleep(0.02)  # tracing under way (past the kernels' wait), then a moment more
+        assert not job.done, "the bake finished before the cancel: make it larger"
+        t1 = time.perf_counter()
+        job.cancel()
+        job.join(30.0)
+        latency = time.perf_counter() - t1
+    assert isinstance(job.camera.error, api().RenderCancelled) or isinstance(job.error, api().RenderCancelled), (job.error, job.camera.error)
+    assert latency < 1.0, f"{level}: {latency:.2f} s to stop"

@@ -1,12 +1,11 @@
 """The shipped quality presets (kernels/data/quality.json) hold their claimed error on a scene the
-sweep did not derive them from (docs/TRADEOFF.md: every preset's claimed error holds when
-re-measured on a scene the sweep did not use), and the JSON names a commit that has the presets' code.
+tiers were not derived from (docs/TRADEOFF.md: every preset's claimed error holds when
+re-measured on a held-out scene), and the JSON names a commit that has the presets' code.
 
-The claim is re-measured by the sweep itself (bench/tradeoff.py, ``holdout_scene``) at the
-sweep's size: a preset's error depends on the resolution (the grid's and the edges' share of the
-pixels grows as the image shrinks: preview, 0.8/255 at 256x128, measured 1.3/255 at 128x64), so a
-claim made at 256x128 is checked at 256x128, from the committed measurement; that the sweep's
-hold-out step runs is tested at CI size in test_tradeoff.py."""
+The claim is re-measured by the measurement itself (bench/tiers.py: the ``holdout`` shot, the
+held-out scene of bench/tradeoff.py ``holdout_scene`` as a full sky) and checked here from the
+committed measurement; that the sweep's hold-out step runs is tested at CI size in
+test_tradeoff.py."""
 
 from __future__ import annotations
 
@@ -51,16 +50,22 @@ def test_shipped_presets_keep_their_order_on_the_held_out_scene():
     assert max(cost, key=cost.get) == "reference", cost
 
 
-# The sweep's command and file: bench/tradeoff.py since the measurements left kernels/ (presets
-# measured before then name the command they were made with, and its file at their commit).
-SWEEPS = {"python -m bench.tradeoff": "bench/tradeoff.py", "python -m kernels tradeoff": "kernels/tradeoff.py"}
+# The sweep's command and file: bench/tiers.py since the tiers are derived at the sizes users
+# render, bench/tradeoff.py before, kernels/tradeoff.py before the measurements left kernels/
+# (presets measured then name the command they were made with, and its file at their commit),
+# with what the file must define.
+SWEEPS = {
+    "python -m bench.tiers": ("bench/tiers.py", ("def derive", "HOLDOUT")),
+    "python -m bench.tradeoff": ("bench/tradeoff.py", ("def derive_presets", "def holdout_scene")),
+    "python -m kernels tradeoff": ("kernels/tradeoff.py", ("def derive_presets", "def holdout_scene")),
+}
 
 
 def test_quality_json_names_a_commit_with_the_presets_code():
     """The shipped presets were measured at a commit that has the sweep's preset derivation and
     the hold-out check, so the figures' "commit" points at the code that made them."""
     q = load_quality()
-    sweep = next((path for command, path in SWEEPS.items() if q["source"].startswith(command)), None)
+    sweep, defines = next((v for command, v in SWEEPS.items() if q["source"].startswith(command)), (None, ()))
     assert sweep is not None and q["commit"] != "unknown", q["source"]
     try:
         shown = subprocess.run(["git", "-C", str(ROOT), "show", f"{q['commit']}:{sweep}"],
@@ -70,5 +75,9 @@ def test_quality_json_names_a_commit_with_the_presets_code():
     if shown.returncode != 0 and "not a git repository" in shown.stderr:
         pytest.skip("not a git checkout")
     assert shown.returncode == 0, shown.stderr
-    assert "def derive_presets" in shown.stdout and "def holdout_scene" in shown.stdout
-    assert math.isclose(q["width"] / q["height"], 2.0)
+    assert all(word in shown.stdout for word in defines), (sweep, defines)
+    if "measured" in q:  # bench/tiers.py: the shots users render, the held-out one too
+        shots = {(m["shot"], m["width"], m["height"]) for m in q["measured"] if m["device"] == q["derived_on"]["device"]}
+        assert {("camera", 1952, 1112), ("sky", 4096, 2048)} <= shots and any(s[0] == "holdout" for s in shots), shots
+    else:
+        assert math.isclose(q["width"] / q["height"], 2.0)
