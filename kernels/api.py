@@ -3,7 +3,9 @@
 Stills: :func:`render` (a :class:`Session` keeps the set-up between frames), :func:`resolve_render`,
 :func:`validate`, the inputs :class:`Scene` / :class:`Camera` / :class:`Disk` /
 :class:`RenderSettings`. Camera paths: :class:`PathRenderer` (grids at a few key frames, the
-frames between interpolated) and :func:`camera_path`. Sequences on stored grids, as files a farm's
+frames between interpolated) and :func:`camera_path`; how a sequence's frames are made, exact or
+between stored grids, measured per device: :func:`choose_sequence` and :func:`render_frames`
+(kernels/paths/choose.py). Sequences on stored grids, as files a farm's
 tasks share: ``write_plan``, ``bake_grids``, ``bake_frames`` and the rest of kernels/paths/plan.py.
 Before a render: :func:`check_memory` (the memory estimate), :func:`fallback_variant` (the device
 there is) and :func:`device_failure` (a failure another device may not have: the one CUDA → CPU
@@ -27,6 +29,7 @@ from .paths.plan import (
     GRID_FOLDER, HASH_KEY, LOOK_TOL, PLAN_NAME, SEQUENCE_KEY, FrameInput, Plan, Progress, SequenceError, bake_frames,
     bake_grids, check_path, frame_file, frame_is_done, load_plan, plan_path, sweep, write_plan,
 )  # fmt: skip
+from .paths.choose import SEQUENCES, SequenceChoice, choose_measured, choose_sequence, render_frames
 from .paths.schedule import PathRenderer, camera_path
 from .pipeline import prepare, render, resolve_render
 from .quality import DEFAULT_ERROR_BOUND
@@ -86,10 +89,10 @@ __all__ = [
     "AOV_NAMES", "CUDA_FAILURE_WORDS", "DEFAULT_ERROR_BOUND", "EXPECTED_ERRORS", "FALLBACK_DEVICE", "GRID_FOLDER", "HASH_KEY",
     "LOOK_TOL", "MotionError", "PLAN_NAME", "PRECISIONS", "PRESET_NAMES", "SEQUENCE_KEY", "BudgetError", "Camera", "Disk", "FrameInput",
     "OutputError", "PathRenderer", "Plan", "Progress", "RenderCancelled", "RenderResult", "RenderSettings", "Resolved", "Scene",
-    "SequenceError", "Session", "SkyError", "Stereo", "Tracer", "ValidationError", "VariantError", "ViewportEngine", "aot",
+    "SEQUENCES", "SequenceChoice", "SequenceError", "Session", "SkyError", "Stereo", "Tracer", "ValidationError", "VariantError", "ViewportEngine", "aot",
     "available_devices", "bake_frames", "bake_grids", "bytes_per_pixel", "camera_path", "check_levels", "check_memory",
-    "check_path", "device_failure", "fallback_variant", "frame_file", "frame_is_done", "grid_height_for", "grid_levels",
+    "check_path", "choose_measured", "choose_sequence", "device_failure", "fallback_variant", "frame_file", "frame_is_done", "grid_height_for", "grid_levels",
     "hole_radii", "install_shipped_kernels", "load_plan", "motion", "plan_path", "prepare", "preset", "process_alive", "quality", "read_exr_header",
-    "record_bytes", "render", "render_stereo", "resolve", "resolve_render", "settle", "stale_temporaries", "sweep",
+    "record_bytes", "render", "render_frames", "render_stereo", "resolve", "resolve_render", "settle", "stale_temporaries", "sweep",
     "validate", "view_from_matrices", "write_exr", "write_multiview_exr", "write_plan",
 ]  # fmt: skip

@@ -246,13 +246,17 @@ def cmd_animate(args) -> int:
         scenes.append(scene)
     settings, _ = _settle_precision(args, scenes, settings)
     variant = api.resolve_variant(settings.device, settings.precision)
-    interpolate = args.error_bound is not None or args.frames_per_grid is not None
-    if interpolate and settings.method != "grid":
-        raise CliError("--error-bound and --frames-per-grid interpolate grids: use --method grid")
-    if args.error_bound is not None and args.frames_per_grid is not None:
-        raise CliError("give --error-bound or --frames-per-grid, not both: one spaces the grids")
+    spaced = args.error_bound is not None or args.frames_per_grid is not None
+    if spaced and settings.method != "grid":
+        raise CliError("--error-bound and --frames-per-grid space stored grids: use --method grid")
     if args.writers is not None and not args.out:
         raise CliError("--writers sets the EXR writer threads: add --out")
+    choice = api.choose_sequence(
+        scenes, settings, args.sequence,
+        None if args.error_bound is None else float_arg("error-bound", args.error_bound),
+        None if args.frames_per_grid is None else int_arg("frames-per-grid", args.frames_per_grid),
+    )  # fmt: skip
+    print(choice.message, flush=True)
     writers = default_writers() if args.writers is None else args.writers
     # a page-locked buffer for every frame the writers may hold, and one for the frame being made
     session = api.Session(host_buffers=2 * writers + 1)
@@ -260,42 +264,35 @@ def cmd_animate(args) -> int:
     per_frame = []
     path_report = None
     t_start = time.perf_counter()
+    run = None
 
-    def write(k, result):
+    def on_frame(k, result):
         if writer is not None:
             writer.submit(frame_path(args.out, k), result.beauty, {n: result.aovs[n] for n in aovs}, result.metadata)
-
-    try:
-        if interpolate:
-            path = api.PathRenderer(scenes, settings, session=session)  # its page-locked buffers cover the writers' frames
-            keys = path.schedule(
-                None if args.error_bound is None else float_arg("error-bound", args.error_bound),
-                None if args.frames_per_grid is None else int_arg("frames-per-grid", args.frames_per_grid),
-            )
-
-            def on_frame(k, result):
-                write(k, result)
-                per_frame.append({"frame": k, "wall_ms": path.report.frame_ms[-1], "frame_ms": result.stats["frame_ms"],
-                                  "keys": result.stats["keys"], "alpha": result.stats["alpha"]})  # fmt: skip
-
-            path.render(keys, on_frame, aovs=aovs, beauty_dtype="float16")
-            r = path.report
-            path_report = {"grids": keys, "grid_ms": r.grid_ms, "rays_traced": r.rays_traced, "probe_rays": r.probe_rays, "aa_rays": r.aa_rays,
-                           "probes": r.probes, "mean_grid_ms": float(np.mean(r.grid_ms))}  # fmt: skip
+        st = result.stats
+        if "keys" in st:  # made between stored grids (kernels/paths/schedule.py)
+            per_frame.append({"frame": k, "wall_ms": st["wall_ms"], "frame_ms": st["frame_ms"],
+                              "keys": st["keys"], "alpha": st["alpha"], "aa_rays": st.get("aa_rays", 0)})  # fmt: skip
         else:
-            for k, scene in enumerate(scenes):
-                t0 = time.perf_counter()
-                result = api.render(scene, settings, session=session, aovs=aovs, beauty_dtype="float16")  # as the EXR stores it
-                write(k, result)
-                st = result.stats
-                per_frame.append({
-                    "frame": k, "wall_ms": 1e3 * (time.perf_counter() - t0), "trace_ms": st["trace_ms"],
-                    "frame_ms": st.get("frame_ms", st.get("shade_ms")), "setup_ms": st["setup_ms"],
-                    "rays": st.get("rays_traced", settings.width * settings.height),
-                })  # fmt: skip
+            per_frame.append({
+                "frame": k, "wall_ms": st["wall_ms"], "trace_ms": st["trace_ms"],
+                "frame_ms": st.get("frame_ms", st.get("shade_ms")), "setup_ms": st["setup_ms"],
+                "rays": st.get("rays_traced", settings.width * settings.height), "aa_rays": st.get("aa_rays", 0),
+            })  # fmt: skip
+
+    try:  # frames as the EXR stores them (float16)
+        run = api.render_frames(scenes, settings, choice, on_frame, session=session, aovs=aovs, beauty_dtype="float16")
     finally:
         if writer is not None:
             writer.close()
+    if run.path is not None:
+        r = run.path.report
+        path_report = {"grids": run.keys, "grid_ms": r.grid_ms, "rays_traced": r.rays_traced, "probe_rays": r.probe_rays,
+                       "aa_rays": r.aa_rays, "probes": r.probes, "mean_grid_ms": float(np.mean(r.grid_ms)) if r.grid_ms else 0.0,
+                       "summary_ms": r.summary_ms, "test_ms": r.test_ms, "test_frames": r.test_frames,
+                       "reused_frames": r.reused_frames, "exact_from": run.switched_at, "exact_because": run.switch_reason}  # fmt: skip
+        if run.switched_at is not None:
+            print(f"exact frames from frame {run.switched_at}: {run.switch_reason}", flush=True)
     total_s = time.perf_counter() - t_start
     later = [f["wall_ms"] for f in per_frame[1:]] or [per_frame[0]["wall_ms"]]
     report = {
@@ -306,6 +303,7 @@ def cmd_animate(args) -> int:
         "write_s_on_writer_thread": writer.seconds if writer is not None else 0.0,
         "writers": writers if writer is not None else 0, "per_frame": per_frame,
     }  # fmt: skip
+    report["sequence_choice"] = choice.as_dict()
     if path_report is not None:
         report["path"] = path_report
     if args.report:
@@ -395,10 +393,16 @@ def make_parser() -> argparse.ArgumentParser:
     a.add_argument("--writers", type=count, default=None,
                    help="EXR writer threads, each with a frame in flight and one queued (default: half the cores, at "
                         "most 4; a many-core host writing 4K frames may want more, at 2 page-locked frames each)")
+    a.add_argument("--sequence", choices=api.SEQUENCES, default="auto",
+                   help="exact: every frame rendered on its own (its own grid, or per pixel); grids: frames made between "
+                        "stored grids traced at a few key frames (grid method); auto (default): exact unless stored grids "
+                        "are measured cheaper for this device, size, precision and spacing (kernels/data/sequence.json, "
+                        "kernels/paths/choose.py); the choice and its reason are printed")
     a.add_argument("--error-bound", default=None,
-                   help="grid method: interpolate frames between grids spaced so that interpolation adds at most this "
-                        f"mean sRGB error (0..1; default {api.DEFAULT_ERROR_BOUND:.4g}, one 8-bit level)")
-    a.add_argument("--frames-per-grid", default=None, help="grid method: a grid every K frames, the others interpolated")
+                   help="stored grids (--sequence grids or auto): spaced so that interpolation adds at most this mean sRGB "
+                        f"error (0..1; default {api.DEFAULT_ERROR_BOUND:.4g}, one 8-bit level); grid method")
+    a.add_argument("--frames-per-grid", default=None,
+                   help="stored grids (--sequence grids or auto): a grid every K frames, the others interpolated; grid method")
     a.set_defaults(func=cmd_animate)
     return parser
 

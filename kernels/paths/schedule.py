@@ -20,6 +20,14 @@ Frames whose camera differs from a key frame's only in φ use that grid turned: 
 grid keys (kernels/grid/key.py) share one grid, so an orbit needs one grid whatever the bound.
 A grid source (kernels/grid/store.py: in memory or in a folder) hands the renderer a grid stored
 under a frame's key instead of a new trace, and keeps each grid it traces.
+
+:meth:`PathRenderer.run` schedules and renders in one pass: the spans are tested depth first, left
+to right, and a span's frames are made as soon as its test passes, so the frames come out in
+order and the frames a test made (the key frames' own frames, the middle frame of a span kept)
+are the frames output, edge anti-aliasing added: only the middle frames of the spans that were
+split are made for the test alone. Their pixels are those of ``schedule`` then ``render``. The
+frames a test made are held (each with buffers of its own) within ``HELD_BYTES``; beyond it they
+are made again.
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ import numpy as np
 import warp as wp
 
 from ..grid import AdaptiveGrid
+from ..grid.frame import GRID_AOV_NAMES
 from ..grid.key import GridSpec, content_hash, grid_key, grid_levels
 from ..grid.store import GridSource
 from ..io import to_preview
@@ -51,6 +60,7 @@ from .interpolate import BlendFrame
 from .summary import DEFAULT_ANGLES, DEFAULT_MAX_SEGMENTS, DEFAULT_SAMPLES, DiskSummary, check_summary_options, stretch, summary_origin
 
 DEFAULT_PROBES = 4096  # pixels traced exactly to judge a span
+HELD_BYTES = 1 << 30  # device memory the frames made by span tests may hold until they are output (PathRenderer.run)
 
 
 @dataclass
@@ -63,6 +73,10 @@ class PathReport:
     probe_rays: int = 0
     summary_ms: list[float] = field(default_factory=list)  # disk summaries built (one per grid)
     aa_rays: int = 0  # sub-pixel rays of the frames' edge pixels (settings.samples > 1)
+    test_ms: float = 0.0  # time spent judging spans (their frames and exact probes), reused frames included
+    test_frames: int = 0  # frames made to judge spans
+    reused_frames: int = 0  # of those, output as frames of the sequence (PathRenderer.run)
+    made: list[int] = field(default_factory=list)  # the frames output, in order
 
 
 def camera_path(start: Camera, end: Camera, frames: int) -> list[Camera]:
@@ -133,7 +147,7 @@ class PathRenderer:
             if sc.camera.moving:  # the blend shades with the cameras at rest (kernels/paths/interpolate.py)
                 raise ValidationError(
                     f"frame {first_frame + k}: frames between grids are made for cameras at rest; a moving camera's frames are each "
-                    "rendered from their own grid (leave out --error-bound and --frames-per-grid; docs/MOTION.md)"
+                    "rendered from their own grid (exact frames: --sequence exact or auto; docs/MOTION.md)"
                 )  # fmt: skip
         self.keys = [content_hash(grid_key(GridSpec.of(res, settings))) for res in self.resolved]  # frames of equal keys share a grid
         self.source = grids
@@ -145,6 +159,8 @@ class PathRenderer:
         self._baseline: dict[int, float] = {}
         self._out = None  # the frames' output buffers, allocated once
         self._looks = None  # the probe pixels' look directions
+        self._holding = False  # span tests hold their frames for output (run)
+        self._held: dict[tuple[int, int, int], BlendFrame] = {}  # (k, i, j) -> frame k of span (i, j), made by a test
         n = settings.width * settings.height
         rng = np.random.default_rng(seed)
         self.probe_pixels = np.sort(rng.choice(n, size=min(probes, n), replace=False)).astype(np.int32)
@@ -213,18 +229,31 @@ class PathRenderer:
         """Frame k made from the grids of key frames i ≤ k ≤ j; with ``antialias`` and
         ``settings.samples`` > 1 its edge pixels are traced exactly from frame k's camera
         (kernels/antialias.py; the stats in ``aa_stats``)."""
+        bf = self._blend(k, i, j)
+        if antialias:
+            self._antialias(bf)
+        else:
+            bf.aa_stats = {}
+        return bf
+
+    def _blend(self, k: int, i: int, j: int, own: bool = False) -> BlendFrame:
+        """Frame k between the grids of key frames i and j, before edge anti-aliasing; ``own``: in
+        buffers of its own (a frame held until it is output), else in the renderer's one pair."""
         a, b = self.grid(i), self.grid(j)
         phi = self.scenes[k].camera.phi
         alpha = _alpha(self.scenes, i, j, k)
         ends = alpha in (0.0, 1.0)  # a grid's own frame: read at the pixel itself, no summary needed
-        bf = BlendFrame(a, b, self._textures(k), self._out, None if ends else self._stretch(i, j))
-        self._out = (bf.rgba, bf.aov)
+        bf = BlendFrame(a, b, self._textures(k), None if own else self._out, None if ends else self._stretch(i, j))
+        if not own:
+            self._out = (bf.rgba, bf.aov)
         bf.generate(alpha, phi - a.built_phi, phi - b.built_phi)
         bf.aa_stats = {}
-        if antialias and self.settings.samples > 1:
+        return bf
+
+    def _antialias(self, bf: BlendFrame) -> None:
+        if self.settings.samples > 1:
             bf.aa_stats = bf.supersample_edges(Tracer(bf.textures.resolved), self.settings.samples)
             self.report.aa_rays += bf.aa_stats["aa_rays"]
-        return bf
 
     # -- judging a span -----------------------------------------------------------------------
     def exact_probes(self, k: int) -> np.ndarray:
@@ -240,38 +269,74 @@ class PathRenderer:
         got = to_preview(image.reshape(-1, 4)[self.probe_pixels][None])[0].astype(np.float64) / 255.0
         return float(np.abs(got - exact).mean())
 
-    def split(self, i: int, j: int, error_bound: float) -> list[int]:
-        """Key frames in (i, j) that keep every span's added error within ``error_bound``."""
+    def _frame_bytes(self) -> int:
+        n = self.settings.width * self.settings.height
+        return n * (16 + 4 * len(GRID_AOV_NAMES))
+
+    def _test_frame(self, k: int, i: int, j: int) -> BlendFrame:
+        """Frame k between key frames i and j for a span's test (no edge anti-aliasing): held for
+        output where ``run`` holds test frames and HELD_BYTES allows, else in the shared buffers."""
+        hold = self._holding and (len(self._held) + 1) * self._frame_bytes() <= HELD_BYTES
+        bf = self._blend(k, i, j, own=hold)
+        self.report.test_frames += 1
+        if hold:
+            self._held[(k, i, j)] = bf
+        return bf
+
+    def _test_error(self, k: int, i: int, j: int) -> float:
+        bf = self._test_frame(k, i, j)
+        return self.probe_error(bf.beauty(), self.exact_probes(k))
+
+    def test_span(self, i: int, j: int, error_bound: float) -> int | None:
+        """The frame at which span (i, j) is split to keep its added error within
+        ``error_bound`` (its middle), or None where it passes (module docstring)."""
         if j - i < 2 or self.keys[i] == self.keys[j]:
-            return []
+            return None
+        t0 = time.perf_counter()
         m = (i + j) // 2
         for x in (i, j):  # the key frames' own error against the exact probes (footprint filtering, grid)
             if x not in self._baseline:
-                self._baseline[x] = self.probe_error(self.frame(x, x, x, antialias=False).beauty(), self.exact_probes(x))
+                self._baseline[x] = self._test_error(x, x, x)
         baseline = max(self._baseline[i], self._baseline[j])
-        error = self.probe_error(self.frame(m, i, j, antialias=False).beauty(), self.exact_probes(m))
+        error = self._test_error(m, i, j)
         split = error - baseline > error_bound
+        if split:
+            self._held.pop((m, i, j), None)  # made for the test alone
         self.report.probes.append({"span": [i, j], "middle": m, "error": error, "baseline": baseline, "split": split})
-        if not split:
+        self.report.test_ms += 1e3 * (time.perf_counter() - t0)
+        return m if split else None
+
+    def split(self, i: int, j: int, error_bound: float) -> list[int]:
+        """Key frames in (i, j) that keep every span's added error within ``error_bound``."""
+        m = self.test_span(i, j, error_bound)
+        if m is None:
             return []
         return self.split(i, m, error_bound) + [m] + self.split(m, j, error_bound)
+
+    @staticmethod
+    def _bound(error_bound: float | None) -> float:
+        bound = DEFAULT_ERROR_BOUND if error_bound is None else float(error_bound)
+        if not (bound > 0.0 and math.isfinite(bound)):
+            raise ValidationError(f"error bound must be a positive number, got {error_bound!r}")
+        return bound
+
+    def _uniform(self, frames_per_grid: int, error_bound: float | None) -> list[int]:
+        if error_bound is not None:
+            raise ValidationError("give an error bound or frames per grid, not both: one spaces the grids")
+        if isinstance(frames_per_grid, bool) or not isinstance(frames_per_grid, (int, np.integer)) or frames_per_grid < 1:
+            raise ValidationError(f"frames per grid must be an integer of at least 1, got {frames_per_grid!r}")
+        n = len(self.scenes)
+        return sorted(set(range(0, n, int(frames_per_grid))) | {n - 1})
 
     def schedule(self, error_bound: float | None = None, frames_per_grid: int | None = None) -> list[int]:
         """The key frames that get a traced grid: every ``frames_per_grid``-th (and the last), or
         as few as keep the interpolation's added error within ``error_bound`` (default
         DEFAULT_ERROR_BOUND); one of the two."""
         n = len(self.scenes)
-        if frames_per_grid is not None and error_bound is not None:
-            raise ValidationError("give an error bound or frames per grid, not both: one spaces the grids")
         if frames_per_grid is not None:
-            if frames_per_grid < 1:
-                raise ValidationError(f"frames per grid must be at least 1, got {frames_per_grid}")
-            keys = sorted(set(range(0, n, frames_per_grid)) | {n - 1})
+            keys = self._uniform(frames_per_grid, error_bound)
         else:
-            bound = DEFAULT_ERROR_BOUND if error_bound is None else float(error_bound)
-            if not (bound > 0.0 and math.isfinite(bound)):
-                raise ValidationError(f"error bound must be a positive number, got {error_bound!r}")
-            keys = sorted({0, n - 1} | set(self.split(0, n - 1, bound)))
+            keys = sorted({0, n - 1} | set(self.split(0, n - 1, self._bound(error_bound))))
         self.report.keys = keys
         return keys
 
@@ -279,24 +344,83 @@ class PathRenderer:
     def render(self, keys: list[int], on_frame: Callable[[int, RenderResult], None], aovs=None, beauty_dtype: str = "float32") -> None:
         """Render every frame from the key frames' grids; ``on_frame(k, result)`` for each
         (``beauty_dtype`` as for ``kernels.render``)."""
-        half = half_beauty(beauty_dtype)
         spans = list(zip(keys, keys[1:])) or [(keys[0], keys[0])]
         for i, j in spans:
-            last = j if j == keys[-1] else j - 1
-            for k in range(i, last + 1):
-                t0 = time.perf_counter()
-                bf = self.frame(k, i, j)
-                res = bf.textures.resolved
-                stats = {"frame_ms": bf.frame_ms, "keys": [i, j], "alpha": _alpha(self.scenes, i, j, k), **bf.aa_stats}
-                result = RenderResult(
-                    beauty=bf.beauty(self.session.host, half), aovs=bf.aovs(aovs, self.session.host), stats=stats,
-                    metadata=render_metadata(res, self.settings, bf.textures.info, stats, method="grid-path"),
-                )  # fmt: skip
-                self.report.frame_ms.append(1e3 * (time.perf_counter() - t0))
-                on_frame(k, result)
-            for x in [x for x in self.grids if x < j]:
-                del self.grids[x]
-            self._stretches.pop((i, j), None)  # grids behind the path are not needed again (a shared one stays referenced)
+            self._render_span(i, j, j == keys[-1], on_frame, aovs, beauty_dtype)
+
+    def run(self, on_frame: Callable[[int, RenderResult], None], error_bound: float | None = None, frames_per_grid: int | None = None,
+            aovs=None, beauty_dtype: str = "float32", keep_going: Callable[[PathRenderer], bool] | None = None) -> list[int]:  # fmt: skip
+        """Schedule and render in one pass (module docstring): the frames, in order, as
+        ``schedule`` then ``render`` make them, the frames the span tests made output rather than
+        made again. ``keep_going(self)`` is asked after each span's frames: False stops there
+        (``report.made`` lists the frames output). Returns the key frames scheduled so far."""
+        n = len(self.scenes)
+        if frames_per_grid is not None:
+            keys = self.schedule(None, frames_per_grid)
+            spans = list(zip(keys, keys[1:])) or [(0, 0)]
+            for i, j in spans:
+                self._render_span(i, j, j == n - 1, on_frame, aovs, beauty_dtype)
+                if j != n - 1 and keep_going is not None and not keep_going(self):
+                    break
+            return keys
+        bound = self._bound(error_bound)
+        keys = [0]
+        self.report.keys = keys
+        self._holding, self._held = True, {}
+        try:
+            stack = [(0, n - 1)]
+            while stack:
+                i, j = stack.pop()
+                m = self.test_span(i, j, bound)
+                if m is not None:
+                    stack += [(m, j), (i, m)]  # the left half first
+                    continue
+                if j != keys[-1]:
+                    keys.append(j)
+                self._render_span(i, j, j == n - 1, on_frame, aovs, beauty_dtype)
+                if j != n - 1 and keep_going is not None and not keep_going(self):
+                    break
+        finally:
+            self._holding = False
+            self._held.clear()
+        return keys
+
+    def _render_span(self, i: int, j: int, last: bool, on_frame, aovs, beauty_dtype: str) -> None:
+        """Frames i..j − 1 of span (i, j), and j too where it ends the path (``last``)."""
+        half = half_beauty(beauty_dtype)
+        for k in range(i, (j if last else j - 1) + 1):
+            t0 = time.perf_counter()
+            bf = self._take(k, i, j)
+            tested = bf is not None  # made by a span's test (its blend timed there, in test_ms)
+            if bf is None:
+                bf = self._blend(k, i, j)
+            self._antialias(bf)
+            res = bf.textures.resolved
+            stats = {"frame_ms": bf.frame_ms, "keys": [i, j], "alpha": _alpha(self.scenes, i, j, k), "test_frame": tested, **bf.aa_stats}
+            result = RenderResult(
+                beauty=bf.beauty(self.session.host, half), aovs=bf.aovs(aovs, self.session.host), stats=stats,
+                metadata=render_metadata(res, self.settings, bf.textures.info, stats, method="grid-path"),
+            )  # fmt: skip
+            stats["wall_ms"] = 1e3 * (time.perf_counter() - t0)
+            self.report.frame_ms.append(stats["wall_ms"])
+            self.report.made.append(k)
+            on_frame(k, result)
+        for x in [x for x in self.grids if x < j]:
+            del self.grids[x]
+        self._stretches.pop((i, j), None)  # grids behind the path are not needed again (a shared one stays referenced)
+
+    def _take(self, k: int, i: int, j: int) -> BlendFrame | None:
+        """A held test frame that is frame k of span (i, j): the span's own middle frame, or a key
+        frame's own frame (at α = 0 or 1 a frame reads its one grid at the pixel itself, whichever
+        the other grid is)."""
+        if not self._held:
+            return None
+        bf = self._held.pop((k, i, j), None)
+        if bf is None and k in (i, j):
+            bf = self._held.pop((k, k, k), None)
+        if bf is not None:
+            self.report.reused_frames += 1
+        return bf
 
 
 __all__ = ["DEFAULT_ERROR_BOUND", "PathRenderer", "PathReport", "camera_path", "new_grid"]
