@@ -16,7 +16,9 @@ size. Families (``family`` in the JSON):
   for integer s > 1, bilinear otherwise, as a texture lookup would) against the camera rendered at
   W × H (pinhole, 60°).
 - ``path_frames_per_grid``, ``path_error_bound``: a fly-in path through kernels/paths/ (grids at
-  key frames, the frames between interpolated) against exact per-pixel renders of every frame.
+  key frames, the frames between interpolated: ``PathRenderer.run``, as ``animate`` makes them)
+  against exact per-pixel renders of every frame; each point's whole path is timed best of
+  ``repeat``, as the other points are.
 
 Time: end-to-end ``render()`` through an engine :class:`~kernels.session.Session` after a warm-up
 (compiled kernels, textures and buffers kept), best of ``repeat``, wall clock around a call that
@@ -259,8 +261,9 @@ def sweep_scene(name: str, scene: Scene, width: int, height: int, device: str, r
     return rows, refs
 
 
-def sweep_path(width: int, height: int, device: str, frames: int, quick: bool) -> tuple[list[dict], dict]:
-    """frames per grid and the error bound on the fly-in path, against exact per-frame renders."""
+def sweep_path(width: int, height: int, device: str, frames: int, quick: bool, repeat: int = 1) -> tuple[list[dict], dict]:
+    """frames per grid and the error bound on the fly-in path, against exact per-frame renders;
+    each point's whole path timed ``repeat`` times, the best kept (its errors: the first's)."""
     scenes = fly_in(frames)
     ref_s = settings_of(REFERENCE, width, height, device)
     session = Session()
@@ -274,6 +277,8 @@ def sweep_path(width: int, height: int, device: str, frames: int, quick: bool) -
     rows = []
     for family, change in points:
         ms, results, report = _path(scenes, settings, change)
+        for _ in range(repeat - 1):  # best of repeat (the frames are the same each time)
+            ms = min(ms, _path(scenes, settings, change)[0])
         per = [errors(results[k], refs[k]) for k in range(frames)]
         err = {
             "srgb_mean_abs": float(np.mean([e["srgb_mean_abs"] for e in per])),
@@ -290,7 +295,7 @@ def sweep_path(width: int, height: int, device: str, frames: int, quick: bool) -
         knobs = {**GRID_BASE, **change}
         stats = {"setup_ms": 0.0, "trace_ms": float(sum(report.grid_ms)) / frames, "frame_ms": float(np.mean(report.frame_ms))}
         rows.append(row(family, "fly-in", knobs, settings, ms, stats, err, frames=frames, keys=report.keys,
-                        grids=len(report.grid_ms), probe_rays=report.probe_rays))  # fmt: skip
+                        grids=len(report.grid_ms), probe_rays=report.probe_rays, repeat=repeat))  # fmt: skip
     return rows, ref_info
 
 
@@ -298,9 +303,9 @@ def _path(scenes: list[Scene], settings: RenderSettings, change: dict):
     """(ms per frame, results, report) of one whole path: schedule, grids and frames."""
     results: dict[int, object] = {}
     t0 = time.perf_counter()
-    pr = PathRenderer(scenes, settings)
-    keys = pr.schedule(error_bound=change.get("error_bound"), frames_per_grid=change.get("frames_per_grid"))
-    pr.render(keys, lambda k, r: results.__setitem__(k, r), aovs=AOV_NAMES)
+    pr = PathRenderer(scenes, settings)  # schedule and frames in one pass, as animate makes them (kernels/paths/schedule.py)
+    pr.run(lambda k, r: results.__setitem__(k, r), error_bound=change.get("error_bound"), frames_per_grid=change.get("frames_per_grid"),
+           aovs=AOV_NAMES)  # fmt: skip
     return 1e3 * (time.perf_counter() - t0) / len(scenes), results, pr.report
 
 
@@ -436,7 +441,7 @@ def run_tradeoff(args) -> dict:
         report["references"][name] = refs
         write_json(args.out, report)  # a partial file survives a time limit
     if not only or "fly-in" in only:
-        rows, refs = sweep_path(width, height, variant.device, frames, args.quick)
+        rows, refs = sweep_path(width, height, variant.device, frames, args.quick, repeat)
         report["results"] += rows
         report["references"]["fly-in"] = refs
     if not only or {"thesis", "edge-on", "close"} <= only:

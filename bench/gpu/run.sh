@@ -131,6 +131,20 @@ print('shipped', len(s.shipped), 'to compile', s.to_compile, s.note)" ;;
         step motion 240 python3 -m bench.motion --device "$D" --width 4096 --height 2048 --repeat 7 \
           --against "$MOTION_AGAINST" --out "$R/motion_rest_against.json"
       fi ;;
+    sequence-cost)  # what --sequence auto chooses by (kernels/paths/choose.py): exact frames against frames between
+      # stored grids, both precisions, 1 and 16 edge samples, at 4K and 1K; the table merged into a copy of the shipped one
+      cp kernels/data/sequence.json "$R/sequence.json"
+      step sequence-cost 480 python3 -m bench.sequence_cost --device "$D" --sizes 4096x2048,1024x512 --frames 41 --repeat 3 \
+        --parts calibrate --out "$R/sequence_cost.json" --table-out "$R/sequence.json" ;;
+    sequence-pans)  # a turning and a zooming camera: exact frames, a grid a frame, frames drawn from one 360° grid
+      step sequence-pans 240 python3 -m bench.sequence_cost --device "$D" --sizes 1920x1080 --pan-frames 24 --repeat 3 \
+        --parts pans --out "$R/sequence_pans.json" ;;
+    stereo-sequence)  # stereo pairs of the path at 4K: the adaptive grid's eyes (float32, float64) against per-pixel float64
+      step stereo-sequence 300 python3 -m bench.sequence_cost --device "$D" --sizes 4096x2048 --stereo-frames 10 --repeat 3 \
+        --parts stereo --out "$R/stereo_sequence.json" ;;
+    tradeoff-paths)  # the sweep's camera-path points at 4K, each timed best of 3
+      step tradeoff-paths 420 python3 -m bench.tradeoff --device "$D" --width 4096 --scenes fly-in --repeat 3 \
+        --out "$R/tradeoff_paths.json" ;;
     extremes)  # the JSON is rewritten after each spin: a call cut short keeps the spins it finished
       step extremes 540 python3 -m bench.extremes --device "$D" --out "$R/extremes.json" --rule-out "$R/precision.json" ;;
     *)
