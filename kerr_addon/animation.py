@@ -11,7 +11,12 @@ range renders the frames Bake Animation would have made, bit for bit.
 
 Bake Animation uses stored grids when Sequence is "Stored Grids" and the method is the adaptive
 grid (the per-pixel method has no grids: its frames are baked one by one, as are all frames with
-Sequence "Every Frame").
+Sequence "Every Frame"). Sequence "Auto" (the default) bakes every frame exactly unless the engine's
+measurements (kernels/paths/choose.py) predict stored grids cheaper for this device, layer size,
+precision and spacing: :func:`sequence_choice` decides from the current frame's layers first and
+evaluates every frame only where the measurements leave stored grids in the running (a camera that
+turns or zooms, or moves, then still gets exact frames); the panel shows the choice and its reason
+(:func:`panel_choice`), Bake Animation reports it.
 """
 
 from __future__ import annotations
@@ -26,11 +31,95 @@ from .jobs import MAPPING_KEY, PARAMS_KEY, Job, on_frame, run_sync
 
 
 def uses_grids(bl_scene) -> bool:
-    """Bake Animation makes this scene's frames from stored grids (module docstring); a moving
+    """Bake on Render may make this scene's frames from a stored-grid plan (module docstring):
+    Sequence "Stored Grids", or "Auto" where the measurements pick stored grids; a moving
     camera's frames are baked one by one (frames between grids are made for cameras at rest,
     kernels/paths/schedule.py)."""
     k = bl_scene.kerr
-    return k.sequence_method == "GRIDS" and k.method == "GRID" and k.camera_motion == "REST"
+    if k.method != "GRID" or k.camera_motion != "REST":
+        return False
+    if k.sequence_method == "AUTO":
+        return panel_choice(bl_scene).grids
+    return k.sequence_method == "GRIDS"
+
+
+def _exact(reason: str, source: str = "auto"):
+    return api().SequenceChoice("exact", source, reason)
+
+
+def _quick_choice(bl_scene, frame_start: int, frame_end: int, depsgraph=None):
+    """The choice as far as the scene's settings and the current frame's layers decide it: a
+    SequenceChoice, whose ``grids`` means only that stored grids are not ruled out yet."""
+    k = bl_scene.kerr
+    if k.sequence_method == "EXACT":
+        return _exact("asked for", "explicit")
+    if k.method != "GRID":
+        return _exact("the per-pixel method has no grids to interpolate", "auto" if k.sequence_method == "AUTO" else "explicit")
+    if k.camera_motion != "REST":
+        return _exact("a moving camera: frames between grids are made for cameras at rest (docs/MOTION.md)",
+                      "auto" if k.sequence_method == "AUTO" else "explicit")  # fmt: skip
+    bound, per_grid = schedule_options(bl_scene)
+    if k.sequence_method == "GRIDS":
+        return api().SequenceChoice("grids", "explicit", "asked for", error_bound=bound, frames_per_grid=per_grid)
+    n = frame_end - frame_start + 1
+    if n <= 2:
+        return _exact(f"{n} frame{'s' if n != 1 else ''}: no frame lies between grids")
+    device = bake_device(bl_scene, say=False)
+    choice = None
+    for layer, target in layer_targets(bl_scene, depsgraph).items():
+        inp = bridge.bake_input(bl_scene, depsgraph, target=target)
+        bridge.check(inp)
+        c = api().choose_measured(replace(inp.checked[0], device=device), n, bound, per_grid)
+        if not c.grids:
+            return replace(c, reason=f"{layer} layer: {c.reason}")
+        choice = c
+    return choice
+
+
+def sequence_choice(bl_scene, frame_start: int, frame_end: int, frames: dict | None = None):
+    """How Bake Animation makes frames ``frame_start..frame_end`` (module docstring) and the
+    frames' inputs where they were evaluated to decide (else None): (SequenceChoice, frames).
+    Main thread; raises the expected errors naming the frame."""
+    choice = _quick_choice(bl_scene, frame_start, frame_end)
+    if not choice.grids or choice.source == "explicit":
+        return choice, frames
+    frames = evaluate(bl_scene, frame_start, frame_end) if frames is None else frames
+    order = sorted(frames)
+    device = bake_device(bl_scene, say=False)
+    for layer in frames[order[0]]:
+        inputs = [frames[f][layer] for f in order]
+        settings = [replace(x.settings, device=device) for x in inputs]
+        c = api().choose_sequence([x.scene for x in inputs], settings, "auto", choice.error_bound, choice.frames_per_grid)
+        if not c.grids:
+            return replace(c, reason=f"{layer} layer: {c.reason}"), frames
+        choice = c
+    return choice, frames
+
+
+_panel_cache: dict = {}
+
+
+def panel_choice(bl_scene):
+    """The Sequence choice the panel shows (the current frame's layers; cached by the settings it
+    reads), or None where the scene cannot be baked as it is."""
+    k = bl_scene.kerr
+    try:
+        key = (k.sequence_method, k.method, k.camera_motion, k.device, k.precision, k.samples, k.bake_mode, k.bake_width,
+               k.bake_height, k.sky_width, k.sky_height, k.camera_margin, bl_scene.frame_start, bl_scene.frame_end,
+               float(k.sequence_error_bound), int(k.sequence_frames_per_grid), bl_scene.render.resolution_x,
+               bl_scene.render.resolution_y, bl_scene.render.resolution_percentage)  # fmt: skip
+    except AttributeError:
+        key = None
+    if key is not None and key in _panel_cache:
+        return _panel_cache[key]
+    try:
+        choice = _quick_choice(bl_scene, bl_scene.frame_start, bl_scene.frame_end)
+    except Exception:  # noqa: BLE001 - a scene that cannot be baked as it is: the bake reports why
+        choice = None
+    if key is not None:
+        _panel_cache.clear()
+        _panel_cache[key] = choice
+    return choice
 
 
 def layer_targets(bl_scene, depsgraph=None) -> dict[str, str]:
@@ -90,13 +179,14 @@ def schedule_options(bl_scene) -> tuple[float | None, int | None]:
     return float(k.sequence_error_bound), None
 
 
-def bake_device(bl_scene) -> str | None:
+def bake_device(bl_scene, say: bool = True) -> str | None:
     """The scene's device for grids and frames made here (CUDA where asked for and present, else
-    the CPU, said on stderr)."""
+    the CPU, said on stderr unless ``say`` is False)."""
     device = bridge.DEVICES[bl_scene.kerr.device]
     variant, why = api().fallback_variant(device, "float32")
     if why is not None:
-        print(f"Kerr: {why}: baking the sequence on the CPU", file=sys.stderr, flush=True)
+        if say:
+            print(f"Kerr: {why}: baking the sequence on the CPU", file=sys.stderr, flush=True)
         return variant.device
     return device
 
@@ -169,9 +259,9 @@ class SequenceJob(Job):
         apply_plan(bl_scene, self.plan)
 
 
-def prepare(bl_scene, frame_start: int, frame_end: int) -> SequenceJob:
+def prepare(bl_scene, frame_start: int, frame_end: int, frames: dict | None = None) -> SequenceJob:
     """Main thread: the bake folder (an unsaved file's '//' folder is refused), every frame
-    evaluated; raises the expected errors naming the frame."""
+    evaluated (``frames``: evaluated already); raises the expected errors naming the frame."""
     if bl_scene.kerr.method != "GRID":
         raise bridge.PlacementError("stored-grid sequences need the Adaptive Grid method (Per Pixel bakes every frame: "
                                     "Sequence 'Every Frame')")  # fmt: skip
@@ -179,7 +269,7 @@ def prepare(bl_scene, frame_start: int, frame_end: int) -> SequenceJob:
         folder = bake.bake_folder(bl_scene)
     except bridge.PathError as exc:
         raise bridge.PathError(f"frames {frame_start}–{frame_end}: {exc}") from None
-    frames = evaluate(bl_scene, frame_start, frame_end)
+    frames = evaluate(bl_scene, frame_start, frame_end) if frames is None else frames
     bake.check_writable(folder)
     bake.sweep_temporaries(folder)
     api().sweep(folder)  # the grids and the plan of a killed bake

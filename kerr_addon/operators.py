@@ -260,14 +260,17 @@ class KERR_OT_bake_animation(_JobOperator, bpy.types.Operator):
         return f"frames {fs}–{fe}"
 
     def _jobs(self, context):
-        """The mono frames: on stored grids (every frame evaluated now), else frame by frame."""
+        """The mono frames as Sequence chooses (kerr_addon/animation.py, reported): on stored grids
+        (every frame evaluated now), else frame by frame."""
         scene = context.scene
         fs, fe = self._range(scene)
         self._stereo_next = True
-        if animation.uses_grids(scene):
-            return animation.prepare(scene, fs, fe)
         if fe < fs:
             raise bridge.PlacementError(f"empty frame range {fs}..{fe}")
+        choice, frames = animation.sequence_choice(scene, fs, fe)
+        self.report({"INFO"}, f"Kerr: {choice.message}")
+        if choice.grids:
+            return animation.prepare(scene, fs, fe, frames)
         return bake.ExactSequence(scene=scene, frame_start=fs, frame_end=fe)
 
     def _next(self, context):

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
+import textwrap
 
 import bpy
 
-from . import bake, bridge, motion, operators, presets, stereo
+from . import animation, bake, bridge, motion, operators, presets, stereo
 from .engine import api
 
 
@@ -137,6 +138,11 @@ def draw_camera_motion(layout, scene) -> None:
         layout.label(text=motion.describe(scene))
 
 
+def _wrap(text: str, width: int) -> list[str]:
+    """A long reason as panel lines."""
+    return textwrap.wrap(text, width) or [""]
+
+
 def draw_bake(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
@@ -155,13 +161,20 @@ def draw_bake(layout, scene) -> None:
     row.operator(operators.KERR_OT_bake_sky.bl_idname, icon="RENDER_STILL")
     row.operator(operators.KERR_OT_bake_animation.bl_idname, text="Bake Animation", icon="RENDER_ANIMATION")
     layout.prop(k, "sequence_method")
-    if k.sequence_method == "GRIDS":
+    if k.sequence_method in ("GRIDS", "AUTO"):
         sub = layout.column(align=True)
         sub.active = k.method == "GRID"  # the per-pixel method bakes every frame
         sub.prop(k, "sequence_error_bound")
         sub.prop(k, "sequence_frames_per_grid")
         if k.camera_motion != "REST":
             layout.label(text="A moving camera bakes every frame (stored grids are for cameras at rest)", icon="INFO")
+    if k.sequence_method == "AUTO":  # the choice and its reason, as Bake Animation makes it (kerr_addon/animation.py)
+        choice = animation.panel_choice(scene)
+        if choice is not None:
+            box = layout.box().column(align=True)
+            box.label(text="Auto: " + ("Stored Grids" if choice.grids else "Every Frame"), icon="INFO")
+            for line in _wrap(choice.reason, 60):
+                box.label(text=line)
     layout.prop(k, "bake_on_render")
     layout.prop(k, "stereo")
     layout.label(text=stereo.describe(scene))

@@ -92,11 +92,13 @@ METHODS = (
     ("PIXEL", "Per Pixel", "One geodesic per pixel (reference quality)"),
 )  # fmt: skip
 
-SEQUENCE_METHODS = (
+SEQUENCE_METHODS = (  # numbered: files saved before Auto keep their choice
+    ("AUTO", "Auto", "Every frame exact unless stored grids are measured cheaper for this device, size, precision and "
+     "spacing (the engine's measurements, kernels/data/sequence.json); the choice and its reason are shown below", 2),
     ("GRIDS", "Stored Grids", "Bake Animation traces grids at a few frames, chosen so that the frames interpolated between "
      "them stay within the error bound, and makes every frame from the two grids around it (adaptive grid method "
-     "only; the per-pixel method bakes every frame)"),
-    ("EXACT", "Every Frame", "Bake Animation traces every frame on its own"),
+     "only; the per-pixel method bakes every frame)", 0),
+    ("EXACT", "Every Frame", "Bake Animation traces every frame on its own: no interpolation error", 1),
 )  # fmt: skip
 
 PRECISIONS = (
@@ -372,11 +374,11 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
     )
     sequence_method: EnumProperty(
         name="Sequence", description="How Bake Animation makes the frames of a sequence", items=SEQUENCE_METHODS,
-        default="GRIDS", options=STATIC,
+        default="AUTO", options=STATIC,
     )  # fmt: skip
     sequence_error_bound: FloatProperty(
         name="Error Bound",
-        description="Stored grids: the mean sRGB error (0 to 1; 1/255 is one 8-bit level) that interpolating between grids "
+        description="Stored grids (and Auto, where it picks them): the mean sRGB error (0 to 1; 1/255 is one 8-bit level) that interpolating between grids "
         "may add to a frame, judged by the engine on a few thousand exactly traced pixels; smaller traces more grids. "
         "Until set: the engine's default",
         get=_error_bound_get,
@@ -388,7 +390,7 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
     )
     sequence_frames_per_grid: IntProperty(
         name="Frames per Grid",
-        description="Stored grids: a grid every this many frames instead of the error bound (the thesis' uniform "
+        description="Stored grids (and Auto, where it picks them): a grid every this many frames instead of the error bound (the thesis' uniform "
         "spacing); 0 uses the error bound",
         default=0,
         soft_min=0,

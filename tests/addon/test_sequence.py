@@ -363,3 +363,72 @@ def test_an_unsaved_file_is_refused_with_what_to_do(path_scene, traces):
         bpy.ops.kerr.bake_animation()
     assert traces == []
     assert handlers.R.active is False
+
+
+def _measured(monkeypatch, interp_ms: float):
+    """The engine's measurements (kernels/paths/choose.py) replaced by one row per layer size of
+    these tests: a frame between grids costing ``interp_ms`` against an exact frame's 100 ms."""
+    from kernels.paths import choose
+
+    rows = [{"precision": p, "samples": s, "width": w, "height": h, "exact_frame_ms": 100.0, "interp_frame_ms": interp_ms,
+             "grid_ms": 1.0, "summary_ms": 0.0, "key_frame_ms": 1.0, "test_ms": 0.0}
+            for p in ("float32", "float64") for s in (1, 16) for w, h in ((64, 32), (40, 20))]  # fmt: skip
+    monkeypatch.setattr(choose, "_tables", {choose.TABLE_PATH: {"classes": {"cpu": {"card": "test", "commit": "test", "rows": rows}}}})
+    animation._panel_cache.clear()
+
+
+def test_auto_is_the_default_and_bakes_exact_frames_where_they_are_measured_cheaper(path_scene, helpers, monkeypatch, capfd):
+    """Sequence Auto (a new scene's default) bakes every frame exactly where a frame between grids
+    is measured dearer: bitwise the frames of Every Frame, no plan; the choice is reported and shown."""
+    from kerr_addon import properties
+
+    assert properties.KerrSceneProperties.bl_rna.properties["sequence_method"].default == "AUTO"
+    scene = path_scene
+    _measured(monkeypatch, 250.0)
+    scene.kerr.sequence_method = "AUTO"
+    shown = animation.panel_choice(scene)
+    assert not shown.grids and "250 ms against 100 ms exact (2.50x)" in shown.reason
+    capfd.readouterr()
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    assert "Kerr: sequence exact frames (auto: sky layer: a frame between grids measured 250 ms" in capfd.readouterr().out
+    assert not os.path.exists(api().plan_path(bake.bake_folder(scene)))
+    auto = {key: helpers.read_rgba(p) for key, p in _read_frames(scene).items()}
+    scene.kerr.sequence_method = "EXACT"
+    for path in _read_frames(scene).values():
+        os.remove(path)  # baked again, not kept
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    for key, path in _read_frames(scene).items():
+        np.testing.assert_array_equal(helpers.read_rgba(path), auto[key], err_msg=str(key))
+
+
+def test_auto_bakes_stored_grids_where_they_are_measured_cheaper(path_scene, monkeypatch):
+    scene = path_scene
+    _measured(monkeypatch, 10.0)
+    scene.kerr.sequence_method = "AUTO"
+    scene.kerr.sequence_frames_per_grid = 2
+    assert animation.panel_choice(scene).grids
+    assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
+    assert _plan(scene).data["runs"][0]["keys"] == [1, 3, 5]
+    assert animation.uses_grids(scene)  # Bake on Render reads the plan too
+    scene.kerr.method = "PIXEL"
+    choice = animation.panel_choice(scene)
+    assert not choice.grids and "per-pixel" in choice.reason
+
+
+def test_auto_bakes_a_turning_camera_frame_by_frame(hole_scene, monkeypatch):
+    """A camera that only turns needs a grid a frame (grids are traced in image space): Auto
+    bakes exact frames even where frames between grids would be measured cheaper."""
+    scene = hole_scene
+    _measured(monkeypatch, 10.0)
+    k = scene.kerr
+    k.sequence_method, k.bake_mode, k.camera_margin = "AUTO", "CAMERA", 0
+    k.sky_width, k.sky_height = 64, 32
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 40, 20, 100
+    scene.frame_start, scene.frame_end = 1, 4
+    presets.place_scene_camera(scene, 50.0, 0.45 * math.pi, 0.0)
+    base = scene.camera.rotation_euler.copy()
+    for f, yaw in ((1, 0.0), (4, 0.2)):
+        scene.camera.rotation_euler = (base[0], base[1], base[2] + yaw)
+        scene.camera.keyframe_insert("rotation_euler", frame=f)
+    choice, frames = animation.sequence_choice(scene, 1, 4)
+    assert not choice.grids and "turns or changes its lens" in choice.reason and frames is not None
