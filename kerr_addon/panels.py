@@ -7,7 +7,7 @@ import textwrap
 
 import bpy
 
-from . import animation, bake, bridge, motion, operators, presets, stereo
+from . import animation, bake, bridge, motion, objects, operators, presets, stereo
 from .engine import api
 
 
@@ -185,6 +185,14 @@ def draw_bake(layout, scene) -> None:
     sub.prop(k, "preview_width")
 
 
+def draw_objects(layout, scene) -> None:
+    """Scene objects lensed by the hole (kerr_addon/objects.py)."""
+    layout.use_property_split = True
+    layout.prop(scene.kerr, "objects_enabled")
+    for i, line in enumerate(objects.describe(scene)):
+        layout.label(text=line, icon="INFO" if i == 0 else "BLANK1")
+
+
 def draw_quality(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
@@ -224,6 +232,7 @@ SECTIONS = (
     ("SKY", "Sky", draw_sky, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
     ("CAMERA_MOTION", "Camera Motion", draw_camera_motion, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
     ("BAKE", "Bake", draw_bake, set(), "BLACK_HOLE"),
+    ("OBJECTS", "Objects", draw_objects, set(), "BLACK_HOLE"),
     ("QUALITY", "Quality", draw_quality, {"DEFAULT_CLOSED"}, "BLACK_HOLE"),
     ("QUALITY_GRID", "Adaptive Grid", draw_quality_grid, {"DEFAULT_CLOSED"}, "QUALITY"),
 )
