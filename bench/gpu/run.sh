@@ -132,10 +132,14 @@ print('shipped', len(s.shipped), 'to compile', s.to_compile, s.note)" ;;
           --against "$MOTION_AGAINST" --out "$R/motion_rest_against.json"
       fi ;;
     sequence-cost)  # what --sequence auto chooses by (kernels/paths/choose.py): exact frames against frames between
-      # stored grids, both precisions, 1 and 16 edge samples, at 4K and 1K; the table merged into a copy of the shipped one
-      cp kernels/data/sequence.json "$R/sequence.json"
-      step sequence-cost 480 python3 -m bench.sequence_cost --device "$D" --sizes 4096x2048,1024x512 --frames 41 --repeat 3 \
-        --parts calibrate --out "$R/sequence_cost.json" --table-out "$R/sequence.json" ;;
+      # stored grids at 4K, both precisions, 1 and 16 edge samples; merged into a copy of the shipped table
+      [ -f "$R/sequence.json" ] || cp kernels/data/sequence.json "$R/sequence.json"
+      step sequence-cost 480 python3 -m bench.sequence_cost --device "$D" --sizes 4096x2048 --frames 41 --repeat 2 \
+        --parts calibrate --out "$R/sequence_cost_4096.json" --table-out "$R/sequence.json" ;;
+    sequence-cost-1k)  # the same at 1024x512, best of 3
+      [ -f "$R/sequence.json" ] || cp kernels/data/sequence.json "$R/sequence.json"
+      step sequence-cost-1k 240 python3 -m bench.sequence_cost --device "$D" --sizes 1024x512 --frames 41 --repeat 3 \
+        --parts calibrate --out "$R/sequence_cost_1024.json" --table-out "$R/sequence.json" ;;
     sequence-pans)  # a turning and a zooming camera: exact frames, a grid a frame, frames drawn from one 360° grid
       step sequence-pans 240 python3 -m bench.sequence_cost --device "$D" --sizes 1920x1080 --pan-frames 24 --repeat 3 \
         --parts pans --out "$R/sequence_pans.json" ;;

@@ -14,11 +14,14 @@ in one run, each frame the best of its repeats).
 ``sequence="auto"`` (the default of ``animate`` and of the add-on's Sequence) chooses exact frames
 unless stored grids are predicted cheaper from those measurements for this device class, precision,
 edge anti-aliasing and size (the measured size nearest in pixels, within ``SIZE_FACTOR``). The
-prediction for N frames and G grids with T span tests is G·(grid + summary) + N·(frame between
-grids) + T·(test) against N·(exact frame); with ``frames_per_grid`` K, G = ⌈(N − 1)/K⌉ + 1 and T = 0;
-with the error bound G and T are only known once scheduled, so the prediction is made for the
-fewest, G = 2 and T = 1, and :func:`render_frames` then watches the sequence itself (below). A
-sequence that no measurement covers gets exact frames: a choice is never a guess. Before any
+prediction for N frames and G grids with T span tests is G·(grid + summary + key frame) +
+(N − G)·(frame between grids) + T·(test) against N·(exact frame), a frame between grids taken at
+the dearer of the two measured spacings; with ``frames_per_grid`` K, G = ⌈(N − 1)/K⌉ + 1 and
+T = 0. With the error bound G and T are only known once scheduled: stored grids then need both
+the prediction for the fewest (G = 2, T = 1) and the error-bound schedule measured on the
+calibration path to be cheaper than its exact frames, at a bound no tighter than the one
+measured; :func:`render_frames` then watches the sequence itself (below). A sequence that no
+measurement covers gets exact frames: a choice is never a guess. Before any
 measurement is read, what makes stored grids impossible or pointless chooses exact frames:
 
 - the per-pixel method (no grids);
@@ -203,6 +206,8 @@ def choose_measured(settings: RenderSettings, frames: int, error_bound: float | 
                     table: dict | None = None) -> SequenceChoice:  # fmt: skip
     """Auto's choice from the measurements alone (module docstring), for ``frames`` frames of
     ``settings`` where nothing else rules stored grids out."""
+    from ..quality import DEFAULT_ERROR_BOUND
+
     cls, _card = device_class(settings.device)
     row, where = measured_row(sequence_table() if table is None else table, cls, settings)
     if row is None:
@@ -211,10 +216,21 @@ def choose_measured(settings: RenderSettings, frames: int, error_bound: float | 
     ms = predict(row, frames, grids, tests)
     ratio = row["interp_frame_ms"] / row["exact_frame_ms"]
     size = f"{row['width']}x{row['height']} {row['precision']}, {row['samples']} edge samples"
-    measured = (f"a frame between grids measured {row['interp_frame_ms']:.3g} ms against {row['exact_frame_ms']:.3g} ms exact "
-                f"({ratio:.2f}x) at {size} on {where}")  # fmt: skip
-    said = f"{measured}; {frames} frames on {how}: predicted {ms['grids'] / 1e3:.3g} s against {ms['exact'] / 1e3:.3g} s exact"
-    if ms["grids"] >= ms["exact"]:
+    said = (f"a frame between grids measured {row['interp_frame_ms']:.3g} ms against {row['exact_frame_ms']:.3g} ms exact "
+            f"({ratio:.2f}x) at {size} on {where}; {frames} frames on {how}: predicted {ms['grids'] / 1e3:.3g} s "
+            f"against {ms['exact'] / 1e3:.3g} s exact")  # fmt: skip
+    pays = ms["grids"] < ms["exact"]
+    if frames_per_grid is None and pays:  # the schedule's grids and tests are not known before it runs: as measured
+        bound = DEFAULT_ERROR_BOUND if error_bound is None else float(error_bound)
+        if bound < row["bound"] * (1.0 - 1e-9):
+            said += f"; the error bound {bound:.3g} is tighter than the one measured ({row['bound']:.3g}: more grids and tests)"
+            pays = False
+        else:
+            bounded, exact = row["bound_total_ms"], row["exact_total_ms"]
+            said += (f"; the error-bound schedule measured {bounded / 1e3:.3g} s against {exact / 1e3:.3g} s exact on "
+                     f"{row['frames']} frames of the measured path")  # fmt: skip
+            pays = bounded < exact
+    if not pays:
         return SequenceChoice("exact", "auto", said, cls, row, ms)
     return SequenceChoice("grids", "auto", said, cls, row, ms, error_bound, frames_per_grid)
 

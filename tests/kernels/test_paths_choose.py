@@ -31,10 +31,14 @@ def _scenes(n, start=PATH[0], end=PATH[1]):
     return [replace(base, camera=c) for c in camera_path(start, end, n)]
 
 
-def _row(settings=SETTINGS, exact=100.0, interp=40.0, grid=30.0, summary=5.0, key=45.0, test=20.0):
+def _row(settings=SETTINGS, exact=100.0, interp=40.0, grid=30.0, summary=5.0, key=45.0, test=20.0, bounded=None, bound=1.0 / 255.0):
+    """A measurement (kernels/data/sequence.json's row) of 21 frames; ``bounded``: the error-bound
+    schedule's total (default: what the per-frame figures make of 6 grids and 5 tests)."""
+    if bounded is None:
+        bounded = 6 * (grid + summary + key) + 15 * interp + 5 * test
     return {"precision": settings.precision, "samples": settings.samples, "width": settings.width, "height": settings.height,
             "exact_frame_ms": exact, "interp_frame_ms": interp, "grid_ms": grid, "summary_ms": summary, "key_frame_ms": key,
-            "test_ms": test}  # fmt: skip
+            "test_ms": test, "frames": 21, "bound": bound, "exact_total_ms": 21 * exact, "bound_total_ms": bounded}  # fmt: skip
 
 
 def _table(*rows):
@@ -93,6 +97,20 @@ def test_the_prediction_counts_grids_frames_and_tests():
     # A few frames do not pay for the grids: exact, with both totals said.
     c = choose_measured(SETTINGS, 3, table=_table(_row(grid=300.0)))
     assert c.sequence == "exact" and "predicted" in c.reason and c.predicted_ms["grids"] >= c.predicted_ms["exact"]
+
+
+def test_the_error_bound_needs_its_schedule_measured_cheaper():
+    """The error bound's grids and tests are not known before the schedule runs: auto needs the
+    schedule measured cheaper than exact frames on the calibration path, at a bound no tighter."""
+    cheap_frames = dict(interp=10.0, key=10.0, grid=10.0, summary=0.0, test=0.0)
+    assert choose_measured(SETTINGS, 21, table=_table(_row(**cheap_frames))).sequence == "grids"
+    c = choose_measured(SETTINGS, 21, table=_table(_row(**cheap_frames, bounded=2500.0)))  # its tests cost more than exact frames
+    assert c.sequence == "exact" and "schedule measured 2.5 s against 2.1 s exact on 21 frames" in c.reason
+    c = choose_measured(SETTINGS, 21, error_bound=0.5 / 255.0, table=_table(_row(**cheap_frames)))
+    assert c.sequence == "exact" and "tighter than the one measured" in c.reason
+    assert choose_measured(SETTINGS, 21, error_bound=4.0 / 255.0, table=_table(_row(**cheap_frames))).sequence == "grids"
+    # frames per grid: the grids are known, the prediction alone decides
+    assert choose_measured(SETTINGS, 21, frames_per_grid=5, table=_table(_row(**cheap_frames, bounded=2500.0))).sequence == "grids"
 
 
 def test_bad_requests_are_refused():
