@@ -19,7 +19,8 @@ Parts (``--parts``):
   |ΔsRGB| of the 8-bit previews, measured on the device: bench/preview_error.py). ``--table-out``
   merges this device class's rows into the shipped table (other classes are kept).
 - ``pans``: a pinhole camera at rest that turns (yaw 0 → 20°) and one that zooms (60° → 30°), the
-  size of the first ``--sizes`` entry, exact frames against the same frames each from a grid of
+  size of the first ``--sizes`` entry, each ``--samples`` (the 360° grid's frames have no edge
+  anti-aliasing: compare them with the exact frames of 1 sample for cost), exact frames against the same frames each from a grid of
   its own through ``PathRenderer`` (what stored grids made of them) and against frames drawn from
   one 360° grid at the camera's position (the viewport's frame kernel, kernels/viewport/: a grid
   that does not depend on the orientation), each with its error against the exact frames.
@@ -236,7 +237,8 @@ def sphere_views(scene, settings: list[RenderSettings], repeat: int, refs: Previ
     return {"grid_rows": rows, "build_ms": build_ms, "node_theta": node_theta, "camera_theta": cam.theta, "frame_ms": best,
             "total_ms": build_ms + float(sum(best)), "median_frame_ms": _median(best),
             "error_vs_exact": {"mean_abs_255": 255 * float(np.mean([e["mean_abs"] for e in errors])),
-                               "worst_frame_mean_abs_255": 255 * float(max(e["mean_abs"] for e in errors))}}  # fmt: skip
+                               "worst_frame_mean_abs_255": 255 * float(max(e["mean_abs"] for e in errors)),
+                               "p99_abs_255": 255 * float(np.mean([e["p99_abs"] for e in errors]))}}  # fmt: skip
 
 
 def _preview_only(refs: PreviewErrors, k: int, beauty: np.ndarray) -> dict:
@@ -364,8 +366,9 @@ def run(args) -> dict:
                         rows = [{**c["row"], "commit": report["commit"], "created": report["created"]} for c in report["calibration"][-1:]]
                         write_json(args.table_out, merge_table(args.table_out, cls, card, report, rows))
     if "pans" in parts:
-        report["pans"] = pans(sizes[0], variant.device, "float32", int(args.samples.split(",")[-1]), args.pan_frames, args.repeat)
-        write_json(args.out, report)
+        for samples in (int(s) for s in args.samples.split(",")):
+            report["pans"] += pans(sizes[0], variant.device, "float32", samples, args.pan_frames, args.repeat)
+            write_json(args.out, report)
     if "stereo" in parts:
         report["stereo"] = stereo(sizes[0], variant.device, args.stereo_frames, args.repeat, int(args.samples.split(",")[-1]))
     write_json(args.out, report)
@@ -378,7 +381,7 @@ def make_parser() -> Parser:
     p.add_argument("--device", default=None)
     p.add_argument("--sizes", default="256x128,1024x512", help="WxH,... (calibrate: each; pans, stereo: the first)")
     p.add_argument("--precisions", default="float32,float64")
-    p.add_argument("--samples", default="1,16", help="edge samples to calibrate (pans and stereo: the last)")
+    p.add_argument("--samples", default="1,16", help="edge samples to calibrate and to pan with (stereo: the last)")
     p.add_argument("--frames", type=count, default=21, help="frames of the calibration path")
     p.add_argument("--frames-per-grid", type=count, default=10)
     p.add_argument("--pan-frames", type=count, default=9)

@@ -16,8 +16,8 @@ unless stored grids are predicted cheaper from those measurements for this devic
 edge anti-aliasing and size (the measured size nearest in pixels, within ``SIZE_FACTOR``). The
 prediction for N frames and G grids with T span tests is G·(grid + summary + key frame) +
 (N − G)·(frame between grids) + T·(test) against N·(exact frame), a frame between grids taken at
-the dearer of the two measured spacings; with ``frames_per_grid`` K, G = ⌈(N − 1)/K⌉ + 1 and
-T = 0. With the error bound G and T are only known once scheduled: stored grids then need both
+the dearer of the two measured spacings; with ``frames_per_grid`` K (no more than the measured
+spacing), G = ⌈(N − 1)/K⌉ + 1 and T = 0. With the error bound G and T are only known once scheduled: stored grids then need both
 the prediction for the fewest (G = 2, T = 1) and the error-bound schedule measured on the
 calibration path to be cheaper than its exact frames, at a bound no tighter than the one
 measured; :func:`render_frames` then watches the sequence itself (below). A sequence that no
@@ -220,6 +220,9 @@ def choose_measured(settings: RenderSettings, frames: int, error_bound: float | 
             f"({ratio:.2f}x) at {size} on {where}; {frames} frames on {how}: predicted {ms['grids'] / 1e3:.3g} s "
             f"against {ms['exact'] / 1e3:.3g} s exact")  # fmt: skip
     pays = ms["grids"] < ms["exact"]
+    if frames_per_grid is not None and pays and int(frames_per_grid) > row.get("frames_per_grid", 0):
+        said += f"; spans of {int(frames_per_grid)} frames are longer than measured ({row.get('frames_per_grid')}: more to anti-alias)"
+        pays = False
     if frames_per_grid is None and pays:  # the schedule's grids and tests are not known before it runs: as measured
         bound = DEFAULT_ERROR_BOUND if error_bound is None else float(error_bound)
         if bound < row["bound"] * (1.0 - 1e-9):

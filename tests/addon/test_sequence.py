@@ -372,7 +372,7 @@ def _measured(monkeypatch, interp_ms: float):
 
     rows = [{"precision": p, "samples": s, "width": w, "height": h, "exact_frame_ms": 100.0, "interp_frame_ms": interp_ms,
              "grid_ms": 1.0, "summary_ms": 0.0, "key_frame_ms": 1.0, "test_ms": 0.0, "frames": 21, "bound": 1.0 / 255.0,
-             "exact_total_ms": 2100.0, "bound_total_ms": 21 * interp_ms}
+             "exact_total_ms": 2100.0, "bound_total_ms": 21 * interp_ms, "frames_per_grid": 10}
             for p in ("float32", "float64") for s in (1, 16) for w, h in ((64, 32), (40, 20))]  # fmt: skip
     monkeypatch.setattr(choose, "_tables", {choose.TABLE_PATH: {"classes": {"cpu": {"card": "test", "commit": "test", "rows": rows}}}})
     animation._panel_cache.clear()

@@ -38,7 +38,8 @@ def _row(settings=SETTINGS, exact=100.0, interp=40.0, grid=30.0, summary=5.0, ke
         bounded = 6 * (grid + summary + key) + 15 * interp + 5 * test
     return {"precision": settings.precision, "samples": settings.samples, "width": settings.width, "height": settings.height,
             "exact_frame_ms": exact, "interp_frame_ms": interp, "grid_ms": grid, "summary_ms": summary, "key_frame_ms": key,
-            "test_ms": test, "frames": 21, "bound": bound, "exact_total_ms": 21 * exact, "bound_total_ms": bounded}  # fmt: skip
+            "test_ms": test, "frames": 21, "bound": bound, "exact_total_ms": 21 * exact, "bound_total_ms": bounded,
+            "frames_per_grid": 10}  # fmt: skip
 
 
 def _table(*rows):
@@ -109,8 +110,10 @@ def test_the_error_bound_needs_its_schedule_measured_cheaper():
     c = choose_measured(SETTINGS, 21, error_bound=0.5 / 255.0, table=_table(_row(**cheap_frames)))
     assert c.sequence == "exact" and "tighter than the one measured" in c.reason
     assert choose_measured(SETTINGS, 21, error_bound=4.0 / 255.0, table=_table(_row(**cheap_frames))).sequence == "grids"
-    # frames per grid: the grids are known, the prediction alone decides
+    # frames per grid: the grids are known, the prediction alone decides, for spans no longer than measured
     assert choose_measured(SETTINGS, 21, frames_per_grid=5, table=_table(_row(**cheap_frames, bounded=2500.0))).sequence == "grids"
+    c = choose_measured(SETTINGS, 41, frames_per_grid=20, table=_table(_row(**cheap_frames)))
+    assert c.sequence == "exact" and "longer than measured" in c.reason
 
 
 def test_bad_requests_are_refused():
@@ -261,3 +264,20 @@ def test_animate_refuses_what_cannot_be(tmp_path, capsys):
     assert main([*base, "--method", "grid", "--sequence", "grids", "--camera-velocity", "0,0,0.2"]) == 2
     assert "moving camera" in capsys.readouterr().err
 
+
+
+def test_the_shipped_table_holds_what_choose_reads():
+    """kernels/data/sequence.json (bench/sequence_cost.py --table-out): every row has the fields
+    the choice reads, each a measurement (positive), each naming its commit."""
+    table = choose.sequence_table()
+    assert table["classes"], "kernels/data/sequence.json holds no measurements"
+    for cls, entry in table["classes"].items():
+        assert entry["rows"] and entry.get("card")
+        for row in entry["rows"]:
+            for key in ("exact_frame_ms", "interp_frame_ms", "grid_ms", "key_frame_ms", "exact_total_ms", "bound_total_ms", "bound"):
+                assert row[key] > 0, (cls, key)
+            for key in ("summary_ms", "test_ms"):
+                assert row[key] >= 0, (cls, key)
+            assert row["precision"] in ("float32", "float64") and row["samples"] >= 1 and row["frames_per_grid"] >= 1
+            assert row["frames"] >= 3 and isinstance(row["commit"], str) and row["commit"]
+            assert row["interp_frame_ms"] == max(row["interp_bound_ms"], row["interp_spaced_ms"])
