@@ -137,9 +137,13 @@ def measured_row(table: dict, cls: str, settings: RenderSettings) -> tuple[dict 
     if rows:
         best = min(rows, key=lambda r: abs(math.log(r["width"] * r["height"] / pixels)))
         if abs(math.log(best["width"] * best["height"] / pixels)) <= math.log(SIZE_FACTOR):
-            return best, f"{cls} ({entry.get('card', cls)}, {entry.get('commit', '?')})"
+            return best, f"{cls} ({entry.get('card', cls)}, {best.get('commit', entry.get('commit', '?'))})"
     aa_text = "with edge anti-aliasing" if aa else "without edge anti-aliasing"
     return None, f"no sequence of {settings.precision} {aa_text} measured on {cls} within {SIZE_FACTOR:g}x of {settings.width}x{settings.height} pixels"
+
+
+def _ms(x: float) -> str:
+    return f"{x:.0f} ms" if x >= 10.0 else f"{x:.2g} ms"
 
 
 def predict(row: dict, frames: int, grids: int, tests: int) -> dict:
@@ -216,7 +220,7 @@ def choose_measured(settings: RenderSettings, frames: int, error_bound: float | 
     ms = predict(row, frames, grids, tests)
     ratio = row["interp_frame_ms"] / row["exact_frame_ms"]
     size = f"{row['width']}x{row['height']} {row['precision']}, {row['samples']} edge samples"
-    said = (f"a frame between grids measured {row['interp_frame_ms']:.3g} ms against {row['exact_frame_ms']:.3g} ms exact "
+    said = (f"a frame between grids measured {_ms(row['interp_frame_ms'])} against {_ms(row['exact_frame_ms'])} exact "
             f"({ratio:.2f}x) at {size} on {where}; {frames} frames on {how}: predicted {ms['grids'] / 1e3:.3g} s "
             f"against {ms['exact'] / 1e3:.3g} s exact")  # fmt: skip
     pays = ms["grids"] < ms["exact"]
@@ -267,7 +271,7 @@ def grids_pay(path) -> tuple[bool, str]:
     exact = sum(r.grid_ms) / len(r.grid_ms) + sum(key_ms) / len(key_ms)
     between = (sum(mid_ms) + r.test_ms + sum(r.summary_ms)) / len(mid_ms)
     ok = between < exact
-    return ok, (f"frames between grids cost {between:.3g} ms each (tests and summaries included) against {exact:.3g} ms for a key "
+    return ok, (f"frames between grids cost {_ms(between)} each (tests and summaries included) against {_ms(exact)} for a key "
                 f"frame's grid and frame, measured on this sequence's first {len(r.made)} frames")  # fmt: skip
 
 
