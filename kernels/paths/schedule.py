@@ -26,8 +26,8 @@ to right, and a span's frames are made as soon as its test passes, so the frames
 order and the frames a test made (the key frames' own frames, the middle frame of a span kept)
 are the frames output, edge anti-aliasing added: only the middle frames of the spans that were
 split are made for the test alone. Their pixels are those of ``schedule`` then ``render``. The
-frames a test made are held (each with buffers of its own) within ``HELD_BYTES``; beyond it they
-are made again.
+frames a test made are held (each with buffers of its own) within ``HELD_BYTES``, or on a CUDA
+device ``HELD_FRACTION`` of its free memory where that is more; beyond it they are made again.
 """
 
 from __future__ import annotations
@@ -60,7 +60,8 @@ from .interpolate import BlendFrame
 from .summary import DEFAULT_ANGLES, DEFAULT_MAX_SEGMENTS, DEFAULT_SAMPLES, DiskSummary, check_summary_options, stretch, summary_origin
 
 DEFAULT_PROBES = 4096  # pixels traced exactly to judge a span
-HELD_BYTES = 1 << 30  # device memory the frames made by span tests may hold until they are output (PathRenderer.run)
+HELD_BYTES = 1 << 30  # memory the frames made by span tests may hold until they are output (PathRenderer.run) ...
+HELD_FRACTION = 0.25  # ... or on a CUDA device this share of its free memory, where more (a 4K frame holds 0.5 GB)
 
 
 @dataclass
@@ -160,6 +161,7 @@ class PathRenderer:
         self._out = None  # the frames' output buffers, allocated once
         self._looks = None  # the probe pixels' look directions
         self._holding = False  # span tests hold their frames for output (run)
+        self._budget: int | None = None  # bytes they may hold (_held_budget)
         self._held: dict[tuple[int, int, int], BlendFrame] = {}  # (k, i, j) -> frame k of span (i, j), made by a test
         n = settings.width * settings.height
         rng = np.random.default_rng(seed)
@@ -273,10 +275,19 @@ class PathRenderer:
         n = self.settings.width * self.settings.height
         return n * (16 + 4 * len(GRID_AOV_NAMES))
 
+    def _held_budget(self) -> int:
+        """Bytes the held test frames may take (HELD_BYTES, HELD_FRACTION), measured once a run."""
+        if self._budget is None:
+            from ..memory import device_free
+
+            free = device_free(str(self.resolved[0].variant.device))
+            self._budget = max(HELD_BYTES, int(HELD_FRACTION * free)) if free else HELD_BYTES
+        return self._budget
+
     def _test_frame(self, k: int, i: int, j: int) -> BlendFrame:
         """Frame k between key frames i and j for a span's test (no edge anti-aliasing): held for
-        output where ``run`` holds test frames and HELD_BYTES allows, else in the shared buffers."""
-        hold = self._holding and (len(self._held) + 1) * self._frame_bytes() <= HELD_BYTES
+        output where ``run`` holds test frames and their budget allows, else in the shared buffers."""
+        hold = self._holding and (len(self._held) + 1) * self._frame_bytes() <= self._held_budget()
         bf = self._blend(k, i, j, own=hold)
         self.report.test_frames += 1
         if hold:

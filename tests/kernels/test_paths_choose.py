@@ -188,6 +188,21 @@ def test_a_run_outputs_its_tests_frames_as_schedule_then_render_makes_them():
     assert rep.test_frames - rep.reused_frames == splits and rep.reused_frames > 0
 
 
+def test_a_run_without_room_to_hold_its_tests_frames_makes_them_again(monkeypatch):
+    from kernels.paths import schedule
+
+    scenes = _scenes(7)
+    first = PathRenderer(scenes, SETTINGS, probes=500)
+    a = {}
+    first.render(first.schedule(error_bound=1.0 / 255.0), lambda k, r: a.setdefault(k, r.beauty))
+    monkeypatch.setattr(schedule, "HELD_BYTES", 0)
+    second = PathRenderer(scenes, SETTINGS, probes=500)
+    b = {}
+    second.run(lambda k, r: b.setdefault(k, r.beauty), error_bound=1.0 / 255.0)
+    assert second.report.test_frames > 0 and second.report.reused_frames == 0
+    assert sorted(b) == list(range(7)) and all(np.array_equal(a[k], b[k]) for k in a)
+
+
 def test_auto_gives_way_to_exact_frames_where_the_sequence_itself_says_grids_cost_more(monkeypatch):
     """After a span, auto's stored grids are measured on the sequence's own frames; where they
     lose, the rest are exact frames (bitwise the stills)."""
