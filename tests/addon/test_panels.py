@@ -63,3 +63,19 @@ def test_panel_shows_camera_position_radii_and_bake_state(hole_scene):
 def test_panel_says_an_unusable_spin_is_refused(hole_scene, spin):
     hole_scene.kerr.spin = spin
     assert any("outside |a| < 1" in t for t in _labels(hole_scene))
+
+
+def test_the_bake_panel_shows_auto_sequences_choice_and_reason(hole_scene):
+    """Sequence Auto: the panel says which way Bake Animation will make the frames and why
+    (kerr_addon/animation.py; the reason is the engine's, kernels/paths/choose.py)."""
+    scene = hole_scene
+    scene.kerr.sequence_method = "AUTO"
+    scene.frame_start, scene.frame_end = 1, 10
+    layout = RecordingLayout()
+    panels.draw_bake(layout, scene)
+    text = " ".join(layout.labels)
+    assert "Auto: Every Frame" in text and "measured" in text, text
+    scene.kerr.method = "PIXEL"
+    layout = RecordingLayout()
+    panels.draw_bake(layout, scene)
+    assert "per-pixel method has no grids" in " ".join(layout.labels)
