@@ -35,9 +35,7 @@ from typing import Any, Callable
 
 import warp as wp
 
-from .geodesic import DISK
-from .grid.block import pixel_block
-from .grid.frame import FrameParams, launch_pixels
+from .frames.sample import record_class
 from .grid.lattice import count_kernel
 from .pixel import shade
 from .projection import Projection, ProjectionParams, look_direction
@@ -109,34 +107,6 @@ def box_filter_kernel(sub: wp.array(dtype=wp.vec4f), pixels: wp.array(dtype=wp.i
     rgba[pixels[e]] = acc / float(kk)
 
 
-@wp.func
-def image_class(fate: int, hit: Any):
-    """Bit of a ray's image: 2·fate, + 1 on the disk where p_θ < 0 at the hit (the direct image
-    of a camera above the disk; module docstring)."""
-    bit = 2 * fate
-    if fate == DISK and hit[3] < type(hit[3])(0.0):
-        bit += 1
-    return bit
-
-
-@wp.func
-def record_class(r: Any):
-    """Class bits (module docstring) of one grid point: its image (bits 0..7), what lies behind it (8..15)."""
-    return (1 << image_class(r.fate, r.hit)) | (1 << (8 + image_class(r.behind_fate, r.behind_hit)))
-
-
-@precision_kernel(lambda t: {"fp": FrameParams[t.name], "points": wp.array(dtype=RayRecord[t.name])})
-def grid_class_kernel(
-    fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any),
-    classes: wp.array(dtype=wp.int32),
-):  # fmt: skip
-    """classes[t] = the union of the class bits of the four corners of pixel t's leaf block
-    (t = tid + ``fp.first``: the CPU classifies in chunks over its cores)."""
-    t = wp.tid() + fp.first
-    level, cell, w, r0, r1, r2, r3 = pixel_block(fp, state, level_offset, points, t)
-    classes[t] = record_class(r0) | record_class(r1) | record_class(r2) | record_class(r3)
-
-
 @wp.kernel
 def class_edge_kernel(classes: wp.array(dtype=wp.int32), shape: ImageShape, edge: wp.array(dtype=wp.int32)):
     """edge[i] = 1 where pixel i's class holds more than one image in front or behind (more than one
@@ -181,19 +151,9 @@ def edge_pixels(batch: RayBatch, projection: Projection) -> wp.array:
 
 def grid_edge_pixels(frame) -> wp.array:
     """Indices (int32, row-major, ascending) of the edge pixels of a grid frame (``GridFrame``,
-    module docstring), classified and compacted on the device; one count is read back."""
-    g = frame.grid
-    dev = g.variant.device
-    n = g.width * g.height
-    classes = wp.empty(n, dtype=wp.int32, device=dev)
-
-    def inputs(first: int) -> list:
-        fp = frame.params()
-        fp.first = first
-        return [fp, g.block_state, g.level_offset, g.points]
-
-    launch_pixels(grid_class_kernel, g.variant, n, inputs, [classes])
-    return class_edge_pixels(classes, g.projection)
+    module docstring), classified (``GridFrame.classes``) and compacted on the device; one count
+    is read back."""
+    return class_edge_pixels(frame.classes(), frame.grid.projection)
 
 
 def class_edge_pixels(classes: wp.array, projection: Projection) -> wp.array:

@@ -9,17 +9,30 @@ that contains it. One job a module:
 - ``levels``: which block sizes an image uses (no Warp);
 - ``refine``: the refinement rule (which blocks split);
 - ``lattice``: the lattice of points, marking and compacting each level's rays, :class:`AdaptiveGrid`;
-- ``block``: a pixel's leaf block and interpolation within it (shared by every frame kernel);
-- ``frame``: frame generation, :class:`GridFrame`;
+- ``block``: a point's leaf block and interpolation within it (kernels/frames/ reads grids so);
+- ``frame``: a still's frame, :class:`GridFrame` (made by kernels/frames/, which reads the modules
+  above: it is imported on first use, so that importing them does not import frame generation);
 - ``store``: what a grid depends on (its key and hash), saving and loading;
 - ``debug``: the thesis' grid image.
 """
 
 from .debug import grid_image
-from .frame import BACKGROUND_MODES, GRID_AOV_NAMES, MAX_MAGNIFICATION, GridFrame
 from .lattice import AdaptiveGrid, content_hash, grid_key
 from .levels import DEFAULT_BOUND_PIXELS, check_levels, default_deform_bound, default_levels, nearest_disk_distance, pixel_level
 from .refine import ABSENT, LEAF, REFINED, REFINED_DISK_EDGE
+
+_FRAME = ("BACKGROUND_MODES", "GRID_AOV_NAMES", "MAX_MAGNIFICATION", "GridFrame")
+
+
+def __getattr__(name: str):
+    """The frame module's names, imported on first use (module docstring)."""
+    if name in _FRAME:
+        from . import frame
+
+        globals()[name] = value = getattr(frame, name)
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "ABSENT",

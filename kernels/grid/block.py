@@ -1,7 +1,7 @@
-"""A pixel's leaf block of an adaptive grid and interpolation within it ([VE21]; [Z23] §2.3): the
+"""A point's leaf block of an adaptive grid and interpolation within it ([VE21]; [Z23] §2.3): the
 finest block containing a point, its corners' bilinear weights, the corners grouped by fate, and
-weighted means of sky directions and disk hits with φ unwrapped. Shared by the grid's frame
-(kernels/grid/frame.py), the path blend (kernels/paths) and the viewport (kernels/viewport)."""
+weighted means of sky directions and disk hits with φ unwrapped. Frames read grids through these
+(kernels/frames/sample.py), and so do the disk summaries (kernels/paths/summary.py)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,7 @@ from typing import Any
 
 import warp as wp
 
-from ..footprint import quad_solid_angle
 from ..geodesic import DISK, ESCAPED, HORIZON, UNRESOLVED, wrap_2pi, wrap_pi
-from ..projection import look_direction
 from ..variant import MODULE_OPTIONS
 from .refine import LEAF, lattice_x
 
@@ -62,44 +60,6 @@ def turned(r: Any, dphi: Any):
     out.behind_sky = wp.vector(r.behind_sky[0], wrap_2pi(r.behind_sky[1] + dphi))
     out.behind_hit = wp.vector(r.behind_hit[0], wrap_2pi(r.behind_hit[1] + dphi), r.behind_hit[2], r.behind_hit[3])
     return out
-
-
-@wp.func
-def pixel_cell(xi: Any, yj: Any, bx0: Any, by0: Any, kf: Any):
-    """A pixel and its leaf block: (x, y) of the pixel's top-left corner and (x, y, size) of the
-    block in finest lattice cells, as one vector for the frame's helpers."""
-    return wp.vector(xi, yj, bx0, by0, kf)
-
-
-@wp.func
-def pixel_corner(q: int, cell: Any, fp: Any):
-    """Corner q (0..3, x fastest) of the pixel of ``cell`` (``pixel_cell``): its position and its
-    bilinear weights within the cell's leaf block."""
-    offset = fp.offset
-    zero = type(offset)(0.0)
-    one = type(offset)(1.0)
-    ex = cell[0] + type(offset)(float(q % 2))
-    ey = cell[1] + type(offset)(float(q // 2))
-    w = bilinear_weights(
-        wp.clamp(((ex - offset) / fp.finest_px - cell[2]) / cell[4], zero, one),
-        wp.clamp(((ey - offset) / fp.finest_px - cell[3]) / cell[4], zero, one),
-    )
-    return ex, ey, w
-
-
-@wp.func
-def corner_look(q: int, cell: Any, fp: Any):
-    """Look direction (float64) through corner q of the pixel of ``cell``."""
-    ex, ey, w = pixel_corner(q, cell, fp)
-    look = look_direction(fp.proj, ex, ey)
-    return wp.vec3d(wp.float64(look[0]), wp.float64(look[1]), wp.float64(look[2]))
-
-
-@wp.func
-def pixel_solid_angle(cell: Any, fp: Any):
-    """Flat-space solid angle of the pixel of ``cell``: the spherical quadrilateral of its
-    corners' look directions, 00 → 10 → 11 → 01."""
-    return quad_solid_angle(corner_look(0, cell, fp), corner_look(1, cell, fp), corner_look(3, cell, fp), corner_look(2, cell, fp))
 
 
 @wp.func
@@ -190,25 +150,13 @@ def leaf_block(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(
 
 @wp.func
 def pixel_block_at(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), xi: Any, yj: Any):  # fmt: skip
-    """``pixel_block`` of a pixel-sized square whose top-left corner is at (xi, yj) in pixel
-    units, anywhere in the image (kernels/paths: a pixel of one frame read at the point of
-    another grid's image where the same feature lies)."""
+    """``leaf_block`` of the centre of the pixel-sized square whose top-left corner is at (xi, yj)
+    in pixel units, anywhere in the image: its level, block (x, y, size), the centre's weights and
+    the corner records."""
     half = type(fp.offset)(0.5)
-    # Pixel centre in lattice units, its leaf block.
     uc = (xi + half - fp.offset) / fp.finest_px
     vc = (yj + half - fp.offset) / fp.finest_px
-    level, blk, w, r0, r1, r2, r3 = leaf_block(fp, state, level_offset, points, uc, vc)
-    return level, pixel_cell(xi, yj, blk[0], blk[1], blk[2]), w, r0, r1, r2, r3
-
-
-@wp.func
-def pixel_block(fp: Any, state: wp.array(dtype=wp.int32), level_offset: wp.array(dtype=wp.int32), points: wp.array(dtype=Any), t: int):
-    """Pixel t of a grid's frame: the level of the leaf block containing its centre, its
-    ``pixel_cell``, the centre's bilinear weights in the block and the block's four corner records
-    (turned by ``fp.phi_offset``)."""
-    i = t % fp.width
-    j = t // fp.width
-    return pixel_block_at(fp, state, level_offset, points, type(fp.offset)(float(i)), type(fp.offset)(float(j)))
+    return leaf_block(fp, state, level_offset, points, uc, vc)
 
 
 @wp.func
@@ -224,4 +172,7 @@ def fate_coverage(w: Any, f: wp.vec4i):
     return w_esc, w_disk, wp.vector(c_esc, w_hor[0] + w_hor[1] + w_hor[2] + w_hor[3], c_disk, w_unr[0] + w_unr[1] + w_unr[2] + w_unr[3])
 
 
-__all__ = ["argmax4", "bilinear_weights", "corner_look", "fate_coverage", "find_leaf", "group_weights", "interp_hit", "interp_sky", "leaf_block", "pick4", "pixel_block", "pixel_block_at", "pixel_cell", "pixel_corner", "pixel_solid_angle", "turned", "weighted_mean4"]
+__all__ = [
+    "argmax4", "bilinear_weights", "fate_coverage", "find_leaf", "group_weights", "interp_hit", "interp_sky", "leaf_block", "pick4",
+    "pixel_block_at", "turned", "weighted_mean4",
+]  # fmt: skip

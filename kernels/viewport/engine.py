@@ -34,6 +34,7 @@ import numpy as np
 import warp as wp
 
 from ..enums import Projection as ProjectionKind
+from ..frames.grids import BEHIND_DISK, PHI_CENTRE, grid_set
 from ..grid import default_levels
 from ..pipeline import resolve_render
 from ..projection import Projection
@@ -41,7 +42,7 @@ from ..scene import Camera, RenderSettings, Scene, ValidationError
 from ..session import Session
 from ..textures import SceneTextures
 from .cache import GridBuilder, GridCache, NodeGrids, StoredGrid, geodesic_key
-from .frame import ViewGrids, view_kernel
+from .frame import draw_view
 from .view import View, ViewLattice
 
 LOOKAHEAD_S = 0.5  # how far ahead of the motion grids are requested
@@ -58,15 +59,11 @@ def grid_height_for(view: View) -> int:
 
 
 def view_grids(variant, grids: list, phi: float):
-    """The kernel's :data:`~kernels.viewport.frame.ViewGrids` of up to four (stored grid, weight),
-    each turned by the view's φ (unused slots repeat the first grid with weight 0)."""
-    out = variant.struct(ViewGrids)()
+    """The kernel's :data:`~kernels.frames.grids.GridSet` of up to four (stored grid, weight),
+    each turned by the view's φ, blended by the viewport's rules (kernels/frames/: behind the disk
+    the grids that see it, the disk corners' φ around the centre's)."""
     views = [g.view(variant, phi) for g, _w in grids]
-    views += [views[0]] * (4 - len(views))
-    out.g0, out.g1, out.g2, out.g3 = views
-    out.weights = variant.vec4(*([w for _g, w in grids] + [0.0] * (4 - len(grids))))
-    out.slots = 4
-    return out
+    return grid_set(variant, views, [w for _g, w in grids], behind=BEHIND_DISK, phi_ref=PHI_CENTRE)
 
 
 @dataclass
@@ -261,11 +258,10 @@ class ViewportEngine:
         v = self.variant
         rgba, display, _host = self._out(view.width, view.height)
         proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg,
-                          shift_x=view.shift_x, shift_y=view.shift_y, look=view.look).params(v.precision)  # fmt: skip
+                          shift_x=view.shift_x, shift_y=view.shift_y, look=view.look)  # fmt: skip
         ds = self._ds
         ds.r_cam, ds.th_cam = wp.float64(view.r), wp.float64(view.theta)  # the view's own redshift
-        wp.launch(view_kernel[v.precision], dim=view.width * view.height, inputs=[proj, view_grids(v, grids, view.phi), self._sky, ds],
-                  outputs=[rgba, display], device=v.device, stream=self.stream)  # fmt: skip
+        draw_view(v, proj, view_grids(v, grids, view.phi), self._sky, ds, rgba, display, self.stream)
         nodes = [(g.node, w) for g, w in grids]
         self.result = UpdateResult(rgba, display, view.width, view.height, nodes, hit, n_hit, n_want, 1e3 * (time.perf_counter() - t0), found=how)
         return self.result

@@ -20,7 +20,7 @@ from kernels.projection import Projection, look_matrix
 from kernels.scene import ValidationError
 from kernels.viewport import View, ViewLattice, ViewportEngine, perspective_matrix, view_from_matrices, view_matrix_looking_at
 from kernels.viewport.engine import view_grids
-from kernels.viewport.frame import view_kernel
+from kernels.viewport.frame import draw_view
 
 GRID = RenderSettings(width=256, height=128, projection="equirect", precision="float32", device="cpu")
 LATTICE = ViewLattice(0.2, 16)
@@ -47,11 +47,10 @@ def _launch(eng, view, grids_weights):
     """The view kernel with explicit (stored grid, weight) slots (four)."""
     v = eng.variant
     rgba, display, _h = eng._out(view.width, view.height)
-    proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg, look=view.look).params(v.precision)
+    proj = Projection(ProjectionKind.PINHOLE, view.width, view.height, fov_deg=view.fov_deg, look=view.look)
     ds = eng._ds
     ds.r_cam, ds.th_cam = wp.float64(view.r), wp.float64(view.theta)
-    wp.launch(view_kernel[v.precision], dim=view.width * view.height, inputs=[proj, view_grids(v, grids_weights, view.phi), eng._sky, ds],
-              outputs=[rgba, display], device=v.device)  # fmt: skip
+    draw_view(v, proj, view_grids(v, grids_weights, view.phi), eng._sky, ds, rgba, display)
     return rgba.numpy().reshape(view.height, view.width, 4).copy()
 
 
@@ -106,7 +105,7 @@ def test_four_grid_blend_at_a_corner_is_that_grid_bitwise(engine):
 
 
 def test_single_grid_on_its_own_image_matches_grid_frame(engine):
-    """Sampling a grid at continuous points (point_block, the corners' weights) reproduces
+    """Sampling a grid at continuous points (kernels/frames/sample.seam_points) reproduces
     GridFrame's pixel-centre sampling when the view is the grid's own equirect image: equal to
     float32 round-off of the look → image-point round trip (≈1e-5 px)."""
     view = View(50.0, 0.45 * math.pi, 0.0, W, H, 50.0)
@@ -116,22 +115,20 @@ def test_single_grid_on_its_own_image_matches_grid_frame(engine):
     v = engine.variant
     n = GRID.width * GRID.height
     rgba, display = wp.zeros(n, dtype=wp.vec4f), wp.zeros(n, dtype=wp.vec4f)
-    proj = Projection(ProjectionKind.EQUIRECT, GRID.width, GRID.height).params(v.precision)
+    proj = Projection(ProjectionKind.EQUIRECT, GRID.width, GRID.height)
     r, th = LATTICE.node(*node)
     ds = engine._ds
     ds.r_cam, ds.th_cam = wp.float64(r), wp.float64(th)
-    wp.launch(view_kernel[v.precision], dim=n, inputs=[proj, view_grids(v, [(g, 1.0)], 0.0), engine._sky, ds], outputs=[rgba, display])
+    draw_view(v, proj, view_grids(v, [(g, 1.0)], 0.0), engine._sky, ds, rgba, display)
     ours = rgba.numpy().reshape(GRID.height, GRID.width, 4)
 
     class _Grid:  # GridFrame reads these attributes of an AdaptiveGrid
         variant, width, height = v, GRID.width, GRID.height
-        block_state, level_offset, points = g.state, g.level_offset, g.points
 
     frame = GridFrame.__new__(GridFrame)
     frame.grid, frame.textures = _Grid, engine.textures
     frame.rgba, frame.aov = wp.zeros(n, dtype=wp.vec4f), wp.zeros((11, n), dtype=wp.float32)
-    frame.params = lambda: g.fp
-    g.fp.phi_offset = v.scalar(0.0)
+    frame.view = lambda: g.view(v, 0.0)  # the stored grid as GridFrame reads its own
     frame.background, frame.magnify_sky, frame.phi_offset = "footprint", False, 0.0
     frame.generate()
     ref = frame.beauty()
