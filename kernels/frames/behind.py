@@ -24,13 +24,13 @@ from ..shading import disk_shade
 from ..variant import MODULE_OPTIONS
 from .grids import BEHIND_READ
 from .sample import corner_skies
-from .shade import FramePixel, Shading, sky_color
+from .shade import POINT, Shading, sky_color
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
 
 @wp.func
-def behind_color(sh: Shading, px: FramePixel, b: Any, mu: wp.float64):
+def behind_color(sh: Shading, px: Any, b: Any, mu: wp.float64):
     """The colour behind the disk at the pixel from grid block ``b`` (a GridBlock, its centre's and
     corners' weights; module docstring); ``mu``: the front disk's lensing factor."""
     w = b.w
@@ -43,8 +43,11 @@ def behind_color(sh: Shading, px: FramePixel, b: Any, mu: wp.float64):
     color = wp.vec3f(0.0, 0.0, 0.0)
     if c_esc > zero:
         s_c = interp_sky(w_esc, b.r0.behind_sky, b.r1.behind_sky, b.r2.behind_sky, b.r3.behind_sky)
-        ts, ps = corner_skies(b, f, s_c, b.r0.behind_sky, b.r1.behind_sky, b.r2.behind_sky, b.r3.behind_sky)
-        c_sky, mag = sky_color(sh, px, s_c[0], s_c[1], ts, ps, sh.behind_background)
+        ts = wp.vector(zero, zero, zero, zero)
+        ps = wp.vector(zero, zero, zero, zero)
+        if sh.behind_background != POINT or sh.magnify_sky != 0:  # the footprint's corners are needed
+            ts, ps = corner_skies(b, f, s_c, b.r0.behind_sky, b.r1.behind_sky, b.r2.behind_sky, b.r3.behind_sky)
+        c_sky, mag = sky_color(sh, px, s_c[0], s_c[1], ts, ps, sh.behind_background, False)
         color = color + float(c_esc) * c_sky
     if c_disk > zero:
         hb = interp_hit(w_disk, b.r0.behind_hit, b.r1.behind_hit, b.r2.behind_hit, b.r3.behind_hit)

@@ -1,7 +1,8 @@
 """One pixel's grids blended into one set of values ([Z23] §5.2, §9.2.2): the N-grid blend.
 
 The grids of weight wₖ > 0 are added one after the other (``blend_add``, a :data:`GridSample`
-each, kernels/frames/sample.py) and the sums finished once (``blend_finish``):
+each, kernels/frames/sample.py: the first grid's values kept, each grid's terms summed) and the
+sums finished once (``blend_finish``) where more than one grid sees a fate:
 
 - coverages: Σ wₖ covₖ;
 - the sky, over the grids that see it at the pixel: the direction at the centre and at each
@@ -43,7 +44,6 @@ def Blend(t: ScalarTypes):
         cov: t.vec4
         n_read: int  # grids added
         n_sky: int  # of them seeing the sky at the pixel
-        w_sky1: t.scalar  # the first one's weight
         th: t.scalar  # the sky at the centre and the corners (the first grid's, then the blend)
         ph: t.scalar
         ts: t.vec4
@@ -55,7 +55,6 @@ def Blend(t: ScalarTypes):
         n_disk: int  # grids seeing the disk at the pixel
         disk_grids: int  # their slots' bits
         w_disk: t.scalar  # Σ of their weights
-        w_disk1: t.scalar  # the first one's weight
         hc: t.vec4  # the disk at the centre and the corners (the first grid's, then the blend)
         rq: t.vec4
         pq: t.vec4
@@ -101,65 +100,46 @@ def unit_direction(v: Any):
 
 
 @wp.func
-def sky_terms(bl: Any, w: Any, th: Any, ph: Any, ts: Any, ps: Any, first: int):
-    """``bl`` with w·u of the centre direction (θ, φ) and the corners' (ts, ps) added (``first``:
-    the first grid's, set)."""
-    out = bl
+def sky_terms(w: Any, th: Any, ph: Any, ts: Any, ps: Any):
+    """w·u of the centre direction (θ, φ) and, by component, of the corners' (ts, ps)."""
     c = unit_term(w, th, ph)
-    if first != 0:
-        out.u_c = c
-    else:
-        out.u_c = bl.u_c + c
+    zero = type(w)(0.0)
+    ux = wp.vector(zero, zero, zero, zero)
+    uy = wp.vector(zero, zero, zero, zero)
+    uz = wp.vector(zero, zero, zero, zero)
     for q in range(4):
         cq = unit_term(w, ts[q], ps[q])
-        if first != 0:
-            out.ux[q] = cq[0]
-            out.uy[q] = cq[1]
-            out.uz[q] = cq[2]
-        else:
-            out.ux[q] = bl.ux[q] + cq[0]
-            out.uy[q] = bl.uy[q] + cq[1]
-            out.uz[q] = bl.uz[q] + cq[2]
-    return out
+        ux[q] = cq[0]
+        uy[q] = cq[1]
+        uz[q] = cq[2]
+    return c, ux, uy, uz
 
 
 @wp.func
-def corner_ref(bl: Any, q: int, phi_ref: int):
-    """The φ around which corner q's φ of the disk is unwrapped (``PHI_CORNER``, ``PHI_CENTRE``)."""
+def corner_ref(hc: Any, pq: Any, q: int, phi_ref: int):
+    """The φ around which corner q's φ of the disk is unwrapped (``PHI_CORNER``, ``PHI_CENTRE``;
+    ``hc``, ``pq``: the first grid's hit and corners)."""
     if phi_ref == PHI_CENTRE:
-        return bl.hc[1]
-    return bl.pq[q]
+        return hc[1]
+    return pq[q]
 
 
 @wp.func
-def disk_terms(bl: Any, w: Any, hc: Any, rq: Any, pq: Any, b: Any, length: Any, first: int, phi_ref: int):
-    """``bl`` with w·(the disk's values) added (``first``: the first grid's, set), φ as offsets
-    from the first grid's (``bl.hc``, ``bl.pq``; ``corner_ref``)."""
-    out = bl
-    h = w * wp.vector(hc[0], wrap_pi(hc[1] - bl.hc[1]), hc[2], hc[3])
-    r = w * rq
+def disk_terms(w: Any, hc: Any, rq: Any, pq: Any, hc_1: Any, pq_1: Any, phi_ref: int):
+    """w·(the disk's hit, with φ as its offset from the first grid's ``hc_1``), w·(the corners' r)
+    and w·(the corners' φ as offsets from the first grid's, ``corner_ref``)."""
+    h = w * wp.vector(hc[0], wrap_pi(hc[1] - hc_1[1]), hc[2], hc[3])
     zero = type(w)(0.0)
     d = wp.vector(zero, zero, zero, zero)
     for q in range(4):
-        d[q] = w * wrap_pi(pq[q] - corner_ref(bl, q, phi_ref))
-    if first != 0:
-        out.h_sum = h
-        out.rq_sum = r
-        out.dq_sum = d
-        out.b_sum = w * b
-        out.l_sum = w * length
-    else:
-        out.h_sum = bl.h_sum + h
-        out.rq_sum = bl.rq_sum + r
-        out.dq_sum = bl.dq_sum + d
-        out.b_sum = bl.b_sum + w * b
-        out.l_sum = bl.l_sum + w * length
-    return out
+        d[q] = w * wrap_pi(pq[q] - corner_ref(hc_1, pq_1, q, phi_ref))
+    return h, w * rq, d
 
 
 @wp.func
-def blend_add(bl: Any, s: Any, w: Any, m: float, k: int, phi_ref: int):
-    """``bl`` with grid sample ``s`` of weight ``w`` (float32 ``m``; slot ``k``) added."""
+def blend_add(bl: Any, s: Any, w: Any, m: float, k: int, phi_ref: int, sums: bool):
+    """``bl`` with grid sample ``s`` of weight ``w`` (float32 ``m``; slot ``k``) added; ``sums``
+    False: a set of one grid, whose values stand (no sums are kept)."""
     zero = type(w)(0.0)
     out = bl
     if bl.n_read == 0:
@@ -176,30 +156,26 @@ def blend_add(bl: Any, s: Any, w: Any, m: float, k: int, phi_ref: int):
         out.w_level = w
     if s.cov[0] > zero:
         if bl.n_sky == 0:
-            out.w_sky1 = w
             out.th = s.th
             out.ph = s.ph
             out.ts = s.ts
             out.ps = s.ps
-        else:
-            n = int(1)
-            if bl.n_sky == 1:  # a second grid sees the sky: the first one's terms, then this one's
-                n = 2
-            for j in range(n):  # a run-time bound: one copy of sky_terms
-                first = int(0)
-                if j < n - 1:
-                    first = 1
-                wj = wp.where(first != 0, bl.w_sky1, w)
-                th = wp.where(first != 0, bl.th, s.th)
-                ph = wp.where(first != 0, bl.ph, s.ph)
-                ts = wp.where(first != 0, bl.ts, s.ts)
-                ps = wp.where(first != 0, bl.ps, s.ps)
-                out = sky_terms(out, wj, th, ph, ts, ps, first)
+        if sums:
+            c, ux, uy, uz = sky_terms(w, s.th, s.ph, s.ts, s.ps)
+            if bl.n_sky == 0:
+                out.u_c = c
+                out.ux = ux
+                out.uy = uy
+                out.uz = uz
+            else:
+                out.u_c = bl.u_c + c
+                out.ux = bl.ux + ux
+                out.uy = bl.uy + uy
+                out.uz = bl.uz + uz
         out.n_sky = bl.n_sky + 1
     if s.cov[2] > zero:
         out.disk_grids = bl.disk_grids | (1 << k)
         if bl.n_disk == 0:
-            out.w_disk1 = w
             out.w_disk = w
             out.hc = s.hc
             out.rq = s.rq
@@ -208,20 +184,20 @@ def blend_add(bl: Any, s: Any, w: Any, m: float, k: int, phi_ref: int):
             out.length = s.length
         else:
             out.w_disk = bl.w_disk + w
-            n = int(1)
-            if bl.n_disk == 1:  # a second grid sees the disk: the first one's terms, then this one's
-                n = 2
-            for j in range(n):  # a run-time bound: one copy of disk_terms
-                first = int(0)
-                if j < n - 1:
-                    first = 1
-                wj = wp.where(first != 0, bl.w_disk1, w)
-                hc = wp.where(first != 0, bl.hc, s.hc)
-                rq = wp.where(first != 0, bl.rq, s.rq)
-                pq = wp.where(first != 0, bl.pq, s.pq)
-                b = wp.where(first != 0, bl.b, s.b)
-                length = wp.where(first != 0, bl.length, s.length)
-                out = disk_terms(out, wj, hc, rq, pq, b, length, first, phi_ref)
+        if sums:
+            h, r, d = disk_terms(w, s.hc, s.rq, s.pq, out.hc, out.pq, phi_ref)
+            if bl.n_disk == 0:
+                out.h_sum = h
+                out.rq_sum = r
+                out.dq_sum = d
+                out.b_sum = w * s.b
+                out.l_sum = w * s.length
+            else:
+                out.h_sum = bl.h_sum + h
+                out.rq_sum = bl.rq_sum + r
+                out.dq_sum = bl.dq_sum + d
+                out.b_sum = bl.b_sum + w * s.b
+                out.l_sum = bl.l_sum + w * s.length
         out.n_disk = bl.n_disk + 1
     return out
 
@@ -244,7 +220,7 @@ def blend_finish(bl: Any, phi_ref: int):
         out.hc = wp.vector(h[0] * inv, wrap_2pi(bl.hc[1] + h[1] * inv), h[2] * inv, h[3] * inv)
         out.rq = bl.rq_sum * inv
         for q in range(4):
-            out.pq[q] = wrap_2pi(corner_ref(bl, q, phi_ref) + bl.dq_sum[q] * inv)
+            out.pq[q] = wrap_2pi(corner_ref(bl.hc, bl.pq, q, phi_ref) + bl.dq_sum[q] * inv)
         out.b = bl.b_sum * inv
         out.length = bl.l_sum * inv
     return out

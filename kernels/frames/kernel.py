@@ -38,7 +38,7 @@ from .behind import behind_add, behind_color, takes_behind
 from .blend import blend_add, blend_finish, new_blend
 from .grids import BEHIND_DISK, GridSet, grid_at
 from .sample import block_class, grid_block, lattice_points, pixel_square, sample_block
-from .shade import FrameOutputs, FramePixel, Shading, area_magnification, disk_color, pixel_solid_angle, sky_color, srgb_encode_channel, write_aovs
+from .shade import FrameOutputs, Shading, area_magnification, disk_color, frame_pixel, sky_color, srgb_encode_channel, write_aovs
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -48,16 +48,14 @@ CPU_CHUNK = 1 << 16  # pixels per CPU launch of a frame (cancel latency: a chunk
 @wp.func
 def square_pixel(fr: Any, gs: Any, tid: int):
     """``pixel`` of a frame whose image is its grids' (a still, a camera path): pixel
-    t = tid + ``fr.first`` (the CPU launches a frame in chunks), its square, its solid angle in
+    t = tid + ``fr.first`` (the CPU launches a frame in chunks), its square, and its FramePixel in
     the first grid's projection."""
     fp = gs.g0.fp
     t = tid + fr.first
     xi = type(fp.offset)(float(t % fp.width))
     yj = type(fp.offset)(float(t // fp.width))
     xc, yc, xs, ys = pixel_square(xi, yj)
-    px = FramePixel()
-    px.omega = pixel_solid_angle(fp.proj, xi, yj)
-    return t, xc, yc, xs, ys, px
+    return t, xc, yc, xs, ys, frame_pixel(fp.proj, xi, yj)
 
 
 @wp.func
@@ -67,14 +65,16 @@ def square_place(fr: Any, g: Any, k: int, xc: Any, yc: Any, xs: Any, ys: Any):
 
 
 def make_frame_kernel(module: str, frame: Callable[[ScalarTypes], type], pixel: wp.Function, place: wp.Function,
-                      aovs: bool = True, area_lensing: bool = True, display: bool = False) -> PrecisionKernel:  # fmt: skip
+                      aovs: bool = True, area_lensing: bool = True, display: bool = False, one_grid: bool = False) -> PrecisionKernel:  # fmt: skip
     """The frame kernel (module docstring) of one kind of frame, compiled into the Warp modules of
     ``module`` (its ``.float32`` and ``.float64``): ``frame(types)``, the kind's struct for one
     precision (the kernel's ``fr``); ``pixel(fr, gs, tid)`` → (t, xc, yc, xs, ys, FramePixel);
     ``place(fr, g, k, xc, yc, xs, ys)`` → grid k's (uc, vc, us, vs) (kernels/frames/sample.py).
     What the kind compiles in: ``aovs`` (the AOV rows), ``area_lensing`` (the thesis' lensing factor
     μ where the disk's shading asks for it; without it μ = 1, and what lies behind a see-through
-    disk is coloured in the first pass, from the blocks at hand), ``display`` (the sRGB frame)."""
+    disk is coloured in the first pass, from the blocks at hand), ``display`` (the sRGB frame);
+    ``one_grid``: the grid set holds one grid (a still), its loops are unrolled (one copy of the
+    sampler all the same; a loop of one iteration cost a CPU still 50 % more time)."""
 
     def kernel(gs: Any, fr: Any, sh: Shading, out: FrameOutputs):
         t, xc, yc, xs, ys, px = pixel(fr, gs, wp.tid())
@@ -88,14 +88,17 @@ def make_frame_kernel(module: str, frame: Callable[[ScalarTypes], type], pixel: 
         c_b = wp.vec3f(0.0, 0.0, 0.0)  # what lies behind the disk, Σ of the grids' (frames/behind.py)
         n_b = int(0)
         bl = new_blend(zero)
-        for k in range(gs.slots):  # a run-time bound: one copy of the sampler, not one per grid
+        slots = gs.slots
+        if wp.static(one_grid):
+            slots = 1
+        for k in range(slots):  # a run-time bound (one grid: 1, unrolled): one copy of the sampler, not one per grid
             w = gs.weights[k]
             if w > zero:
                 g = grid_at(gs, k)
                 uc, vc, us, vs = place(fr, g, k, xc, yc, xs, ys)
                 blk = grid_block(g, uc, vc, us, vs)
                 s = sample_block(blk)
-                bl = blend_add(bl, s, w, gs.mix[k], k, gs.phi_ref)
+                bl = blend_add(bl, s, w, gs.mix[k], k, gs.phi_ref, wp.static(not one_grid))
                 if wp.static(area_lensing):
                     uc_k[k] = uc
                     vc_k[k] = vc
@@ -109,7 +112,7 @@ def make_frame_kernel(module: str, frame: Callable[[ScalarTypes], type], pixel: 
         color = wp.vec3f(0.0, 0.0, 0.0)
         mag = float(0.0)
         if bl.cov[ESCAPED] > zero:
-            c_sky, mag = sky_color(sh, px, bl.th, bl.ph, bl.ts, bl.ps, sh.background)
+            c_sky, mag = sky_color(sh, px, bl.th, bl.ph, bl.ts, bl.ps, sh.background, wp.static(aovs))
             color = color + float(bl.cov[ESCAPED]) * c_sky
         g_disk = float(0.0)
         T_disk = float(0.0)
@@ -117,12 +120,12 @@ def make_frame_kernel(module: str, frame: Callable[[ScalarTypes], type], pixel: 
             mu = wp.float64(1.0)
             if wp.static(area_lensing):
                 mu = area_magnification(sh, px, bl.hc, bl.rq, bl.pq, wp.float64(bl.b), wp.float64(bl.length))
-            c_d, g_disk, T_disk = disk_color(sh, bl.hc, bl.rq, bl.pq, wp.float64(bl.b), mu)
+            c_d, g_disk, T_disk = disk_color(sh, px, bl.hc, bl.rq, bl.pq, wp.float64(bl.b), mu)
             if through:
                 if wp.static(area_lensing):
                     # What lies behind needs the blended disk's μ: a second pass over the grids, each
                     # read again where the first pass read it.
-                    for k in range(gs.slots):  # a run-time bound: one copy of the behind colour
+                    for k in range(slots):  # a run-time bound: one copy of the behind colour
                         if gs.weights[k] > zero and takes_behind(gs, ((bl.disk_grids >> k) & 1) != 0):
                             blk = grid_block(grid_at(gs, k), uc_k[k], vc_k[k], us_k[k], vs_k[k])
                             c_b = behind_add(c_b, n_b, gs.mix[k], behind_color(sh, px, blk, mu))
@@ -144,15 +147,19 @@ def make_frame_kernel(module: str, frame: Callable[[ScalarTypes], type], pixel: 
     return precision_kernel(lambda t: {"gs": GridSet[t.name], "fr": frame(t)})(kernel)
 
 
-def make_class_kernel(module: str, frame: Callable[[ScalarTypes], type], pixel: wp.Function, place: wp.Function) -> PrecisionKernel:
+def make_class_kernel(module: str, frame: Callable[[ScalarTypes], type], pixel: wp.Function, place: wp.Function,
+                      one_grid: bool = False) -> PrecisionKernel:  # fmt: skip
     """classes[t] = the class bits (kernels/antialias.py) of the leaf blocks that the frame kernel
-    of the same ``frame``, ``pixel`` and ``place`` reads for pixel t (:func:`make_frame_kernel`)."""
+    of the same ``frame``, ``pixel``, ``place`` and ``one_grid`` reads for pixel t (:func:`make_frame_kernel`)."""
 
     def kernel(gs: Any, fr: Any, classes: wp.array(dtype=wp.int32)):
         t, xc, yc, xs, ys, px = pixel(fr, gs, wp.tid())
         zero = type(xc)(0.0)
         c = int(0)
-        for k in range(gs.slots):  # a run-time bound, as the frame kernel's
+        slots = gs.slots
+        if wp.static(one_grid):
+            slots = 1
+        for k in range(slots):  # a run-time bound, as the frame kernel's
             if gs.weights[k] > zero:
                 g = grid_at(gs, k)
                 uc, vc, us, vs = place(fr, g, k, xc, yc, xs, ys)

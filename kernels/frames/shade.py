@@ -15,10 +15,12 @@ not be rescaled, and a point source painted into the texture already receives it
 from the footprint average (flux F spread over Ω_footprint, seen in Ω_pixel: F·μ). The factor
 belongs to stars rendered as points, not to a texture.
 
-What the pixel itself contributes (its solid angle Ω_pixel, from the frame's own camera) is one
-:data:`FramePixel`, made once per pixel by the frame's kind (kernels/frames/kernel.py) and handed
-to every colour function here and in kernels/frames/behind.py: a per-pixel factor of the observer
-(a moving camera's Doppler factor on the disk's g and on the sky) belongs there.
+The pixel itself, as the frame's own camera sees it, is one :data:`FramePixel` (the frame's
+projection and the pixel's place in its image: its solid angle Ω_pixel, ``pixel_omega``, is
+computed where a colour needs it), made once per pixel by the frame's kind (``pixel`` in
+kernels/frames/kernel.py) and handed to every colour function here and in kernels/frames/behind.py:
+a per-pixel factor of the observer (a moving camera's Doppler factor on the disk's g and on the
+sky) belongs there.
 """
 
 from __future__ import annotations
@@ -30,10 +32,10 @@ import warp as wp
 from ..enums import TextureFilter, warp_constants
 from ..footprint import quad_solid_angle, sample_bilinear_wrap_u, sky_footprint_color, sky_unit
 from ..geodesic import DISK, ESCAPED, wrap_2pi
-from ..projection import look_direction
+from ..projection import ProjectionParams, look_direction
 from ..shading import L_THESIS_AREA, DiskShading, disk_shade, thesis_area_magnification
 from ..textures import SceneTextures, SkyTextures
-from ..variant import MODULE_OPTIONS
+from ..variant import MODULE_OPTIONS, ScalarTypes, precision_struct
 
 wp.set_module_options(MODULE_OPTIONS)  # forward only, portable CPU target (variant.py)
 
@@ -58,11 +60,40 @@ class Shading:
     magnify_sky: int  # ≠ 0: the sky × μ (module docstring)
 
 
-@wp.struct
-class FramePixel:
-    """What one frame pixel contributes to its colour (module docstring)."""
+@precision_struct
+def FramePixel(t: ScalarTypes):
+    class FramePixel:
+        """One frame pixel as its colour sees it (module docstring): the frame's own projection
+        and the pixel's top-left corner in its image."""
 
-    omega: wp.float64  # Ω_pixel: flat-space solid angle of the pixel, from the frame's camera
+        proj: ProjectionParams[t.name]
+        x: t.scalar
+        y: t.scalar
+
+    return FramePixel
+
+
+_FramePixel32, _FramePixel64 = FramePixel["float32"], FramePixel["float64"]
+
+
+@wp.func
+def new_pixel(zero: wp.float32):
+    return _FramePixel32()
+
+
+@wp.func
+def new_pixel(zero: wp.float64):  # noqa: F811 - the float64 overload
+    return _FramePixel64()
+
+
+@wp.func
+def frame_pixel(proj: Any, x: Any, y: Any):
+    """The :data:`FramePixel` whose top-left corner is (x, y) in the image of ``proj``."""
+    px = new_pixel(x)
+    px.proj = proj
+    px.x = x
+    px.y = y
+    return px
 
 
 @wp.struct
@@ -75,14 +106,16 @@ class FrameOutputs:
 
 
 @wp.func
-def pixel_solid_angle(proj: Any, x: Any, y: Any):
-    """Flat-space solid angle of the pixel whose top-left corner is (x, y) in the image of
-    ``proj``: the spherical quadrilateral of its corners' look directions, 00 → 10 → 11 → 01."""
+def pixel_omega(px: Any):
+    """Ω_pixel: the flat-space solid angle of the pixel, the spherical quadrilateral of its corners'
+    look directions, 00 → 10 → 11 → 01."""
+    x = px.x
+    y = px.y
     one = type(x)(1.0)
-    l0 = look_direction(proj, x, y)
-    l1 = look_direction(proj, x + one, y)
-    l2 = look_direction(proj, x, y + one)
-    l3 = look_direction(proj, x + one, y + one)
+    l0 = look_direction(px.proj, x, y)
+    l1 = look_direction(px.proj, x + one, y)
+    l2 = look_direction(px.proj, x, y + one)
+    l3 = look_direction(px.proj, x + one, y + one)
     return quad_solid_angle(
         wp.vec3d(wp.float64(l0[0]), wp.float64(l0[1]), wp.float64(l0[2])),
         wp.vec3d(wp.float64(l1[0]), wp.float64(l1[1]), wp.float64(l1[2])),
@@ -92,10 +125,11 @@ def pixel_solid_angle(proj: Any, x: Any, y: Any):
 
 
 @wp.func
-def sky_color(sh: Shading, px: FramePixel, th: Any, ph: Any, ts: Any, ps: Any, mode: int):
+def sky_color(sh: Shading, px: Any, th: Any, ph: Any, ts: Any, ps: Any, mode: int, want_mag: bool):
     """The sky's colour at the pixel from the celestial directions at its centre (θ∞, φ∞) and
     corners (ts, ps): the footprint box of the corners, or bilinear at the centre with ``mode``
-    POINT; × μ with ``sh.magnify_sky``; and the lensing magnification μ (module docstring)."""
+    POINT; × μ with ``sh.magnify_sky``; and the lensing magnification μ (module docstring; with
+    ``want_mag`` or ``sh.magnify_sky``, else 0)."""
     t0 = wp.float64(ts[0])
     t1 = wp.float64(ts[1])
     t2 = wp.float64(ts[2])
@@ -104,10 +138,12 @@ def sky_color(sh: Shading, px: FramePixel, th: Any, ph: Any, ts: Any, ps: Any, m
     q1 = wp.float64(ps[1])
     q2 = wp.float64(ps[2])
     q3 = wp.float64(ps[3])
-    omega_sky = quad_solid_angle(sky_unit(t0, q0), sky_unit(t1, q1), sky_unit(t3, q3), sky_unit(t2, q2))
-    # A footprint that collapses (corners on a fold caustic, or all on one point) has no area to
-    # divide by; the pixel-averaged magnification stays finite there, so μ is capped (documented).
-    mag = float(wp.min(px.omega / wp.max(omega_sky, wp.float64(1.0e-300)), wp.float64(MAX_MAGNIFICATION)))
+    mag = float(0.0)
+    if want_mag or sh.magnify_sky != 0:
+        omega_sky = quad_solid_angle(sky_unit(t0, q0), sky_unit(t1, q1), sky_unit(t3, q3), sky_unit(t2, q2))
+        # A footprint that collapses (corners on a fold caustic, or all on one point) has no area to
+        # divide by; the pixel-averaged magnification stays finite there, so μ is capped (documented).
+        mag = float(wp.min(pixel_omega(px) / wp.max(omega_sky, wp.float64(1.0e-300)), wp.float64(MAX_MAGNIFICATION)))
     c_sky = wp.vec3f(0.0, 0.0, 0.0)
     if mode == POINT:
         c_sky = sample_bilinear_wrap_u(sh.sky.tex, float(ph) / (2.0 * wp.pi), float(th) / wp.pi)
@@ -159,7 +195,7 @@ def disk_area(rq: Any, pq: Any, ph_c: wp.float64):
 
 
 @wp.func
-def area_magnification(sh: Shading, px: FramePixel, hc: Any, rq: Any, pq: Any, b: wp.float64, length: wp.float64):
+def area_magnification(sh: Shading, px: Any, hc: Any, rq: Any, pq: Any, b: wp.float64, length: wp.float64):
     """The thesis' lensing factor μ of the disk at the pixel ([Z23] §4.1.5, where ``sh.ds.lensing``
     asks for it, else 1) from the area of its footprint on the disk (the corners' (r, φ)), the hit
     at the centre (``hc``), the photon's b and the affine length."""
@@ -169,14 +205,15 @@ def area_magnification(sh: Shading, px: FramePixel, hc: Any, rq: Any, pq: Any, b
         r_c = wp.float64(hc[0])
         area = disk_area(rq, pq, wp.float64(hc[1]))
         if area > wp.float64(0.0):
-            mu = thesis_area_magnification(area, px.omega, length, r_c, ds.a, b, wp.float64(hc[3]))
+            mu = thesis_area_magnification(area, pixel_omega(px), length, r_c, ds.a, b, wp.float64(hc[3]))
     return mu
 
 
 @wp.func
-def disk_color(sh: Shading, hc: Any, rq: Any, pq: Any, b: wp.float64, mu: wp.float64):
-    """The disk's colour, g and gT at the pixel from its hit at the centre (``hc``), its corners'
-    (r, φ), the photon's b and the lensing factor μ: the footprint's (r, φ) box for the texture filter."""
+def disk_color(sh: Shading, px: Any, hc: Any, rq: Any, pq: Any, b: wp.float64, mu: wp.float64):
+    """The disk's colour, g and gT at the pixel ``px`` from its hit at the centre (``hc``), its
+    corners' (r, φ), the photon's b and the lensing factor μ: the footprint's (r, φ) box for the
+    texture filter."""
     r_c, ph_c, half_dr, half_dphi = disk_footprint(hc, rq, pq)
     return disk_shade(sh.ds, r_c, ph_c, wp.float64(hc[2]), b, half_dr, half_dphi, mu)
 
@@ -243,6 +280,6 @@ def outputs(rgba: wp.array, aov: wp.array | None = None, display: wp.array | Non
 
 __all__ = [
     "BACKGROUND_MODES", "FOOTPRINT", "GRID_AOV_NAMES", "MAX_MAGNIFICATION", "POINT", "FrameOutputs", "FramePixel", "Shading",
-    "area_magnification", "disk_color", "disk_footprint", "make_shading", "outputs", "pixel_solid_angle", "shading", "sky_color",
+    "area_magnification", "disk_color", "disk_footprint", "frame_pixel", "make_shading", "outputs", "pixel_omega", "shading", "sky_color",
     "srgb_encode_channel", "write_aovs",
 ]  # fmt: skip

@@ -43,8 +43,8 @@ def still_frame(first: int) -> StillFrame:
 
 
 # The kernels of a still, in this module's Warp modules (kernels/frames/kernel.py).
-frame_kernel = make_frame_kernel(__name__, lambda t: StillFrame, square_pixel, square_place)
-class_kernel = make_class_kernel(__name__, lambda t: StillFrame, square_pixel, square_place)
+frame_kernel = make_frame_kernel(__name__, lambda t: StillFrame, square_pixel, square_place, one_grid=True)
+class_kernel = make_class_kernel(__name__, lambda t: StillFrame, square_pixel, square_place, one_grid=True)
 
 
 class GridFrame:

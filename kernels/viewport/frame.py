@@ -31,7 +31,7 @@ import warp as wp
 
 from ..frames.kernel import make_frame_kernel
 from ..frames.sample import seam_points
-from ..frames.shade import FramePixel, make_shading, outputs, pixel_solid_angle, srgb_encode_channel
+from ..frames.shade import frame_pixel, make_shading, outputs, srgb_encode_channel
 from ..projection import ProjectionParams, look_direction
 from ..shading import DiskShading
 from ..textures import SkyTextures
@@ -63,8 +63,8 @@ def equirect_point(fp: Any, n: Any):
 
 @wp.func
 def view_pixel(fr: Any, gs: Any, tid: int):
-    """``pixel`` of a view: its centre and corners where they look in the grids' image, its solid
-    angle in the view's own frame."""
+    """``pixel`` of a view: its centre and corners where they look in the grids' image, and its
+    FramePixel in the view's own frame."""
     fp = gs.g0.fp
     proj = fr.proj
     zero = type(fp.offset)(0.0)
@@ -79,9 +79,7 @@ def view_pixel(fr: Any, gs: Any, tid: int):
         xq, yq = equirect_point(fp, look_direction(proj, x + type(fp.offset)(float(q % 2)), y + type(fp.offset)(float(q // 2))))
         xs[q] = xq
         ys[q] = yq
-    px = FramePixel()
-    px.omega = pixel_solid_angle(proj, x, y)
-    return tid, xc, yc, xs, ys, px
+    return tid, xc, yc, xs, ys, frame_pixel(proj, x, y)
 
 
 @wp.func

@@ -84,7 +84,7 @@ def _blend_kernel(
             s.rq[q] = hit[5 * j + 1 + q][0]
             s.pq[q] = hit[5 * j + 1 + q][1]
         if w[j] > wp.float64(0.0):
-            bl = blend_add(bl, s, w[j], float(w[j]), k, phi_ref)
+            bl = blend_add(bl, s, w[j], float(w[j]), k, phi_ref, True)
     bl = blend_finish(bl, phi_ref)
     out[6 * i] = bl.cov
     out[6 * i + 1] = wp.vec4d(bl.th, bl.ph, wp.float64(float(bl.level)), wp.float64(0.0))
