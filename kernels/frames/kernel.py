@@ -10,17 +10,18 @@ For pixel t of the frame:
 2. each grid of weight > 0 is sampled there (kernels/frames/sample.py) and the samples blended
    (kernels/frames/blend.py);
 3. the sky and the disk are coloured once from the blend (kernels/frames/shade.py) and, for a
-   see-through disk, blended over what lies behind it (kernels/frames/behind.py), each grid
-   sampled again at the same place: every grid read with its float32 weight (``BEHIND_READ``) or
-   the grids that see the disk there, renormalised (``BEHIND_DISK``);
-4. the colour, and with the outputs' flags the AOVs (``GRID_AOV_NAMES``) and the sRGB display
-   frame, are written.
+   see-through disk, blended over what lies behind it (kernels/frames/behind.py): every grid read
+   with its float32 weight (``BEHIND_READ``) or the grids that see the disk there, renormalised
+   (``BEHIND_DISK``), each from its block in a second pass (the colour behind needs the blended
+   disk's lensing factor μ) or, in a kind without the thesis' factor (μ = 1), in the first;
+4. the colour is written, and as the kind asks the AOVs (``GRID_AOV_NAMES``) or the sRGB frame.
 
 Each grid is sampled, and behind the disk coloured, by one copy of the code in a loop with a
 run-time bound (``GridSet.slots``), the grid picked first (``grid_at``): NVRTC compiles the sampler
-once per kernel, not once per grid. The kinds differ only in ``pixel`` and ``place``, given to
-:func:`make_frame_kernel`, which compiles the kernel into the kind's own Warp module (a still compiles
-no code of the viewport's).
+once per kernel, not once per grid (a still's single grid: a loop of one, unrolled). The kinds
+differ in ``pixel`` and ``place`` and in what they compile in, given to :func:`make_frame_kernel`,
+which compiles the kernel into the kind's own Warp module (a still compiles no code of the
+viewport's).
 """
 
 from __future__ import annotations
