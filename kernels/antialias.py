@@ -1,4 +1,4 @@
-"""Adaptive anti-aliasing of both renderers at discontinuities (issue 11 item 3).
+"""Adaptive anti-aliasing of both renderers at discontinuities (docs/TRADEOFF.md: its cost and error against a 16×16 supersampled reference).
 
 One ray per pixel aliases where the image is discontinuous: the shadow's edge, the disk's edges,
 the thin higher-order images. After the first pass, a pixel whose 3×3 neighbourhood mixes ray

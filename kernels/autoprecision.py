@@ -1,4 +1,4 @@
-"""Precision and tolerance chosen by the scene (issue 11 item 5), from the extremes matrix.
+"""Precision and tolerance chosen by the scene (docs/TRADEOFF.md), from the extremes matrix.
 
 float32 loses accuracy where the camera's pixels are small: a ray's position is rounded to ~6e-8
 of r at every step, which moves its impact parameter by ~1e-7·r and so the picture by an angle of

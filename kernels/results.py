@@ -50,7 +50,7 @@ def to_host(arr, pool: HostBuffers | None = None, half: bool = False) -> np.ndar
 
 
 class HostBuffers:
-    """Page-locked host buffers that frames leave a CUDA device through (issue 16).
+    """Page-locked host buffers that frames leave a CUDA device through (docs/BENCHMARKS.md).
 
     ``wp.array.numpy()`` copies into a fresh pageable array: the driver stages it through its own
     pinned memory and every frame faults its pages in anew (a 4K RGBA frame is 128 MiB; the cost

@@ -1,7 +1,7 @@
 """Device-side conversion of a frame to the format it is stored in, before it leaves the device.
 
 An EXR beauty is stored as half (kernels/io.write_exr): converting on the device halves the bytes
-copied to the host (issue 16). The rounding is IEEE round-to-nearest-even with overflow to
+copied to the host (docs/BENCHMARKS.md). The rounding is IEEE round-to-nearest-even with overflow to
 infinity on both back ends, as numpy's and OpenEXR's, so a file written from the half copy has the
 same bytes as one written from float32 (tests/kernels/test_session.py).
 """

@@ -48,7 +48,7 @@ class _Render:
     frame: int | None = None  # the frame about to render (render_pre)
     failed: str | None = None  # the message of the failure that stopped this render
     user_filepath: str | None = None  # the output path, while it is replaced by the failure's template
-    session = None  # Bake on Render: one engine session for the frames of this render (issue 17)
+    session = None  # Bake on Render: one engine session for the frames of this render (docs/RELIABILITY.md)
 
 
 R = _Render()

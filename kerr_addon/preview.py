@@ -9,7 +9,7 @@ the GPU module's ``IMAGE`` shader in a ``SpaceView3D`` ``'WINDOW'``/``'POST_PIXE
 timer redraws while the builder still has grids to make. The engine is made on a worker thread
 (it loads, or once compiles, its kernels): until then the viewport says so.
 
-Camera preview (issue 15, item 5): with ``Scene.kerr_camera_preview`` on (in any scene), a
+Camera preview (docs/VIEWPORT.md): with ``Scene.kerr_camera_preview`` on (in any scene), a
 ``frame_change_post`` handler (added only then) draws the scene camera's view at the current frame (evaluated: keyframes, constraints)
 into the image ``KERR_CAMERA_PREVIEW`` (the render's resolution × percentage) through the same engine, so scrubbing the timeline updates
 it (Image Editor, or an image plane); in the 3D view's camera view the viewport shows the same.

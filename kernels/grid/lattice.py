@@ -260,7 +260,7 @@ class AdaptiveGrid:
     on the device and its trace and scatter launch over every candidate point, the surplus
     threads returning at once, so the host queues every level's launches while the device works
     (and from the second build replays them as one graph); a progress callback is told the
-    start and the end of the build (issue 16 measured a 4K build at 10.9 ms on an H100). On the CPU each level's
+    start and the end of the build (a 4K build measured 10.9 ms on an H100: docs/history/BENCHMARKS-2026-12.md). On the CPU each level's
     count is read back, exactly that many rays are traced, and progress is told within levels.
     """
 

@@ -1,4 +1,4 @@
-"""A render farm's job for a stored-grid sequence: an Open Job Description bundle (issue 14).
+"""A render farm's job for a stored-grid sequence: an Open Job Description bundle (docs/FARM.md).
 
 The job is the three farm steps of docs/ADDON.md ("Sequences on stored grids"), run by the
 workers' own Blender with the extension installed, each step a ``blender -b`` command line that
