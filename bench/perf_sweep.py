@@ -2,7 +2,7 @@
 
     PYTHONPATH=$PWD python -m bench.perf_sweep --out $OUT/perf_sweep.json
 
-Every section renders through the engine's API (``Session.render(..., aovs=())``) with the
+Every section renders through the engine's API (``render(..., session=, aovs=())``) with the
 thesis preset at 4096×2048 (``--width``/``--height``), each variant in a fresh session after
 warm-up renders of its own (kernels compiled, the grid's graph recorded), and records wall
 times (median and min) with the render's own breakdown, the device time per kernel of one more
@@ -48,7 +48,7 @@ from dataclasses import replace
 import numpy as np
 import warp as wp
 
-from kernels import Camera, RenderSettings, preset
+from kernels import Camera, RenderSettings, preset, render
 from kernels.antialias import set_aa_mode
 from kernels.grid.lattice import BUILD_OPTIONS_ENV, AdaptiveGrid
 from kernels.session import Session
@@ -172,7 +172,7 @@ def preload(device: str, workers: int | None = None) -> dict:
 def kernel_times(session: Session, scene, settings) -> dict:
     """Device ms and launches per kernel name of one render (Warp's activity timing)."""
     wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
-    session.render(scene, settings, aovs=())
+    render(scene, settings, session=session, aovs=())
     wp.synchronize()
     rows: dict[str, dict] = {}
     for r in wp.timing_end():
@@ -195,12 +195,12 @@ def run_frames(scene0, settings, cams_warm, cams_timed, timing: bool, moving: bo
     try:
         t0 = time.perf_counter()
         for cam in cams_warm:
-            session.render(replace(scene0, camera=cam), settings, aovs=(), beauty_dtype=beauty_dtype)
+            render(replace(scene0, camera=cam), settings, session=session, aovs=(), beauty_dtype=beauty_dtype)
         warm_s = time.perf_counter() - t0
         walls, rows, last = [], [], None
         for cam in cams_timed:
             t = time.perf_counter()
-            last = session.render(replace(scene0, camera=cam), settings, aovs=(), beauty_dtype=beauty_dtype)
+            last = render(replace(scene0, camera=cam), settings, session=session, aovs=(), beauty_dtype=beauty_dtype)
             walls.append(1e3 * (time.perf_counter() - t))
             s = last.stats
             rows.append({k: s.get(k) for k in ("trace_ms", "frame_ms", "aa_ms", "grid_rays_launched", "grid_rays_prefetched", "grid_rays_traced_by_level",
