@@ -21,6 +21,8 @@ Engine speed and accuracy
     replay_nav      the viewport's recorded navigation, redraw times and error (docs/VIEWPORT.md)
     motion          a moving camera's cost: moving against rest, rest against another checkout (docs/MOTION.md)
     objects         the object pass of a 1920×1080 frame of a 100 k-triangle scene (docs/OBJECTS.md)
+    perf_sweep      the GPU's speed options side by side (grid build, edge AA, register caps, block sizes)
+    combined_options  4K frame times with the kernel options a user gets (or $KERR_KERNEL_OPTIONS')
 
 Through the add-on (the pip ``bpy`` module) and farms
     sequence        Bake Animation, every frame exact against stored grids

@@ -71,12 +71,13 @@ SKIPPED_SUBMODULES = ("__main__",)  # runs the command line on import
 # The engine's Warp modules
 
 
-def engine_modules(precision: str | None = None) -> list:
+def engine_modules(precision: str | None = None, cuda: bool = False) -> list:
     """Every Warp module of this package that holds kernels, found by importing its submodules
     (so a new kernel module needs no list to be kept here), in name order: a module's
     precision-generic kernels (variant.PrecisionKernel) are in ``<module>.float32`` and
     ``<module>.float64``, the rest in the module's own. ``precision``: only what a render of that
-    precision launches (the precision-free modules and that precision's)."""
+    precision launches (the precision-free modules and that precision's). ``cuda``: also the
+    builds that kernels' default options launch on CUDA only (variant.DEFAULT_KERNEL_OPTIONS)."""
     pkg = importlib.import_module(PACKAGE)
     names = [PACKAGE]
     for info in __import__("pkgutil").walk_packages(pkg.__path__, PACKAGE + "."):
@@ -85,14 +86,24 @@ def engine_modules(precision: str | None = None) -> list:
     modules = {}
     for name in sorted(names):
         for v in vars(importlib.import_module(name)).values():
-            for k in v.kernels() if isinstance(v, PrecisionKernel) else [v] if isinstance(v, wp.Kernel) else []:
+            for k in v.kernels(cuda) if isinstance(v, PrecisionKernel) else [v] if isinstance(v, wp.Kernel) else []:
                 modules[k.module.name] = k.module
     return [modules[name] for name in sorted(modules) if loaded_by(name, precision)]
 
 
+def _cuda_only(module) -> bool:
+    """A register-capped build (``<module>.<precision>.r<N>``, variant.PrecisionKernel): launched on CUDA only."""
+    last = module.name.rpartition(".")[2]
+    return last[:1] == "r" and last[1:].isdigit()
+
+
 def loaded_by(name: str, precision: str | None) -> bool:
     """Whether a render of ``precision`` (None: of either) can load the Warp module ``name``: the
-    precision-free modules and that precision's (``<module>.float32`` / ``.float64``)."""
+    precision-free modules and that precision's (``<module>.float32`` / ``.float64``, and their
+    register-capped builds ``….r<N>``)."""
+    head, _, last = name.rpartition(".")
+    if last[:1] == "r" and last[1:].isdigit():
+        name = head
     return precision is None or name.rpartition(".")[2] not in PRECISIONS or name.endswith("." + precision)
 
 
@@ -201,7 +212,7 @@ def install(device=None, bundle_dir: str = BUNDLE_DIR, modules=None, package: st
     """
     wp.init()
     device = wp.get_device(device)
-    modules = engine_modules() if modules is None else modules
+    modules = engine_modules(cuda=device.is_cuda) if modules is None else modules
     manifest = read_manifest(bundle_dir)
     status = KernelStatus(str(device))
     if manifest is None:
@@ -265,7 +276,7 @@ def load(device=None, modules=None, max_workers: int | None = None, precision: s
     or ``modules``, or those a render of ``precision`` uses (:func:`engine_modules`); returns the
     seconds it took. ``max_workers`` None: one thread per CPU core."""
     device = wp.get_device(device)
-    modules = engine_modules(precision) if modules is None else modules
+    modules = engine_modules(precision, cuda=device.is_cuda) if modules is None else modules
     workers = (os.cpu_count() or 1) if max_workers is None else max_workers
     t0 = time.perf_counter()
     wp.force_load(device=device, modules=modules, max_workers=min(workers, len(modules)))
@@ -292,7 +303,7 @@ def build(out_dir: str, cpu: bool = True, cubin_archs=CUBIN_ARCHS, ptx_archs=PTX
     machine's platform only.
     """
     wp.init()
-    modules = engine_modules() if modules is None else modules
+    modules = engine_modules(cuda=bool(cubin_archs or ptx_archs)) if modules is None else modules
     flags = portable_cpu_flags()
     set_cpu_flags(modules, flags)
     saved = wp.config.kernel_cache_dir
@@ -310,8 +321,9 @@ def _build(out_dir, modules, package, flags, cpu, cubin_archs, ptx_archs, max_wo
             raise RuntimeError(f"{m.name} is loaded already: build the bundle in a fresh process")
     workers = max_workers or os.cpu_count() or 1
     timings: dict[str, float] = {}
+    cpu_modules = [m for m in modules if not _cuda_only(m)]  # the register-capped builds are CUDA's alone
     if cpu:
-        timings["cpu"] = load("cpu", modules, workers)
+        timings["cpu"] = load("cpu", cpu_modules, workers)
     jobs = [(m, a, False) for m in modules for a in cubin_archs] + [(m, a, True) for m in modules for a in ptx_archs]
     for m in modules:
         m.get_module_hash(m.options["block_dim"])  # hash once, before threads share the module
@@ -333,6 +345,8 @@ def _build(out_dir, modules, package, flags, cpu, cubin_archs, ptx_archs, max_wo
     targets = ([("cpu", CPU_BLOCK_DIM)] if cpu else []) + ([("cuda", None)] if jobs else [])
     for m in modules:
         for target, bd in targets:
+            if target == "cpu" and _cuda_only(m):
+                continue
             bd = m.options["block_dim"] if bd is None else bd
             ident, key = m.get_module_identifier(bd), _key(m, bd, package)
             src, dst = os.path.join(cache, ident), os.path.join(out_dir, key)
@@ -371,7 +385,7 @@ def update(bundle_dir: str, max_workers: int | None = None, modules=None, packag
     if manifest.get("warp") != wp.__version__ or manifest.get("format") != BUNDLE_FORMAT:
         raise RuntimeError(f"{bundle_dir} was built by Warp {manifest.get('warp')}: build it again")
     entries = {e["module"]: e for e in manifest["modules"]}
-    modules = engine_modules() if modules is None else modules
+    modules = engine_modules(cuda=True) if modules is None else modules
     name = lambda m: short_name(m, package)  # noqa: E731
     changed = [m for m in modules if entries.get(name(m), {}).get("key") != _key(m, m.options["block_dim"], package)]
     if changed:

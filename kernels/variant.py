@@ -134,10 +134,17 @@ class KernelOptions:
 
 
 KERNEL_OPTIONS_ENV = "KERR_KERNEL_OPTIONS"
-# The engine's own choices by kernel name (none yet: bench/perf_sweep.py measures the candidates on
-# a GPU). A register cap or block size here is a module build that shipped kernels (kernels/aot.py,
-# which compiles the defaults) do not hold: a first render would compile it.
-DEFAULT_KERNEL_OPTIONS: dict[str, KernelOptions] = {}
+# The engine's own choices by kernel name, on CUDA (the CPU launches the default builds), from
+# bench/perf_sweep.py on an H100 (docs/bench/2026-12-22_h100_perf_sweep_9b53b4b.json, each variant
+# against the default in one process): trace_kernel capped at 128 registers (236 for float64, 127
+# for float32 without a cap): per-pixel float64 1e-8 at 4096x2048 89.8 -> 65.3 ms, float32 and the
+# grid's edge rays unchanged; frame_kernel (a still's grid frame) at 128 (from 254): 3.80 -> 2.64 ms.
+# Block sizes stay Warp's (a block size is a module build per size; the caps are modules of their
+# own, which kernels/aot.py ships for CUDA: PrecisionKernel.kernels(cuda=True)).
+DEFAULT_KERNEL_OPTIONS: dict[str, KernelOptions] = {
+    "trace_kernel": KernelOptions(max_registers=128),
+    "frame_kernel": KernelOptions(max_registers=128),
+}
 _KERNEL_OPTIONS: dict[str, KernelOptions] = {}  # set_kernel_options and $KERR_KERNEL_OPTIONS
 _KERNEL_OPTIONS_LOCK = threading.Lock()
 
@@ -234,6 +241,11 @@ class PrecisionKernel:
     def __getitem__(self, precision: str) -> wp.Kernel:
         return self.kernel(precision)
 
+    def for_variant(self, variant: Variant) -> wp.Kernel:
+        """The Warp kernel a launch on ``variant`` takes: on CUDA this kernel's options' build, on
+        the CPU the default build (a register cap means nothing there)."""
+        return self.kernel(variant.precision) if variant.is_cuda else self._kernels[variant.precision]
+
     def launch(self, variant: Variant, dim, inputs, outputs=(), max_blocks: int = 0, stream=None) -> None:
         """``wp.launch`` of this kernel for ``variant`` with its :class:`KernelOptions` (on CUDA:
         the register cap's build and the block size; on the CPU the default build).
@@ -249,8 +261,14 @@ class PrecisionKernel:
         else:
             wp.launch(self._kernels[variant.precision], dim=dim, inputs=inputs, outputs=list(outputs), device=variant.device, stream=stream)
 
-    def kernels(self) -> list[wp.Kernel]:
-        return list(self._kernels.values())
+    def kernels(self, cuda: bool = False) -> list[wp.Kernel]:
+        """The default builds of both precisions; ``cuda``: also the builds this kernel's default
+        options (``DEFAULT_KERNEL_OPTIONS``) launch on CUDA (what kernels/aot.py ships for a GPU)."""
+        out = list(self._kernels.values())
+        regs = DEFAULT_KERNEL_OPTIONS.get(self.__name__, _DEFAULT_OPTIONS).max_registers
+        if cuda and regs:
+            out += [self.kernel(precision, KernelOptions(max_registers=regs)) for precision in TYPES]
+        return out
 
 
 def precision_kernel(overloads: Callable[[ScalarTypes], dict | list[dict]], grid_stride: bool | None = None) -> Callable[[Callable], PrecisionKernel]:

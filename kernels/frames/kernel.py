@@ -183,7 +183,7 @@ def launch_pixels(kernel: PrecisionKernel, variant, n: int, inputs: Callable[[in
 
     def launch(first: int) -> None:
         dim = n if variant.is_cuda else min(CPU_CHUNK, n - first)
-        wp.launch(kernel[variant.precision], dim=dim, inputs=inputs(first), outputs=outputs, device=variant.device)
+        wp.launch(kernel.for_variant(variant), dim=dim, inputs=inputs(first), outputs=outputs, device=variant.device)
 
     if variant.is_cuda:
         launch(0)

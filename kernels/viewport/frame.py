@@ -108,7 +108,7 @@ def draw_view(variant, proj, grids, sky: SkyTextures, ds: DiskShading, rgba: wp.
     fr = variant.struct(ViewFrame)()
     fr.proj = proj.params(variant.precision)
     sh = make_shading(sky, ds, "footprint", behind_background="point")
-    wp.launch(view_kernel[variant.precision], dim=proj.width * proj.height, inputs=[grids, fr, sh], outputs=[outputs(rgba, display=display)],
+    wp.launch(view_kernel.for_variant(variant), dim=proj.width * proj.height, inputs=[grids, fr, sh], outputs=[outputs(rgba, display=display)],
               device=variant.device, stream=stream)  # fmt: skip
 
 

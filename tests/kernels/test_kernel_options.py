@@ -37,17 +37,18 @@ def test_a_register_cap_builds_a_kernel_of_its_own_and_the_cpu_traces_the_same_r
     tracer = Tracer(resolve(preset("thesis"), resolve_variant("cpu", "float32"), 1e-5))
     looks = pixel_looks(tracer.variant, RenderSettings(width=16, height=8, device="cpu", precision="float32"))
     want = tracer.trace(looks).numpy()
-    default = trace_kernel["float32"]
+    shipped, before = kernel_options("trace_kernel"), trace_kernel["float32"]  # the engine's own (DEFAULT_KERNEL_OPTIONS)
+    default = trace_kernel.kernel("float32", KernelOptions())
     old = set_kernel_options("trace_kernel", max_registers=96, block_dim=64)
     try:
-        assert old == KernelOptions() and kernel_options("trace_kernel") == KernelOptions(96, 64)
+        assert old == shipped and kernel_options("trace_kernel") == KernelOptions(96, 64)
         capped = trace_kernel["float32"]
         assert capped is not default and capped is trace_kernel.kernel("float32", KernelOptions(96))
         assert capped.module.name.endswith(".float32.r96") and default.module.name.endswith(".float32")
         got = tracer.trace(looks).numpy()
     finally:
         assert set_kernel_options("trace_kernel") == KernelOptions(96, 64)
-    assert trace_kernel["float32"] is default
+    assert trace_kernel["float32"] is before
     for name, value in want.items():
         assert np.array_equal(got[name], value, equal_nan=True), name
 
@@ -61,3 +62,20 @@ def test_small_batches_are_spread_over_every_core():
         assert 256 <= c <= 32768
         if n >= 256 * cores:
             assert -(-n // c) >= cores, (n, c)
+
+
+def test_the_engines_register_caps_are_cuda_builds_shipped_for_cuda_only():
+    """DEFAULT_KERNEL_OPTIONS' caps (measured on an H100: kernels/variant.py) are builds of their own
+    that a CUDA launch takes and the CPU never loads: the CPU launches the default build, the
+    shipped CPU kernels hold no capped module, the CUDA bundle holds them (kernels/aot.py)."""
+    from kernels import aot
+    from kernels.variant import DEFAULT_KERNEL_OPTIONS
+
+    assert DEFAULT_KERNEL_OPTIONS["trace_kernel"].max_registers
+    cpu = resolve_variant("cpu", "float64")
+    assert trace_kernel.for_variant(cpu) is trace_kernel.kernel("float64", KernelOptions())
+    cpu_names = {m.name for m in aot.engine_modules()}
+    cuda_names = {m.name for m in aot.engine_modules(cuda=True)}
+    capped = cuda_names - cpu_names
+    assert trace_kernel.kernel("float64").module.name in capped and not any(aot.loaded_by(n, "float32") for n in capped if ".float64." in n)
+    assert all(n.rpartition(".")[2].startswith("r") for n in capped) and cpu_names < cuda_names
