@@ -9,6 +9,8 @@ triangles (Van Oosterom & Strackee). Device functions here serve both renderers.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import warp as wp
 
@@ -94,8 +96,9 @@ def sky_summed_area_table(sky_rgb: np.ndarray) -> np.ndarray:
 
 
 @wp.func
-def sample_bilinear_wrap_u(tex: wp.array2d(dtype=wp.vec3f), u: float, v: float):
-    """Bilinear lookup at (u, v) ∈ [0,1]², wrapping in u, clamped in v (pixel centres at +½)."""
+def sample_bilinear_wrap_u(tex: wp.array2d(dtype=Any), u: float, v: float):
+    """Bilinear lookup at (u, v) ∈ [0,1]², wrapping in u, clamped in v (pixel centres at +½), of a
+    texture of colours (vec3f) or of scalars (the sky's colour temperatures)."""
     h = tex.shape[0]
     w = tex.shape[1]
     x = u * float(w) - 0.5

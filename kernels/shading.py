@@ -286,25 +286,9 @@ def blackbody_chroma(ds: DiskShading, T: float):
 def sky_temperature_at(temp: wp.array2d(dtype=wp.float32), th: float, ph: float):
     """The colour temperature (K; 0: none) of the sky's texels at (θ∞, φ∞), bilinear as the sky's
     colour (kernels/footprint.sample_bilinear_wrap_u); 0 for a sky without one (a 1×1 map)."""
-    h = temp.shape[0]
-    w = temp.shape[1]
-    if h * w <= 1:
+    if temp.shape[0] * temp.shape[1] <= 1:
         return float(0.0)
-    x = ph / (2.0 * wp.pi) * float(w) - 0.5
-    y = wp.clamp(th / wp.pi * float(h) - 0.5, 0.0, float(h - 1))
-    x0 = wp.floor(x)
-    y0 = wp.floor(y)
-    fx = x - x0
-    fy = y - y0
-    i0 = int(x0) % w
-    if i0 < 0:
-        i0 += w
-    i1 = (i0 + 1) % w
-    j0 = int(y0)
-    j1 = wp.min(j0 + 1, h - 1)
-    top = temp[j0, i0] * (1.0 - fx) + temp[j0, i1] * fx
-    bot = temp[j1, i0] * (1.0 - fx) + temp[j1, i1] * fx
-    return top * (1.0 - fy) + bot * fy
+    return sample_bilinear_wrap_u(temp, ph / (2.0 * wp.pi), th / wp.pi)
 
 
 @wp.func
