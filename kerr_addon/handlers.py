@@ -72,7 +72,7 @@ class _Render:
     failed_at_init: bool = False  # found by render_init for its frame (undone if the render starts elsewhere)
     user_filepath: str | None = None  # the output path, while it is replaced by the failure's path
     blocker: str | None = None  # Blender < 4.5: the regular file standing where the failure path's folder would be
-    session = None  # Bake on Render: one engine session for the frames of this render
+    session = None  # Bake on Render: one engine session for the frames of this render (docs/RELIABILITY.md)
     last_failure: str | None = None  # the message of the last render that was stopped (the panel shows it)
 
 

@@ -221,7 +221,7 @@ MUTATIONS = [
              "disk edge among the corners no longer dilates to the neighbours", T_PIN + " " + T_GRID_RULES),
     Mutation("R7", "kernels/grid/refine.py", "classify_block", "quarter = type(rp.sky_bound)(0.25)",
              "quarter = type(rp.sky_bound)(0.5)", "chart scale: mean θ̄ / r̄ doubled", T_PIN),
-    # --- kernels/grid/block.py, frame.py (frame generation from a grid) ----------------------
+    # --- kernels/grid/block.py, kernels/frames/ (frames made from grids) ----------------------
     Mutation("F1", "kernels/grid/block.py", "interp_sky", "w[0] * wrap_pi(s0[1] - ref[1]) + w[1] * wrap_pi(s1[1] - ref[1])",
              "w[0] * (s0[1] - ref[1]) + w[1] * (s1[1] - ref[1])", "sky φ∞ of two corners not unwrapped (seam at φ∞ = 0)",
              T_FUNCS),
@@ -235,19 +235,21 @@ MUTATIONS = [
              "out.behind_hit = wp.vector(r.behind_hit[0], wrap_2pi(r.behind_hit[1] + dphi), r.behind_hit[2], r.behind_hit[3])",
              "out.behind_hit = r.behind_hit", "a reused grid leaves the disk image behind a see-through disk unturned",
              T_ORBIT),
-    Mutation("F5", "kernels/grid/frame.py", "disk_footprint", "half = wp.float64(0.5)\n    return r_c", "half = wp.float64(1.0)\n    return r_c",
+    Mutation("F5", "kernels/frames/shade.py", "disk_footprint", "half = wp.float64(0.5)\n    return r_c", "half = wp.float64(1.0)\n    return r_c",
              "disk texture footprint twice as wide", T_FUNCS),
-    Mutation("F6", "kernels/grid/frame.py", "behind_color_at", "f = wp.vec4i(r0.behind_fate, r1.behind_fate, r2.behind_fate, r3.behind_fate)",
-             "f = wp.vec4i(r0.behind_fate, r0.behind_fate, r2.behind_fate, r3.behind_fate)",
+    Mutation("F6", "kernels/frames/behind.py", "behind_color", "f = wp.vec4i(b.r0.behind_fate, b.r1.behind_fate, b.r2.behind_fate, b.r3.behind_fate)",
+             "f = wp.vec4i(b.r0.behind_fate, b.r0.behind_fate, b.r2.behind_fate, b.r3.behind_fate)",
              "behind a see-through disk, corner 10 takes corner 00's fate", T_SEE,
              note="accepted: near-equivalent: only blocks whose corners see different fates behind the disk regroup, "
              "and their values still come from their own corners; the see-through grid frame against the per-pixel "
              "one (test_see_through_grid_matches_per_pixel's scene) is 0.529/255 mean |ΔsRGB| with and without it."),
     # --- kernels/paths (frames between grids) -----------------------------------------------
-    Mutation("P1", "kernels/paths/interpolate.py", "blend_angle", "return wrap_2pi(a + alpha * wrap_pi(b - a))",
-             "return wrap_2pi(a + alpha * (b - a))", "angles blended the long way round across φ = 0", T_FUNCS),
-    Mutation("P2", "kernels/paths/interpolate.py", "blend_direction", "z = (one - alpha) * wp.cos(th_a) + alpha * wp.cos(th_b)",
-             "z = (one - alpha) * wp.cos(th_a) + alpha * wp.cos(th_a)", "sky directions: θ of grid B ignored", T_FUNCS),
+    Mutation("P1", "kernels/frames/blend.py", "disk_terms", "h = w * wp.vector(hc[0], wrap_pi(hc[1] - hc_1[1]), hc[2], hc[3])",
+             "h = w * wp.vector(hc[0], hc[1] - hc_1[1], hc[2], hc[3])", "the disk hit's φ blended the long way round across φ = 0",
+             T_FUNCS),
+    Mutation("P2", "kernels/frames/blend.py", "unit_term", "return wp.vector(ws * wp.cos(ph), ws * wp.sin(ph), w * wp.cos(th))",
+             "return wp.vector(ws * wp.cos(ph), ws * wp.sin(ph), wp.cos(th))",
+             "sky directions blended with every grid's cos θ unweighted", T_FUNCS),
     Mutation("P3", "kernels/paths/summary.py", "stretched_corner", "rho_g = (1.0 - f) * read_radius(st, k0, rho, alpha, to_b) + f * read_radius(st, k1, rho, alpha, to_b)",
              "rho_g = read_radius(st, k0, rho, alpha, to_b)", "shadow stretch: radius not interpolated between angles",
              T_PATHS,
