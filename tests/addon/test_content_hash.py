@@ -253,11 +253,17 @@ def test_the_scene_cameras_projection_changes_the_camera_bake_only(hole_scene, c
     assert len(after) == 2 and after[0] != before[0] and after[1] == before[1]
 
 
-def test_equirectangular_and_orthographic_cameras_bake_the_full_sky(hole_scene):
+def test_equirectangular_cameras_bake_the_full_sky_and_orthographic_ones_their_view(hole_scene):
     scene = hole_scene
     scene.kerr.bake_mode = "CAMERA"
     assert bridge.bake_targets(scene) == ("camera", "sky")
     scene.camera.data.type, scene.camera.data.panorama_type = "PANO", "EQUIRECTANGULAR"
     assert bridge.bake_targets(scene) == ("sky",)
-    scene.camera.data.type = "ORTHO"
-    assert bridge.bake_targets(scene) == ("sky",)
+    scene.camera.data.type = "ORTHO"  # parallel rays from the view plane, per pixel (kernels/projection.py)
+    assert bridge.bake_targets(scene) == ("camera", "sky")
+    cam = bridge.bake_input(scene, target="camera")
+    before = cam.content_hash()
+    scene.camera.data.ortho_scale *= 2.0  # the plane's size changes the image
+    assert bridge.bake_input(scene, target="camera").content_hash() != before
+    scene.camera.data.type = "PERSP"
+    assert "ortho_scale" not in bridge.bake_input(scene, target="camera").params["settings"]  # other cameras hash as before
