@@ -33,6 +33,30 @@ PARAMS_KEY = "bake_params"  # EXR header keys (kerr:*) beside the engine's conte
 MAPPING_KEY = "blender_mapping_euler"  # (says what changed when a bake is stale) and the world rotation it needs
 
 
+STILL_TEXTURES = 2  # skies (texels and summed-area table) kept between still bakes
+_still_textures = None
+
+
+def still_session():
+    """A fresh engine session for a still bake that shares one texture cache with the other
+    stills (the sky's texels and summed-area table, ~100 MB for the built-in stars, built once:
+    it took ~0.5 s that a cancel could not interrupt; camera mode's two bakes see the same sky)."""
+    global _still_textures
+    session = api().Session()
+    if _still_textures is None:
+        _still_textures = type(session.textures)(STILL_TEXTURES)
+    session.textures = _still_textures
+    return session
+
+
+def drop_still_textures() -> None:
+    """Let go of the still bakes' shared textures (the add-on unregistered, another file loaded)."""
+    global _still_textures
+    if _still_textures is not None:
+        _still_textures.clear()
+    _still_textures = None
+
+
 def on_cuda(settings) -> bool:
     """The settings ask for CUDA (explicitly, or AUTO, which takes CUDA where there is one)."""
     return settings.device is None or str(settings.device).startswith("cuda")
@@ -268,6 +292,11 @@ class BakeJob(Job):
     def settings(self):
         return self.inp.settings
 
+    @property
+    def what(self) -> str:
+        """What the image is, in messages: "sky" (an equirectangular full sky) or "camera view"."""
+        return "sky" if self.inp.settings.projection == "equirect" else "camera view"
+
     def use_device(self, device: str) -> None:
         if self.session is not None:
             self.session.clear()  # let go of what the failed device holds
@@ -282,7 +311,8 @@ class BakeJob(Job):
         settings, choice = self.inp.checked
         self.wait_for_kernels(settings)
         t0 = time.perf_counter()
-        result = k.render(self.inp.scene, settings, progress=self.progress, session=self.session, aovs=(), choice=choice)
+        session = self.session if self.session is not None else still_session()
+        result = k.render(self.inp.scene, settings, progress=self.progress, session=session, aovs=(), choice=choice)
         self.seconds = time.perf_counter() - t0
         self.rays = int(result.stats.get("rays_traced", settings.width * settings.height))
         self.precision_choice = result.metadata.get("precision_choice")
@@ -313,12 +343,12 @@ class BakeJob(Job):
             rate = self.rays / self.seconds if self.seconds > 0 else float("nan")
             return f"100% in {self.seconds:.1f} s, {self.rays} rays ({rate:.3g} rays/s)"
         if isinstance(self.error, api().RenderCancelled):
-            return "cancelled, the previous sky is kept"
+            return f"cancelled, the previous {self.what} is kept"
         return None
 
     def line(self) -> str:
         s = self.inp.settings
-        return f"baked {s.width}x{s.height} sky to {self.path}"
+        return f"baked {s.width}x{s.height} {self.what} to {self.path}"
 
     def finish(self, bl_scene) -> None:
         """A still: the world shows it."""
@@ -347,6 +377,8 @@ class CameraBake(Job):
 
     def settings(self):
         return self.camera.inp.settings
+
+    what = "camera view and sky"
 
     def use_device(self, device: str) -> None:
         for job in self.jobs:
@@ -419,5 +451,5 @@ class CameraBake(Job):
         world.apply_camera_still(bl_scene, self)
 
 
-__all__ = ["MAPPING_KEY", "PARAMS_KEY", "PROGRESS_S", "BakeJob", "CameraBake", "Job", "on_cuda", "on_frame", "run_sync",
-           "sigint_cancels"]  # fmt: skip
+__all__ = ["MAPPING_KEY", "PARAMS_KEY", "PROGRESS_S", "BakeJob", "CameraBake", "Job", "drop_still_textures", "on_cuda", "on_frame",
+           "run_sync", "sigint_cancels", "still_session"]  # fmt: skip

@@ -12,7 +12,7 @@ import math
 from dataclasses import replace
 
 import bpy
-from bpy.props import EnumProperty, IntProperty
+from bpy.props import BoolProperty, EnumProperty, IntProperty
 
 from . import animation, bake, bridge, jobs, presets, stereo, warmup, world
 from .engine import api
@@ -37,17 +37,28 @@ def _report_precision(op, job) -> None:
 
 
 class KERR_OT_add_black_hole(bpy.types.Operator):
-    """Add a black hole (an Empty; its local +Z is the spin axis) and the world nodes showing its baked sky"""
+    """Add a black hole (an Empty; its local +Z is the spin axis) and the world nodes showing its baked sky; with
+    Demo Shot, the README's demo shot: its hole, disk and exposure, the scene camera framing it, Bake on Render on"""
 
     bl_idname = "kerr.add_black_hole"
     bl_label = "Add Black Hole"
     bl_options = {"REGISTER", "UNDO"}
+
+    demo_shot: BoolProperty(
+        name="Demo Shot",
+        description="Set up the README demo's shot (kerr_addon/demo.py): spin 0.95 seen from r = 60 M, 6° above a "
+        "physical disk out to 14 M, a 55 mm lens, exposure +0.5, 16 edge samples, and Bake on Render so that F12 "
+        "renders it at once; moves the scene camera (created if there is none). Off: only the hole and the world",
+        default=True,
+    )
 
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
     def execute(self, context):
+        from . import demo
+
         scene = context.scene
         k = scene.kerr
         cursor = getattr(scene, "cursor", None)
@@ -59,7 +70,10 @@ class KERR_OT_add_black_hole(bpy.types.Operator):
         (context.collection or scene.collection).objects.link(hole)
         k.black_hole = hole
         k.bake_mode = "CAMERA"  # new holes bake what the camera sees
-        if scene.camera is None:
+        context.view_layer.update()  # the hole's matrix, for the camera placed from it
+        if self.demo_shot:
+            demo.apply_shot(scene)
+        elif scene.camera is None:
             cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
             cam.data.lens = 20.0
             cam.data.clip_end = 1000.0
@@ -68,6 +82,9 @@ class KERR_OT_add_black_hole(bpy.types.Operator):
             presets.place_scene_camera(scene, 50.0, 0.45 * math.pi, 0.0)
         world.world_nodes(scene)
         context.view_layer.update()
+        if k.bake_folder.startswith("//") and not bpy.data.filepath:
+            self.report({"WARNING"}, f"Kerr: save the file before the first render or bake: the bakes go to "
+                                     f"'{k.bake_folder}' next to it (or choose an absolute Bake Folder)")  # fmt: skip
         return {"FINISHED"}
 
 
@@ -106,7 +123,7 @@ class _JobOperator:
         """The job after ``self._job`` (main thread), or None."""
         return None
 
-    kept = "the previous sky is kept"  # after a cancel
+    kept = "the previous bake is kept"  # after a cancel
 
     def _label(self, context) -> str:
         """What the reports and background mode's progress lines name."""
@@ -216,18 +233,33 @@ class _JobOperator:
 
 
 class KERR_OT_bake_sky(_JobOperator, bpy.types.Operator):
-    """Bake the lensed sky seen from the scene camera for the current frame into the world (Esc cancels)"""
+    """Bake the lensed sky seen from the scene camera for the current frame into the world, and both stereo eyes
+    where the scene renders stereo (Esc cancels)"""
 
     bl_idname = "kerr.bake_sky"
     bl_label = "Bake Sky"
     bl_options = {"REGISTER"}
+
+    _stereo_next = False  # the eyes' pass is still to come (after the mono bake)
 
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
     def _jobs(self, context):
+        self._stereo_next = True
         return bake.prepare_still(context.scene, bridge.evaluated_depsgraph(context))
+
+    def _next(self, context):
+        """After the mono bake: both eyes of the current frame, where the scene renders stereo
+        (kerr_addon/stereo.py), so that the still is stereo; eyes up to date are kept."""
+        if not self._stereo_next:
+            return None
+        self._stereo_next = False
+        try:
+            return stereo.prepare_still(context.scene, bridge.evaluated_depsgraph(context))
+        except bridge.expected_errors() as exc:
+            raise jobs.on_frame(context.scene.frame_current, exc) from exc
 
     def _ended(self, context, job):
         if isinstance(job.error, bridge.expected_errors()):
@@ -241,7 +273,7 @@ class KERR_OT_bake_animation(_JobOperator, bpy.types.Operator):
     interrupted bake resumes (Esc cancels)"""
 
     bl_idname = "kerr.bake_animation"
-    bl_label = "Bake Sky Animation"
+    bl_label = "Bake Animation"  # the button's text: F3 finds the same name
     bl_options = {"REGISTER"}
 
     frame_start: IntProperty(name="Start", description="First frame to bake (-1: the scene's start)", default=-1)
@@ -287,6 +319,18 @@ class KERR_OT_bake_animation(_JobOperator, bpy.types.Operator):
         return job
 
 
+def _traced(p) -> str:
+    return f"{p.grids_built} grid{'s' if p.grids_built != 1 else ''} traced ({p.rays} rays)"
+
+
+def grids_line(p) -> str:
+    """What a grids step did (its counts, ``kernels.api.Progress``): grids traced now and grids
+    found stored (by the plan's span tests, or an earlier task), so that a farm's log does not
+    read "0 built, 0 rays" after planning traced them."""
+    stored = p.grids_done - p.grids_built
+    return f"grids {p.grids_done}/{p.grids_total}: {_traced(p)} now, {stored} found stored (traced earlier, e.g. by planning)"
+
+
 class _SequenceStep:
     """The farm's steps of a sequence on stored grids (docs/ADDON.md, "Sequences on stored grids"),
     one operator each, for ``blender -b shot.blend --python-expr 'import bpy; bpy.ops.kerr.…'``:
@@ -329,8 +373,10 @@ class KERR_OT_sequence_plan(_SequenceStep, bpy.types.Operator):
     frame_end: IntProperty(name="End", description="Last frame (-1: the scene's end)", default=-1)
 
     def step(self, scene) -> str:
-        plan = animation.plan(scene, *self._range(scene), self._progress("plan"))
-        return f"frames {plan.frames.start}–{plan.frames.stop - 1}: {len(plan.grids)} grids planned in {plan.path}"
+        p = self._progress("plan")
+        plan = animation.plan(scene, *self._range(scene), p)
+        return (f"frames {plan.frames.start}–{plan.frames.stop - 1}: {len(plan.grids)} grids planned in {plan.path}; "
+                f"{_traced(p)} while planning (its span tests)")  # fmt: skip
 
 
 class KERR_OT_sequence_bake_grids(_SequenceStep, bpy.types.Operator):
@@ -346,7 +392,7 @@ class KERR_OT_sequence_bake_grids(_SequenceStep, bpy.types.Operator):
         path = api().plan_path(bake.bake_folder(scene))
         p = api().bake_grids(path, self.first, None if self.last < 0 else self.last, animation.bake_device(scene),
                              self._progress("grids"))  # fmt: skip
-        return f"{p.line()}, {p.rays} rays"
+        return grids_line(p)
 
 
 class KERR_OT_sequence_bake_frames(_SequenceStep, bpy.types.Operator):

@@ -7,7 +7,7 @@ import textwrap
 
 import bpy
 
-from . import animation, bake, bridge, motion, objects, operators, presets, stereo
+from . import animation, bake, bridge, handlers, motion, objects, operators, presets, stereo
 from .engine import api
 
 
@@ -37,7 +37,43 @@ def status_of(scene) -> bake.BakeStatus | None:
     return bake.bake_status(scene, scene.frame_current)
 
 
+EEVEE_ENGINES = ("BLENDER_EEVEE", "BLENDER_EEVEE_NEXT")
+SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast", "software")
+
+
+def software_gl() -> bool | None:
+    """Blender draws with a software OpenGL (no GPU); None where it cannot be asked (background mode)."""
+    try:
+        import gpu
+
+        name = gpu.platform.renderer_get().lower()
+    except (ImportError, SystemError, RuntimeError, AttributeError):
+        return None
+    return any(word in name for word in SOFTWARE_GL)
+
+
+def engine_advice(scene) -> tuple[str, bool] | None:
+    """(a line about the render engine, whether it is a warning) for the Bake panel: EEVEE draws
+    the Kerr sky as Cycles does, but without a GPU its shader compile, render samples and world
+    probe cost most of its frame (docs/ADDON.md, "Render engines")."""
+    if scene.render.engine not in EEVEE_ENGINES:
+        return None
+    soft = software_gl()
+    samples = getattr(scene.eevee, "taa_render_samples", 0)
+    probe = getattr(scene.world, "probe_resolution", None) if scene.world is not None else None
+    where = "here it draws on software OpenGL (no GPU)" if soft else "without a GPU it draws on software OpenGL"
+    line = (f"EEVEE: the Kerr sky is a baked, anti-aliased background that Cycles draws the same; {where}: "
+            f"{samples} render samples{f' and a {probe} px world probe' if probe else ''} took 22 s a frame at 480x270 "
+            "on a 2-core CPU (1 sample: 8 s), Cycles 2.6 s (docs/ADDON.md, Render engines)")  # fmt: skip
+    return line, bool(soft)
+
+
 def draw_status(layout, scene) -> None:
+    failure = handlers.last_failure()
+    if failure is not None:
+        row = layout.row()
+        row.alert = True
+        row.label(text=f"Last render stopped: {failure}", icon="CANCEL")
     status = status_of(scene)
     if status is None:
         return
@@ -49,6 +85,22 @@ def draw_status(layout, scene) -> None:
     else:
         row.alert = True
         row.label(text="Bake: " + status.message, icon="ERROR")
+
+
+def bake_sizes(scene) -> str:
+    """One line: what a bake of this scene writes and at what size (one rule for Bake Sky, Bake
+    Animation and Bake on Render: bridge.bake_input's targets)."""
+    k = scene.kerr
+    if bridge.bake_targets(scene) == ("sky",):
+        why = ""
+        if k.bake_mode == "CAMERA":
+            cam = scene.camera
+            why = " (no scene camera)" if cam is None else f" (camera {cam.name!r} needs the full sky)"
+        return f"Bakes the full sky at {k.bake_width}x{k.bake_height}{why}"
+    r = scene.render
+    pct = r.resolution_percentage / 100.0
+    w, h, m = max(1, int(r.resolution_x * pct)), max(1, int(r.resolution_y * pct)), int(k.camera_margin)
+    return f"Bakes the camera view at {w + 2 * m}x{h + 2 * m} ({w}x{h} + {m} px margin) and the full sky at {k.sky_width}x{k.sky_height}"
 
 
 def draw_black_hole(layout, scene) -> None:
@@ -148,18 +200,19 @@ def draw_bake(layout, scene) -> None:
     layout.use_property_split = True
     layout.prop(k, "bake_mode")
     col = layout.column(align=True)
-    if k.bake_mode == "CAMERA":  # the camera image follows the render's resolution and the camera
+    if bridge.bake_targets(scene) == ("camera", "sky"):  # the camera image follows the render's resolution and the camera
         col.prop(k, "sky_width", text="Full Sky X")
         col.prop(k, "sky_height", text="Y")
         layout.prop(k, "camera_margin")
-    else:
+    else:  # the full sky is the only image: Full Sky mode, or a camera that needs it (stills and sequences alike)
         col.prop(k, "bake_width", text="Resolution X")
         col.prop(k, "bake_height", text="Y")
+    layout.label(text=bake_sizes(scene), icon="IMAGE_DATA")
     layout.prop(k, "bake_folder")
     row = layout.row(align=True)
     row.scale_y = 1.4
     row.operator(operators.KERR_OT_bake_sky.bl_idname, icon="RENDER_STILL")
-    row.operator(operators.KERR_OT_bake_animation.bl_idname, text="Bake Animation", icon="RENDER_ANIMATION")
+    row.operator(operators.KERR_OT_bake_animation.bl_idname, icon="RENDER_ANIMATION")  # its label: F3 finds the same name
     layout.prop(k, "sequence_method")
     if k.sequence_method in ("GRIDS", "AUTO"):
         sub = layout.column(align=True)
@@ -176,6 +229,11 @@ def draw_bake(layout, scene) -> None:
             for line in _wrap(choice.reason, 60):
                 box.label(text=line)
     layout.prop(k, "bake_on_render")
+    advice = engine_advice(scene)
+    if advice is not None:
+        row = layout.row()
+        row.alert = advice[1]
+        row.label(text=advice[0], icon="ERROR" if advice[1] else "INFO")
     layout.prop(k, "stereo")
     layout.label(text=stereo.describe(scene))
     draw_status(layout, scene)
@@ -197,9 +255,9 @@ def draw_quality(layout, scene) -> None:
     k = scene.kerr
     layout.use_property_split = True
     layout.prop(k, "quality")
-    line = presets.quality_summary(k.quality)
-    if line:
-        layout.label(text=line, icon="INFO")
+    box = layout.box().column(align=True)
+    for line in presets.quality_lines(scene):  # each tier: what it sets, its time and error measured nearest this bake
+        box.label(text=line)
     layout.label(text="Advanced")
     layout.prop(k, "method")
     layout.prop(k, "samples")  # edge anti-aliasing, both methods
