@@ -176,3 +176,74 @@ def test_cli_prints_the_choice_and_warns_about_an_unsafe_explicit_one(tmp_path, 
     assert main([*base, "--precision", "float32", "--tolerance", "1e-3", "--out", str(tmp_path / "b.png")]) == 0
     out = capsys.readouterr()
     assert "precision float32, tolerance 0.001 (explicit" in out.out and "warning:" in out.err
+
+
+# --- the rule's bound, on a made-up table --------------------------------------------------
+
+
+def _table(shifts: dict, thetas=(0.1, 1.571), columns=((1.5, 40.0), (60.0, 200.0))) -> dict:
+    """A precision table (kernels/data/precision.json's layout) whose every cell of setting
+    ``key`` moved the image by ``shifts[key]`` rad (a list of rows: columns × θ, or one number)."""
+    def cell(shift):
+        return {"image_shift_p99_rad": shift, "sky_angle_p99_rad": 0.0, "fate_off_edge": 0.0, "unresolved_excess": 0.0,
+                "nonfinite": 0, "cells": 1, "sky_views": 1}  # fmt: skip
+
+    worst = {}
+    for key, s in shifts.items():
+        rows = s if isinstance(s, list) else [[s] * len(thetas)] * len(columns)
+        worst[key] = [[cell(x) for x in row] for row in rows]
+    cost = {"float32@0.001": 1.0, "float32@1e-05": 2.0, "float64@1e-10": 10.0}
+    return {"settings": list(shifts), "relative_cost": {k: cost[k] for k in shifts}, "r_columns": [list(c) for c in columns],
+            "thetas": list(thetas), "worst": worst}  # fmt: skip
+
+
+PIXEL = math.pi / 32  # an equirect 64x32 image's pixel: π/H (closed form)
+EQUIRECT = RenderSettings(width=64, height=32, device="cpu")
+AT = Scene(spin=0.9, camera=Camera(50.0, 1.2, 0.0), disk=Disk(None, 20.0))
+
+
+@pytest.mark.parametrize("pixels, safe", [(0.25, True), (0.5, True), (math.nextafter(0.5, 1.0), False), (0.75, False), (0.99, False)])
+def test_a_setting_is_safe_up_to_exactly_half_a_pixel(pixels, safe):
+    """The rule (docs/PRECISION.md): a setting is safe where it moved the image by at most half a
+    pixel. Half a pixel itself is safe; anything more is not, whether the setting was asked for
+    (kept, flagged), a tier's (replaced) or the automatic choice's candidate (passed over)."""
+    assert PIXEL_FRACTION == 0.5
+    shift = pixels * PIXEL if pixels != math.nextafter(0.5, 1.0) else math.nextafter(0.5 * PIXEL, 1.0)
+    table = _table({"float32@0.001": shift, "float64@1e-10": 1e-9})
+    explicit = choose(AT, replace(EQUIRECT, precision="float32", tolerance=1e-3), table=table)
+    assert explicit.pixel_rad == PIXEL and explicit.bound_rad == 0.5 * PIXEL
+    assert (explicit.precision, explicit.safe, explicit.predicted_rad) == ("float32", safe, shift)
+    tier = choose(AT, replace(EQUIRECT, precision="float32", tolerance=1e-3), source="preset", table=table)
+    auto = choose(AT, replace(EQUIRECT, precision="auto"), table=table)
+    for c in (tier, auto):
+        assert c.safe and (c.precision, c.tolerance) == (("float32", 1e-3) if safe else ("float64", 1e-10)), c
+
+
+def test_the_pixel_of_a_pinhole_is_its_tangent_extent():
+    """2 tan(fov/2) / W at the image centre: half of it is the bound."""
+    s = RenderSettings(width=80, height=40, projection="pinhole", fov_deg=30.0, device="cpu", precision="float32", tolerance=1e-3)
+    pixel = 2.0 * math.tan(math.radians(15.0)) / 80
+    for shift, safe in ((0.5 * pixel * (1 - 1e-9), True), (0.5 * pixel * (1 + 1e-9), False)):
+        c = choose(AT, s, table=_table({"float32@0.001": shift, "float64@1e-10": 0.0}))
+        assert c.safe == safe and c.pixel_rad == pytest.approx(pixel, rel=1e-12)
+
+
+def test_the_cells_around_the_camera_are_read_and_a_tolerance_by_the_next_looser_one():
+    """The worst of the cells around (r, θ) (the bracketing radius columns and angles, θ and π − θ
+    alike) decides; a tolerance between measured ones is judged by the next looser one."""
+    bad = 0.6 * PIXEL
+    rows = [[0.0, 0.0], [0.0, 0.0]]
+    # columns: r 1.5..40 and 60..200 (r = 50 between them: both read; r = 30 in the first alone);
+    # θ nodes 0.1 and 1.571 (θ = 1.2 between them: both read; θ = 0.1 the first alone)
+    for (i, j), r, theta, safe in (((0, 1), 50.0, 1.2, False), ((1, 0), 30.0, 1.2, True), ((0, 0), 30.0, 0.1, False),
+                                   ((1, 1), 50.0, math.pi - 1.2, False), ((1, 1), 30.0, 0.1, True), ((0, 1), 30.0, 0.1, True),
+                                   ((0, 0), 30.0, math.pi - 0.1, False), ((1, 0), 50.0, math.pi - 0.1, False)):  # fmt: skip
+        shifts = [list(row) for row in rows]
+        shifts[i][j] = bad
+        table = _table({"float32@0.001": shifts, "float64@1e-10": 0.0})
+        sc = replace(AT, camera=Camera(r, theta, 0.0))
+        assert choose(sc, replace(EQUIRECT, precision="float32", tolerance=1e-3), table=table).safe == safe, (i, j, r, theta)
+    table = _table({"float32@0.001": 0.0, "float32@1e-05": bad, "float64@1e-10": 0.0})
+    for tol, safe in ((1e-3, True), (1e-4, True), (1e-5, False), (1e-6, False), (2e-3, None)):
+        c = choose(AT, replace(EQUIRECT, precision="float32", tolerance=tol), table=table)
+        assert c.safe == bool(safe) and (c.predicted_rad is None) == (safe is None), tol

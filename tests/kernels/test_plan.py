@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 from dataclasses import replace
 
 import numpy as np
@@ -88,24 +89,51 @@ def test_a_frame_carries_its_hash_its_header_and_its_plan_entry(tmp_path):
     assert all(seq.frame_is_done(plan, f, "sky") for f in plan.frames)
 
 
-@pytest.mark.parametrize("change", ["tolerance", "max_steps", "deform_bound", "disk"])
-def test_a_stored_grid_of_other_inputs_is_traced_again(tmp_path, traces, change):
+THESIS_DISK = preset("thesis").disk
+# One input of the rays each (kernels/grid/key.py): the scene's, the settings' (and the settings
+# of the first bake where they are not SETTINGS: 64x32's default levels are 5..5).
+RAY_INPUTS = {
+    "tolerance": ({}, {"tolerance": 1e-4}), "max_steps": ({}, {"max_steps": 5000}), "deform_bound": ({}, {"deform_bound": 0.05}),
+    "precision": ({}, {"precision": "float64"}), "min_level 0": ({}, {"min_level": 0}),
+    "max_level": ({}, {"min_level": 2, "max_level": 4}, {"min_level": 2}), "projection": ({}, {"projection": "pinhole", "fov_deg": 90.0}),
+    "disk": ({"disk": replace(THESIS_DISK, r_out=30.0)}, {}), "see-through": ({"disk": replace(THESIS_DISK, opacity=0.5)}, {}),
+    "spin": ({"spin": 0.9}, {}),
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def baked(tmp_path_factory):
+    """A folder with the plan, grids and frames of ``_frames()`` at two frames per grid."""
+    folder = tmp_path_factory.mktemp("baked")
+    _bake(folder, _frames(), per_grid=2)
+    return folder
+
+
+@pytest.mark.parametrize("change", list(RAY_INPUTS))
+def test_a_stored_grid_of_other_inputs_is_traced_again(tmp_path, baked, traces, change):
     """A grid is found by its key: changing one input of its rays alone traces every grid anew (a
-    stored grid of the old inputs would make a wrong frame); the sky alone traces nothing."""
-    _bake(tmp_path, _frames(), per_grid=2)
-    traces.clear()
-    if change == "disk":
-        frames = _frames(disk=replace(preset("thesis").disk, r_out=30.0))
+    stored grid of the old inputs would make a wrong frame), and the frames are those of a fresh
+    bake of the new inputs in another folder, bitwise; the sky alone traces nothing."""
+    scene, settings, *base = RAY_INPUTS[change]
+    if base:
+        _bake(tmp_path / "a", _frames(replace(SETTINGS, **base[0])), per_grid=2)
     else:
-        frames = _frames({"tolerance": replace(SETTINGS, tolerance=1e-4), "max_steps": replace(SETTINGS, max_steps=5000),
-                          "deform_bound": replace(SETTINGS, deform_bound=0.05)}[change])  # fmt: skip
+        shutil.copytree(baked, tmp_path / "a")
+    traces.clear()
+    frames = _frames(replace(SETTINGS, **settings), **scene)
     p = seq.Progress()
-    plan = seq.write_plan(str(tmp_path), frames, None, 2, p)
+    plan = seq.write_plan(str(tmp_path / "a"), frames, None, 2, p)
     seq.bake_grids(plan, progress=p)
     assert p.grids_built == 3 and traces
+    seq.bake_frames(plan, progress=p)
+    assert p.grids_built == 3 and p.frames_made == 5
+    _bake(tmp_path / "b", frames, per_grid=2)
+    for f in plan.frames:
+        name = seq.frame_file("sky", f)
+        np.testing.assert_array_equal(_pixels(tmp_path / "a" / name), _pixels(tmp_path / "b" / name), err_msg=f"{change} {f}")
     traces.clear()
     p = seq.Progress()
-    plan = seq.write_plan(str(tmp_path), _frames(sky="builtin:grid"), None, 2, p)
+    plan = seq.write_plan(str(tmp_path / "a"), _frames(replace(SETTINGS, **(base[0] if base else {})), sky="builtin:grid"), None, 2, p)
     seq.bake_grids(plan, progress=p)
     assert p.grids_built == 0 and traces == []
 
@@ -120,6 +148,45 @@ def test_a_new_spacing_is_a_new_plan_and_its_frames_are_made_again(tmp_path):
     assert not seq.frame_is_done(new, 2, "sky")
     seq.bake_frames(new, progress=p)
     assert p.frames_made == 5 and p.grids_built == 0  # grids 1 and 5 were stored by the first plan
+
+
+def test_resuming_under_another_bound_makes_the_new_plans_frames(tmp_path):
+    """The error bound alone changes the plan; resuming the frames step under the new plan makes
+    every frame whose span changed again, and the folder then holds the frames of a fresh bake of
+    the new plan, bitwise (a frame kept from the old plan would be another span's blend)."""
+    frames = _frames(n=9)
+    old = _bake(tmp_path / "a", frames, bound=2.0 / 255.0)
+    new = seq.write_plan(str(tmp_path / "a"), frames, 0.5 / 255.0)
+    assert new.data["id"] != old.data["id"]
+    assert old.data["runs"][0]["keys"] == [1, 9] and len(new.data["runs"][0]["keys"]) > 3  # measured: [1, 5, 7, 8, 9]
+    assert not any(seq.frame_is_done(new, f, "sky") for f in range(2, 9))
+    seq.bake_frames(new)
+    fresh = _bake(tmp_path / "b", frames, bound=0.5 / 255.0)
+    assert fresh.data["runs"] == new.data["runs"]
+    for f in new.frames:
+        name = seq.frame_file("sky", f)
+        np.testing.assert_array_equal(_pixels(tmp_path / "a" / name), _pixels(tmp_path / "b" / name), err_msg=str(f))
+
+
+def test_a_frames_inputs_alone_make_a_new_plan_and_that_frame_again(tmp_path, traces):
+    """A frame's content hash alone (here: the disk's exposure, which no grid depends on) changes
+    the plan; no grid is traced again, and the frames step makes the frames again, as a fresh bake
+    of the new inputs makes them."""
+    old = _bake(tmp_path / "a", _frames(), per_grid=2)
+    brighter = _frames(disk=replace(THESIS_DISK, exposure=1.5))
+    traces.clear()
+    p = seq.Progress()
+    new = seq.write_plan(str(tmp_path / "a"), brighter, None, 2, p)
+    assert new.data["id"] != old.data["id"] and new.grids == old.grids
+    assert not any(seq.frame_is_done(new, f, "sky") for f in new.frames)
+    seq.bake_frames(new, progress=p)
+    assert (p.grids_built, p.frames_made, traces) == (0, 5, [])
+    _bake(tmp_path / "b", brighter, per_grid=2)
+    for f in new.frames:
+        name = seq.frame_file("sky", f)
+        np.testing.assert_array_equal(_pixels(tmp_path / "a" / name), _pixels(tmp_path / "b" / name), err_msg=str(f))
+    again = seq.write_plan(str(tmp_path / "a"), brighter, None, 2)  # the same inputs: the same plan, every frame done
+    assert again.data["id"] == new.data["id"] and all(seq.frame_is_done(again, f, "sky") for f in again.frames)
 
 
 def test_a_lost_grid_is_traced_again_where_its_plan_says(tmp_path):

@@ -1,0 +1,84 @@
+"""``render --quality``: the tier sets every knob it names, and a knob given on the command line
+wins over the tier wherever it stands (kernels/quality.py, kernels/cli.py).
+
+The tiers here are made up for the test (every knob at a value that is neither the engine's nor
+the command line's default, ``min_level = 0`` among them), so the test checks the rule, not the
+shipped tiers' values. The settings are the ones the render receives: ``api.render`` is replaced
+by a stand-in that keeps them (nothing is traced). The tiers' precisions and tolerances are ones
+the precision rule keeps at this size (kernels/autoprecision.py; a tier's unsafe precision would
+be replaced), and a tolerance left to the engine arrives as the precision's default."""
+
+from __future__ import annotations
+
+import pytest
+
+from kernels import cli, quality
+from kernels.scene import DEFAULT_TOLERANCE
+
+TIER = {"method": "grid", "precision": "float32", "tolerance": 1e-6, "samples": 9, "min_level": 0, "max_level": 4, "deform_bound": 0.0123}
+BARE = {"method": "grid", "precision": "float32"}  # the rest left to the engine (samples: 1, not the command line's 16)
+# An explicit value per knob, unlike the tier's: flag, its text, the setting it gives.
+EXPLICIT = {
+    "method": ("--method", "pixel", "pixel"), "precision": ("--precision", "float64", "float64"),
+    "tolerance": ("--tolerance", "1e-5", 1e-5), "samples": ("--samples", "4", 4), "min_level": ("--min-level", "2", 2),
+    "max_level": ("--max-level", "5", 5), "deform_bound": ("--deform-bound", "0.05", 0.05),
+}  # fmt: skip
+BASE = ["render", "--width", "64", "--height", "32", "--device", "cpu", "--out", "unused.exr"]
+
+
+class Rendered(Exception):
+    """Raised by the stand-in for ``api.render`` with the settings it was given."""
+
+
+@pytest.fixture
+def tiers(monkeypatch):
+    table = {"presets": {name: {"knobs": dict(TIER)} for name in quality.TIERS}}
+    table["presets"]["draft"]["knobs"] = dict(BARE)
+    monkeypatch.setitem(quality._tables, quality.QUALITY_PATH, table)
+
+    def render(scene, settings, **kw):
+        raise Rendered(settings)
+
+    monkeypatch.setattr(cli.api, "render", render)
+
+
+def settings_of(argv):
+    with pytest.raises(Rendered) as got:
+        cli.main(argv)
+    return got.value.args[0]
+
+
+def _knobs(settings) -> dict:
+    return {k: getattr(settings, k) for k in quality.KNOBS}
+
+
+def test_the_tier_sets_every_knob_it_names(tiers, capsys):
+    assert _knobs(settings_of(BASE + ["--quality", "final"])) == TIER
+    assert _knobs(settings_of(BASE + ["--quality", "draft"])) == {**{k: None for k in quality.KNOBS}, **BARE, "samples": 1, "tolerance": DEFAULT_TOLERANCE["float32"]}
+
+
+@pytest.mark.parametrize("knob", list(EXPLICIT))
+def test_an_explicit_flag_wins_over_the_tier_in_any_order(tiers, capsys, knob):
+    flag, text, value = EXPLICIT[knob]
+    want = {**TIER, knob: value}
+    if knob == "method":  # a per-pixel render: the tier's grid knobs are the tier's, not the user's (kept, unread)
+        want = {**TIER, "method": "pixel"}
+    for argv in (
+        BASE + ["--quality", "final", flag, text],
+        BASE + [flag, text, "--quality", "final"],
+        [BASE[0], flag, text] + BASE[1:] + ["--quality", "final"],  # right after the command
+        BASE + ["--quality=final", f"{flag}={text}"],
+        BASE + [f"{flag}={text}", "--quality", "final"],
+    ):
+        assert _knobs(settings_of(argv)) == want, argv
+
+
+def test_two_explicit_flags_and_the_tier_for_the_rest(tiers, capsys):
+    argv = BASE + ["--samples", "4", "--quality", "final", "--min-level", "2"]
+    assert _knobs(settings_of(argv)) == {**TIER, "samples": 4, "min_level": 2}
+
+
+def test_min_level_0_from_the_command_line_is_level_0(tiers, capsys):
+    argv = BASE + ["--quality", "draft", "--min-level", "0"]
+    s = settings_of(argv)
+    assert s.min_level == 0 and s.max_level is None
