@@ -96,9 +96,12 @@ class Task:
         self.step, self.seconds = step, seconds
 
 
-def key_frames(frames: int, grids: int) -> list[int]:
-    """Grids at uniform spacing over frames 0..frames-1, both ends included (as Frames per Grid K
-    places them: every K frames and the last)."""
+def key_frames(frames: int, grids: int, frames_per_grid: int | None = None) -> list[int]:
+    """The key frames of frames 0..frames-1: with ``frames_per_grid`` K, as the engine's schedule
+    places them (every K-th frame and the last: kernels/paths/schedule.py); else ``grids`` at
+    uniform spacing, both ends included (the same where K divides frames − 1)."""
+    if frames_per_grid is not None:
+        return sorted(set(range(0, frames, frames_per_grid)) | {frames - 1})
     if grids == 1:
         return [0]
     k = math.ceil((frames - 1) / (grids - 1))
@@ -114,8 +117,9 @@ def span(keys: list[int], frame: int) -> tuple[int, int]:
 
 
 def job_tasks(frames: int, grids: int, workers: int, parallel: bool, files: dict, render_s: float,
-              frames_per_task: int, renders_per_task: int) -> list[list[Task]]:  # fmt: skip
-    """The job's steps (each a list of tasks), in dependency order, with each task's seconds."""
+              frames_per_task: int, renders_per_task: int, frames_per_grid: int | None = None) -> list[list[Task]]:  # fmt: skip
+    """The job's steps (each a list of tasks), in dependency order, with each task's seconds
+    (``frames_per_grid``: the key frames the engine's schedule gives it, see :func:`key_frames`)."""
     f = files["cpu_file_s"]
     grid_s = GPU["grid_trace_s"] + f["grid_save"]
     frame_s = GPU["frame_gen_s"] + GPU["frame_host_s"] + GPU["exr_write_s"]  # bake_frames writes each EXR before the next frame
@@ -126,7 +130,7 @@ def job_tasks(frames: int, grids: int, workers: int, parallel: bool, files: dict
         n = min(workers, grids)
         steps.append([Task("Plan", TASK_START_S)])
         steps.append([Task("Grids", TASK_START_S + len(range(i * grids // n, (i + 1) * grids // n)) * grid_s) for i in range(n)])
-    keys = key_frames(frames, grids)
+    keys = key_frames(frames, grids, frames_per_grid)
     chunk_tasks = []
     for a in range(0, frames, frames_per_task):
         c = min(frames_per_task, frames - a)
@@ -167,7 +171,7 @@ def simulate(args) -> dict:
                 row = {"frames_per_grid": k, "grids": grids, "render_s": render_s, "workers": n}
                 for mode in ("serial", "parallel"):
                     steps = job_tasks(args.frames, grids, n, mode == "parallel", files, render_s, args.frames_per_task,
-                                      args.renders_per_task)  # fmt: skip
+                                      args.renders_per_task, k)  # fmt: skip
                     span = makespan(steps, n)
                     row[mode] = {"makespan_s": span, "frames_per_hour": args.frames * 3600.0 / span,
                                  "grid_step_s": sum(makespan([s], n) for s in steps[: 1 if mode == "serial" else 2])}  # fmt: skip

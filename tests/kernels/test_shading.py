@@ -8,6 +8,7 @@ Images are tiny (≤ 128×64, CPU) so that the module runs in well under a minut
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -307,9 +308,31 @@ def test_disk_validation_messages(kwargs, message):
         validate(Scene(spin=0.5, disk=Disk(**kwargs)), RenderSettings())
 
 
-def test_see_through_disk_works_with_both_methods():
-    for method in ("pixel", "grid"):  # the grid stores what lies behind the disk (tests/kernels/test_grid.py)
-        validate(Scene(disk=Disk(opacity=0.5)), RenderSettings(method=method))
+def test_see_through_disk_renders_the_blend_with_both_methods():
+    """Both methods render a see-through disk as the blend of [Z23] §4.2.5: where a ray meets the
+    disk once, opacity × the opaque disk's image + (1 − opacity) × the image without the disk
+    (the disk bends no ray). Per pixel: to 0.05/255 mean sRGB (measured 0.003/255, the disk's
+    footprint filter); the grid frame, which interpolates each pixel from its block's corners, to
+    4/255 (measured 2.0/255 at 64x32), where the opaque disk differs by 31/255 and more."""
+    cam = Camera(50.0, 0.47 * np.pi, 0.0)
+    settings = RenderSettings(width=64, height=32, projection="pinhole", fov_deg=60.0, device="cpu", precision="float32")
+    scenes = {op: Scene(spin=0.7, camera=cam, disk=None if op is None else Disk(6.0, 30.0, opacity=op), sky="grid")
+              for op in (1.0, 0.25, None)}  # fmt: skip
+    d, _, _ = _trace_and_shade(scenes[0.25], settings)
+    once = ((d["fate"] == DISK) & (d["behind_fate"] != DISK)).reshape(settings.height, settings.width)
+    assert once.sum() > 300
+    for method, within in (("pixel", 0.05), ("grid", 4.0)):
+        img = {op: render(sc, replace(settings, method=method), aovs=()).beauty for op, sc in scenes.items()}
+        want = 0.25 * img[1.0] + 0.75 * img[None]
+        assert np.abs(_srgb8(img[0.25]) - _srgb8(want))[once].mean() <= within, method
+        assert np.abs(_srgb8(img[0.25]) - _srgb8(img[1.0]))[once].mean() > 10.0, method  # the behind shows
+
+
+def _srgb8(img):
+    """8-bit sRGB levels of a linear image (0..255, float)."""
+    from kernels.io import to_preview
+
+    return to_preview(np.asarray(img, dtype=np.float64)).astype(np.float64)
 
 
 def test_no_nan_below_the_thesis_formula_domain():

@@ -1,54 +1,92 @@
-"""The shipped quality presets (kernels/data/quality.json) hold their claimed error on a scene the
-sweep did not derive them from (docs/TRADEOFF.md: every preset's claimed error holds when
-re-measured on a scene the sweep did not use), and the JSON names a commit that has the presets' code.
+"""The shipped quality tiers (kernels/data/quality.json) hold their claimed error on a scene the
+sweep did not derive them from (docs/TRADEOFF.md), re-measured here, and the JSON names a commit
+that has the tiers' code.
 
-The claim is re-measured by the sweep itself (bench/tradeoff.py, ``holdout_scene``) at the
-sweep's size: a preset's error depends on the resolution (the grid's and the edges' share of the
-pixels grows as the image shrinks: preview, 0.8/255 at 256x128, measured 1.3/255 at 128x64), so a
-claim made at 256x128 is checked at 256x128, from the committed measurement; that the sweep's
-hold-out step runs is tested at CI size in test_tradeoff.py."""
+The claim is measured again in this test, not read from the file: each tier's knobs
+(kernels/quality.knobs) render the hold-out scene, and its mean |ΔsRGB| against the reference
+(``quality.json``'s ``reference`` settings, one ray per pixel; a tier with edge samples against
+the reference with 8×8 rays per edge pixel, as the sweep compares it) must be within the tier's
+budget (kernels/quality.BUDGETS_255); final changes no ray fate off the edges. At the sweep's size
+(256x128): a tier's error depends on the resolution (preview: 0.8/255 at 256x128, 1.3/255 at
+128x64), so a claim made at 256x128 is checked at 256x128 (~10 s on 2 cores, the float64
+reference at tolerance 1e-12 most of it)."""
 
 from __future__ import annotations
 
 import math
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from bench.tradeoff import holdout_scene, static_scenes
-from kernels.quality import BUDGETS_255, TIERS as PRESET_NAMES, load as load_quality
+from bench.tradeoff import EDGE_REFERENCE_SAMPLES, holdout_scene, static_scenes
+from kernels import RenderSettings, render
+from kernels.io import to_preview
+from kernels.quality import BUDGETS_255, TIERS as PRESET_NAMES, knobs as tier_knobs, load as load_quality
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def _srgb(img: np.ndarray) -> np.ndarray:
+    return to_preview(np.asarray(img, dtype=np.float64)).astype(np.float64) / 255.0
+
+
+def _one_fate_around(fate: np.ndarray) -> np.ndarray:
+    """Pixels whose 3×3 neighbourhood holds one fate (columns wrap: a 360° image; rows do not)."""
+    same = np.ones(fate.shape, dtype=bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            same &= np.roll(np.roll(fate, dx, 1), dy, 0) == fate
+    same[[0, -1], :] = False
+    return same
+
+
+@pytest.fixture(scope="module")
+def holdout():
+    """The hold-out scene's reference renders (one ray per pixel, and supersampled edges where a
+    tier asks for edge samples) at the sweep's size, and a render of every tier."""
+    q = load_quality()
+    scene = holdout_scene()
+    base = RenderSettings(width=q["width"], height=q["height"], device="cpu")
+    ref_knobs = q["reference"]
+    ref_settings = replace(base, method=ref_knobs["method"], precision=ref_knobs["precision"], tolerance=ref_knobs["tolerance"], samples=1)
+    ref = render(scene, ref_settings, aovs=("fate",))
+    tiers, aa_ref = {}, None
+    for name in BUDGETS_255:
+        s = replace(base, **tier_knobs(name))
+        tiers[name] = render(scene, s, aovs=("fate",))
+        if s.samples > 1 and aa_ref is None:
+            aa_ref = render(scene, replace(ref_settings, samples=EDGE_REFERENCE_SAMPLES), aovs=()).beauty
+    return ref, aa_ref, tiers
 
 
 def test_holdout_scene_is_not_a_sweep_scene():
     h = holdout_scene()
     for s in static_scenes().values():
         assert (h.spin, h.camera.r, h.camera.theta) != (s.spin, s.camera.r, s.camera.theta)
+    assert load_quality()["holdout_scene"]["spin"] == h.spin
 
 
 @pytest.mark.parametrize("name", [n for n in PRESET_NAMES if n in BUDGETS_255])
-def test_shipped_preset_error_holds_on_the_held_out_scene(name):
-    """Against the supersampled reference where the preset has edge samples (as the sweep chose
-    them), else the one-ray reference; final: no fate changed off the edges either."""
-    q = load_quality()
-    p = q["presets"][name]
-    h = p["holdout"]
-    assert q["holdout_scene"]["spin"] == holdout_scene().spin
-    err = h["supersampled_mean_abs"] if p["knobs"].get("samples", 1) > 1 else h["srgb_mean_abs"]
-    assert 255 * err <= p["budget_255"], (name, 255 * err, p["budget_255"])
+def test_each_tier_keeps_its_budget_on_the_held_out_scene(holdout, name):
+    ref, aa_ref, tiers = holdout
+    got = tiers[name]
+    against = aa_ref if tier_knobs(name)["samples"] > 1 else ref.beauty
+    err = float(np.abs(_srgb(got.beauty) - _srgb(against)).mean())
+    assert 255.0 * err <= BUDGETS_255[name], (name, 255.0 * err, BUDGETS_255[name])
     if name == "final":
-        assert h["fate_mismatch_off_edge"] == 0.0
-    assert h["holds"] is True
+        changed = (got.aovs["fate"] != ref.aovs["fate"]) & _one_fate_around(ref.aovs["fate"])
+        assert not changed.any(), int(changed.sum())
 
 
-def test_shipped_presets_keep_their_order_on_the_held_out_scene():
-    q = load_quality()
-    err = {n: q["presets"][n]["holdout"]["supersampled_mean_abs"] for n in PRESET_NAMES}
-    cost = {n: q["presets"][n]["holdout"]["wall_ms"] for n in PRESET_NAMES}
-    assert err["reference"] == min(err.values()) and err["draft"] == max(err.values()), err
-    assert max(cost, key=cost.get) == "reference", cost
+def test_the_tiers_errors_keep_their_order_on_the_held_out_scene(holdout):
+    """Cheaper tiers err more: draft ≥ preview ≥ final against the one-ray reference (as measured
+    here, not as the file says)."""
+    ref, _aa, tiers = holdout
+    err = [float(np.abs(_srgb(tiers[n].beauty) - _srgb(ref.beauty)).mean()) for n in ("draft", "preview", "final")]
+    assert err[0] >= err[1] >= err[2], err
 
 
 # The sweep's command and file: bench/tradeoff.py since the measurements left kernels/ (presets

@@ -230,3 +230,66 @@ def test_frames_converge_to_exact_renders_as_the_lattice_is_refined():
     assert added[0] > added[1] > added[2] > 0.0, added
     orders = [math.log2(a / b) for a, b in zip(added, added[1:])]
     assert min(orders) >= 1.0, (added, orders)
+
+
+class _OneCorner:
+    """The engine's lattice, but every view's cell is the one node ``node`` at weight 1: the
+    engine then draws the view (its own camera, its own redshift) from that node's grid alone."""
+
+    def __init__(self, lattice, node):
+        self._lattice, self._node = lattice, node
+
+    def corners(self, r, theta, s=1):
+        return [(self._node, 1.0)]
+
+    def __getattr__(self, name):
+        return getattr(self._lattice, name)
+
+
+FINE = ViewLattice(0.02, 160)  # nodes close enough that colours are nearly linear in the photon across a cell
+
+
+def test_between_nodes_the_photons_are_blended_not_one_grids():
+    """Between lattice nodes the view shades one photon per pixel blended from the four grids
+    (docs/VIEWPORT.md): its colour is, to second order in the grids' differences, the bilinear
+    blend of the four colours the view gets from each grid alone (made by the engine with one
+    grid, weight 1, the view's own camera). The weights are the closed form of the cell, in
+    (ln r, θ). On disk pixels and on sky pixels each, the blend of the single-grid views is
+    several times nearer the view than any single-grid view is (measured: 0.13 and 0.10 of the
+    nearest; a view that shades one grid's photon is that grid's view there)."""
+    i, j = math.floor(math.log(50.0) / FINE.h_r), math.floor(0.45 * FINE.n_theta - 0.5)  # the cell at r = 50, θ = 0.45π
+    x, y = i + 0.4, j + 0.7  # in cell units (ln r / h_r, θ / h_θ − ½): inside the cell, four unequal weights
+    a, b = x - i, y - j
+    weights = {(i, j): (1 - a) * (1 - b), (i + 1, j): a * (1 - b), (i, j + 1): (1 - a) * b, (i + 1, j + 1): a * b}
+    view = View(math.exp(x * FINE.h_r), (y + 0.5) * FINE.h_theta, 0.4, W, H, 50.0, look=look_matrix(8.0, -4.0, 2.0))
+    engine = ViewportEngine(preset("thesis"), GRID, FINE, max_grids=8)
+    try:
+        res = _ready(engine, view)
+        assert sorted(n for n, _w in res.nodes) == sorted(weights)
+        blended = engine.frame_host(linear=True)[..., :3]
+        alone = {}
+        lattice = engine.lattice
+        try:
+            for node in weights:
+                engine.lattice = _OneCorner(lattice, node)
+                res = engine.update(view)
+                assert res.hit and res.nodes == [(node, 1.0)]
+                alone[node] = engine.frame_host(linear=True)[..., :3]
+        finally:
+            engine.lattice = lattice
+    finally:
+        engine.close()
+    mix = sum(w * alone[n] for n, w in weights.items())
+    fate = render(replace(preset("thesis"), camera=Camera(view.r, view.theta, view.phi)),
+                  RenderSettings(width=W, height=H, projection="pinhole", fov_deg=50.0, look=view.look, precision="float32",
+                                 device="cpu", method="pixel"), aovs=("fate",)).aovs["fate"]  # fmt: skip
+    same = np.ones(fate.shape, dtype=bool)  # away from the edges: the pixel and its 8 neighbours see one fate
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            same &= np.roll(np.roll(fate, dy, 0), dx, 1) == fate
+    same[[0, -1]], same[:, [0, -1]] = False, False
+    for name, where in (("disk", same & (fate == 2)), ("sky", same & (fate == 0))):
+        assert where.sum() > 40, name
+        d_mix = float(np.abs(blended - mix)[where].mean())
+        d_one = min(float(np.abs(blended - alone[n])[where].mean()) for n in weights)
+        assert d_mix < 0.3 * d_one, (name, d_mix, d_one)
