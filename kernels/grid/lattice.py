@@ -599,6 +599,11 @@ class AdaptiveGrid:
             wp.launch(classify_behind_kernel[self.variant.precision], dim=n, inputs=[args, self._refine_dev, self.points], outputs=[state], device=dev)
         if self.dilate_disk_edge and level < self.max_level:
             wp.launch(dilate_disk_edge_kernel, dim=n, inputs=[args, int(self.wrap), state], device=dev)
+        if self.wrap and level == 0 and level < self.max_level:
+            # A 360° grid's level 0 is one row of blocks from pole to pole: its corners are the two
+            # poles' directions only and see nothing between them (judged by them, a grid from
+            # level 0 missed the hole and the disk). Every block refines.
+            state.fill_(REFINED)
 
     # -- host access ----------------------------------------------------------------------------
     def set_points(self, **fields: np.ndarray) -> None:

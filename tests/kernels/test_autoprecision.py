@@ -247,3 +247,30 @@ def test_the_cells_around_the_camera_are_read_and_a_tolerance_by_the_next_looser
     for tol, safe in ((1e-3, True), (1e-4, True), (1e-5, False), (1e-6, False), (2e-3, None)):
         c = choose(AT, replace(EQUIRECT, precision="float32", tolerance=tol), table=table)
         assert c.safe == bool(safe) and (c.predicted_rad is None) == (safe is None), tol
+
+
+def test_a_moving_cameras_pixel_is_smaller_by_its_boost():
+    """A camera moving at β magnifies the ZAMO frame's directions towards its motion by up to
+    γ(1 + β) (docs/MOTION.md): its pixel, and the bound, shrink by that factor."""
+    beta = 0.6
+    moving = replace(AT, camera=Camera(50.0, 1.2, 0.0, velocity=(0.0, 0.0, beta)))
+    c = choose(moving, replace(EQUIRECT, precision="float32", tolerance=1e-3), table=_table({"float32@0.001": 0.0, "float64@1e-10": 0.0}))
+    gamma = 1.0 / math.sqrt(1.0 - beta * beta)
+    assert c.pixel_rad == pytest.approx(PIXEL / (gamma * (1.0 + beta)), rel=1e-12)
+    shift = 0.5 * PIXEL / (gamma * (1.0 + beta)) * 1.01  # within half the camera's pixel at rest, not moving
+    table = _table({"float32@0.001": shift, "float64@1e-10": 0.0})
+    assert choose(AT, replace(EQUIRECT, precision="float32", tolerance=1e-3), table=table).safe
+    assert not choose(moving, replace(EQUIRECT, precision="float32", tolerance=1e-3), table=table).safe
+
+
+def test_auto_keeps_a_given_tolerance_and_says_when_nothing_is_safe():
+    """``auto`` with the user's tolerance chooses the precision alone (judged at that tolerance);
+    where no measured setting is safe it takes the most accurate one and says it is not safe."""
+    table = _table({"float32@0.001": 0.0, "float32@1e-05": 0.0, "float64@1e-10": 0.0})
+    c = choose(AT, replace(EQUIRECT, precision="auto", tolerance=1e-5), table=table)
+    assert (c.precision, c.tolerance, c.safe) == ("float32", 1e-5, True)
+    c = choose(AT, replace(EQUIRECT, precision="auto"), table=table)
+    assert (c.precision, c.tolerance, c.safe) == ("float32", 1e-3, True)  # the cheapest
+    bad = _table({"float32@0.001": PIXEL, "float32@1e-05": PIXEL, "float64@1e-10": PIXEL})
+    c = choose(AT, replace(EQUIRECT, precision="auto"), table=bad)
+    assert (c.precision, c.tolerance, c.safe) == ("float64", 1e-10, False) and c.warning

@@ -82,3 +82,34 @@ def test_min_level_0_from_the_command_line_is_level_0(tiers, capsys):
     argv = BASE + ["--quality", "draft", "--min-level", "0"]
     s = settings_of(argv)
     assert s.min_level == 0 and s.max_level is None
+
+
+def test_an_explicit_precision_is_kept_where_the_tiers_own_is_replaced(tiers, capsys, monkeypatch):
+    """A tier's precision is a default the precision rule may raise for the camera; one given on the
+    command line is the user's: kept, with a warning (kernels/autoprecision.py). float32 at 1e-3
+    moves a 4096x2048 sky by more than half a pixel at r = 50 (safe at 64x32)."""
+    big = ["render", "--width", "4096", "--height", "2048", "--device", "cpu", "--out", "unused.exr"]
+    table = quality._tables[quality.QUALITY_PATH]
+    table["presets"]["reference"]["knobs"] = {"method": "pixel", "precision": "float32", "tolerance": 1e-3}
+    small = settings_of(BASE + ["--quality", "reference"])
+    assert (small.precision, small.tolerance) == ("float32", 1e-3)  # safe here: kept
+    raised = settings_of(big + ["--quality", "reference"])
+    assert (raised.precision, raised.tolerance) != ("float32", 1e-3)
+    capsys.readouterr()
+    for argv in (big + ["--quality", "reference", "--precision", "float32"], big + ["--precision", "float32", "--quality", "reference"]):
+        kept = settings_of(argv)
+        assert (kept.precision, kept.tolerance) == ("float32", 1e-3), argv
+        assert "warning:" in capsys.readouterr().err
+
+
+def test_a_tiers_summary_line_is_its_measurement(monkeypatch):
+    """The one line the panel and the CLI show: the tier's mean time, where it was measured, and its
+    worst error against the supersampled reference in 8-bit levels."""
+    table = {"width": 256, "height": 128, "device": "cpu", "presets": {name: {"knobs": dict(TIER), "summary": {
+        "wall_ms_mean": 37.4, "supersampled_mean_abs_worst": 1.5 / 255.0, "srgb_mean_abs_worst": 3.0 / 255.0}} for name in quality.TIERS}}
+    table["presets"]["final"]["summary"] = {"wall_ms_mean": 102.6, "supersampled_mean_abs_worst": 0.125 / 255.0, "srgb_mean_abs_worst": 1.0}
+    monkeypatch.setitem(quality._tables, quality.QUALITY_PATH, table)
+    assert quality.summary("final") == "103 ms at 256x128 on cpu, error 0.12/255 mean"
+    assert quality.summary("draft") == "37 ms at 256x128 on cpu, error 1.50/255 mean"
+    with pytest.raises(ValueError, match="unknown quality tier"):
+        quality.knobs("best")

@@ -42,6 +42,30 @@ def test_a_path_with_min_level_0_makes_the_still_of_min_level_0():
     assert np.array_equal(frames[0].beauty, still.beauty)
 
 
+@pytest.mark.parametrize("look", [None, (100.0, 20.0, 0.0)], ids=["ahead", "turned"])
+def test_a_grid_from_level_0_sees_what_the_camera_sees(look):
+    """Against the exact per-pixel render of the camera: a 360° grid whose coarsest level is 0 (one
+    row of blocks from pole to pole: its corners are the two poles' directions only) shows the hole
+    and the disk as a grid from the default levels does, within 1/255 mean sRGB of that grid's own
+    error and its fates (measured: from level 0 the hole and the disk were missing: 4 rays, 10.7/255,
+    4.7% of the fates wrong)."""
+    from kernels.io import to_preview
+    from kernels.projection import look_matrix
+
+    scene = replace(preset("thesis"), camera=Camera(50.0, 0.45 * math.pi, 0.3))
+    s = SETTINGS if look is None else replace(SETTINGS, look=look_matrix(*look))
+    exact = render(scene, replace(s, method="pixel"), aovs=("fate",))
+
+    def errors(res):
+        d = to_preview(res.beauty.astype(np.float64)).astype(float) - to_preview(exact.beauty.astype(np.float64)).astype(float)
+        return float(np.abs(d).mean()), float(np.mean(res.aovs["fate"] != exact.aovs["fate"]))
+
+    default = errors(render(scene, s, aovs=("fate",)))
+    for lo in (0, 1, 2):
+        got = errors(render(scene, replace(s, min_level=lo), aovs=("fate",)))
+        assert got[0] <= default[0] + 1.0 and got[1] <= default[1] + 0.005, (lo, got, default)
+
+
 def _key(scene, settings=SETTINGS):
     return content_hash(grid_key(GridSpec.of(resolve_render(scene, settings), settings)))
 
@@ -67,7 +91,8 @@ def test_the_key_changes_with_every_input_of_the_rays_and_no_other():
         "max steps": replace(SETTINGS, max_steps=5000), "min level": replace(SETTINGS, min_level=lo - 1),
         "max level": replace(SETTINGS, max_level=hi - 1), "deform bound": replace(SETTINGS, deform_bound=0.1),
         "projection": replace(SETTINGS, projection="pinhole", width=48), "look": replace(SETTINGS, projection="pinhole", width=48,
-        look=(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)),
+        look=(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)), "fov": replace(SETTINGS, projection="pinhole", width=48, fov_deg=40.0),
+        "shift": replace(SETTINGS, projection="pinhole", width=48, shift_x=0.1),
     }.items():  # fmt: skip
         keys[name] = _key(base, s)
     assert len(set(keys.values()) | {_key(base)}) == len(keys) + 1, keys

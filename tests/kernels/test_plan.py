@@ -65,19 +65,23 @@ def _bake(folder, frames, bound=None, per_grid=None):
     return plan
 
 
-def test_a_key_frame_is_the_still_of_its_camera_at_min_level_0(tmp_path):
-    """Every frame a key frame: each is the still of its camera, bitwise (as half, the EXR's), at
-    the grid levels the settings give — ``min_level = 0`` included, which the default coarsest
-    level would replace with another image."""
-    s0 = replace(SETTINGS, min_level=0)
+@pytest.mark.parametrize("min_level", [None, 0], ids=["default levels", "min_level 0"])
+def test_a_key_frame_is_the_still_of_its_camera_at_min_level_0(tmp_path, min_level):
+    """Every frame a key frame: each is the still of its camera, bitwise (as half, the EXR's), edge
+    samples included, at the grid levels the settings give — ``min_level = 0`` included, which the
+    default coarsest level would replace with another image."""
+    s0 = replace(SETTINGS, min_level=min_level)
     frames = _frames(s0, n=3)
     plan = _bake(tmp_path, frames, per_grid=1)
     assert [g["frame"] for g in plan.grids] == [1, 2, 3]
     for f in (1, 3):
-        still = render(frames[f]["sky"].scene, s0, aovs=()).beauty.astype(np.float16).astype(np.float32)
-        np.testing.assert_array_equal(_pixels(tmp_path / seq.frame_file("sky", f)), still, err_msg=str(f))
-    other = render(frames[1]["sky"].scene, SETTINGS, aovs=()).beauty.astype(np.float16).astype(np.float32)
-    assert not np.array_equal(_pixels(tmp_path / seq.frame_file("sky", 1)), other)
+        still = render(frames[f]["sky"].scene, s0, aovs=())
+        assert still.stats["aa_edge_pixels"] > 50  # (the frame has edges to supersample)
+        np.testing.assert_array_equal(_pixels(tmp_path / seq.frame_file("sky", f)), still.beauty.astype(np.float16).astype(np.float32),
+                                      err_msg=str(f))  # fmt: skip
+    if min_level == 0:
+        other = render(frames[1]["sky"].scene, SETTINGS, aovs=()).beauty.astype(np.float16).astype(np.float32)
+        assert not np.array_equal(_pixels(tmp_path / seq.frame_file("sky", 1)), other)
 
 
 def test_a_frame_carries_its_hash_its_header_and_its_plan_entry(tmp_path):
@@ -187,6 +191,22 @@ def test_a_frames_inputs_alone_make_a_new_plan_and_that_frame_again(tmp_path, tr
         np.testing.assert_array_equal(_pixels(tmp_path / "a" / name), _pixels(tmp_path / "b" / name), err_msg=str(f))
     again = seq.write_plan(str(tmp_path / "a"), brighter, None, 2)  # the same inputs: the same plan, every frame done
     assert again.data["id"] == new.data["id"] and all(seq.frame_is_done(again, f, "sky") for f in again.frames)
+
+
+@pytest.mark.parametrize("change", [{"tolerance": 1e-4}, {"samples": 1}, {"max_steps": 5000}], ids=["tolerance", "samples", "max_steps"])
+def test_frames_of_other_settings_are_their_own_run(tmp_path, change):
+    """A sequence whose settings change after frame 2 is two runs, each scheduled and made with
+    its own frames' settings: frames 3–5 are those of a bake of frames 3–5 alone, bitwise (a
+    frame made with its run's first frame's settings would carry its own content hash)."""
+    frames = _frames()
+    other = _frames(replace(SETTINGS, **change))
+    mixed = {f: (frames[f] if f <= 2 else other[f]) for f in frames}
+    plan = _bake(tmp_path / "a", mixed, per_grid=2)
+    assert [(r["first"], r["last"]) for r in plan.data["runs"]] == [(1, 2), (3, 5)]
+    _bake(tmp_path / "b", {f: other[f] for f in (3, 4, 5)}, per_grid=2)
+    for f in (3, 4, 5):
+        name = seq.frame_file("sky", f)
+        np.testing.assert_array_equal(_pixels(tmp_path / "a" / name), _pixels(tmp_path / "b" / name), err_msg=str(f))
 
 
 def test_a_lost_grid_is_traced_again_where_its_plan_says(tmp_path):

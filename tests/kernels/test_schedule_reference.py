@@ -23,6 +23,7 @@ from kernels import Camera, RenderSettings, preset, render
 from kernels.grid.store import GridMemory
 from kernels.io import to_preview
 from kernels.paths.schedule import PathRenderer, camera_path
+from kernels.quality import DEFAULT_ERROR_BOUND
 from kernels.session import Session
 
 W, H = 64, 32
@@ -101,6 +102,32 @@ def test_the_schedule_is_its_rule_on_exact_renders(sweep):
     assert all(abs(added - BOUND) > 1e-6 for _i, _j, added in decided), decided  # no decision on a tie
     assert len(want) >= 5 and any(j - i >= 4 for i, j in zip(want, want[1:])), want  # the path tests splits and kept spans at several depths
     assert sweep["keys"] == want, (sweep["keys"], decided)
+
+
+def test_with_fewer_probes_the_rule_reads_the_probe_pixels(sweep):
+    """With a sparse set of probe pixels (a quarter here) the rule is the same on the errors of
+    those pixels of the measured frames (the renderer's ``probe_pixels``, drawn once per path);
+    and without a bound the schedule's bound is one 8-bit level (kernels/quality.py)."""
+    scenes, memory, exact = sweep["scenes"], sweep["memory"], sweep["exact"]
+    path = PathRenderer(scenes, SETTINGS, probes=W * H // 4, seed=3, grids=memory)
+    pixels = path.probe_pixels
+    assert len(pixels) == W * H // 4 and len(np.unique(pixels)) == len(pixels)
+
+    def err(frame, k):
+        return float(np.abs(srgb(frame).reshape(-1, 3)[pixels] - srgb(exact[k]).reshape(-1, 3)[pixels]).mean())
+
+    def split(i, j):
+        if j - i < 2:
+            return []
+        m = (i + j) // 2
+        made = render_keys([scenes[i], scenes[m], scenes[j]], [0, 2], memory)
+        added = err(made[1], m) - max(err(_still(sweep, x), x) for x in (i, j))
+        assert abs(added - BOUND) > 1e-6, (i, j, added)
+        return split(i, m) + [m] + split(m, j) if added > BOUND else []
+
+    assert path.schedule(error_bound=BOUND) == sorted({0, N - 1} | set(split(0, N - 1)))
+    assert DEFAULT_ERROR_BOUND == 1.0 / 255.0
+    assert PathRenderer(scenes, SETTINGS, probes=W * H, grids=memory).schedule() == sweep["keys"]
 
 
 def test_every_kept_span_of_the_rendered_path_keeps_the_bound(sweep):
