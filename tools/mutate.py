@@ -1,4 +1,5 @@
-"""Curated mutation testing of the engine's physics, colour, shading and grid rules.
+"""Curated mutation testing of the engine's physics, colour, shading and grid rules, its sequences
+(schedule, stored grids, plans, resume), quality tiers, precision rule, edge classes and viewport blend.
 
 Each mutation is a small, plausible bug: (module file, function, exact source snippet, its
 replacement, description, the test selection that should kill it). They are applied one at a
@@ -67,6 +68,18 @@ T_ORBIT = "tests/kernels/test_grid_store.py::test_an_orbit_needs_one_grid"
 T_PATHS = "tests/kernels/test_paths.py tests/kernels/test_paths_summary.py tests/kernels/test_paths_aa.py"
 T_STEREO = "tests/kernels/test_stereo.py"
 T_AA = "tests/kernels/test_antialias.py tests/kernels/test_antialias_grid.py"
+# Sequences, stored grids, tiers, the precision rule's bound, edge classes, viewport blending:
+# tests against independent references (exact renders, stills, fresh bakes, numpy re-implementations).
+T_SCHED = "tests/kernels/test_schedule_reference.py"
+T_PLAN = "tests/kernels/test_plan.py"
+T_KEYS = "tests/kernels/test_grid_key.py tests/kernels/test_plan.py"
+T_STORE = "tests/kernels/test_grid_store.py tests/kernels/test_plan.py"
+T_CLIQ = "tests/kernels/test_cli_quality.py"
+T_ADDQ = "tests/addon/test_quality.py"
+T_AP = "tests/kernels/test_autoprecision.py"
+T_EDGE = "tests/kernels/test_edge_classes.py"
+T_VIEW = "tests/kernels/test_viewport.py"
+T_FARM = "tests/farm/test_farm_sim.py"
 
 
 @dataclass
@@ -105,7 +118,7 @@ MUTATIONS = [
              "+ two * a2 * cs * sn  # ∂Θ/∂θ", "∂Θ/∂θ: sign of the a² term", T_REF),
     Mutation("G2", "kernels/geodesic.py", "geodesic_rhs", "dph = (a * P * inv_delta - a + b / sin2) * inv_rho2",
              "dph = (a * P * inv_delta + a + b / sin2) * inv_rho2", "dφ/dσ: sign of the −a term", T_REF),
-    Mutation("G3", "kernels/geodesic.py", "land_on_equator", "if wp.abs(dth) <= tol * type(h)(1.0e-3):",
+    Mutation("G3", "kernels/geodesic.py", "land_on_equator_from", "if wp.abs(dth) <= tol * type(h)(1.0e-3):",
              "if wp.abs(dth) <= tol * type(h)(1.0e2):", "disk-crossing stopping tolerance 10⁵× looser",
              T_REF + "::test_disk_hits_land_on_the_equator"),
     Mutation("G4", "kernels/geodesic.py", "escape_direction",
@@ -125,7 +138,7 @@ MUTATIONS = [
     Mutation("G8", "kernels/geodesic.py", "reflect_pole", "return wp.vector(y[0], -th, y[2] + pi, y[3], -y[4])",
              "return wp.vector(y[0], -th, y[2], y[3], -y[4])", "crossing the axis: φ not turned by π",
              T_REF + "::test_rays_through_the_spin_axis_match_reference"),
-    Mutation("G9", "kernels/geodesic.py", "land_on_equator",
+    Mutation("G9", "kernels/geodesic.py", "land_on_equator_from",
              "slope = -ys[4] / kerr_rho2(ys[0], wp.cos(ys[1]) * wp.cos(ys[1]), a)",
              "slope = ys[4] / kerr_rho2(ys[0], wp.cos(ys[1]) * wp.cos(ys[1]), a)",
              "disk landing: Newton slope dθ/dσ with the wrong sign", T_REF + "::test_disk_hits_land_on_the_equator"),
@@ -267,7 +280,7 @@ MUTATIONS = [
     # --- kernels/antialias.py ---------------------------------------------------------------
     Mutation("A1", "kernels/antialias.py", "class_edge_kernel",
              "if (front & (front - 1)) != 0 or (behind & (behind - 1)) != 0:", "if (front & (front - 1)) != 0:",
-             "edge AA ignores mixed images behind a see-through disk", T_AA,
+             "edge AA ignores mixed images behind a see-through disk", T_AA + " " + T_EDGE,
              note="accepted: near-equivalent: such a pixel's class also differs from a neighbour's, which marks it; "
              "measured on the see-through test scene: 262 edge pixels with and without it at 32x16, 3561 → 3553 at "
              "256x128 (mean error against a per-pixel 8x8 reference 1.4e-4 → 1.6e-4)."),
@@ -354,6 +367,174 @@ MUTATIONS = [
     Mutation("B6", "kerr_addon/bridge.py", "file_digest", "key = (os.path.realpath(path), st.st_size, st.st_mtime_ns)",
              "key = (os.path.realpath(path), st.st_size)", "an edited file of the same size keeps its old digest",
              T_HASH),
+    # --- kernels/paths/schedule.py (the error-bound schedule, frames between grids) --------
+    Mutation("PS1", "kernels/paths/schedule.py", "split", "split = error - baseline > error_bound",
+             "split = error - baseline > 1.5 * error_bound", "a span is kept while its middle frame adds up to 1.5 bounds", T_SCHED),
+    Mutation("PS2", "kernels/paths/schedule.py", "split", "baseline = max(self._baseline[i], self._baseline[j])",
+             "baseline = self._baseline[i] + self._baseline[j]", "a span's baseline is the sum of its grids' own errors (spans kept over the bound)", T_SCHED),
+    Mutation("PS3", "kernels/paths/schedule.py", "split", "baseline = max(self._baseline[i], self._baseline[j])",
+             "baseline = min(self._baseline[i], self._baseline[j])", "a span's baseline is the better grid's error (more grids than the bound needs)", T_SCHED),
+    Mutation("PS4", "kernels/paths/schedule.py", "split", "return self.split(i, m, error_bound) + [m] + self.split(m, j, error_bound)",
+             "return [m] + self.split(m, j, error_bound)", "after a split the first half is never judged again", T_SCHED),
+    Mutation("PS5", "kernels/paths/schedule.py", "split", "if j - i < 2 or self.keys[i] == self.keys[j]:",
+             "if j - i < 3 or self.keys[i] == self.keys[j]:", "spans of two steps are kept without a test", T_SCHED),
+    Mutation("PS6", "kernels/paths/schedule.py", "probe_error", "return float(np.abs(got - exact).mean())",
+             "return float(np.abs(got - exact).mean()) / 2.0", "span errors measured at half their size", T_SCHED),
+    Mutation("PS7", "kernels/paths/schedule.py", "exact_probes", "textures = self._textures(k)", "textures = self._textures(0)",
+             "a span's middle frame judged against the exact trace of the path's first camera", T_SCHED),
+    Mutation("PS8", "kernels/paths/schedule.py", "frame", "bf.generate(alpha, phi - a.built_phi, phi - b.built_phi)",
+             "bf.generate(alpha, phi - b.built_phi, phi - b.built_phi)", "the first grid of a span turned by the second grid's φ offset", T_SCHED),
+    Mutation("PS9", "kernels/paths/schedule.py", "frame", "phi = self.scenes[k].camera.phi", "phi = self.scenes[i].camera.phi",
+             "every frame of a span turned to its first key frame's φ", T_SCHED),
+    Mutation("PS10", "kernels/paths/schedule.py", "_alpha", "e = np.array([math.log(ck.r / ci.r), ck.theta - ci.theta])",
+             "e = np.array([math.log(ck.r / ci.r), 0.0])", "where a frame lies between its grids: its θ ignored", T_SCHED),
+    Mutation("PS11", "kernels/paths/schedule.py", "_alpha", "d = np.array([math.log(cj.r / ci.r), cj.theta - ci.theta])",
+             "d = np.array([cj.r / ci.r - 1.0, cj.theta - ci.theta])", "where a frame lies between its grids: the segment linear in r, not ln r", T_SCHED),
+    Mutation("PS12", "kernels/paths/schedule.py", "_alpha",
+             "return float(np.clip(e @ d / n2, 0.0, 1.0)) if n2 > 0.0 else (k - i) / (j - i)", "return (k - i) / (j - i)",
+             "where a frame lies between its grids: by its frame number, not its camera", T_SCHED),
+    Mutation("PS13", "kernels/paths/schedule.py", "render", "last = j if j == keys[-1] else j - 1", "last = j - 1",
+             "the path's last frame is never rendered", T_SCHED),
+    Mutation("PS14", "kernels/paths/schedule.py", "schedule", "keys = sorted(set(range(0, n, frames_per_grid)) | {n - 1})",
+             "keys = sorted(set(range(0, n, frames_per_grid)))", "frames per grid: no grid at the last frame", T_SCHED),
+    Mutation("PS15", "kernels/paths/schedule.py", "grid", "same = [g for x, g in self.grids.items() if self.keys[x] == key]",
+             "same = [g for x, g in self.grids.items() if x <= k]", "a key frame reuses an earlier key frame's grid whatever its key", T_SCHED),
+    # --- kernels/paths/plan.py (a sequence's plan, its frames' headers, resume) -------------
+    Mutation("PL1", "kernels/paths/plan.py", "plan_id", '"bound": error_bound, ', "",
+             "a plan kept when only its error bound changed", T_PLAN),
+    Mutation("PL2", "kernels/paths/plan.py", "plan_id", "{layer: inp.content_hash for layer, inp in v.items()}", "sorted(v)",
+             "a plan keyed on its frame numbers, not its frames' inputs", T_PLAN),
+    Mutation("PL3", "kernels/paths/plan.py", "frame_is_done",
+             "header.get(HASH_KEY) == plan.frame_hash(frame, layer) and header.get(SEQUENCE_KEY)",
+             "header.get(HASH_KEY) == plan.frame_hash(frame, layer) or header.get(SEQUENCE_KEY)",
+             "a frame counts as done when its hash or its plan entry matches", T_PLAN),
+    Mutation("PL4", "kernels/paths/plan.py", "write_plan", 'if old.data.get("id") == pid:', 'if old.data.get("frame_start") == order[0]:',
+             "an existing plan of the same first frame is kept whatever its inputs", T_PLAN),
+    Mutation("PL5", "kernels/paths/plan.py", "_write_frame", "bf = made.renderer.frame(frame - i, 0, j - i)",
+             "bf = made.renderer.frame(frame - i, 0, j - i, antialias=False)", "stored-grid frames without their edge samples", T_PLAN),
+    Mutation("PL6", "kernels/paths/plan.py", "ensure_grid", 'folder.put(entry["key"], grid)', "pass",
+             "a grid the frames step traces is not stored (traced again by every span)", T_PLAN),
+    Mutation("PL7", "kernels/paths/plan.py", "_settings_key", 'if f.name not in ("device", "look")}',
+             'if f.name not in ("device", "look", "samples")}', "frames of other edge samples share a run (made with the run's first frame's)", T_PLAN),
+    Mutation("PL8", "kernels/paths/plan.py", "bake_frames", "if not frame_is_done(plan, f, layer):", "if True:",
+             "resume makes every frame again", T_PLAN),
+    # --- kernels/grid/key.py, store.py (what a stored grid is filed and found under) ---------
+    Mutation("GK1", "kernels/grid/key.py", "grid_key", '        "max_steps": res.max_steps,\n', "",
+             "a stored grid is keyed without the step limit", T_KEYS),
+    Mutation("GK2", "kernels/grid/key.py", "grid_key", 'if f.name != "phi"}', 'if f.name not in ("phi", "theta")}',
+             "a stored grid is keyed without the camera's θ", T_KEYS),
+    Mutation("GK3", "kernels/grid/key.py", "grid_key", '"levels": [grid.min_level, grid.max_level],', '"levels": [grid.max_level],',
+             "a stored grid is keyed without its coarsest level", T_KEYS),
+    Mutation("GK4", "kernels/grid/key.py", "grid_key", '        "disk_radii": list(res.disk_radii) if res.disk_radii is not None else None,\n', "",
+             "a stored grid is keyed without the disk's radii", T_KEYS),
+    Mutation("GK5", "kernels/grid/key.py", "grid_key", '        "precision": grid.variant.precision,\n', "",
+             "a stored grid is keyed without its precision", T_KEYS),
+    Mutation("GK6", "kernels/grid/key.py", "grid_key", "for f in dataclasses.fields(grid.projection)}",
+             'for f in dataclasses.fields(grid.projection) if f.name != "fov_deg"}', "a stored grid is keyed without the lens's field of view", T_KEYS),
+    Mutation("GK7", "kernels/grid/key.py", "grid_levels", "lo if settings.min_level is None else settings.min_level", "(settings.min_level or lo)",
+             "min_level = 0 read as the default coarsest level", T_KEYS),
+    Mutation("GK8", "kernels/grid/key.py", "grid_levels", "hi if settings.max_level is None else settings.max_level", "hi",
+             "max_level of the settings ignored", T_KEYS),
+    Mutation("GK9", "kernels/grid/key.py", "content_hash", "json.dumps(key, sort_keys=True)", "json.dumps(sorted(key))",
+             "a grid's hash of its key's names, not its values (every grid one file)", T_KEYS),
+    Mutation("GS1", "kernels/grid/store.py", "load", 'if content_hash(meta["key"]) != content_hash(want):', "if False:",
+             "a stored grid loaded whatever key it was saved under", T_STORE),
+    Mutation("GS2", "kernels/grid/store.py", "load", 'grid.built_phi = float(meta["phi"])', "grid.built_phi = 0.0",
+             "a loaded grid forgets the φ it was traced at (its frames turned wrongly)", T_STORE),
+    Mutation("GS3", "kernels/grid/store.py", "GridMemory.put", "while self.max_grids is not None and len(self._grids) > self.max_grids:",
+             "while self.max_grids is not None and len(self._grids) >= self.max_grids:",
+             "a grid memory keeps one grid fewer than asked (the frames step loads grids again)", T_FARM),
+    # --- kernels/quality.py, kernels/cli.py (--quality and explicit flags) ------------------
+    Mutation("Q1", "kernels/quality.py", "knobs", "out = {k: given.get(k) for k in KNOBS}", "out = dict(given)",
+             "a tier leaves the knobs it does not name at their old values", T_CLIQ + " " + T_ADDQ),
+    Mutation("Q2", "kernels/quality.py", "knobs", 'out["samples"] = int(given.get("samples", 1))', 'out["samples"] = int(given.get("samples", 4))',
+             "a tier without edge samples gets 4", T_CLIQ + " " + T_ADDQ),
+    Mutation("Q3", "kernels/cli.py", "apply_quality", "explicit = vars(given.parse_known_args(argv[1:])[0])",
+             "explicit = vars(given.parse_known_args(argv[2:])[0])", "the flag right after the command loses to --quality", T_CLIQ),
+    Mutation("Q4", "kernels/cli.py", "apply_quality", "if knob not in explicit:", "if knob not in explicit or value is not None:",
+             "--quality wins over an explicit flag for every knob the tier names", T_CLIQ),
+    Mutation("Q5", "kernels/cli.py", "_settle_precision",
+             'if getattr(args, "quality", None) and "precision" not in getattr(args, "quality_explicit", ()):',
+             'if getattr(args, "quality", None):', "with --quality an explicit unsafe precision is replaced, not kept and warned about", T_CLIQ),
+    Mutation("Q6", "kernels/cli.py", "main", "apply_quality(args, sys.argv[1:] if argv is None else argv)",
+             "apply_quality(args, sys.argv[1:])", "the explicit flags read from the process's argv, not the command's", T_CLIQ),
+    # --- kerr_addon (the add-on's Quality tier and its knobs) --------------------------------
+    Mutation("AQ1", "kerr_addon/bridge.py", "set_quality_knobs", 'k.samples = int(knobs["samples"])', "pass",
+             "the add-on's tier leaves the edge samples as they were", T_ADDQ),
+    Mutation("AQ2", "kerr_addon/bridge.py", "set_quality_knobs", ', ("deform_bound", "deform_bound_auto", "deform_bound")', "",
+             "the add-on's tier leaves the deformation bound as it was", T_ADDQ),
+    Mutation("AQ3", "kerr_addon/bridge.py", "set_quality_knobs", "if knobs[knob] is not None:", "if knobs[knob]:",
+             "the add-on's tier leaves a knob it sets to 0 (min_level 0) at its old value", T_ADDQ),
+    Mutation("AQ4", "kerr_addon/bridge.py", "set_quality_knobs", "setattr(k, auto, knobs[knob] is None)",
+             "setattr(k, auto, getattr(k, auto) and knobs[knob] is None)", "the add-on's tier never turns a knob's Auto back on", T_ADDQ),
+    Mutation("AQ5", "kerr_addon/bridge.py", "bake_input", "min_level=None if k.grid_min_level_auto else int(k.grid_min_level),",
+             "min_level=None if k.grid_min_level_auto else (int(k.grid_min_level) or None),", "the add-on's coarsest level 0 baked as the default", T_ADDQ),
+    Mutation("AQ6", "kerr_addon/bridge.py", "bake_input", "deform_bound=None if k.deform_bound_auto else float(k.deform_bound),",
+             "deform_bound=None,", "the add-on's deformation bound never reaches the bake", T_ADDQ),
+    # --- kernels/autoprecision.py (the rule's bound: half a pixel) -----------------------------
+    Mutation("AP4", "kernels/autoprecision.py", "choose", "safe = err is not None and err <= bound", "safe = err is not None and err < bound",
+             "a setting that moves the image by exactly half a pixel is not safe", T_AP),
+    Mutation("AP5", "kernels/autoprecision.py", "<module>", "PIXEL_FRACTION = 0.5", "PIXEL_FRACTION = 0.75",
+             "the rule's bound three quarters of a pixel", T_AP),
+    Mutation("AP6", "kernels/autoprecision.py", "choose", "if err is not None and err <= bound:", "if err is not None and err <= 2.0 * bound:",
+             "the automatic choice accepts a setting that moves the image by up to a whole pixel", T_AP),
+    Mutation("AP7", "kernels/autoprecision.py", "_bracket", "return min(lo, hi), max(lo, hi)", "return lo, lo",
+             "only the matrix cell below the camera is read (not the bracketing ones)", T_AP),
+    Mutation("AP8", "kernels/autoprecision.py", "choose", 'if safe or source == "explicit":', 'if safe or source != "auto":',
+             "a tier's unsafe precision kept (with a warning) instead of raised", T_AP + " " + T_CLIQ),
+    Mutation("AP9", "kernels/autoprecision.py", "predicted_error",
+             'if w["fate_off_edge"] > 0.0 or w["unresolved_excess"] > 0.0 or w["nonfinite"]:', 'if w["nonfinite"]:',
+             "a setting that changed fates off the edges in the matrix is judged by its image shift alone", T_AP),
+    # --- kernels/antialias.py (edge classes) -------------------------------------------------
+    Mutation("E1", "kernels/antialias.py", "class_edge_kernel", "ny = y + wp.where(q == 2, -1, wp.where(q == 3, 1, 0))",
+             "ny = y + wp.where(q == 2, -1, 0)", "grid edge classes: the pixel below is not compared", T_EDGE),
+    Mutation("E2", "kernels/antialias.py", "class_edge_kernel", "if classes[ny * w + nx] != c:",
+             "if (classes[ny * w + nx] & 255) != (c & 255):", "grid edge classes: neighbours compared in front of a see-through disk only", T_EDGE),
+    Mutation("E3", "kernels/antialias.py", "class_edge_kernel", "nx = (nx + w) % w", "nx = nx",
+             "grid edge classes: a 360° image's seam not wrapped", T_EDGE),
+    Mutation("E4", "kernels/antialias.py", "image_class", "bit += 1", "bit += 0",
+             "edge classes: the disk's image order (photon rings) not told apart", T_EDGE),
+    Mutation("E5", "kernels/antialias.py", "record_class", "(1 << (8 + image_class(r.behind_fate, r.behind_hit)))",
+             "(1 << (8 + image_class(r.behind_fate, r.hit)))", "edge classes: the image behind a see-through disk given the front hit's order", T_EDGE),
+    Mutation("E6", "kernels/antialias.py", "grid_class_kernel", "record_class(r0) | record_class(r1) | record_class(r2) | record_class(r3)",
+             "record_class(r0) | record_class(r1) | record_class(r2)", "a grid pixel's class without its block's fourth corner", T_EDGE),
+    Mutation("E7", "kernels/antialias.py", "edge_kernel", "for dy in range(-1, 2):", "for dy in range(0, 1):",
+             "per-pixel edges: the rows above and below not compared", T_EDGE),
+    Mutation("E8", "kernels/antialias.py", "edge_kernel", "if rays[n].fate != f or rays[n].behind_fate != b:", "if rays[n].fate != f:",
+             "per-pixel edges: what lies behind a see-through disk not compared", T_EDGE + " " + T_AA),
+    # --- kernels/viewport/frame.py (the blend between lattice nodes) -------------------------
+    Mutation("VF1", "kernels/viewport/frame.py", "view_kernel", "b = b_sum * inv", "b = b1",
+             "viewport: the disk shaded with one grid's photon b (its redshift) between nodes", T_VIEW),
+    Mutation("VF2", "kernels/viewport/frame.py", "view_kernel", "v_c = v_c + wk * sky_vec(th, ph)", "v_c = v_c + sky_vec(th, ph)",
+             "viewport: sky directions blended with equal weights", T_VIEW),
+    Mutation("VF3", "kernels/viewport/frame.py", "view_kernel", "cov = cov + wk * cov_k", "cov = cov + cov_k",
+             "viewport: fate coverages summed unweighted", T_VIEW),
+    Mutation("VF4", "kernels/viewport/frame.py", "view_kernel", "rq[q] = rq_sum[q] * inv", "rq[q] = rq1[q]",
+             "viewport: the disk footprint's corners from one grid", T_VIEW),
+    Mutation("PS16", "kernels/paths/schedule.py", "_probe_looks", "looks.numpy()[self.probe_pixels]",
+             "looks.numpy()[: len(self.probe_pixels)]", "the exact probes traced for other pixels than the frames are read at", T_SCHED),
+    Mutation("LV1", "kernels/grid/lattice.py", "classify", "if self.wrap and level == 0 and level < self.max_level:",
+             "if False:", "a 360° grid from level 0 judged by its pole corners alone (misses the hole and the disk)",
+             "tests/kernels/test_grid_key.py"),
+    # --- the examples of docs/MUTATION.md's audit (the bug classes the tests above were written for) ---
+    Mutation("X1", "kernels/paths/schedule.py", "frame", "bf.generate(alpha, phi - a.built_phi, phi - b.built_phi)",
+             "bf.generate(alpha, phi - a.built_phi, phi - a.built_phi)", "the second grid of a span turned by the first grid's φ offset", T_SCHED),
+    Mutation("X2", "kernels/grid/key.py", "grid_key", '        "tolerance": res.tolerance,\n', "",
+             "a stored grid reused although traced at another tolerance", T_KEYS),
+    Mutation("X3", "kernels/paths/plan.py", "plan_id", '"frames_per_grid": frames_per_grid,', "",
+             "a plan kept when only its frames per grid changed", T_PLAN),
+    Mutation("X4", "kernels/paths/plan.py", "frame_is_done",
+             " and header.get(SEQUENCE_KEY) == plan.sequence_entry(frame, layer)", "",
+             "a stored frame kept after its plan changed", T_PLAN),
+    Mutation("X5", "kerr_addon/bridge.py", "set_quality_knobs", '("tolerance", "tolerance_auto", "tolerance"), ', "",
+             "the add-on's tier leaves the tolerance at its old value", T_ADDQ),
+    Mutation("X6", "kernels/autoprecision.py", "choose", "bound = PIXEL_FRACTION * pixel", "bound = pixel",
+             "automatic precision accepts a setting that moves the image by up to a whole pixel", T_AP),
+    Mutation("X7", "kernels/antialias.py", "class_edge_kernel", "ny = y + wp.where(q == 2, -1, wp.where(q == 3, 1, 0))", "ny = y",
+             "grid frames' edge classes ignore vertical neighbours", T_EDGE),
+    Mutation("X8", "kernels/viewport/frame.py", "view_kernel",
+             "hc = wp.vector(h_sum[0] * inv, wrap_2pi(ph_ref + h_sum[1] * inv), h_sum[2] * inv, h_sum[3] * inv)", "hc = h1",
+             "the viewport shades the disk between lattice nodes with one grid's photon", T_VIEW),
 ]
 
 
@@ -362,7 +543,8 @@ MUTATIONS = [
 
 
 def _function_segment(source: str, name: str):
-    """(start, end) character offsets of function ``name`` in ``source`` (first match), else None."""
+    """(start, end) character offsets of function ``name`` in ``source`` (first match), else None;
+    ``Class.method`` names a method of one class (where several classes define the name)."""
     if name == "<module>":
         return 0, len(source)
     tree = ast.parse(source)
@@ -370,7 +552,13 @@ def _function_segment(source: str, name: str):
     offsets = [0]
     for ln in lines:
         offsets.append(offsets[-1] + len(ln))
-    for node in ast.walk(tree):
+    scope = tree
+    if "." in name:
+        cls, name = name.split(".", 1)
+        scope = next((n for n in ast.walk(tree) if isinstance(n, ast.ClassDef) and n.name == cls), None)
+        if scope is None:
+            return None
+    for node in ast.walk(scope):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name == name:
             start = node.decorator_list[0].lineno if node.decorator_list else node.lineno
             return offsets[start - 1], offsets[node.end_lineno]
@@ -380,8 +568,9 @@ def _function_segment(source: str, name: str):
 def locate(root: Path, m: Mutation):
     """(path relative to root, absolute offset of the snippet) or (None, reason)."""
     candidates = [m.file] + sorted(
-        str(p.relative_to(root)) for p in (root / "kernels").rglob("*.py") if str(p.relative_to(root)) != m.file
-    )
+        str(p.relative_to(root)) for top in ("kernels", "kerr_addon", "bench") for p in (root / top).rglob("*.py")
+        if str(p.relative_to(root)) != m.file
+    )  # fmt: skip
     reasons = []
     for rel in candidates:
         path = root / rel
@@ -535,8 +724,12 @@ def markdown(report) -> str:
         "`tools/mutate.py`). Each mutant is a small plausible bug applied to a temporary copy of the",
         "repository; its test selection ran there (see the tool's docstring). Scope: kernels/ (metric,",
         "geodesic, disk, color, shading per-hit functions, grid refinement rule, frame interpolation,",
-        "blends between grids and the shadow stretch, stereo eyes, edge anti-aliasing) and what a bake is",
-        "keyed on (kerr_addon/bridge.py, bake.py), and a benchmark that once timed the wrong renders (bench/grid.py).",
+        "blends between grids and the shadow stretch, stereo eyes, edge anti-aliasing and its edge classes),",
+        "sequences (the error-bound schedule, frames between grids, stored grids' keys, plans, frame headers",
+        "and resume), quality tiers in the CLI and the add-on, the precision rule's bound, the viewport's",
+        "blend between lattice nodes, what a bake is keyed on (kerr_addon/bridge.py, bake.py), and a",
+        "benchmark that once timed the wrong renders (bench/grid.py). Entries X1–X8 are the bug classes of",
+        "an audit whose unseen mutants the suite once let pass (52% caught); the others are this list's own.",
         "Re-anchor after a refactor with `python tools/mutate.py --check`.",
         "",
         f"Last run: {report['created']} on `{report['host']}`, Python {report['python']}, warp {report['warp']}.",

@@ -78,7 +78,7 @@ def test_a_frames_task_loads_the_grids_the_simulation_counts(tmp_path, monkeypat
     chunk's spans once: as many loads as the simulation charges the task."""
     from kernels import Camera, RenderSettings, preset
     from kernels.api import camera_path
-    from kernels.grid import store
+    from kernels.grid import AdaptiveGrid, store
     from kernels.paths import plan as seq
 
     n, k, chunk = 12, 4, 5
@@ -87,14 +87,17 @@ def test_a_frames_task_loads_the_grids_the_simulation_counts(tmp_path, monkeypat
               for f, cam in enumerate(camera_path(Camera(50.0, 1.4, 0.0), Camera(30.0, 1.3, 1.0), n))}  # fmt: skip
     plan = seq.write_plan(str(tmp_path), frames, None, k)
     seq.bake_grids(plan)
-    loads = []
+    loads, traced = [], []
     real = store.load
     monkeypatch.setattr(store, "load", lambda path, grid: loads.append(path) or real(path, grid))
+    build = AdaptiveGrid.build
+    monkeypatch.setattr(AdaptiveGrid, "build", lambda self, *a, **kw: traced.append(self) or build(self, *a, **kw))
     got = []
     for a in range(0, n, chunk):
         loads.clear()
         seq.bake_frames(seq.load_plan(str(tmp_path)), a, min(a + chunk, n) - 1)
         got.append(len(loads))
+    assert traced == []  # the frames step loads the stored grids: it traces none
     grid_load = 1.0
     files = {"cpu_file_s": {**COUNTING["cpu_file_s"], "grid_load": grid_load}}
     sim = farm_sim.job_tasks(n, math.ceil((n - 1) / k) + 1, 1, False, files, 0.0, chunk, 1, frames_per_grid=k)[1]

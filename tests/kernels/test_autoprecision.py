@@ -274,3 +274,17 @@ def test_auto_keeps_a_given_tolerance_and_says_when_nothing_is_safe():
     bad = _table({"float32@0.001": PIXEL, "float32@1e-05": PIXEL, "float64@1e-10": PIXEL})
     c = choose(AT, replace(EQUIRECT, precision="auto"), table=bad)
     assert (c.precision, c.tolerance, c.safe) == ("float64", 1e-10, False) and c.warning
+
+
+@pytest.mark.parametrize("flaw", ["fate_off_edge", "unresolved_excess", "nonfinite"])
+def test_a_setting_that_changed_fates_is_not_safe_whatever_its_shift(flaw):
+    """A matrix cell where the setting changed a fate off the edges, left more rays unresolved than
+    the reference or gave a non-finite value rules it out (however little the image moved)."""
+    table = _table({"float32@0.001": 0.0, "float64@1e-10": 0.0})
+    table["worst"]["float32@0.001"][0][1][flaw] = 1 if flaw == "nonfinite" else 1e-4
+    c = choose(AT, replace(EQUIRECT, precision="float32", tolerance=1e-3), table=table)
+    assert not c.safe and c.predicted_rad == math.inf, c
+    auto = choose(AT, replace(EQUIRECT, precision="auto"), table=table)
+    assert (auto.precision, auto.tolerance, auto.safe) == ("float64", 1e-10, True)
+    clean = _table({"float32@0.001": 0.0, "float64@1e-10": 0.0})
+    assert choose(AT, replace(EQUIRECT, precision="float32", tolerance=1e-3), table=clean).safe

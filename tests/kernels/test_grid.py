@@ -169,21 +169,26 @@ def test_disk_rules():
 
 
 def test_equirect_wrap_and_disk_edge_dilation():
-    """Column W is column 0; blocks next to a disk-edge block are refined too."""
-    settings = RenderSettings(width=8, height=2)  # 360°: level 0 = 4 blocks of 2×2 px, lattice 8×3
+    """Column W is column 0; blocks next to a disk-edge block are refined too. (Level 1 of an 8×4
+    360° grid: 2 rows of 4 blocks of 2×2 px, lattice 8×5; level 0, one row of blocks from pole to
+    pole whose corners are the poles' two directions, refines whatever its corners see.)"""
+    settings = RenderSettings(width=8, height=4)
     for dilate, expected in ((False, [LEAF, REFINED_DISK_EDGE, REFINED_DISK_EDGE, LEAF]), (True, [REFINED] + [REFINED_DISK_EDGE] * 2 + [REFINED])):
-        grid = AdaptiveGrid(_tracer(), settings, 0, 1, 1.0, dilate_disk_edge=dilate)
+        grid = AdaptiveGrid(_tracer(), settings, 0, 2, 1.0, dilate_disk_edge=dilate)
         f = np.full((grid.gh, grid.gw), HORIZON, np.int32)
-        f[:, 4] = DISK  # shared by blocks 1 and 2
+        f[:, 4] = DISK  # shared by blocks 1 and 2 of each row
         grid.set_points(fate=f.ravel())
         grid.classify(0)
-        assert grid.level_state(0).numpy().tolist() == expected
+        assert grid.level_state(0).numpy().tolist() == [REFINED, REFINED]  # all horizon at its corners
+        grid.classify(1)
+        assert grid.level_state(1).numpy().tolist() == expected * 2
     f = np.full((grid.gh, grid.gw), HORIZON, np.int32)
     f[:, 0] = ESCAPED  # the right edge of block 3 is column 0
-    grid = AdaptiveGrid(_tracer(), settings, 0, 1, 1.0)
+    grid = AdaptiveGrid(_tracer(), settings, 0, 2, 1.0)
     grid.set_points(fate=f.ravel())
     grid.classify(0)
-    assert grid.level_state(0).numpy().tolist() == [REFINED, LEAF, LEAF, REFINED]
+    grid.classify(1)
+    assert grid.level_state(1).numpy().tolist() == [REFINED, LEAF, LEAF, REFINED] * 2
 
 
 def test_trace_into_preallocated_batch():

@@ -122,3 +122,37 @@ def test_the_key_of_the_settings_is_the_built_grids():
 def test_a_bad_deform_bound_is_refused_before_a_trace():
     with pytest.raises(ValueError, match="deform_bound must be a finite number"):
         GridSpec.of(resolve_render(preset("thesis"), SETTINGS), replace(SETTINGS, deform_bound=float("nan")))
+
+
+def _derived(scene, settings):
+    spec = GridSpec.of(resolve_render(scene, settings), settings)
+    return spec.deform_bound, spec.disk_bound, spec.resolved.tolerance
+
+
+# Pairs that differ in one input of the rays alone while every bound the key derives from the
+# camera and the settings stays the same (so that the input itself must be in the key).
+NEAR_DISK = replace(preset("thesis"), camera=Camera(20.0, 0.490 * math.pi, 0.3))  # inside the disk's radii: the disk bound's distance is 1 M
+PINHOLE = replace(SETTINGS, projection="pinhole", width=48, deform_bound=0.01)
+PAIRS = {
+    "camera theta": ((NEAR_DISK, SETTINGS), (replace(NEAR_DISK, camera=replace(NEAR_DISK.camera, theta=0.495 * math.pi)), SETTINGS)),
+    "precision": ((preset("thesis"), replace(SETTINGS, tolerance=1e-6)), (preset("thesis"), replace(SETTINGS, precision="float64", tolerance=1e-6))),
+    "fov": ((preset("thesis"), PINHOLE), (preset("thesis"), replace(PINHOLE, fov_deg=40.0))),
+    "shift": ((preset("thesis"), PINHOLE), (preset("thesis"), replace(PINHOLE, shift_y=0.05))),
+}
+
+
+@pytest.mark.parametrize("name", list(PAIRS))
+def test_one_input_alone_changes_the_key_and_traces_again(name):
+    """Each pair differs in that input alone (the derived bounds and the tolerance agree): the keys
+    differ, and a path of the second finds no grid of the first in a grid source that holds it."""
+    from kernels.grid.store import GridMemory
+
+    (sa, a), (sb, b) = PAIRS[name]
+    assert _derived(sa, a) == _derived(sb, b), name
+    assert _key(sa, a) != _key(sb, b)
+    memory = GridMemory()
+    first = PathRenderer([sa], a, grids=memory)
+    first.grid(0)
+    second = PathRenderer([sb], b, grids=memory)
+    second.grid(0)
+    assert len(first.report.grid_ms) == len(second.report.grid_ms) == 1  # traced again, not found
