@@ -516,6 +516,11 @@ MUTATIONS = [
     Mutation("LV1", "kernels/grid/lattice.py", "classify", "if self.wrap and level == 0 and level < self.max_level:",
              "if False:", "a 360° grid from level 0 judged by its pole corners alone (misses the hole and the disk)",
              "tests/kernels/test_grid_key.py"),
+    Mutation("VF5", "kernels/viewport/frame.py", "view_kernel",
+             "h_sum = h_sum + wk * wp.vector(hc[0], wrap_pi(hc[1] - ph_ref), hc[2], hc[3])",
+             "h_sum = h_sum + wk * wp.vector(hc[0], zero, hc[2], hc[3])", "viewport: the disk hit's φ between nodes the first grid's", T_VIEW),
+    Mutation("VF6", "kernels/viewport/frame.py", "view_kernel", "v = wk * sky_vec(ts[q], ps[q])", "v = sky_vec(ts[q], ps[q])",
+             "viewport: the sky footprint's corner directions blended with equal weights", T_VIEW),
     # --- the examples of docs/MUTATION.md's audit (the bug classes the tests above were written for) ---
     Mutation("X1", "kernels/paths/schedule.py", "frame", "bf.generate(alpha, phi - a.built_phi, phi - b.built_phi)",
              "bf.generate(alpha, phi - a.built_phi, phi - a.built_phi)", "the second grid of a span turned by the first grid's φ offset", T_SCHED),

@@ -27,12 +27,14 @@ from kernels import Camera, RenderSettings, preset, render
 from kernels.enums import Fate
 from kernels.grid.key import grid_levels
 from kernels.paths.schedule import PathRenderer
+from kernels.projection import look_matrix
 
 SCENE = replace(preset("thesis"), camera=Camera(40.0, 0.46 * math.pi, 0.2))
 THROUGH = replace(SCENE, disk=replace(SCENE.disk, opacity=0.5))
 PINHOLE = RenderSettings(width=64, height=32, projection="pinhole", fov_deg=50.0, device="cpu", precision="float32",
                          method="grid", min_level=5, max_level=5)  # fmt: skip
 EQUIRECT = RenderSettings(width=64, height=32, device="cpu", precision="float32", method="grid", min_level=5, max_level=5)
+SEAM = replace(EQUIRECT, look=look_matrix(180.0, 0.0, 0.0))  # the hole on the 360° image's seam (column W is column 0)
 SAMPLES = 16
 
 
@@ -94,7 +96,8 @@ def _sideways(c: np.ndarray, wraps: bool) -> np.ndarray:
     return np.vstack([neighbours_differ(row[None], wraps) for row in c])
 
 
-@pytest.mark.parametrize("scene, settings", [(SCENE, PINHOLE), (SCENE, EQUIRECT), (THROUGH, PINHOLE)], ids=["pinhole", "equirect", "see-through"])
+@pytest.mark.parametrize("scene, settings", [(SCENE, PINHOLE), (SCENE, EQUIRECT), (SCENE, SEAM), (THROUGH, PINHOLE)],
+                         ids=["pinhole", "equirect", "seam", "see-through"])  # fmt: skip
 def test_grid_frames_supersample_the_pixels_of_the_classification(scene, settings):
     assert grid_levels(settings) == (5, 5)
     grid = PathRenderer([scene], settings).grid(0)  # the grid a still of these settings traces
@@ -114,16 +117,67 @@ def test_grid_frames_supersample_the_pixels_of_the_classification(scene, setting
     assert np.sum(changed & one_image & ~_sideways(classes, wraps)) >= 5
     if scene is THROUGH:
         assert np.sum(changed & ((front & (front - 1)) == 0) & ((behind & (behind - 1)) != 0)) > 0
+    if settings is SEAM:  # edges across the seam: classes of columns 0 and W - 1 differ
+        assert np.sum(classes[:, 0] != classes[:, -1]) >= 2
 
 
-@pytest.mark.parametrize("settings", [PINHOLE, EQUIRECT], ids=["pinhole", "equirect"])
-def test_per_pixel_renders_supersample_the_pixels_of_mixed_neighbourhoods(settings):
+def _ray_fates(scene, settings):
+    """(H, W) fate and fate behind a see-through disk of each pixel's one ray (the tracer's own
+    records of the per-pixel renderer's rays)."""
+    from kernels.pipeline import resolve_render
+    from kernels.projection import Projection
+    from kernels.tracer import Tracer
+
+    res = resolve_render(scene, settings)
+    rays = Tracer(res).trace(Projection.of(settings).pixel_looks(res.variant)).numpy()
+    shape = (settings.height, settings.width)
+    behind = rays["behind_fate"] if "behind_fate" in rays else rays["fate"]  # an opaque disk: what lies behind is the front
+    return rays["fate"].reshape(shape).astype(int), behind.reshape(shape).astype(int)
+
+
+@pytest.mark.parametrize("scene, settings", [(SCENE, PINHOLE), (SCENE, EQUIRECT), (SCENE, SEAM), (THROUGH, PINHOLE)],
+                         ids=["pinhole", "equirect", "seam", "see-through"])  # fmt: skip
+def test_per_pixel_renders_supersample_the_pixels_of_mixed_neighbourhoods(scene, settings):
+    """A 3×3 neighbourhood holding more than one fate, in front or behind a see-through disk."""
     s = replace(settings, method="pixel", min_level=None, max_level=None)
     wraps = settings.projection == "equirect"
-    fate = render(SCENE, s, aovs=("fate",)).aovs["fate"].astype(int)
-    want = pixel_edges(fate, wraps)
-    changed, n, beauty = _supersampled(SCENE, s)
+    fate, behind = _ray_fates(scene, s)
+    assert np.array_equal(fate, render(scene, s, aovs=("fate",)).aovs["fate"].astype(int))  # the render's own rays
+    pair = 4 * fate + behind
+    want = pixel_edges(pair, wraps)
+    changed, n, beauty = _supersampled(scene, s)
     assert n == int(want.sum()) and not np.any(changed & ~want)
     assert np.all(beauty[want & ~changed][:, :3] == 0.0)
-    sideways = np.vstack([pixel_edges(row[None], wraps) for row in fate])  # the same row only
+    sideways = np.vstack([pixel_edges(row[None], wraps) for row in pair])  # the same row only
     assert np.sum(changed & ~sideways) >= 5  # edges found only through the rows above and below
+    if scene is THROUGH:
+        assert np.sum(want & ~pixel_edges(fate, wraps)) > 0  # edges behind the disk alone
+
+
+@pytest.mark.parametrize("projection", ["equirect", "pinhole"])
+def test_the_classification_of_given_classes_is_the_numpy_one(projection):
+    """The device classification (``antialias.class_edge_pixels``) of made-up classes — regions of
+    one image each, pixels holding two images in front or behind, and a region boundary on the
+    360° image's seam (column W − 1 next to column 0) — flags exactly the numpy rule's pixels."""
+    import warp as wp
+
+    from kernels.antialias import class_edge_pixels
+    from kernels.projection import Projection
+
+    w, h = 64, 32
+    rng = np.random.default_rng(5)
+    images = 1 << rng.integers(0, 8, size=(4, 8))  # one image per 8×8 region, in front ...
+    classes = np.repeat(np.repeat(images, 8, 0), 8, 1) | (1 << 8)  # ... and one behind
+    classes[:, : w // 2] = (1 << 2) | (1 << 10)  # the left half one region: its boundary with the right half is on the seam too
+    classes[:, w // 2 :][classes[:, w // 2 :] == classes[0, 0]] = 1 | (1 << 8)
+    spots = rng.random((h, w)) < 0.03
+    classes[spots] |= 1 << 5  # two images in front
+    behind = rng.random((h, w)) < 0.03
+    classes[behind] |= 1 << 12  # two images behind a see-through disk
+    settings = RenderSettings(width=w, height=h, projection=projection, device="cpu")
+    got = class_edge_pixels(wp.array(classes.ravel().astype(np.int32), dtype=wp.int32, device="cpu"), Projection.of(settings))
+    want = np.flatnonzero(grid_edges(classes, projection == "equirect"))
+    assert np.array_equal(got.pixels.numpy(), want)
+    if projection == "equirect":
+        seam_only = grid_edges(classes, True) & ~grid_edges(classes, False)
+        assert seam_only[:, [0, -1]].sum() >= h  # pixels found only across the seam (measured: 51 of 64)

@@ -249,20 +249,32 @@ class _OneCorner:
 FINE = ViewLattice(0.02, 160)  # nodes close enough that colours are nearly linear in the photon across a cell
 
 
-def test_between_nodes_the_photons_are_blended_not_one_grids():
+def _smooth_disk_texture() -> np.ndarray:
+    """A disk texture smooth in both u = φ/2π and v (r): its colour follows the blended hit's φ
+    and r, which the black body's does not (it is axisymmetric)."""
+    v, u = np.meshgrid(np.linspace(0.0, 1.0, 32), np.linspace(0.0, 1.0, 128, endpoint=False), indexing="ij")
+    return np.stack([0.5 + 0.4 * np.sin(2 * np.pi * u), 0.2 + 0.6 * v, 0.5 + 0.4 * np.cos(2 * np.pi * u)], -1).astype(np.float32)
+
+
+@pytest.mark.parametrize("mode", ["blackbody", "texture"])
+def test_between_nodes_the_photons_are_blended_not_one_grids(mode):
     """Between lattice nodes the view shades one photon per pixel blended from the four grids
     (docs/VIEWPORT.md): its colour is, to second order in the grids' differences, the bilinear
     blend of the four colours the view gets from each grid alone (made by the engine with one
     grid, weight 1, the view's own camera). The weights are the closed form of the cell, in
     (ln r, θ). On disk pixels and on sky pixels each, the blend of the single-grid views is
     several times nearer the view than any single-grid view is (measured: 0.13 and 0.10 of the
-    nearest; a view that shades one grid's photon is that grid's view there)."""
+    nearest; a view that shades one grid's photon is that grid's view there). The black-body disk
+    reads the photon's r and redshift; a smooth texture also its φ."""
     i, j = math.floor(math.log(50.0) / FINE.h_r), math.floor(0.45 * FINE.n_theta - 0.5)  # the cell at r = 50, θ = 0.45π
     x, y = i + 0.4, j + 0.7  # in cell units (ln r / h_r, θ / h_θ − ½): inside the cell, four unequal weights
     a, b = x - i, y - j
     weights = {(i, j): (1 - a) * (1 - b), (i + 1, j): a * (1 - b), (i, j + 1): (1 - a) * b, (i + 1, j + 1): a * b}
     view = View(math.exp(x * FINE.h_r), (y + 0.5) * FINE.h_theta, 0.4, W, H, 50.0, look=look_matrix(8.0, -4.0, 2.0))
-    engine = ViewportEngine(preset("thesis"), GRID, FINE, max_grids=8)
+    scene = preset("thesis")
+    if mode == "texture":
+        scene = replace(scene, disk=replace(scene.disk, mode="texture", texture=_smooth_disk_texture()))
+    engine = ViewportEngine(scene, GRID, FINE, max_grids=8)
     try:
         res = _ready(engine, view)
         assert sorted(n for n, _w in res.nodes) == sorted(weights)
@@ -280,7 +292,7 @@ def test_between_nodes_the_photons_are_blended_not_one_grids():
     finally:
         engine.close()
     mix = sum(w * alone[n] for n, w in weights.items())
-    fate = render(replace(preset("thesis"), camera=Camera(view.r, view.theta, view.phi)),
+    fate = render(replace(scene, camera=Camera(view.r, view.theta, view.phi)),
                   RenderSettings(width=W, height=H, projection="pinhole", fov_deg=50.0, look=view.look, precision="float32",
                                  device="cpu", method="pixel"), aovs=("fate",)).aovs["fate"]  # fmt: skip
     same = np.ones(fate.shape, dtype=bool)  # away from the edges: the pixel and its 8 neighbours see one fate
