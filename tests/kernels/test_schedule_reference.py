@@ -163,6 +163,23 @@ def test_frames_between_grids_stay_near_the_exact_render(sweep):
             assert error(frames[k], exact[k]) - own <= 3.0 * BOUND, (i, k, j)
 
 
+def test_scheduling_and_rendering_in_one_pass_makes_the_same_frames(sweep):
+    """``PathRenderer.run`` (the schedule's test frames output rather than made again) gives the
+    key frames and, bitwise, the frames of ``schedule`` then ``render``, in order; by frames per
+    grid as well."""
+    scenes, memory = sweep["scenes"], sweep["memory"]
+    for kw, keys in (({"error_bound": BOUND}, sweep["keys"]), ({"frames_per_grid": 5}, [0, 5, 10, 15, 16])):
+        path = PathRenderer(scenes, SETTINGS, probes=W * H, grids=memory)
+        order, out = [], {}
+        got = path.run(lambda k, res: (order.append(k), out.setdefault(k, res.beauty.copy())), aovs=(), **kw)
+        assert got == keys and order == list(range(N)), kw
+        want = sweep["frames"] if "error_bound" in kw else render_keys(scenes, keys, memory)
+        for k in range(N):
+            assert np.array_equal(out[k], want[k]), (kw, k)
+        if "error_bound" in kw:
+            assert path.report.reused_frames > 0  # test frames were output (not vacuous)
+
+
 def test_frames_per_grid_spaces_the_grids_uniformly(sweep):
     path = PathRenderer(sweep["scenes"], SETTINGS, grids=sweep["memory"])
     for k, want in ((1, list(range(N))), (4, [0, 4, 8, 12, 16]), (5, [0, 5, 10, 15, 16]), (16, [0, 16]), (40, [0, 16])):
