@@ -283,7 +283,8 @@ MUTATIONS = [
              "edge AA ignores mixed images behind a see-through disk", T_AA + " " + T_EDGE,
              note="accepted: near-equivalent: such a pixel's class also differs from a neighbour's, which marks it; "
              "measured on the see-through test scene: 262 edge pixels with and without it at 32x16, 3561 → 3553 at "
-             "256x128 (mean error against a per-pixel 8x8 reference 1.4e-4 → 1.6e-4)."),
+             "256x128 (mean error against a per-pixel 8x8 reference 1.4e-4 → 1.6e-4); on test_edge_classes.py's "
+             "see-through scene (64x32, fully refined) the same edge pixels with and without it."),
     Mutation("A2", "kernels/antialias.py", "box_filter_kernel", "rgba[pixels[e]] = acc / float(kk)",
              "rgba[pixels[e]] = acc / float(kk + 1)", "edge AA box filter divides by k² + 1", T_AA),
     Mutation("A3", "kernels/antialias.py", "subpixel_point", "x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step",
@@ -496,7 +497,10 @@ MUTATIONS = [
     Mutation("E4", "kernels/antialias.py", "image_class", "bit += 1", "bit += 0",
              "edge classes: the disk's image order (photon rings) not told apart", T_EDGE),
     Mutation("E5", "kernels/antialias.py", "record_class", "(1 << (8 + image_class(r.behind_fate, r.behind_hit)))",
-             "(1 << (8 + image_class(r.behind_fate, r.hit)))", "edge classes: the image behind a see-through disk given the front hit's order", T_EDGE),
+             "(1 << (8 + image_class(r.behind_fate, r.hit)))", "edge classes: the image behind a see-through disk given the front hit's order", T_EDGE,
+             note="accepted: near-equivalent: in test_edge_classes.py's see-through scene 209 lattice points see the disk "
+             "twice; the image behind has the other order than the front one at 205 of them and the same at 4: the bug "
+             "relabels the 209 alike, and the 4 lie where classes differ anyway (the same edge pixels with and without it)."),
     Mutation("E6", "kernels/antialias.py", "grid_class_kernel", "record_class(r0) | record_class(r1) | record_class(r2) | record_class(r3)",
              "record_class(r0) | record_class(r1) | record_class(r2)", "a grid pixel's class without its block's fourth corner", T_EDGE),
     Mutation("E7", "kernels/antialias.py", "edge_kernel", "for dy in range(-1, 2):", "for dy in range(0, 1):",
@@ -507,11 +511,17 @@ MUTATIONS = [
     Mutation("VF1", "kernels/viewport/frame.py", "view_kernel", "b = b_sum * inv", "b = b1",
              "viewport: the disk shaded with one grid's photon b (its redshift) between nodes", T_VIEW),
     Mutation("VF2", "kernels/viewport/frame.py", "view_kernel", "v_c = v_c + wk * sky_vec(th, ph)", "v_c = v_c + sky_vec(th, ph)",
-             "viewport: sky directions blended with equal weights", T_VIEW),
+             "viewport: sky directions blended with equal weights", T_VIEW,
+             note="equivalent for an eye at rest: the blended centre direction is read only for a moving eye's sky "
+             "temperature (view_kernel: ``if proj.boost != 0``); the sky's colour comes from the corners' directions "
+             "(VF6, killed)."),
     Mutation("VF3", "kernels/viewport/frame.py", "view_kernel", "cov = cov + wk * cov_k", "cov = cov + cov_k",
              "viewport: fate coverages summed unweighted", T_VIEW),
     Mutation("VF4", "kernels/viewport/frame.py", "view_kernel", "rq[q] = rq_sum[q] * inv", "rq[q] = rq1[q]",
-             "viewport: the disk footprint's corners from one grid", T_VIEW),
+             "viewport: the disk footprint's corners from one grid", T_VIEW,
+             note="accepted: near-equivalent: the corners' (r, φ) set only the texture filter's box: the black-body view "
+             "of test_between_nodes_the_photons_are_blended_not_one_grids is bitwise unchanged, its smooth-texture view "
+             "moves by 0.024/255 mean sRGB (3/255 at most, in 27% of the pixels)."),
     Mutation("RN1", "kernels/paths/schedule.py", "run", "stack += [(m, j), (i, m)]", "stack += [(i, m), (m, j)]",
              "one-pass schedule and render: the right half of a split span first", T_SCHED),
     Mutation("RN2", "kernels/paths/schedule.py", "_take", "bf = self._held.pop((k, k, k), None)", "bf = self._held.pop((i, i, i), None)",

@@ -176,8 +176,9 @@ def test_scheduling_and_rendering_in_one_pass_makes_the_same_frames(sweep):
         want = sweep["frames"] if "error_bound" in kw else render_keys(scenes, keys, memory)
         for k in range(N):
             assert np.array_equal(out[k], want[k]), (kw, k)
-        if "error_bound" in kw:
-            assert path.report.reused_frames > 0  # test frames were output (not vacuous)
+        if "error_bound" in kw:  # every test frame that is an output frame is output, not made again: all
+            # but the middles of the spans that were split (one a key frame beyond the two ends)
+            assert path.report.reused_frames == path.report.test_frames - (len(keys) - 2) > 0
 
 
 def test_frames_per_grid_spaces_the_grids_uniformly(sweep):

@@ -263,11 +263,12 @@ def test_between_nodes_the_photons_are_blended_not_one_grids(mode):
     blend of the four colours the view gets from each grid alone (made by the engine with one
     grid, weight 1, the view's own camera). The weights are the closed form of the cell, in
     (ln r, θ). On disk pixels and on sky pixels each, the blend of the single-grid views is
-    several times nearer the view than any single-grid view is (measured: 0.13 and 0.10 of the
-    nearest; a view that shades one grid's photon is that grid's view there). The black-body disk
-    reads the photon's r and redshift; a smooth texture also its φ."""
+    several times nearer the view than any single-grid view is, and than the four views at equal
+    weights are (measured: at most 0.27 and 0.19 of those; a view that shades one grid's photon is
+    that grid's view there). The black-body disk reads the photon's r and redshift; a smooth
+    texture also its φ."""
     i, j = math.floor(math.log(50.0) / FINE.h_r), math.floor(0.45 * FINE.n_theta - 0.5)  # the cell at r = 50, θ = 0.45π
-    x, y = i + 0.4, j + 0.7  # in cell units (ln r / h_r, θ / h_θ − ½): inside the cell, four unequal weights
+    x, y = i + 0.2, j + 0.8  # in cell units (ln r / h_r, θ / h_θ − ½): inside the cell, four unequal weights
     a, b = x - i, y - j
     weights = {(i, j): (1 - a) * (1 - b), (i + 1, j): a * (1 - b), (i, j + 1): (1 - a) * b, (i + 1, j + 1): a * b}
     view = View(math.exp(x * FINE.h_r), (y + 0.5) * FINE.h_theta, 0.4, W, H, 50.0, look=look_matrix(8.0, -4.0, 2.0))
@@ -304,4 +305,5 @@ def test_between_nodes_the_photons_are_blended_not_one_grids(mode):
         assert where.sum() > 40, name
         d_mix = float(np.abs(blended - mix)[where].mean())
         d_one = min(float(np.abs(blended - alone[n])[where].mean()) for n in weights)
-        assert d_mix < 0.3 * d_one, (name, d_mix, d_one)
+        d_equal = float(np.abs(blended - sum(alone.values()) / 4.0)[where].mean())  # the four grids at equal weights
+        assert d_mix < 0.4 * d_one and d_mix < 0.4 * d_equal, (name, d_mix, d_one, d_equal)
