@@ -538,7 +538,12 @@ MUTATIONS = [
              "h_sum = h_sum + wk * wp.vector(hc[0], wrap_pi(hc[1] - ph_ref), hc[2], hc[3])",
              "h_sum = h_sum + wk * wp.vector(hc[0], zero, hc[2], hc[3])", "viewport: the disk hit's φ between nodes the first grid's", T_VIEW),
     Mutation("VF6", "kernels/viewport/frame.py", "view_kernel", "v = wk * sky_vec(ts[q], ps[q])", "v = sky_vec(ts[q], ps[q])",
-             "viewport: the sky footprint's corner directions blended with equal weights", T_VIEW),
+             "viewport: the sky footprint's corner directions blended with equal weights", T_VIEW,
+             note="accepted: near-equivalent on sky that every grid sees: the node grids' directions there differ by "
+             "less than the filter box, so the mean over the box moves little; measured on the two blend tests' sky "
+             "pixels: 6.8e-5 → 1.1e-4 linear mean from the weighted blend of the single-grid views (FINE lattice), "
+             "1.0e-4 → 1.9e-4 from the node's own grid 3% of a cell from it (the grids' spread there: 3.2e-3, mostly "
+             "the other fates each grid sees at those pixels)."),
     # --- the examples of docs/MUTATION.md's audit (the bug classes the tests above were written for) ---
     Mutation("X1", "kernels/paths/schedule.py", "_blend", "bf.generate(alpha, phi - a.built_phi, phi - b.built_phi)",
              "bf.generate(alpha, phi - a.built_phi, phi - a.built_phi)", "the second grid of a span turned by the first grid's φ offset", T_SCHED),

@@ -307,3 +307,43 @@ def test_between_nodes_the_photons_are_blended_not_one_grids(mode):
         d_one = min(float(np.abs(blended - alone[n])[where].mean()) for n in weights)
         d_equal = float(np.abs(blended - sum(alone.values()) / 4.0)[where].mean())  # the four grids at equal weights
         assert d_mix < 0.4 * d_one and d_mix < 0.4 * d_equal, (name, d_mix, d_one, d_equal)
+
+
+def test_near_a_node_the_view_nears_that_nodes_grid(engine):
+    """Continuity into a node: a view 3% of a cell from a node (weights 0.94, 0.03, 0.03, 0.001)
+    is, on sky pixels away from edges, within a small part of the four grids' spread of that node's
+    grid alone (at the same camera): the sky's directions are blended with the cell's weights, so
+    the picture does not jump as the view reaches the node (the fixture's lattice: nodes far
+    apart, the sky seen from them differs by pixels near the hole)."""
+    i, j, _a, _b = LATTICE.cell(50.0, 0.45 * math.pi)
+    r0, t0 = LATTICE.node(i, j)
+    view = View(r0 * math.exp(0.03 * LATTICE.h_r), t0 + 0.03 * LATTICE.h_theta, 0.4, W, H, 50.0, look=look_matrix(20.0, -4.0, 2.0))
+    _ready(engine, view)
+    blended = engine.frame_host(linear=True)[..., :3]
+    corners = [n for n, _w in LATTICE.corners(view.r, view.theta)]
+    assert corners[0] == (i, j)
+    alone = {}
+    lattice = engine.lattice
+    try:
+        for node in corners:
+            engine.lattice = _OneCorner(lattice, node)
+            assert engine.update(view).nodes == [(node, 1.0)]
+            alone[node] = engine.frame_host(linear=True)[..., :3]
+    finally:
+        engine.lattice = lattice
+    fate = _exact_fate(view)
+    sky = fate == 0
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            sky &= np.roll(np.roll(fate, dy, 0), dx, 1) == 0
+    sky[[0, -1]], sky[:, [0, -1]] = False, False
+    assert sky.sum() > 40, sky.sum()
+    near = float(np.abs(blended - alone[(i, j)])[sky].mean())
+    spread = float(np.abs(sum(alone.values()) / 4.0 - alone[(i, j)])[sky].mean())
+    assert near < 0.2 * spread, (near, spread)  # measured 1.0e-4 against 3.2e-3
+
+
+def _exact_fate(view):
+    s = RenderSettings(width=view.width, height=view.height, projection="pinhole", fov_deg=view.fov_deg, look=view.look,
+                       precision="float32", device="cpu", method="pixel")  # fmt: skip
+    return render(replace(preset("thesis"), camera=Camera(view.r, view.theta, view.phi)), s, aovs=("fate",)).aovs["fate"]
