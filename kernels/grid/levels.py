@@ -5,7 +5,9 @@ blocks are single pixels whose corners are pixel corners, and an equirectangular
 2^l rows of blocks over θ ∈ [0, π] as in [VE21]. ``min_level`` ≤ l ≤ ``max_level`` ≤ P. The
 coarse blocks tile a domain padded up to a multiple of their size (rows below the image, or
 columns right of a pinhole window, are traced but never shown); equirectangular widths must be
-a multiple of the coarsest block because column W wraps onto column 0.
+a multiple of the coarsest block because column W wraps onto column 0. An equirectangular grid's
+level 0 is one row of blocks from pole to pole whose corners are the two poles' directions only:
+every block of it refines (``AdaptiveGrid.classify``), whatever those corners see.
 """
 
 from __future__ import annotations
