@@ -95,8 +95,13 @@ class Mutation:
 
     @property
     def module(self) -> str:
+        """``metric`` (kernels/metric.py), ``grid.key`` (kernels/grid/key.py), ``addon.bridge``,
+        ``bench.grid``: the file, named apart from its namesakes (kernels/grid/frame.py,
+        kernels/viewport/frame.py)."""
         path = Path(self.file)
-        return f"bench.{path.stem}" if path.parts[0] == "bench" else path.stem
+        top, *sub = path.parts[:-1]
+        prefix = {"bench": "bench.", "kerr_addon": "addon."}.get(top, "")
+        return prefix + ".".join([*sub] + ([] if path.stem == "__init__" else [path.stem]))
 
 
 MUTATIONS = [
@@ -544,6 +549,8 @@ MUTATIONS = [
              "pixels: 6.8e-5 → 1.1e-4 linear mean from the weighted blend of the single-grid views (FINE lattice), "
              "1.0e-4 → 1.9e-4 from the node's own grid 3% of a cell from it (the grids' spread there: 3.2e-3, mostly "
              "the other fates each grid sees at those pixels)."),
+    Mutation("VF7", "kernels/viewport/frame.py", "view_kernel", "back = back + float(wk) * back_k", "back = back + back_k",
+             "viewport: what lies behind a see-through disk summed over the grids unweighted", T_VIEW),
     # --- the examples of docs/MUTATION.md's audit (the bug classes the tests above were written for) ---
     Mutation("X1", "kernels/paths/schedule.py", "_blend", "bf.generate(alpha, phi - a.built_phi, phi - b.built_phi)",
              "bf.generate(alpha, phi - a.built_phi, phi - a.built_phi)", "the second grid of a span turned by the first grid's φ offset", T_SCHED),
@@ -712,8 +719,10 @@ def write_reports(results, json_path: Path, md_path: Path):
         old[r.id] = asdict(r)
     order = {m.id: i for i, m in enumerate(MUTATIONS)}
     notes = {m.id: m.note for m in MUTATIONS}
-    for r in old.values():  # reasons are maintained in MUTATIONS, also for mutants not rerun
+    modules = {m.id: m.module for m in MUTATIONS}
+    for r in old.values():  # reasons (and module names) are maintained in MUTATIONS, also for mutants not rerun
         r["note"] = notes.get(r["id"], r.get("note", ""))
+        r["module"] = modules.get(r["id"], r["module"])
     mutants = sorted(old.values(), key=lambda r: order.get(r["id"], 1 << 30))
     try:
         import warp
@@ -796,7 +805,7 @@ def markdown(report) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--only", help="comma-separated mutant ids")
-    ap.add_argument("--module", help="only mutants of this module (metric, geodesic, disk, color, shading, grid)")
+    ap.add_argument("--module", help="only mutants of this module (metric, grid.key, paths.schedule, addon.bridge, ...: --list)")
     ap.add_argument("--check", action="store_true", help="locate every snippet in the working tree; run nothing")
     ap.add_argument("--list", action="store_true", help="list the mutants")
     ap.add_argument("--report", action="store_true", help="only regenerate the markdown from the JSON")

@@ -256,7 +256,7 @@ def _smooth_disk_texture() -> np.ndarray:
     return np.stack([0.5 + 0.4 * np.sin(2 * np.pi * u), 0.2 + 0.6 * v, 0.5 + 0.4 * np.cos(2 * np.pi * u)], -1).astype(np.float32)
 
 
-@pytest.mark.parametrize("mode", ["blackbody", "texture"])
+@pytest.mark.parametrize("mode", ["blackbody", "texture", "see-through"])
 def test_between_nodes_the_photons_are_blended_not_one_grids(mode):
     """Between lattice nodes the view shades one photon per pixel blended from the four grids
     (docs/VIEWPORT.md): its colour is, to second order in the grids' differences, the bilinear
@@ -266,7 +266,7 @@ def test_between_nodes_the_photons_are_blended_not_one_grids(mode):
     several times nearer the view than any single-grid view is, and than the four views at equal
     weights are (measured: at most 0.27 and 0.19 of those; a view that shades one grid's photon is
     that grid's view there). The black-body disk reads the photon's r and redshift; a smooth
-    texture also its φ."""
+    texture also its φ; a see-through disk blends what each grid sees behind it."""
     i, j = math.floor(math.log(50.0) / FINE.h_r), math.floor(0.45 * FINE.n_theta - 0.5)  # the cell at r = 50, θ = 0.45π
     x, y = i + 0.2, j + 0.8  # in cell units (ln r / h_r, θ / h_θ − ½): inside the cell, four unequal weights
     a, b = x - i, y - j
@@ -275,6 +275,8 @@ def test_between_nodes_the_photons_are_blended_not_one_grids(mode):
     scene = preset("thesis")
     if mode == "texture":
         scene = replace(scene, disk=replace(scene.disk, mode="texture", texture=_smooth_disk_texture()))
+    if mode == "see-through":  # the disk over what lies behind it, point-sampled per grid
+        scene = replace(scene, disk=replace(scene.disk, opacity=0.5))
     engine = ViewportEngine(scene, GRID, FINE, max_grids=8)
     try:
         res = _ready(engine, view)
