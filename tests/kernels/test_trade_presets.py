@@ -1,53 +1,85 @@
-"""The shipped quality presets (kernels/data/quality.json) hold their claimed error on a scene the
-tiers were not derived from (docs/TRADEOFF.md: every preset's claimed error holds when
-re-measured on a held-out scene), and the JSON names a commit that has the presets' code.
+"""The shipped quality tiers (kernels/data/quality.json) hold their claimed error on a scene they
+were not derived from (docs/TRADEOFF.md), re-measured here, and the JSON names a commit that has
+the tiers' code.
 
-The claim is re-measured by the measurement itself (bench/tiers.py: the ``holdout`` shot, the
-held-out scene of bench/tradeoff.py ``holdout_scene`` as a full sky) and checked here from the
-committed measurement; that the sweep's hold-out step runs is tested at CI size in
-test_tradeoff.py."""
+The claim is measured again in this test, not read from the file: the held-out shot (bench/tiers.py
+``HOLDOUT``: bench/tradeoff.py's held-out scene as a full sky, at the size the file claims it for)
+is rendered with the Reference tier's knobs (float64 at 1e-12, per pixel, 64 rays per edge pixel)
+and with each tier's (kernels/quality.knobs); each tier's mean |ΔsRGB| of the 8-bit images against
+it must be within the tier's budget (kernels/quality.BUDGETS_255), final must change no ray fate off
+the edges, and the errors must keep the tiers' order. The reference is most of the test's time
+(about a minute on 2 cores at 1024x512)."""
 
 from __future__ import annotations
 
 import math
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from bench.tiers import HOLDOUT, shot
 from bench.tradeoff import holdout_scene, static_scenes
-from kernels.quality import BUDGETS_255, TIERS as PRESET_NAMES, load as load_quality
+from kernels import RenderSettings, render
+from kernels.io import to_preview
+from kernels.quality import BUDGETS_255, TIERS as PRESET_NAMES, knobs as tier_knobs, load as load_quality
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def _srgb(img: np.ndarray) -> np.ndarray:
+    return to_preview(np.asarray(img, dtype=np.float64)).astype(np.float64) / 255.0
+
+
+def _one_fate_around(fate: np.ndarray) -> np.ndarray:
+    """Pixels whose 3×3 neighbourhood holds one fate (columns wrap: a 360° image; rows do not)."""
+    same = np.ones(fate.shape, dtype=bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            same &= np.roll(np.roll(fate, dx, 1), dy, 0) == fate
+    same[[0, -1], :] = False
+    return same
+
+
+@pytest.fixture(scope="module")
+def holdout():
+    """The held-out shot at the size of the file's held-out measurement: the Reference tier's
+    render and every other tier's."""
+    q = load_quality()
+    block = next(m for m in q["measured"] if m["shot"] == HOLDOUT and m["device"] == q["derived_on"]["device"])
+    scene, geo = shot(HOLDOUT, block["width"], block["height"])
+    base = RenderSettings(device="cpu", **geo)
+    ref = render(scene, replace(base, **tier_knobs("reference")), aovs=("fate",))
+    tiers = {name: render(scene, replace(base, **tier_knobs(name)), aovs=("fate",)) for name in BUDGETS_255}
+    return ref, tiers
 
 
 def test_holdout_scene_is_not_a_sweep_scene():
     h = holdout_scene()
     for s in static_scenes().values():
         assert (h.spin, h.camera.r, h.camera.theta) != (s.spin, s.camera.r, s.camera.theta)
+    assert load_quality()["holdout_scene"]["spin"] == h.spin
 
 
 @pytest.mark.parametrize("name", [n for n in PRESET_NAMES if n in BUDGETS_255])
-def test_shipped_preset_error_holds_on_the_held_out_scene(name):
-    """Against the supersampled reference where the preset has edge samples (as the sweep chose
-    them), else the one-ray reference; final: no fate changed off the edges either."""
-    q = load_quality()
-    p = q["presets"][name]
-    h = p["holdout"]
-    assert q["holdout_scene"]["spin"] == holdout_scene().spin
-    err = h["supersampled_mean_abs"] if p["knobs"].get("samples", 1) > 1 else h["srgb_mean_abs"]
-    assert 255 * err <= p["budget_255"], (name, 255 * err, p["budget_255"])
+def test_each_tier_keeps_its_budget_on_the_held_out_scene(holdout, name):
+    ref, tiers = holdout
+    got = tiers[name]
+    err = float(np.abs(_srgb(got.beauty) - _srgb(ref.beauty)).mean())
+    assert 255.0 * err <= BUDGETS_255[name], (name, 255.0 * err, BUDGETS_255[name])
     if name == "final":
-        assert h["fate_mismatch_off_edge"] == 0.0
-    assert h["holds"] is True
+        changed = (got.aovs["fate"] != ref.aovs["fate"]) & _one_fate_around(ref.aovs["fate"])
+        assert not changed.any(), int(changed.sum())
 
 
-def test_shipped_presets_keep_their_order_on_the_held_out_scene():
-    q = load_quality()
-    err = {n: q["presets"][n]["holdout"]["supersampled_mean_abs"] for n in PRESET_NAMES}
-    cost = {n: q["presets"][n]["holdout"]["wall_ms"] for n in PRESET_NAMES}
-    assert err["reference"] == min(err.values()) and err["draft"] == max(err.values()), err
-    assert max(cost, key=cost.get) == "reference", cost
+def test_the_tiers_errors_keep_their_order_on_the_held_out_scene(holdout):
+    """Cheaper tiers err more: draft ≥ preview ≥ final against the reference (as measured here, not
+    as the file says)."""
+    ref, tiers = holdout
+    err = [float(np.abs(_srgb(tiers[n].beauty) - _srgb(ref.beauty)).mean()) for n in ("draft", "preview", "final")]
+    assert err[0] >= err[1] >= err[2], err
 
 
 # The sweep's command and file: bench/tiers.py since the tiers are derived at the sizes users

@@ -227,3 +227,122 @@ def test_frames_converge_to_exact_renders_as_the_lattice_is_refined():
     assert added[0] > added[1] > added[2] > 0.0, added
     orders = [math.log2(a / b) for a, b in zip(added, added[1:])]
     assert min(orders) >= 1.0, (added, orders)
+
+
+class _OneCorner:
+    """The engine's lattice, but every view's cell is the one node ``node`` at weight 1: the
+    engine then draws the view (its own camera, its own redshift) from that node's grid alone."""
+
+    def __init__(self, lattice, node):
+        self._lattice, self._node = lattice, node
+
+    def corners(self, r, theta, s=1):
+        return [(self._node, 1.0)]
+
+    def __getattr__(self, name):
+        return getattr(self._lattice, name)
+
+
+FINE = ViewLattice(0.02, 160)  # nodes close enough that colours are nearly linear in the photon across a cell
+
+
+def _smooth_disk_texture() -> np.ndarray:
+    """A disk texture smooth in both u = φ/2π and v (r): its colour follows the blended hit's φ
+    and r, which the black body's does not (it is axisymmetric)."""
+    v, u = np.meshgrid(np.linspace(0.0, 1.0, 32), np.linspace(0.0, 1.0, 128, endpoint=False), indexing="ij")
+    return np.stack([0.5 + 0.4 * np.sin(2 * np.pi * u), 0.2 + 0.6 * v, 0.5 + 0.4 * np.cos(2 * np.pi * u)], -1).astype(np.float32)
+
+
+@pytest.mark.parametrize("mode", ["blackbody", "texture", "see-through"])
+def test_between_nodes_the_photons_are_blended_not_one_grids(mode):
+    """Between lattice nodes the view shades one photon per pixel blended from the four grids
+    (docs/VIEWPORT.md): its colour is, to second order in the grids' differences, the bilinear
+    blend of the four colours the view gets from each grid alone (made by the engine with one
+    grid, weight 1, the view's own camera). The weights are the closed form of the cell, in
+    (ln r, θ). On disk pixels and on sky pixels each, the blend of the single-grid views is
+    several times nearer the view than any single-grid view is, and than the four views at equal
+    weights are (measured: at most 0.27 and 0.19 of those; a view that shades one grid's photon is
+    that grid's view there). The black-body disk reads the photon's r and redshift; a smooth
+    texture also its φ; a see-through disk blends what each grid sees behind it."""
+    i, j = math.floor(math.log(50.0) / FINE.h_r), math.floor(0.45 * FINE.n_theta - 0.5)  # the cell at r = 50, θ = 0.45π
+    x, y = i + 0.2, j + 0.8  # in cell units (ln r / h_r, θ / h_θ − ½): inside the cell, four unequal weights
+    a, b = x - i, y - j
+    weights = {(i, j): (1 - a) * (1 - b), (i + 1, j): a * (1 - b), (i, j + 1): (1 - a) * b, (i + 1, j + 1): a * b}
+    view = View(math.exp(x * FINE.h_r), (y + 0.5) * FINE.h_theta, 0.4, W, H, 50.0, look=look_matrix(8.0, -4.0, 2.0))
+    scene = preset("thesis")
+    if mode == "texture":
+        scene = replace(scene, disk=replace(scene.disk, mode="texture", texture=_smooth_disk_texture()))
+    if mode == "see-through":  # the disk over what lies behind it, point-sampled per grid
+        scene = replace(scene, disk=replace(scene.disk, opacity=0.5))
+    engine = ViewportEngine(scene, GRID, FINE, max_grids=8)
+    try:
+        res = _ready(engine, view)
+        assert sorted(n for n, _w in res.nodes) == sorted(weights)
+        blended = engine.frame_host(linear=True)[..., :3]
+        alone = {}
+        lattice = engine.lattice
+        try:
+            for node in weights:
+                engine.lattice = _OneCorner(lattice, node)
+                res = engine.update(view)
+                assert res.hit and res.nodes == [(node, 1.0)]
+                alone[node] = engine.frame_host(linear=True)[..., :3]
+        finally:
+            engine.lattice = lattice
+    finally:
+        engine.close()
+    mix = sum(w * alone[n] for n, w in weights.items())
+    fate = render(replace(scene, camera=Camera(view.r, view.theta, view.phi)),
+                  RenderSettings(width=W, height=H, projection="pinhole", fov_deg=50.0, look=view.look, precision="float32",
+                                 device="cpu", method="pixel"), aovs=("fate",)).aovs["fate"]  # fmt: skip
+    same = np.ones(fate.shape, dtype=bool)  # away from the edges: the pixel and its 8 neighbours see one fate
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            same &= np.roll(np.roll(fate, dy, 0), dx, 1) == fate
+    same[[0, -1]], same[:, [0, -1]] = False, False
+    for name, where in (("disk", same & (fate == 2)), ("sky", same & (fate == 0))):
+        assert where.sum() > 40, name
+        d_mix = float(np.abs(blended - mix)[where].mean())
+        d_one = min(float(np.abs(blended - alone[n])[where].mean()) for n in weights)
+        d_equal = float(np.abs(blended - sum(alone.values()) / 4.0)[where].mean())  # the four grids at equal weights
+        assert d_mix < 0.4 * d_one and d_mix < 0.4 * d_equal, (name, d_mix, d_one, d_equal)
+
+
+def test_near_a_node_the_view_nears_that_nodes_grid(engine):
+    """Continuity into a node: a view 3% of a cell from a node (weights 0.94, 0.03, 0.03, 0.001)
+    is, on sky pixels away from edges, within a small part of the four grids' spread of that node's
+    grid alone (at the same camera): the sky's directions are blended with the cell's weights, so
+    the picture does not jump as the view reaches the node (the fixture's lattice: nodes far
+    apart, the sky seen from them differs by pixels near the hole)."""
+    i, j, _a, _b = LATTICE.cell(50.0, 0.45 * math.pi)
+    r0, t0 = LATTICE.node(i, j)
+    view = View(r0 * math.exp(0.03 * LATTICE.h_r), t0 + 0.03 * LATTICE.h_theta, 0.4, W, H, 50.0, look=look_matrix(20.0, -4.0, 2.0))
+    _ready(engine, view)
+    blended = engine.frame_host(linear=True)[..., :3]
+    corners = [n for n, _w in LATTICE.corners(view.r, view.theta)]
+    assert corners[0] == (i, j)
+    alone = {}
+    lattice = engine.lattice
+    try:
+        for node in corners:
+            engine.lattice = _OneCorner(lattice, node)
+            assert engine.update(view).nodes == [(node, 1.0)]
+            alone[node] = engine.frame_host(linear=True)[..., :3]
+    finally:
+        engine.lattice = lattice
+    fate = _exact_fate(view)
+    sky = fate == 0
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            sky &= np.roll(np.roll(fate, dy, 0), dx, 1) == 0
+    sky[[0, -1]], sky[:, [0, -1]] = False, False
+    assert sky.sum() > 40, sky.sum()
+    near = float(np.abs(blended - alone[(i, j)])[sky].mean())
+    spread = float(np.abs(sum(alone.values()) / 4.0 - alone[(i, j)])[sky].mean())
+    assert near < 0.2 * spread, (near, spread)  # measured 1.0e-4 against 3.2e-3
+
+
+def _exact_fate(view):
+    s = RenderSettings(width=view.width, height=view.height, projection="pinhole", fov_deg=view.fov_deg, look=view.look,
+                       precision="float32", device="cpu", method="pixel")  # fmt: skip
+    return render(replace(preset("thesis"), camera=Camera(view.r, view.theta, view.phi)), s, aovs=("fate",)).aovs["fate"]
