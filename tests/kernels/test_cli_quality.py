@@ -102,14 +102,28 @@ def test_an_explicit_precision_is_kept_where_the_tiers_own_is_replaced(tiers, ca
         assert "warning:" in capsys.readouterr().err
 
 
+def _block(shot, width, height, device, wall_ms, err_255):
+    projection = "equirect" if shot == "sky" else "pinhole"
+    tiers = {name: {"wall_ms": wall_ms * (i + 1), "srgb_mean_abs": err_255 / (i + 1) / 255.0} for i, name in enumerate(quality.TIERS)}
+    return {"shot": shot, "width": width, "height": height, "device": device, "projection": projection, "tiers": tiers}
+
+
 def test_a_tiers_summary_line_is_its_measurement(monkeypatch):
-    """The one line the panel and the CLI show: the tier's mean time, where it was measured, and its
-    worst error against the supersampled reference in 8-bit levels."""
-    table = {"width": 256, "height": 128, "device": "cpu", "presets": {name: {"knobs": dict(TIER), "summary": {
-        "wall_ms_mean": 37.4, "supersampled_mean_abs_worst": 1.5 / 255.0, "srgb_mean_abs_worst": 3.0 / 255.0}} for name in quality.TIERS}}
-    table["presets"]["final"]["summary"] = {"wall_ms_mean": 102.6, "supersampled_mean_abs_worst": 0.125 / 255.0, "srgb_mean_abs_worst": 1.0}
+    """The one line the panel and the CLI show: the tier's time and mean error measured on the
+    block nearest the image (a camera view's with a camera view's, then the nearest pixel count) of
+    this device kind, and where; another kind's block only where this kind was never measured, and
+    it says so."""
+    measured = [_block("camera", 1952, 1112, "cpu", 3200.0, 0.06), _block("sky", 4096, 2048, "cpu", 7100.0, 0.03),
+                _block("sky", 1024, 512, "cpu", 500.0, 0.16)]  # fmt: skip
+    table = {"presets": {name: {"knobs": dict(TIER)} for name in quality.TIERS}, "measured": measured}
     monkeypatch.setitem(quality._tables, quality.QUALITY_PATH, table)
-    assert quality.summary("final") == "103 ms at 256x128 on cpu, error 0.12/255 mean"
-    assert quality.summary("draft") == "37 ms at 256x128 on cpu, error 1.50/255 mean"
+    assert quality.summary("draft", 1952, 1112, "cpu", "pinhole") == "3.2 s for 1952x1112 camera view on cpu, error 0.06/255 mean"
+    assert quality.summary("preview", 4000, 2000, "cpu", "equirect") == "14 s for 4096x2048 sky on cpu, error 0.01/255 mean"
+    assert quality.summary("final", 900, 450, "cpu", "equirect") == "1.5 s for 1024x512 sky on cpu, error 0.05/255 mean"
+    assert quality.summary("draft", 640, 360, "cpu", "pinhole").endswith("1952x1112 camera view on cpu, error 0.06/255 mean")
+    assert quality.summary("reference", 4096, 2048, "cuda:0", "equirect") == \
+        "28 s for 4096x2048 sky on cpu (not measured on this device), error 0 (it is the reference)"
+    table["measured"] = measured + [_block("sky", 4096, 2048, "cuda:0", 40.0, 0.03)]
+    assert quality.summary("draft", 1920, 1080, "cuda:0", "pinhole") == "0.04 s for 4096x2048 sky on cuda:0, error 0.03/255 mean"
     with pytest.raises(ValueError, match="unknown quality tier"):
         quality.knobs("best")
