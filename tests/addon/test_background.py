@@ -1,4 +1,4 @@
-"""Background mode (issue 9, case 9): progress lines on stdout, Ctrl-C cancels and keeps the sky."""
+"""Background mode: progress lines on stdout, Ctrl-C cancels and keeps the sky."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The bake's content hash: every input that changes the image changes it, nothing else does;
-resume re-bakes exactly the frames whose inputs changed (issues 9 and 19)."""
+resume re-bakes exactly the frames whose inputs changed."""
 
 from __future__ import annotations
 
@@ -197,7 +197,7 @@ def _key_spin(scene, values):
 
 
 def test_resume_rebakes_exactly_the_frames_whose_inputs_changed(hole_scene):
-    """Issue 19: a resume that skipped every existing file, whatever its hash, went unnoticed."""
+    """A resume that skipped every existing file, whatever its hash, went unnoticed."""
     scene = hole_scene
     scene.frame_start, scene.frame_end = 1, 3
     _key_spin(scene, {1: 0.0, 2: 0.5, 3: 0.9})

@@ -1,5 +1,5 @@
 """The demo shot (kerr_addon/demo.py) reads as a black hole: checked on a small render against the
-engine's own classification of the same camera's rays (issue 11 item 7)."""
+engine's own classification of the same camera's rays."""
 
 from __future__ import annotations
 

@@ -30,7 +30,7 @@ def test_new_properties_have_descriptions_units_and_animation(addon):
     assert props["disk_plunging_temperature"].unit == "TEMPERATURE"
     assert props["deform_bound"].subtype == "ANGLE"
     assert props["disk_exposure"].soft_min >= -10.0 and props["disk_exposure"].soft_max <= 10.0
-    limit = kernels.scene.MAX_EXPOSURE_STOPS  # beyond it the bake refuses the value (issue 9: no clamping)
+    limit = kernels.scene.MAX_EXPOSURE_STOPS  # beyond it the bake refuses the value, not clamped
     assert props["disk_exposure"].soft_max <= limit < props["disk_exposure"].hard_max
 
 

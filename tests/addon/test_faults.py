@@ -1,4 +1,4 @@
-"""Issue 17, in process: what the fault suite (tests/soak) relies on, checked directly."""
+"""In process: what the fault suite (tests/soak) relies on, checked directly."""
 
 from __future__ import annotations
 

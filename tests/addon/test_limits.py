@@ -1,5 +1,5 @@
-"""Out-of-range values are refused, not clamped (issue 9, case 7); sizes are checked against the
-free memory and the bake folder against writing before anything is traced (case 8)."""
+"""Out-of-range values are refused, not clamped; sizes are checked against the
+free memory and the bake folder against writing before anything is traced."""
 
 from __future__ import annotations
 

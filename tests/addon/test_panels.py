@@ -1,4 +1,4 @@
-"""The panel (issue 9, case 10): the camera's r, θ, φ in M and degrees, the hole's radii, and
+"""The panel: the camera's r, θ, φ in M and degrees, the hole's radii, and
 whether the bake is up to date."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The viewport preview's logic without a GPU: view matrices → engine view → four-grid frame at the
-view's resolution, and the camera preview that follows the timeline (issue 15)."""
+view's resolution, and the camera preview that follows the timeline."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Never a wrong frame without a word (issue 9, cases 1-5): stale bakes, Bake on Render with a
+"""Never a wrong frame without a word: stale bakes, Bake on Render with a
 changed folder, motion blur sub-frames, failed bakes during an animation render, unsaved files."""
 
 from __future__ import annotations

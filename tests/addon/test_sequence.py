@@ -1,4 +1,4 @@
-"""Bake Animation on stored grids (issue 10, item 7): frames evaluated through the depsgraph, the
+"""Bake Animation on stored grids: frames evaluated through the depsgraph, the
 engine's schedule, resume without re-tracing, Bake on Render from stored grids, the farm's steps."""
 
 from __future__ import annotations

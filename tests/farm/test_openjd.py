@@ -1,4 +1,4 @@
-"""The farm job (issue 14) run by the OpenJD reference runtime (``openjd run``), one step at a
+"""The farm job run by the OpenJD reference runtime (``openjd run``), one step at a
 time as a farm would, with tests/farm/bin/blender (the pip ``bpy`` module) as the workers' Blender:
 its sky frames and renders equal those of a local Bake Animation and render, bit for bit; a
 rerun chunk keeps what is done and remakes a missing frame with the same bytes; the render step

@@ -1,5 +1,5 @@
 """Edge anti-aliasing of the adaptive grid's frames converges to the 16×16-supersampled,
-box-filtered per-pixel reference (issue 11 item 3)."""
+box-filtered per-pixel reference."""
 
 from __future__ import annotations
 

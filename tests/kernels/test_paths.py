@@ -1,4 +1,4 @@
-"""Camera paths: frames between two grids, and grids spaced by an error bound (issue 10)."""
+"""Camera paths: frames between two grids, and grids spaced by an error bound."""
 
 from __future__ import annotations
 

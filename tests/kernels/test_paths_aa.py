@@ -1,7 +1,7 @@
-"""Edge anti-aliasing of frames made from grids (kernels/paths/, kernels/antialias.py; issue 10,
-issue 11 item 3): a frame between two grids converges to the 16×16-supersampled, box-filtered
-per-pixel reference of its own camera as samples grow; samples 1 leaves frames as they were;
-key frames equal the exact grid render with the same anti-aliasing."""
+"""Edge anti-aliasing of frames made from grids (kernels/paths/, kernels/antialias.py): a frame
+between two grids converges to the 16×16-supersampled, box-filtered per-pixel reference of its
+own camera as samples grow; samples 1 leaves frames as they were; key frames equal the exact grid
+render with the same anti-aliasing."""
 
 from __future__ import annotations
 
