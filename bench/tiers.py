@@ -2,7 +2,8 @@
 
     python -m bench.tradeoff --sizes camera:1920x1080,sky:4096x2048 --device cpu \\
         --out docs/bench/<date>_cpu_tiers.json --quality-out kernels/data/quality.json
-    python -m bench.tiers --device cuda:0 --measure-only --quality-in kernels/data/quality.json \\
+    python -m bench.tiers --device cuda:0 --device-tiers --repeat 3 --quality-in kernels/data/quality.json \\
+        --sizes camera:1920x1080,sky:4096x2048,holdout:1024x512 \\
         --out tiers_cuda.json --quality-out quality_cuda.json        (the GPU: bench/gpu/run.sh tiers)
 
 Shots (``SHOTS``), one per size: ``camera`` is the add-on's default shot (kerr_addon/demo.py: the
@@ -30,6 +31,12 @@ whose progress callback says stop after 1 s and after 3 s, and the seconds until
 device); the file written (``--quality-out``) is the shipped one with this device's block added to
 ``measured`` (a block of the same device and shot replaced), which the panel reads
 (kernels/quality.py ``summary``: the block of this device nearest in pixel count).
+
+``--device-tiers``: the ladder derived on this device from ``CANDIDATES`` and
+``PER_PIXEL_CANDIDATES``, kept in the file as this device kind's own (``by_device``; the file's
+other tiers and measurements stay). On a GPU one geodesic per pixel costs what the adaptive grid
+does, so the CPU's ladder is not monotone in time there (measured on an H100 at ce80af8: the CPU's
+Final 0.03 s against Draft's 0.04 s for the camera bake); ``--repeat 3`` times the least of three.
 """
 
 from __future__ import annotations
@@ -46,7 +53,7 @@ from bench.common import commit, header, run_cli, write_json
 from bench.errors import image_error, off_edge
 from kernels.cli_args import Parser
 from kernels.pipeline import render
-from kernels.quality import BUDGETS_255, KNOBS, QUALITY_PATH, TIERS, load
+from kernels.quality import BUDGETS_255, KNOBS, QUALITY_PATH, TIERS, device_kind, load, presets
 from kernels.scene import Camera, Disk, RenderSettings, Scene, ValidationError, preset
 from kernels.session import Session
 from kernels.tracer import RenderCancelled
@@ -63,6 +70,15 @@ CANDIDATES = (
     {"method": "pixel", "precision": "float32", "tolerance": 1e-5, "samples": 4},
     {"method": "pixel", "precision": "float32", "tolerance": 1e-5, "samples": 16},
     {"method": "pixel", "precision": "float64", "tolerance": 1e-8, "samples": 16},
+)  # fmt: skip
+# Where one geodesic per pixel costs about what the grid does (a GPU), the ladder is made of per-pixel
+# settings: these join CANDIDATES for --device-tiers.
+PER_PIXEL_CANDIDATES = (
+    {"method": "pixel", "precision": "float32", "tolerance": 1e-4, "samples": 1},
+    {"method": "pixel", "precision": "float32", "tolerance": 1e-5, "samples": 1},
+    {"method": "pixel", "precision": "float64", "tolerance": 1e-8, "samples": 4},
+    {"method": "pixel", "precision": "float64", "tolerance": 1e-10, "samples": 16},
+    {"method": "pixel", "precision": "float64", "tolerance": 1e-10, "samples": 64},
 )  # fmt: skip
 CAMERA_MARGIN = 16  # the add-on's default margin (Scene.kerr.camera_margin)
 CANCEL_AFTER_S = (1.0, 3.0)
@@ -121,15 +137,19 @@ def _warm(scene: Scene, settings: RenderSettings) -> Session:
     return session
 
 
-def timed(scene: Scene, settings: RenderSettings):
-    """(seconds, result with the fate AOV) of one warm render (module docstring)."""
+def timed(scene: Scene, settings: RenderSettings, repeat: int = 1):
+    """(seconds, result with the fate AOV) of a warm render (module docstring), the least of
+    ``repeat`` (each in a session of its own: textures kept, a grid built anew)."""
     warm = _warm(scene, settings)
-    session = Session()
-    session.textures = warm.textures  # textures kept; a grid is built anew
-    wp.synchronize_device(settings.device)
-    t0 = time.perf_counter()
-    result = render(scene, settings, session=session, aovs=("fate",))
-    return time.perf_counter() - t0, result
+    best, result = math.inf, None
+    for _ in range(max(1, repeat)):
+        session = Session()
+        session.textures = warm.textures
+        wp.synchronize_device(settings.device)
+        t0 = time.perf_counter()
+        result = render(scene, settings, session=session, aovs=("fate",))
+        best = min(best, time.perf_counter() - t0)
+    return best, result
 
 
 def cancel_latency(scene: Scene, settings: RenderSettings, after_s: float, limit_s: float = 600.0) -> float | None:
@@ -162,19 +182,20 @@ def errors(test, ref) -> dict:
             "fate_mismatch_off_edge": float(np.mean((f != fr) & off_edge(fr)))}  # fmt: skip
 
 
-def measure(sizes, device: str, candidates, report: dict, out: str | None, with_cancel: bool) -> None:
-    """Reference and every candidate on every shot, into ``report["shots"]`` (written after each)."""
+def measure(sizes, device: str, candidates, report: dict, out: str | None, with_cancel: bool, repeat: int = 1) -> None:
+    """Reference and every candidate on every shot, into ``report["shots"]`` (written after each);
+    times the least of ``repeat`` warm renders."""
     for kind, w, h in sizes:
         scene, geo = shot(kind, w, h)
         block = {"shot": kind, "render_size": [w, h], "width": geo["width"], "height": geo["height"],
                  "projection": geo["projection"], "scene": {"camera": "demo", "sky": "thesis"}.get(kind, kind), "rows": []}  # fmt: skip
         report["shots"].append(block)
-        ref_s, ref = timed(scene, settings_of(REFERENCE, geo, device))
+        ref_s, ref = timed(scene, settings_of(REFERENCE, geo, device), repeat)
         block["reference"] = {"knobs": REFERENCE, "wall_ms": 1e3 * ref_s}
         print(f"{kind} {geo['width']}x{geo['height']}: reference {ref_s:.1f} s", flush=True)
         for knobs in candidates:
             s = settings_of(knobs, geo, device)
-            sec, res = timed(scene, s)
+            sec, res = timed(scene, s, repeat)
             row = {"knobs": knobs, "wall_ms": 1e3 * sec, "error": errors(res, ref), "rays": int(res.stats.get("rays_traced", 0) or res.stats.get("grid_rays_traced", 0))}
             if with_cancel:
                 row["cancel_s"] = [cancel_latency(scene, s, t) for t in CANCEL_AFTER_S]
@@ -257,18 +278,45 @@ def monotone(entry: dict) -> bool:
     return all(a["wall_ms"] < b["wall_ms"] and a["srgb_mean_abs"] > b["srgb_mean_abs"] for a, b in zip(t, t[1:]))
 
 
-def quality_file(report: dict, tiers: dict, base: dict | None = None) -> dict:
+def quality_file(report: dict, tiers: dict, base: dict | None = None, device_tiers: bool = False) -> dict:
     """kernels/data/quality.json: the tiers' knobs, ``measured`` (this run's blocks added to
     ``base``'s, a block of the same device kind and shot replaced), and per tier its ``summary``
     (mean time and worst errors over the shots of the device the tiers were derived on) and its
-    ``holdout`` (the held-out shot, where measured: does the tier's claim hold there?)."""
+    ``holdout`` (the held-out shot, where measured: does the tier's claim hold there?).
+    ``device_tiers``: ``tiers`` were derived on this run's device, whose kind gets them as its own
+    (``by_device``); the rest of ``base`` is kept."""
     mine = [tier_block(report, b, tiers) for b in report["shots"]]
-    kind = "cuda" if str(report["device"]).startswith("cuda") else "cpu"
+    kind = device_kind(report["device"])
     kept = [m for m in (base or {}).get("measured", [])
-            if not (str(m["device"]).split(":")[0] == kind and m["shot"] in {b["shot"] for b in mine})]  # fmt: skip
+            if not (device_kind(m["device"]) == kind and (device_tiers or m["shot"] in {b["shot"] for b in mine}))]  # fmt: skip
     measured = kept + mine
-    derived_on = (base or {}).get("derived_on") or {"device": report["device"], "card": report["card"],
-                                                    "shots": [b["shot"] for b in mine if b["shot"] != HOLDOUT]}  # fmt: skip
+    here = {"device": report["device"], "card": report["card"], "shots": [b["shot"] for b in mine if b["shot"] != HOLDOUT]}
+    if device_tiers:
+        if base is None or base.get("derived_on") is None:
+            raise ValidationError("--device-tiers adds a device's tiers to a file whose tiers are derived (--quality-in)")
+        if device_kind(base["derived_on"]["device"]) == kind:
+            raise ValidationError(f"the file's own tiers were derived on {kind}: derive them again without --device-tiers")
+        out = {**base, "measured": measured, "by_device": {**base.get("by_device", {}),
+               kind: {"derived_on": here, "presets": _presets(tiers, measured, here)}}}  # fmt: skip
+        return out
+    derived_on = (base or {}).get("derived_on") or here
+    out = {
+        "source": "python -m bench.tiers (bench/tiers.py), through python -m bench.tradeoff --sizes",
+        "created": report["created"], "commit": commit(), "budgets_255": BUDGETS_255, "reference": REFERENCE,
+        "derived_on": derived_on, "presets": _presets(tiers, measured, derived_on), "measured": measured,
+    }  # fmt: skip  (commit: the code that wrote this file; each measured block names the one that measured it)
+    if (base or {}).get("by_device"):
+        out["by_device"] = base["by_device"]
+    if any(m["shot"] == HOLDOUT for m in measured):
+        from bench.tradeoff import holdout_scene
+
+        h = holdout_scene()
+        out["holdout_scene"] = {"spin": h.spin, "camera": [h.camera.r, h.camera.theta, h.camera.phi], "disk": ["isco", h.disk.r_out]}
+    return out
+
+
+def _presets(tiers: dict, measured: list[dict], derived_on: dict) -> dict:
+    """Each tier's knobs and budget, its ``summary`` over the shots it was derived on, its ``holdout``."""
     presets = {}
     for name, t in tiers.items():
         on = [m["tiers"][name] for m in measured if m["device"] == derived_on["device"] and m["shot"] in derived_on["shots"]
@@ -288,43 +336,42 @@ def quality_file(report: dict, tiers: dict, base: dict | None = None) -> dict:
                             "supersampled_mean_abs": held["srgb_mean_abs"], "fate_mismatch_off_edge": held["fate_mismatch_off_edge"],
                             "holds": bool(ok)}  # fmt: skip
         presets[name] = p
-    out = {
-        "source": "python -m bench.tiers (bench/tiers.py), through python -m bench.tradeoff --sizes",
-        "created": report["created"], "commit": commit(), "budgets_255": BUDGETS_255, "reference": REFERENCE,
-        "derived_on": derived_on, "presets": presets, "measured": measured,
-    }  # fmt: skip  (commit: the code that wrote this file; each measured block names the one that measured it)
-    if any(m["shot"] == HOLDOUT for m in measured):
-        from bench.tradeoff import holdout_scene
+    return presets
 
-        h = holdout_scene()
-        out["holdout_scene"] = {"spin": h.spin, "camera": [h.camera.r, h.camera.theta, h.camera.phi], "disk": ["isco", h.disk.r_out]}
-    return out
+
+def _shipped(path: str, device: str) -> dict:
+    """The tiers the file gives ``device`` (kernels/quality.presets), as {name: {"knobs", "budget_255"}}."""
+    given = presets(path, device)
+    return {n: {"knobs": given[n]["knobs"], "budget_255": given[n]["budget_255"]} for n in TIERS}
 
 
 def run(args) -> dict:
+    args.device_tiers = getattr(args, "device_tiers", False)  # bench.tradeoff --sizes comes here with its own arguments
+    args.repeat = getattr(args, "repeat", None) or 1
+    if args.measure_only and args.device_tiers:
+        raise ValidationError("--measure-only measures the file's tiers, --device-tiers derives this device's: give one")
+    base = load(args.quality_in) if args.measure_only or args.device_tiers else None
+    if base is not None and base.get("derived_on") is None:
+        raise ValidationError(f"{args.quality_in} holds no tiers derived by bench/tiers.py (no 'derived_on'): derive them first")
     if args.from_report:  # the tiers and quality.json again from a report written before (no rendering)
         with open(args.from_report) as f:
             report = json.load(f)
-        base = load(args.quality_in) if args.measure_only else None
-        tiers = {n: {"knobs": base["presets"][n]["knobs"], "budget_255": base["presets"][n]["budget_255"]} for n in TIERS} \
-            if args.measure_only else derive(report["shots"])  # fmt: skip
+        tiers = _shipped(args.quality_in, report["device"]) if args.measure_only else derive(report["shots"])
         return _write(args, report, tiers, base)
     variant = resolve_variant(args.device, "float64")
     sizes = parse_sizes(args.sizes)
-    report = {**header(variant), "sizes": args.sizes, "reference": REFERENCE, "candidates": list(CANDIDATES), "shots": []}
-    base = load(args.quality_in) if args.measure_only else None
-    cands = [base["presets"][n]["knobs"] for n in TIERS[:-1]] if args.measure_only else list(CANDIDATES)
-    if args.measure_only and base.get("derived_on") is None:
-        raise ValidationError(f"{args.quality_in} holds no tiers derived by bench/tiers.py (no 'derived_on'): derive them first")
-    measure(sizes, variant.device, cands, report, args.out, not args.no_cancel)
-    tiers = {n: {"knobs": base["presets"][n]["knobs"], "budget_255": base["presets"][n]["budget_255"]} for n in TIERS} if args.measure_only \
-        else derive(report["shots"])  # fmt: skip
+    cands = list(CANDIDATES) + (list(PER_PIXEL_CANDIDATES) if args.device_tiers else [])
+    if args.measure_only:
+        cands = [t["knobs"] for n, t in _shipped(args.quality_in, variant.device).items() if n != "reference"]
+    report = {**header(variant), "sizes": args.sizes, "reference": REFERENCE, "candidates": cands, "repeat": args.repeat, "shots": []}
+    measure(sizes, variant.device, cands, report, args.out, not args.no_cancel, args.repeat)
+    tiers = _shipped(args.quality_in, variant.device) if args.measure_only else derive(report["shots"])
     return _write(args, report, tiers, base)
 
 
 def _write(args, report: dict, tiers: dict, base: dict | None) -> dict:
     report["tiers"] = tiers
-    q = quality_file(report, tiers, base)
+    q = quality_file(report, tiers, base, device_tiers=bool(getattr(args, "device_tiers", False)))
     report["monotone"] = {f"{m['shot']}@{m['device']}": monotone(m) for m in q["measured"] if m["device"] == report["device"]}
     if args.out:
         write_json(args.out, report)
@@ -337,6 +384,9 @@ def _write(args, report: dict, tiers: dict, base: dict | None) -> dict:
 def add_arguments(p: Parser) -> None:
     p.add_argument("--sizes", default="camera:1920x1080,sky:4096x2048", help="KIND:WxH,...: camera (a render's size) or sky")
     p.add_argument("--measure-only", action="store_true", help="measure the tiers of --quality-in, do not derive them")
+    p.add_argument("--device-tiers", action="store_true",
+                   help="derive this device's own tiers (another device kind than the file's) into --quality-in's by_device")
+    p.add_argument("--repeat", type=int, default=1, help="time the least of N warm renders (1 on the CPU: minutes each)")
     p.add_argument("--quality-in", default=QUALITY_PATH)
     p.add_argument("--no-cancel", action="store_true", help="skip the cancel-latency renders")
     p.add_argument("--from-report", default=None, help="derive and write from this report (--out of an earlier run): no rendering")
@@ -355,7 +405,7 @@ def main(argv=None) -> int:
     return run_cli(make_parser(), run, argv)
 
 
-__all__ = ["CANDIDATES", "REFERENCE", "derive", "main", "measure", "monotone", "quality_file", "run", "shot"]
+__all__ = ["CANDIDATES", "PER_PIXEL_CANDIDATES", "REFERENCE", "derive", "main", "measure", "monotone", "quality_file", "run", "shot"]
 
 
 if __name__ == "__main__":

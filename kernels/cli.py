@@ -340,8 +340,8 @@ def _settle_precision(args, scenes: list[Scene], settings: RenderSettings):
 
 
 def apply_quality(args, argv: list[str]) -> None:
-    """Set the render arguments of tier ``args.quality`` (kernels/quality.py) that ``argv`` does not
-    give explicitly (a knob's argument has the knob's name)."""
+    """Set the render arguments of tier ``args.quality`` (kernels/quality.py; the tiers of the device
+    the render runs on) that ``argv`` does not give explicitly (a knob's argument has the knob's name)."""
     given = Parser(add_help=False)
     add_scene_args(given)
     add_settings_args(given, 1024, 512)
@@ -349,7 +349,8 @@ def apply_quality(args, argv: list[str]) -> None:
         action.default = argparse.SUPPRESS  # what parses is only what the command line gave
     explicit = vars(given.parse_known_args(argv[1:])[0])
     args.quality_explicit = set(explicit)
-    for knob, value in api.quality.knobs(args.quality).items():
+    device = api.resolve_variant(getattr(args, "device", None)).device
+    for knob, value in api.quality.knobs(args.quality, device=device).items():
         if knob not in explicit:
             setattr(args, knob, None if value is None else str(value))
 

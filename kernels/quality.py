@@ -7,7 +7,10 @@ each shot and device (:func:`measurement`, :func:`summary`): draft < preview < f
 in time and the reverse in error, on every measured shot.
 
 A tier sets every knob of :data:`KNOBS` (a knob it leaves at None takes the engine's default);
-whoever applies it keeps the knobs the user gave explicitly (:func:`apply`).
+whoever applies it keeps the knobs the user gave explicitly (:func:`apply`). The ladder depends on
+the device: on a GPU one geodesic per pixel costs about what the adaptive grid does, so a GPU's
+tiers are derived on that GPU (``by_device`` in the file: ``python -m bench.tiers --device cuda:0
+--device-tiers``); a device kind the file has no tiers for gets the ones derived first (the CPU's).
 """
 
 from __future__ import annotations
@@ -48,22 +51,37 @@ def check(name: str) -> str:
     return name
 
 
-def knobs(name: str, path: str = QUALITY_PATH) -> dict:
-    """What tier ``name`` sets: every knob of :data:`KNOBS` (None: the engine's default; samples: 1)."""
-    given = load(path)["presets"][check(name)]["knobs"]
+def device_kind(device: str | None) -> str:
+    """"cuda" for a CUDA device ("cuda", "cuda:N"), else "cpu" (the device a render runs on, resolved)."""
+    return "cuda" if device is not None and str(device).startswith("cuda") else "cpu"
+
+
+def presets(path: str = QUALITY_PATH, device: str | None = None) -> dict:
+    """The tiers for ``device``'s kind: ``{name: {"knobs", "budget_255", ...}}`` (module docstring)."""
+    table = load(path)
+    own = table.get("by_device", {}).get(device_kind(device))
+    return own["presets"] if own else table["presets"]
+
+
+def knobs(name: str, path: str = QUALITY_PATH, device: str | None = None) -> dict:
+    """What tier ``name`` sets on ``device``: every knob of :data:`KNOBS` (None: the engine's
+    default; samples: 1)."""
+    given = presets(path, device)[check(name)]["knobs"]
     out = {k: given.get(k) for k in KNOBS}
     out["samples"] = int(given.get("samples", 1))
     return out
 
 
 def apply(settings: RenderSettings, name: str, keep=(), path: str = QUALITY_PATH) -> RenderSettings:
-    """``settings`` with tier ``name``'s knobs, but for the fields named in ``keep`` (the user's own)."""
-    return replace(settings, **{k: v for k, v in knobs(name, path).items() if k not in keep})
+    """``settings`` with tier ``name``'s knobs for ``settings.device``, but for the fields named in
+    ``keep`` (the user's own)."""
+    return replace(settings, **{k: v for k, v in knobs(name, path, settings.device).items() if k not in keep})
 
 
-def describe(name: str, path: str = QUALITY_PATH) -> str:
-    """What tier ``name`` sets, one line: "adaptive grid, float32 at tolerance 1e-05, 4 rays per edge pixel"."""
-    k = knobs(name, path)
+def describe(name: str, path: str = QUALITY_PATH, device: str | None = None) -> str:
+    """What tier ``name`` sets on ``device``, one line: "adaptive grid, float32 at tolerance 1e-05,
+    4 rays per edge pixel"."""
+    k = knobs(name, path, device)
     method = {"grid": "adaptive grid", "pixel": "one geodesic per pixel"}[k["method"]]
     tol = "the precision's default tolerance" if k["tolerance"] is None else f"tolerance {k['tolerance']:g}"
     edges = "no edge anti-aliasing" if k["samples"] <= 1 else f"up to {k['samples']} rays per edge pixel"
@@ -85,7 +103,7 @@ def measurement(name: str, width: int | None = None, height: int | None = None, 
     blocks = [b for b in load(path).get("measured", []) if b["tiers"].get(name)]
     if not blocks:
         return None
-    kind = "cuda" if device is not None and str(device).startswith("cuda") else "cpu"
+    kind = device_kind(device)
     same = [b for b in blocks if str(b["device"]).split(":")[0] == kind]
     pool = same or blocks
     px = None if width is None or height is None else max(1, int(width) * int(height))
@@ -105,7 +123,7 @@ def summary(name: str, width: int | None = None, height: int | None = None, devi
     kind (:func:`measurement`), and where it was measured."""
     m = measurement(name, width, height, device, projection, path)
     if m is None:
-        s = load(path)["presets"][check(name)]["summary"]
+        s = presets(path, device)[check(name)]["summary"]
         return f"{s['wall_ms_mean'] / 1e3:.3g} s, error {255 * s['supersampled_mean_abs_worst']:.2f}/255 mean"
     t = m["tier"]
     where = f"{m['width']}x{m['height']} {'camera view' if m['projection'] != 'equirect' else 'sky'} on {m['device']}"
@@ -119,5 +137,5 @@ def _seconds(s: float) -> str:
     return f"{s:.2g} s" if s < 10 else f"{s:.0f} s" if s < 120 else f"{s / 60:.0f} min"
 
 
-__all__ = ["BUDGETS_255", "DEFAULT_ERROR_BOUND", "DESCRIPTIONS", "KNOBS", "QUALITY_PATH", "TIERS", "apply", "describe", "knobs", "load",
-           "measurement", "summary"]  # fmt: skip
+__all__ = ["BUDGETS_255", "DEFAULT_ERROR_BOUND", "DESCRIPTIONS", "KNOBS", "QUALITY_PATH", "TIERS", "apply", "describe", "device_kind",
+           "knobs", "load", "measurement", "presets", "summary"]  # fmt: skip

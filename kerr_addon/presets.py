@@ -64,21 +64,29 @@ _applying = False  # a tier's knobs are being set: their update callbacks do not
 
 def quality_items(_self=None, _context=None) -> list[tuple[str, str, str]]:
     """Scene.kerr.quality's items: Custom, then the engine's tiers (cheapest first), each one's
-    tooltip saying what it sets; imports the engine (the Quality panel's first draw does)."""
+    tooltip saying what it promises (what it sets depends on the device: the Quality panel lists
+    it); imports the engine (the Quality panel's first draw does)."""
     if not _quality_items:
         q = api().quality
-        _quality_items[:] = [CUSTOM] + [(name.upper(), name.title(), f"{q.DESCRIPTIONS[name]}: {q.describe(name)}") for name in q.TIERS]
+        _quality_items[:] = [CUSTOM] + [(name.upper(), name.title(), f"{q.DESCRIPTIONS[name]} on this device") for name in q.TIERS]
     return _quality_items
 
 
+def device_of(k) -> str:
+    """The device a bake of ``Scene.kerr`` (``k``) runs on: its Device, or the CPU where that is
+    not available (the bake's own fallback). A tier's knobs are that device's (kernels/quality.py)."""
+    return api().fallback_variant(bridge.DEVICES[k.device], "float32")[0].device
+
+
 def apply_quality(k, level: str) -> None:
-    """Set the raw knobs of ``Scene.kerr`` (``k``) from the quality tier ``level`` (CUSTOM: none)."""
+    """Set the raw knobs of ``Scene.kerr`` (``k``) from the quality tier ``level`` (CUSTOM: none),
+    as the tier is on the bake's device; a change of Device applies the tier again."""
     global _applying
     if level == "CUSTOM":
         return
     _applying = True
     try:
-        bridge.set_quality_knobs(k, api().quality.knobs(level.lower()))
+        bridge.set_quality_knobs(k, api().quality.knobs(level.lower(), device=device_of(k)))
     finally:
         _applying = False
 
@@ -105,15 +113,15 @@ def knob_edited(k) -> None:
     reads Custom (the label never names knobs it does not set)."""
     if _applying or k.quality == "CUSTOM":
         return
-    tier = api().quality.knobs(k.quality.lower())
+    tier = api().quality.knobs(k.quality.lower(), device=device_of(k))
     now = knobs_of(k)
     if any(not _same(now[name], tier[name]) for name in tier):
         k.quality = "CUSTOM"  # its update applies nothing
 
 
-def quality_summary(level: str) -> str | None:
-    """One line for the panel: the tier's measured cost and error (the shipped file's summary)."""
-    return None if level == "CUSTOM" else api().quality.summary(level.lower())
+def quality_summary(level: str, device: str | None = None) -> str | None:
+    """One line for the panel: the tier's measured cost and error on ``device``'s kind."""
+    return None if level == "CUSTOM" else api().quality.summary(level.lower(), device=device)
 
 
 def quality_lines(bl_scene) -> list[str]:
@@ -122,7 +130,7 @@ def quality_lines(bl_scene) -> list[str]:
     where the tier's precision is raised for this camera (kernels/autoprecision.py), what is used."""
     q = api().quality
     k = bl_scene.kerr
-    device = api().fallback_variant(bridge.DEVICES[k.device], "float32")[0].device
+    device = device_of(k)
     images = []
     try:
         for target in ("camera", "sky") if bridge.bake_targets(bl_scene) == ("camera", "sky") else ("full",):
@@ -134,11 +142,11 @@ def quality_lines(bl_scene) -> list[str]:
     lines = []
     for name in q.TIERS:
         mark = "▸ " if k.quality == name.upper() else ""
-        lines.append(f"{mark}{name.title()}: {q.describe(name)}")
+        lines.append(f"{mark}{name.title()}: {q.describe(name, device=device)}")
         for what, w, h, proj, _inp in images[:1]:
             lines.append(f"    {what} {w}x{h}: {q.summary(name, w, h, device, proj)}")
     if k.quality != "CUSTOM":
-        tier = q.knobs(k.quality.lower())
+        tier = q.knobs(k.quality.lower(), device=device)
         for what, w, h, proj, inp in images:
             used = inp.checked[0] if inp.checked is not None else inp.settings
             if used.precision != tier["precision"] or not _same(used.resolved_tolerance(), tier["tolerance"] or used.resolved_tolerance()):

@@ -123,6 +123,12 @@ def _apply_quality(self, _context) -> None:
     presets.apply_quality(self, self.quality)
 
 
+def _device_changed(self, _context) -> None:
+    """Device's update: a tier's knobs are the device's (kernels/quality.py), so the tier is applied
+    again; Custom keeps the knobs."""
+    presets.apply_quality(self, self.quality)
+
+
 def _knob_edited(self, _context) -> None:
     """A knob under Advanced changed: the Quality tier's label becomes Custom unless the knobs
     are still the tier's (kerr_addon/presets.py)."""
@@ -435,7 +441,8 @@ class KerrSceneProperties(bpy.types.PropertyGroup):
         update=_knob_edited,
     )  # fmt: skip
     device: EnumProperty(
-        name="Device", description="Where the geodesics are traced", items=DEVICES, default="AUTO", options=STATIC
+        name="Device", description="Where the geodesics are traced (a Quality tier sets this device's knobs)", items=DEVICES,
+        default="AUTO", options=STATIC, update=_device_changed,
     )
     tolerance_auto: BoolProperty(
         name="Automatic Tolerance",

@@ -123,10 +123,13 @@ print('shipped', len(s.shipped), 'to compile', s.to_compile, s.note)" ;;
     tradeoff)
       step tradeoff 540 python3 -m bench.tradeoff --device "$D" --width 2048 --out "$R/tradeoff.json" \
         --quality-out "$R/quality.json" ;;
-    tiers)  # the shipped quality tiers measured on this GPU at the sizes users render (bench/tiers.py): quality.json
-      # gains this device's blocks, which the add-on's Quality panel shows for CUDA
-      step tiers 540 python3 -m bench.tiers --device "$D" --measure-only --quality-in kernels/data/quality.json \
-        --sizes camera:1920x1080,sky:4096x2048 --out "$R/tiers.json" --quality-out "$R/quality.json" ;;
+    tiers)  # the GPU's own quality tiers, derived and measured on it at the sizes users render, and on the held-out
+      # shot (bench/tiers.py --device-tiers): quality.json gains them as by_device.cuda with their blocks
+      step tiers 540 python3 -m bench.tiers --device "$D" --device-tiers --repeat 3 --quality-in kernels/data/quality.json \
+        --sizes camera:1920x1080,sky:4096x2048,holdout:1024x512 --out "$R/tiers.json" --quality-out "$R/quality.json" ;;
+    tiers-measure)  # the file's tiers for this device measured again (no derivation)
+      step tiers-measure 540 python3 -m bench.tiers --device "$D" --measure-only --repeat 3 --quality-in kernels/data/quality.json \
+        --sizes camera:1920x1080,sky:4096x2048,holdout:1024x512 --out "$R/tiers_measure.json" --quality-out "$R/quality_measure.json" ;;
     motion)  # a moving camera (docs/MOTION.md): each moving case against rest at 4K; with $MOTION_AGAINST (a
       # carried folder holding another checkout's kernels/), this engine's rest cases against that one's
       step motion 240 python3 -m bench.motion --device "$D" --width 4096 --height 2048 --repeat 7 --versus-rest \

@@ -93,8 +93,8 @@ def test_final_reports_the_tolerance_it_traces_with(hole_scene, monkeypatch):
     (the tier before bench/tiers.py), safe for a 64-pixel sky, not for a 4096-pixel one."""
     q = api().quality
     real = q.knobs
-    monkeypatch.setattr(q, "knobs", lambda name, path=q.QUALITY_PATH: {**real(name, path), "precision": "float32", "tolerance": 1e-3}
-                        if name == "final" else real(name, path))  # fmt: skip
+    monkeypatch.setattr(q, "knobs", lambda name, path=q.QUALITY_PATH, device=None: {**real(name, path, device), "precision": "float32",
+                        "tolerance": 1e-3} if name == "final" else real(name, path, device))  # fmt: skip
     k = hole_scene.kerr
     k.quality = "FINAL"
     assert k.quality == "FINAL" and k.tolerance_auto is False
