@@ -118,7 +118,7 @@ def test_esc_stops_a_1920x1080_bake_within_a_second_at_every_tier(hole_scene, le
     scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 1920, 1080, 100
     job = bake.prepare_still(scene, bridge.evaluated_depsgraph())
     job.start()
-    for after in (2.0,):
+    for after in (0.25,):  # soon after tracing began: Draft takes under 2 s on an idle 2-core CPU
         t0 = time.perf_counter()
         while not job.done and (job.camera.fraction < 0.01 or time.perf_counter() - t0 < after):
             time.sleep(0.02)  # tracing under way (past the kernels' wait), then a moment more
