@@ -54,19 +54,50 @@ def test_editing_a_knob_makes_the_label_custom(hole_scene, edit):
     assert k.quality == "DRAFT"
 
 
-def test_shipped_tiers_are_monotone_at_the_sizes_users_render():
+@pytest.mark.parametrize("kind", ["cpu", "cuda"])
+def test_shipped_tiers_are_monotone_at_the_sizes_users_render(kind):
     """draft < preview < final < reference in measured time, the reverse in error, on every shot
-    measured on the CPU: a 1920x1080 camera bake (with its margin) and a 4096x2048 sky."""
-    q = api().quality.load()
-    blocks = [b for b in q["measured"] if b["device"] == "cpu"]
+    measured on each device kind with that kind's tiers (the CPU's; a GPU's own, bench/tiers.py
+    --device-tiers): a 1920x1080 camera bake (with its margin) and a 4096x2048 sky."""
+    quality = api().quality
+    q = quality.load()
+    blocks = [b for b in q["measured"] if quality.device_kind(b["device"]) == kind]
     assert {(b["shot"], b["width"], b["height"]) for b in blocks} >= {("camera", 1952, 1112), ("sky", 4096, 2048)}
-    tiers = api().quality.TIERS
+    presets = quality.presets(device=kind)
+    assert (kind == "cpu") == (presets is q["presets"])  # the GPU's ladder is its own
+    tiers = quality.TIERS
     for b in blocks:
         t = [b["tiers"][n] for n in tiers]
         assert all(x["wall_ms"] < y["wall_ms"] for x, y in zip(t, t[1:])), (b["shot"], [x["wall_ms"] for x in t])
         assert all(x["srgb_mean_abs"] > y["srgb_mean_abs"] for x, y in zip(t, t[1:])), (b["shot"], [x["srgb_mean_abs"] for x in t])
         for name in tiers[:-1]:
-            assert 255 * b["tiers"][name]["srgb_mean_abs"] <= q["presets"][name]["budget_255"], (b["shot"], name)
+            assert 255 * b["tiers"][name]["srgb_mean_abs"] <= presets[name]["budget_255"], (b["shot"], name)
+
+
+def test_a_tier_is_the_one_of_the_device_the_bake_runs_on(hole_scene, monkeypatch):
+    """Where the bake runs on a GPU its tier sets the GPU's knobs (quality.json ``by_device``), and
+    a change of Device sets the tier's knobs again (a GPU missing here: the CPU's, the bake's own
+    fallback), keeping the tier's label; Custom keeps the knobs."""
+    quality = api().quality
+    k = hole_scene.kerr
+    runs_on = {"CPU": "cpu", "CUDA": "cuda:0", "AUTO": "cuda:0"}
+
+    def sets(want):  # Blender keeps floats in single precision
+        return all(presets._same(presets.knobs_of(k)[name], value) for name, value in want.items())
+
+    monkeypatch.setattr(presets, "device_of", lambda k: runs_on[k.device])
+    k.device = "CPU"
+    k.quality = "DRAFT"
+    assert sets(quality.knobs("draft", device="cpu"))
+    k.device = "CUDA"
+    assert k.quality == "DRAFT" and sets(quality.knobs("draft", device="cuda:0"))
+    assert quality.knobs("draft", device="cuda:0") != quality.knobs("draft", device="cpu")  # the shipped ladders differ
+    k.device = "CPU"
+    assert k.quality == "DRAFT" and sets(quality.knobs("draft", device="cpu"))
+    k.quality = "CUSTOM"
+    before = presets.knobs_of(k)
+    k.device = "CUDA"
+    assert k.quality == "CUSTOM" and presets.knobs_of(k) == before
 
 
 def test_panel_shows_what_each_tier_sets_and_its_measured_cost_and_error(hole_scene, helpers):

@@ -127,3 +127,42 @@ def test_a_tiers_summary_line_is_its_measurement(monkeypatch):
     assert quality.summary("draft", 1920, 1080, "cuda:0", "pinhole") == "0.04 s for 4096x2048 sky on cuda:0, error 0.03/255 mean"
     with pytest.raises(ValueError, match="unknown quality tier"):
         quality.knobs("best")
+
+
+GPU_TIER = {"method": "pixel", "precision": "float64", "tolerance": 1e-9, "samples": 25, "min_level": None, "max_level": None, "deform_bound": None}
+
+
+def test_a_device_kind_with_tiers_of_its_own_gets_them(tiers):
+    """by_device (bench/tiers.py --device-tiers): a CUDA device's tiers are its own, the CPU's stay
+    the file's; a kind the file has none for gets the file's."""
+    assert quality.knobs("final", device="cuda:0") == TIER  # no GPU tiers in the file yet
+    table = quality._tables[quality.QUALITY_PATH]
+    table["by_device"] = {"cuda": {"presets": {name: {"knobs": dict(GPU_TIER)} for name in quality.TIERS}}}
+    for device in ("cuda", "cuda:0", "cuda:1"):
+        assert quality.knobs("final", device=device) == GPU_TIER, device
+    for device in ("cpu", None):
+        assert quality.knobs("final", device=device) == TIER, device
+    assert quality.describe("final", device="cuda:0") == "one geodesic per pixel, float64 at tolerance 1e-09, up to 25 rays per edge pixel"
+
+
+def test_the_command_lines_tier_is_the_one_of_the_device_it_renders_on(tiers, monkeypatch):
+    """``--quality`` takes the tiers of the device the render resolves to (Auto: the first GPU)."""
+    table = quality._tables[quality.QUALITY_PATH]
+    table["by_device"] = {"cuda": {"presets": {name: {"knobs": dict(GPU_TIER)} for name in quality.TIERS}}}
+    seen = []
+
+    class Variant:
+        def __init__(self, device):
+            self.device = device
+
+    def resolve(device=None, precision=None):
+        seen.append(device)
+        return Variant("cuda:0" if device in (None, "auto", "cuda", "cuda:0") else "cpu")
+
+    monkeypatch.setattr(cli.api, "resolve_variant", resolve)
+    for argv, want in ((["render", "--quality", "final"], GPU_TIER), (["render", "--quality", "final", "--device", "cpu"], TIER),
+                       (["render", "--quality", "final", "--device", "cuda:0", "--samples", "3"], {**GPU_TIER, "samples": 3})):  # fmt: skip
+        args = cli.make_parser().parse_args(argv)
+        cli.apply_quality(args, argv)
+        assert _knobs(cli.build_settings(args)) == want, argv
+    assert seen == [None, "cpu", "cuda:0"]
