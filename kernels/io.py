@@ -20,8 +20,10 @@ class OutputError(OSError):
 
 
 def _oiio():
-    import OpenImageIO as oiio  # lazily: Blender ships its own build
-
+    try:
+        import OpenImageIO as oiio  # lazily: Blender ships its own build
+    except ImportError as exc:  # a clear message (the CLI: exit 2), not a traceback
+        raise OutputError(f"writing images needs OpenImageIO, which this Python lacks ({exc}): pip install openimageio") from exc
     return oiio
 
 
