@@ -29,6 +29,7 @@ import math
 from mathutils import Euler, Matrix, Quaternion, Vector
 
 from .engine import api
+from .world import action_fcurves
 
 MODES = (
     ("REST", "Rest", "The camera is at rest in its local frame (the ZAMO, which frame dragging carries around a spinning hole)"),
@@ -58,18 +59,6 @@ class MotionError(ValueError):
 # Keyframes
 
 
-def _fcurves(obj):
-    """The F-curves of ``obj``'s action (slotted actions of Blender 4.4+, or ``Action.fcurves``)."""
-    ad = obj.animation_data
-    if ad is None or ad.action is None:
-        return []
-    act = ad.action
-    if hasattr(act, "layers") and getattr(ad, "action_slot", None) is not None:
-        from bpy_extras import anim_utils
-
-        bag = anim_utils.action_get_channelbag_for_slot(act, ad.action_slot)
-        return list(bag.fcurves) if bag is not None else []
-    return list(getattr(act, "fcurves", ()))
 
 
 # Constraints that turn an object without moving it: the camera may aim with these (its velocity
@@ -108,7 +97,7 @@ def _channel(obj, curves: dict, path: str, size: int, frame: float) -> list[floa
 def basis_at(obj, frame: float) -> Matrix:
     """``obj.matrix_basis`` at ``frame`` from its keyframes: location + delta, the delta rotation
     after the rotation in the object's mode (Blender's ``BKE_object_rot_to_mat3``), scale × delta."""
-    curves = {(fc.data_path, fc.array_index): fc for fc in _fcurves(obj)}
+    curves = {(fc.data_path, fc.array_index): fc for fc in action_fcurves(obj)}
     loc = Vector(_channel(obj, curves, "location", 3, frame)) + Vector(_channel(obj, curves, "delta_location", 3, frame))
     mode = obj.rotation_mode
     if mode == "QUATERNION":

@@ -38,6 +38,7 @@ def status_of(scene) -> bake.BakeStatus | None:
 
 
 EEVEE_ENGINES = ("BLENDER_EEVEE", "BLENDER_EEVEE_NEXT")
+EEVEE = "BLENDER_EEVEE" if bpy.app.version >= (5, 0, 0) else "BLENDER_EEVEE_NEXT"  # this Blender's name for it (4.2-4.5: Next)
 SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast", "software")
 
 

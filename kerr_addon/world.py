@@ -247,18 +247,23 @@ def key_mapping(bl_scene, euler, frame: int) -> None:
             kp.interpolation = "CONSTANT"
 
 
-def _rotation_fcurves(tree, path):
-    anim = tree.animation_data
+def action_fcurves(id_data) -> list:
+    """The F-curves of ``id_data``'s action (an object, a scene, a node tree): the channel bag of
+    its slot for the layered actions of Blender 4.4+, ``Action.fcurves`` before."""
+    anim = id_data.animation_data
     if anim is None or anim.action is None:
         return []
     action = anim.action
-    fcurves = getattr(action, "fcurves", None)
-    if fcurves is None:  # layered actions (Blender 4.4+): channel bag of the tree's slot
+    if hasattr(action, "layers") and getattr(anim, "action_slot", None) is not None:
         from bpy_extras import anim_utils
 
         bag = anim_utils.action_get_channelbag_for_slot(action, anim.action_slot)
-        fcurves = bag.fcurves if bag is not None else []
-    return [fc for fc in fcurves if fc.data_path == path]
+        return list(bag.fcurves) if bag is not None else []
+    return list(getattr(action, "fcurves", ()))
+
+
+def _rotation_fcurves(tree, path):
+    return [fc for fc in action_fcurves(tree) if fc.data_path == path]
 
 
 

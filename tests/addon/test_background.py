@@ -49,6 +49,7 @@ CHILD = textwrap.dedent(
     k.spin, k.method, k.bake_width, k.bake_height = 0.5, "PIXEL", 1024, 512  # several seconds on a CPU
     print("RESULT", bpy.ops.kerr.bake_sky(), flush=True)
     print("AFTER", bake.baked_hash({path!r}), flush=True)
+    kerr_addon.unregister()  # pip bpy 4.2.0 segfaults at exit while a property with a Python callback is registered
     """
 )
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from mathutils import Matrix, Vector
 
-from kerr_addon import bake, bridge, handlers, presets, world
+from kerr_addon import bake, bridge, handlers, panels, presets, world
 from kerr_addon.engine import api
 
 
@@ -100,7 +100,7 @@ def test_invalid_parameters_are_reported_not_raised(hole_scene, helpers, setup, 
     np.testing.assert_array_equal(h.read_rgba(bpy.path.abspath(img.filepath)), previous)
 
 
-@pytest.mark.parametrize("engine", ["CYCLES", "BLENDER_EEVEE"])
+@pytest.mark.parametrize("engine", ["CYCLES", panels.EEVEE])
 def test_render_looking_at_the_hole_has_a_dark_centre_and_bright_disk(hole_scene, helpers, tmp_path, engine):
     h = helpers
     scene = hole_scene

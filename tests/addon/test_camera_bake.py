@@ -11,7 +11,7 @@ import pytest
 from mathutils import Euler, Vector
 
 from kernels.projection import Projection
-from kerr_addon import bake, bridge, world
+from kerr_addon import bake, bridge, panels, world
 from kerr_addon.engine import api
 
 CAM_W, CAM_H = 48, 24  # the render (and camera bake) size of these tests
@@ -92,7 +92,7 @@ def test_equirectangular_camera_gets_a_full_sky_bake(camera_scene):
     assert (job.inp.settings.width, job.inp.settings.height) == (SKY_W, SKY_H)
 
 
-@pytest.mark.parametrize("engine", ["CYCLES", "BLENDER_EEVEE"])
+@pytest.mark.parametrize("engine", ["CYCLES", panels.EEVEE])
 def test_render_shows_the_camera_bake_to_camera_rays(camera_scene, helpers, tmp_path, engine):
     """The rendered frame is the camera bake's frame (inside its margin), pixel for pixel up to the
     renderer's own filtering; the low-resolution full sky, sampled instead, would differ."""

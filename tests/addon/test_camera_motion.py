@@ -24,7 +24,7 @@ def _key_linear(obj, path, frames_values):
     for f, value in frames_values:
         setattr(obj, path, value)
         obj.keyframe_insert(path, frame=f)
-    for fc in motion._fcurves(obj):
+    for fc in world.action_fcurves(obj):
         for kp in fc.keyframe_points:
             kp.interpolation = "LINEAR"
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from mathutils import Euler
 
-from kerr_addon import bake, bridge, presets, properties
+from kerr_addon import bake, bridge, presets, properties, world
 
 # Properties that do not change the baked image (where it goes, where it runs, the viewport), and
 # the Quality selector, which only sets other properties (those are hashed themselves).
@@ -158,8 +158,8 @@ def test_file_inputs_are_hashed_by_content_not_path(hole_scene, tmp_path):
 def test_blend_relative_paths_are_accepted_and_survive_a_copied_project(addon, tmp_path):
     scene = addon
     rna = properties.KerrSceneProperties.bl_rna.properties
-    for name in ("bake_folder", "sky_image", "disk_texture"):
-        assert rna[name].is_path_supports_blend_relative, name  # no "does not support '//'" warning
+    for name in ("bake_folder", "sky_image", "disk_texture"):  # no "does not support '//'" warning (4.5+: before, none to give)
+        assert bpy.app.version < (4, 5, 0) or rna[name].is_path_supports_blend_relative, name
     project = tmp_path / "project"
     project.mkdir()
     _write_image(project / "sky.exr", 0.5)
@@ -188,10 +188,7 @@ def _key_spin(scene, values):
     for frame, a in values.items():
         k.spin = a
         scene.keyframe_insert("kerr.spin", frame=frame)
-    from bpy_extras import anim_utils
-
-    anim = scene.animation_data
-    for fc in anim_utils.action_get_channelbag_for_slot(anim.action, anim.action_slot).fcurves:
+    for fc in world.action_fcurves(scene):  # Blender 4.2 to 5.x
         for kp in fc.keyframe_points:
             kp.interpolation = "CONSTANT"
 

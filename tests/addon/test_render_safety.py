@@ -35,10 +35,7 @@ def _key_camera(scene, r_by_frame, constant=True):
         cam.keyframe_insert("location", frame=frame)
         cam.keyframe_insert("rotation_euler", frame=frame)
     if constant:
-        from bpy_extras import anim_utils
-
-        anim = cam.animation_data
-        for fc in anim_utils.action_get_channelbag_for_slot(anim.action, anim.action_slot).fcurves:
+        for fc in world.action_fcurves(cam):  # Blender 4.2 to 5.x
             for kp in fc.keyframe_points:
                 kp.interpolation = "CONSTANT"
 

@@ -96,7 +96,7 @@ def test_bake_animation_bakes_the_eyes_once_and_a_render_bakes_nothing(hole_scen
     """EEVEE: Bake Animation bakes each frame's eyes (with progress lines in background mode); a
     second Bake Animation bakes nothing; a render without Bake on Render shows each frame's eyes
     and bakes nothing."""
-    scene = _stereo_scene(hole_scene, helpers, tmp_path, engine="BLENDER_EEVEE", bake_on_render=False)
+    scene = _stereo_scene(hole_scene, helpers, tmp_path, engine=panels.EEVEE, bake_on_render=False)
     capfd.readouterr()
     assert bpy.ops.kerr.bake_animation() == {"FINISHED"}
     out = capfd.readouterr().out

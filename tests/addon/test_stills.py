@@ -12,7 +12,7 @@ import bpy
 import numpy as np
 import pytest
 
-from kerr_addon import bake, handlers, presets, stereo
+from kerr_addon import bake, handlers, presets, stereo, world
 
 
 def _still_setup(scene, helpers, tmp_path, name="still.exr"):
@@ -135,10 +135,7 @@ def test_an_animation_is_not_stopped_by_the_current_frame_it_does_not_render(hol
         presets.place_scene_camera(scene, r, 0.45 * math.pi, 0.0)
         cam.keyframe_insert("location", frame=frame)
         cam.keyframe_insert("rotation_euler", frame=frame)
-    from bpy_extras import anim_utils
-
-    anim = cam.animation_data
-    for fc in anim_utils.action_get_channelbag_for_slot(anim.action, anim.action_slot).fcurves if hasattr(anim, "action_slot") else anim.action.fcurves:
+    for fc in world.action_fcurves(cam):  # Blender 4.2 to 5.x
         for kp in fc.keyframe_points:
             kp.interpolation = "CONSTANT"
     scene.frame_start, scene.frame_end = 1, 2
