@@ -475,15 +475,13 @@ MUTATIONS = [
     Mutation("VF1", "kernels/frames/blend.py", "blend_finish", "out.b = bl.b_sum * inv", "out.b = bl.b",
              "viewport: the disk shaded with one grid's photon b (its redshift) between nodes", T_VIEW),
     Mutation("VF2", "kernels/frames/blend.py", "sky_terms", "c = unit_term(w, th, ph)", "c = unit_term(type(w)(1.0), th, ph)",
-             "viewport: sky directions blended with equal weights", T_VIEW + " " + T_PATHS,
-             note="equivalent for an eye at rest: the blended centre direction is read only for a moving eye's sky "
-             "temperature (view_kernel: ``if proj.boost != 0``); the sky's colour comes from the corners' directions "
-             "(VF6, killed)."),
+             "blend: sky directions blended with equal weights (the viewport's nodes, a path's two grids)", T_VIEW + " " + T_PATHS),
     Mutation("VF3", "kernels/frames/blend.py", "blend_add", "out.cov = bl.cov + w * s.cov", "out.cov = bl.cov + s.cov",
              "viewport: fate coverages summed unweighted", T_VIEW),
     Mutation("VF4", "kernels/frames/blend.py", "blend_finish", "out.rq = bl.rq_sum * inv", "out.rq = bl.rq",
-             "viewport: the disk footprint's corners from one grid", T_VIEW + " " + T_PATHS,
-             note="accepted: near-equivalent: the corners' (r, φ) set only the texture filter's box: the black-body view "
+             "blend: the disk footprint's corners from one grid", T_VIEW + " " + T_PATHS,
+             note="accepted: near-equivalent: the corners' (r, φ) set only the texture filter's box (measured on the "
+             "viewport's former view_kernel, the same arithmetic now in kernels/frames/blend.py): the black-body view "
              "of test_between_nodes_the_photons_are_blended_not_one_grids is bitwise unchanged, its smooth-texture view "
              "moves by 0.024/255 mean sRGB (3/255 at most, in 27% of the pixels)."),
     Mutation("RN1", "kernels/paths/schedule.py", "run", "stack += [(m, j), (i, m)]", "stack += [(i, m), (m, j)]",
@@ -502,8 +500,9 @@ MUTATIONS = [
              "h = w * wp.vector(hc[0], wrap_pi(hc[1] - hc_1[1]), hc[2], hc[3])",
              "h = w * wp.vector(hc[0], type(w)(0.0), hc[2], hc[3])", "viewport: the disk hit's φ between nodes the first grid's", T_VIEW),
     Mutation("VF6", "kernels/frames/blend.py", "sky_terms", "cq = unit_term(w, ts[q], ps[q])", "cq = unit_term(type(w)(1.0), ts[q], ps[q])",
-             "viewport: the sky footprint's corner directions blended with equal weights", T_VIEW + " " + T_PATHS,
-             note="accepted: near-equivalent on sky that every grid sees: the node grids' directions there differ by "
+             "blend: the sky footprint's corner directions blended with equal weights", T_VIEW + " " + T_PATHS,
+             note="accepted: near-equivalent on sky that every grid sees (measured on the viewport's former view_kernel, "
+             "the same arithmetic now in kernels/frames/blend.py): the node grids' directions there differ by "
              "less than the filter box, so the mean over the box moves little; measured on the two blend tests' sky "
              "pixels: 6.8e-5 → 1.1e-4 linear mean from the weighted blend of the single-grid views (FINE lattice), "
              "1.0e-4 → 1.9e-4 from the node's own grid 3% of a cell from it (the grids' spread there: 3.2e-3, mostly "

@@ -54,6 +54,40 @@ def test_the_ends_are_the_grids_own_frames():
         bf.generate(1.5)
 
 
+def _unit(th, ph):
+    th, ph = np.asarray(th, np.float64), np.asarray(ph, np.float64)
+    return np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], -1)
+
+
+def test_between_grids_the_sky_direction_is_the_weighted_mean_of_the_grids():
+    """Where both grids see only sky around a pixel, the frame at α reads the direction of
+    (1 − α)·u_a + α·u_b, u the grids' own unit sky directions at the pixel (numpy here, from each
+    grid's own frame): to float32 rounding, not the unweighted mean (0.02 rad off at α = 0.1)."""
+    a_scene, b_scene = _scene(50.0, 0.45 * math.pi, 0.3), _scene(44.0, 0.43 * math.pi, 0.3)
+    (ga, fa), (gb, fb) = _grid_frame(a_scene), _grid_frame(b_scene)
+    for grid_frame in (fa, fb):
+        grid_frame.phi_offset = 0.0
+        grid_frame.generate()
+    bf = BlendFrame(ga, gb, SceneTextures(resolve_render(a_scene, SETTINGS)))
+    alpha = 0.1
+    bf.generate(alpha, 0.0, 0.0)
+    a, b, c = fa.aovs(), fb.aovs(), bf.aovs()
+    sky = np.ones(a["fate"].shape, bool)
+    for fate in (a["fate"], b["fate"], c["fate"]):  # escaped (0) in every pixel of the 3x3 around
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                sky &= np.roll(np.roll(fate, dx, 1), dy, 0) == 0
+    sky[[0, -1], :] = False
+    assert sky.sum() > 10000
+    u_a, u_b, u_c = (_unit(x["sky.theta"], x["sky.phi"]) for x in (a, b, c))
+    want = (1.0 - alpha) * u_a + alpha * u_b
+    want /= np.linalg.norm(want, axis=-1, keepdims=True)
+    off = np.arccos(np.clip((u_c * want).sum(-1), -1.0, 1.0))[sky]
+    assert off.max() < 1e-5, off.max()
+    apart = np.arccos(np.clip((u_a * u_b).sum(-1), -1.0, 1.0))[sky]
+    assert np.median(apart) > 0.01  # the grids' directions differ: the weights matter
+
+
 def test_error_bound_schedules_more_grids_when_tighter():
     scenes = [replace(_scene(50.0, 0.45 * math.pi), camera=c) for c in camera_path(Camera(50.0, 0.45 * math.pi, 0.0), Camera(30.0, 0.40 * math.pi, 1.0), 13)]
     loose = PathRenderer(scenes, SETTINGS, probes=2000)
