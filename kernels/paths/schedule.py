@@ -166,6 +166,7 @@ class PathRenderer:
         n = settings.width * settings.height
         rng = np.random.default_rng(seed)
         self.probe_pixels = np.sort(rng.choice(n, size=min(probes, n), replace=False)).astype(np.int32)
+        self._probe_index: wp.array | None = None  # probe_pixels on the frames' device (_probe_rgba)
 
     # -- grids ------------------------------------------------------------------------------
     def grid(self, k: int) -> AdaptiveGrid:
@@ -268,8 +269,20 @@ class PathRenderer:
         return to_preview(rgba.numpy()[None, :, :])[0].astype(np.float64) / 255.0
 
     def probe_error(self, image: np.ndarray, exact: np.ndarray) -> float:
-        got = to_preview(image.reshape(-1, 4)[self.probe_pixels][None])[0].astype(np.float64) / 255.0
+        """Mean |ΔsRGB| at the probe pixels of a frame's (H, W, 4) ``image`` against ``exact``."""
+        return self._probe_error(image.reshape(-1, 4)[self.probe_pixels], exact)
+
+    @staticmethod
+    def _probe_error(probes: np.ndarray, exact: np.ndarray) -> float:
+        got = to_preview(probes[None])[0].astype(np.float64) / 255.0
         return float(np.abs(got - exact).mean())
+
+    def _probe_rgba(self, rgba: wp.array) -> np.ndarray:
+        """The probe pixels of a frame's RGBA, gathered on its device: (P, 4) float32 on the host
+        (a whole 4K frame crossing to the host for them cost most of a span's test on a GPU)."""
+        if self._probe_index is None or self._probe_index.device != rgba.device:
+            self._probe_index = wp.array(self.probe_pixels, dtype=wp.int32, device=rgba.device)
+        return np.asarray(rgba[self._probe_index].numpy(), dtype=np.float32).reshape(-1, 4)
 
     def _frame_bytes(self) -> int:
         n = self.settings.width * self.settings.height
@@ -296,7 +309,7 @@ class PathRenderer:
 
     def _test_error(self, k: int, i: int, j: int) -> float:
         bf = self._test_frame(k, i, j)
-        return self.probe_error(bf.beauty(), self.exact_probes(k))
+        return self._probe_error(self._probe_rgba(bf.rgba), self.exact_probes(k))
 
     def test_span(self, i: int, j: int, error_bound: float) -> int | None:
         """The frame at which span (i, j) is split to keep its added error within

@@ -120,3 +120,14 @@ def test_a_path_into_the_horizon_names_the_frame():
     scenes = [_scene(r, 0.45 * math.pi) for r in (50.0, 10.0, 0.9)]
     with pytest.raises(ValidationError, match="frame 2: camera r = 0.9 is at or inside the horizon"):
         PathRenderer(scenes, SETTINGS)
+
+
+def test_a_span_test_reads_the_probe_pixels_of_the_frame_on_its_device():
+    """The span test gathers its probe pixels on the frame's device instead of copying the whole
+    frame to the host: the same values, bitwise, as the frame's own pixels at those indices."""
+    scenes = [replace(_scene(50.0, 0.45 * math.pi), camera=c) for c in camera_path(Camera(50.0, 0.45 * math.pi, 0.0), Camera(40.0, 0.43 * math.pi, 0.4), 5)]
+    path = PathRenderer(scenes, SETTINGS, probes=500)
+    bf = path._test_frame(2, 0, 4)
+    got = path._probe_rgba(bf.rgba)
+    assert got.shape == (500, 4)
+    assert np.array_equal(got, bf.beauty().reshape(-1, 4)[path.probe_pixels])
