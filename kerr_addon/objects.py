@@ -75,10 +75,18 @@ def custom_camera_available() -> bool:
     return "CUSTOM" in {item.identifier for item in bpy.types.Camera.bl_rna.properties["type"].enum_items}
 
 
+# Blender versions whose custom camera was seen to draw no object at all (the frame then lacks its
+# objects without a word): pip bpy 5.0.1, tests/addon/test_objects.py. Objects are masked there.
+LENS_DRAWS_NOTHING = ((5, 0, 0), (5, 1, 0))  # [from, to)
+
+
 def lensing_unavailable(bl_scene) -> str | None:
-    """Why this scene's render cannot lens objects (None: it can): the engine, the Cycles device."""
+    """Why this scene's render cannot lens objects (None: it can): the Blender, the engine, the
+    Cycles device."""
     if not custom_camera_available():
         return f"Blender {bpy.app.version_string} has no Cycles custom camera (4.5+)"
+    if LENS_DRAWS_NOTHING[0] <= bpy.app.version < LENS_DRAWS_NOTHING[1]:
+        return f"Blender {bpy.app.version_string}'s custom camera drew no object in the add-on's tests (5.0.x); use 4.5 or 5.1+"
     if bl_scene.render.engine != "CYCLES":
         return f"{bl_scene.render.engine.replace('BLENDER_', '').title()} has no custom camera (Cycles has)"
     if bl_scene.cycles.device == "GPU":

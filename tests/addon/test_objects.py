@@ -26,9 +26,11 @@ W, H = 48, 36
 GREEN = 10.0  # the ball's emission strength: its pixels read G = 10 × coverage
 
 
-# Cycles' custom camera (the OSL camera the lensed objects are drawn through) is Blender 4.5+;
-# before it the add-on masks objects with the engine's mask instead (and says so: the last test).
-needs_custom_camera = pytest.mark.skipif(bpy.app.version < (4, 5, 0), reason="Cycles' custom camera: Blender 4.5+")
+# Cycles' custom camera (the OSL camera the lensed objects are drawn through) is Blender 4.5+, and
+# drew no object under 5.0.x (objects.LENS_DRAWS_NOTHING); there the add-on masks objects with the
+# engine's mask instead (and says so: the last test).
+LENSES = bpy.app.version >= (4, 5, 0) and not (objects.LENS_DRAWS_NOTHING[0] <= bpy.app.version < objects.LENS_DRAWS_NOTHING[1])
+needs_custom_camera = pytest.mark.skipif(not LENSES, reason="Cycles' custom camera: Blender 4.5+ but 5.0.x")
 
 
 @pytest.fixture
@@ -186,9 +188,10 @@ def test_stereo_views_each_show_the_lensed_ball(ring_scene, helpers, tmp_path):
 def test_the_panel_says_what_is_lensed_and_what_is_not(ring_scene):
     scene = ring_scene
     lines = objects.describe(scene)
-    if bpy.app.version < (4, 5, 0):
+    if not LENSES:
         assert objects.mode(scene) == "masked"
-        assert lines[0] == f"Objects: not lensed: Blender {bpy.app.version_string} has no Cycles custom camera (4.5+)"
+        why = "has no Cycles custom camera (4.5+)" if bpy.app.version < (4, 5, 0) else "custom camera drew no object"
+        assert lines[0].startswith(f"Objects: not lensed: Blender {bpy.app.version_string}") and why in lines[0], lines[0]
         return
     assert lines[0] == "Objects: 1 lensed by the hole (Cycles custom camera)"
     bpy.ops.object.volume_add(location=(0.0, 30.0, 0.0))
