@@ -124,27 +124,44 @@ class ImageShape:
     wrap: int  # ≠ 0: column W is column 0 (360° image)
 
 
+@wp.func
+def neighbour(shape: ImageShape, i: int, q: int):
+    """Pixel index of neighbour q (0..8: dx = q % 3 − 1, dy = q // 3 − 1) of pixel i in the 3×3
+    around it (pixel i itself at q = 4), columns wrapping in a 360° image; −1 off the image."""
+    w = shape.width
+    nx = i % w + q % 3 - 1
+    ny = i // w + q // 3 - 1
+    if shape.wrap != 0:
+        nx = (nx + w) % w
+    if nx >= 0 and nx < w and ny >= 0 and ny < shape.height:
+        return ny * w + nx
+    return -1
+
+
 @precision_kernel(lambda t: {"rays": wp.array(dtype=RayRecord[t.name])})
 def edge_kernel(rays: wp.array(dtype=Any), shape: ImageShape, edge: wp.array(dtype=wp.int32)):
     """edge[i] = 1 where pixel i's 3×3 neighbourhood holds more than one fate (front or behind)."""
     i = wp.tid()
-    w = shape.width
-    x = i % w
-    y = i // w
     f = rays[i].fate
     b = rays[i].behind_fate
     mixed = int(0)
-    for dy in range(-1, 2):
-        for dx in range(-1, 2):
-            nx = x + dx
-            ny = y + dy
-            if shape.wrap != 0:
-                nx = (nx + w) % w
-            if nx >= 0 and nx < w and ny >= 0 and ny < shape.height:
-                n = ny * w + nx
-                if rays[n].fate != f or rays[n].behind_fate != b:
-                    mixed = 1
+    for q in range(9):
+        n = neighbour(shape, i, q)
+        if n >= 0:
+            if rays[n].fate != f or rays[n].behind_fate != b:
+                mixed = 1
     edge[i] = mixed
+
+
+@wp.func
+def sub_cell_point(proj: Any, shape: ImageShape, k: int, p: int, s: int):
+    """Continuous image position of the centre of sub-cell s = b·k + a of pixel p's k×k lattice."""
+    one = type(proj.width)(1.0)
+    half = type(proj.width)(0.5)
+    step = one / type(proj.width)(float(k))
+    x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step
+    y = type(proj.width)(float(p // shape.width)) + (type(proj.width)(float(s // k)) + half) * step
+    return x, y
 
 
 @wp.func
@@ -152,14 +169,7 @@ def subpixel_point(proj: Any, pixels: wp.array(dtype=wp.int32), shape: ImageShap
     """Continuous pixel position of ray t of the k×k sub-pixel lattice (cell centres) of the
     listed pixels: ray e·k² + b·k + a is sub-cell (a, b) of pixel ``pixels[e]``."""
     kk = k * k
-    p = pixels[t // kk]
-    s = t % kk
-    one = type(proj.width)(1.0)
-    half = type(proj.width)(0.5)
-    step = one / type(proj.width)(float(k))
-    x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step
-    y = type(proj.width)(float(p // shape.width)) + (type(proj.width)(float(s // k)) + half) * step
-    return x, y
+    return sub_cell_point(proj, shape, k, pixels[t // kk], t % kk)
 
 
 @precision_kernel(lambda t: {"proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3)})
@@ -183,14 +193,7 @@ def cell_point(proj: Any, pixels: wp.array(dtype=wp.int32), shape: ImageShape, k
     """The image point of ray t of :func:`cell_looks_kernel`: sub-cell cells[t % len(cells)] of pixel
     pixels[t // len(cells)]."""
     nc = cells.shape[0]
-    p = pixels[t // nc]
-    s = cells[t % nc]
-    one = type(proj.width)(1.0)
-    half = type(proj.width)(0.5)
-    step = one / type(proj.width)(float(k))
-    x = type(proj.width)(float(p % shape.width)) + (type(proj.width)(float(s % k)) + half) * step
-    y = type(proj.width)(float(p // shape.width)) + (type(proj.width)(float(s // k)) + half) * step
-    return x, y
+    return sub_cell_point(proj, shape, k, pixels[t // nc], cells[t % nc])
 
 
 @precision_kernel(lambda t: {"proj": ProjectionParams[t.name], "looks": wp.array(dtype=t.vec3)})
@@ -511,7 +514,7 @@ def compact_refined_kernel(refine: wp.array(dtype=wp.int32), offs: wp.array(dtyp
 
 
 __all__ = [
-    "AA_MODES", "EdgePixels", "aa_mode", "first_cells", "set_aa_mode", "rook_columns",
+    "AA_MODES", "EdgePixels", "ImageShape", "aa_mode", "first_cells", "neighbour", "set_aa_mode", "rook_columns",
     "class_edge_pixels", "edge_pixels", "grid_edge_pixels", "rays_per_side", "record_class", "supersample_edges",
     "supersample_frame_edges", "supersample_grid_edges",
 ]  # fmt: skip

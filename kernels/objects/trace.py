@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from ..antialias import ImageShape, compact, rays_per_side, subpixel_looks_kernel
+from ..antialias import ImageShape, compact, neighbour, rays_per_side, subpixel_looks_kernel
 from ..geodesic import (
     DISK,
     ESCAPED,
@@ -251,22 +251,14 @@ def object_pass_kernel(
 def object_edge_kernel(recs: wp.array(dtype=Any), shape: ImageShape, edge: wp.array(dtype=wp.int32)):
     """edge[i] = 1 where pixel i's 3×3 neighbourhood holds more than one (kind, object)."""
     i = wp.tid()
-    w = shape.width
-    x = i % w
-    y = i // w
     k = recs[i].kind
     ob = recs[i].obj
     mixed = int(0)
-    for dy in range(-1, 2):
-        for dx in range(-1, 2):
-            nx = x + dx
-            ny = y + dy
-            if shape.wrap != 0:
-                nx = (nx + w) % w
-            if nx >= 0 and nx < w and ny >= 0 and ny < shape.height:
-                n = ny * w + nx
-                if recs[n].kind != k or recs[n].obj != ob:
-                    mixed = 1
+    for q in range(9):
+        n = neighbour(shape, i, q)
+        if n >= 0:
+            if recs[n].kind != k or recs[n].obj != ob:
+                mixed = 1
     edge[i] = mixed
 
 
