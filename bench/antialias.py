@@ -22,16 +22,14 @@ render of the same frame with the same samples (the still's AA), whose edge erro
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
 import sys
 import time
 from dataclasses import replace
 
 import numpy as np
 
-from bench.common import commit
+from bench.common import commit, write_json
 from kernels import RenderSettings, preset, render
 from kernels.variant import device_name, resolve_variant
 
@@ -127,9 +125,7 @@ def main(argv=None) -> int:
             "reference": {"rays_per_pixel": REF * REF, "rays": int(a.width * a.height * REF * REF), **info},
             "rows": rows,
         }  # fmt: skip
-        os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-        with open(a.out, "w") as f:
-            json.dump(report, f, indent=1)
+        write_json(a.out, report)
         return 0
     t0 = time.perf_counter()
     big = render(scene, replace(base, width=a.width * REF, height=a.height * REF), aovs=("fate",))
@@ -160,9 +156,7 @@ def main(argv=None) -> int:
                       "edge_pixels": int(edge.sum()), "mean_rgb": float(ref.mean())},
         "rows": rows,
     }  # fmt: skip
-    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(report, f, indent=1)
+    write_json(a.out, report)
     return 0
 
 

@@ -23,7 +23,7 @@ import tempfile
 import time
 from dataclasses import replace
 
-from bench.common import commit
+from bench.common import commit, write_json
 
 
 
@@ -85,9 +85,7 @@ def main(argv=None) -> int:
         "cores": os.cpu_count(), "note": "machine shared with other jobs: wall times vary, compare within a row",
         "shot": "kerr_addon/demo.py SHOT", "rows": rows,
     }  # fmt: skip
-    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(report, f, indent=1)
+    write_json(a.out, report)
     return 0
 
 

@@ -26,7 +26,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from bench.common import commit
+from bench.common import commit, write_json
 from kernels import RenderSettings, preset, render
 from kernels.enums import Fate
 from kernels.stereo import Stereo, render_stereo, render_warped, warped_focal_px
@@ -203,9 +203,7 @@ def main(argv=None) -> int:
         "hole_units": HOLE_UNITS, "units_per_m": units_per_m, "ipd_units": IPD_UNITS,
         "runs": [measure(scene, settings, ipd, a.repeat, a.timings_only) for ipd in (human, 2.0)],
     }
-    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-    with open(a.out, "w") as fh:
-        json.dump(result, fh, indent=1)
+    write_json(a.out, result)
     print(json.dumps({k: result[k] for k in ("device", "settings")}))
     for run in result["runs"]:
         if a.timings_only:
