@@ -80,12 +80,17 @@ def custom_camera_available() -> bool:
 LENS_DRAWS_NOTHING = ((5, 0, 0), (5, 1, 0))  # [from, to)
 
 
+def lens_draws_nothing(version: tuple) -> bool:
+    """Whether Blender ``version``'s custom camera is one seen to draw no object (LENS_DRAWS_NOTHING)."""
+    return LENS_DRAWS_NOTHING[0] <= tuple(version) < LENS_DRAWS_NOTHING[1]
+
+
 def lensing_unavailable(bl_scene) -> str | None:
     """Why this scene's render cannot lens objects (None: it can): the Blender, the engine, the
     Cycles device."""
     if not custom_camera_available():
         return f"Blender {bpy.app.version_string} has no Cycles custom camera (4.5+)"
-    if LENS_DRAWS_NOTHING[0] <= bpy.app.version < LENS_DRAWS_NOTHING[1]:
+    if lens_draws_nothing(bpy.app.version):
         return f"Blender {bpy.app.version_string}'s custom camera drew no object in the add-on's tests (5.0.x); use 4.5 or 5.1+"
     if bl_scene.render.engine != "CYCLES":
         return f"{bl_scene.render.engine.replace('BLENDER_', '').title()} has no custom camera (Cycles has)"

@@ -29,7 +29,7 @@ GREEN = 10.0  # the ball's emission strength: its pixels read G = 10 × coverage
 # Cycles' custom camera (the OSL camera the lensed objects are drawn through) is Blender 4.5+, and
 # drew no object under 5.0.x (objects.LENS_DRAWS_NOTHING); there the add-on masks objects with the
 # engine's mask instead (and says so: the last test).
-LENSES = bpy.app.version >= (4, 5, 0) and not (objects.LENS_DRAWS_NOTHING[0] <= bpy.app.version < objects.LENS_DRAWS_NOTHING[1])
+LENSES = bpy.app.version >= (4, 5, 0) and not objects.lens_draws_nothing(bpy.app.version)
 needs_custom_camera = pytest.mark.skipif(not LENSES, reason="Cycles' custom camera: Blender 4.5+ but 5.0.x")
 
 
@@ -207,3 +207,9 @@ def test_the_panel_says_what_is_lensed_and_what_is_not(ring_scene):
     assert objects.mode(scene) is None and "Camera bake mode only" in objects.describe(scene)[0]
     scene.kerr.objects_enabled = False
     assert objects.describe(scene) == ["Objects: not lensed (off)"]
+
+
+def test_the_custom_camera_is_masked_on_5_0_only():
+    """The versions whose lens drew no object (pip bpy 5.0.1) are 5.0.x, and only they."""
+    for version, broken in (((4, 5, 3), False), ((5, 0, 0), True), ((5, 0, 1), True), ((5, 0, 9), True), ((5, 1, 0), False), ((5, 3, 0), False)):
+        assert objects.lens_draws_nothing(version) is broken, version
